@@ -1,0 +1,351 @@
+"""Search kernels: coverage splats, Koopman mismatch, agent steering, detection.
+
+All of them work on batches: a leading realization axis r on every per-realization
+array, one launch for the whole ensemble. For bit-reproducible results the parallel
+loop runs over realizations (or over independent cells/targets) and every float
+accumulation inside one realization happens in a fixed order (agents in index order,
+samples in time order); no float atomics are shared between threads.
+"""
+
+import taichi as ti
+
+# ----------------------------------------------------------------------------- RBF footprint
+
+
+@ti.func
+def rbf(r2, sigma, support):
+    """Compact-support approximation of a normal: exp(-r^2/2s^2) - exp(-S^2/2) for r < S*s.
+
+    Unnormalised; splats divide by the discrete sum over the cells they touch.
+    """
+    q = r2 / (sigma * sigma)
+    val = 0.0
+    if q < support * support:
+        val = ti.exp(-0.5 * q) - ti.exp(-0.5 * support * support)
+    return val
+
+
+@ti.func
+def splat_point(cov: ti.template(), r, px, py, w, x0, y0, dx, nx, ny, sigma, support) -> float:
+    """Deposit total weight w (exposure x m^2) around (px, py) in realization r's grid.
+
+    The footprint is normalised by its discrete sum over the cells inside the domain, so
+    the grid integral sum(cov) * dx^2 grows by exactly w (the paper's rescaling where the
+    support leaves the domain). Returns the weight deposited (0 if the footprint misses
+    the domain entirely).
+    """
+    rad = support * sigma
+    i0 = ti.max(ti.cast(ti.floor((px - rad - x0) / dx - 0.5), ti.i32), 0)
+    i1 = ti.min(ti.cast(ti.ceil((px + rad - x0) / dx - 0.5), ti.i32), nx - 1)
+    j0 = ti.max(ti.cast(ti.floor((py - rad - y0) / dx - 0.5), ti.i32), 0)
+    j1 = ti.min(ti.cast(ti.ceil((py + rad - y0) / dx - 0.5), ti.i32), ny - 1)
+    norm = 0.0
+    for j in range(j0, j1 + 1):
+        cy = y0 + (j + 0.5) * dx - py
+        for i in range(i0, i1 + 1):
+            cx = x0 + (i + 0.5) * dx - px
+            norm += rbf(cx * cx + cy * cy, sigma, support)
+    dep = 0.0
+    if norm > 0.0:
+        scale = w / (norm * dx * dx)
+        for j in range(j0, j1 + 1):
+            cy = y0 + (j + 0.5) * dx - py
+            for i in range(i0, i1 + 1):
+                cx = x0 + (i + 0.5) * dx - px
+                cov[r, j, i] += scale * rbf(cx * cx + cy * cy, sigma, support)
+        dep = w
+    return dep
+
+
+@ti.func
+def splat_segment(cov: ti.template(), r, ax, ay, bx, by, w, x0, y0, dx, nx, ny, sigma, support) -> float:
+    """Line integral of the footprint along the straight segment a -> b (eq. 2-4).
+
+    Midpoint quadrature with sub-points at most sigma/2 apart: an aircraft flies
+    ~6 km a minute, more than sigma, so splatting only at step ends would leave gaps.
+    """
+    length = ti.sqrt((bx - ax) ** 2 + (by - ay) ** 2)
+    n = ti.max(1, ti.cast(ti.ceil(length / (0.5 * sigma)), ti.i32))
+    dep = 0.0
+    for s in range(n):
+        f = (s + 0.5) / n
+        dep += splat_point(cov, r, ax + f * (bx - ax), ay + f * (by - ay), w / n, x0, y0, dx, nx, ny,
+                           sigma, support)
+    return dep
+
+
+@ti.kernel
+def splat_agent_segments(
+    cov: ti.types.ndarray(ndim=3),
+    ax: ti.types.ndarray(ndim=2),
+    ay: ti.types.ndarray(ndim=2),
+    bx: ti.types.ndarray(ndim=2),
+    by: ti.types.ndarray(ndim=2),
+    w: ti.types.ndarray(ndim=2),
+    active: ti.types.ndarray(ndim=2),
+    deposited: ti.types.ndarray(ndim=1),
+    x0: float,
+    y0: float,
+    dx: float,
+    nx: ti.i32,
+    ny: ti.i32,
+    sigma: float,
+    support: float,
+):
+    """Splat this step's path segment of every active agent (r, a) with weight w[r, a]."""
+    for r in range(cov.shape[0]):
+        for a in range(ax.shape[1]):
+            if active[r, a] != 0:
+                deposited[r] += splat_segment(cov, r, ax[r, a], ay[r, a], bx[r, a], by[r, a], w[r, a],
+                                              x0, y0, dx, nx, ny, sigma, support)
+
+
+@ti.kernel
+def splat_samples(
+    cov: ti.types.ndarray(ndim=3),
+    ax: ti.types.ndarray(ndim=2),
+    ay: ti.types.ndarray(ndim=2),
+    bx: ti.types.ndarray(ndim=2),
+    by: ti.types.ndarray(ndim=2),
+    w: ti.types.ndarray(ndim=2),
+    count: ti.types.ndarray(ndim=1),
+    deposited: ti.types.ndarray(ndim=1),
+    x0: float,
+    y0: float,
+    dx: float,
+    nx: ti.i32,
+    ny: ti.i32,
+    sigma: float,
+    support: float,
+):
+    """Rebuild coverage from drifted Lagrangian samples: the first count[r] samples of r, in order."""
+    for r in range(cov.shape[0]):
+        for s in range(count[r]):
+            deposited[r] += splat_segment(cov, r, ax[r, s], ay[r, s], bx[r, s], by[r, s], w[r, s],
+                                          x0, y0, dx, nx, ny, sigma, support)
+
+
+# ----------------------------------------------------------------------------- mismatch
+
+
+@ti.kernel
+def mdsmc_mismatch(
+    lnp: ti.types.ndarray(ndim=2),
+    mask: ti.types.ndarray(ndim=2),
+    alpha: ti.types.ndarray(ndim=1),
+    cov: ti.types.ndarray(ndim=3),
+    s: ti.types.ndarray(ndim=3),
+):
+    """Eq. 9: s = max(ln p - alpha - c_sigma, 0) where p > 0, else 0."""
+    for r, j in ti.ndrange(cov.shape[0], cov.shape[1]):
+        for i in range(cov.shape[2]):
+            val = 0.0
+            if mask[j, i] != 0:
+                val = ti.max(lnp[j, i] - alpha[r] - cov[r, j, i], 0.0)
+            s[r, j, i] = val
+
+
+@ti.kernel
+def dsmc_mismatch(
+    p: ti.types.ndarray(ndim=2),
+    cov: ti.types.ndarray(ndim=3),
+    inv_total: ti.types.ndarray(ndim=1),
+    s: ti.types.ndarray(ndim=3),
+):
+    """Eq. 11: s = p - c / (N t), with c / (N t) the coverage normalised to unit integral."""
+    for r, j in ti.ndrange(cov.shape[0], cov.shape[1]):
+        for i in range(cov.shape[2]):
+            s[r, j, i] = p[j, i] - cov[r, j, i] * inv_total[r]
+
+
+# ----------------------------------------------------------------------------- agents
+
+
+@ti.func
+def grad_at_cell(u: ti.template(), r, j, i, nx, ny, dx):
+    """Centred differences of u (one-sided at the edges)."""
+    il = ti.max(i - 1, 0)
+    ir = ti.min(i + 1, nx - 1)
+    jl = ti.max(j - 1, 0)
+    jr = ti.min(j + 1, ny - 1)
+    gx = (u[r, j, ir] - u[r, j, il]) / ((ir - il) * dx)
+    gy = (u[r, jr, i] - u[r, jl, i]) / ((jr - jl) * dx)
+    return gx, gy
+
+
+@ti.func
+def grad_bilinear(u: ti.template(), r, x, y, x0, y0, dx, nx, ny):
+    """Gradient of u at (x, y): cell-centre differences, bilinearly interpolated."""
+    fx = ti.min(ti.max((x - x0) / dx - 0.5, 0.0), nx - 1.0)
+    fy = ti.min(ti.max((y - y0) / dx - 0.5, 0.0), ny - 1.0)
+    i = ti.max(ti.min(ti.cast(ti.floor(fx), ti.i32), nx - 2), 0)
+    j = ti.max(ti.min(ti.cast(ti.floor(fy), ti.i32), ny - 2), 0)
+    wx = fx - i
+    wy = fy - j
+    g00x, g00y = grad_at_cell(u, r, j, i, nx, ny, dx)
+    g10x, g10y = grad_at_cell(u, r, j, i + 1, nx, ny, dx)
+    g01x, g01y = grad_at_cell(u, r, j + 1, i, nx, ny, dx)
+    g11x, g11y = grad_at_cell(u, r, j + 1, i + 1, nx, ny, dx)
+    gx = (1 - wx) * (1 - wy) * g00x + wx * (1 - wy) * g10x + (1 - wx) * wy * g01x + wx * wy * g11x
+    gy = (1 - wx) * (1 - wy) * g00y + wx * (1 - wy) * g10y + (1 - wx) * wy * g01y + wx * wy * g11y
+    return gx, gy
+
+
+@ti.func
+def free_cell(land: ti.template(), x, y, x0, y0, dx, nx, ny) -> ti.i32:
+    """1 if (x, y) is inside the domain and not on land."""
+    ok = 0
+    i = ti.cast(ti.floor((x - x0) / dx), ti.i32)
+    j = ti.cast(ti.floor((y - y0) / dx), ti.i32)
+    if 0 <= i < nx and 0 <= j < ny and x >= x0 and y >= y0:
+        if land[j, i] == 0:
+            ok = 1
+    return ok
+
+
+@ti.kernel
+def steer_agents(
+    u: ti.types.ndarray(ndim=3),
+    land: ti.types.ndarray(ndim=2),
+    px: ti.types.ndarray(ndim=2),
+    py: ti.types.ndarray(ndim=2),
+    hx: ti.types.ndarray(ndim=2),
+    hy: ti.types.ndarray(ndim=2),
+    speed: ti.types.ndarray(ndim=2),
+    active: ti.types.ndarray(ndim=2),
+    ax: ti.types.ndarray(ndim=2),
+    ay: ti.types.ndarray(ndim=2),
+    dt: float,
+    x0: float,
+    y0: float,
+    dx: float,
+    nx: ti.i32,
+    ny: ti.i32,
+):
+    """First-order motion along grad u at constant speed (mDSMC/DSMC agents).
+
+    The heading is grad u / |grad u|; where the gradient vanishes (|grad u| is zero or not
+    finite) the agent keeps its previous heading. A step that would leave the domain is
+    reflected off the wall (the heading component normal to it flips); a step onto land
+    turns the heading in 45-degree increments until the cell ahead is free (the agent
+    waits in place if none is). Writes the segment start (ax, ay); (px, py) becomes its end.
+    """
+    for r, a in ti.ndrange(px.shape[0], px.shape[1]):
+        x = px[r, a]
+        y = py[r, a]
+        ax[r, a] = x
+        ay[r, a] = y
+        if active[r, a] != 0:
+            gx, gy = grad_bilinear(u, r, x, y, x0, y0, dx, nx, ny)
+            g = ti.sqrt(gx * gx + gy * gy)
+            vx = hx[r, a]
+            vy = hy[r, a]
+            if g > 0.0 and g < 1e300:
+                vx = gx / g
+                vy = gy / g
+            step = speed[r, a] * dt
+            xn = x + vx * step
+            yn = y + vy * step
+            xmax = x0 + nx * dx
+            ymax = y0 + ny * dx
+            if xn < x0 or xn > xmax:
+                vx = -vx
+                xn = x + vx * step
+            if yn < y0 or yn > ymax:
+                vy = -vy
+                yn = y + vy * step
+            xn = ti.min(ti.max(xn, x0), xmax - 1e-6 * dx)
+            yn = ti.min(ti.max(yn, y0), ymax - 1e-6 * dx)
+            if free_cell(land, xn, yn, x0, y0, dx, nx, ny) == 0:
+                c = ti.cos(0.25 * 3.141592653589793)
+                sn = ti.sin(0.25 * 3.141592653589793)
+                moved = 0
+                for _ in range(7):
+                    if moved == 0:
+                        tx = c * vx - sn * vy
+                        vy = sn * vx + c * vy
+                        vx = tx
+                        xn = x + vx * step
+                        yn = y + vy * step
+                        if free_cell(land, xn, yn, x0, y0, dx, nx, ny) == 1:
+                            moved = 1
+                if moved == 0:
+                    xn = x
+                    yn = y
+            hx[r, a] = vx
+            hy[r, a] = vy
+            px[r, a] = xn
+            py[r, a] = yn
+
+
+# ----------------------------------------------------------------------------- detection
+
+
+@ti.func
+def time_inside(dx0, dy0, dx1, dy1, radius):
+    """Fractions [f_in, f_out] of a step during which |d0 + (d1 - d0) f| <= radius, f in [0, 1].
+
+    d is the target's position relative to the agent; both move in straight lines over the
+    step, so the relative motion is linear and the time inside the disc is exact.
+    Returns f_in > f_out when the disc is never entered.
+    """
+    ex = dx1 - dx0
+    ey = dy1 - dy0
+    qa = ex * ex + ey * ey
+    qb = 2.0 * (dx0 * ex + dy0 * ey)
+    qc = dx0 * dx0 + dy0 * dy0 - radius * radius
+    f_in = 1.0
+    f_out = 0.0
+    if qa <= 1e-30:
+        if qc <= 0.0:
+            f_in = 0.0
+            f_out = 1.0
+    else:
+        disc = qb * qb - 4.0 * qa * qc
+        if disc > 0.0:
+            sq = ti.sqrt(disc)
+            f1 = (-qb - sq) / (2.0 * qa)
+            f2 = (-qb + sq) / (2.0 * qa)
+            f_in = ti.max(f1, 0.0)
+            f_out = ti.min(f2, 1.0)
+    return f_in, f_out
+
+
+@ti.kernel
+def detect(
+    tx0: ti.types.ndarray(ndim=2),
+    ty0: ti.types.ndarray(ndim=2),
+    tx1: ti.types.ndarray(ndim=2),
+    ty1: ti.types.ndarray(ndim=2),
+    ax: ti.types.ndarray(ndim=2),
+    ay: ti.types.ndarray(ndim=2),
+    bx: ti.types.ndarray(ndim=2),
+    by: ti.types.ndarray(ndim=2),
+    active: ti.types.ndarray(ndim=2),
+    exposure: ti.types.ndarray(ndim=2),
+    threshold: ti.types.ndarray(ndim=2),
+    det_time: ti.types.ndarray(ndim=2),
+    t0: float,
+    dt: float,
+    radius: float,
+    t_detect: float,
+):
+    """Accumulate each undetected target's exposure t_in / T over this step's agent segments.
+
+    A target is detected when its exposure reaches its Exp(1) threshold, which gives exactly
+    P = 1 - exp(-t_in / T) for the total time t_in spent within ``radius`` of any agent.
+    The detection time is where, inside the segment, the threshold was crossed (s).
+    """
+    for r, m in ti.ndrange(tx0.shape[0], tx0.shape[1]):
+        if det_time[r, m] < 0.0:
+            e = exposure[r, m]
+            for a in range(ax.shape[1]):
+                if active[r, a] != 0 and det_time[r, m] < 0.0:
+                    f_in, f_out = time_inside(tx0[r, m] - ax[r, a], ty0[r, m] - ay[r, a],
+                                              tx1[r, m] - bx[r, a], ty1[r, m] - by[r, a], radius)
+                    if f_out > f_in:
+                        gain = (f_out - f_in) * dt / t_detect
+                        if e + gain >= threshold[r, m]:
+                            det_time[r, m] = t0 + f_in * dt + (threshold[r, m] - e) * t_detect
+                        e += gain
+            exposure[r, m] = e

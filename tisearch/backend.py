@@ -1,0 +1,161 @@
+"""The one place that starts Taichi.
+
+``init`` picks the architecture once per process (``cpu``, ``gpu`` or ``auto``) and
+the floating-point precision of positions and grids. Everything else asks
+:func:`current` what was chosen; outputs record it.
+
+Why probe CUDA ourselves: ``ti.init(arch=ti.gpu)`` can crash the process on a
+machine without a GPU during its graphics probe, while ``ti.cuda`` falls back to
+the CPU silently. We ask the CUDA driver (through ctypes) and Vulkan (through
+Taichi's own query) before choosing.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import ctypes.util
+import os
+from dataclasses import dataclass
+
+import numpy as np
+
+from tisearch.errors import BackendError
+
+os.environ.setdefault("TI_SKIP_VERSION_CHECK", "ON")
+
+BACKENDS = ("cpu", "gpu", "auto")
+PRECISIONS = ("f32", "f64")
+
+
+@dataclass(frozen=True)
+class BackendInfo:
+    """What :func:`init` chose.
+
+    Attributes
+    ----------
+    requested : str
+        ``cpu``, ``gpu`` or ``auto`` as asked.
+    arch : str
+        The Taichi architecture in use (``x64``/``arm64`` for the CPU, ``cuda``, ``vulkan``, ``metal``).
+    precision : str
+        ``f32`` or ``f64``: the dtype of positions, velocities and grids.
+    """
+
+    requested: str
+    arch: str
+    precision: str
+
+    @property
+    def is_gpu(self) -> bool:
+        return self.arch in ("cuda", "vulkan", "metal")
+
+    @property
+    def dtype(self):
+        return np.float32 if self.precision == "f32" else np.float64
+
+
+_current: BackendInfo | None = None
+
+
+def _has_cuda() -> bool:
+    """True when a CUDA driver is present and reports at least one device."""
+    for name in ("libcuda.so.1", "libcuda.so", ctypes.util.find_library("cuda")):
+        if not name:
+            continue
+        try:
+            lib = ctypes.CDLL(name)
+        except OSError:
+            continue
+        count = ctypes.c_int(0)
+        if lib.cuInit(0) == 0 and lib.cuDeviceGetCount(ctypes.byref(count)) == 0:
+            return count.value > 0
+    return False
+
+
+def _gpu_arch():
+    """The best GPU arch Taichi can use here, or None."""
+    import taichi as ti
+
+    if _has_cuda():
+        return ti.cuda
+    try:
+        from taichi._lib import core as _ti_core
+
+        if _ti_core.with_vulkan() and hasattr(_ti_core, "is_vulkan_available"):
+            # Without a Vulkan loader and device, Taichi's own probe says no.
+            if _ti_core.is_vulkan_available():
+                return ti.vulkan
+        if _ti_core.with_metal():
+            return ti.metal
+    except Exception:  # noqa: BLE001 - any failure of the probe means: no GPU
+        return None
+    return None
+
+
+def resolve(requested: str | None) -> str:
+    """The backend name to use: the argument, else ``TISEARCH_BACKEND``, else ``cpu``."""
+    name = (requested or os.environ.get("TISEARCH_BACKEND") or "cpu").lower()
+    if name not in BACKENDS:
+        raise BackendError(f"--backend/TISEARCH_BACKEND: expected one of {', '.join(BACKENDS)}, got {name!r}")
+    return name
+
+
+def init(backend: str | None = None, precision: str = "f32", *, quiet: bool = True) -> BackendInfo:
+    """Start Taichi once for this process and return what was chosen.
+
+    Parameters
+    ----------
+    backend : {"cpu", "gpu", "auto"}, optional
+        ``gpu`` demands a GPU and fails clearly without one; ``auto`` takes CUDA, then
+        Vulkan/Metal, else the CPU. ``None`` reads ``TISEARCH_BACKEND`` (default ``cpu``).
+    precision : {"f32", "f64"}
+        Default float type of the kernels.
+    quiet : bool
+        Keep Taichi's banner and warnings off stdout.
+
+    Returns
+    -------
+    BackendInfo
+
+    A second call with the same choice is a no-op; a different choice re-initialises
+    Taichi (arrays made by kernels of the old run must not be reused).
+    """
+    global _current
+    import taichi as ti
+
+    name = resolve(backend)
+    if precision not in PRECISIONS:
+        raise BackendError(f"precision: expected one of {', '.join(PRECISIONS)}, got {precision!r}")
+    if _current is not None and _current.requested == name and _current.precision == precision:
+        return _current
+
+    arch = ti.cpu
+    if name in ("gpu", "auto"):
+        gpu = _gpu_arch()
+        if gpu is None and name == "gpu":
+            raise BackendError("--backend gpu: expected a CUDA, Vulkan or Metal device, found none (use cpu or auto)")
+        if gpu is not None:
+            arch = gpu
+    fp = ti.f32 if precision == "f32" else ti.f64
+    ti.init(
+        arch=arch,
+        default_fp=fp,
+        default_ip=ti.i32,
+        log_level=ti.ERROR if quiet else ti.INFO,
+        offline_cache=True,
+        random_seed=0,
+    )
+    arch_name = ti.lang.impl.current_cfg().arch.name
+    _current = BackendInfo(requested=name, arch=arch_name, precision=precision)
+    return _current
+
+
+def current() -> BackendInfo:
+    """The backend chosen by :func:`init`, starting the CPU default if none was."""
+    return _current if _current is not None else init()
+
+
+def describe() -> str:
+    """One line for logs and output metadata: ``cpu (x64), f32``."""
+    b = current()
+    return f"{b.requested} ({b.arch}), {b.precision}"

@@ -1,0 +1,167 @@
+"""The search plane: a local Lambert azimuthal equal-area projection in metres.
+
+Why equal-area: tracer densities and coverage are integrals over area, and the
+lawnmower's effort is an area; on an equal-area plane a cell's area is dx * dy
+everywhere, so densities need no metric factors.
+
+The plane uses a sphere of the authalic radius so that the velocity conversion
+(degrees per second from metres per second) is the same sphere the projection uses.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pyproj
+import shapely
+from shapely.geometry import Polygon
+from shapely.ops import transform as _shp_transform
+
+EARTH_RADIUS_M = 6371007.181  # authalic radius of WGS84
+
+
+@dataclass(frozen=True)
+class Grid:
+    """A uniform grid of square cells on the plane.
+
+    Attributes
+    ----------
+    x0, y0 : float
+        Lower-left corner of the grid (m).
+    dx : float
+        Cell size (m); cells are square.
+    nx, ny : int
+        Number of cells along x and y. Arrays on the grid have shape (ny, nx).
+    """
+
+    x0: float
+    y0: float
+    dx: float
+    nx: int
+    ny: int
+
+    @property
+    def x(self) -> np.ndarray:
+        """Cell-centre x coordinates (m)."""
+        return self.x0 + (np.arange(self.nx) + 0.5) * self.dx
+
+    @property
+    def y(self) -> np.ndarray:
+        """Cell-centre y coordinates (m)."""
+        return self.y0 + (np.arange(self.ny) + 0.5) * self.dx
+
+    @property
+    def width(self) -> float:
+        return self.nx * self.dx
+
+    @property
+    def height(self) -> float:
+        return self.ny * self.dx
+
+    @property
+    def cell_area(self) -> float:
+        """Area of one cell (m2)."""
+        return self.dx * self.dx
+
+    def bounds(self) -> tuple[float, float, float, float]:
+        return (self.x0, self.y0, self.x0 + self.width, self.y0 + self.height)
+
+    def params(self) -> tuple[float, float, float, int, int]:
+        """Scalars in the order the kernels take them: x0, y0, dx, nx, ny."""
+        return (float(self.x0), float(self.y0), float(self.dx), int(self.nx), int(self.ny))
+
+    @staticmethod
+    def covering(bounds, cells_long_side: int) -> Grid:
+        """A grid of ``cells_long_side`` cells along the longer side of ``bounds`` (xmin, ymin, xmax, ymax)."""
+        xmin, ymin, xmax, ymax = bounds
+        dx = max(xmax - xmin, ymax - ymin) / cells_long_side
+        nx = max(1, int(np.ceil((xmax - xmin) / dx - 1e-9)))
+        ny = max(1, int(np.ceil((ymax - ymin) / dx - 1e-9)))
+        cx, cy = 0.5 * (xmin + xmax), 0.5 * (ymin + ymax)
+        return Grid(cx - 0.5 * nx * dx, cy - 0.5 * ny * dx, dx, nx, ny)
+
+    @staticmethod
+    def covering_pow2(bounds, cells_long_side: int) -> Grid:
+        """Like :meth:`covering` but with both sides a power of two (for FFT-based DCTs)."""
+        n = 1 << int(np.ceil(np.log2(max(cells_long_side, 8))))
+        xmin, ymin, xmax, ymax = bounds
+        dx = max(xmax - xmin, ymax - ymin) / n
+        ny_need = (ymax - ymin) / dx
+        nx_need = (xmax - xmin) / dx
+        nx = 1 << int(np.ceil(np.log2(max(nx_need, 8))))
+        ny = 1 << int(np.ceil(np.log2(max(ny_need, 8))))
+        cx, cy = 0.5 * (xmin + xmax), 0.5 * (ymin + ymax)
+        return Grid(cx - 0.5 * nx * dx, cy - 0.5 * ny * dx, dx, min(nx, n), min(ny, n))
+
+
+class Plane:
+    """Lambert azimuthal equal-area projection centred at (lon0, lat0).
+
+    Parameters
+    ----------
+    lon0, lat0 : float
+        Centre of the projection (degrees).
+    """
+
+    def __init__(self, lon0: float, lat0: float):
+        self.lon0, self.lat0 = float(lon0), float(lat0)
+        self.proj4 = (
+            f"+proj=laea +lat_0={self.lat0:.6f} +lon_0={self.lon0:.6f} +x_0=0 +y_0=0 "
+            f"+R={EARTH_RADIUS_M} +units=m +no_defs"
+        )
+        crs = pyproj.CRS.from_proj4(self.proj4)
+        geo = pyproj.CRS.from_proj4(f"+proj=longlat +R={EARTH_RADIUS_M} +no_defs")
+        self._fwd = pyproj.Transformer.from_crs(geo, crs, always_xy=True)
+        self._inv = pyproj.Transformer.from_crs(crs, geo, always_xy=True)
+
+    @staticmethod
+    def around(lons, lats) -> Plane:
+        """A plane centred on the middle of the lon/lat bounding box of the given points."""
+        lons, lats = np.asarray(lons, float), np.asarray(lats, float)
+        return Plane(0.5 * (lons.min() + lons.max()), 0.5 * (lats.min() + lats.max()))
+
+    def forward(self, lon, lat):
+        """(lon, lat) degrees -> (x, y) metres."""
+        x, y = self._fwd.transform(np.asarray(lon, float), np.asarray(lat, float))
+        return np.asarray(x), np.asarray(y)
+
+    def inverse(self, x, y):
+        """(x, y) metres -> (lon, lat) degrees."""
+        lon, lat = self._inv.transform(np.asarray(x, float), np.asarray(y, float))
+        return np.asarray(lon), np.asarray(lat)
+
+    def polygon_to_plane(self, lonlat) -> Polygon:
+        """A polygon given as (lon, lat) vertices (or a shapely geometry in lon/lat) -> plane metres."""
+        geom = lonlat if isinstance(lonlat, shapely.Geometry) else Polygon(np.asarray(lonlat, float))
+        return _shp_transform(lambda a, b, z=None: self.forward(a, b), geom)
+
+    def geometry_to_lonlat(self, geom):
+        """A shapely geometry in plane metres -> lon/lat degrees."""
+        return _shp_transform(lambda a, b, z=None: self.inverse(a, b), geom)
+
+    def velocity_to_plane(self, lon, lat, u_east, v_north, eps_deg: float = 1e-4):
+        """Rotate and scale east/north velocities (m/s) into the plane's x/y axes (m/s).
+
+        The plane velocity is dX/dt = dX/dlon * dlon/dt + dX/dlat * dlat/dt with
+        dlon/dt = u / (R cos lat) and dlat/dt = v / R (radians per second); the partial
+        derivatives of the projection come from central differences. This maps
+        trajectories on the sphere exactly (to the differencing) onto the plane, rotation
+        and the projection's local scale distortion included.
+        """
+        lon, lat = np.asarray(lon, float), np.asarray(lat, float)
+        xe1, ye1 = self.forward(lon + eps_deg, lat)
+        xe0, ye0 = self.forward(lon - eps_deg, lat)
+        xn1, yn1 = self.forward(lon, lat + eps_deg)
+        xn0, yn0 = self.forward(lon, lat - eps_deg)
+        d = 2.0 * np.deg2rad(eps_deg)
+        dxdl, dydl = (xe1 - xe0) / d, (ye1 - ye0) / d
+        dxdp, dydp = (xn1 - xn0) / d, (yn1 - yn0) / d
+        lam_dot = u_east / (EARTH_RADIUS_M * np.cos(np.deg2rad(lat)))
+        phi_dot = v_north / EARTH_RADIUS_M
+        return dxdl * lam_dot + dxdp * phi_dot, dydl * lam_dot + dydp * phi_dot
+
+    def lonlat_grid(self, grid: Grid):
+        """2-D lon, lat (degrees) of the grid's cell centres, shape (ny, nx)."""
+        xx, yy = np.meshgrid(grid.x, grid.y)
+        return self.inverse(xx, yy)

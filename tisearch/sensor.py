@@ -1,0 +1,99 @@
+"""The sensor: detection model, sweep widths and coverage units.
+
+A target within ``radius`` of an aircraft for a time t is detected with probability
+P = 1 - exp(-t / T). The search model sees coverage c(x) as exposure: a target at x
+is missed with probability exp(-c(x)). Coverage is deposited at ``rate`` (m^2 of unit
+exposure per second per aircraft) spread by the RBF footprint of scale sigma.
+
+Sweep width W (the planners' measure): the integral over lateral offset of the chance
+that one straight pass detects a target (the lateral range curve). The model's sweep
+width must equal the detection model's, or the planner believes it has found more than
+it has: that is the calibration below.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.integrate import quad
+from scipy.optimize import brentq
+
+RBF_SUPPORT = 3.0  # the footprint vanishes beyond 3 sigma
+
+
+def pass_detection_probability(offset_m, radius_m: float, speed_ms: float, t_detect_s: float):
+    """Chance that one straight pass at lateral offset d detects a static target.
+
+    Closed form: 1 - exp(-2 sqrt(r^2 - d^2) / (v T)) for |d| < r, else 0.
+    """
+    d = np.abs(np.asarray(offset_m, dtype=np.float64))
+    chord = 2.0 * np.sqrt(np.clip(radius_m**2 - d**2, 0.0, None))
+    return 1.0 - np.exp(-chord / (speed_ms * t_detect_s))
+
+
+def sweep_width_detection(radius_m: float, speed_ms: float, t_detect_s: float) -> float:
+    """Sweep width (m) of the detection model: integral of the lateral range curve."""
+    val, _ = quad(lambda d: pass_detection_probability(d, radius_m, speed_ms, t_detect_s), -radius_m, radius_m,
+                  limit=200)
+    return float(val)
+
+
+def rbf_profile(r, sigma_m: float, support: float = RBF_SUPPORT):
+    """The continuous, unit-integral compact RBF (m^-2) at distances r (m); see kernels.search.rbf."""
+    r = np.asarray(r, dtype=np.float64)
+    q = (r / sigma_m) ** 2
+    e_s = np.exp(-0.5 * support**2)
+    # integral over the plane of exp(-r^2/2s^2) - e_s on r < S s
+    norm = 2.0 * np.pi * sigma_m**2 * (1.0 - e_s) - np.pi * (support * sigma_m) ** 2 * e_s
+    return np.where(q < support**2, (np.exp(-0.5 * q) - e_s) / norm, 0.0)
+
+
+def lateral_profile(offset_m, sigma_m: float, support: float = RBF_SUPPORT):
+    """Integral of the RBF along a straight track at lateral offset d (m^-1)."""
+    half = support * sigma_m
+
+    def one(d):
+        if abs(d) >= half:
+            return 0.0
+        lim = np.sqrt(half**2 - d**2)
+        val, _ = quad(lambda s: rbf_profile(np.hypot(s, d), sigma_m, support), -lim, lim)
+        return val
+
+    return np.vectorize(one)(np.asarray(offset_m, dtype=np.float64))
+
+
+def sweep_width_model(rate_m2s: float, sigma_m: float, speed_ms: float, support: float = RBF_SUPPORT) -> float:
+    """Sweep width (m) the search model believes a straight pass has: integral of 1 - exp(-c(d)).
+
+    c(d) = rate / speed * lateral_profile(d): the exposure laid across the track.
+    """
+    half = support * sigma_m
+    d = np.linspace(-half, half, 801)
+    c = rate_m2s / speed_ms * lateral_profile(d, sigma_m, support)
+    return float(np.trapezoid(1.0 - np.exp(-c), d))
+
+
+def literal_rate(radius_m: float, t_detect_s: float) -> float:
+    """The paper's literal coverage rate per aircraft: pi r^2 / T (m^2 per second)."""
+    return float(np.pi * radius_m**2 / t_detect_s)
+
+
+def calibrated_rate(radius_m: float, speed_ms: float, t_detect_s: float, sigma_m: float,
+                    support: float = RBF_SUPPORT) -> float:
+    """The coverage rate (m^2/s) whose model sweep width equals the detection model's.
+
+    Why calibrate the rate and not sigma: sigma sets the footprint the grid must resolve
+    (3 km on a ~3 km grid); shrinking it to the sensor's scale (~0.6 km) would need a grid
+    25 times finer. Scaling the rate keeps the footprint's shape and fixes its units.
+    """
+    target = sweep_width_detection(radius_m, speed_ms, t_detect_s)
+    lo, hi = 1e-6 * target * speed_ms, 100.0 * target * speed_ms
+    return float(brentq(lambda q: sweep_width_model(q, sigma_m, speed_ms, support) - target, lo, hi, xtol=1e-6))
+
+
+def coverage_rate(units: str, radius_m: float, speed_ms: float, t_detect_s: float, sigma_m: float) -> float:
+    """Rate for ``units`` = "calibrated" (default) or "literal" (the paper's pi r^2 / T)."""
+    if units == "literal":
+        return literal_rate(radius_m, t_detect_s)
+    if units == "calibrated":
+        return calibrated_rate(radius_m, speed_ms, t_detect_s, sigma_m)
+    raise ValueError(f"coverage units: expected 'calibrated' or 'literal', got {units!r}")
