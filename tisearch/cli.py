@@ -1,0 +1,245 @@
+"""The command line: ``python -m tisearch COMMAND``.
+
+Thin by design: parse, call the library, and turn its typed errors into one line on
+stderr with exit status 2 (no traceback).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from pathlib import Path
+
+from tisearch.errors import InputError, TisearchError
+
+DEFAULT_SCENARIO = "mh370-area-a"
+DEFAULT_REALIZATIONS = 4  # finishes in a few minutes on a 2-core laptop; the paper ran 100
+
+
+def _log(msg):
+    print(msg, file=sys.stderr if os.environ.get("TISEARCH_QUIET") else sys.stdout, flush=True)
+
+
+def _add_backend(p):
+    p.add_argument("--backend", choices=("cpu", "gpu", "auto"), default=None,
+                   help="compute backend (default: $TISEARCH_BACKEND or cpu)")
+    p.add_argument("--precision", choices=("f32", "f64"), default="f32", help="float precision of kernels")
+
+
+def _start_backend(args):
+    from tisearch import backend
+
+    info = backend.init(args.backend, args.precision)
+    if info.requested == "auto":
+        _log(f"backend auto: took {info.arch}" + (" (GPU)" if info.is_gpu else " (no GPU found)"))
+    return info
+
+
+def _datetime(s: str, what: str):
+    import numpy as np
+
+    try:
+        return np.datetime64(s.rstrip("Z"), "s")
+    except ValueError:
+        raise InputError(what, what.lstrip("-"), "an ISO date-time like 2014-03-28T14:00", got=s) from None
+
+
+def parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="tisearch", description="Plan and judge searches for objects adrift at sea.")
+    sub = ap.add_subparsers(dest="command")
+
+    p = sub.add_parser("run", help="run a scenario's search ensemble (default: mh370-area-a)")
+    p.add_argument("scenario", nargs="?", default=DEFAULT_SCENARIO)
+    p.add_argument("--strategies", default=None,
+                   help="comma list of mdsmc,dsmc,lawnmower-reported,lawnmower-hull,lawnmower-matched")
+    p.add_argument("--realizations", type=int, default=None)
+    p.add_argument("--seed", type=int, default=None)
+    p.add_argument("--batch", type=int, default=None, help="realizations per batch (0 = all)")
+    p.add_argument("--out", default=None, help="output folder (default results/SCENARIO)")
+    p.add_argument("--video", action="store_true", help="also render search.mp4")
+    p.add_argument("--no-progress", action="store_true")
+    _add_backend(p)
+
+    p = sub.add_parser("drift", help="drift a scenario's splash area, or points from a CSV")
+    p.add_argument("scenario", nargs="?")
+    p.add_argument("--until", required=True)
+    p.add_argument("--out", required=True)
+    p.add_argument("--currents")
+    p.add_argument("--points")
+    p.add_argument("--start")
+    p.add_argument("--dt", type=float, default=3600.0, help="step and output interval (s)")
+    p.add_argument("--method", choices=("euler", "rk4", "rk45"), default="rk4")
+    _add_backend(p)
+
+    sub.add_parser("scenarios", help="list the shipped scenarios")
+    p = sub.add_parser("show", help="print a scenario's resolved settings with units")
+    p.add_argument("scenario")
+
+    p = sub.add_parser("ocean", help="the embedded synthetic ocean")
+    osub = p.add_subparsers(dest="ocean_command")
+    q = osub.add_parser("synth", help="write the synthetic ocean (HYCOM layout)")
+    q.add_argument("--out", required=True)
+    q.add_argument("--box", default=None, help="lon_min,lon_max,lat_min,lat_max (default 85,110,-42,-18)")
+    q.add_argument("--start", default="2014-03-08T00:00")
+    q.add_argument("--end", default="2014-04-30T00:00")
+    q.add_argument("--step-h", type=float, default=3.0)
+    q.add_argument("--res-deg", type=float, default=1 / 12)
+    q.add_argument("--seed", type=int, default=None)
+
+    p = sub.add_parser("mixing", help="mesochronic (hypergraph) map of the flow")
+    p.add_argument("scenario")
+    p.add_argument("--from", dest="t_from", required=True)
+    p.add_argument("--days", type=float, required=True)
+    p.add_argument("--out", required=True)
+    p.add_argument("--points", type=int, default=200, help="starting points along the longer side")
+    _add_backend(p)
+
+    p = sub.add_parser("render", help="render a search video from a results folder")
+    p.add_argument("results")
+    p.add_argument("--out", required=True)
+    p.add_argument("--realization", type=int, default=0)
+    p.add_argument("--fps", type=float, default=25.0)
+    p.add_argument("--speed", type=float, default=600.0, help="simulated seconds per video second in windows")
+    p.add_argument("--size", default="1280x720")
+    p.add_argument("--frames", default=None, help="also write PNG frames into this folder")
+    return ap
+
+
+def _size(s: str):
+    try:
+        w, h = (int(v) for v in s.lower().split("x"))
+        if w < 64 or h < 64:
+            raise ValueError
+        return w, h
+    except ValueError:
+        raise InputError("--size", "size", "WIDTHxHEIGHT, each at least 64, like 1280x720", got=s) from None
+
+
+def cmd_run(args):
+    from tisearch import scenario as scn
+    from tisearch.runner import run_scenario
+
+    _start_backend(args)
+    s = scn.load_scenario(args.scenario)
+    changes = {}
+    n = args.realizations
+    if n is None and args.scenario == DEFAULT_SCENARIO and s.ensemble.realizations > DEFAULT_REALIZATIONS:
+        n = DEFAULT_REALIZATIONS
+        _log(f"{s.name}: running {n} realizations (a few minutes); the paper's full study is "
+             f"`python -m tisearch run {s.name} --realizations {s.ensemble.realizations}`")
+    if n is not None:
+        changes["ensemble.realizations"] = n
+    if args.seed is not None:
+        changes["ensemble.seed"] = args.seed
+    if args.batch is not None:
+        changes["ensemble.batch"] = args.batch
+    if args.strategies:
+        changes["search.strategies"] = tuple(x.strip() for x in args.strategies.split(",") if x.strip())
+    if changes:
+        s = scn.with_overrides(s, **changes)
+    out = Path(args.out or Path("results") / s.name)
+    command = "python -m tisearch " + " ".join(sys.argv[1:]) if sys.argv[1:] else "python -m tisearch run"
+    run_scenario(s, out, video=args.video, log=_log, show_progress=not args.no_progress, command=command)
+    _log(f"results in {out}/ (results.nc, report.md, figures)")
+    return 0
+
+
+def cmd_drift(args):
+    from tisearch import driftjob
+
+    if args.points or args.currents:
+        if not (args.points and args.currents and args.start):
+            raise InputError("command line", "drift", "--currents FILE --points CSV --start T --until T together")
+        _start_backend(args)
+        driftjob.drift_points(args.currents, args.points, _datetime(args.start, "--start"),
+                              _datetime(args.until, "--until"), args.out, dt_s=args.dt, method=args.method, log=_log)
+        return 0
+    if not args.scenario:
+        raise InputError("command line", "drift", "a SCENARIO, or --currents/--points/--start")
+    from tisearch import scenario as scn
+
+    _start_backend(args)
+    s = scn.load_scenario(args.scenario)
+    driftjob.drift_scenario(s, _datetime(args.until, "--until"), args.out, log=_log)
+    return 0
+
+
+def cmd_scenarios(args):
+    from tisearch import scenario as scn
+
+    for name, desc in scn.list_scenarios():
+        print(f"{name:16s} {desc}")
+    return 0
+
+
+def cmd_show(args):
+    from tisearch import scenario as scn
+
+    print(scn.show(scn.load_scenario(args.scenario)))
+    return 0
+
+
+def cmd_ocean(args):
+    from tisearch import synth
+
+    if args.ocean_command != "synth":
+        raise InputError("command line", "ocean", "the subcommand synth")
+    kw = {}
+    if args.box:
+        try:
+            kw["box"] = tuple(float(v) for v in args.box.split(","))
+            assert len(kw["box"]) == 4
+        except (ValueError, AssertionError):
+            raise InputError("--box", "box", "lon_min,lon_max,lat_min,lat_max", got=args.box) from None
+    if args.seed is not None:
+        kw["seed"] = args.seed
+    path = synth.synthesize(args.out, start=args.start, end=args.end, step_h=args.step_h, res_deg=args.res_deg, **kw)
+    _log(f"wrote {path}")
+    return 0
+
+
+def cmd_mixing(args):
+    from tisearch import scenario as scn
+    from tisearch.mixingjob import mixing_map
+
+    _start_backend(args)
+    s = scn.load_scenario(args.scenario)
+    mixing_map(s, _datetime(args.t_from, "--from"), args.days, args.out, points=args.points, log=_log)
+    return 0
+
+
+def cmd_render(args):
+    from tisearch.render import render_video
+
+    info = render_video(args.results, args.out, realization=args.realization, fps=args.fps, speed=args.speed,
+                        size=_size(args.size), frames_dir=args.frames, log=_log)
+    _log(f"wrote {info['path']}: {info['frames']} frames at {info['fps']} fps, {info['size']}, {info['codec']}")
+    return 0
+
+
+COMMANDS = {"run": cmd_run, "drift": cmd_drift, "scenarios": cmd_scenarios, "show": cmd_show,
+            "ocean": cmd_ocean, "mixing": cmd_mixing, "render": cmd_render}
+
+
+def main(argv=None) -> int:
+    """Run the CLI; returns the exit status (0 ok, 2 bad input, 130 interrupted)."""
+    os.environ.setdefault("TI_SKIP_VERSION_CHECK", "ON")
+    args = parser().parse_args(argv)
+    if not args.command:
+        args = parser().parse_args(["run"] + (argv or []))
+    try:
+        return COMMANDS[args.command](args)
+    except TisearchError as e:
+        print(f"tisearch: error: {e}", file=sys.stderr)
+        return 2
+    except FileNotFoundError as e:
+        print(f"tisearch: error: {e.filename}: file: expected an existing file", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("tisearch: interrupted; nothing half-written was kept", file=sys.stderr)
+        return 130
+
+
+def entry():
+    sys.exit(main())

@@ -1,0 +1,222 @@
+"""The drift analyst's jobs: drift a scenario's splash area, or a list of sightings.
+
+Outputs are written atomically (temporary file, then rename).
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import shapely
+import xarray as xr
+
+from tisearch import __version__, backend
+from tisearch.drift import Drifter, Particles, density
+from tisearch.errors import InputError
+from tisearch.flow import FlowField
+from tisearch.plane import Grid, Plane
+from tisearch.seeding import halton_in_polygon
+
+
+def _atomic_netcdf(ds: xr.Dataset, path: Path) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".nc", dir=path.parent)
+    os.close(fd)
+    try:
+        ds.to_netcdf(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path
+
+
+def _seconds(t, t_ref) -> float:
+    return float((np.datetime64(t, "ns") - np.datetime64(t_ref, "ns")) / np.timedelta64(1, "s"))
+
+
+def drift_scenario(scenario, until, out_dir, grid_cells: int = 400, log=print) -> dict:
+    """Drift the scenario's splash tracers to ``until``; write density.nc and density.png in out_dir."""
+    from tisearch.experiment import prepare_drift
+
+    plane, flow, splash, currents, t_splash = prepare_drift(scenario, until)
+    xy = halton_in_polygon(splash, scenario.drift.tracers)
+    tr = Particles(xy[:, 0], xy[:, 1])
+    dr = Drifter(flow, scenario.drift.method, scenario.drift.dt_s, scenario.drift.tolerance_m)
+    t1 = _seconds(until, t_splash)
+    dr.advance(tr, 0.0, t1)
+    keep = tr.state != 2
+    b = (tr.x[keep].min(), tr.y[keep].min(), tr.x[keep].max(), tr.y[keep].max()) if keep.any() else splash.bounds
+    b = np.asarray(b)
+    b = (min(b[0], splash.bounds[0]) - 50e3, min(b[1], splash.bounds[1]) - 50e3,
+         max(b[2], splash.bounds[2]) + 50e3, max(b[3], splash.bounds[3]) + 50e3)
+    grid = Grid.covering(b, grid_cells)
+    p = density(tr, grid, tr.n)
+    lon, lat = plane.lonlat_grid(grid)
+    counts = tr.counts()
+    info = backend.current()
+    ds = xr.Dataset(
+        {"density": (("y", "x"), p.astype(np.float32),
+                     {"long_name": "tracer probability density", "units": "m-2"})},
+        coords={"x": ("x", grid.x, {"standard_name": "projection_x_coordinate", "units": "m"}),
+                "y": ("y", grid.y, {"standard_name": "projection_y_coordinate", "units": "m"}),
+                "lon": (("y", "x"), lon, {"standard_name": "longitude", "units": "degrees_east"}),
+                "lat": (("y", "x"), lat, {"standard_name": "latitude", "units": "degrees_north"})},
+        attrs={"Conventions": "CF-1.8", "title": f"drifted density of {scenario.name}",
+               "time": str(np.datetime64(until, "s")), "splash_time": str(t_splash),
+               "crs_proj4": plane.proj4, "splash_polygon": splash.wkt, "tracers": tr.n,
+               "tracers_adrift": counts["adrift"], "tracers_beached": counts["beached"],
+               "tracers_outside": counts["outside"], "method": scenario.drift.method,
+               "dt_s": scenario.drift.dt_s, "currents": currents.describe(),
+               "backend": f"{info.requested} ({info.arch})", "precision": info.precision,
+               "tisearch_version": __version__},
+    )
+    out_dir = Path(out_dir)
+    nc = _atomic_netcdf(ds, out_dir / "density.nc")
+    png = _density_png(ds, splash, out_dir / "density.png")
+    log(f"drifted {tr.n} tracers to {np.datetime64(until, 's')}: {counts}; wrote {nc} and {png}")
+    return {"density": nc, "png": png, "counts": counts}
+
+
+def _density_png(ds, splash, path: Path) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib.colors import LogNorm
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(7, 6), dpi=120)
+    ax = fig.add_subplot(111)
+    p = ds.density.values.astype(float) * 1e6  # per km2
+    x, y = ds.x.values / 1e3, ds.y.values / 1e3
+    pos = p[p > 0]
+    if pos.size:
+        im = ax.pcolormesh(x, y, np.ma.masked_less_equal(p, 0), norm=LogNorm(pos.min(), pos.max()),
+                           cmap="viridis", shading="nearest")
+        fig.colorbar(im, ax=ax, label="density (km$^{-2}$)")
+    sx, sy = splash.exterior.xy
+    ax.plot(np.asarray(sx) / 1e3, np.asarray(sy) / 1e3, color="purple", lw=1.5, label="splash area")
+    cs = ax.contour(x, y, ds.lon.values, colors="0.6", linewidths=0.4)
+    ax.clabel(cs, fmt="%.0f°E", fontsize=6)
+    cs = ax.contour(x, y, ds.lat.values, colors="0.6", linewidths=0.4)
+    ax.clabel(cs, fmt="%.0f°", fontsize=6)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (km)")
+    ax.set_ylabel("y (km)")
+    ax.set_title(f"{ds.attrs['title']}\n{ds.attrs['time']} UTC")
+    ax.legend(loc="upper right", fontsize=7)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".png", dir=path.parent)
+    os.close(fd)
+    try:
+        fig.savefig(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path
+
+
+def read_points(path) -> np.ndarray:
+    """lon, lat points (N, 2) from a CSV with a header naming lon/longitude and lat/latitude columns."""
+    path = Path(path)
+    if not path.exists():
+        raise InputError(path, "file", "an existing CSV file of lon,lat points")
+    with open(path, newline="") as f:
+        rows = list(csv.reader(f))
+    if not rows:
+        raise InputError(path, "header", "a header with lon and lat columns", got="an empty file")
+    head = [h.strip().lower() for h in rows[0]]
+    try:
+        ilon = next(i for i, h in enumerate(head) if h in ("lon", "longitude", "lon_deg"))
+        ilat = next(i for i, h in enumerate(head) if h in ("lat", "latitude", "lat_deg"))
+    except StopIteration:
+        raise InputError(path, "header", "columns named lon and lat", got=",".join(rows[0])) from None
+    pts = []
+    for n, row in enumerate(rows[1:], start=2):
+        if not row or all(not c.strip() for c in row):
+            continue
+        try:
+            lon, lat = float(row[ilon]), float(row[ilat])
+        except (ValueError, IndexError):
+            raise InputError(path, f"line {n}", "numeric lon and lat", got=",".join(row)) from None
+        if not (-90 <= lat <= 90):
+            raise InputError(path, f"line {n}: lat", "a latitude in -90..90", got=lat)
+        pts.append((lon, lat))
+    if not pts:
+        raise InputError(path, "rows", "at least one lon,lat point")
+    return np.asarray(pts)
+
+
+def drift_points(currents_path, points_csv, start, until, out_path, dt_s: float = 3600.0,
+                 method: str = "rk4", margin_deg: float = 5.0, log=print) -> Path:
+    """Drift lon/lat points from ``start`` to ``until``; write a CF trajectory NetCDF (OpenDrift's layout)."""
+    from tisearch.currents import open_currents
+    from tisearch.experiment import drift_grid_for
+
+    pts = read_points(points_csv)
+    t0, t1 = np.datetime64(start, "ns"), np.datetime64(until, "ns")
+    if t1 < t0:
+        raise InputError("--until", "until", f"a time not before --start {start}", got=str(until))
+    if dt_s < 0:
+        raise InputError("--dt", "dt", "a step of 0 s or more", got=dt_s)
+    box = (pts[:, 0].min() - margin_deg, pts[:, 0].max() + margin_deg,
+           max(pts[:, 1].min() - margin_deg, -89.0), min(pts[:, 1].max() + margin_deg, 89.0))
+    cur = open_currents(currents_path, box=box, time_range=(t0, t1))
+    cur.check_covers(t0, t1)
+    plane = Plane.around(pts[:, 0], pts[:, 1])
+    grid = drift_grid_for(cur, plane)
+    info = backend.current()
+    flow = FlowField.from_currents(cur, plane, grid, t0, dtype=info.dtype)
+    x, y = plane.forward(pts[:, 0], pts[:, 1])
+    inside = shapely.contains_xy(shapely.box(*grid.bounds()), x, y)
+    if not inside.all():
+        bad = int(np.flatnonzero(~inside)[0])
+        raise InputError(points_csv, f"point {bad + 1}", "points inside the currents' coverage",
+                         got=f"{pts[bad, 0]:.3f},{pts[bad, 1]:.3f}")
+    total = _seconds(t1, t0)
+    step_out = dt_s if dt_s > 0 else max(total, 1.0)
+    nout = int(np.ceil(total / step_out - 1e-9)) if total > 0 else 0
+    times = [0.0] + [min(total, (k + 1) * step_out) for k in range(nout)]
+    part = Particles(x, y)
+    dr = Drifter(flow, method, dt_s if dt_s > 0 else max(total, 1.0))
+    X = np.empty((part.n, len(times)))
+    Y = np.empty_like(X)
+    S = np.empty((part.n, len(times)), np.int8)
+    X[:, 0], Y[:, 0], S[:, 0] = part.x, part.y, part.state
+    if dt_s > 0:
+        for k in range(1, len(times)):
+            dr.advance(part, times[k - 1], times[k])
+            X[:, k], Y[:, k], S[:, k] = part.x, part.y, part.state
+    else:  # dt = 0: nothing moves
+        for k in range(1, len(times)):
+            X[:, k], Y[:, k], S[:, k] = X[:, 0], Y[:, 0], S[:, 0]
+    lon, lat = plane.inverse(X, Y)
+    lon = np.where(lon > 180, lon - 360, lon)
+    tt = t0 + (np.asarray(times) * 1e9).astype("int64").astype("timedelta64[ns]")
+    ds = xr.Dataset(
+        {"lon": (("trajectory", "time"), lon.astype(np.float32),
+                 {"standard_name": "longitude", "units": "degrees_east"}),
+         "lat": (("trajectory", "time"), lat.astype(np.float32),
+                 {"standard_name": "latitude", "units": "degrees_north"}),
+         "status": (("trajectory", "time"), S,
+                    {"long_name": "particle status", "flag_values": np.array([0, 1, 2], np.int8),
+                     "flag_meanings": "adrift beached outside_currents"}),
+         "end_lon": (("trajectory",), lon[:, -1].astype(np.float32), {"units": "degrees_east"}),
+         "end_lat": (("trajectory",), lat[:, -1].astype(np.float32), {"units": "degrees_north"})},
+        coords={"trajectory": ("trajectory", np.arange(1, part.n + 1, dtype=np.int32), {"cf_role": "trajectory_id"}),
+                "time": ("time", tt, {"standard_name": "time"})},
+        attrs={"Conventions": "CF-1.8", "featureType": "trajectory", "title": "tisearch drift of points",
+               "currents": cur.describe(), "method": method, "dt_s": float(dt_s),
+               "backend": f"{info.requested} ({info.arch})", "precision": info.precision,
+               "tisearch_version": __version__},
+    )
+    out = _atomic_netcdf(ds, Path(out_path))
+    log(f"drifted {part.n} points {start} -> {until}: {part.counts()}; wrote {out}")
+    return out

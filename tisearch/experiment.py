@@ -1,0 +1,164 @@
+"""From a scenario to a simulation setup, and from a run to a results file.
+
+This is where datetimes meet seconds, lon/lat meets plane metres, and the scenario's
+settings meet the engine's arguments.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import shapely
+from shapely.geometry import Polygon
+from shapely.ops import unary_union
+
+from tisearch import backend
+from tisearch.drift import Drifter, Particles
+from tisearch.engine import STEERED, SimulationSetup, SteeringSettings, Window
+from tisearch.errors import InputError
+from tisearch.flow import FlowField
+from tisearch.plane import Grid, Plane
+from tisearch.seeding import halton_in_polygon
+
+MAX_DRIFT_CELLS = 1500
+
+
+def _seconds(t, t_ref) -> float:
+    return float((np.datetime64(t, "ns") - np.datetime64(t_ref, "ns")) / np.timedelta64(1, "s"))
+
+
+def currents_source(scenario, progress=None):
+    """The currents the scenario names: a path/glob/list, or the embedded synthetic ocean."""
+    src = scenario.currents.source
+    if src == "synthetic":
+        from tisearch import synth
+
+        return str(synth.ensure_default(progress=progress))
+    return src
+
+
+def open_scenario_currents(scenario, t0, t1, progress=None):
+    """Open the scenario's currents lazily over the box around all its areas and [t0, t1]."""
+    from tisearch.currents import open_currents
+
+    polys = [np.asarray(p, float) for p in scenario.all_polygons_lonlat()]
+    allp = np.concatenate(polys)
+    m = scenario.drift.margin_deg
+    box = (allp[:, 0].min() - m, allp[:, 0].max() + m, max(allp[:, 1].min() - m, -89.0),
+           min(allp[:, 1].max() + m, 89.0))
+    shift = None
+    if scenario.currents.time_shift_days:
+        shift = np.timedelta64(int(round(scenario.currents.time_shift_days * 86400)), "s")
+    return open_currents(currents_source(scenario, progress), box=box, time_range=(t0, t1), time_shift=shift)
+
+
+def drift_grid_for(currents, plane: Plane, max_cells: int = MAX_DRIFT_CELLS) -> Grid:
+    """The plane grid inscribed in the currents' lon/lat box, at half the file's spacing."""
+    lon, lat = currents.lon, currents.lat
+    n = 64
+    bl, bb = np.linspace(lon[0], lon[-1], n), np.linspace(lat[0], lat[-1], n)
+    xl, _ = plane.forward(np.full(n, lon[0]), bb)
+    xr_, _ = plane.forward(np.full(n, lon[-1]), bb)
+    _, yb = plane.forward(bl, np.full(n, lat[0]))
+    _, yt = plane.forward(bl, np.full(n, lat[-1]))
+    xmin, xmax, ymin, ymax = xl.max(), xr_.min(), yb.max(), yt.min()
+    if not (xmax > xmin and ymax > ymin):
+        raise InputError(currents.files[0] if currents.files else "currents", "box",
+                         "currents covering the scenario's areas")
+    dlat = np.median(np.diff(lat)) * np.pi / 180.0 * 6371e3 if lat.size > 1 else 10e3
+    dx = max(0.5 * dlat, max(xmax - xmin, ymax - ymin) / max_cells)
+    nx, ny = int((xmax - xmin) // dx), int((ymax - ymin) // dx)
+    return Grid(xmin, ymin, dx, max(nx, 2), max(ny, 2))
+
+
+def prepare_drift(scenario, t_end, progress=None):
+    """Plane, flow field and splash polygon (plane) of a scenario, for drifting until ``t_end``."""
+    info = backend.current()
+    sc = scenario
+    t_splash = np.datetime64(sc.splash.time, "ns")
+    t_end = np.datetime64(t_end, "ns")
+    if t_end <= t_splash:
+        raise InputError(sc.path, "until", f"a time after the splash ({t_splash})", got=str(t_end))
+    splash_ll = np.asarray(sc.splash.polygon, float)
+    allp = np.concatenate([np.asarray(p, float) for p in sc.all_polygons_lonlat()])
+    plane = Plane.around(allp[:, 0], allp[:, 1])
+    currents = open_scenario_currents(sc, t_splash, t_end, progress=progress)
+    currents.check_covers(t_splash, t_end)
+    fgrid = drift_grid_for(currents, plane)
+    flow = FlowField.from_currents(currents, plane, fgrid, t_splash, dtype=info.dtype)
+    splash = plane.polygon_to_plane(splash_ll)
+    fbox = shapely.box(*fgrid.bounds())
+    if not fbox.contains(splash):
+        raise InputError(sc.path, "splash.polygon", "a splash polygon inside the currents' coverage",
+                         got="a polygon reaching outside " + currents.describe())
+    return plane, flow, splash, currents, t_splash
+
+
+def build_setup(scenario, delay_days: int = 0, strategies=None, realizations=None, progress=None,
+                log=None) -> tuple[SimulationSetup, dict]:
+    """Resolve a scenario into a :class:`SimulationSetup` (plane, flow, grid, windows) and metadata."""
+    info = backend.current()
+    sc = scenario
+    wins = sc.search.windows(delay_days)
+    plane, flow, splash, currents, t_splash = prepare_drift(sc, wins[-1][1], progress=progress)
+    fgrid = flow.grid
+    windows = [Window(_seconds(a, t_splash), _seconds(b, t_splash), n, i) for i, (a, b, n) in enumerate(wins)]
+    if windows[0].start_s < 0:
+        raise InputError(sc.path, "search.days", "search windows after the splash time")
+    reported = {}
+    for i, (a, _, _) in enumerate(wins):
+        day = np.datetime64(a, "D") - np.timedelta64(int(delay_days), "D")
+        polys = sc.reported_on(day)
+        reported[i] = unary_union([plane.polygon_to_plane(p) for p in polys]) if polys else None
+
+    # The search domain must hold the drifted density of every window: a first, cheap drift
+    # of the tracers finds it (the main run repeats it exactly).
+    xy = halton_in_polygon(splash, min(sc.drift.tracers, 20000))
+    probe = Particles(xy[:, 0], xy[:, 1])
+    drifter = Drifter(flow, sc.drift.method, sc.drift.dt_s, sc.drift.tolerance_m)
+    t = 0.0
+    boxes = [splash.bounds]
+    for w in windows:
+        for tt in (w.start_s, w.end_s):
+            drifter.advance(probe, t, tt)
+            t = tt
+            keep = probe.state != 2
+            if keep.any():
+                boxes.append((probe.x[keep].min(), probe.y[keep].min(), probe.x[keep].max(), probe.y[keep].max()))
+    for g in reported.values():
+        if g is not None:
+            boxes.append(g.bounds)
+    b = np.asarray(boxes)
+    margin = sc.search.domain_margin_km * 1e3
+    bounds = (b[:, 0].min() - margin, b[:, 1].min() - margin, b[:, 2].max() + margin, b[:, 3].max() + margin)
+    fb = fgrid.bounds()
+    bounds = (max(bounds[0], fb[0]), max(bounds[1], fb[1]), min(bounds[2], fb[2]), min(bounds[3], fb[3]))
+    use_ti_dct = info.is_gpu
+    grid = (Grid.covering_pow2 if use_ti_dct else Grid.covering)(bounds, sc.search.grid_cells)
+
+    strategies = tuple(strategies) if strategies else tuple(sc.search.strategies)
+    if "lawnmower-reported" in strategies and not sc.reported_areas:
+        strategies = tuple(x for x in strategies if x != "lawnmower-reported")
+        if log:
+            log("lawnmower-reported skipped: the scenario has no reported areas")
+    steering = {}
+    for name in STEERED:
+        c = getattr(sc, name)
+        steering[name] = SteeringSettings(c.beta, c.wavenumber_length_m, c.sigma_m, c.coverage_units,
+                                          c.koopman_window_s, c.potential_update_s)
+    n_real = sc.ensemble.realizations
+    setup = SimulationSetup(
+        plane=plane, flow=flow, grid=grid, splash=splash, windows=windows, reported=reported,
+        strategies=strategies, tracers=sc.drift.tracers, targets=sc.targets.count,
+        realizations=np.arange(n_real) if realizations is None else np.asarray(realizations),
+        seed=sc.ensemble.seed, speed_ms=sc.search.speed_ms, step_s=sc.search.step_s,
+        radius_m=sc.sensor.radius_m, t_detect_s=sc.sensor.detection_time_s,
+        drift_method=sc.drift.method, drift_dt_s=sc.drift.dt_s, drift_tolerance_m=sc.drift.tolerance_m,
+        steering=steering, coverage_remap_s=sc.coverage.remap_s, lawnmower_spacing_m=sc.lawnmower.spacing_m,
+        lawnmower_move=sc.lawnmower.move_with_current, agent_start=sc.search.agent_start,
+        use_taichi_dct=use_ti_dct)
+    meta = {"t_splash": t_splash, "windows": wins, "currents": currents.describe(), "delay_days": int(delay_days)}
+    return setup, meta
+
+
+def splash_polygon_plane(scenario, plane: Plane) -> Polygon:
+    return plane.polygon_to_plane(np.asarray(scenario.splash.polygon, float))

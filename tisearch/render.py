@@ -1,0 +1,1098 @@
+"""Headless search videos (the paper's supplementary Videos 1 and 2) from a results file.
+
+A frame shows every strategy side by side on the same map: the drifting target density (log
+colour scale, shared colour bar), the reported and hull areas in grey, the agents with their
+last hour of track, targets still adrift as small dots and found ones as green crosses, a km
+scale bar and a lon/lat graticule. A header gives the UTC time, the day of the search and each
+strategy's success rate; a strip below draws the success curves up to the current time.
+
+Everything is drawn with OpenCV into numpy arrays (no display, no GUI toolkit) and encoded with
+``cv2.VideoWriter``. Frames come only from ``results.nc``, so a video can be made again at
+another size or speed without rerunning the search.
+
+Times inside this module are float seconds since the first success sample (``ds.time[0]``);
+``numpy.datetime64`` appears only at the public edges.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import os
+import subprocess
+import tempfile
+from collections import OrderedDict
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import cv2
+import numpy as np
+import xarray as xr
+
+from tisearch.errors import InputError
+
+# --- colours (BGR) ------------------------------------------------------------------------
+# The density colour map (plasma) never produces pure green or cyan, and the frame chrome is
+# grey, so a found-target cross and an agent are the only pixels of exactly these colours:
+# tests (and a reviewer's eye) can find them unambiguously.
+FOUND_COLOUR = (0, 255, 0)
+AGENT_COLOUR = (255, 255, 0)
+AGENT_OUTLINE = (255, 255, 255)
+TRAIL_COLOUR = (200, 150, 20)
+TARGET_COLOUR = (235, 235, 235)
+REPORTED_COLOUR = (205, 205, 205)
+HULL_COLOUR = (150, 150, 150)
+MATCHED_COLOUR = (120, 120, 120)
+GRATICULE_COLOUR = (115, 115, 115)
+BACKGROUND = (22, 22, 22)
+MAP_EMPTY = (45, 38, 34)  # cells below the colour scale: dark slate, not the map's lowest colour
+TEXT_COLOUR = (235, 235, 235)
+DIM_TEXT = (160, 160, 160)
+WINDOW_SHADE = (48, 48, 48)
+COLORMAP = cv2.COLORMAP_PLASMA
+
+STRATEGY_COLOURS = {
+    "mdsmc": (70, 70, 235),
+    "dsmc": (40, 150, 255),
+    "lawnmower-reported": (235, 150, 60),
+    "lawnmower-hull": (210, 100, 200),
+    "lawnmower-matched": (150, 190, 60),
+}
+_SPARE_COLOURS = [(180, 180, 250), (120, 200, 230), (230, 200, 160), (200, 160, 230)]
+
+TRAIL_SECONDS = 3600.0  # the agents' trail: their last hour of flight
+LOG_DECADES = 4.0  # the density colour scale spans this many decades below the global maximum
+FONT = cv2.FONT_HERSHEY_SIMPLEX
+
+_NICE_DEGREES = [0.01, 0.02, 0.05, 0.1, 0.2, 0.25, 0.5, 1.0, 2.0, 2.5, 5.0, 10.0, 15.0, 20.0, 30.0]
+_NICE_KM = [0.5, 1, 2, 5, 10, 20, 25, 50, 100, 200, 250, 500, 1000, 2000]
+
+_REQUIRED = (
+    "strategy", "time", "day", "window_end", "x", "y", "tracked", "realization", "track_time",
+    "target_time", "density_time", "success", "detection_time", "agent_x", "agent_y",
+    "target_x", "target_y", "density",
+)
+
+
+# --- public API -------------------------------------------------------------------------------
+
+
+def frame_times(ds: xr.Dataset, fps: float, speed: float, night_seconds: float = 3.0) -> np.ndarray:
+    """Simulation time of every video frame.
+
+    Inside the search windows the video runs at ``speed`` simulated seconds per video second;
+    each gap between windows, and the lead-in from the first success sample to the first
+    window, is shown in ``night_seconds`` of video whatever its length. The last frame is the
+    end of the last window.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        Results (``day``, ``window_end`` and ``time`` are used).
+    fps : float
+        Video frames per second (1/s), > 0.
+    speed : float
+        Simulated seconds per video second inside the windows (s/s), > 0.
+    night_seconds : float
+        Video seconds (s) given to each gap and to the lead-in; 0 skips them.
+
+    Returns
+    -------
+    numpy.ndarray of datetime64[ns]
+        Non-decreasing frame times.
+    """
+    src = _source(ds)
+    if not (np.isfinite(fps) and fps > 0):
+        raise InputError(src, "fps", "a positive number of frames per second", fps)
+    if not (np.isfinite(speed) and speed > 0):
+        raise InputError(src, "speed", "positive simulated seconds per video second", speed)
+    if not (np.isfinite(night_seconds) and night_seconds >= 0):
+        raise InputError(src, "night_seconds", "a non-negative number of video seconds", night_seconds)
+    ws, we = _windows_ns(ds, src)
+    t0 = int(np.asarray(ds["time"].values, "datetime64[ns]").astype(np.int64)[0])
+    step = max(1, round(speed / fps * 1e9))  # ns of simulated time per frame in a window
+    n_fast = round(night_seconds * fps)
+
+    def fast(a: int, b: int) -> list[np.ndarray]:
+        # A gap of any length gets the same number of evenly spaced frames.
+        if b <= a or n_fast == 0:
+            return []
+        return [a + (np.arange(n_fast, dtype=np.int64) * (b - a)) // n_fast]
+
+    parts = fast(t0, int(ws[0]))
+    for i in range(len(ws)):
+        a, b = int(ws[i]), int(we[i])
+        n = -(-(b - a) // step)  # ceil: every frame strictly before the window end
+        parts.append(a + np.arange(n, dtype=np.int64) * step)
+        if i + 1 < len(ws):
+            parts += fast(b, int(ws[i + 1]))
+    parts.append(np.array([int(we[-1])], np.int64))
+    return np.concatenate(parts).astype("datetime64[ns]")
+
+
+def render_frame(ds: xr.Dataset, t, realization: int, size, layout_cache: dict | None = None) -> np.ndarray:
+    """Draw the frame at simulation time ``t``.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        Results dataset (the results.nc schema).
+    t : numpy.datetime64 or str
+        Simulation time (UTC).
+    realization : int
+        Realization number; must be one of ``ds.tracked``.
+    size : (int, int) or str
+        Frame width and height in pixels, or ``"WxH"``.
+    layout_cache : dict, optional
+        Pass the same dict for every frame of a video: the layout, the static chrome and the
+        realization's arrays are built once and kept there.
+
+    Returns
+    -------
+    numpy.ndarray
+        BGR uint8 image of shape (height, width, 3).
+    """
+    scene = _scene(ds, realization, _check_size(size, _source(ds)), layout_cache)
+    return scene.render(scene.seconds(t))
+
+
+def panel_transform(ds: xr.Dataset, size, strategy, layout_cache: dict | None = None):
+    """Map plane metres to frame pixel coordinates in one strategy's panel.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        Results dataset.
+    size : (int, int) or str
+        Frame width and height in pixels.
+    strategy : int or str
+        Panel index (order of ``ds.strategy``) or strategy name.
+    layout_cache : dict, optional
+        As for `render_frame`.
+
+    Returns
+    -------
+    callable
+        ``f(x_m, y_m) -> (col, row)``: float pixel coordinates (column, row) of plane points
+        (metres); ``np.rint`` gives the pixel a marker at that point is centred on.
+    """
+    layout = _layout(ds, _check_size(size, _source(ds)), layout_cache)
+    names = layout.strategies
+    if isinstance(strategy, str):
+        if strategy not in names:
+            raise InputError(_source(ds), "strategy", f"one of {names}", strategy)
+        k = names.index(strategy)
+    else:
+        k = int(strategy)
+        if not 0 <= k < len(names):
+            raise InputError(_source(ds), "strategy", f"a panel index 0..{len(names) - 1}", strategy)
+    ox, oy = layout.panel_origin[k]
+
+    def to_pixels(x_m, y_m):
+        col, row = layout.to_map(np.asarray(x_m, float), np.asarray(y_m, float))
+        return col + ox, row + oy
+
+    return to_pixels
+
+
+def render_video(
+    results,
+    out_path,
+    realization: int = 0,
+    fps: float = 25,
+    speed: float = 600.0,
+    size=(1280, 720),
+    frames_dir=None,
+    log=print,
+    *,
+    night_seconds: float = 3.0,
+    transcode_h264: bool = False,
+) -> dict:
+    """Render a search video from a results file.
+
+    Parameters
+    ----------
+    results : str, Path or xarray.Dataset
+        A results directory (holding results.nc), a results.nc path, or an open dataset.
+    out_path : str or Path
+        The ``.mp4`` to write; written to a temporary file in the same directory and moved
+        into place only when complete, so a failed render leaves no (or the old) file.
+    realization : int
+        Realization to show; its targets must be stored (one of ``ds.tracked``).
+    fps : float
+        Frames per second of video (1/s).
+    speed : float
+        Simulated seconds per video second inside the search windows (s/s).
+    size : (int, int) or str
+        Frame width and height in pixels (even, at least 240 x 180), or ``"WxH"``.
+    frames_dir : str or Path, optional
+        Also write every frame there as ``frame_NNNNNN.png``.
+    log : callable
+        Receives one-line progress and codec messages.
+    night_seconds : float
+        Video seconds (s) for each gap between windows and for the lead-in.
+    transcode_h264 : bool
+        When OpenCV can only write mp4v, re-encode to H.264 with imageio-ffmpeg's ffmpeg
+        (logged); OpenCV still draws and writes the frames.
+
+    Returns
+    -------
+    dict
+        ``{"frames": n, "codec": "avc1" | "mp4v", "size": (w, h), "fps": fps, "path": out_path}``.
+    """
+    ds, src, opened = _open_results(results)
+    try:
+        wh = _check_size(size, src)
+        out = Path(out_path)
+        if out.suffix.lower() != ".mp4":
+            raise InputError(str(out), "--out", "a file name ending in .mp4", out.suffix or "no suffix")
+        cache: dict = {}
+        scene = _scene(ds, realization, wh, cache)  # validates the realization before any file exists
+        times = frame_times(ds, fps, speed, night_seconds)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        if frames_dir is not None:
+            frames_dir = Path(frames_dir)
+            frames_dir.mkdir(parents=True, exist_ok=True)
+        log(f"render: {len(times)} frames ({len(times) / fps:.1f} s of video) at {wh[0]}x{wh[1]}, "
+            f"{fps:g} fps, {speed:g} sim-s per video-s, realization {realization}")
+        codec = _choose_codec(out.parent, fps, wh, log)
+        fd, tmp_name = tempfile.mkstemp(prefix=f".{out.stem}.", suffix=".part.mp4", dir=out.parent)
+        os.close(fd)
+        tmp = Path(tmp_name)
+        writer = None
+        try:
+            with _quiet_stderr():
+                writer = cv2.VideoWriter(str(tmp), cv2.VideoWriter_fourcc(*codec), float(fps), wh)
+            if not writer.isOpened():
+                raise InputError(str(out), "codec", f"a writable {codec} stream", "VideoWriter failed")
+            secs = scene.seconds(times)
+            for k, ts in enumerate(secs):
+                img = scene.render(float(ts))
+                writer.write(img)
+                if frames_dir is not None:
+                    cv2.imwrite(str(frames_dir / f"frame_{k:06d}.png"), img)
+            writer.release()
+            writer = None
+            if tmp.stat().st_size == 0:
+                raise InputError(str(out), "video", "a non-empty mp4", "0 bytes written")
+            out_codec = "avc1" if codec in ("avc1", "H264") else "mp4v"
+            if transcode_h264 and out_codec == "mp4v":
+                if _transcode_h264(tmp, log):
+                    out_codec = "avc1"
+            os.replace(tmp, out)
+        except BaseException:
+            if writer is not None:
+                writer.release()
+            with contextlib.suppress(FileNotFoundError):
+                tmp.unlink()
+            raise
+        log(f"render: wrote {out} ({len(times)} frames, codec {out_codec})")
+        return {"frames": int(len(times)), "codec": out_codec, "size": wh, "fps": fps, "path": out}
+    finally:
+        if opened:
+            ds.close()
+
+
+# --- input ------------------------------------------------------------------------------------
+
+
+def _source(ds) -> str:
+    return str(ds.encoding.get("source", "<results dataset>")) if isinstance(ds, xr.Dataset) else str(ds)
+
+
+def _open_results(results):
+    """Return (dataset, source name, whether we opened it)."""
+    if isinstance(results, xr.Dataset):
+        return results, _source(results), False
+    p = Path(results)
+    if p.is_dir():
+        p = p / "results.nc"
+    if not p.is_file():
+        raise InputError(str(p), "results.nc", "an existing results file", "no such file")
+    try:
+        ds = xr.open_dataset(p)
+    except (OSError, ValueError) as e:
+        raise InputError(str(p), "results.nc", "a NetCDF results file", type(e).__name__) from e
+    return ds, str(p), True
+
+
+def _check_size(size, src: str) -> tuple[int, int]:
+    try:
+        if isinstance(size, str):
+            w, h = (int(v) for v in size.lower().split("x"))
+        else:
+            w, h = size
+            if int(w) != w or int(h) != h:
+                raise ValueError
+            w, h = int(w), int(h)
+    except (TypeError, ValueError):
+        raise InputError(src, "size", "WIDTHxHEIGHT in whole pixels", size) from None
+    # H.264 and MPEG-4 want even frame sides; below 240 x 180 nothing is legible.
+    if w < 240 or h < 180 or w % 2 or h % 2 or w > 7680 or h > 4320:
+        raise InputError(src, "size", "even width >= 240 and height >= 180 (at most 7680x4320)", f"{w}x{h}")
+    return w, h
+
+
+def _check_schema(ds: xr.Dataset, src: str) -> None:
+    for name in _REQUIRED:
+        if name not in ds.variables:
+            raise InputError(src, name, "a variable of the results.nc schema", "missing")
+    if "crs_proj4" not in ds.attrs:
+        raise InputError(src, "crs_proj4", "a global attribute with the plane's PROJ string", "missing")
+    x, y = np.asarray(ds["x"].values, float), np.asarray(ds["y"].values, float)
+    if x.size < 2 or y.size < 2 or np.any(np.diff(x) <= 0) or np.any(np.diff(y) <= 0):
+        raise InputError(src, "x, y", "ascending cell centres, at least 2 each")
+
+
+def _ns(values) -> np.ndarray:
+    return np.asarray(values).astype("datetime64[ns]").astype(np.int64)
+
+
+def _windows_ns(ds: xr.Dataset, src: str) -> tuple[np.ndarray, np.ndarray]:
+    ws, we = _ns(ds["day"].values), _ns(ds["window_end"].values)
+    if ws.size == 0:
+        raise InputError(src, "day", "at least one search window")
+    order = np.argsort(ws)
+    ws, we = ws[order], we[order]
+    if np.any(we <= ws) or np.any(ws[1:] < we[:-1]):
+        raise InputError(src, "window_end", "each window ending after it starts, windows not overlapping")
+    return ws, we
+
+
+# --- layout -----------------------------------------------------------------------------------
+
+
+def _grid_shape(n: int) -> tuple[int, int]:
+    """Columns and rows of panels: side by side up to three, then two rows (2 x 2, 3 x 2)."""
+    if n <= 3:
+        return n, 1
+    if n == 4:
+        return 2, 2
+    cols = math.ceil(n / 2) if n <= 6 else math.ceil(math.sqrt(n * 16 / 9))
+    return cols, math.ceil(n / cols)
+
+
+def _nice_step(span: float, target: int, steps) -> float:
+    for s in steps:
+        if span / s <= target:
+            return s
+    return steps[-1]
+
+
+def _text_size(text: str, scale: float, thick: int) -> tuple[int, int]:
+    (w, h), base = cv2.getTextSize(text, FONT, scale, thick)
+    return w, h + base
+
+
+@dataclass
+class _Layout:
+    """Where everything goes for one frame size; all panels share one map geometry."""
+
+    size: tuple[int, int]
+    strategies: list[str]
+    colours: list[tuple[int, int, int]]
+    xmin: float
+    xmax: float
+    ymin: float
+    ymax: float
+    map_w: int
+    map_h: int
+    panel_origin: list[tuple[int, int]]
+    title_pos: list[tuple[int, int]]
+    cell_w: int
+    header_h: int
+    strip: tuple[int, int, int, int]  # plot rectangle x0, y0, x1, y1
+    cbar: tuple[int, int, int, int]
+    fs: float  # font scale of small labels
+    thick: int
+    graticule: list[np.ndarray] = field(default_factory=list)
+    graticule_labels: list[tuple[str, tuple[int, int]]] = field(default_factory=list)
+    scalebar: tuple = ()
+
+    @property
+    def sx(self) -> float:
+        return self.map_w / (self.xmax - self.xmin)
+
+    @property
+    def sy(self) -> float:
+        return self.map_h / (self.ymax - self.ymin)
+
+    def to_map(self, x, y):
+        """Plane metres -> map-local float pixel (col, row); north up; pixel i spans [i, i+1)."""
+        return (x - self.xmin) * self.sx - 0.5, (self.ymax - y) * self.sy - 0.5
+
+
+def _layout(ds: xr.Dataset, size: tuple[int, int], cache: dict | None) -> _Layout:
+    key = ("layout", id(ds), size)
+    if cache is not None and key in cache and cache[key][0] is ds:
+        return cache[key][1]
+    src = _source(ds)
+    _check_schema(ds, src)
+    lay = _build_layout(ds, size)
+    if cache is not None:
+        cache[key] = (ds, lay)
+    return lay
+
+
+def _build_layout(ds: xr.Dataset, size: tuple[int, int]) -> _Layout:
+    w, h = size
+    names = [str(s) for s in ds["strategy"].values]
+    spare = iter(_SPARE_COLOURS * 4)
+    colours = [STRATEGY_COLOURS.get(s) or next(spare) for s in names]
+    x, y = np.asarray(ds["x"].values, float), np.asarray(ds["y"].values, float)
+    dx, dy = x[1] - x[0], y[1] - y[0]
+    xmin, xmax, ymin, ymax = x[0] - dx / 2, x[-1] + dx / 2, y[0] - dy / 2, y[-1] + dy / 2
+
+    base = h / 720.0
+    fs = max(0.3, 0.42 * base)
+    thick = 1 if h < 1000 else 2
+    line_h = _text_size("Ag", fs * 1.35, thick)[1]
+    header_h = int(2 * line_h + 14 * base)
+    strip_h = int(0.18 * h)
+    cbar_w = max(40, int(0.065 * w))
+    area = (0, header_h, w - cbar_w, h - strip_h)
+
+    cols, rows = _grid_shape(len(names))
+    cell_w = (area[2] - area[0]) // cols
+    cell_h = (area[3] - area[1]) // rows
+    title_h = _text_size("Ag", fs * 1.15, thick)[1] + int(6 * base)
+    pad = max(2, int(6 * base))
+    avail_w, avail_h = cell_w - 2 * pad, cell_h - title_h - pad
+    s = min(avail_w / (xmax - xmin), avail_h / (ymax - ymin))
+    map_w, map_h = max(8, int((xmax - xmin) * s)), max(8, int((ymax - ymin) * s))
+    origins, titles = [], []
+    for k in range(len(names)):
+        c, r = k % cols, k // cols
+        cx, cy = area[0] + c * cell_w, area[1] + r * cell_h
+        ox = cx + (cell_w - map_w) // 2
+        oy = cy + title_h + (avail_h - map_h) // 2
+        origins.append((ox, oy))
+        titles.append((ox, oy - int(5 * base)))
+
+    # The strip: time axis with room for y labels on the left and the legend on the right.
+    sy0 = h - strip_h
+    lab_w = _text_size("100%", fs, thick)[0] + int(10 * base)
+    leg_w = max(_text_size(n, fs, thick)[0] for n in names) + int(40 * base)
+    tick_h = _text_size("00-00", fs, thick)[1] + int(8 * base)
+    strip = (lab_w, sy0 + int(8 * base), w - leg_w - int(8 * base), h - tick_h)
+    cb_top = header_h + int(0.12 * (area[3] - header_h))
+    cbar = (area[2] + int(8 * base), cb_top, area[2] + int(8 * base) + max(6, int(14 * base)),
+            area[3] - int(0.08 * (area[3] - header_h)))
+    lay = _Layout(size, names, colours, xmin, xmax, ymin, ymax, map_w, map_h, origins, titles,
+                  cell_w, header_h, strip, cbar, fs, thick)
+    _add_graticule(lay, ds.attrs["crs_proj4"])
+    _add_scalebar(lay)
+    return lay
+
+
+def _add_graticule(lay: _Layout, crs_proj4: str) -> None:
+    """Lon/lat lines through the map, computed from the plane's projection with pyproj."""
+    from pyproj import Transformer
+
+    inv = Transformer.from_crs(crs_proj4, "EPSG:4326", always_xy=True)
+    fwd = Transformer.from_crs("EPSG:4326", crs_proj4, always_xy=True)
+    u = np.linspace(0.0, 1.0, 41)
+    bx = np.concatenate([lay.xmin + u * (lay.xmax - lay.xmin), np.full_like(u, lay.xmax),
+                         lay.xmax - u * (lay.xmax - lay.xmin), np.full_like(u, lay.xmin)])
+    by = np.concatenate([np.full_like(u, lay.ymin), lay.ymin + u * (lay.ymax - lay.ymin),
+                         np.full_like(u, lay.ymax), lay.ymax - u * (lay.ymax - lay.ymin)])
+    lon, lat = inv.transform(bx, by)
+    lon, lat = np.asarray(lon), np.asarray(lat)
+    if not (np.all(np.isfinite(lon)) and np.all(np.isfinite(lat))):
+        return
+    lon_c, _ = inv.transform(0.5 * (lay.xmin + lay.xmax), 0.5 * (lay.ymin + lay.ymax))
+    lon = (lon - lon_c + 180.0) % 360.0 - 180.0 + lon_c  # unwrap across the antimeridian
+    lo0, lo1, la0, la1 = lon.min(), lon.max(), max(lat.min(), -89.9), min(lat.max(), 89.9)
+    dlon = _nice_step(lo1 - lo0, 5, _NICE_DEGREES)
+    dlat = _nice_step(la1 - la0, 5, _NICE_DEGREES)
+    fs, th = lay.fs * 0.9, lay.thick
+    lines, labels = [], []
+
+    def decimals(step: float) -> int:
+        return max(0, -math.floor(math.log10(step) + 1e-9)) + (1 if step in (0.25, 2.5) else 0)
+
+    for v in np.arange(math.ceil(lo0 / dlon) * dlon, lo1 + 1e-9, dlon):
+        la = np.linspace(la0, la1, 80)
+        px, py = lay.to_map(*fwd.transform(np.full_like(la, v), la))
+        pts = np.column_stack([px, py])
+        if not np.all(np.isfinite(pts)):
+            continue
+        lines.append(np.rint(pts).astype(np.int32))
+        # Label where the meridian leaves the top of the map.
+        order = np.argsort(py)
+        col = float(np.interp(2.0, py[order], px[order]))
+        vv = ((v + 180.0) % 360.0) - 180.0
+        text = f"{abs(vv):.{decimals(dlon)}f}{'E' if vv >= 0 else 'W'}"
+        tw, tht = _text_size(text, fs, th)
+        if 0 <= col - tw / 2 and col + tw / 2 < lay.map_w:
+            labels.append((text, (int(col - tw / 2), tht + 1)))
+    for v in np.arange(math.ceil(la0 / dlat) * dlat, la1 + 1e-9, dlat):
+        lo = np.linspace(lo0, lo1, 80)
+        px, py = lay.to_map(*fwd.transform(lo, np.full_like(lo, v)))
+        pts = np.column_stack([px, py])
+        if not np.all(np.isfinite(pts)):
+            continue
+        lines.append(np.rint(pts).astype(np.int32))
+        order = np.argsort(px)
+        row = float(np.interp(3.0, px[order], py[order]))
+        text = f"{abs(v):.{decimals(dlat)}f}{'N' if v >= 0 else 'S'}"
+        tw, tht = _text_size(text, fs, th)
+        if tht * 2 < row < lay.map_h - tht:
+            labels.append((text, (3, int(row - 3))))
+    lay.graticule, lay.graticule_labels = lines, labels
+
+
+def _add_scalebar(lay: _Layout) -> None:
+    width_km = (lay.xmax - lay.xmin) / 1000.0
+    km = _NICE_KM[0]
+    for v in _NICE_KM:
+        if v <= 0.3 * width_km:
+            km = v
+    n_px = int(round(km * 1000.0 * lay.sx))
+    text = f"{km:g} km"
+    tw, tht = _text_size(text, lay.fs * 0.9, lay.thick)
+    margin = max(4, lay.map_w // 40)
+    x1 = lay.map_w - margin
+    x0 = x1 - n_px
+    yb = lay.map_h - margin
+    lay.scalebar = (x0, x1, yb, text, (int((x0 + x1 - tw) / 2), yb - 4))
+
+
+# --- scene: the realization's data, the chrome, and per-frame drawing ---------------------------
+
+
+def _to_seconds(ns: np.ndarray, ref: int) -> np.ndarray:
+    ns = np.asarray(ns).astype("datetime64[ns]")
+    out = (ns.astype(np.int64) - ref) / 1e9
+    return np.where(np.isnat(ns), np.nan, out)
+
+
+def _stamp_offsets(draw) -> tuple[np.ndarray, np.ndarray]:
+    """Pixel offsets of a small cv2 drawing, so thousands of copies are placed with one numpy write."""
+    canvas = np.zeros((41, 41), np.uint8)
+    draw(canvas, (20, 20))
+    r, c = np.nonzero(canvas)
+    return (r - 20).astype(np.int32), (c - 20).astype(np.int32)
+
+
+def _stamp(img: np.ndarray, col: np.ndarray, row: np.ndarray, offs, colour) -> None:
+    if col.size == 0:
+        return
+    rr = row[:, None] + offs[0][None, :]
+    cc = col[:, None] + offs[1][None, :]
+    ok = (rr >= 0) & (rr < img.shape[0]) & (cc >= 0) & (cc < img.shape[1])
+    img[rr[ok], cc[ok]] = colour
+
+
+def _interp_rows(times: np.ndarray, values: np.ndarray, t: float) -> np.ndarray:
+    """Linear interpolation along axis 0 of ``values`` at ``t`` (clamped at the ends)."""
+    n = times.size
+    if n == 1 or t <= times[0]:
+        return values[0]
+    if t >= times[-1]:
+        return values[-1]
+    i = int(np.searchsorted(times, t, side="right")) - 1
+    w = (t - times[i]) / (times[i + 1] - times[i])
+    return (1.0 - w) * values[i] + w * values[i + 1]
+
+
+def _wkt_rings(wkt: str) -> list[np.ndarray]:
+    """Exterior and interior rings (plane metres) of every polygon in a WKT string."""
+    if not isinstance(wkt, str) or not wkt.strip():
+        return []
+    from shapely import wkt as swkt
+    from shapely.geometry import LinearRing, LineString, Polygon
+
+    try:
+        geom = swkt.loads(wkt)
+    except Exception:  # noqa: BLE001 - a bad polygon should not stop a video; it is just not drawn
+        return []
+    rings = []
+    stack = [geom]
+    while stack:
+        g = stack.pop()
+        if isinstance(g, Polygon):
+            rings.append(np.asarray(g.exterior.coords))
+            rings.extend(np.asarray(i.coords) for i in g.interiors)
+        elif isinstance(g, (LineString, LinearRing)):
+            rings.append(np.asarray(g.coords))
+        elif hasattr(g, "geoms"):
+            stack.extend(g.geoms)
+    return [r[:, :2] for r in rings if len(r) >= 2]
+
+
+def _scene(ds, realization, size, cache):
+    if cache is None:
+        cache = {}
+    key = ("scene", id(ds), int(realization), size)
+    if key in cache and cache[key][0] is ds:
+        return cache[key][1]
+    lay = _layout(ds, size, cache)
+    sc = _Scene(ds, int(realization), lay)
+    cache[key] = (ds, sc)
+    return sc
+
+
+class _Scene:
+    """One realization's arrays in map pixels and float seconds, plus the static chrome."""
+
+    def __init__(self, ds: xr.Dataset, realization: int, lay: _Layout):
+        src = _source(ds)
+        self.lay = lay
+        tracked = np.asarray(ds["tracked"].values).astype(int)
+        reals = np.asarray(ds["realization"].values).astype(int)
+        if realization not in tracked or realization not in reals:
+            raise InputError(src, "realization", f"one of the tracked realizations {tracked.tolist()}",
+                             realization)
+        self.realization = realization
+        self.scenario = str(ds.attrs.get("scenario", ""))
+        self.ref = int(_ns(ds["time"].values)[0])
+        ref = self.ref
+        ws, we = _windows_ns(ds, src)
+        self.ws, self.we = _to_seconds(ws, ref), _to_seconds(we, ref)
+        self.n_days = ws.size
+        self.day_polys = self._day_polygons(ds)
+        self.splash = None
+        if ds.attrs.get("splash_time"):
+            with contextlib.suppress(ValueError):
+                self.splash = float(_to_seconds(np.array([np.datetime64(
+                    str(ds.attrs["splash_time"]).replace("Z", ""), "ns")]), ref)[0])
+
+        rsel = {"realization": realization}
+        self.ts = _to_seconds(ds["time"].values, ref)
+        self.success = np.asarray(
+            ds["success"].sel(rsel).transpose("strategy", "time").values, float)
+        det = ds["detection_time"].sel(rsel).transpose("strategy", "target").values
+        self.detect = _to_seconds(det, ref)  # (S, N), NaN = never found
+        self.tt = _to_seconds(ds["track_time"].values, ref)
+        ax = ds["agent_x"].sel(rsel).transpose("strategy", "track_time", "agent").values
+        ay = ds["agent_y"].sel(rsel).transpose("strategy", "track_time", "agent").values
+        self.acol, self.arow = lay.to_map(np.asarray(ax, float), np.asarray(ay, float))  # (S, T, A)
+        steps = np.diff(self.tt)
+        self.track_dt = float(np.median(steps)) if steps.size else 60.0
+        tsel = {"tracked": int(np.nonzero(tracked == realization)[0][0])}
+        self.gt = _to_seconds(ds["target_time"].values, ref)
+        tx = ds["target_x"].isel(tsel).transpose("target_time", "target").values
+        ty = ds["target_y"].isel(tsel).transpose("target_time", "target").values
+        self.gcol, self.grow = lay.to_map(np.asarray(tx, float), np.asarray(ty, float))  # (Tt, N)
+
+        self.dt_dens = _to_seconds(ds["density_time"].values, ref)
+        self.density = ds["density"].transpose("density_time", "y", "x")
+        self.log_lo, self.log_hi = self._log_range()
+        self._dens_cache: OrderedDict[int, np.ndarray] = OrderedDict()
+
+        base = lay.size[1] / 720.0
+        self.agent_r = max(3, int(round(5 * base)))
+        self.trail_th = max(1, int(round(1.5 * base)))
+        r_dot = max(1, int(round(1.5 * base)))
+        self.dot = _stamp_offsets(lambda c, p: cv2.circle(c, p, r_dot, 255, -1, cv2.LINE_8))
+        m = max(7, 2 * int(round(4.5 * base)) + 1)
+        mth = 1 if lay.size[1] < 600 else 2
+        self.cross = _stamp_offsets(
+            lambda c, p: cv2.drawMarker(c, p, 255, cv2.MARKER_TILTED_CROSS, m, mth, cv2.LINE_8))
+        self.chrome = self._draw_chrome()
+
+    # -- data access --
+
+    def seconds(self, t) -> np.ndarray | float:
+        arr = np.asarray(t).astype("datetime64[ns]")
+        out = (arr.astype(np.int64) - self.ref) / 1e9
+        return float(out) if out.ndim == 0 else out
+
+    def _day_polygons(self, ds) -> list[dict]:
+        lay = self.lay
+        order = np.argsort(_ns(ds["day"].values))
+        out = []
+        for i in order:
+            entry = {}
+            for name in ("reported_polygon", "hull_polygon", "matched_polygon"):
+                rings = []
+                if name in ds.variables:
+                    for ring in _wkt_rings(str(ds[name].values[i])):
+                        c, r = lay.to_map(ring[:, 0], ring[:, 1])
+                        rings.append(np.rint(np.column_stack([c, r])).astype(np.int32))
+                entry[name] = rings
+            out.append(entry)
+        return out
+
+    def _log_range(self) -> tuple[float, float]:
+        """Fixed log10 colour range (km-2) for the whole video, so frames compare."""
+        vmax, n = 0.0, self.density.shape[0]
+        for i in range(0, n, 16):  # in slices: a full run's densities need not fit in memory
+            blk = np.asarray(self.density[i:i + 16].values, float)
+            if blk.size:
+                vmax = max(vmax, float(np.nanmax(np.where(np.isfinite(blk), blk, 0.0))))
+        if vmax <= 0:
+            return -1.0, 0.0
+        hi = math.log10(vmax * 1e6)
+        return hi - LOG_DECADES, hi
+
+    def _density_image(self, i: int) -> np.ndarray:
+        """Density slice i in km-2, north up, resampled to the map size (cached, a few slices)."""
+        if i in self._dens_cache:
+            self._dens_cache.move_to_end(i)
+            return self._dens_cache[i]
+        p = np.asarray(self.density[i].values, np.float32)[::-1] * np.float32(1e6)
+        p = np.where(np.isfinite(p), p, 0.0).astype(np.float32)
+        lay = self.lay
+        # Area-averaging keeps mean density when shrinking; nearest keeps cells honest when growing.
+        shrink = lay.map_w < p.shape[1] or lay.map_h < p.shape[0]
+        img = cv2.resize(p, (lay.map_w, lay.map_h),
+                         interpolation=cv2.INTER_AREA if shrink else cv2.INTER_NEAREST)
+        self._dens_cache[i] = img
+        while len(self._dens_cache) > 4:
+            self._dens_cache.popitem(last=False)
+        return img
+
+    def _density_at(self, t: float) -> np.ndarray:
+        d = self.dt_dens
+        if d.size == 1 or t <= d[0]:
+            return self._density_image(0)
+        if t >= d[-1]:
+            return self._density_image(d.size - 1)
+        i = int(np.searchsorted(d, t, side="right")) - 1
+        w = np.float32((t - d[i]) / (d[i + 1] - d[i]))
+        a = self._density_image(i)
+        if w == 0:
+            return a
+        return cv2.addWeighted(a, 1.0 - float(w), self._density_image(i + 1), float(w), 0.0)
+
+    def _window_index(self, t: float) -> int:
+        """Index of the window containing t, or -1."""
+        i = int(np.searchsorted(self.ws, t, side="right")) - 1
+        return i if i >= 0 and t <= self.we[i] else -1
+
+    def _agents_at(self, t: float, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """Agent map pixels at t for strategy k (NaN where not flying)."""
+        tt, cols, rows = self.tt, self.acol[k], self.arow[k]
+        na = cols.shape[1]
+        if tt.size == 0 or t < tt[0] or t > tt[-1]:
+            return np.full(na, np.nan), np.full(na, np.nan)
+        i = int(np.searchsorted(tt, t, side="right")) - 1
+        if i >= tt.size - 1 or t == tt[i]:
+            return cols[i].copy(), rows[i].copy()
+        gap = tt[i + 1] - tt[i]
+        if gap > 1.5 * self.track_dt:
+            # Between windows the samples are hours apart: hold the last sample only briefly.
+            ok = t - tt[i] <= self.track_dt
+            return (cols[i].copy(), rows[i].copy()) if ok else (np.full(na, np.nan), np.full(na, np.nan))
+        w = (t - tt[i]) / gap
+        c = (1 - w) * cols[i] + w * cols[i + 1]
+        r = (1 - w) * rows[i] + w * rows[i + 1]
+        # An agent that lands or takes off between samples: show it at its finite end.
+        near_c, near_r = (cols[i], rows[i]) if w < 0.5 else (cols[i + 1], rows[i + 1])
+        bad = ~np.isfinite(c)
+        c[bad], r[bad] = near_c[bad], near_r[bad]
+        return c, r
+
+    # -- drawing --
+
+    def _text(self, img, text, org, scale, colour, thick=None):
+        cv2.putText(img, text, org, FONT, scale, colour, thick or self.lay.thick, cv2.LINE_AA)
+
+    def _strip_x(self, t):
+        x0, _, x1, _ = self.lay.strip
+        return x0 + (np.asarray(t) - self.t_axis0) / (self.t_axis1 - self.t_axis0) * (x1 - x0)
+
+    def _strip_y(self, s):
+        _, y0, _, y1 = self.lay.strip
+        return y1 - np.asarray(s) / self.s_max * (y1 - y0)
+
+    def _draw_chrome(self) -> np.ndarray:
+        lay = self.lay
+        w, h = lay.size
+        img = np.empty((h, w, 3), np.uint8)
+        img[:] = BACKGROUND
+        fs, th = lay.fs, lay.thick
+        self.title_w = [_text_size(name, fs * 1.15, th)[0] for name in lay.strategies]
+        for k, name in enumerate(lay.strategies):
+            ox, oy = lay.panel_origin[k]
+            cv2.rectangle(img, (ox - 1, oy - 1), (ox + lay.map_w, oy + lay.map_h), (90, 90, 90), 1)
+            self._text(img, name, lay.title_pos[k], fs * 1.15, lay.colours[k])
+
+        # Colour bar: the log10 density scale in km-2.
+        x0, y0, x1, y1 = lay.cbar
+        ramp = np.linspace(255, 0, max(2, y1 - y0)).astype(np.uint8).reshape(-1, 1)
+        bar = cv2.applyColorMap(np.repeat(ramp, max(1, x1 - x0), axis=1), COLORMAP)
+        img[y0:y0 + bar.shape[0], x0:x0 + bar.shape[1]] = bar
+        cv2.rectangle(img, (x0 - 1, y0 - 1), (x1, y0 + bar.shape[0]), (120, 120, 120), 1)
+        lo, hi = self.log_lo, self.log_hi
+        for e in range(math.ceil(lo - 1e-9), math.floor(hi + 1e-9) + 1):
+            yy = int(round(y0 + (hi - e) / (hi - lo) * (bar.shape[0] - 1)))
+            cv2.line(img, (x1, yy), (x1 + 4, yy), TEXT_COLOUR, 1)
+            self._text(img, f"1e{e}", (x1 + 6, yy + 4), fs * 0.85, TEXT_COLOUR)
+        self._text(img, "p, km-2", (x0 - 2, y0 - int(8 * h / 720)), fs * 0.85, TEXT_COLOUR)
+
+        # Success strip: windows shaded, axes, legend.
+        sx0, sy0, sx1, sy1 = lay.strip
+        self.t_axis0 = float(min(self.ts[0], self.ws[0]))
+        self.t_axis1 = float(max(self.ts[-1], self.we[-1]))
+        if self.t_axis1 <= self.t_axis0:
+            self.t_axis1 = self.t_axis0 + 1.0
+        top = float(np.nanmax(self.success)) if np.isfinite(self.success).any() else 0.0
+        self.s_max = max(0.1, math.ceil(top * 10 - 1e-9) / 10)
+        for a, b in zip(self.ws, self.we, strict=True):
+            xa, xb = self._strip_x([a, b])
+            cv2.rectangle(img, (int(xa), sy0), (int(xb), sy1), WINDOW_SHADE, -1)
+        cv2.rectangle(img, (sx0, sy0), (sx1, sy1), (110, 110, 110), 1)
+        for frac in (0.0, 0.5, 1.0):
+            s = frac * self.s_max
+            yy = int(round(self._strip_y(s)))
+            cv2.line(img, (sx0 - 4, yy), (sx0, yy), TEXT_COLOUR, 1)
+            tw, _ = _text_size(f"{100 * s:.0f}%", fs, th)
+            self._text(img, f"{100 * s:.0f}%", (sx0 - 6 - tw, yy + 4), fs, TEXT_COLOUR)
+        step = max(1, math.ceil(self.n_days / 8))
+        # Window starts as month-day; as hour:minute when all windows fall within a day or two.
+        short = self.ws[-1] - self.ws[0] < 1.5 * 86400.0
+        for i in range(0, self.n_days, step):
+            xx = int(round(float(self._strip_x(self.ws[i]))))
+            label = str(np.datetime64(int(self.ref + self.ws[i] * 1e9), "ns").astype("datetime64[m]"))
+            label = label[11:16] if short else label[5:10]
+            cv2.line(img, (xx, sy1), (xx, sy1 + 4), TEXT_COLOUR, 1)
+            self._text(img, label, (xx - _text_size(label, fs, th)[0] // 2, h - 4), fs, TEXT_COLOUR)
+        lx = sx1 + int(10 * h / 720)
+        lh = _text_size("Ag", fs, th)[1] + 2
+        for k, name in enumerate(lay.strategies):
+            yy = sy0 + (k + 1) * lh
+            cv2.line(img, (lx, yy - lh // 3), (lx + int(16 * h / 720), yy - lh // 3), lay.colours[k], 2)
+            self._text(img, name, (lx + int(20 * h / 720), yy), fs, lay.colours[k])
+        self.curves = [np.column_stack([self._strip_x(self.ts), self._strip_y(np.nan_to_num(s))])
+                       for s in self.success]
+        return img
+
+    def _draw_base(self, t: float, day: int) -> np.ndarray:
+        """What every panel shares: density, graticule, areas of the day, scale bar."""
+        lay = self.lay
+        p = self._density_at(t)
+        lo, hi = self.log_lo, self.log_hi
+        with np.errstate(divide="ignore", invalid="ignore"):
+            u = (np.log10(p) - lo) * (255.0 / (hi - lo))
+        empty = ~(u >= 0)  # below the scale, zero or NaN
+        idx = np.clip(np.nan_to_num(u, nan=0.0, neginf=0.0), 0, 255).astype(np.uint8)
+        img = cv2.applyColorMap(idx, COLORMAP)
+        img[empty] = MAP_EMPTY
+        if lay.graticule:
+            cv2.polylines(img, lay.graticule, False, GRATICULE_COLOUR, 1, cv2.LINE_AA)
+        for text, org in lay.graticule_labels:
+            self._text(img, text, org, lay.fs * 0.9, DIM_TEXT)
+        polys = self.day_polys[day] if self.day_polys else {}
+        if polys.get("hull_polygon"):
+            cv2.polylines(img, polys["hull_polygon"], True, HULL_COLOUR, 1, cv2.LINE_AA)
+        if polys.get("reported_polygon"):
+            cv2.polylines(img, polys["reported_polygon"], True, REPORTED_COLOUR, max(1, lay.thick + 1),
+                          cv2.LINE_AA)
+        x0, x1, yb, text, org = lay.scalebar
+        cv2.line(img, (x0, yb), (x1, yb), TEXT_COLOUR, max(2, lay.thick + 1))
+        for xx in (x0, x1):
+            cv2.line(img, (xx, yb - 4), (xx, yb + 2), TEXT_COLOUR, 1)
+        self._text(img, text, org, lay.fs * 0.9, TEXT_COLOUR)
+        return img
+
+    def _day_label(self, t: float) -> tuple[str, int]:
+        """Header text for the day of the search, and the day whose areas are drawn."""
+        n = self.n_days
+        i = int(np.searchsorted(self.ws, t, side="right")) - 1
+        if i < 0:
+            return f"transit before search day 1 of {n}", 0
+        if t <= self.we[i]:
+            return f"search day {i + 1} of {n}", i
+        if i + 1 < n:
+            return f"night: drift before search day {i + 2} of {n}", i + 1
+        return f"search over (day {n} of {n} done)", i
+
+    def render(self, t: float) -> np.ndarray:
+        lay = self.lay
+        img = self.chrome.copy()
+        fs, th = lay.fs, lay.thick
+        label, day = self._day_label(t)
+        base = self._draw_base(t, day)
+        win = self._window_index(t)
+
+        gc = np.rint(_interp_rows(self.gt, self.gcol, t))
+        gr = np.rint(_interp_rows(self.gt, self.grow, t))
+        gok = np.isfinite(gc) & np.isfinite(gr)
+        n_targets = gc.size
+        for k in range(len(lay.strategies)):
+            # The last panel may draw on the shared base itself.
+            panel = base if k == len(lay.strategies) - 1 else base.copy()
+            polys = self.day_polys[day] if self.day_polys else {}
+            if lay.strategies[k] == "lawnmower-matched" and polys.get("matched_polygon"):
+                cv2.polylines(panel, polys["matched_polygon"], True, MATCHED_COLOUR, 1, cv2.LINE_AA)
+            if win >= 0:
+                self._draw_trails(panel, t, k, self.ws[win])
+            found = self.detect[k] <= t  # NaN (never) compares False
+            lost = gok & ~found
+            _stamp(panel, gc[lost].astype(np.int32), gr[lost].astype(np.int32), self.dot, TARGET_COLOUR)
+            hit = gok & found
+            _stamp(panel, gc[hit].astype(np.int32), gr[hit].astype(np.int32), self.cross, FOUND_COLOUR)
+            if win >= 0:
+                ac, ar = self._agents_at(t, k)
+                for c, r in zip(ac, ar, strict=True):
+                    if np.isfinite(c) and np.isfinite(r) and abs(c) < 1e6 and abs(r) < 1e6:
+                        cv2.circle(panel, (int(np.rint(c)), int(np.rint(r))), self.agent_r, AGENT_COLOUR,
+                                   -1, cv2.LINE_8)
+                        cv2.circle(panel, (int(np.rint(c)), int(np.rint(r))), self.agent_r + 1,
+                                   AGENT_OUTLINE, 1, cv2.LINE_AA)
+            ox, oy = lay.panel_origin[k]
+            img[oy:oy + lay.map_h, ox:ox + lay.map_w] = panel
+            n_found = int(np.count_nonzero(found))
+            room = lay.map_w - self.title_w[k] - int(8 * lay.size[1] / 720)
+            for txt in (f"{n_found}/{n_targets} found", f"{n_found}/{n_targets}", f"{n_found}"):
+                tw, _ = _text_size(txt, fs, th)
+                if tw <= room:
+                    self._text(img, txt, (ox + lay.map_w - tw, lay.title_pos[k][1]), fs, DIM_TEXT)
+                    break
+
+        self._draw_header(img, t, label)
+        self._draw_strip(img, t)
+        return img
+
+    def _draw_trails(self, panel, t: float, k: int, window_start: float) -> None:
+        tt = self.tt
+        i0 = int(np.searchsorted(tt, max(t - TRAIL_SECONDS, window_start), side="left"))
+        i1 = int(np.searchsorted(tt, t, side="right"))
+        if i1 <= i0:
+            return
+        cols = self.acol[k, i0:i1]
+        rows = self.arow[k, i0:i1]
+        cc, rc = self._agents_at(t, k)
+        cols = np.vstack([cols, cc[None, :]])
+        rows = np.vstack([rows, rc[None, :]])
+        lines = []
+        for a in range(cols.shape[1]):
+            ok = np.isfinite(cols[:, a]) & np.isfinite(rows[:, a])
+            if not ok.any():
+                continue
+            # Split at gaps (an agent off the grid of samples) so no line jumps across them.
+            idx = np.nonzero(ok)[0]
+            for seg in np.split(idx, np.nonzero(np.diff(idx) > 1)[0] + 1):
+                if seg.size >= 2:
+                    pts = np.column_stack([cols[seg, a], rows[seg, a]])
+                    lines.append(np.clip(np.rint(pts * 16), -2**26, 2**26).astype(np.int32))
+        if lines:
+            cv2.polylines(panel, lines, False, TRAIL_COLOUR, self.trail_th, cv2.LINE_AA, 4)
+
+    def _draw_header(self, img, t: float, label: str) -> None:
+        lay = self.lay
+        w, _ = lay.size
+        fs, th = lay.fs * 1.35, lay.thick
+        stamp = np.datetime64(int(round(self.ref + t * 1e9)), "ns").astype("datetime64[s]")
+        when = str(stamp).replace("T", " ") + " UTC"
+        line1 = f"{when}    {label}"
+        if self.splash is not None and t >= self.splash:
+            d = (t - self.splash) / 86400.0
+            line1 += f"    splash + {d:.1f} d"
+        y1 = _text_size("Ag", fs, th)[1] + int(4 * lay.size[1] / 720)
+        lw, _ = _text_size(line1, fs, th)
+        s1 = fs * min(1.0, (w - 16) / max(1, lw))
+        self._text(img, line1, (8, y1), s1, TEXT_COLOUR)
+        right = f"{self.scenario}  realization {self.realization}".strip()
+        rw, _ = _text_size(right, fs * 0.8, th)
+        if lw + rw + 32 <= w:  # only where it does not run into the time and day
+            self._text(img, right, (w - rw - 8, y1), fs * 0.8, DIM_TEXT)
+        # Success of every strategy at t, in its legend colour, shrunk to fit the width.
+        parts = [f"{name} {100 * np.interp(t, self.ts, s):.1f}%"
+                 for name, s in zip(lay.strategies, np.nan_to_num(self.success), strict=True)]
+        sep = "   "
+        total = _text_size(sep.join(["success:"] + parts), fs, th)[0]
+        scale = fs * min(1.0, (w - 16) / max(1, total))
+        y2 = lay.header_h - int(6 * lay.size[1] / 720)
+        x = 8
+        self._text(img, "success:", (x, y2), scale, DIM_TEXT)
+        x += _text_size("success:" + sep, scale, th)[0]
+        for k, part in enumerate(parts):
+            self._text(img, part, (x, y2), scale, lay.colours[k])
+            x += _text_size(part + sep, scale, th)[0]
+
+    def _draw_strip(self, img, t: float) -> None:
+        lay = self.lay
+        k = int(np.searchsorted(self.ts, t, side="right"))
+        xt = float(self._strip_x(t))
+        for s, (curve, succ) in enumerate(zip(self.curves, np.nan_to_num(self.success), strict=True)):
+            pts = curve[:k]
+            if k < self.ts.size and t > self.ts[0]:
+                now = np.array([[xt, float(self._strip_y(np.interp(t, self.ts, succ)))]])
+                pts = np.vstack([pts, now])
+            if len(pts) >= 2:
+                cv2.polylines(img, [np.rint(pts * 16).astype(np.int32)], False, lay.colours[s],
+                              max(1, lay.thick), cv2.LINE_AA, 4)
+        _, y0, _, y1 = lay.strip
+        cv2.line(img, (int(round(xt)), y0), (int(round(xt)), y1), TEXT_COLOUR, 1)
+
+
+# --- encoding ---------------------------------------------------------------------------------
+
+_CODEC_CACHE: dict[tuple, str] = {}
+
+
+@contextlib.contextmanager
+def _quiet_stderr():
+    """Silence fd 2 while probing codecs: FFmpeg prints errors for every encoder it cannot open."""
+    try:
+        saved = os.dup(2)
+    except OSError:
+        yield
+        return
+    try:
+        with open(os.devnull, "wb") as null:
+            os.dup2(null.fileno(), 2)
+            yield
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+
+
+def _choose_codec(directory: Path, fps: float, size: tuple[int, int], log) -> str:
+    """H.264 ('avc1', then 'H264') if this OpenCV can write it, else 'mp4v'; logged either way."""
+    key = (size, float(fps))
+    if key not in _CODEC_CACHE:
+        chosen = "mp4v"
+        for cc in ("avc1", "H264"):
+            fd, probe = tempfile.mkstemp(prefix=".codec-probe.", suffix=".mp4", dir=directory)
+            os.close(fd)
+            try:
+                with _quiet_stderr():
+                    wr = cv2.VideoWriter(probe, cv2.VideoWriter_fourcc(*cc), float(fps), size)
+                    ok = wr.isOpened()
+                    if ok:
+                        wr.write(np.zeros((size[1], size[0], 3), np.uint8))
+                    wr.release()
+                ok = ok and os.path.getsize(probe) > 0
+            finally:
+                with contextlib.suppress(FileNotFoundError):
+                    os.unlink(probe)
+            if ok:
+                chosen = cc
+                break
+        _CODEC_CACHE[key] = chosen
+    chosen = _CODEC_CACHE[key]
+    if chosen == "mp4v":
+        log("render: codec mp4v (MPEG-4 Part 2): this OpenCV build cannot encode H.264")
+    else:
+        log(f"render: codec H.264 (fourcc {chosen})")
+    return chosen
+
+
+def _transcode_h264(path: Path, log) -> bool:
+    """Re-encode an mp4v file to H.264 in place with imageio-ffmpeg's ffmpeg; False if unavailable."""
+    try:
+        import imageio_ffmpeg
+
+        exe = imageio_ffmpeg.get_ffmpeg_exe()
+    except (ImportError, RuntimeError):
+        log("render: imageio-ffmpeg not available; keeping mp4v")
+        return False
+    tmp = path.with_name(path.name + ".h264.mp4")
+    cmd = [exe, "-y", "-loglevel", "error", "-i", str(path), "-c:v", "libx264", "-pix_fmt", "yuv420p",
+           "-crf", "18", "-movflags", "+faststart", str(tmp)]
+    try:
+        res = subprocess.run(cmd, capture_output=True, text=True, check=False)
+        if res.returncode != 0 or not tmp.is_file() or tmp.stat().st_size == 0:
+            log(f"render: H.264 transcode failed ({res.stderr.strip()[:200]}); keeping mp4v")
+            return False
+        os.replace(tmp, path)
+    finally:
+        with contextlib.suppress(FileNotFoundError):
+            tmp.unlink()
+    log("render: transcoded to H.264 (libx264, yuv420p) with imageio-ffmpeg")
+    return True

@@ -1,0 +1,1115 @@
+"""Scenarios: areas, dates, fleet and settings, read from a TOML file into frozen dataclasses.
+
+Every setting is declared once, beside its dataclass field, by :func:`setting`: its type (a
+``_Kind``, which converts a TOML value into the one stored form and writes it back), its bounds
+(a check function), its unit and a one-line description. That one declaration drives loading,
+:func:`validate`, :func:`show` and :func:`to_toml`, so the four cannot disagree.
+
+Stored forms: times are ``numpy.datetime64[ns]`` in UTC (search days at 00:00 UTC), polygons are
+tuples of ``(lon, lat)`` pairs in degrees, lists are tuples, relative paths are made absolute
+against the scenario file's folder. Bad input of any kind raises
+:class:`tisearch.errors.InputError` naming the file and the dotted key (``search.speed_kmh``).
+
+The schema is in the project's design notes; the shipped scenarios (``SHIPPED``) sit in the
+package ``tisearch.scenarios`` (the top-level ``scenarios/`` folder of a source checkout).
+"""
+
+from __future__ import annotations
+
+import csv
+import datetime as _dt
+import importlib.resources
+import math
+import os
+import re
+import sys
+from dataclasses import MISSING, dataclass, field, fields
+from pathlib import Path
+from typing import Any, ClassVar
+
+import numpy as np
+
+from tisearch.errors import InputError
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - Python 3.10
+    import tomli as tomllib
+
+SHIPPED = ("demo", "mh370-area-a", "mh370-area-b", "mh370-area-p")
+STRATEGIES = ("mdsmc", "dsmc", "lawnmower-reported", "lawnmower-hull", "lawnmower-matched")
+METHODS = ("euler", "rk4", "rk45")
+AGENT_STARTS = ("density", "uniform")
+COVERAGE_UNITS = ("calibrated", "literal")
+
+_NS_PER_S = 1_000_000_000
+
+
+# --------------------------------------------------------------------------------------------
+# Kinds: one per stored form. coerce() accepts TOML values and the stored form itself (so that
+# re-coercing a stored value is the identity); it raises _Bad(expected) on a wrong type.
+# --------------------------------------------------------------------------------------------
+class _Bad(Exception):
+    def __init__(self, expected: str):
+        super().__init__(expected)
+        self.expected = expected
+
+
+def _is_number(v) -> bool:
+    return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_))
+
+
+def _resolve(path: str, base_dir: Path | None) -> str:
+    p = os.path.expanduser(path)
+    if base_dir is not None and not os.path.isabs(p):
+        p = os.path.join(str(base_dir), p)
+    return os.path.normpath(p) if base_dir is not None else p
+
+
+def _toml_str(s: str) -> str:
+    out = []
+    for ch in s:
+        if ch in '"\\':
+            out.append("\\" + ch)
+        elif ord(ch) < 0x20 or ord(ch) == 0x7F:
+            out.append(f"\\u{ord(ch):04X}")
+        else:
+            out.append(ch)
+    return '"' + "".join(out) + '"'
+
+
+def _iso_utc(t: np.datetime64) -> str:
+    ns = int(t.astype("datetime64[ns]").astype(np.int64))
+    unit = "s" if ns % _NS_PER_S == 0 else "us"
+    return str(np.datetime_as_string(t, unit=unit)) + "Z"
+
+
+def _iso_date(t: np.datetime64) -> str:
+    return str(np.datetime_as_string(t, unit="D"))
+
+
+class _Kind:
+    expected = "a value"
+
+    def coerce(self, v, base_dir: Path | None = None):
+        raise NotImplementedError
+
+    def toml(self, v) -> str:
+        raise NotImplementedError
+
+    def text(self, v) -> str:
+        return self.toml(v)
+
+
+class _Str(_Kind):
+    expected = "a string"
+
+    def coerce(self, v, base_dir=None):
+        if not isinstance(v, str):
+            raise _Bad(self.expected)
+        return v
+
+    def toml(self, v):
+        return _toml_str(v)
+
+
+class _Bool(_Kind):
+    expected = "true or false"
+
+    def coerce(self, v, base_dir=None):
+        if not isinstance(v, (bool, np.bool_)):
+            raise _Bad(self.expected)
+        return bool(v)
+
+    def toml(self, v):
+        return "true" if v else "false"
+
+
+class _Float(_Kind):
+    expected = "a number"
+
+    def coerce(self, v, base_dir=None):
+        if not _is_number(v):
+            raise _Bad(self.expected)
+        f = float(v)
+        if not math.isfinite(f):
+            raise _Bad("a finite number")
+        return f
+
+    def toml(self, v):
+        return repr(float(v))
+
+
+class _Int(_Kind):
+    expected = "an integer"
+
+    def coerce(self, v, base_dir=None):
+        if not _is_number(v):
+            raise _Bad(self.expected)
+        # TOML has no integer exponent form, so accept 1e5 for 100000 but never 2.5.
+        if isinstance(v, (float, np.floating)):
+            if not (math.isfinite(v) and float(v).is_integer()):
+                raise _Bad(self.expected)
+        return int(v)
+
+    def toml(self, v):
+        return str(int(v))
+
+
+class _Choice(_Kind):
+    def __init__(self, options: tuple[str, ...]):
+        self.options = options
+        self.expected = "one of " + ", ".join(repr(o) for o in options)
+
+    def coerce(self, v, base_dir=None):
+        if not isinstance(v, str) or v not in self.options:
+            raise _Bad(self.expected)
+        return v
+
+    def toml(self, v):
+        return _toml_str(v)
+
+
+class _HHMM(_Kind):
+    expected = 'a time of day "HH:MM" (UTC)'
+    _re = re.compile(r"^(\d{1,2}):(\d{2})$")
+
+    def coerce(self, v, base_dir=None):
+        if isinstance(v, _dt.time):
+            if v.second or v.microsecond or v.tzinfo is not None:
+                raise _Bad(self.expected)
+            return f"{v.hour:02d}:{v.minute:02d}"
+        m = self._re.match(v) if isinstance(v, str) else None
+        if m is None:
+            raise _Bad(self.expected)
+        h, mi = int(m.group(1)), int(m.group(2))
+        if mi > 59 or h > 24 or (h == 24 and mi != 0):
+            raise _Bad(self.expected)
+        return f"{h:02d}:{mi:02d}"
+
+    def toml(self, v):
+        return _toml_str(v)
+
+
+class _DateTime(_Kind):
+    expected = "a TOML date-time such as 2014-03-08T00:30:00Z"
+
+    def coerce(self, v, base_dir=None):
+        if isinstance(v, str):
+            try:
+                v = _dt.datetime.fromisoformat(v.strip().replace("Z", "+00:00").replace("z", "+00:00"))
+            except ValueError:
+                raise _Bad(self.expected) from None
+        if isinstance(v, _dt.datetime):
+            if v.tzinfo is not None:
+                v = v.astimezone(_dt.timezone.utc).replace(tzinfo=None)
+            return np.datetime64(v, "us").astype("datetime64[ns]")
+        if isinstance(v, np.datetime64) and not np.isnat(v):
+            return v.astype("datetime64[ns]")
+        raise _Bad(self.expected)
+
+    def toml(self, v):
+        return _iso_utc(v)
+
+
+class _Date(_Kind):
+    expected = "a TOML date such as 2014-03-28"
+
+    def coerce(self, v, base_dir=None):
+        if isinstance(v, str):
+            try:
+                v = _dt.date.fromisoformat(v.strip())
+            except ValueError:
+                raise _Bad(self.expected) from None
+        if isinstance(v, _dt.datetime):
+            if v.tzinfo is not None or v.time() != _dt.time(0, 0):
+                raise _Bad(self.expected)
+            v = v.date()
+        if isinstance(v, _dt.date):
+            return np.datetime64(v, "D").astype("datetime64[ns]")
+        if isinstance(v, np.datetime64) and not np.isnat(v):
+            if v.astype("datetime64[D]") != v:
+                raise _Bad(self.expected)
+            return v.astype("datetime64[ns]")
+        raise _Bad(self.expected)
+
+    def toml(self, v):
+        return _iso_date(v)
+
+
+class _List(_Kind):
+    def __init__(self, item: _Kind, expected: str):
+        self.item, self.expected = item, expected
+
+    def coerce(self, v, base_dir=None):
+        if isinstance(v, np.ndarray):
+            v = v.tolist()
+        if not isinstance(v, (list, tuple)):
+            raise _Bad(self.expected)
+        try:
+            return tuple(self.item.coerce(x, base_dir) for x in v)
+        except _Bad:
+            raise _Bad(self.expected) from None
+
+    def toml(self, v):
+        return "[" + ", ".join(self.item.toml(x) for x in v) + "]"
+
+    def text(self, v):
+        return "[" + ", ".join(self.item.text(x) for x in v) + "]"
+
+
+class _Polygon(_Kind):
+    expected = "a list of [lon, lat] pairs"
+
+    def coerce(self, v, base_dir=None):
+        if isinstance(v, np.ndarray):
+            v = v.tolist()
+        if not isinstance(v, (list, tuple)):
+            raise _Bad(self.expected)
+        out = []
+        for pair in v:
+            if isinstance(pair, np.ndarray):
+                pair = pair.tolist()
+            if not (isinstance(pair, (list, tuple)) and len(pair) == 2 and all(_is_number(x) for x in pair)):
+                raise _Bad(self.expected)
+            lon, lat = float(pair[0]), float(pair[1])
+            if not (math.isfinite(lon) and math.isfinite(lat)):
+                raise _Bad("a list of [lon, lat] pairs of finite numbers")
+            out.append((lon, lat))
+        # A closed ring (last vertex = first) is the same polygon; store it open.
+        if len(out) > 1 and out[0] == out[-1]:
+            out.pop()
+        return tuple(out)
+
+    def toml(self, v):
+        rows = []
+        for i in range(0, len(v), 4):
+            rows.append(", ".join(f"[{lon!r}, {lat!r}]" for lon, lat in v[i : i + 4]))
+        if len(rows) <= 1:
+            return "[" + (rows[0] if rows else "") + "]"
+        return "[\n    " + ",\n    ".join(rows) + ",\n]"
+
+    def text(self, v):
+        if len(v) < 3:
+            return f"{len(v)} vertices"
+        lon, lat = polygon_centroid_lonlat(v)
+        return f"{len(v)} vertices, centroid lon {lon:.3f} lat {lat:.3f}, {geodesic_area_km2(v):,.0f} km2"
+
+
+class _Source(_Kind):
+    expected = '"synthetic", a NetCDF path or glob, or a list of paths'
+
+    def coerce(self, v, base_dir=None):
+        if isinstance(v, str):
+            if not v.strip():
+                raise _Bad(self.expected)
+            return v if v == "synthetic" else _resolve(v, base_dir)
+        if isinstance(v, (list, tuple)) and v and all(isinstance(x, str) and x.strip() for x in v):
+            return tuple(_resolve(x, base_dir) for x in v)
+        raise _Bad(self.expected)
+
+    def toml(self, v):
+        if isinstance(v, str):
+            return _toml_str(v)
+        return "[" + ", ".join(_toml_str(x) for x in v) + "]"
+
+
+class _PathStr(_Kind):
+    expected = "a file path (string)"
+
+    def coerce(self, v, base_dir=None):
+        if not isinstance(v, (str, os.PathLike)) or not str(v).strip():
+            raise _Bad(self.expected)
+        return _resolve(os.fspath(v), base_dir)
+
+    def toml(self, v):
+        return _toml_str(v)
+
+
+# --------------------------------------------------------------------------------------------
+# Bounds: a check returns None when the (stored) value is fine, else the expected text, or a
+# pair (expected, got) when the value itself would not say what is wrong.
+# --------------------------------------------------------------------------------------------
+def _positive(v):
+    return None if v > 0 else "a positive number"
+
+
+def _non_negative(v):
+    return None if v >= 0 else "a number >= 0"
+
+
+def _negative(v):
+    return None if v < 0 else "a negative number"
+
+
+def _int_at_least(n):
+    def check(v):
+        return None if v >= n else f"an integer >= {n}"
+
+    return check
+
+
+def _valid_name(v):
+    if re.match(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$", v):
+        return None
+    return "a name of letters, digits, '-', '_', '.'"
+
+
+def _ascending_days(v):
+    if not v:
+        return "at least one date"
+    if any(b <= a for a, b in zip(v[:-1], v[1:], strict=True)):
+        return "dates in strictly ascending order"
+    return None
+
+
+def _aircraft_counts(v):
+    return None if all(n >= 0 for n in v) else "a list of integers >= 0"
+
+
+def _delays(v):
+    if not v or any(d < 0 for d in v) or any(b <= a for a, b in zip(v[:-1], v[1:], strict=True)):
+        return "a non-empty list of distinct integers >= 0 in ascending order"
+    return None
+
+
+def _strategy_list(v):
+    if not v:
+        return "at least one of " + ", ".join(STRATEGIES)
+    if len(set(v)) != len(v):
+        return "each strategy at most once"
+    return None
+
+
+def _valid_polygon(v):
+    import shapely
+
+    if len(set(v)) < 3:
+        return "a polygon of at least 3 distinct [lon, lat] vertices"
+    if any(not (-90.0 <= lat <= 90.0) or not (-180.0 <= lon <= 360.0) for lon, lat in v):
+        return "longitudes in [-180, 360] and latitudes in [-90, 90]"
+    poly = shapely.Polygon(v)
+    if not poly.is_valid:
+        return "a valid polygon (not self-intersecting)", shapely.is_valid_reason(poly)
+    if poly.area <= 0.0:
+        return "a polygon with a non-zero area", "zero area"
+    return None
+
+
+def _non_empty(v):
+    return None if v.strip() else "a non-empty citation"
+
+
+# --------------------------------------------------------------------------------------------
+# Field declarations
+# --------------------------------------------------------------------------------------------
+def setting(default, kind: _Kind, check=None, unit: str = "-", doc: str = "", compare: bool = True):
+    """Declare one scenario setting: default (MISSING = required), type, bounds, unit, description."""
+    md = {"kind": kind, "check": check, "unit": unit, "doc": doc}
+    if default is MISSING:
+        return field(metadata=md, compare=compare)
+    return field(default=default, metadata=md, compare=compare)
+
+
+def _specs(cls) -> list:
+    return [f for f in fields(cls) if "kind" in f.metadata]
+
+
+def _fmt_one(v) -> str:
+    if isinstance(v, np.datetime64):
+        return _iso_date(v) if v.astype("datetime64[D]") == v else _iso_utc(v)
+    if isinstance(v, (_dt.date, _dt.time)):
+        return v.isoformat()
+    if isinstance(v, dict):
+        return "a table"
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_fmt_one(x) for x in v) + "]"
+    return repr(v)
+
+
+def _fmt_got(v) -> str:
+    s = _fmt_one(v)
+    return s if len(s) <= 80 else s[:77] + "..."
+
+
+class _Section:
+    """Base of the section dataclasses: normalises each field into its stored form.
+
+    Bounds and cross-section rules are checked by :func:`validate` when the sections are put
+    together into a :class:`Scenario` (which knows the file to name in errors).
+    """
+
+    SECTION: ClassVar[str] = ""
+
+    def __post_init__(self):
+        for f in _specs(self):
+            v = getattr(self, f.name)
+            if v is None and f.default is None:
+                continue
+            try:
+                object.__setattr__(self, f.name, f.metadata["kind"].coerce(v, None))
+            except _Bad as e:
+                raise InputError(
+                    f"<{type(self).__name__}>", f"{self.SECTION}.{f.name}", e.expected, _fmt_got(v)
+                ) from None
+
+
+@dataclass(frozen=True)
+class CurrentsConfig(_Section):
+    """Where the surface currents come from."""
+
+    SECTION: ClassVar[str] = "currents"
+    source: str | tuple[str, ...] = setting(
+        "synthetic", _Source(), None, "-",
+        "currents: 'synthetic' (embedded default ocean), a NetCDF path, a glob, or a list of paths",
+    )
+    time_shift_days: float = setting(
+        0.0, _Float(), None, "d", "days added to the currents' time axis (relabels another year's data)"
+    )
+
+
+@dataclass(frozen=True)
+class SplashConfig(_Section):
+    """The splash: when targets and tracers are seeded, and the polygon they are seeded in."""
+
+    SECTION: ClassVar[str] = "splash"
+    time: np.datetime64 = setting(
+        MISSING, _DateTime(), None, "UTC", "splash time: targets and tracers are seeded then"
+    )
+    polygon: tuple[tuple[float, float], ...] = setting(
+        MISSING, _Polygon(), _valid_polygon, "deg E, deg N", "splash polygon (uniform initial probability)"
+    )
+    polygon_csv: str | None = setting(
+        None, _PathStr(), None, "file", "CSV (lat_deg, lon_deg) the polygon was read from, if any",
+        compare=False,
+    )
+
+
+@dataclass(frozen=True)
+class DriftConfig(_Section):
+    """Lagrangian drift of the tracers (density p) and targets."""
+
+    SECTION: ClassVar[str] = "drift"
+    tracers: int = setting(100000, _Int(), _int_at_least(1), "tracers", "tracers (Halton) for the density p")
+    method: str = setting("rk4", _Choice(METHODS), None, "-", "time integrator of the drift")
+    dt_s: float = setting(3600.0, _Float(), _positive, "s", "drift time step (rk45: initial, maximum step)")
+    tolerance_m: float = setting(1.0, _Float(), _positive, "m", "rk45 local error tolerance per step")
+    margin_deg: float = setting(5.0, _Float(), _non_negative, "deg", "currents box margin around all areas")
+
+
+@dataclass(frozen=True)
+class SearchConfig(_Section):
+    """Search days, fleet, daily window and the search plane."""
+
+    SECTION: ClassVar[str] = "search"
+    days: tuple[np.datetime64, ...] = setting(
+        MISSING, _List(_Date(), "a list of TOML dates such as [2014-03-28, 2014-03-29]"), _ascending_days,
+        "date (UTC)", "search days (00:00 UTC), strictly ascending",
+    )
+    aircraft: tuple[int, ...] = setting(
+        MISSING, _List(_Int(), "a list of integers"), _aircraft_counts, "aircraft", "aircraft each search day"
+    )
+    window_start_utc: str = setting("14:00", _HHMM(), None, "HH:MM UTC", "daily search window opens")
+    window_end_utc: str = setting("17:00", _HHMM(), None, "HH:MM UTC", "daily search window closes, same day")
+    speed_kmh: float = setting(380.0, _Float(), _positive, "km/h", "constant speed of every aircraft")
+    step_s: float = setting(10.0, _Float(), _positive, "s", "search time step")
+    delays_days: tuple[int, ...] = setting(
+        (0,), _List(_Int(), "a list of integers"), _delays, "d", "whole-search offsets: one run per delay"
+    )
+    grid_cells: int = setting(
+        512, _Int(), _int_at_least(16), "cells", "grid cells along the longer side of the search domain"
+    )
+    domain_margin_km: float = setting(100.0, _Float(), _non_negative, "km", "search domain margin around p")
+    strategies: tuple[str, ...] = setting(
+        STRATEGIES, _List(_Choice(STRATEGIES), "a list of strategies from: " + ", ".join(STRATEGIES)),
+        _strategy_list, "-", "search strategies compared",
+    )
+    agent_start: str = setting(
+        "density", _Choice(AGENT_STARTS), None, "-", "agents start drawn from p ('density') or 'uniform'"
+    )
+
+    @property
+    def speed_ms(self) -> float:
+        """Aircraft speed in m/s."""
+        return self.speed_kmh / 3.6
+
+    @property
+    def window_start_s(self) -> float:
+        """Window opening, seconds after 00:00 UTC."""
+        return _hhmm_s(self.window_start_utc)
+
+    @property
+    def window_end_s(self) -> float:
+        """Window closing, seconds after 00:00 UTC."""
+        return _hhmm_s(self.window_end_utc)
+
+    @property
+    def window_s(self) -> float:
+        """Length of one daily window in seconds."""
+        return self.window_end_s - self.window_start_s
+
+    def windows(self, delay_days: int = 0) -> list[tuple[np.datetime64, np.datetime64, int]]:
+        """The daily search windows, all days shifted by ``delay_days``.
+
+        Parameters
+        ----------
+        delay_days : int
+            Whole days added to every search day (d), e.g. one of ``delays_days``.
+
+        Returns
+        -------
+        list of (start, end, aircraft)
+            ``numpy.datetime64[ns]`` (UTC) and the number of aircraft that day (days with 0
+            aircraft are kept, so the list lines up with ``days``).
+        """
+        shift = np.timedelta64(int(delay_days), "D")
+        t0 = np.timedelta64(int(round(self.window_start_s)), "s")
+        t1 = np.timedelta64(int(round(self.window_end_s)), "s")
+        return [
+            ((d + shift + t0).astype("datetime64[ns]"), (d + shift + t1).astype("datetime64[ns]"), int(n))
+            for d, n in zip(self.days, self.aircraft, strict=True)
+        ]
+
+
+def _hhmm_s(s: str) -> float:
+    h, m = s.split(":")
+    return 3600.0 * int(h) + 60.0 * int(m)
+
+
+@dataclass(frozen=True)
+class SensorConfig(_Section):
+    """Detection model: P = 1 - exp(-t_in / T) within radius r."""
+
+    SECTION: ClassVar[str] = "sensor"
+    radius_m: float = setting(1500.0, _Float(), _positive, "m", "detection radius r around an aircraft")
+    detection_time_s: float = setting(2.0, _Float(), _positive, "s", "expected detection time T")
+
+
+@dataclass(frozen=True)
+class TargetsConfig(_Section):
+    """Monte-Carlo targets."""
+
+    SECTION: ClassVar[str] = "targets"
+    count: int = setting(
+        1000, _Int(), _int_at_least(1), "targets", "targets per realization, uniform in the splash polygon"
+    )
+
+
+@dataclass(frozen=True)
+class EnsembleConfig(_Section):
+    """The Monte-Carlo ensemble."""
+
+    SECTION: ClassVar[str] = "ensemble"
+    realizations: int = setting(100, _Int(), _int_at_least(1), "runs", "realizations (targets, agent starts)")
+    seed: int = setting(20140308, _Int(), _int_at_least(0), "-", "run seed; realization seeds derive from it")
+    batch: int = setting(0, _Int(), _int_at_least(0), "runs", "realizations per batch (0 = all at once)")
+
+
+@dataclass(frozen=True)
+class SteeringConfig(_Section):
+    """Spectral steering of mDSMC / DSMC agents (defaults are mDSMC's; see ``STEERING_DEFAULTS``)."""
+
+    SECTION: ClassVar[str] = "mdsmc"
+    beta: float = setting(-0.5, _Float(), _negative, "-", "Sobolev index of Lambda_k = (1 + |k|^2)^beta")
+    wavenumber_length_m: float = setting(
+        2000.0, _Float(), _non_negative, "m", "length |k| is measured in (0 = domain units, integer k)"
+    )
+    sigma_m: float = setting(3000.0, _Float(), _positive, "m", "RBF scale of the coverage footprint")
+    coverage_units: str = setting(
+        "calibrated", _Choice(COVERAGE_UNITS), None, "-", "how coverage is scaled against ln p - alpha"
+    )
+    koopman_window_s: float = setting(
+        3600.0, _Float(), _positive, "s", "Delta t of the Koopman balance, eq. 8 (mdsmc only)"
+    )
+    potential_update_s: float = setting(30.0, _Float(), _positive, "s", "interval between updates of u")
+
+    @classmethod
+    def defaults(cls, section: str) -> SteeringConfig:
+        """The default settings of ``section`` ("mdsmc" or "dsmc")."""
+        return cls(**STEERING_DEFAULTS.get(section, {}))
+
+
+#: Per-section default overrides of SteeringConfig (the paper: beta = -3/2 for DSMC).
+STEERING_DEFAULTS = {"mdsmc": {}, "dsmc": {"beta": -1.5, "wavenumber_length_m": 0.0}}
+
+
+@dataclass(frozen=True)
+class CoverageConfig(_Section):
+    """The drifting coverage."""
+
+    SECTION: ClassVar[str] = "coverage"
+    remap_s: float = setting(3600.0, _Float(), _positive, "s", "interval of coverage drift and grid rebuild")
+
+
+@dataclass(frozen=True)
+class LawnmowerConfig(_Section):
+    """Parallel-sweep plans."""
+
+    SECTION: ClassVar[str] = "lawnmower"
+    spacing_m: float = setting(
+        0.0, _Float(), _non_negative, "m", "track spacing (0 = the window's flight time covers the polygon)"
+    )
+    move_with_current: bool = setting(False, _Bool(), None, "-", "whether the plan drifts with the current")
+
+
+@dataclass(frozen=True)
+class ReportedArea(_Section):
+    """One published (or reconstructed) search area of one day: lawnmower scenario 1."""
+
+    SECTION: ClassVar[str] = "reported_areas"
+    day: np.datetime64 = setting(MISSING, _Date(), None, "date (UTC)", "the search day (one of search.days)")
+    polygon: tuple[tuple[float, float], ...] = setting(
+        MISSING, _Polygon(), _valid_polygon, "deg E, deg N", "the area searched that day"
+    )
+    source: str = setting(MISSING, _Str(), _non_empty, "-", "citation of the area (grade, or 'assumption')")
+
+
+_SECTIONS: dict[str, type] = {
+    "currents": CurrentsConfig,
+    "splash": SplashConfig,
+    "drift": DriftConfig,
+    "search": SearchConfig,
+    "sensor": SensorConfig,
+    "targets": TargetsConfig,
+    "ensemble": EnsembleConfig,
+    "mdsmc": SteeringConfig,
+    "dsmc": SteeringConfig,
+    "coverage": CoverageConfig,
+    "lawnmower": LawnmowerConfig,
+}
+_REQUIRED_SECTIONS = ("splash", "search")
+_TOP_KEYS = ("name", "description") + tuple(_SECTIONS) + ("reported_areas",)
+_TOP_DOCS = {
+    "name": "scenario name (output names carry it)",
+    "description": "one line about the scenario",
+}
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A fully resolved, validated scenario.
+
+    ``path`` is the file it came from (used in error messages); it takes no part in equality,
+    so a scenario equals itself loaded back from :func:`to_toml`.
+    """
+
+    name: str
+    description: str
+    path: str = field(compare=False)
+    currents: CurrentsConfig
+    splash: SplashConfig
+    drift: DriftConfig
+    search: SearchConfig
+    sensor: SensorConfig
+    targets: TargetsConfig
+    ensemble: EnsembleConfig
+    mdsmc: SteeringConfig
+    dsmc: SteeringConfig
+    coverage: CoverageConfig
+    lawnmower: LawnmowerConfig
+    reported_areas: tuple[ReportedArea, ...]
+
+    def __post_init__(self):
+        object.__setattr__(self, "path", str(self.path))
+        if isinstance(self.reported_areas, (list, tuple)):
+            object.__setattr__(self, "reported_areas", tuple(self.reported_areas))
+        validate(self)
+
+    def all_polygons_lonlat(self) -> list[tuple[tuple[float, float], ...]]:
+        """The splash polygon, then every reported area's polygon (for domain and currents boxes)."""
+        return [self.splash.polygon] + [r.polygon for r in self.reported_areas]
+
+    def reported_on(self, day) -> tuple[tuple[tuple[float, float], ...], ...]:
+        """Polygons of the reported areas of one search day (a date or datetime64, time ignored)."""
+        d = np.datetime64(day, "D")
+        return tuple(r.polygon for r in self.reported_areas if r.day.astype("datetime64[D]") == d)
+
+
+# --------------------------------------------------------------------------------------------
+# Validation
+# --------------------------------------------------------------------------------------------
+def _check_fields(obj, prefix: str, file: str) -> None:
+    for f in _specs(obj):
+        check = f.metadata["check"]
+        v = getattr(obj, f.name)
+        if check is None or v is None:
+            continue
+        res = check(v)
+        if res is None:
+            continue
+        expected, got = res if isinstance(res, tuple) else (res, _fmt_got(v))
+        raise InputError(file, f"{prefix}.{f.name}", expected, got)
+
+
+def validate(s: Scenario) -> None:
+    """Check every bound and every rule that spans sections; raise InputError on the first fault.
+
+    Called by ``Scenario.__post_init__``, so every Scenario that exists has passed it.
+    """
+    file = s.path
+    for key in ("name", "description"):
+        if not isinstance(getattr(s, key), str):
+            raise InputError(file, key, "a string", _fmt_got(getattr(s, key)))
+    if _valid_name(s.name):
+        raise InputError(file, "name", _valid_name(s.name), _fmt_got(s.name))
+    for name, cls in _SECTIONS.items():
+        sec = getattr(s, name)
+        if not isinstance(sec, cls):
+            raise InputError(file, name, f"a {cls.__name__}", type(sec).__name__)
+        _check_fields(sec, name, file)
+    for i, ra in enumerate(s.reported_areas):
+        if not isinstance(ra, ReportedArea):
+            raise InputError(file, f"reported_areas[{i}]", "a ReportedArea", type(ra).__name__)
+        _check_fields(ra, f"reported_areas[{i}]", file)
+
+    se, sp = s.search, s.splash
+    if len(se.aircraft) != len(se.days):
+        raise InputError(
+            file, "search.aircraft", f"one count per day in search.days ({len(se.days)} days)",
+            f"{len(se.aircraft)} count(s)",
+        )
+    if sum(se.aircraft) == 0:
+        raise InputError(
+            file, "search.aircraft", "at least one day with aircraft >= 1", _fmt_got(se.aircraft)
+        )
+    if se.window_end_s <= se.window_start_s:
+        raise InputError(
+            file, "search.window_end_utc", f"a time after search.window_start_utc ({se.window_start_utc})",
+            _fmt_got(se.window_end_utc),
+        )
+    splash_day = sp.time.astype("datetime64[D]")
+    if se.days[0] < splash_day:
+        raise InputError(
+            file, "search.days", f"dates on or after the splash date {_iso_date(splash_day)}",
+            _iso_date(se.days[0]),
+        )
+    first_open = se.windows(min(se.delays_days))[0][0]
+    if first_open < sp.time:
+        raise InputError(
+            file, "search.window_start_utc",
+            f"a first search window opening after splash.time {_iso_utc(sp.time)}",
+            f"a first window at {_iso_utc(first_open)}",
+        )
+    days = set(se.days)
+    for i, ra in enumerate(s.reported_areas):
+        if ra.day not in days:
+            raise InputError(
+                file, f"reported_areas[{i}].day",
+                "one of search.days (" + ", ".join(_iso_date(d) for d in se.days) + ")", _iso_date(ra.day),
+            )
+    if "lawnmower-reported" in se.strategies:
+        have = {ra.day for ra in s.reported_areas}
+        for d, n in zip(se.days, se.aircraft, strict=True):
+            if n > 0 and d not in have:
+                raise InputError(
+                    file, "search.strategies",
+                    "a [[reported_areas]] entry for every search day when 'lawnmower-reported' is used",
+                    f"none for {_iso_date(d)}",
+                )
+
+
+# --------------------------------------------------------------------------------------------
+# Building from a TOML-like dict
+# --------------------------------------------------------------------------------------------
+def _read_polygon_csv(path: str, file: str) -> tuple[tuple[float, float], ...]:
+    if not os.path.isfile(path):
+        raise InputError(
+            file, "splash.polygon_csv", "an existing CSV file with columns lat_deg, lon_deg", path
+        )
+    try:
+        with open(path, newline="", encoding="utf-8") as fh:
+            reader = csv.DictReader(fh)
+            cols = reader.fieldnames or []
+            if "lat_deg" not in cols or "lon_deg" not in cols:
+                raise InputError(path, "columns", "columns lat_deg and lon_deg", ", ".join(cols) or "none")
+            pts = []
+            for i, row in enumerate(reader, start=2):
+                try:
+                    pts.append([float(row["lon_deg"]), float(row["lat_deg"])])
+                except (TypeError, ValueError):
+                    raise InputError(
+                        path, f"line {i}", "numbers in lat_deg and lon_deg", _fmt_got(list(row.values()))
+                    ) from None
+    except (OSError, UnicodeDecodeError, csv.Error) as e:
+        raise InputError(path, "splash.polygon_csv", "a readable CSV file", str(e)) from None
+    return tuple(pts)
+
+
+def _coerce_field(f, value, file: str, key: str, base_dir: Path | None):
+    try:
+        return f.metadata["kind"].coerce(value, base_dir)
+    except _Bad as e:
+        raise InputError(file, key, e.expected, _fmt_got(value)) from None
+
+
+def _section(cls, name: str, table, file: str, base_dir: Path | None, defaults: dict | None = None):
+    if not isinstance(table, dict):
+        raise InputError(file, name, f"a table [{name.split('[')[0]}]", _fmt_got(table))
+    specs = {f.name: f for f in _specs(cls)}
+    for key in table:
+        if key not in specs:
+            raise InputError(
+                file, f"{name}.{key}", "one of the known keys: " + ", ".join(specs), _fmt_got(key)
+            )
+    kwargs = {}
+    for key, f in specs.items():
+        if key in table:
+            kwargs[key] = _coerce_field(f, table[key], file, f"{name}.{key}", base_dir)
+        elif defaults and key in defaults:
+            kwargs[key] = defaults[key]
+        elif f.default is MISSING:
+            raise InputError(file, f"{name}.{key}", f.metadata["kind"].expected + " (required)", "nothing")
+    return cls(**kwargs)
+
+
+def _build(raw: dict, file: str, base_dir: Path | None) -> Scenario:
+    for key in raw:
+        if key not in _TOP_KEYS:
+            raise InputError(file, key, "one of the known keys: " + ", ".join(_TOP_KEYS), _fmt_got(key))
+    if "name" not in raw:
+        raise InputError(file, "name", "a string (required)", "nothing")
+    top = {}
+    for key in ("name", "description"):
+        v = raw.get(key, "")
+        if not isinstance(v, str):
+            raise InputError(file, key, "a string", _fmt_got(v))
+        top[key] = v
+    for name in _REQUIRED_SECTIONS:
+        if name not in raw:
+            raise InputError(file, name, f"a [{name}] table (required)", "nothing")
+
+    splash = raw["splash"]
+    if isinstance(splash, dict) and "polygon_csv" in splash:
+        if "polygon" in splash:
+            raise InputError(
+                file, "splash.polygon_csv", "exactly one of splash.polygon and splash.polygon_csv", "both"
+            )
+        csv_path = _coerce_field(
+            next(f for f in _specs(SplashConfig) if f.name == "polygon_csv"),
+            splash["polygon_csv"], file, "splash.polygon_csv", base_dir,
+        )
+        splash = dict(splash, polygon_csv=csv_path, polygon=_read_polygon_csv(csv_path, file))
+    elif isinstance(splash, dict) and "polygon" not in splash:
+        raise InputError(
+            file, "splash.polygon", "a list of [lon, lat] pairs, or splash.polygon_csv (one is required)",
+            "nothing",
+        )
+
+    sections = {}
+    for name, cls in _SECTIONS.items():
+        table = splash if name == "splash" else raw.get(name, {})
+        sections[name] = _section(cls, name, table, file, base_dir, STEERING_DEFAULTS.get(name))
+
+    areas = raw.get("reported_areas", [])
+    if not isinstance(areas, (list, tuple)):
+        raise InputError(file, "reported_areas", "an array of tables [[reported_areas]]", _fmt_got(areas))
+    reported = []
+    for i, t in enumerate(areas):
+        if isinstance(t, ReportedArea):
+            t = {f.name: getattr(t, f.name) for f in _specs(ReportedArea)}
+        reported.append(_section(ReportedArea, f"reported_areas[{i}]", t, file, base_dir))
+    return Scenario(path=file, reported_areas=tuple(reported), **top, **sections)
+
+
+def _loads(data: bytes, file: str, base_dir: Path | None) -> Scenario:
+    try:
+        raw = tomllib.loads(data.decode("utf-8"))
+    except UnicodeDecodeError as e:
+        raise InputError(file, "toml", "valid TOML (UTF-8 text)", str(e)) from None
+    except tomllib.TOMLDecodeError as e:
+        raise InputError(file, "toml", "valid TOML", str(e)) from None
+    try:
+        return _build(raw, file, base_dir)
+    except InputError:
+        raise
+    except Exception as e:  # noqa: BLE001 - a bad file must never surface as a traceback
+        raise InputError(file, "toml", "a valid scenario", f"{type(e).__name__}: {e}") from e
+
+
+# --------------------------------------------------------------------------------------------
+# Public API
+# --------------------------------------------------------------------------------------------
+def _shipped_resource(name: str):
+    return importlib.resources.files("tisearch.scenarios").joinpath(f"{name}.toml")
+
+
+def load_scenario(name_or_path) -> Scenario:
+    """Load a shipped scenario by name (see ``SHIPPED``) or a scenario file by path.
+
+    Parameters
+    ----------
+    name_or_path : str or os.PathLike
+        A name in ``SHIPPED`` or the path of a ``.toml`` file.
+
+    Raises
+    ------
+    InputError
+        For a missing or unreadable file, malformed TOML and every invalid setting.
+    """
+    if isinstance(name_or_path, str) and name_or_path in SHIPPED:
+        res = _shipped_resource(name_or_path)
+        file = str(res)
+        try:
+            data = res.read_bytes()
+        except OSError as e:
+            raise InputError(file, "scenario", "a readable shipped scenario file", str(e)) from None
+        base = Path(file).parent if os.path.isfile(file) else None
+        return _loads(data, file, base)
+    if not isinstance(name_or_path, (str, os.PathLike)):
+        raise InputError("<scenario>", "scenario", "a scenario name or a path", _fmt_got(name_or_path))
+    p = Path(name_or_path)
+    if not p.is_file():
+        raise InputError(
+            str(p), "scenario", "an existing .toml file or a shipped scenario (" + ", ".join(SHIPPED) + ")",
+            "no such file",
+        )
+    try:
+        data = p.read_bytes()
+    except OSError as e:
+        raise InputError(str(p), "scenario", "a readable file", str(e)) from None
+    return _loads(data, str(p), p.resolve().parent)
+
+
+def list_scenarios() -> list[tuple[str, str]]:
+    """(name, description) of every shipped scenario."""
+    return [(name, load_scenario(name).description) for name in SHIPPED]
+
+
+def _to_raw(s: Scenario) -> dict:
+    raw: dict[str, Any] = {"name": s.name, "description": s.description}
+    for name in _SECTIONS:
+        sec = getattr(s, name)
+        raw[name] = {f.name: getattr(sec, f.name) for f in _specs(sec) if getattr(sec, f.name) is not None}
+    raw["splash"].pop("polygon_csv", None)  # the polygon itself is carried
+    raw["reported_areas"] = [{f.name: getattr(r, f.name) for f in _specs(r)} for r in s.reported_areas]
+    return raw
+
+
+def with_overrides(scenario: Scenario, **changes) -> Scenario:
+    """A copy of ``scenario`` with some settings changed, validated again.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    **changes
+        Dotted keys (``**{"ensemble.realizations": 4}``; ``ensemble__realizations=4`` also works)
+        or top-level ``name``, ``description``, ``reported_areas``. Relative paths among the new
+        values are taken relative to the current directory.
+
+    Raises
+    ------
+    InputError
+        Naming the scenario's file and the dotted key, for unknown keys and invalid values.
+    """
+    raw = _to_raw(scenario)
+    for key, value in changes.items():
+        dotted = key.replace("__", ".")
+        parts = dotted.split(".")
+        if len(parts) == 1:
+            raw[dotted] = list(value) if dotted == "reported_areas" else value
+        elif len(parts) == 2:
+            sec, k = parts
+            if sec not in _SECTIONS:
+                raise InputError(
+                    scenario.path, dotted, "a key of one of the sections: " + ", ".join(_SECTIONS)
+                )
+            raw[sec] = dict(raw[sec])
+            raw[sec][k] = value
+            if sec == "splash" and k == "polygon_csv":
+                raw[sec].pop("polygon", None)
+        else:
+            raise InputError(scenario.path, dotted, "a key 'section.name'", _fmt_got(key))
+    return _build(raw, scenario.path, Path.cwd())
+
+
+def to_toml(scenario: Scenario) -> str:
+    """The resolved settings as TOML text; loading it gives back an equal Scenario."""
+    out = [
+        f"# Resolved settings of scenario {scenario.name!r} (from {scenario.path}).",
+        f"name = {_toml_str(scenario.name)}",
+        f"description = {_toml_str(scenario.description)}",
+    ]
+    for name in _SECTIONS:
+        sec = getattr(scenario, name)
+        out += ["", f"[{name}]"]
+        for f in _specs(sec):
+            v = getattr(sec, f.name)
+            if f.name == "polygon_csv":
+                if v is not None:
+                    out.append(f"# polygon read from {v}")
+                continue
+            out.append(f"{f.name} = {f.metadata['kind'].toml(v)}")
+    for r in scenario.reported_areas:
+        out += ["", "[[reported_areas]]"]
+        out += [f"{f.name} = {f.metadata['kind'].toml(getattr(r, f.name))}" for f in _specs(r)]
+    return "\n".join(out) + "\n"
+
+
+def _show_line(key: str, value: str, unit: str, doc: str, indent: str = "  ") -> str:
+    return f"{indent}{key:<20} = {value:<34} [{unit}]  {doc}"
+
+
+def show(scenario: Scenario) -> str:
+    """Every resolved value with its unit and a one-line description (polygons summarised)."""
+    s = scenario
+    lines = [
+        f"scenario {s.name}  ({s.path})",
+        _show_line("name", _toml_str(s.name), "-", _TOP_DOCS["name"]),
+        _show_line("description", _toml_str(s.description), "-", _TOP_DOCS["description"]),
+    ]
+    for name in _SECTIONS:
+        sec = getattr(s, name)
+        lines += ["", f"[{name}]"]
+        for f in _specs(sec):
+            v = getattr(sec, f.name)
+            text = "(none)" if v is None else f.metadata["kind"].text(v)
+            lines.append(_show_line(f.name, text, f.metadata["unit"], f.metadata["doc"]))
+        if name == "search":
+            se = s.search
+            lines.append(_show_line("speed_ms", f"{se.speed_ms:.3f}", "m/s", "(derived) aircraft speed"))
+            for delay in se.delays_days:
+                w = se.windows(delay)
+                lines.append(
+                    _show_line(
+                        f"windows +{delay} d", f"{_iso_utc(w[0][0])} .. {_iso_utc(w[-1][1])}", "UTC",
+                        f"(derived) {len(w)} windows of {se.window_s / 3600:.2f} h, "
+                        f"{sum(n for *_, n in w)} aircraft-windows",
+                    )
+                )
+    lines += ["", f"[[reported_areas]]  ({len(s.reported_areas)})"]
+    for i, r in enumerate(s.reported_areas):
+        lines.append(f"  #{i}")
+        for f in _specs(r):
+            lines.append(
+                _show_line(f.name, f.metadata["kind"].text(getattr(r, f.name)), f.metadata["unit"],
+                           f.metadata["doc"], indent="    ")
+            )
+    return "\n".join(lines) + "\n"
+
+
+# --------------------------------------------------------------------------------------------
+# Geometry helpers (also used by show)
+# --------------------------------------------------------------------------------------------
+def geodesic_area_km2(polygon) -> float:
+    """Area of a lon/lat polygon on the WGS84 ellipsoid (geodesic edges), in km2."""
+    from pyproj import Geod
+
+    lon = [p[0] for p in polygon]
+    lat = [p[1] for p in polygon]
+    area, _ = Geod(ellps="WGS84").polygon_area_perimeter(lon, lat)
+    return abs(area) / 1e6
+
+
+def polygon_centroid_lonlat(polygon) -> tuple[float, float]:
+    """Area centroid (lon, lat) of a polygon, computed in a local equal-area projection."""
+    import shapely
+    from pyproj import Transformer
+
+    lon = np.array([p[0] for p in polygon])
+    lat = np.array([p[1] for p in polygon])
+    crs = f"+proj=laea +lat_0={lat.mean()} +lon_0={lon.mean()} +ellps=WGS84 +units=m"
+    fwd = Transformer.from_crs("EPSG:4326", crs, always_xy=True)
+    x, y = fwd.transform(lon, lat)
+    c = shapely.Polygon(np.column_stack([x, y])).centroid
+    clon, clat = fwd.transform(c.x, c.y, direction="INVERSE")
+    return float(clon), float(clat)
