@@ -34,8 +34,9 @@ class Particles:
 
     def __post_init__(self):
         dtype = backend.current().dtype
-        self.x = np.ascontiguousarray(np.asarray(self.x, dtype=dtype).ravel())
-        self.y = np.ascontiguousarray(np.asarray(self.y, dtype=dtype).ravel())
+        # always a private copy: kernels advance positions in place
+        self.x = np.array(self.x, dtype=dtype, copy=True).ravel()
+        self.y = np.array(self.y, dtype=dtype, copy=True).ravel()
         if self.x.shape != self.y.shape:
             raise ValueError("x and y must have the same number of particles")
         if self.state is None:
