@@ -189,6 +189,10 @@ def test_found_targets_are_green_crosses_where_the_drift_puts_them(ds):
     # Crosses are at least 5 px across.
     rows, cols = np.nonzero(green[b0])
     assert np.ptp(rows) >= 5 and np.ptp(cols) >= 5
+    # At night, 50 min from the nearest stored target positions, the cross is where the drift is.
+    night = render.render_frame(ds, at("02:10"), 0, SIZE, cache)
+    c, r = (int(np.rint(v)) for v in render.panel_transform(ds, SIZE, 0, cache)(*target_pos(0, at("02:10"))))
+    assert is_colour(night[r - 1:r + 2, c - 1:c + 2], render.FOUND_COLOUR).any()
     # Before its detection time the same target is not green.
     early = render.render_frame(ds, at("01:03"), 0, SIZE, cache)
     c, r = (int(np.rint(v)) for v in render.panel_transform(ds, SIZE, 0, cache)(*target_pos(0, at("01:03"))))

@@ -103,6 +103,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--speed", type=float, default=600.0, help="simulated seconds per video second in windows")
     p.add_argument("--size", default="1280x720")
     p.add_argument("--frames", default=None, help="also write PNG frames into this folder")
+    p.add_argument("--h264", action="store_true",
+                   help="re-encode to H.264 with imageio-ffmpeg when OpenCV cannot write it (browsers need it)")
     return ap
 
 
@@ -213,7 +215,8 @@ def cmd_render(args):
     from tisearch.render import render_video
 
     info = render_video(args.results, args.out, realization=args.realization, fps=args.fps, speed=args.speed,
-                        size=_size(args.size), frames_dir=args.frames, log=_log)
+                        size=_size(args.size), frames_dir=args.frames, log=_log,
+                        transcode_h264=args.h264)
     _log(f"wrote {info['path']}: {info['frames']} frames at {info['fps']} fps, {info['size']}, {info['codec']}")
     return 0
 

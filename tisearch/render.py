@@ -108,6 +108,9 @@ def frame_times(ds: xr.Dataset, fps: float, speed: float, night_seconds: float =
         raise InputError(src, "speed", "positive simulated seconds per video second", speed)
     if not (np.isfinite(night_seconds) and night_seconds >= 0):
         raise InputError(src, "night_seconds", "a non-negative number of video seconds", night_seconds)
+    for name in ("time", "day", "window_end"):
+        if name not in ds.variables:
+            raise InputError(src, name, "a variable of the results.nc schema", "missing")
     ws, we = _windows_ns(ds, src)
     t0 = int(np.asarray(ds["time"].values, "datetime64[ns]").astype(np.int64)[0])
     step = max(1, round(speed / fps * 1e9))  # ns of simulated time per frame in a window
@@ -270,7 +273,9 @@ def render_video(
                 img = scene.render(float(ts))
                 writer.write(img)
                 if frames_dir is not None:
-                    cv2.imwrite(str(frames_dir / f"frame_{k:06d}.png"), img)
+                    png = frames_dir / f"frame_{k:06d}.png"
+                    if not cv2.imwrite(str(png), img):
+                        raise InputError(str(png), "--frames", "a writable directory", "write failed")
             writer.release()
             writer = None
             if tmp.stat().st_size == 0:
@@ -708,7 +713,9 @@ class _Scene:
             for name in ("reported_polygon", "hull_polygon", "matched_polygon"):
                 rings = []
                 if name in ds.variables:
-                    for ring in _wkt_rings(str(ds[name].values[i])):
+                    wkt = ds[name].values[i]
+                    wkt = wkt.decode() if isinstance(wkt, bytes) else str(wkt)
+                    for ring in _wkt_rings(wkt):
                         c, r = lay.to_map(ring[:, 0], ring[:, 1])
                         rings.append(np.rint(np.column_stack([c, r])).astype(np.int32))
                 entry[name] = rings
@@ -716,10 +723,17 @@ class _Scene:
         return out
 
     def _log_range(self) -> tuple[float, float]:
-        """Fixed log10 colour range (km-2) for the whole video, so frames compare."""
-        vmax, n = 0.0, self.density.shape[0]
-        for i in range(0, n, 16):  # in slices: a full run's densities need not fit in memory
-            blk = np.asarray(self.density[i:i + 16].values, float)
+        """Fixed log10 colour range (km-2) for the whole video, so frames compare.
+
+        Only densities the video can show count: one stored from the splash, far more
+        concentrated, would otherwise leave every search day near the bottom of the scale.
+        """
+        d = self.dt_dens
+        i0 = max(0, int(np.searchsorted(d, min(self.ts[0], self.ws[0]), side="right")) - 1)
+        i1 = int(np.searchsorted(d, self.we[-1], side="left")) + 1
+        vmax = 0.0
+        for i in range(i0, min(i1, d.size), 16):  # in slices: a run's densities need not fit in memory
+            blk = np.asarray(self.density[i:min(i + 16, i1)].values, float)
             if blk.size:
                 vmax = max(vmax, float(np.nanmax(np.where(np.isfinite(blk), blk, 0.0))))
         if vmax <= 0:
