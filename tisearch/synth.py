@@ -546,6 +546,7 @@ def _write_header(nc, lon, lat, hours, n_t, *, box, seed, step_h, res_deg) -> No
         "synthetic": "yes",
         "tisearch_synthetic_format": np.int32(FORMAT_VERSION),
         "seed": np.int64(seed),
+        "fingerprint": _fingerprint(seed),
         "box": np.array(box, dtype="f8"),
         "step_hours": float(step_h),
         "resolution_degrees": float(res_deg),
@@ -562,6 +563,20 @@ def _write_header(nc, lon, lat, hours, n_t, *, box, seed, step_h, res_deg) -> No
 
 
 # ----------------------------------------------------------------------------- cache
+
+
+def _fingerprint(seed: int = DEFAULT_SEED) -> str:
+    """Short hash of the parameters that shape the flow, so a cache written by other settings is
+    regenerated instead of reused (bump FORMAT_VERSION when a formula changes)."""
+    import hashlib
+
+    params = (
+        FORMAT_VERSION, int(seed), WORLD, EDDY_DENSITY_PER_M2, LIFE_MIN_S, LIFE_MAX_S, GROW, BLOCK_S,
+        EAST_MARGIN_DEG, RADIUS_MIN_M, RADIUS_MAX_M, VMAX_MIN, VMAX_MAX, WEST_MIN, WEST_MAX,
+        MERIDIONAL_DRIFT, EDDY_REACH, JET_LAT_DEG, JET_SPEED, JET_WIDTH_M, JET_MODES, FRONT_EPS,
+        FRONT_DELTA, JET_CONVERGENCE_EPS, BACKGROUND_U, BACKGROUND_V, BACKGROUND_LAT_DEG,
+    )
+    return hashlib.sha256(repr(params).encode()).hexdigest()[:16]
 
 
 def default_path() -> pathlib.Path:
@@ -583,13 +598,16 @@ def _is_complete(path: pathlib.Path) -> bool:
         import netCDF4
 
         with netCDF4.Dataset(path) as nc:
-            return int(getattr(nc, "tisearch_synthetic_format", -1)) == FORMAT_VERSION
+            return (int(getattr(nc, "tisearch_synthetic_format", -1)) == FORMAT_VERSION
+                    and getattr(nc, "fingerprint", "") == _fingerprint())
     except OSError:
         return False
 
 
 def ensure_default(progress=None) -> pathlib.Path:
     """The default synthetic ocean file, generated on first use and reused after.
+
+    A file whose format version or parameter fingerprint differs from this code's is regenerated.
 
     Two processes (or threads) that race take turns on a lock file beside the cache; the loser
     finds the file complete and reuses it. Without ``fcntl`` (Windows) both may generate, but
@@ -692,12 +710,15 @@ def coarsen_like_cmems(path_or_ds, deg: float = 1.0, days: float = 5):
     """
     import xarray as xr
 
-    ds = path_or_ds if isinstance(path_or_ds, xr.Dataset) else xr.open_dataset(path_or_ds)
+    if not isinstance(path_or_ds, xr.Dataset):
+        with xr.open_dataset(path_or_ds) as ds:
+            return coarsen_like_cmems(ds.load(), deg=deg, days=days)
+    ds = path_or_ds
     names = [("water_u", "water_v"), ("uo", "vo")]
     pair = next((p for p in names if p[0] in ds and p[1] in ds), None)
     if pair is None:
-        raise InputError(path_or_ds if not isinstance(path_or_ds, xr.Dataset) else "dataset",
-                         "variables", "water_u/water_v or uo/vo", sorted(ds.data_vars))
+        raise InputError(ds.encoding.get("source", "dataset"), "variables", "water_u/water_v or uo/vo",
+                         sorted(ds.data_vars))
     out = []
     for name in pair:
         da = ds[name]

@@ -1,0 +1,307 @@
+"""Search engine oracles: Koopman, potential, coverage units, detection, steering."""
+
+import numpy as np
+import pytest
+
+from tisearch import backend
+
+V = 380 / 3.6
+
+
+@pytest.fixture(autouse=True)
+def f64():
+    backend.init("cpu", "f64")
+
+
+# ----------------------------------------------------------------------------- Koopman (eq. 7-8)
+
+
+def test_alpha_against_brute_force():
+    from tisearch.koopman import KoopmanBalance
+
+    rng = np.random.default_rng(1)
+    lnp = np.log(rng.gamma(2.0, 1.0, 500) * 1e-9)
+    dA = 4e6
+    kb = KoopmanBalance(lnp, dA)
+    efforts = np.array([1e3, 1e7, 3e8, 5e9])
+    alphas = kb.alpha(efforts)
+    grid = np.linspace(lnp.min() - 40, lnp.max(), 400001)
+    f = np.maximum(lnp[None, :] - grid[:, None], 0.0).sum(axis=1) * dA if False else None  # noqa: F841
+    for e, a in zip(efforts, alphas, strict=True):
+        # brute force: bisection on the definition, to machine precision
+        lo, hi = lnp.min() - 1e3, lnp.max()
+        for _ in range(200):
+            mid = 0.5 * (lo + hi)
+            if np.maximum(lnp - mid, 0).sum() * dA > e:
+                lo = mid
+            else:
+                hi = mid
+        assert abs(a - 0.5 * (lo + hi)) < 1e-9 * max(1.0, abs(a))
+        assert abs(np.maximum(lnp - a, 0).sum() * dA - e) < 1e-9 * e
+
+
+def test_koopman_optimal_pod_gaussian_closed_form():
+    from tisearch.koopman import KoopmanBalance, optimal_detection_gaussian
+
+    s = 20e3
+    n, dx = 400, 500.0
+    x = (np.arange(n) - n / 2 + 0.5) * dx
+    xx, yy = np.meshgrid(x, x)
+    p = np.exp(-(xx**2 + yy**2) / (2 * s**2)) / (2 * np.pi * s**2)
+    lnp = np.log(p)
+    kb = KoopmanBalance(lnp, dx * dx)
+    for effort in (1e8, 1e9, 5e9):
+        c = kb.optimal_coverage(lnp, effort)
+        assert abs(c.sum() * dx * dx - effort) < 1e-6 * effort
+        pod = float((p * (1 - np.exp(-c))).sum() * dx * dx)
+        assert abs(pod - optimal_detection_gaussian(effort, s)) < 2e-3
+
+
+# ----------------------------------------------------------------------------- potential (eq. 10)
+
+
+@pytest.mark.parametrize("length", [0.0, 2000.0])
+def test_potential_of_single_cosine_mode(length):
+    from tisearch.potential import sobolev_potential, sobolev_weights
+
+    ny, nx, dx = 48, 64, 3000.0
+    W, H = nx * dx, ny * dx
+    lam = sobolev_weights(ny, nx, W, H, -0.5, length)
+    j, i = np.meshgrid(np.arange(ny), np.arange(nx), indexing="ij")
+    for ky, kx in [(0, 0), (3, 5), (11, 2)]:
+        mode = np.cos(np.pi * kx * (i + 0.5) / nx) * np.cos(np.pi * ky * (j + 0.5) / ny)
+        u = sobolev_potential(mode[None], lam)[0]
+        if length > 0:
+            k2 = (length * np.pi) ** 2 * ((kx / W) ** 2 + (ky / H) ** 2)
+        else:
+            k2 = kx**2 + ky**2
+        assert np.allclose(u, (1 + k2) ** -0.5 * mode, atol=1e-12)
+
+
+def test_taichi_dct_potential_agrees_with_scipy():
+    backend.init("cpu", "f32")
+    from tisearch.potential import SobolevPotential, sobolev_weights
+
+    rng = np.random.default_rng(0)
+    s = rng.random((3, 64, 32)).astype(np.float32)
+    lam = sobolev_weights(64, 32, 1e5, 2e5, -1.5, 0.0, dtype=np.float32)
+    a = SobolevPotential(lam, use_taichi=False)(s)
+    b = SobolevPotential(lam, use_taichi=True, batch=3)(s)
+    assert np.max(np.abs(a - b)) < 1e-5 * np.max(np.abs(a))
+
+
+# ----------------------------------------------------------------------------- coverage units (eq. 2-6)
+
+
+def test_sweep_widths():
+    from tisearch.sensor import (calibrated_rate, literal_rate, pass_detection_probability,
+                                 sweep_width_detection, sweep_width_model)
+
+    w = sweep_width_detection(1500.0, V, 2.0)
+    # closed form: integral of 1 - exp(-2 sqrt(r^2 - d^2) / (v T)) by a fine Riemann sum
+    d = np.linspace(-1500, 1500, 200001)
+    assert abs(w - np.trapezoid(pass_detection_probability(d, 1500.0, V, 2.0), d)) < 0.5
+    assert 2900 < w < 3000  # "a little under 2r"
+    lit = sweep_width_model(literal_rate(1500.0, 2.0), 3000.0, V)
+    assert lit > 3.5 * w  # the paper's literal units: the model believes in a ~11 km swath
+    q = calibrated_rate(1500.0, V, 2.0, 3000.0)
+    assert abs(sweep_width_model(q, 3000.0, V) - w) < 1e-3
+
+
+def _splat(segments, grid, rate_dt, sigma=3000.0):
+    from tisearch.kernels import search as ks
+    from tisearch.sensor import RBF_SUPPORT
+
+    n = len(segments)
+    a = np.asarray(segments, float)
+    cov = np.zeros((1, grid.ny, grid.nx))
+    dep = np.zeros(1)
+    w = np.full((1, n), rate_dt)
+    ks.splat_agent_segments(cov, a[None, :, 0].copy(), a[None, :, 1].copy(), a[None, :, 2].copy(),
+                            a[None, :, 3].copy(), w, np.ones((1, n), np.int32), dep, *grid.params(), sigma,
+                            RBF_SUPPORT)
+    return cov[0], dep[0]
+
+
+def test_coverage_integral_is_effort_even_at_the_edge():
+    from tisearch.plane import Grid
+
+    g = Grid(0.0, 0.0, 1000.0, 100, 80)
+    q, dt = 3.7e5, 10.0
+    segs = [(10e3, 10e3, 30e3, 50e3), (1e3, 40e3, 1e3, 70e3), (99e3, 79e3, 90e3, 70e3)]  # two graze the edge
+    cov, dep = _splat(segs, g, q * dt)
+    assert abs(cov.sum() * g.cell_area - 3 * q * dt) < 1e-9 * 3 * q * dt
+    assert abs(dep - 3 * q * dt) < 1e-6
+
+
+def test_grid_sweep_width_equals_detection_model():
+    """A long straight pass splatted on the grid: integral across it of 1 - exp(-c) equals W."""
+    from tisearch.plane import Grid
+    from tisearch.sensor import calibrated_rate, sweep_width_detection
+
+    g = Grid(0.0, 0.0, 500.0, 200, 120)
+    q = calibrated_rate(1500.0, V, 2.0, 3000.0)
+    # 100 km pass along x at y = 30 km, split into 1-km segments as the engine lays them
+    xs = np.arange(0.0, 100e3, 1000.0)
+    segs = [(x, 30e3, x + 1000.0, 30e3) for x in xs]
+    cov, _ = _splat(segs, g, q * 1000.0 / V)
+    mid = cov[:, 100]  # x = 50 km, far from the ends
+    w_grid = float((1 - np.exp(-mid)).sum() * g.dx)
+    assert abs(w_grid - sweep_width_detection(1500.0, V, 2.0)) < 0.02 * 2985
+
+
+# ----------------------------------------------------------------------------- detection
+
+
+def _detect(targets_xy, seg_a, seg_b, dt, radius=1500.0, T=2.0, thresholds=None, t_targets_end=None):
+    from tisearch.kernels import search as ks
+
+    t = np.asarray(targets_xy, float)
+    M = t.shape[0]
+    t1 = t if t_targets_end is None else np.asarray(t_targets_end, float)
+    a, b = np.asarray(seg_a, float), np.asarray(seg_b, float)
+    A = a.shape[0]
+    exposure = np.zeros((1, M))
+    thr = np.full((1, M), 1e30) if thresholds is None else np.asarray(thresholds, float)[None]
+    det = np.full((1, M), -1.0)
+    ks.detect(t[None, :, 0].copy(), t[None, :, 1].copy(), t1[None, :, 0].copy(), t1[None, :, 1].copy(),
+              a[None, :, 0].copy(), a[None, :, 1].copy(), b[None, :, 0].copy(), b[None, :, 1].copy(),
+              np.ones((1, A), np.int32), exposure, thr, det, 0.0, dt, radius, T)
+    return exposure[0], det[0]
+
+
+def test_straight_pass_exposure_closed_form():
+    d = np.array([0.0, 500.0, 1000.0, 1400.0, 1499.0, 1600.0])
+    targets = np.stack([np.full(d.size, 50e3), d], axis=1)
+    L = 100e3
+    exp_, _ = _detect(targets, [(0.0, 0.0)], [(L, 0.0)], L / V)
+    chord = 2 * np.sqrt(np.clip(1500.0**2 - d**2, 0, None))
+    assert np.allclose(exp_, chord / (V * 2.0), rtol=1e-9, atol=1e-12)
+    # the detection probability of the pass: 1 - exp(-exposure) against the closed form
+    from tisearch.sensor import pass_detection_probability
+
+    assert np.allclose(1 - np.exp(-exp_), pass_detection_probability(d, 1500.0, V, 2.0))
+
+
+def test_detection_independent_of_step_size():
+    rng = np.random.default_rng(4)
+    targets = np.stack([rng.uniform(0, 60e3, 300), rng.uniform(-3e3, 3e3, 300)], axis=1)
+    path = np.array([[0.0, 0.0], [20e3, 1e3], [40e3, -1e3], [60e3, 0.0]])
+    res = []
+    for sub in (1, 7):
+        e = np.zeros(300)
+        for k in range(3):
+            for s in range(sub):
+                a = path[k] + (path[k + 1] - path[k]) * s / sub
+                b = path[k] + (path[k + 1] - path[k]) * (s + 1) / sub
+                dt = np.linalg.norm(b - a) / V
+                ex, _ = _detect(targets, [a], [b], dt)
+                e += ex
+        res.append(e)
+    assert np.allclose(res[0], res[1], rtol=1e-9, atol=1e-12)
+
+
+def test_detection_probability_monte_carlo():
+    """Exp(1) thresholds give P = 1 - exp(-t_in / T): the detected fraction at offset d."""
+    rng = np.random.default_rng(7)
+    M, d = 20000, 1100.0
+    targets = np.stack([np.full(M, 50e3), np.full(M, d)], axis=1)
+    thr = rng.exponential(1.0, M)
+    _, det = _detect(targets, [(0.0, 0.0)], [(100e3, 0.0)], 100e3 / V, thresholds=thr)
+    p = 1 - np.exp(-2 * np.sqrt(1500.0**2 - d**2) / (V * 2.0))
+    frac = np.mean(det >= 0)
+    assert abs(frac - p) < 4 * np.sqrt(p * (1 - p) / M)
+    # detection times lie within the time the target is inside the disc
+    t_in0 = (50e3 - np.sqrt(1500.0**2 - d**2)) / V
+    t_in1 = (50e3 + np.sqrt(1500.0**2 - d**2)) / V
+    hit = det[det >= 0]
+    assert hit.min() >= t_in0 - 1e-9 and hit.max() <= t_in1 + 1e-9
+
+
+def test_moving_target_relative_motion():
+    """Target drifting with the agent stays at a fixed offset: exposure = full step time / T."""
+    dt = 600.0
+    a, b = (0.0, 0.0), (V * dt, 0.0)
+    exp_, _ = _detect([(0.0, 1000.0)], [a], [b], dt, t_targets_end=[(V * dt, 1000.0)])
+    assert abs(exp_[0] - dt / 2.0) < 1e-9
+
+
+def test_lawnmower_rectangle_detects_analytic_fraction():
+    """Parallel tracks spaced S > 2r over uniform static targets: fraction = W / S."""
+    import shapely
+
+    from tisearch import lawnmower as lm
+    from tisearch.sensor import sweep_width_detection
+
+    S = 4000.0
+    rect = shapely.box(0, 0, 80e3, 40e3)
+    tracks = lm.parallel_tracks(rect, S, 0.0)
+    rng = np.random.default_rng(11)
+    M = 40000
+    # targets inside the swept band, away from the turns at the ends
+    targets = np.stack([rng.uniform(5e3, 75e3, M), rng.uniform(0, 40e3, M)], axis=1)
+    thr = rng.exponential(1.0, M)
+    a = np.array([t[0] for t in tracks])
+    b = np.array([t[1] for t in tracks])
+    # all tracks at once as separate agents: the same exposure as flying them in sequence
+    _, det = _detect(targets, a, b, 80e3 / V, thresholds=thr)
+    expected = sweep_width_detection(1500.0, V, 2.0) / S
+    frac = np.mean(det >= 0)
+    assert abs(frac - expected) < 4 * np.sqrt(expected * (1 - expected) / M)
+
+
+# ----------------------------------------------------------------------------- agents
+
+
+def _steer(u, px, py, hx, hy, grid, land=None, dt=10.0, speed=V):
+    from tisearch.kernels import search as ks
+
+    R, A = px.shape
+    land = np.zeros((grid.ny, grid.nx), np.uint8) if land is None else land
+    ax, ay = np.zeros_like(px), np.zeros_like(py)
+    ks.steer_agents(u, land, px, py, hx, hy, np.full((R, A), speed), np.ones((R, A), np.int32), ax, ay, dt,
+                    *grid.params())
+    return ax, ay
+
+
+def test_agents_climb_gradient_at_constant_speed():
+    from tisearch.plane import Grid
+
+    g = Grid(0.0, 0.0, 1000.0, 64, 64)
+    xx, yy = np.meshgrid(g.x, g.y)
+    u = (3 * xx + 4 * yy)[None].astype(float)  # grad = (3, 4) / |.| = (0.6, 0.8)
+    px, py = np.array([[20e3, 30e3]]), np.array([[20e3, 10e3]])
+    hx, hy = np.zeros((1, 2)), np.zeros((1, 2))
+    _steer(u, px, py, hx, hy, g)
+    step = V * 10.0
+    assert np.allclose(px, [[20e3 + 0.6 * step, 30e3 + 0.6 * step]])
+    assert np.allclose(py, [[20e3 + 0.8 * step, 10e3 + 0.8 * step]])
+
+
+def test_flat_potential_keeps_heading_and_walls_reflect():
+    from tisearch.plane import Grid
+
+    g = Grid(0.0, 0.0, 1000.0, 32, 32)
+    u = np.zeros((1, 32, 32))
+    px, py = np.array([[10e3, 31.9e3]]), np.array([[10e3, 10e3]])
+    hx, hy = np.array([[0.0, 1.0]]), np.array([[1.0, 0.0]])
+    _steer(u, px, py, hx, hy, g)
+    step = V * 10.0
+    assert np.allclose([px[0, 0], py[0, 0]], [10e3, 10e3 + step])  # kept its heading
+    assert np.allclose([hx[0, 1], hy[0, 1]], [-1.0, 0.0])  # reflected off the east wall
+    assert px[0, 1] == pytest.approx(31.9e3 - step)
+
+
+def test_agents_do_not_enter_land():
+    from tisearch.plane import Grid
+
+    g = Grid(0.0, 0.0, 1000.0, 32, 32)
+    land = np.zeros((32, 32), np.uint8)
+    land[:, 20:] = 1
+    xx, _ = np.meshgrid(g.x, g.y)
+    u = xx[None].astype(float)  # pulls east, into the land
+    px, py = np.array([[19.5e3]]), np.array([[16e3]])
+    hx, hy = np.zeros((1, 1)), np.zeros((1, 1))
+    for _ in range(5):
+        _steer(u, px, py, hx, hy, g, land=land)
+        assert px[0, 0] < 20e3
