@@ -25,8 +25,6 @@ def test_alpha_against_brute_force():
     kb = KoopmanBalance(lnp, dA)
     efforts = np.array([1e3, 1e7, 3e8, 5e9])
     alphas = kb.alpha(efforts)
-    grid = np.linspace(lnp.min() - 40, lnp.max(), 400001)
-    f = np.maximum(lnp[None, :] - grid[:, None], 0.0).sum(axis=1) * dA if False else None  # noqa: F841
     for e, a in zip(efforts, alphas, strict=True):
         # brute force: bisection on the definition, to machine precision
         lo, hi = lnp.min() - 1e3, lnp.max()
@@ -94,8 +92,13 @@ def test_taichi_dct_potential_agrees_with_scipy():
 
 
 def test_sweep_widths():
-    from tisearch.sensor import (calibrated_rate, literal_rate, pass_detection_probability,
-                                 sweep_width_detection, sweep_width_model)
+    from tisearch.sensor import (
+        calibrated_rate,
+        literal_rate,
+        pass_detection_probability,
+        sweep_width_detection,
+        sweep_width_model,
+    )
 
     w = sweep_width_detection(1500.0, V, 2.0)
     # closed form: integral of 1 - exp(-2 sqrt(r^2 - d^2) / (v T)) by a fine Riemann sum
@@ -110,6 +113,7 @@ def test_sweep_widths():
 
 def _splat(segments, grid, rate_dt, sigma=3000.0):
     from tisearch.kernels import search as ks
+
     from tisearch.sensor import RBF_SUPPORT
 
     n = len(segments)

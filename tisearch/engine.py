@@ -88,6 +88,10 @@ class SimulationSetup:
     agent_start: str
     tracked: int = 1
     use_taichi_dct: bool = False
+    # idealised experiments may give their own initial tracers (N, 2) and a target sampler
+    # ``sampler(rng, n) -> (n, 2)``; by default both come from the splash polygon
+    initial_tracers_xy: np.ndarray | None = None
+    target_sampler: object = None
 
 
 @dataclass
@@ -146,13 +150,20 @@ class Simulation:
         return np.zeros(shape, dtype=dtype or self.dtype)
 
     def initial_tracers(self) -> Particles:
-        xy = halton_in_polygon(self.s.splash, self.s.tracers)
+        if self.s.initial_tracers_xy is not None:
+            xy = np.asarray(self.s.initial_tracers_xy)
+        else:
+            xy = halton_in_polygon(self.s.splash, self.s.tracers)
         return Particles(xy[:, 0], xy[:, 1])
 
     def initial_targets(self, realizations) -> tuple[Particles, np.ndarray]:
         xs, thr = [], []
         for r in realizations:
-            xs.append(uniform_in_polygon(self.s.splash, self.s.targets, realization_rng(self.s.seed, r, 1)))
+            rng = realization_rng(self.s.seed, r, 1)
+            if self.s.target_sampler is not None:
+                xs.append(np.asarray(self.s.target_sampler(rng, self.s.targets)))
+            else:
+                xs.append(uniform_in_polygon(self.s.splash, self.s.targets, rng))
             thr.append(realization_rng(self.s.seed, r, 2).exponential(1.0, self.s.targets))
         xy = np.concatenate(xs)
         return Particles(xy[:, 0], xy[:, 1]), np.ascontiguousarray(np.stack(thr), dtype=self.dtype)

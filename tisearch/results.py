@@ -38,7 +38,6 @@ def build_dataset(setup, meta: dict, runs: list, strategies, realizations, attrs
     wins = setup.windows
     t_first, t_last = wins[0].start_s - 3600.0, wins[-1].end_s + 3600.0
     times_s = np.arange(t_first, t_last + 1e-6, SUCCESS_EVERY_S)
-    S = len(strategies)
     det = {name: np.concatenate([r["det_abs"][name] for r in runs], axis=0) for name in strategies}
     success = np.stack([success_curve(det[name], times_s) for name in strategies])
     det_time = np.stack([det[name] for name in strategies])

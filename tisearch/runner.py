@@ -60,7 +60,8 @@ def run_one(scenario, out_dir: Path, delay_days: int = 0, strategies=None, log=p
     if bar is not None:
         bar.close()
     runtime = time.perf_counter() - t_start
-    attrs = {"scenario": scenario.name, "scenario_toml": scn.to_toml(scenario), "backend": f"{info.requested} ({info.arch})",
+    attrs = {"scenario": scenario.name, "scenario_toml": scn.to_toml(scenario),
+             "backend": f"{info.requested} ({info.arch})",
              "precision": info.precision, "delay_days": int(delay_days), "currents": meta["currents"],
              "runtime_s": round(runtime, 1), "history": f"{time.strftime('%Y-%m-%dT%H:%M:%SZ', time.gmtime())} "
              f"tisearch run {scenario.name}", **_versions()}

@@ -1,0 +1,73 @@
+"""Idealised search problems on a still ocean: a static round Gaussian and a filamentary,
+multi-lobed density like a drifted area. Used by tests and by the strategy benchmark.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import shapely
+
+from tisearch import backend
+from tisearch.engine import SimulationSetup, SteeringSettings, Window
+from tisearch.flow import FlowField
+from tisearch.plane import Grid, Plane
+
+MDSMC = SteeringSettings(beta=-0.5, wavenumber_length_m=2000.0, sigma_m=3000.0, coverage_units="calibrated",
+                         koopman_window_s=3600.0, potential_update_s=30.0)
+DSMC = SteeringSettings(beta=-1.5, wavenumber_length_m=0.0, sigma_m=3000.0, coverage_units="calibrated",
+                        koopman_window_s=3600.0, potential_update_s=30.0)
+
+
+def gaussian_sampler(sigma_m: float):
+    def sample(rng, n):
+        return rng.normal(0.0, sigma_m, (n, 2))
+    return sample
+
+
+def filament_sampler(width_m: float = 6e3):
+    """Three curved ribbons and two lobes: a stretched, folded density like a drifted area."""
+    def sample(rng, n):
+        k = rng.integers(0, 5, n)
+        t = rng.uniform(-1.0, 1.0, n)
+        out = np.empty((n, 2))
+        # ribbons: arcs of ~150 km, 6 km wide
+        for i, (cx, cy, rad, a0) in enumerate([(-40e3, -30e3, 90e3, 0.3), (30e3, 40e3, 70e3, 2.5),
+                                              (0.0, 0.0, 120e3, 4.2)]):
+            m = k == i
+            ang = a0 + 0.7 * t[m]
+            rr = rad + rng.normal(0, width_m, m.sum())
+            out[m, 0] = cx + rr * np.cos(ang)
+            out[m, 1] = cy + rr * np.sin(ang)
+        for i, (cx, cy, s) in enumerate([(60e3, -50e3, 12e3), (-70e3, 50e3, 9e3)]):
+            m = k == 3 + i
+            out[m] = rng.normal(0, s, (m.sum(), 2)) + (cx, cy)
+        return out
+    return sample
+
+
+def static_setup(kind: str = "gaussian", strategies=("mdsmc", "dsmc", "lawnmower-hull", "lawnmower-matched"),
+                 realizations=8, aircraft=4, window_h=2.0, days=1, grid_cells=128, half_width_m=200e3,
+                 sigma_m=30e3, targets=500, tracers=100000, step_s=20.0, seed=1, mdsmc=MDSMC, dsmc=DSMC
+                 ) -> SimulationSetup:
+    """A still-ocean problem whose target density is ``kind`` ("gaussian" or "filaments")."""
+    dtype = backend.current().dtype
+    g = Grid(-half_width_m, -half_width_m, 2 * half_width_m / grid_cells, grid_cells, grid_cells)
+    fg = Grid(-2 * half_width_m, -2 * half_width_m, 4 * half_width_m / 64, 64, 64)
+    flow = FlowField.from_function(fg, [0.0], lambda x, y, t: (0 * x, 0 * y), dtype=dtype)
+    sampler = gaussian_sampler(sigma_m) if kind == "gaussian" else filament_sampler()
+    rng = np.random.default_rng(12345)
+    tr = sampler(rng, tracers)
+    windows = [Window(3600.0 * (1 + 24 * d), 3600.0 * (1 + 24 * d + window_h), aircraft, d) for d in range(days)]
+    return SimulationSetup(
+        plane=Plane(97.0, -30.0), flow=flow, grid=g, splash=shapely.box(-half_width_m, -half_width_m,
+                                                                        half_width_m, half_width_m),
+        windows=windows, reported={}, strategies=tuple(strategies), tracers=tracers, targets=targets,
+        realizations=np.arange(realizations), seed=seed, speed_ms=380 / 3.6, step_s=step_s, radius_m=1500.0,
+        t_detect_s=2.0, drift_method="rk4", drift_dt_s=3600.0, drift_tolerance_m=1.0,
+        steering={"mdsmc": mdsmc, "dsmc": dsmc}, coverage_remap_s=3600.0, lawnmower_spacing_m=0.0,
+        lawnmower_move=False, agent_start="density", initial_tracers_xy=tr, target_sampler=sampler)
+
+
+def success(out: dict) -> dict:
+    """Final detected fraction per realization, per strategy, from :meth:`Simulation.run` output."""
+    return {k: np.mean(~np.isnan(v), axis=1) for k, v in out["det_abs"].items()}

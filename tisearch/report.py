@@ -1,0 +1,491 @@
+"""Summary statistics of a results file and the markdown report beside it (report.md).
+
+Success rates are fractions in [0, 1] in every returned value; only the markdown shows percent.
+Statistics over realizations use the sample standard deviation (``ddof=1``); the standard
+error of a mean is that divided by sqrt(R). Strategies are compared *paired*: every strategy
+meets the same targets in a given realization, so the difference to mDSMC is taken realization
+by realization before averaging, which removes the realization-to-realization spread they share.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from pathlib import Path
+
+import numpy as np
+import shapely
+import shapely.wkt
+import xarray as xr
+
+from tisearch.errors import InputError
+
+try:
+    import tomllib
+except ImportError:  # Python 3.10
+    import tomli as tomllib
+
+REFERENCE = "mdsmc"
+LAWNMOWER_PAPER = ("lawnmower-reported", "lawnmower-hull")  # the paper's lawnmower scenarios 1 and 2
+_AREA_VARIABLE = {"lawnmower-reported": "reported_polygon", "lawnmower-hull": "hull_polygon",
+                  "lawnmower-matched": "matched_polygon"}
+_MEDIA = (".png", ".svg", ".pdf", ".mp4", ".gif", ".webm")
+
+
+# --- numbers -----------------------------------------------------------------------------------
+
+
+def window_success(ds: xr.Dataset, strategy: str) -> np.ndarray:
+    """Success of one strategy at the end of every search window.
+
+    Detections happen only inside windows, so the first ``time`` sample at or after a window's
+    end holds exactly the success at that end (a sample just before it could miss the last
+    minutes).
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A results Dataset.
+    strategy : str
+        A value of the ``strategy`` coordinate.
+
+    Returns
+    -------
+    numpy.ndarray
+        (realization, day) float64 fractions.
+    """
+    src = _source(ds)
+    names = [str(s) for s in ds["strategy"].values]
+    if strategy not in names:
+        raise InputError(src, "strategy", f"one of {names}", strategy)
+    t = _ns(ds["time"].values)
+    ends = _ns(ds["window_end"].values)
+    idx = np.clip(np.searchsorted(t, ends, side="left"), 0, t.size - 1)
+    s = np.asarray(ds["success"].values[names.index(strategy)], np.float64)
+    return s[:, idx]
+
+
+def area_poc(ds: xr.Dataset, variable: str = "hull_polygon", day: int = 0) -> float | None:
+    """Probability of containment of a search area: the density's mass inside the polygon.
+
+    POC = sum over the cells whose centre lies inside the polygon of p * dx * dy. When every
+    tracer is on the grid (sum of p dx dy = 1) this is also the fraction of the density's mass.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A results Dataset.
+    variable : str
+        A per-day WKT variable: ``hull_polygon``, ``reported_polygon`` or ``matched_polygon``.
+    day : int
+        Search-day index.
+
+    Returns
+    -------
+    float or None
+        POC in [0, 1]; None when that day has no such polygon.
+    """
+    src = _source(ds)
+    if variable not in ds or "density_day" not in ds:
+        return None
+    if not 0 <= int(day) < ds.sizes["day"]:
+        raise InputError(src, "day", f"a search-day index 0..{ds.sizes['day'] - 1}", day)
+    wkt = _str(ds[variable].values[int(day)])
+    if not wkt.strip():
+        return None
+    try:
+        geom = shapely.wkt.loads(wkt)
+    except shapely.errors.ShapelyError as exc:
+        raise InputError(src, variable, "a WKT polygon in plane metres", wkt[:60]) from exc
+    x = np.asarray(ds["x"].values, np.float64)
+    y = np.asarray(ds["y"].values, np.float64)
+    dx = x[1] - x[0] if x.size > 1 else float(ds.attrs.get("dx_m", 1.0))
+    dy = y[1] - y[0] if y.size > 1 else dx
+    xx, yy = np.meshgrid(x, y)
+    inside = shapely.contains_xy(geom, xx, yy)
+    p = np.asarray(ds["density_day"].values[int(day)], np.float64)
+    return float(np.nansum(p[inside]) * dx * dy)
+
+
+def summary_table(ds: xr.Dataset) -> list[dict]:
+    """Per-strategy statistics of the final success over realizations.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A results Dataset.
+
+    Returns
+    -------
+    list of dict
+        One dict per strategy, in file order, with the keys ``strategy``; ``mean``, ``std``,
+        ``p5``, ``p95`` and ``sem`` of the final success; ``first_day_mean`` (success at the end
+        of the first window); ``diff_mdsmc_mean`` and ``diff_mdsmc_sem`` (mean and standard error
+        of the per-realization difference strategy - mdsmc; None for mdsmc itself or when mdsmc
+        was not run); ``poc_day0`` (POC of the area a lawnmower strategy searched on day 0; None
+        for the others); ``realizations``. ``std`` and the standard errors are NaN with one
+        realization.
+    """
+    src = _source(ds)
+    for name in ("strategy", "success", "time", "window_end"):
+        if name not in ds.variables:
+            raise InputError(src, name, "a results Dataset as written by `tisearch run`", "absent")
+    names = [str(s) for s in ds["strategy"].values]
+    final = np.asarray(ds["success"].values[:, :, -1], np.float64)  # (S, R)
+    n = final.shape[1]
+    ref = final[names.index(REFERENCE)] if REFERENCE in names else None
+    rows = []
+    for si, name in enumerate(names):
+        f = final[si]
+        diff = None if ref is None or name == REFERENCE else f - ref
+        rows.append({
+            "strategy": name,
+            "realizations": n,
+            "mean": float(f.mean()),
+            "std": _std(f),
+            "p5": float(np.percentile(f, 5.0)),
+            "p95": float(np.percentile(f, 95.0)),
+            "sem": _std(f) / math.sqrt(n),
+            "first_day_mean": float(window_success(ds, name)[:, 0].mean()),
+            "diff_mdsmc_mean": None if diff is None else float(diff.mean()),
+            "diff_mdsmc_sem": None if diff is None else _std(diff) / math.sqrt(n),
+            "poc_day0": area_poc(ds, _AREA_VARIABLE[name], 0) if name in _AREA_VARIABLE else None,
+        })
+    return rows
+
+
+def ordering(rows: list[dict]) -> tuple[bool | None, str]:
+    """Does mean final success order as the paper's mDSMC > DSMC > best of lawnmower 1 and 2?
+
+    Parameters
+    ----------
+    rows : list of dict
+        :func:`summary_table` output.
+
+    Returns
+    -------
+    (bool or None, str)
+        Whether it holds (None when the strategies to compare were not run) and a sentence with
+        the numbers.
+    """
+    by = {r["strategy"]: r["mean"] for r in rows}
+    lawn = [(by[k], k) for k in LAWNMOWER_PAPER if k in by]
+    if REFERENCE not in by or not lawn:
+        return None, "cannot be checked: it needs mdsmc and lawnmower-reported or lawnmower-hull."
+    best, best_name = max(lawn)
+    chain = [("mDSMC", by[REFERENCE])]
+    if "dsmc" in by:
+        chain.append(("DSMC", by["dsmc"]))
+    chain.append((f"best lawnmower ({best_name})", best))
+    holds = all(a[1] > b[1] for a, b in zip(chain[:-1], chain[1:], strict=True))
+    text = " > ".join(f"{k} {_pct(v)} %" for k, v in chain)
+    if holds:
+        return True, f"**yes**: {text}."
+    broken = [f"{a[0]} {_pct(a[1])} % is not above {b[0]} {_pct(b[1])} %"
+              for a, b in zip(chain[:-1], chain[1:], strict=True) if not a[1] > b[1]]
+    extra = "" if "dsmc" in by else " (DSMC was not run)"
+    return False, f"**no**: {'; '.join(broken)}{extra}."
+
+
+def delay_effect(delayed: dict[str, xr.Dataset], strategy: str = REFERENCE) -> tuple[list[dict], bool | None]:
+    """First-day success (and after five days) per delayed start, and whether it rises with the delay.
+
+    Parameters
+    ----------
+    delayed : dict of str to xarray.Dataset
+        Delay label (e.g. "5 days") to the results of that run; labels with numbers are ordered.
+    strategy : str
+        The strategy compared (the paper: mDSMC).
+
+    Returns
+    -------
+    (list of dict, bool or None)
+        Rows with ``label``, ``first_day_mean``, ``first_day_sem``, ``day5_mean`` (None with fewer
+        than five days) in delay order; True when the first-day mean rises strictly with the
+        delay (None with fewer than two delays).
+    """
+    rows = []
+    for label in order_delays(delayed):
+        w = window_success(delayed[label], strategy)
+        rows.append({"label": label, "first_day_mean": float(w[:, 0].mean()),
+                     "first_day_sem": _std(w[:, 0]) / math.sqrt(w.shape[0]),
+                     "day5_mean": float(w[:, 4].mean()) if w.shape[1] >= 5 else None})
+    if len(rows) < 2:
+        return rows, None
+    firsts = [r["first_day_mean"] for r in rows]
+    return rows, all(b > a for a, b in zip(firsts[:-1], firsts[1:], strict=True))
+
+
+# --- the report --------------------------------------------------------------------------------
+
+
+def write_report(ds: xr.Dataset, path, runtime_s: float | None = None, command: str | None = None,
+                 delayed: dict[str, xr.Dataset] | None = None, notes=None) -> Path:
+    """Write report.md: settings, summary table, comparison with the paper, figures, provenance.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A results Dataset.
+    path : str or Path
+        The markdown file, or a folder (then ``report.md`` inside it). Figures and videos found
+        under its folder are linked relative to it.
+    runtime_s : float, optional
+        Wall time of the run (s).
+    command : str, optional
+        The command line that produced the results.
+    delayed : dict of str to xarray.Dataset, optional
+        Area P runs by delay label, for the delayed-start comparison.
+    notes : str or list of str, optional
+        Extra lines for a "Notes" section.
+
+    Returns
+    -------
+    Path
+        The file written.
+    """
+    path = Path(path)
+    if path.is_dir():
+        path = path / "report.md"
+    rows = summary_table(ds)
+    a = ds.attrs
+    scenario = str(a.get("scenario", "unnamed scenario"))
+    out = [f"# {a.get('title', 'tisearch search simulation')}: {scenario}", ""]
+    out += _settings(ds)
+    out += ["", "## Success over realizations", "", *_table(rows), ""]
+    out += ["Final success: at the last sample (after the last window). First day: at the end of the "
+            "first window. Paired difference: per-realization (strategy - mDSMC), mean ± standard error, "
+            "in percentage points. POC: density mass inside the area that lawnmower searched on day 0.",
+            ""]
+    hull = area_poc(ds, "hull_polygon", 0)
+    if hull is not None:
+        out += [f"Planner figure: POC of the convex hull on day 0 = {_pct(hull)} %.", ""]
+    out += _paper_section(ds, rows, scenario, delayed)
+    out += ["", "## Figures", ""]
+    media = sorted(p for p in path.parent.rglob("*") if p.suffix.lower() in _MEDIA and p.is_file()
+                   and not any(part.startswith(".") for part in p.relative_to(path.parent).parts))
+    if media:
+        out += [f"- [{p.relative_to(path.parent).as_posix()}]({p.relative_to(path.parent).as_posix()})"
+                for p in media]
+    else:
+        out += ["No figures were found beside this report."]
+    out += ["", "## Provenance", ""]
+    out += [f"Command: `{command}`" if command else "Command: not recorded."]
+    if runtime_s is not None:
+        out += ["", f"Runtime: {float(runtime_s):.1f} s ({_hms(float(runtime_s))})."]
+    if a.get("history"):
+        out += ["", f"History: {a['history']}"]
+    if notes:
+        out += ["", "## Notes", ""]
+        out += [f"- {n}" for n in ([notes] if isinstance(notes, str) else list(notes))]
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text("\n".join(out) + "\n", encoding="utf-8")
+    return path
+
+
+def _settings(ds: xr.Dataset) -> list[str]:
+    a = ds.attrs
+    n = a.get("realizations", ds.sizes.get("realization"))
+    days = np.asarray(ds["day"].values).astype("datetime64[m]") if "day" in ds.coords else np.array([])
+    lines = [f"- Scenario: `{a.get('scenario', '?')}`",
+             f"- Realizations: {n}; strategies: {', '.join(str(s) for s in ds['strategy'].values)}"]
+    if days.size:
+        fleet = ""
+        if "aircraft" in ds:
+            fleet = f"; aircraft per day: {', '.join(str(int(v)) for v in ds['aircraft'].values)}"
+        lines.append(f"- Search days: {days.size}, {np.datetime_as_string(days[0])} to "
+                     f"{np.datetime_as_string(days[-1])} UTC{fleet}")
+    if "splash_time" in a:
+        lines.append(f"- Splash time: {a['splash_time']}")
+    keys = ("sensor_radius_m", "detection_time_s", "speed_kmh", "dx_m", "seed")
+    phys = [f"{k} = {a[k]}" for k in keys if k in a]
+    if phys:
+        lines.append(f"- Settings: {', '.join(phys)}")
+    lines.append(f"- Backend: {a.get('backend', '?')}, precision {a.get('precision', '?')}")
+    vers = [f"{k.removesuffix('_version')} {a[k]}" for k in
+            ("tisearch_version", "taichi_version", "numpy_version", "xarray_version") if k in a]
+    lines.append(f"- Versions: {', '.join(vers) if vers else 'not recorded'}")
+    lines.append(f"- Currents: {_currents_source(ds) or 'not recorded'}")
+    return lines
+
+
+def _table(rows: list[dict]) -> list[str]:
+    head = ("| strategy | mean final (%) | std (%) | 5 % (%) | 95 % (%) | SEM (%) | first day (%) "
+            "| vs mDSMC (pp, paired) | POC day 0 (%) |")
+    out = [head, "|" + "---|" * 9]
+    for r in rows:
+        d = "–"
+        if r["diff_mdsmc_mean"] is not None:
+            d = f"{_signed(r['diff_mdsmc_mean'])} ± {_pct(r['diff_mdsmc_sem'])}"
+        out.append(f"| {r['strategy']} | {_pct(r['mean'])} | {_pct(r['std'])} | {_pct(r['p5'])} | "
+                   f"{_pct(r['p95'])} | {_pct(r['sem'])} | {_pct(r['first_day_mean'])} | {d} | "
+                   f"{_pct(r['poc_day0'])} |")
+    return out
+
+
+def _paper_section(ds, rows, scenario: str, delayed) -> list[str]:
+    by = {r["strategy"]: r for r in rows}
+    area = _area(scenario)
+    out = ["## Comparison with the paper", ""]
+    src = _currents_source(ds)
+    if src is None or src == "synthetic":
+        lead = ("This run used tisearch's synthetic ocean" if src == "synthetic" else
+                "The currents source is not recorded; the default run uses tisearch's synthetic ocean")
+        out += [f"{lead}, not the HYCOM 2014 currents of the paper, so the drifted shapes, and therefore "
+                "the absolute success rates, differ from the paper's: compare orderings and effects, "
+                "not the digits.", ""]
+    else:
+        out += [f"Currents: {src}. The paper used HYCOM 2014 surface currents; absolute success rates "
+                "match the paper's only as far as these currents and the rest of the set-up do.", ""]
+    holds, text = ordering(rows)
+    if area == "a":
+        out += ["Paper (area A): lawnmower on the reported areas (scenario 1) 33.7 %, lawnmower on the "
+                "drift-model hull (scenario 2) 43.8 %; mDSMC captures about 50 % of the targets on the "
+                "first day; ordering mDSMC > DSMC > lawnmower.", "",
+                "| figure | paper | ours |", "|---|---|---|",
+                f"| lawnmower-reported, final | 33.7 % | {_pct_of(by, 'lawnmower-reported', 'mean')} |",
+                f"| lawnmower-hull, final | 43.8 % | {_pct_of(by, 'lawnmower-hull', 'mean')} |",
+                f"| mDSMC, first day | about 50 % | {_pct_of(by, 'mdsmc', 'first_day_mean')} |", ""]
+    elif area == "b":
+        out += ["Paper (area B): ordering mDSMC > DSMC > lawnmower; there the reported-area lawnmower "
+                "(scenario 1) was not worse than the hull lawnmower (scenario 2).", ""]
+        if "lawnmower-reported" in by and "lawnmower-hull" in by:
+            rep, hul = by["lawnmower-reported"]["mean"], by["lawnmower-hull"]["mean"]
+            out += [f"Ours: lawnmower-reported {_pct(rep)} % vs lawnmower-hull {_pct(hul)} %: reported "
+                    f"{'is not worse' if rep >= hul else 'is worse'}.", ""]
+    elif area == "p":
+        out += ["Paper (area P, Fig. 10): with mDSMC, a later start (5 or 10 days after the splash) "
+                "raises the first-day success; a 5-day search finds more when started later.", ""]
+    else:
+        out += [f"The paper reports no figures for scenario `{scenario}`; only our own ordering is given.",
+                ""]
+    out += [f"Ordering of our mean final success (mDSMC > DSMC > best lawnmower): {text}", ""]
+    out += _matched_lines(by)
+    if delayed:
+        out += _delay_lines(delayed, area)
+    elif area == "p":
+        out += ["", "The delayed-start runs were not given, so the delay effect is not checked here."]
+    return out
+
+
+def _matched_lines(by: dict) -> list[str]:
+    m = by.get("lawnmower-matched")
+    if m is None:
+        return ["Lawnmower-matched (a lawnmower over the highest-probability region the fleet's effort "
+                "can cover, a strong baseline the paper did not run) was not run."]
+    if REFERENCE not in by:
+        return [f"Lawnmower-matched: {_pct(m['mean'])} % (mDSMC was not run, so no comparison)."]
+    d, e = m["diff_mdsmc_mean"], m["diff_mdsmc_sem"]
+    if not np.isfinite(e):
+        verdict = "one realization, so no standard error"
+    elif abs(d) <= 2.0 * e:
+        verdict = "within two standard errors: not distinguishable from mDSMC"
+    else:
+        verdict = f"{'above' if d > 0 else 'below'} mDSMC by more than two standard errors"
+    return [f"Lawnmower-matched (the strong baseline the paper did not run): {_pct(m['mean'])} % against "
+            f"mDSMC {_pct(by[REFERENCE]['mean'])} %, paired difference {_signed(d)} ± {_pct(e)} pp; "
+            f"{verdict}."]
+
+
+def _delay_lines(delayed: dict, area: str) -> list[str]:
+    first = next(iter(delayed.values()))
+    names = [str(s) for s in first["strategy"].values]
+    strategy = REFERENCE if REFERENCE in names else names[0]
+    rows, rises = delay_effect(delayed, strategy)
+    out = ["", f"Delayed start ({strategy}):", "", "| delay | first day (%) | after 5 days (%) |",
+           "|---|---|---|"]
+    for r in rows:
+        out.append(f"| {r['label']} | {_pct(r['first_day_mean'])} ± {_pct(r['first_day_sem'])} | "
+                   f"{_pct(r['day5_mean'])} |")
+    out.append("")
+    if rises is None:
+        out.append("Only one delay was run, so the effect of the delay cannot be judged.")
+    else:
+        seq = " < ".join(f"{_pct(r['first_day_mean'])} %" for r in rows) if rises else \
+            ", ".join(f"{r['label']}: {_pct(r['first_day_mean'])} %" for r in rows)
+        out.append(f"Does the first-day success rise with the delay? **{'yes' if rises else 'no'}** ({seq})"
+                   + ("; the paper found that it does." if area == "p" else "."))
+    return out
+
+
+def order_delays(results: dict) -> list[str]:
+    """Delay labels in order of their number ("0 days" < "5 days" < "10 days"); as given otherwise.
+
+    Parameters
+    ----------
+    results : dict
+        Delay label to anything.
+
+    Returns
+    -------
+    list of str
+    """
+    labels = list(results)
+    nums = [re.search(r"-?\d+(?:\.\d+)?", str(k)) for k in labels]
+    if all(m is not None for m in nums):
+        keyed = sorted(zip((float(m.group()) for m in nums), range(len(labels)), labels, strict=True))
+        return [k for _, _, k in keyed]
+    return labels
+
+
+# --- helpers ------------------------------------------------------------------------------------
+
+
+def _area(scenario: str) -> str | None:
+    m = re.search(r"area[-_ ]?([abp])\b", scenario.lower())
+    return m.group(1) if m else None
+
+
+def _currents_source(ds: xr.Dataset) -> str | None:
+    text = ds.attrs.get("scenario_toml")
+    if not text:
+        return None
+    try:
+        cur = tomllib.loads(str(text)).get("currents", {})
+    except tomllib.TOMLDecodeError:
+        return None
+    src = cur.get("source")
+    if src is None:
+        return None
+    return src if isinstance(src, str) else ", ".join(str(s) for s in src)
+
+
+def _std(v: np.ndarray) -> float:
+    v = np.asarray(v, np.float64)
+    return float(v.std(ddof=1)) if v.size > 1 else float("nan")
+
+
+def _pct(v) -> str:
+    if v is None or not np.isfinite(v):
+        return "–"
+    return f"{100.0 * v:.1f}"
+
+
+def _signed(v) -> str:
+    if v is None or not np.isfinite(v):
+        return "–"
+    return f"{100.0 * v:+.1f}"
+
+
+def _pct_of(by: dict, name: str, key: str) -> str:
+    return f"{_pct(by[name][key])} %" if name in by else "not run"
+
+
+def _hms(s: float) -> str:
+    h, rem = divmod(int(round(s)), 3600)
+    m, sec = divmod(rem, 60)
+    return f"{h} h {m} min {sec} s" if h else f"{m} min {sec} s"
+
+
+def _source(ds: xr.Dataset) -> str:
+    return str(ds.encoding.get("source", "results"))
+
+
+def _ns(values) -> np.ndarray:
+    return np.asarray(values).astype("datetime64[ns]").astype(np.int64)
+
+
+def _str(v) -> str:
+    if v is None or (isinstance(v, float) and np.isnan(v)):
+        return ""
+    return v.decode() if isinstance(v, bytes) else str(v)
