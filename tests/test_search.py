@@ -113,7 +113,6 @@ def test_sweep_widths():
 
 def _splat(segments, grid, rate_dt, sigma=3000.0):
     from tisearch.kernels import search as ks
-
     from tisearch.sensor import RBF_SUPPORT
 
     n = len(segments)

@@ -261,7 +261,7 @@ def _paths_figure(ds: xr.Dataset, realization: int, day: int | None) -> Figure:
     in_span = (track_ns >= t_lo) & (track_ns <= t_hi)
     for si, (ax, name) in enumerate(zip(axes, strategies, strict=False)):
         if p0 is not None:
-            _draw_density(ax, ds, p0, norm, cmap="Blues", alpha=0.55)
+            _draw_density(ax, ds, p0, norm, cmap="Blues", alpha=0.4)
         _draw_strategy_area(ax, ds, name, day)
         colour = _colour(name, si)
         ax_x = np.asarray(ds["agent_x"].values[si, r], np.float64)[in_span] / 1e3

@@ -293,8 +293,9 @@ def _settings(ds: xr.Dataset) -> list[str]:
         fleet = ""
         if "aircraft" in ds:
             fleet = f"; aircraft per day: {', '.join(str(int(v)) for v in ds['aircraft'].values)}"
-        lines.append(f"- Search days: {days.size}, {np.datetime_as_string(days[0])} to "
-                     f"{np.datetime_as_string(days[-1])} UTC{fleet}")
+        last = np.datetime64(ds["window_end"].values[-1], "m") if "window_end" in ds else days[-1]
+        lines.append(f"- Search days: {days.size}, first window opens {np.datetime_as_string(days[0])}, "
+                     f"last closes {np.datetime_as_string(last)} UTC{fleet}")
     if "splash_time" in a:
         lines.append(f"- Splash time: {a['splash_time']}")
     keys = ("sensor_radius_m", "detection_time_s", "speed_kmh", "dx_m", "seed")

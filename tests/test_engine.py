@@ -1,0 +1,101 @@
+"""The batched search loop: strategy ordering, reproducibility, batch invariance, coverage drift."""
+
+import numpy as np
+import pytest
+
+from tisearch import backend
+
+
+@pytest.fixture(autouse=True)
+def f32():
+    backend.init("cpu", "f32")
+
+
+def _run(realizations, kind="gaussian", strategies=("mdsmc", "dsmc"), **kw):
+    from tisearch.engine import Simulation
+    from tisearch.idealized import static_setup
+
+    st = static_setup(kind, strategies=strategies, realizations=len(realizations), **kw)
+    return Simulation(st).run(np.asarray(realizations))
+
+
+@pytest.fixture(scope="module")
+def gaussian_runs():
+    backend.init("cpu", "f32")
+    return _run(range(6))
+
+
+def test_calibrated_mdsmc_beats_dsmc_on_static_gaussian(gaussian_runs):
+    det = gaussian_runs["det_abs"]
+    m = np.mean(~np.isnan(det["mdsmc"]), axis=1)
+    d = np.mean(~np.isnan(det["dsmc"]), axis=1)
+    diff = m - d
+    se = diff.std(ddof=1) / np.sqrt(diff.size)
+    # paired over 6 seeded realizations; measured margin ~0.10 with s.e. ~0.02
+    assert diff.mean() > 3 * se and diff.mean() > 0.03, (m, d)
+
+
+def test_same_seed_same_numbers_and_batch_invariance(gaussian_runs):
+    alone = _run([4])
+    for name in ("mdsmc", "dsmc"):
+        a = alone["det_abs"][name][0]
+        b = gaussian_runs["det_abs"][name][4]
+        assert np.array_equal(np.isnan(a), np.isnan(b))
+        assert np.array_equal(a[~np.isnan(a)], b[~np.isnan(b)])
+    again = _run([4])
+    assert np.array_equal(again["tracks"]["mdsmc"], alone["tracks"]["mdsmc"], equal_nan=True)
+
+
+def test_success_rises_only_inside_windows():
+    out = _run([0, 1], strategies=("mdsmc", "lawnmower-matched"), days=2, window_h=1.0)
+    from tisearch.idealized import static_setup
+
+    wins = static_setup(days=2, window_h=1.0).windows
+    for det in out["det_abs"].values():
+        t = det[~np.isnan(det)]
+        inside = np.zeros(t.shape, bool)
+        for w in wins:
+            inside |= (t >= w.start_s) & (t <= w.end_s)
+        assert inside.all() and t.size > 0
+
+
+def test_coverage_drifts_without_blur_and_conserves_total():
+    """Lagrangian coverage samples carried by a current: the rebuilt footprint is the fresh one, moved."""
+    from tisearch.drift import Drifter, Particles
+    from tisearch.flow import FlowField
+    from tisearch.kernels import search as ks
+    from tisearch.plane import Grid
+    from tisearch.sensor import RBF_SUPPORT
+
+    g = Grid(0.0, 0.0, 1000.0, 200, 100)
+    fg = Grid(-1e5, -1e5, 5000.0, 100, 80)
+    U = 0.3
+    flow = FlowField.from_function(fg, [0.0], lambda x, y, t: (0 * x + U, 0 * y), dtype=np.float32)
+    a = Particles([30e3, 31e3], [50e3, 50e3])
+    b = Particles([31e3, 32e3], [50e3, 50e3])
+
+    def rebuild():
+        cov = np.zeros((1, g.ny, g.nx), np.float32)
+        dep = np.zeros(1, np.float32)
+        ks.splat_samples(cov, a.x[None], a.y[None], b.x[None], b.y[None], np.full((1, 2), 5e5, np.float32),
+                         np.array([2], np.int32), dep, *g.params(), 3000.0, RBF_SUPPORT)
+        return cov[0].astype(np.float64)
+
+    def moments(c):
+        xx, yy = np.meshgrid(g.x, g.y)
+        m = c.sum()
+        cx, cy = (c * xx).sum() / m, (c * yy).sum() / m
+        return m, cx, cy, (c * (xx - cx) ** 2).sum() / m, (c * (yy - cy) ** 2).sum() / m
+
+    c0 = rebuild()
+    dr = Drifter(flow, "rk4", 3600.0)
+    for k in range(24):  # a day of hourly remaps
+        dr.advance(a, k * 3600.0, (k + 1) * 3600.0)
+        dr.advance(b, k * 3600.0, (k + 1) * 3600.0)
+    c1 = rebuild()
+    m0, x0, y0, vx0, vy0 = moments(c0)
+    m1, x1, y1, vx1, vy1 = moments(c1)
+    assert abs(m1 - m0) < 1e-5 * m0
+    assert abs((x1 - x0) - U * 86400.0) < 1.0
+    # no blur: the footprint's spread is unchanged (a grid remap every hour would widen it)
+    assert abs(np.sqrt(vx1) - np.sqrt(vx0)) < 10.0 and abs(np.sqrt(vy1) - np.sqrt(vy0)) < 10.0
