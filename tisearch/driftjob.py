@@ -166,8 +166,9 @@ def drift_points(currents_path, points_csv, start, until, out_path, dt_s: float 
         raise InputError("--until", "until", f"a time not before --start {start}", got=str(until))
     if dt_s < 0:
         raise InputError("--dt", "dt", "a step of 0 s or more", got=dt_s)
-    box = (pts[:, 0].min() - margin_deg, pts[:, 0].max() + margin_deg,
-           max(pts[:, 1].min() - margin_deg, -89.0), min(pts[:, 1].max() + margin_deg, 89.0))
+    from tisearch.experiment import clipped_box
+
+    box = clipped_box(currents_path, pts[:, 0], pts[:, 1], margin_deg, points_csv, "lon/lat")
     cur = open_currents(currents_path, box=box, time_range=(t0, t1))
     cur.check_covers(t0, t1)
     plane = Plane.around(pts[:, 0], pts[:, 1])

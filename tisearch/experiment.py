@@ -36,19 +36,41 @@ def currents_source(scenario, progress=None):
     return src
 
 
+def clipped_box(source, lon, lat, margin_deg: float, what_file, what_field: str, time_shift=None):
+    """The box around points ``lon``/``lat`` plus a margin, clipped to the currents' extent.
+
+    Opening without a box reads coordinates only. Points outside the file's extent are the
+    caller's error (``what_file``: ``what_field``), not the currents file's.
+    """
+    from tisearch.currents import open_currents
+
+    with open_currents(source, time_shift=time_shift) as full:
+        lo0, lo1 = float(full.lon.min()), float(full.lon.max())
+        la0, la1 = float(full.lat.min()), float(full.lat.max())
+    lon = np.asarray(lon, float)
+    if lo1 > 180.0:
+        lon = np.mod(lon, 360.0)
+    lat = np.asarray(lat, float)
+    if lon.min() < lo0 or lon.max() > lo1 or lat.min() < la0 or lat.max() > la1:
+        raise InputError(what_file, what_field,
+                         f"positions inside the currents' extent lon {lo0:g}..{lo1:g}, lat {la0:g}..{la1:g}",
+                         got=f"lon {lon.min():.2f}..{lon.max():.2f}, lat {lat.min():.2f}..{lat.max():.2f}")
+    return (max(lon.min() - margin_deg, lo0), min(lon.max() + margin_deg, lo1),
+            max(lat.min() - margin_deg, la0), min(lat.max() + margin_deg, la1))
+
+
 def open_scenario_currents(scenario, t0, t1, progress=None):
     """Open the scenario's currents lazily over the box around all its areas and [t0, t1]."""
     from tisearch.currents import open_currents
 
-    polys = [np.asarray(p, float) for p in scenario.all_polygons_lonlat()]
-    allp = np.concatenate(polys)
-    m = scenario.drift.margin_deg
-    box = (allp[:, 0].min() - m, allp[:, 0].max() + m, max(allp[:, 1].min() - m, -89.0),
-           min(allp[:, 1].max() + m, 89.0))
+    allp = np.concatenate([np.asarray(p, float) for p in scenario.all_polygons_lonlat()])
     shift = None
     if scenario.currents.time_shift_days:
         shift = np.timedelta64(int(round(scenario.currents.time_shift_days * 86400)), "s")
-    return open_currents(currents_source(scenario, progress), box=box, time_range=(t0, t1), time_shift=shift)
+    source = currents_source(scenario, progress)
+    box = clipped_box(source, allp[:, 0], allp[:, 1], scenario.drift.margin_deg, scenario.path,
+                      "splash.polygon / reported_areas", time_shift=shift)
+    return open_currents(source, box=box, time_range=(t0, t1), time_shift=shift)
 
 
 def drift_grid_for(currents, plane: Plane, max_cells: int = MAX_DRIFT_CELLS) -> Grid:
