@@ -70,11 +70,13 @@ def main():
     s = scn.load_scenario("mh370-area-a")
     t_end = np.datetime64(s.splash.time, "ns") + np.timedelta64(int(args.hours * 3600), "s")
     plane, flow, splash, currents, _ = prepare_drift(s, t_end)
-    for k in range(int(args.hours // 3) + 2):  # regrid outside the timing
-        flow.snapshot(k)
-    flow._cache.clear()
-    flow.snapshot(0)
-    flow.snapshot(1)
+    # regrid the snapshots once, outside the timing: both integrators then read the same arrays
+    from tisearch.flow import FlowField
+
+    nk = int(np.searchsorted(flow.times_s, args.hours * 3600)) + 1
+    snaps = [flow.snapshot(k) for k in range(nk)]
+    flow = FlowField.from_arrays(flow.grid, flow.times_s[:nk], [u for u, _ in snaps], [v for _, v in snaps],
+                                 land=flow.land, dtype=flow.dtype)
     area = shapely.box(*splash.buffer(100e3).bounds)
     print(f"machine: {info.arch} backend, {info.precision}; flow grid {flow.grid.nx}x{flow.grid.ny}; "
           f"{args.hours:g} h at dt = 1 h; {currents.describe()}")

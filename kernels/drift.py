@@ -75,12 +75,29 @@ def velocity(
     nx,
     ny,
 ):
-    """Velocity (m/s) at (x, y) and time t in [0, span] of the interval (linear in time)."""
+    """Velocity (m/s) at (x, y) and time t in [0, span] of the interval (linear in time).
+
+    The cell and the bilinear weights are found once and shared by the four arrays
+    (two snapshots, two components): the same result as four calls of ``bilinear``.
+    """
     w = 0.0
     if span > 0.0:
         w = ti.min(ti.max(t / span, 0.0), 1.0)
-    u = (1.0 - w) * bilinear(ua, x, y, x0, y0, dx, nx, ny) + w * bilinear(ub, x, y, x0, y0, dx, nx, ny)
-    v = (1.0 - w) * bilinear(va, x, y, x0, y0, dx, nx, ny) + w * bilinear(vb, x, y, x0, y0, dx, nx, ny)
+    fx, fy = _cell(x, y, x0, y0, dx, nx, ny)
+    fx = ti.min(ti.max(fx, 0.0), nx - 1.0)
+    fy = ti.min(ti.max(fy, 0.0), ny - 1.0)
+    i = ti.max(ti.min(ti.cast(ti.floor(fx), ti.i32), nx - 2), 0)
+    j = ti.max(ti.min(ti.cast(ti.floor(fy), ti.i32), ny - 2), 0)
+    ax = fx - i
+    ay = fy - j
+    w00 = (1.0 - ax) * (1.0 - ay)
+    w10 = ax * (1.0 - ay)
+    w01 = (1.0 - ax) * ay
+    w11 = ax * ay
+    u = (1.0 - w) * (w00 * ua[j, i] + w10 * ua[j, i + 1] + w01 * ua[j + 1, i] + w11 * ua[j + 1, i + 1]) + w * (
+        w00 * ub[j, i] + w10 * ub[j, i + 1] + w01 * ub[j + 1, i] + w11 * ub[j + 1, i + 1])
+    v = (1.0 - w) * (w00 * va[j, i] + w10 * va[j, i + 1] + w01 * va[j + 1, i] + w11 * va[j + 1, i + 1]) + w * (
+        w00 * vb[j, i] + w10 * vb[j, i + 1] + w01 * vb[j + 1, i] + w11 * vb[j + 1, i + 1])
     return u, v
 
 
