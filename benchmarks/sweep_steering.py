@@ -5,6 +5,7 @@
 Prints one line per setting: mean final success over realizations and its standard
 error, on the static Gaussian and the filamentary density (tisearch.idealized). The
 defaults in the scenarios were chosen from this table (see README, "Choices measured").
+The idealised problems step every 20 s, so 20 s is also "update every step".
 """
 
 import argparse
@@ -20,26 +21,28 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--realizations", type=int, default=8)
     ap.add_argument("--kinds", default="gaussian,filaments")
+    ap.add_argument("--only", default="", help="run only settings whose label contains this text")
     args = ap.parse_args()
     backend.init("cpu", "f32")
     from tisearch.engine import Simulation
     from tisearch.idealized import DSMC, MDSMC, static_setup, success
 
-    variants = [("mdsmc", "default (length 2 km, update 30 s, calibrated)", MDSMC)]
-    for L in (0.0, 1000.0, 3000.0, 10000.0):
-        variants.append(("mdsmc", f"length {L / 1e3:g} km" if L else "length: domain units",
-                         dataclasses.replace(MDSMC, wavenumber_length_m=L)))
-    for u in (10.0, 60.0):
+    variants = [("mdsmc", "default (domain units, update 20 s, calibrated)", MDSMC)]
+    for L in (1000.0, 2000.0, 3000.0, 10000.0, 30000.0, 100000.0):
+        variants.append(("mdsmc", f"length {L / 1e3:g} km", dataclasses.replace(MDSMC, wavenumber_length_m=L)))
+    for u in (40.0, 60.0):
         variants.append(("mdsmc", f"update {u:g} s", dataclasses.replace(MDSMC, potential_update_s=u)))
     variants.append(("mdsmc", "literal coverage units", dataclasses.replace(MDSMC, coverage_units="literal")))
-    variants.append(("dsmc", "default (domain units, update 30 s)", DSMC))
+    variants.append(("dsmc", "default (domain units, update 20 s)", DSMC))
     for L in (2000.0, 20000.0):
         variants.append(("dsmc", f"length {L / 1e3:g} km", dataclasses.replace(DSMC, wavenumber_length_m=L)))
-    variants.append(("dsmc", "update 10 s", dataclasses.replace(DSMC, potential_update_s=10.0)))
+    variants.append(("dsmc", "update 60 s", dataclasses.replace(DSMC, potential_update_s=60.0)))
     variants.append(("dsmc", "literal coverage units", dataclasses.replace(DSMC, coverage_units="literal")))
     print(f"{'density':10s} {'strategy':6s} {'setting':48s} {'success':>8s} {'s.e.':>6s} {'s':>6s}")
     for kind in args.kinds.split(","):
         for strat, label, cfg in variants:
+            if args.only and args.only not in label:
+                continue
             t = time.perf_counter()
             kw = {"mdsmc": cfg} if strat == "mdsmc" else {"dsmc": cfg}
             st = static_setup(kind, strategies=(strat,), realizations=args.realizations, **kw)

@@ -12,10 +12,11 @@ from tisearch.engine import SimulationSetup, SteeringSettings, Window
 from tisearch.flow import FlowField
 from tisearch.plane import Grid, Plane
 
-MDSMC = SteeringSettings(beta=-0.5, wavenumber_length_m=2000.0, sigma_m=3000.0, coverage_units="calibrated",
-                         koopman_window_s=3600.0, potential_update_s=30.0)
+# the scenarios' defaults (chosen with benchmarks/sweep_steering.py)
+MDSMC = SteeringSettings(beta=-0.5, wavenumber_length_m=0.0, sigma_m=3000.0, coverage_units="calibrated",
+                         koopman_window_s=3600.0, potential_update_s=20.0)
 DSMC = SteeringSettings(beta=-1.5, wavenumber_length_m=0.0, sigma_m=3000.0, coverage_units="calibrated",
-                        koopman_window_s=3600.0, potential_update_s=30.0)
+                        koopman_window_s=3600.0, potential_update_s=20.0)
 
 
 def gaussian_sampler(sigma_m: float):

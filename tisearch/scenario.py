@@ -612,7 +612,7 @@ class SteeringConfig(_Section):
     SECTION: ClassVar[str] = "mdsmc"
     beta: float = setting(-0.5, _Float(), _negative, "-", "Sobolev index of Lambda_k = (1 + |k|^2)^beta")
     wavenumber_length_m: float = setting(
-        2000.0, _Float(), _non_negative, "m", "length |k| is measured in (0 = domain units, integer k)"
+        0.0, _Float(), _non_negative, "m", "length |k| is measured in (0 = domain units, integer k)"
     )
     sigma_m: float = setting(3000.0, _Float(), _positive, "m", "RBF scale of the coverage footprint")
     coverage_units: str = setting(
@@ -621,7 +621,7 @@ class SteeringConfig(_Section):
     koopman_window_s: float = setting(
         3600.0, _Float(), _positive, "s", "Delta t of the Koopman balance, eq. 8 (mdsmc only)"
     )
-    potential_update_s: float = setting(30.0, _Float(), _positive, "s", "interval between updates of u")
+    potential_update_s: float = setting(20.0, _Float(), _positive, "s", "interval between updates of u")
 
     @classmethod
     def defaults(cls, section: str) -> SteeringConfig:

@@ -1,0 +1,109 @@
+"""Time one search step, stage by stage, for a batched ensemble.
+
+    python benchmarks/bench_search_step.py [--grids 512,1024] [--realizations 100] [--agents 10] [--targets 1000]
+
+Stages as the engine runs them each step (tisearch/engine.py): splat (coverage along
+each agent's segment), alpha (Koopman balance for every realization; the sort is done
+when p changes, timed separately), mismatch (eq. 9), DCT round trip (the potential),
+agents (gradient of u at the agent and the move; the gradient is computed inside the
+steering kernel), detection (1000 targets x 10 agents per realization). The DCT round
+trip is compared with a bare scipy.fft.dctn + idctn of the same arrays in the same
+process. Median of --repeats steps after a warm-up.
+"""
+
+import argparse
+import time
+
+import numpy as np
+import scipy.fft
+
+from tisearch import backend
+
+
+def timeit(fn, repeats):
+    fn()
+    ts = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        fn()
+        ts.append(time.perf_counter() - t)
+    return 1e3 * float(np.median(ts))
+
+
+def bench_grid(n, args, R, A, M, rng):
+    from tisearch.kernels import search as ks
+    from tisearch.koopman import KoopmanBalance
+    from tisearch.plane import Grid
+    from tisearch.potential import SobolevPotential, sobolev_weights
+    from tisearch.sensor import RBF_SUPPORT
+
+    f = np.float32
+    g = Grid(-600e3, -600e3, 1200e3 / n, n, n)
+    xx, yy = np.meshgrid(g.x, g.y)
+    p = np.exp(-(xx**2 + yy**2) / (2 * (150e3) ** 2)).astype(np.float64)
+    p /= p.sum() * g.cell_area
+    mask = (p > 1e-20).astype(np.uint8)
+    lnp = np.where(mask == 1, np.log(np.maximum(p, 1e-300)), 0).astype(f)
+    cov = np.zeros((R, n, n), f)
+    s = np.zeros_like(cov)
+    u = np.zeros_like(cov)
+    px = rng.uniform(-2e5, 2e5, (R, A)).astype(f)
+    py = rng.uniform(-2e5, 2e5, (R, A)).astype(f)
+    ang = rng.uniform(0, 2 * np.pi, (R, A))
+    hx, hy = np.cos(ang).astype(f), np.sin(ang).astype(f)
+    ax, ay = px.copy(), py.copy()
+    speed = np.full((R, A), 105.6, f)
+    active = np.ones((R, A), np.int32)
+    dep = np.zeros(R, f)
+    w = np.full((R, A), 3.7e6, f)
+    land = np.zeros((n, n), np.uint8)
+    tx = rng.normal(0, 1.5e5, (R, M)).astype(f)
+    ty = rng.normal(0, 1.5e5, (R, M)).astype(f)
+    expo = np.zeros((R, M), f)
+    thr = rng.exponential(1.0, (R, M)).astype(f)
+    det = np.full((R, M), -1.0, f)
+    pot = SobolevPotential(sobolev_weights(n, n, g.width, g.height, -0.5, 2000.0, dtype=f))
+    t_sort = timeit(lambda: KoopmanBalance(lnp[mask == 1], g.cell_area), 2)
+    kb = KoopmanBalance(lnp[mask == 1], g.cell_area)
+    eff = rng.uniform(1e9, 1e10, R)
+    alpha = kb.alpha(eff).astype(f)
+    res = {
+        "splat": timeit(lambda: ks.splat_agent_segments(cov, ax, ay, px, py, w, active, dep, *g.params(),
+                                                        3000.0, RBF_SUPPORT), args.repeats),
+        "alpha": timeit(lambda: kb.alpha(eff), args.repeats),
+        "mismatch": timeit(lambda: ks.mdsmc_mismatch(lnp, mask, alpha, cov, s), args.repeats),
+        "dct": timeit(lambda: pot(s, out=u), args.repeats),
+        "agents": timeit(lambda: ks.steer_agents(u, land, px, py, hx, hy, speed, active, ax, ay, 10.0,
+                                                 *g.params()), args.repeats),
+        "detect": timeit(lambda: ks.detect(tx, ty, tx, ty, ax, ay, px, py, active, expo, thr, det, 0.0, 10.0,
+                                           1500.0, 2.0), args.repeats),
+    }
+    bare = timeit(lambda: scipy.fft.idctn(scipy.fft.dctn(s, type=2, norm="ortho", axes=(1, 2), workers=2),
+                                          type=2, norm="ortho", axes=(1, 2), workers=2), args.repeats)
+    total = sum(res.values())
+    print(f"{n:4d}x{n:<4d} {res['splat']:7.1f} {res['alpha']:7.2f} {t_sort:7.1f} {res['mismatch']:8.1f} "
+          f"{res['dct']:8.1f} {res['agents']:7.2f} {res['detect']:7.1f} {total:7.1f} | {bare:10.1f} "
+          f"{res['dct'] / bare:8.2f}", flush=True)
+
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--grids", default="512,1024")
+    ap.add_argument("--realizations", type=int, default=100)
+    ap.add_argument("--agents", type=int, default=10)
+    ap.add_argument("--targets", type=int, default=1000)
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--backend", default="cpu")
+    args = ap.parse_args()
+    info = backend.init(args.backend, "f32")
+    R, A, M = args.realizations, args.agents, args.targets
+    rng = np.random.default_rng(0)
+    print(f"{info.arch} backend, f32; {R} realizations x {A} agents x {M} targets; ms per step (median)")
+    print(f"{'grid':>9s} {'splat':>7s} {'alpha':>7s} {'sort':>7s} {'mismatch':>8s} {'DCT rt':>8s} "
+          f"{'agents':>7s} {'detect':>7s} {'total':>7s} | {'bare scipy':>10s} {'DCT/bare':>8s}")
+    for n in (int(v) for v in args.grids.split(",")):
+        bench_grid(n, args, R, A, M, rng)
+
+if __name__ == "__main__":
+    main()
