@@ -427,7 +427,7 @@ class Simulation:
                                   st.s)
         self._tick("mismatch", t0)
         t0 = _time.perf_counter()
-        st.potential(st.s, out=st.u)
+        st.u = st.potential(st.s)  # a fresh array: no copy into the old one
         self._tick("dct", t0)
 
     def _splat_step(self, st: _Steered, ag: _Agents, dt: float):

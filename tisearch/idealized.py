@@ -59,10 +59,13 @@ def static_setup(kind: str = "gaussian", strategies=("mdsmc", "dsmc", "lawnmower
     rng = np.random.default_rng(12345)
     tr = sampler(rng, tracers)
     windows = [Window(3600.0 * (1 + 24 * d), 3600.0 * (1 + 24 * d + window_h), aircraft, d) for d in range(days)]
+    # a planner's "reported" box: the central 90 % of the density in each axis
+    lo, hi = np.percentile(tr, 5, axis=0), np.percentile(tr, 95, axis=0)
+    reported = {w.day: shapely.box(lo[0], lo[1], hi[0], hi[1]) for w in windows}
     return SimulationSetup(
         plane=Plane(97.0, -30.0), flow=flow, grid=g, splash=shapely.box(-half_width_m, -half_width_m,
                                                                         half_width_m, half_width_m),
-        windows=windows, reported={}, strategies=tuple(strategies), tracers=tracers, targets=targets,
+        windows=windows, reported=reported, strategies=tuple(strategies), tracers=tracers, targets=targets,
         realizations=np.arange(realizations), seed=seed, speed_ms=380 / 3.6, step_s=step_s, radius_m=1500.0,
         t_detect_s=2.0, drift_method="rk4", drift_dt_s=3600.0, drift_tolerance_m=1.0,
         steering={"mdsmc": mdsmc, "dsmc": dsmc}, coverage_remap_s=3600.0, lawnmower_spacing_m=0.0,

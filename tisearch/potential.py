@@ -64,6 +64,8 @@ def sobolev_potential(s: np.ndarray, weights: np.ndarray, out: np.ndarray | None
     coef = scipy.fft.dctn(s, type=2, norm="ortho", axes=axes, workers=workers)
     coef *= weights
     u = scipy.fft.idctn(coef, type=2, norm="ortho", axes=axes, workers=workers, overwrite_x=True)
+    if u.dtype != s.dtype:
+        u = u.astype(s.dtype)
     if out is not None:
         out[...] = u
         return out
