@@ -99,3 +99,22 @@ def test_coverage_drifts_without_blur_and_conserves_total():
     assert abs((x1 - x0) - U * 86400.0) < 1.0
     # no blur: the footprint's spread is unchanged (a grid remap every hour would widen it)
     assert abs(np.sqrt(vx1) - np.sqrt(vx0)) < 10.0 and abs(np.sqrt(vy1) - np.sqrt(vy0)) < 10.0
+
+
+def test_per_aircraft_speeds():
+    """Each aircraft flies its own speed; its coverage per metre of track is the same."""
+    import dataclasses
+
+    from tisearch.engine import Simulation
+    from tisearch.idealized import static_setup
+
+    speeds = (80.0, 120.0)
+    st = dataclasses.replace(static_setup(strategies=("mdsmc",), realizations=1, aircraft=2, window_h=0.5),
+                             aircraft_speeds_ms=speeds)
+    sim = Simulation(st)
+    out = sim.run()
+    tr = out["tracks"]["mdsmc"][0]  # (K, A, 2), every 60 s
+    step = np.linalg.norm(np.diff(tr, axis=0), axis=-1)  # chord per minute <= speed * 60
+    for a, v in enumerate(speeds):
+        assert np.nanmax(step[:, a]) <= v * 60 * (1 + 1e-4)
+        assert np.nanmax(step[:, a]) > 0.95 * v * 60

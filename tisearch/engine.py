@@ -92,6 +92,8 @@ class SimulationSetup:
     # ``sampler(rng, n) -> (n, 2)``; by default both come from the splash polygon
     initial_tracers_xy: np.ndarray | None = None
     target_sampler: object = None
+    # per-aircraft speeds (m/s) by aircraft index; None: every aircraft flies speed_ms
+    aircraft_speeds_ms: tuple | None = None
 
 
 @dataclass
@@ -323,8 +325,10 @@ class Simulation:
 
     def _new_agents(self, nR, A, M) -> _Agents:
         z = lambda: self._zeros((nR, A))  # noqa: E731
-        return _Agents(px=z(), py=z(), hx=z(), hy=z(), ax=z(), ay=z(),
-                       speed=np.full((nR, A), self.s.speed_ms, self.dtype),
+        speed = np.full((nR, A), self.s.speed_ms, self.dtype)
+        if self.s.aircraft_speeds_ms:
+            speed[:, :] = np.asarray(self.s.aircraft_speeds_ms, self.dtype)[:A]
+        return _Agents(px=z(), py=z(), hx=z(), hy=z(), ax=z(), ay=z(), speed=speed,
                        active=np.zeros((nR, A), np.int32), exposure=self._zeros((nR, M)),
                        det_rel=np.full((nR, M), -1.0, self.dtype), det_abs=np.full((nR, M), np.nan))
 
@@ -400,11 +404,11 @@ class Simulation:
         for a, pl in enumerate(ag.plans[: ag.px.shape[1]]):
             if ag.active[0, a] == 0:
                 continue
-            dist = self.s.speed_ms * t_rel
+            dist = float(ag.speed[0, a]) * t_rel
             pos = position_along(pl, np.array([dist]))[0]
             ag.px[:, a] = pos[0] + offset[0]
             ag.py[:, a] = pos[1] + offset[1]
-            if dist > polyline_length(pl) + self.s.speed_ms * self.s.step_s:
+            if dist > polyline_length(pl) + float(ag.speed[0, a]) * self.s.step_s:
                 ag.active[:, a] = 0
 
     def _update_potential(self, st: _Steered, ag: _Agents, p, lnp, mask, balance):
@@ -414,8 +418,9 @@ class Simulation:
             if balance is None:
                 alpha = np.zeros(nR)
             else:
-                n_active = ag.active.sum(axis=1).astype(np.float64)
-                effort = st.deposited.astype(np.float64) + n_active * st.rate * st.settings.koopman_window_s
+                # the rate scales with each aircraft's speed: the same exposure per metre of track
+                fleet = ((ag.active != 0) * ag.speed).sum(axis=1).astype(np.float64) / self.s.speed_ms
+                effort = st.deposited.astype(np.float64) + fleet * st.rate * st.settings.koopman_window_s
                 alpha = balance.alpha(effort)
             self._tick("alpha", t0)
             t0 = _time.perf_counter()
@@ -432,7 +437,7 @@ class Simulation:
 
     def _splat_step(self, st: _Steered, ag: _Agents, dt: float):
         g = self.s.grid
-        w = np.where(ag.active != 0, st.rate * dt, 0.0).astype(self.dtype)
+        w = np.where(ag.active != 0, st.rate / self.s.speed_ms * ag.speed * dt, 0.0).astype(self.dtype)
         self.ks.splat_agent_segments(st.cov, ag.ax, ag.ay, ag.px, ag.py, w, ag.active, st.deposited,
                                      *g.params(), st.settings.sigma_m, RBF_SUPPORT)
         # keep the segments as Lagrangian samples: they drift, and the grid is rebuilt from them
@@ -448,7 +453,7 @@ class Simulation:
             st.samples_b.x[sl], st.samples_b.y[sl] = ag.px[i, act], ag.py[i, act]
             st.samples.state[sl] = ADRIFT
             st.samples_b.state[sl] = ADRIFT
-            st.sample_w[i, n0:n0 + act.size] = st.rate * dt
+            st.sample_w[i, n0:n0 + act.size] = w[i, act]
             st.sample_n[i] = n0 + act.size
 
     def _rebuild_coverage(self, st: _Steered):

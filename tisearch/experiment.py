@@ -177,7 +177,8 @@ def build_setup(scenario, delay_days: int = 0, strategies=None, realizations=Non
         drift_method=sc.drift.method, drift_dt_s=sc.drift.dt_s, drift_tolerance_m=sc.drift.tolerance_m,
         steering=steering, coverage_remap_s=sc.coverage.remap_s, lawnmower_spacing_m=sc.lawnmower.spacing_m,
         lawnmower_move=sc.lawnmower.move_with_current, agent_start=sc.search.agent_start,
-        use_taichi_dct=use_ti_dct)
+        use_taichi_dct=use_ti_dct,
+        aircraft_speeds_ms=tuple(v / 3.6 for v in sc.search.aircraft_speeds_kmh) or None)
     meta = {"t_splash": t_splash, "windows": wins, "currents": currents.describe(), "delay_days": int(delay_days)}
     return setup, meta
 

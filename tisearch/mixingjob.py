@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
+from tisearch import backend
 from tisearch.drift import OUTSIDE, Drifter, Particles
 from tisearch.plane import Grid
 from tisearch.seeding import halton_in_polygon
@@ -47,7 +48,9 @@ def mixing_map(scenario, t_from, days: float, out_dir, points: int = 200, margin
     lon, lat = plane.lonlat_grid(g)
     ds = mixing.mixing_dataset(g.x, g.y, xT, yT, t1, t2, lon=lon, lat=lat,
                                attrs={"scenario": scenario.name, "crs_proj4": plane.proj4,
-                                      "currents": currents.describe()})
+                                      "currents": currents.describe(),
+                                      "backend": f"{backend.current().requested} ({backend.current().arch})",
+                                      "precision": backend.current().precision})
     # tracers from the splash, drifted to the end of the interval, drawn over the map
     xy = halton_in_polygon(splash, min(scenario.drift.tracers, 20000))
     tr = Particles(xy[:, 0], xy[:, 1])

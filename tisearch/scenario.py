@@ -367,6 +367,10 @@ def _aircraft_counts(v):
     return None if all(n >= 0 for n in v) else "a list of integers >= 0"
 
 
+def _speeds(v):
+    return None if all(x > 0 for x in v) else "a list of positive numbers"
+
+
 def _delays(v):
     if not v or any(d < 0 for d in v) or any(b <= a for a, b in zip(v[:-1], v[1:], strict=True)):
         return "a non-empty list of distinct integers >= 0 in ascending order"
@@ -512,6 +516,10 @@ class SearchConfig(_Section):
     window_start_utc: str = setting("14:00", _HHMM(), None, "HH:MM UTC", "daily search window opens")
     window_end_utc: str = setting("17:00", _HHMM(), None, "HH:MM UTC", "daily search window closes, same day")
     speed_kmh: float = setting(380.0, _Float(), _positive, "km/h", "constant speed of every aircraft")
+    aircraft_speeds_kmh: tuple[float, ...] = setting(
+        (), _List(_Float(), "a list of numbers"), _speeds, "km/h",
+        "per-aircraft speeds by aircraft index (empty: all fly speed_kmh)",
+    )
     step_s: float = setting(10.0, _Float(), _positive, "s", "search time step")
     delays_days: tuple[int, ...] = setting(
         (0,), _List(_Int(), "a list of integers"), _delays, "d", "whole-search offsets: one run per delay"
@@ -763,6 +771,11 @@ def validate(s: Scenario) -> None:
         _check_fields(ra, f"reported_areas[{i}]", file)
 
     se, sp = s.search, s.splash
+    if se.aircraft_speeds_kmh and len(se.aircraft_speeds_kmh) < max(se.aircraft):
+        raise InputError(
+            file, "search.aircraft_speeds_kmh", f"one speed for each of the {max(se.aircraft)} aircraft (or none)",
+            f"{len(se.aircraft_speeds_kmh)} speed(s)",
+        )
     if len(se.aircraft) != len(se.days):
         raise InputError(
             file, "search.aircraft", f"one count per day in search.days ({len(se.days)} days)",
