@@ -6,8 +6,6 @@ Outputs are written atomically (temporary file, then rename).
 from __future__ import annotations
 
 import csv
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -23,17 +21,9 @@ from tisearch.seeding import halton_in_polygon
 
 
 def _atomic_netcdf(ds: xr.Dataset, path: Path) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".nc", dir=path.parent)
-    os.close(fd)
-    try:
-        ds.to_netcdf(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
+    from tisearch.results import write_atomic
+
+    return write_atomic(ds, path)
 
 
 def _seconds(t, t_ref) -> float:
@@ -110,16 +100,10 @@ def _density_png(ds, splash, path: Path) -> Path:
     ax.set_ylabel("y (km)")
     ax.set_title(f"{ds.attrs['title']}\n{ds.attrs['time']} UTC")
     ax.legend(loc="upper right", fontsize=7)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".png", dir=path.parent)
-    os.close(fd)
-    try:
+    from tisearch.atomic import atomic_output
+
+    with atomic_output(path, ".png") as tmp:
         fig.savefig(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
     return path
 
 

@@ -6,8 +6,6 @@ interrupted run never leaves a half-written results.nc (nor replaces a good one)
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -108,22 +106,12 @@ def build_dataset(setup, meta: dict, runs: list, strategies, realizations, attrs
 
 def write_atomic(ds: xr.Dataset, path) -> Path:
     """Write ``ds`` to ``path`` (NetCDF4, compressed) via a temporary file and a rename."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    enc = {}
-    for name, var in ds.data_vars.items():
-        if var.dtype.kind == "f":
-            enc[name] = {"zlib": True, "complevel": 3}
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".nc", dir=path.parent)
-    os.close(fd)
-    try:
+    from tisearch.atomic import atomic_output
+
+    enc = {name: {"zlib": True, "complevel": 3} for name, var in ds.data_vars.items() if var.dtype.kind == "f"}
+    with atomic_output(path, ".nc") as tmp:
         ds.to_netcdf(tmp, encoding=enc)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
+    return Path(path)
 
 
 def open_results(path) -> xr.Dataset:
