@@ -118,3 +118,19 @@ def test_per_aircraft_speeds():
     for a, v in enumerate(speeds):
         assert np.nanmax(step[:, a]) <= v * 60 * (1 + 1e-4)
         assert np.nanmax(step[:, a]) > 0.95 * v * 60
+
+
+def test_matched_lawnmower_plans_on_its_posterior():
+    """Day after day, planning on p * exp(-c) (what is still unfound) beats replanning on p alone."""
+    import dataclasses
+
+    from tisearch.engine import Simulation
+    from tisearch.idealized import static_setup, success
+
+    res = {}
+    for post in (False, True):
+        st = dataclasses.replace(static_setup(strategies=("lawnmower-matched",), realizations=2, days=3,
+                                              window_h=1.0), matched_posterior=post)
+        res[post] = success(Simulation(st).run())["lawnmower-matched"]
+    # measured: 0.53 without, 0.75 with (4 aircraft, three 1-h windows on a 30 km Gaussian)
+    assert np.all(res[True] > res[False] + 0.1)

@@ -94,6 +94,8 @@ class SimulationSetup:
     target_sampler: object = None
     # per-aircraft speeds (m/s) by aircraft index; None: every aircraft flies speed_ms
     aircraft_speeds_ms: tuple | None = None
+    # lawnmower-matched plans each day on the posterior p * exp(-c) (c: its own drifted coverage)
+    matched_posterior: bool = True
 
 
 @dataclass
@@ -128,6 +130,12 @@ class _Agents:
     det_rel: np.ndarray  # window-relative detection time (s), -1 = not yet
     det_abs: np.ndarray  # seconds since splash, NaN = not detected
     plans: list = field(default_factory=list)  # lawnmower: per agent waypoints for the current window
+
+    def first(self) -> _Agents:
+        """A view of realization 0 (lawnmower plans are the same in every realization)."""
+        return _Agents(px=self.px[:1], py=self.py[:1], hx=self.hx[:1], hy=self.hy[:1], ax=self.ax[:1],
+                       ay=self.ay[:1], speed=self.speed[:1], active=self.active[:1], exposure=self.exposure[:1],
+                       det_rel=self.det_rel[:1], det_abs=self.det_abs[:1], plans=self.plans)
 
 
 class Simulation:
@@ -190,19 +198,17 @@ class Simulation:
         total_steps = sum(int(np.ceil((w.end_s - w.start_s) / s.step_s - 1e-9)) for w in s.windows)
         for name in s.strategies:
             if name in STEERED:
-                st = s.steering[name]
-                rate = coverage_rate(st.coverage_units, s.radius_m, s.speed_ms, s.t_detect_s, st.sigma_m)
-                cap = A * total_steps + 1
-                weights = sobolev_weights(g.ny, g.nx, g.width, g.height, st.beta, st.wavenumber_length_m,
-                                          dtype=self.dtype)
-                steered[name] = _Steered(
-                    name=name, settings=st, rate=rate,
-                    cov=self._zeros((nR, g.ny, g.nx)), s=self._zeros((nR, g.ny, g.nx)),
-                    u=self._zeros((nR, g.ny, g.nx)), deposited=np.zeros(nR, self.dtype),
-                    potential=SobolevPotential(weights, use_taichi=s.use_taichi_dct, batch=nR),
-                    samples=Particles(np.zeros(nR * cap), np.zeros(nR * cap), np.full(nR * cap, OUTSIDE, np.int8)),
-                    samples_b=Particles(np.zeros(nR * cap), np.zeros(nR * cap), np.full(nR * cap, OUTSIDE, np.int8)),
-                    sample_w=np.zeros((nR, cap), self.dtype), sample_n=np.zeros(nR, np.int32), capacity=cap)
+                steered[name] = self._coverage_state(name, s.steering[name], nR, A * total_steps + 1, True)
+        # lawnmower-matched's planner knows where it has searched: the coverage of its own tracks,
+        # the same in every realization (the plan is shared), kept for one realization
+        trackers = {}
+        if "lawnmower-matched" in s.strategies and s.matched_posterior:
+            mset = s.steering["mdsmc"]
+            cal = SteeringSettings(mset.beta, mset.wavenumber_length_m, mset.sigma_m, "calibrated",
+                                   mset.koopman_window_s, mset.potential_update_s)
+            trackers["lawnmower-matched"] = self._coverage_state("lawnmower-matched", cal, 1, A * total_steps + 1,
+                                                                 False)
+        covered = list(steered.values()) + list(trackers.values())
 
         rec = _Recorder(s, nR, M, A, tracked=min(s.tracked, nR))
         t_now = 0.0
@@ -221,7 +227,7 @@ class Simulation:
                     rec.frame(t_now, tracers, targets, g)
                 drift.advance(tracers, t_now, t_next)
                 drift.advance(targets, t_now, t_next)
-                for st in steered.values():
+                for st in covered:
                     drift.advance(st.samples, t_now, t_next)
                     drift.advance(st.samples_b, t_now, t_next)
                 t_now = t_next
@@ -232,9 +238,9 @@ class Simulation:
             rec.day(w, p, tracers, s.reported.get(w.day))
             hull = self._hull(tracers)
             rec.hull[w.day] = hull.wkt if hull is not None else ""
-            for st in steered.values():
+            for st in covered:
                 self._rebuild_coverage(st)
-            self._spawn(agents, steered, w, R, tracers, hull, p, rec)
+            self._spawn(agents, steered, trackers, w, R, tracers, hull, p, rec)
             tracer_ref = (float(np.mean(tracers.x)), float(np.mean(tracers.y)))
             next_density = w.start_s + DENSITY_UPDATE_S
             next_remap = w.start_s + s.coverage_remap_s
@@ -254,7 +260,7 @@ class Simulation:
                     self._tick("density", t0)
                 if t_step >= next_remap - 1e-6:
                     t0 = _time.perf_counter()
-                    for st in steered.values():
+                    for st in covered:
                         drift.advance(st.samples, next_remap - s.coverage_remap_s, next_remap)
                         drift.advance(st.samples_b, next_remap - s.coverage_remap_s, next_remap)
                         self._rebuild_coverage(st)
@@ -287,6 +293,8 @@ class Simulation:
                             offset = (float(np.mean(tracers.x)) - tracer_ref[0],
                                       float(np.mean(tracers.y)) - tracer_ref[1])
                         self._follow_plans(ag, t_rel + dt, offset)
+                        if name in trackers:
+                            self._splat_step(trackers[name], ag.first(), dt)
                         self._tick("agents", t0)
                     t0 = _time.perf_counter()
                     self.ks.detect(tx0.reshape(nR, M), ty0.reshape(nR, M), targets.x.reshape(nR, M),
@@ -307,7 +315,7 @@ class Simulation:
             t_tr = next_density - DENSITY_UPDATE_S
             drift.advance(tracers, t_tr, w.end_s)
             t_cov = next_remap - s.coverage_remap_s
-            for st in steered.values():
+            for st in covered:
                 drift.advance(st.samples, t_cov, w.end_s)
                 drift.advance(st.samples_b, t_cov, w.end_s)
             t_now = w.end_s
@@ -349,7 +357,26 @@ class Simulation:
         hull = hull.intersection(box)
         return hull if hull.area > 0 else None
 
-    def _spawn(self, agents, steered, w: Window, R, tracers, hull, p, rec):
+    def _coverage_state(self, name, settings: SteeringSettings, nR: int, cap: int, potential: bool) -> _Steered:
+        """Coverage grid and Lagrangian samples (and, for steered strategies, the potential)."""
+        s, g = self.s, self.s.grid
+        rate = coverage_rate(settings.coverage_units, s.radius_m, s.speed_ms, s.t_detect_s, settings.sigma_m)
+        pot = None
+        if potential:
+            weights = sobolev_weights(g.ny, g.nx, g.width, g.height, settings.beta, settings.wavenumber_length_m,
+                                      dtype=self.dtype)
+            pot = SobolevPotential(weights, use_taichi=s.use_taichi_dct, batch=nR)
+
+        def buf():
+            return Particles(np.zeros(nR * cap), np.zeros(nR * cap), np.full(nR * cap, OUTSIDE, np.int8))
+
+        return _Steered(name=name, settings=settings, rate=rate, cov=self._zeros((nR, g.ny, g.nx)),
+                        s=self._zeros((nR, g.ny, g.nx)) if potential else None,
+                        u=self._zeros((nR, g.ny, g.nx)) if potential else None,
+                        deposited=np.zeros(nR, self.dtype), potential=pot, samples=buf(), samples_b=buf(),
+                        sample_w=np.zeros((nR, cap), self.dtype), sample_n=np.zeros(nR, np.int32), capacity=cap)
+
+    def _spawn(self, agents, steered, trackers, w: Window, R, tracers, hull, p, rec):
         """Aircraft enter at the window start: steered ones at seeded random positions."""
         from tisearch import lawnmower as lm
 
@@ -384,7 +411,9 @@ class Simulation:
                 elif name == "lawnmower-hull":
                     region = hull
                 if name == "lawnmower-matched":
-                    plans, region = lm.plan_matched(p, g.x, g.y, n, s.speed_ms, duration, self.w_sweep)
+                    # the planner's posterior: what has been searched is less likely to hold the target
+                    dens = p * np.exp(-trackers[name].cov[0]) if name in trackers else p
+                    plans, region = lm.plan_matched(dens, g.x, g.y, n, s.speed_ms, duration, self.w_sweep)
                     rec.matched[w.day] = region.wkt if region is not None else ""
                 elif region is not None and region.area > 0:
                     plans, _ = lm.plan_lawnmower(region, n, s.speed_ms, duration, s.lawnmower_spacing_m)

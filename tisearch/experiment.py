@@ -178,7 +178,8 @@ def build_setup(scenario, delay_days: int = 0, strategies=None, realizations=Non
         steering=steering, coverage_remap_s=sc.coverage.remap_s, lawnmower_spacing_m=sc.lawnmower.spacing_m,
         lawnmower_move=sc.lawnmower.move_with_current, agent_start=sc.search.agent_start,
         use_taichi_dct=use_ti_dct,
-        aircraft_speeds_ms=tuple(v / 3.6 for v in sc.search.aircraft_speeds_kmh) or None)
+        aircraft_speeds_ms=tuple(v / 3.6 for v in sc.search.aircraft_speeds_kmh) or None,
+        matched_posterior=sc.lawnmower.matched_posterior)
     meta = {"t_splash": t_splash, "windows": wins, "currents": currents.describe(), "delay_days": int(delay_days)}
     return setup, meta
 

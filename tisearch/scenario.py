@@ -658,6 +658,9 @@ class LawnmowerConfig(_Section):
         0.0, _Float(), _non_negative, "m", "track spacing (0 = the window's flight time covers the polygon)"
     )
     move_with_current: bool = setting(False, _Bool(), None, "-", "whether the plan drifts with the current")
+    matched_posterior: bool = setting(
+        True, _Bool(), None, "-", "lawnmower-matched plans on p * exp(-coverage of its own earlier tracks)"
+    )
 
 
 @dataclass(frozen=True)
