@@ -472,17 +472,30 @@ class Simulation:
         # keep the segments as Lagrangian samples: they drift, and the grid is rebuilt from them
         nR, A = ag.active.shape
         cap = st.capacity
+        sx, sy = st.samples.x.reshape(nR, cap), st.samples.y.reshape(nR, cap)
+        bx, by = st.samples_b.x.reshape(nR, cap), st.samples_b.y.reshape(nR, cap)
+        ss, sb = st.samples.state.reshape(nR, cap), st.samples_b.state.reshape(nR, cap)
+        if nR == 1 or (np.all(ag.active == ag.active[:1]) and np.all(st.sample_n == st.sample_n[0])):
+            # the usual case: the same aircraft fly in every realization, so all rows append alike
+            act = np.flatnonzero(ag.active[0] != 0)
+            n0 = int(st.sample_n[0])
+            sl = slice(n0, n0 + act.size)
+            sx[:, sl], sy[:, sl] = ag.ax[:, act], ag.ay[:, act]
+            bx[:, sl], by[:, sl] = ag.px[:, act], ag.py[:, act]
+            ss[:, sl] = ADRIFT
+            sb[:, sl] = ADRIFT
+            st.sample_w[:, sl] = w[:, act]
+            st.sample_n[:] = n0 + act.size
+            return
         for i in range(nR):
             act = np.flatnonzero(ag.active[i] != 0)
-            if act.size == 0:
-                continue
             n0 = int(st.sample_n[i])
-            sl = slice(i * cap + n0, i * cap + n0 + act.size)
-            st.samples.x[sl], st.samples.y[sl] = ag.ax[i, act], ag.ay[i, act]
-            st.samples_b.x[sl], st.samples_b.y[sl] = ag.px[i, act], ag.py[i, act]
-            st.samples.state[sl] = ADRIFT
-            st.samples_b.state[sl] = ADRIFT
-            st.sample_w[i, n0:n0 + act.size] = w[i, act]
+            sl = slice(n0, n0 + act.size)
+            sx[i, sl], sy[i, sl] = ag.ax[i, act], ag.ay[i, act]
+            bx[i, sl], by[i, sl] = ag.px[i, act], ag.py[i, act]
+            ss[i, sl] = ADRIFT
+            sb[i, sl] = ADRIFT
+            st.sample_w[i, sl] = w[i, act]
             st.sample_n[i] = n0 + act.size
 
     def _rebuild_coverage(self, st: _Steered):
