@@ -134,3 +134,17 @@ def test_matched_lawnmower_plans_on_its_posterior():
         res[post] = success(Simulation(st).run())["lawnmower-matched"]
     # measured: 0.53 without, 0.75 with (4 aircraft, three 1-h windows on a 30 km Gaussian)
     assert np.all(res[True] > res[False] + 0.1)
+
+
+def test_taichi_dct_path_matches_scipy_path():
+    """The GPU code path (Taichi FFT-based DCT for the potential), run on the CPU, searches alike."""
+    import dataclasses
+
+    from tisearch.engine import Simulation
+    from tisearch.idealized import static_setup, success
+
+    base = static_setup(strategies=("mdsmc",), realizations=3, grid_cells=128)
+    a = success(Simulation(base).run())["mdsmc"]
+    b = success(Simulation(dataclasses.replace(base, use_taichi_dct=True)).run())["mdsmc"]
+    # float32 rounding differs between the transforms, and steering amplifies it: compare the means
+    assert abs(a.mean() - b.mean()) < 0.03
