@@ -21,8 +21,19 @@ def atomic_output(path, suffix: str | None = None):
     os.close(fd)
     try:
         yield tmp
-        os.replace(tmp, path)
+        publish(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
+
+
+def publish(tmp, path) -> None:
+    """Rename a finished temporary file over ``path``, with the permissions a plain open() gives.
+
+    mkstemp makes files private (0600); outputs are meant to be shared like any other file.
+    """
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o666 & ~umask)
+    os.replace(tmp, path)

@@ -29,6 +29,7 @@ import cv2
 import numpy as np
 import xarray as xr
 
+from tisearch.atomic import publish
 from tisearch.errors import InputError
 
 # --- colours (BGR) ------------------------------------------------------------------------
@@ -284,7 +285,7 @@ def render_video(
             if transcode_h264 and out_codec == "mp4v":
                 if _transcode_h264(tmp, log):
                     out_codec = "avc1"
-            os.replace(tmp, out)
+            publish(tmp, out)
         except BaseException:
             if writer is not None:
                 writer.release()

@@ -42,6 +42,7 @@ import tempfile
 import numpy as np
 from scipy.stats import qmc
 
+from tisearch.atomic import publish
 from tisearch.errors import InputError, TisearchError
 
 FORMAT_VERSION = 1
@@ -494,7 +495,7 @@ def synthesize(
                 vv[k, 0] = _pack(v)
                 if progress is not None:
                     progress(k + 1, n_t)
-        os.replace(tmp, path)
+        publish(tmp, path)
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
