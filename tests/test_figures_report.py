@@ -221,7 +221,7 @@ def test_report_table_and_ordering_holds(tmp_path):
     assert row[3] == f"{100 * np.percentile(f[1], 5):.1f}"
     assert row[4] == f"{100 * np.percentile(f[1], 95):.1f}"
     assert row[6] == f"{40 * f[1].mean():.1f}"
-    assert row[7] == f"{100 * d.mean():+.1f} ± {100 * d.std(ddof=1) / np.sqrt(3):.1f}"
+    assert row[7] == f"{100 * d.mean():+.1f} ± {100 * d.std(ddof=1) / np.sqrt(3):.2f}"
     assert "**yes**" in text and "mDSMC 60.0 % > DSMC 50.0 % > best lawnmower (lawnmower-hull) 35.0 %" in text
     assert "33.7 %" in text and "43.8 %" in text  # area A: the paper's lawnmower figures
     assert "synthetic ocean" in text
@@ -250,7 +250,7 @@ def test_report_delay_effect(tmp_path, fracs, rises):
     assert [r["first_day_mean"] for r in rows] == pytest.approx([0.8 * q for q in fracs], abs=1e-6)
     assert got is rises
     text = report.write_report(delayed["0 days"], tmp_path, delayed=delayed).read_text()
-    assert f"| 5 days | {80 * fracs[1]:.1f} ± 0.0 |" in text
+    assert f"| 5 days | {80 * fracs[1]:.1f} ± 0.00 |" in text
     assert ("rise with the delay? **yes**" in text) is rises
     assert "a later start" in text  # area P: the paper's delay claim is stated
 

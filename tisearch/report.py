@@ -317,9 +317,9 @@ def _table(rows: list[dict]) -> list[str]:
     for r in rows:
         d = "–"
         if r["diff_mdsmc_mean"] is not None:
-            d = f"{_signed(r['diff_mdsmc_mean'])} ± {_pct(r['diff_mdsmc_sem'])}"
+            d = f"{_signed(r['diff_mdsmc_mean'])} ± {_err(r['diff_mdsmc_sem'])}"
         out.append(f"| {r['strategy']} | {_pct(r['mean'])} | {_pct(r['std'])} | {_pct(r['p5'])} | "
-                   f"{_pct(r['p95'])} | {_pct(r['sem'])} | {_pct(r['first_day_mean'])} | {d} | "
+                   f"{_pct(r['p95'])} | {_err(r['sem'])} | {_pct(r['first_day_mean'])} | {d} | "
                    f"{_pct(r['poc_day0'])} |")
     return out
 
@@ -384,7 +384,7 @@ def _matched_lines(by: dict) -> list[str]:
     else:
         verdict = f"{'above' if d > 0 else 'below'} mDSMC by more than two standard errors"
     return [f"Lawnmower-matched (the strong baseline the paper did not run): {_pct(m['mean'])} % against "
-            f"mDSMC {_pct(by[REFERENCE]['mean'])} %, paired difference {_signed(d)} ± {_pct(e)} pp; "
+            f"mDSMC {_pct(by[REFERENCE]['mean'])} %, paired difference {_signed(d)} ± {_err(e)} pp; "
             f"{verdict}."]
 
 
@@ -396,7 +396,7 @@ def _delay_lines(delayed: dict, area: str) -> list[str]:
     out = ["", f"Delayed start ({strategy}):", "", "| delay | first day (%) | after 5 days (%) |",
            "|---|---|---|"]
     for r in rows:
-        out.append(f"| {r['label']} | {_pct(r['first_day_mean'])} ± {_pct(r['first_day_sem'])} | "
+        out.append(f"| {r['label']} | {_pct(r['first_day_mean'])} ± {_err(r['first_day_sem'])} | "
                    f"{_pct(r['day5_mean'])} |")
     out.append("")
     if rises is None:
@@ -460,6 +460,13 @@ def _pct(v) -> str:
     if v is None or not np.isfinite(v):
         return "–"
     return f"{100.0 * v:.1f}"
+
+
+def _err(v) -> str:
+    """A standard error in percentage points: two decimals, since they are often below 0.1."""
+    if v is None or not np.isfinite(v):
+        return "–"
+    return f"{100.0 * v:.2f}"
 
 
 def _signed(v) -> str:
