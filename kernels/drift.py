@@ -60,25 +60,12 @@ def on_land(land: ti.template(), x, y, x0, y0, dx, nx, ny) -> ti.i32:
 
 
 @ti.func
-def velocity(
-    ua: ti.template(),
-    va: ti.template(),
-    ub: ti.template(),
-    vb: ti.template(),
-    x,
-    y,
-    t,
-    span,
-    x0,
-    y0,
-    dx,
-    nx,
-    ny,
-):
+def velocity(uv: ti.template(), x, y, t, span, x0, y0, dx, nx, ny):
     """Velocity (m/s) at (x, y) and time t in [0, span] of the interval (linear in time).
 
-    The cell and the bilinear weights are found once and shared by the four arrays
-    (two snapshots, two components): the same result as four calls of ``bilinear``.
+    ``uv`` is (ny, nx, 4): u and v of the interval's start snapshot, then of its end one,
+    interleaved so that each bilinear corner is one cache line. The cell and weights are
+    found once and shared by the four values.
     """
     w = 0.0
     if span > 0.0:
@@ -94,11 +81,11 @@ def velocity(
     w10 = ax * (1.0 - ay)
     w01 = (1.0 - ax) * ay
     w11 = ax * ay
-    u = (1.0 - w) * (w00 * ua[j, i] + w10 * ua[j, i + 1] + w01 * ua[j + 1, i] + w11 * ua[j + 1, i + 1]) + w * (
-        w00 * ub[j, i] + w10 * ub[j, i + 1] + w01 * ub[j + 1, i] + w11 * ub[j + 1, i + 1])
-    v = (1.0 - w) * (w00 * va[j, i] + w10 * va[j, i + 1] + w01 * va[j + 1, i] + w11 * va[j + 1, i + 1]) + w * (
-        w00 * vb[j, i] + w10 * vb[j, i + 1] + w01 * vb[j + 1, i] + w11 * vb[j + 1, i + 1])
-    return u, v
+    ua = w00 * uv[j, i, 0] + w10 * uv[j, i + 1, 0] + w01 * uv[j + 1, i, 0] + w11 * uv[j + 1, i + 1, 0]
+    va = w00 * uv[j, i, 1] + w10 * uv[j, i + 1, 1] + w01 * uv[j + 1, i, 1] + w11 * uv[j + 1, i + 1, 1]
+    ub = w00 * uv[j, i, 2] + w10 * uv[j, i + 1, 2] + w01 * uv[j + 1, i, 2] + w11 * uv[j + 1, i + 1, 2]
+    vb = w00 * uv[j, i, 3] + w10 * uv[j, i + 1, 3] + w01 * uv[j + 1, i, 3] + w11 * uv[j + 1, i + 1, 3]
+    return (1.0 - w) * ua + w * ub, (1.0 - w) * va + w * vb
 
 
 @ti.func
@@ -124,10 +111,7 @@ def advance_fixed(
     px: ti.types.ndarray(ndim=1),
     py: ti.types.ndarray(ndim=1),
     state: ti.types.ndarray(ndim=1),
-    ua: ti.types.ndarray(ndim=2),
-    va: ti.types.ndarray(ndim=2),
-    ub: ti.types.ndarray(ndim=2),
-    vb: ti.types.ndarray(ndim=2),
+    uv: ti.types.ndarray(ndim=3),
     land: ti.types.ndarray(ndim=2),
     x0: float,
     y0: float,
@@ -154,15 +138,15 @@ def advance_fixed(
                 xn = x
                 yn = y
                 if order == 1:
-                    u1, v1 = velocity(ua, va, ub, vb, x, y, t, span, x0, y0, dx, nx, ny)
+                    u1, v1 = velocity(uv, x, y, t, span, x0, y0, dx, nx, ny)
                     xn = x + dt * u1
                     yn = y + dt * v1
                 else:
                     h = 0.5 * dt
-                    u1, v1 = velocity(ua, va, ub, vb, x, y, t, span, x0, y0, dx, nx, ny)
-                    u2, v2 = velocity(ua, va, ub, vb, x + h * u1, y + h * v1, t + h, span, x0, y0, dx, nx, ny)
-                    u3, v3 = velocity(ua, va, ub, vb, x + h * u2, y + h * v2, t + h, span, x0, y0, dx, nx, ny)
-                    u4, v4 = velocity(ua, va, ub, vb, x + dt * u3, y + dt * v3, t + dt, span, x0, y0, dx, nx, ny)
+                    u1, v1 = velocity(uv, x, y, t, span, x0, y0, dx, nx, ny)
+                    u2, v2 = velocity(uv, x + h * u1, y + h * v1, t + h, span, x0, y0, dx, nx, ny)
+                    u3, v3 = velocity(uv, x + h * u2, y + h * v2, t + h, span, x0, y0, dx, nx, ny)
+                    u4, v4 = velocity(uv, x + dt * u3, y + dt * v3, t + dt, span, x0, y0, dx, nx, ny)
                     xn = x + dt * (u1 + 2.0 * u2 + 2.0 * u3 + u4) / 6.0
                     yn = y + dt * (v1 + 2.0 * v2 + 2.0 * v3 + v4) / 6.0
                 if _settle(px, py, state, p, x, y, xn, yn, land, x0, y0, dx, nx, ny) == 1:
@@ -181,10 +165,7 @@ def advance_rk45(
     py: ti.types.ndarray(ndim=1),
     state: ti.types.ndarray(ndim=1),
     hstep: ti.types.ndarray(ndim=1),
-    ua: ti.types.ndarray(ndim=2),
-    va: ti.types.ndarray(ndim=2),
-    ub: ti.types.ndarray(ndim=2),
-    vb: ti.types.ndarray(ndim=2),
+    uv: ti.types.ndarray(ndim=3),
     land: ti.types.ndarray(ndim=2),
     x0: float,
     y0: float,
@@ -214,29 +195,29 @@ def advance_rk45(
             while t < t_end - 1e-9 * ti.abs(t_end) - 1e-6 and n < max_steps:
                 n += 1
                 hh = ti.min(h, t_end - t)
-                k1u, k1v = velocity(ua, va, ub, vb, x, y, t, span, x0, y0, dx, nx, ny)
+                k1u, k1v = velocity(uv, x, y, t, span, x0, y0, dx, nx, ny)
                 k2u, k2v = velocity(
-                    ua, va, ub, vb, x + hh * (k1u / 5.0), y + hh * (k1v / 5.0), t + hh / 5.0,
+                    uv, x + hh * (k1u / 5.0), y + hh * (k1v / 5.0), t + hh / 5.0,
                     span, x0, y0, dx, nx, ny)
                 k3u, k3v = velocity(
-                    ua, va, ub, vb,
+                    uv,
                     x + hh * (3.0 / 40.0 * k1u + 9.0 / 40.0 * k2u),
                     y + hh * (3.0 / 40.0 * k1v + 9.0 / 40.0 * k2v),
                     t + 0.3 * hh, span, x0, y0, dx, nx, ny)
                 k4u, k4v = velocity(
-                    ua, va, ub, vb,
+                    uv,
                     x + hh * (44.0 / 45.0 * k1u - 56.0 / 15.0 * k2u + 32.0 / 9.0 * k3u),
                     y + hh * (44.0 / 45.0 * k1v - 56.0 / 15.0 * k2v + 32.0 / 9.0 * k3v),
                     t + 0.8 * hh, span, x0, y0, dx, nx, ny)
                 k5u, k5v = velocity(
-                    ua, va, ub, vb,
+                    uv,
                     x + hh * (19372.0 / 6561.0 * k1u - 25360.0 / 2187.0 * k2u
                               + 64448.0 / 6561.0 * k3u - 212.0 / 729.0 * k4u),
                     y + hh * (19372.0 / 6561.0 * k1v - 25360.0 / 2187.0 * k2v
                               + 64448.0 / 6561.0 * k3v - 212.0 / 729.0 * k4v),
                     t + 8.0 / 9.0 * hh, span, x0, y0, dx, nx, ny)
                 k6u, k6v = velocity(
-                    ua, va, ub, vb,
+                    uv,
                     x + hh * (9017.0 / 3168.0 * k1u - 355.0 / 33.0 * k2u + 46732.0 / 5247.0 * k3u
                               + 49.0 / 176.0 * k4u - 5103.0 / 18656.0 * k5u),
                     y + hh * (9017.0 / 3168.0 * k1v - 355.0 / 33.0 * k2v + 46732.0 / 5247.0 * k3v
@@ -246,7 +227,7 @@ def advance_rk45(
                                - 2187.0 / 6784.0 * k5u + 11.0 / 84.0 * k6u)
                 yn = y + hh * (35.0 / 384.0 * k1v + 500.0 / 1113.0 * k3v + 125.0 / 192.0 * k4v
                                - 2187.0 / 6784.0 * k5v + 11.0 / 84.0 * k6v)
-                k7u, k7v = velocity(ua, va, ub, vb, xn, yn, t + hh, span, x0, y0, dx, nx, ny)
+                k7u, k7v = velocity(uv, xn, yn, t + hh, span, x0, y0, dx, nx, ny)
                 # 5th minus embedded 4th order solution (Dormand-Prince error coefficients)
                 ex = hh * (71.0 / 57600.0 * k1u - 71.0 / 16695.0 * k3u + 71.0 / 1920.0 * k4u
                            - 17253.0 / 339200.0 * k5u + 22.0 / 525.0 * k6u - 1.0 / 40.0 * k7u)

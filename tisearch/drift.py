@@ -98,20 +98,19 @@ class Drifter:
         g = flow.grid
         steady = flow.times_s.size == 1
         for i, a, b in flow.intervals(t0_s, t1_s):
-            ua, va = flow.snapshot(i)
-            ub, vb = (ua, va) if steady else flow.snapshot(i + 1)
+            uv = flow.interval(i)
             t_base = a if steady else flow.times_s[i]
             span = 0.0 if steady else float(flow.times_s[i + 1] - flow.times_s[i])
             if self.method == "rk45":
                 self._k.advance_rk45(particles.x, particles.y, particles.state, particles.h,
-                                     ua, va, ub, vb, flow.land, g.x0, g.y0, g.dx, g.nx, g.ny,
+                                     uv, flow.land, g.x0, g.y0, g.dx, g.nx, g.ny,
                                      span, a - t_base, b - t_base, self.dt_s, self.tolerance_m, 100000)
                 self.particle_steps += particles.n
             else:
                 nsteps = max(1, int(np.ceil((b - a) / self.dt_s - 1e-9)))
                 dt = (b - a) / nsteps
                 self._k.advance_fixed(particles.x, particles.y, particles.state,
-                                      ua, va, ub, vb, flow.land, g.x0, g.y0, g.dx, g.nx, g.ny,
+                                      uv, flow.land, g.x0, g.y0, g.dx, g.nx, g.ny,
                                       span, a - t_base, dt, nsteps, 1 if self.method == "euler" else 4)
                 self.particle_steps += particles.n * nsteps
         return particles
