@@ -343,3 +343,20 @@ def test_histogram_common_bins_and_make_all(tmp_path):
     assert [p.name for p in paths] == ["density_day0.png", "paths.png", "success.png", "histogram.png"]
     h, w = mpimg.imread(paths[2]).shape[:2]
     assert (w, h) == (900, 480)  # saved at the figure's dpi, untrimmed: pixel tests rely on it
+
+
+def test_half_mass_area():
+    """A density uniform on 40 cells of 2 km x 2 km holds half its mass on 20 of them: 80 km2."""
+    import xarray as xr
+
+    from tisearch.report import half_mass_area_km2
+
+    p = np.zeros((1, 10, 10))
+    p[0, 2:6, 0:10] = 1.0 / (40 * 4e6)
+    ds = xr.Dataset({"density_day": (("day", "y", "x"), p)},
+                    coords={"x": np.arange(10) * 2000.0, "y": np.arange(10) * 2000.0}, attrs={"dx_m": 2000.0})
+    assert half_mass_area_km2(ds) == pytest.approx(80.0, abs=4.0)  # 20 cells, one more on a rounding tie
+    # a concentrated density holds half its mass on less area
+    q = p.copy()
+    q[0, 2, 1] += 10.0 / (40 * 4e6)
+    assert half_mass_area_km2(ds.assign(density_day=(("day", "y", "x"), q))) < 80.0

@@ -187,6 +187,21 @@ def ordering(rows: list[dict]) -> tuple[bool | None, str]:
     return False, f"**no**: {'; '.join(broken)}{extra}."
 
 
+def half_mass_area_km2(ds: xr.Dataset, day: int = 0) -> float:
+    """Area (km2) of the densest cells that hold half of the density on a search day.
+
+    A planner's measure of how concentrated the targets are: convergence zones shrink it,
+    stretching and dispersion grow it.
+    """
+    p = np.sort(np.asarray(ds["density_day"].isel(day=day).values, dtype=np.float64).ravel())[::-1]
+    dA = float(ds.attrs.get("dx_m", abs(float(ds.x[1] - ds.x[0])))) ** 2
+    mass = np.cumsum(p) * dA
+    if mass.size == 0 or mass[-1] <= 0:
+        return float("nan")
+    k = int(np.searchsorted(mass, 0.5 * mass[-1])) + 1
+    return k * dA / 1e6
+
+
 def delay_effect(delayed: dict[str, xr.Dataset], strategy: str = REFERENCE) -> tuple[list[dict], bool | None]:
     """First-day success (and after five days) per delayed start, and whether it rises with the delay.
 
@@ -209,7 +224,8 @@ def delay_effect(delayed: dict[str, xr.Dataset], strategy: str = REFERENCE) -> t
         w = window_success(delayed[label], strategy)
         rows.append({"label": label, "first_day_mean": float(w[:, 0].mean()),
                      "first_day_sem": _std(w[:, 0]) / math.sqrt(w.shape[0]),
-                     "day5_mean": float(w[:, 4].mean()) if w.shape[1] >= 5 else None})
+                     "day5_mean": float(w[:, 4].mean()) if w.shape[1] >= 5 else None,
+                     "half_area_km2": half_mass_area_km2(delayed[label])})
     if len(rows) < 2:
         return rows, None
     firsts = [r["first_day_mean"] for r in rows]
@@ -393,11 +409,12 @@ def _delay_lines(delayed: dict, area: str) -> list[str]:
     names = [str(s) for s in first["strategy"].values]
     strategy = REFERENCE if REFERENCE in names else names[0]
     rows, rises = delay_effect(delayed, strategy)
-    out = ["", f"Delayed start ({strategy}):", "", "| delay | first day (%) | after 5 days (%) |",
-           "|---|---|---|"]
+    out = ["", f"Delayed start ({strategy}):", "",
+           "| delay | first day (%) | after 5 days (%) | area holding half of p on day 1 (km2) |",
+           "|---|---|---|---|"]
     for r in rows:
         out.append(f"| {r['label']} | {_pct(r['first_day_mean'])} ± {_err(r['first_day_sem'])} | "
-                   f"{_pct(r['day5_mean'])} |")
+                   f"{_pct(r['day5_mean'])} | {r['half_area_km2']:,.0f} |")
     out.append("")
     if rises is None:
         out.append("Only one delay was run, so the effect of the delay cannot be judged.")
