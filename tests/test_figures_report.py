@@ -360,3 +360,28 @@ def test_half_mass_area():
     q = p.copy()
     q[0, 2, 1] += 10.0 / (40 * 4e6)
     assert half_mass_area_km2(ds.assign(density_day=(("day", "y", "x"), q))) < 80.0
+
+
+def test_effort_poc():
+    """10 aircraft for 1 h at 380 km/h sweep Z = 10 * 380 km * W; on a density with two levels the
+    POC of the densest Z equals the hand count."""
+    import xarray as xr
+
+    from tisearch.report import effort_poc
+    from tisearch.sensor import sweep_width_detection
+
+    w = sweep_width_detection(1500.0, 380 / 3.6, 2.0)
+    z = 10 * 380e3 * w  # m2
+    dx = 5000.0
+    n_dense = int(z / dx**2)  # dense cells one day's effort covers
+    p = np.zeros((1, 40, 40))
+    p[0].flat[: 2 * n_dense] = 1.0  # low level
+    p[0].flat[: n_dense // 2] = 3.0  # high level on the first half of the covered cells
+    t0 = np.datetime64("2014-03-10T14:00", "ns")
+    ds = xr.Dataset({"density_day": (("day", "y", "x"), p), "window_end": (("day",), [t0 + np.timedelta64(1, "h")]),
+                     "aircraft": (("day",), [10])},
+                    coords={"day": [t0], "x": np.arange(40) * dx, "y": np.arange(40) * dx},
+                    attrs={"dx_m": dx, "speed_kmh": 380.0, "sensor_radius_m": 1500.0, "detection_time_s": 2.0})
+    h = n_dense // 2
+    expected = (3.0 * h + 1.0 * (n_dense - h)) / (3.0 * h + 1.0 * (2 * n_dense - h))
+    assert effort_poc(ds) == pytest.approx(expected)

@@ -202,6 +202,28 @@ def half_mass_area_km2(ds: xr.Dataset, day: int = 0) -> float:
     return k * dA / 1e6
 
 
+def effort_poc(ds: xr.Dataset, day: int = 0) -> float:
+    """POC of the densest area one day's effort can sweep: the planner's best possible day.
+
+    Effort area Z = aircraft x speed x window length x sweep width; the fraction of the
+    density held by the Z km2 of densest cells. Convergence raises it; dispersion lowers it.
+    """
+    from tisearch.sensor import sweep_width_detection
+
+    need = ("speed_kmh", "sensor_radius_m", "detection_time_s")
+    if any(k not in ds.attrs for k in need) or "aircraft" not in ds or "window_end" not in ds:
+        return float("nan")  # not a results file from tisearch run
+    v = float(ds.attrs["speed_kmh"]) / 3.6
+    w = sweep_width_detection(float(ds.attrs["sensor_radius_m"]), v, float(ds.attrs["detection_time_s"]))
+    secs = float((ds["window_end"].values[day] - ds["day"].values[day]) / np.timedelta64(1, "s"))
+    z = int(ds["aircraft"].values[day]) * v * secs * w
+    p = np.sort(np.asarray(ds["density_day"].isel(day=day).values, dtype=np.float64).ravel())[::-1]
+    dA = float(ds.attrs.get("dx_m", abs(float(ds.x[1] - ds.x[0])))) ** 2
+    if p.sum() <= 0:
+        return float("nan")
+    return float(p[: int(z / dA)].sum() / p.sum())
+
+
 def delay_effect(delayed: dict[str, xr.Dataset], strategy: str = REFERENCE) -> tuple[list[dict], bool | None]:
     """First-day success (and after five days) per delayed start, and whether it rises with the delay.
 
@@ -225,7 +247,8 @@ def delay_effect(delayed: dict[str, xr.Dataset], strategy: str = REFERENCE) -> t
         rows.append({"label": label, "first_day_mean": float(w[:, 0].mean()),
                      "first_day_sem": _std(w[:, 0]) / math.sqrt(w.shape[0]),
                      "day5_mean": float(w[:, 4].mean()) if w.shape[1] >= 5 else None,
-                     "half_area_km2": half_mass_area_km2(delayed[label])})
+                     "half_area_km2": half_mass_area_km2(delayed[label]),
+                     "effort_poc": effort_poc(delayed[label])})
     if len(rows) < 2:
         return rows, None
     firsts = [r["first_day_mean"] for r in rows]
@@ -410,11 +433,12 @@ def _delay_lines(delayed: dict, area: str) -> list[str]:
     strategy = REFERENCE if REFERENCE in names else names[0]
     rows, rises = delay_effect(delayed, strategy)
     out = ["", f"Delayed start ({strategy}):", "",
-           "| delay | first day (%) | after 5 days (%) | area holding half of p on day 1 (km2) |",
-           "|---|---|---|---|"]
+           "| delay | first day (%) | after 5 days (%) | area holding half of p on day 1 (km2) "
+           "| POC of the densest area day 1's effort sweeps (%) |",
+           "|---|---|---|---|---|"]
     for r in rows:
         out.append(f"| {r['label']} | {_pct(r['first_day_mean'])} ± {_err(r['first_day_sem'])} | "
-                   f"{_pct(r['day5_mean'])} | {r['half_area_km2']:,.0f} |")
+                   f"{_pct(r['day5_mean'])} | {r['half_area_km2']:,.0f} | {_pct(r['effort_poc'])} |")
     out.append("")
     if rises is None:
         out.append("Only one delay was run, so the effect of the delay cannot be judged.")
