@@ -68,8 +68,8 @@ def bench_grid(n, args, R, A, M, rng):
     eff = rng.uniform(1e9, 1e10, R)
     alpha = kb.alpha(eff).astype(f)
     res = {
-        "splat": timeit(lambda: ks.splat_agent_segments(cov, ax, ay, px, py, w, active, dep, *g.params(),
-                                                        3000.0, RBF_SUPPORT), args.repeats),
+        "splat": timeit(lambda: ks.splat_samples(cov, ax, ay, px, py, w, np.full(R, A, np.int32), dep,
+                                                 *g.params(), 3000.0, RBF_SUPPORT), args.repeats),
         "alpha": timeit(lambda: kb.alpha(eff), args.repeats),
         "mismatch": timeit(lambda: ks.mdsmc_mismatch(lnp, mask, alpha, cov, s), args.repeats),
         "dct": timeit(lambda: pot(s), args.repeats),

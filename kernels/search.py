@@ -75,32 +75,6 @@ def splat_segment(cov: ti.template(), r, ax, ay, bx, by, w, x0, y0, dx, nx, ny, 
 
 
 @ti.kernel
-def splat_agent_segments(
-    cov: ti.types.ndarray(ndim=3),
-    ax: ti.types.ndarray(ndim=2),
-    ay: ti.types.ndarray(ndim=2),
-    bx: ti.types.ndarray(ndim=2),
-    by: ti.types.ndarray(ndim=2),
-    w: ti.types.ndarray(ndim=2),
-    active: ti.types.ndarray(ndim=2),
-    deposited: ti.types.ndarray(ndim=1),
-    x0: float,
-    y0: float,
-    dx: float,
-    nx: ti.i32,
-    ny: ti.i32,
-    sigma: float,
-    support: float,
-):
-    """Splat this step's path segment of every active agent (r, a) with weight w[r, a]."""
-    for r in range(cov.shape[0]):
-        for a in range(ax.shape[1]):
-            if active[r, a] != 0:
-                deposited[r] += splat_segment(cov, r, ax[r, a], ay[r, a], bx[r, a], by[r, a], w[r, a],
-                                              x0, y0, dx, nx, ny, sigma, support)
-
-
-@ti.kernel
 def splat_samples(
     cov: ti.types.ndarray(ndim=3),
     ax: ti.types.ndarray(ndim=2),
@@ -118,7 +92,11 @@ def splat_samples(
     sigma: float,
     support: float,
 ):
-    """Rebuild coverage from drifted Lagrangian samples: the first count[r] samples of r, in order."""
+    """Splat the first count[r] segments of each realization r, in order, with weights w[r, s].
+
+    Serves both the step's agent segments (count = number of agents; an inactive agent has
+    weight 0) and the rebuild of coverage from drifted Lagrangian samples.
+    """
     for r in range(cov.shape[0]):
         for s in range(count[r]):
             deposited[r] += splat_segment(cov, r, ax[r, s], ay[r, s], bx[r, s], by[r, s], w[r, s],

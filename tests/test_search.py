@@ -120,9 +120,8 @@ def _splat(segments, grid, rate_dt, sigma=3000.0):
     cov = np.zeros((1, grid.ny, grid.nx))
     dep = np.zeros(1)
     w = np.full((1, n), rate_dt)
-    ks.splat_agent_segments(cov, a[None, :, 0].copy(), a[None, :, 1].copy(), a[None, :, 2].copy(),
-                            a[None, :, 3].copy(), w, np.ones((1, n), np.int32), dep, *grid.params(), sigma,
-                            RBF_SUPPORT)
+    ks.splat_samples(cov, a[None, :, 0].copy(), a[None, :, 1].copy(), a[None, :, 2].copy(),
+                     a[None, :, 3].copy(), w, np.array([n], np.int32), dep, *grid.params(), sigma, RBF_SUPPORT)
     return cov[0], dep[0]
 
 

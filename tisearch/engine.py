@@ -467,8 +467,9 @@ class Simulation:
     def _splat_step(self, st: _Steered, ag: _Agents, dt: float):
         g = self.s.grid
         w = np.where(ag.active != 0, st.rate / self.s.speed_ms * ag.speed * dt, 0.0).astype(self.dtype)
-        self.ks.splat_agent_segments(st.cov, ag.ax, ag.ay, ag.px, ag.py, w, ag.active, st.deposited,
-                                     *g.params(), st.settings.sigma_m, RBF_SUPPORT)
+        count = np.full(ag.active.shape[0], ag.active.shape[1], np.int32)
+        self.ks.splat_samples(st.cov, ag.ax, ag.ay, ag.px, ag.py, w, count, st.deposited, *g.params(),
+                              st.settings.sigma_m, RBF_SUPPORT)
         # keep the segments as Lagrangian samples: they drift, and the grid is rebuilt from them
         nR, A = ag.active.shape
         cap = st.capacity
