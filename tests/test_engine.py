@@ -148,3 +148,19 @@ def test_taichi_dct_path_matches_scipy_path():
     b = success(Simulation(dataclasses.replace(base, use_taichi_dct=True)).run())["mdsmc"]
     # float32 rounding differs between the transforms, and steering amplifies it: compare the means
     assert abs(a.mean() - b.mean()) < 0.03
+
+
+def test_device_array_layout_gives_the_same_numbers():
+    """The GPU layout (grids in Taichi ndarrays, nothing copied per step), run on the CPU, is bit-identical."""
+    import dataclasses
+
+    from tisearch.engine import Simulation
+    from tisearch.idealized import static_setup
+
+    base = dataclasses.replace(static_setup(strategies=("mdsmc", "dsmc", "lawnmower-matched"), realizations=2,
+                                            grid_cells=64, days=2, window_h=0.5), use_taichi_dct=True)
+    a = Simulation(dataclasses.replace(base, device_arrays=False)).run()
+    b = Simulation(dataclasses.replace(base, device_arrays=True)).run()
+    for name in ("mdsmc", "dsmc", "lawnmower-matched"):
+        assert np.array_equal(a["det_abs"][name], b["det_abs"][name], equal_nan=True)
+        assert np.array_equal(a["tracks"][name], b["tracks"][name], equal_nan=True)

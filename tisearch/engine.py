@@ -96,6 +96,9 @@ class SimulationSetup:
     aircraft_speeds_ms: tuple | None = None
     # lawnmower-matched plans each day on the posterior p * exp(-c) (c: its own drifted coverage)
     matched_posterior: bool = True
+    # keep the grids (coverage, mismatch, potential, ln p) in Taichi device arrays, so that no grid
+    # crosses between host and device in a search step (the GPU layout); None: on a GPU only
+    device_arrays: bool | None = None
 
 
 @dataclass
@@ -151,6 +154,7 @@ class Simulation:
         self.w_sweep = sweep_width_detection(setup.radius_m, setup.speed_ms, setup.t_detect_s)
         self.max_aircraft = max([w.aircraft for w in setup.windows] + [1])
         self.timings: dict[str, float] = {}
+        self.device = self.info.is_gpu if setup.device_arrays is None else bool(setup.device_arrays)
 
     # ------------------------------------------------------------------ helpers
     def _tick(self, key, t0):
@@ -158,6 +162,31 @@ class Simulation:
 
     def _zeros(self, shape, dtype=None):
         return np.zeros(shape, dtype=dtype or self.dtype)
+
+    def _grid(self, shape, dtype=None):
+        """A zeroed grid: a Taichi device array in the device layout, else numpy."""
+        if not self.device:
+            return self._zeros(shape, dtype)
+        import taichi as ti
+
+        a = ti.ndarray(ti.f32 if (dtype or self.dtype) == np.float32 else ti.f64, shape)
+        a.fill(0)
+        return a
+
+    def _to_kernel(self, a: np.ndarray):
+        """A host grid handed to kernels: uploaded once when grids live on the device."""
+        if not self.device:
+            return np.ascontiguousarray(a)
+        import taichi as ti
+
+        dt = {np.dtype(np.float32): ti.f32, np.dtype(np.float64): ti.f64, np.dtype(np.uint8): ti.u8}[a.dtype]
+        d = ti.ndarray(dt, a.shape)
+        d.from_numpy(np.ascontiguousarray(a))
+        return d
+
+    @staticmethod
+    def _host(a) -> np.ndarray:
+        return a if isinstance(a, np.ndarray) else a.to_numpy()
 
     def initial_tracers(self) -> Particles:
         if self.s.initial_tracers_xy is not None:
@@ -190,7 +219,7 @@ class Simulation:
         step_drift = Drifter(s.flow, "rk4", s.step_s)
         tracers = self.initial_tracers()
         targets, thresholds = self.initial_targets(R)
-        land = self._search_land()
+        land = self._to_kernel(self._search_land())  # static: uploaded once
 
         # strategy state
         agents = {name: self._new_agents(nR, A, M) for name in s.strategies}
@@ -345,7 +374,9 @@ class Simulation:
         with np.errstate(divide="ignore"):
             lnp = np.where(mask == 1, np.log(np.where(mask == 1, p, 1.0)), 0.0)
         balance = KoopmanBalance(lnp[mask == 1], dA) if mask.any() else None
-        return np.ascontiguousarray(lnp, self.dtype), mask, balance
+        # p, ln p and the mask change every DENSITY_UPDATE_S: uploaded then, read by every step
+        self._p_kernel = self._to_kernel(np.asarray(p, self.dtype))
+        return self._to_kernel(np.asarray(lnp, self.dtype)), self._to_kernel(mask), balance
 
     def _hull(self, tracers: Particles):
         keep = tracers.state != OUTSIDE
@@ -365,14 +396,14 @@ class Simulation:
         if potential:
             weights = sobolev_weights(g.ny, g.nx, g.width, g.height, settings.beta, settings.wavenumber_length_m,
                                       dtype=self.dtype)
-            pot = SobolevPotential(weights, use_taichi=s.use_taichi_dct, batch=nR)
+            pot = SobolevPotential(weights, use_taichi=s.use_taichi_dct or self.device, batch=nR)
 
         def buf():
             return Particles(np.zeros(nR * cap), np.zeros(nR * cap), np.full(nR * cap, OUTSIDE, np.int8))
 
-        return _Steered(name=name, settings=settings, rate=rate, cov=self._zeros((nR, g.ny, g.nx)),
-                        s=self._zeros((nR, g.ny, g.nx)) if potential else None,
-                        u=self._zeros((nR, g.ny, g.nx)) if potential else None,
+        return _Steered(name=name, settings=settings, rate=rate, cov=self._grid((nR, g.ny, g.nx)),
+                        s=self._grid((nR, g.ny, g.nx)) if potential else None,
+                        u=self._grid((nR, g.ny, g.nx)) if potential else None,
                         deposited=np.zeros(nR, self.dtype), potential=pot, samples=buf(), samples_b=buf(),
                         sample_w=np.zeros((nR, cap), self.dtype), sample_n=np.zeros(nR, np.int32), capacity=cap)
 
@@ -412,7 +443,7 @@ class Simulation:
                     region = hull
                 if name == "lawnmower-matched":
                     # the planner's posterior: what has been searched is less likely to hold the target
-                    dens = p * np.exp(-trackers[name].cov[0]) if name in trackers else p
+                    dens = p * np.exp(-self._host(trackers[name].cov)[0]) if name in trackers else p
                     plans, region = lm.plan_matched(dens, g.x, g.y, n, s.speed_ms, duration, self.w_sweep)
                     rec.matched[w.day] = region.wkt if region is not None else ""
                 elif region is not None and region.area > 0:
@@ -442,7 +473,7 @@ class Simulation:
 
     def _update_potential(self, st: _Steered, ag: _Agents, p, lnp, mask, balance):
         t0 = _time.perf_counter()
-        nR = st.cov.shape[0]
+        nR = st.sample_w.shape[0]
         if st.name == "mdsmc":
             if balance is None:
                 alpha = np.zeros(nR)
@@ -457,11 +488,13 @@ class Simulation:
         else:
             tot = st.deposited.astype(np.float64)
             inv = np.where(tot > 0, 1.0 / np.where(tot > 0, tot, 1.0), 0.0)
-            self.ks.dsmc_mismatch(np.ascontiguousarray(p, self.dtype), st.cov, np.ascontiguousarray(inv, self.dtype),
-                                  st.s)
+            self.ks.dsmc_mismatch(self._p_kernel, st.cov, np.ascontiguousarray(inv, self.dtype), st.s)
         self._tick("mismatch", t0)
         t0 = _time.perf_counter()
-        st.u = st.potential(st.s)  # a fresh array: no copy into the old one
+        if self.device:
+            st.potential(st.s, out=st.u)  # device to device
+        else:
+            st.u = st.potential(st.s)  # a fresh array: no copy into the old one
         self._tick("dct", t0)
 
     def _splat_step(self, st: _Steered, ag: _Agents, dt: float):
@@ -502,7 +535,7 @@ class Simulation:
     def _rebuild_coverage(self, st: _Steered):
         g = self.s.grid
         nR, cap = st.sample_w.shape
-        st.cov[:] = 0.0
+        st.cov.fill(0.0)
         st.deposited[:] = 0.0
         self.ks.splat_samples(st.cov, st.samples.x.reshape(nR, cap), st.samples.y.reshape(nR, cap),
                               st.samples_b.x.reshape(nR, cap), st.samples_b.y.reshape(nR, cap), st.sample_w,

@@ -43,16 +43,21 @@ class SobolevPotential:
         self.workers = workers if workers is not None else max(1, min(2, _cpu_count()))
         self._ti = None
         if use_taichi:
+            import taichi as ti
+
             from tisearch.dct_taichi import TaichiDCT2
 
             ny, nx = weights.shape
             self._ti = TaichiDCT2(batch, ny, nx, dtype=weights.dtype)
+            # the weights live on the device too: uploaded once
+            self._w = ti.ndarray(ti.f32 if weights.dtype == np.float32 else ti.f64, weights.shape)
+            self._w.from_numpy(self.weights)
 
     def __call__(self, s: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """The potential of mismatch s (R, ny, nx); written into ``out`` if given."""
         if self._ti is not None:
             out = np.empty_like(s) if out is None else out
-            self._ti.filter(s, self.weights, out)
+            self._ti.filter(s, self._w, out)
             return out
         return sobolev_potential(s, self.weights, out=out, workers=self.workers)
 
