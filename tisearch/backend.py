@@ -46,6 +46,11 @@ class BackendInfo:
     precision: str
 
     @property
+    def label(self) -> str:
+        """What outputs record as their backend, e.g. ``cpu (x64)``."""
+        return f"{self.requested} ({self.arch})"
+
+    @property
     def is_gpu(self) -> bool:
         return self.arch in ("cuda", "vulkan", "metal")
 
@@ -158,4 +163,4 @@ def current() -> BackendInfo:
 def describe() -> str:
     """One line for logs and output metadata: ``cpu (x64), f32``."""
     b = current()
-    return f"{b.requested} ({b.arch}), {b.precision}"
+    return f"{b.label}, {b.precision}"

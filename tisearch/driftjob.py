@@ -63,7 +63,7 @@ def drift_scenario(scenario, until, out_dir, grid_cells: int = 400, log=print) -
                "tracers_adrift": counts["adrift"], "tracers_beached": counts["beached"],
                "tracers_outside": counts["outside"], "method": scenario.drift.method,
                "dt_s": scenario.drift.dt_s, "currents": currents.describe(),
-               "backend": f"{info.requested} ({info.arch})", "precision": info.precision,
+               "backend": info.label, "precision": info.precision,
                "tisearch_version": __version__},
     )
     out_dir = Path(out_dir)
@@ -199,7 +199,7 @@ def drift_points(currents_path, points_csv, start, until, out_path, dt_s: float 
                 "time": ("time", tt, {"standard_name": "time"})},
         attrs={"Conventions": "CF-1.8", "featureType": "trajectory", "title": "tisearch drift of points",
                "currents": cur.describe(), "method": method, "dt_s": float(dt_s),
-               "backend": f"{info.requested} ({info.arch})", "precision": info.precision,
+               "backend": info.label, "precision": info.precision,
                "tisearch_version": __version__},
     )
     out = _atomic_netcdf(ds, Path(out_path))

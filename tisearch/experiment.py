@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import numpy as np
 import shapely
-from shapely.geometry import Polygon
 from shapely.ops import unary_union
 
 from tisearch import backend
@@ -182,7 +181,3 @@ def build_setup(scenario, delay_days: int = 0, strategies=None, realizations=Non
         matched_posterior=sc.lawnmower.matched_posterior)
     meta = {"t_splash": t_splash, "windows": wins, "currents": currents.describe(), "delay_days": int(delay_days)}
     return setup, meta
-
-
-def splash_polygon_plane(scenario, plane: Plane) -> Polygon:
-    return plane.polygon_to_plane(np.asarray(scenario.splash.polygon, float))

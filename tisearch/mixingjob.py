@@ -49,7 +49,7 @@ def mixing_map(scenario, t_from, days: float, out_dir, points: int = 200, margin
     ds = mixing.mixing_dataset(g.x, g.y, xT, yT, t1, t2, lon=lon, lat=lat,
                                attrs={"scenario": scenario.name, "crs_proj4": plane.proj4,
                                       "currents": currents.describe(),
-                                      "backend": f"{backend.current().requested} ({backend.current().arch})",
+                                      "backend": backend.current().label,
                                       "precision": backend.current().precision})
     # tracers from the splash, drifted to the end of the interval, drawn over the map
     xy = halton_in_polygon(splash, min(scenario.drift.tracers, 20000))

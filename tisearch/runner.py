@@ -61,7 +61,7 @@ def run_one(scenario, out_dir: Path, delay_days: int = 0, strategies=None, log=p
         bar.close()
     runtime = time.perf_counter() - t_start
     attrs = {"scenario": scenario.name, "scenario_toml": scn.to_toml(scenario),
-             "backend": f"{info.requested} ({info.arch})",
+             "backend": info.label,
              "precision": info.precision, "delay_days": int(delay_days), "currents": meta["currents"],
              "runtime_s": round(runtime, 1), "history": f"{time.strftime('%Y-%m-%dT%H:%M:%SZ', time.gmtime())} "
              f"tisearch run {scenario.name}", **_versions()}
