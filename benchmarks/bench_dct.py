@@ -1,6 +1,6 @@
 """Round trip forward + inverse orthonormal 2-D DCT of a float32 (B, H, W) batch.
 
-Taichi (tisearch.dct_taichi.TaichiDCT2, arrays kept as ti.ndarray) against
+Taichi (tisearch.search.dct_taichi.TaichiDCT2, arrays kept as ti.ndarray) against
 scipy.fft.dctn + idctn (workers=2) in the same process; median of a few repeats.
 
     python benchmarks/bench_dct.py [--backend cpu] [--repeats 5]
@@ -44,7 +44,7 @@ def main(argv=None) -> int:
     backend.init(args.backend, "f32")
     import taichi as ti
 
-    from tisearch.dct_taichi import TaichiDCT2
+    from tisearch.search.dct_taichi import TaichiDCT2
 
     print(f"backend: {backend.describe()}; scipy workers={args.workers}; median of {args.repeats}")
     print(f"{'B x H x W':>18} {'taichi ms':>10} {'scipy ms':>10} {'taichi/scipy':>13} {'max |diff|':>11}")

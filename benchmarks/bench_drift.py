@@ -62,16 +62,16 @@ def main():
     info = backend.init(args.backend, args.precision)
     import shapely
 
-    from tisearch import scenario as scn
-    from tisearch.drift import Drifter, Particles
-    from tisearch.experiment import prepare_drift
-    from tisearch.seeding import uniform_in_polygon
+    from tisearch.config import scenario as scn
+    from tisearch.search.drift import Drifter, Particles
+    from tisearch.config.assemble import prepare_drift
+    from tisearch.search.seeding import uniform_in_polygon
 
     s = scn.load_scenario("mh370-area-a")
     t_end = np.datetime64(s.splash.time, "ns") + np.timedelta64(int(args.hours * 3600), "s")
     plane, flow, splash, currents, _ = prepare_drift(s, t_end)
     # regrid the snapshots once, outside the timing: both integrators then read the same arrays
-    from tisearch.flow import FlowField
+    from tisearch.ocean.flow import FlowField
 
     nk = int(np.searchsorted(flow.times_s, args.hours * 3600)) + 1
     snaps = [flow.snapshot(k) for k in range(nk)]

@@ -19,10 +19,10 @@ import numpy as np
 import xarray as xr
 
 try:
-    from tisearch import render
+    from tisearch.outputs import render
 except ImportError:  # run from a source checkout without installing
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-    from tisearch import render
+    from tisearch.outputs import render
 
 STRATEGIES = ["mdsmc", "dsmc", "lawnmower-reported", "lawnmower-hull", "lawnmower-matched"]
 CRS = "+proj=laea +lat_0=-38 +lon_0=88 +x_0=0 +y_0=0 +datum=WGS84 +units=m +no_defs"

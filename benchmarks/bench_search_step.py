@@ -2,7 +2,7 @@
 
     python benchmarks/bench_search_step.py [--grids 512,1024] [--realizations 100] [--agents 10] [--targets 1000]
 
-Stages as the engine runs them each step (tisearch/engine.py): splat (coverage along
+Stages as the engine runs them each step (tisearch/search/engine.py): splat (coverage along
 each agent's segment), alpha (Koopman balance for every realization; the sort is done
 when p changes, timed separately), mismatch (eq. 9), DCT round trip (the potential),
 agents (gradient of u at the agent and the move; the gradient is computed inside the
@@ -32,10 +32,10 @@ def timeit(fn, repeats):
 
 def bench_grid(n, args, R, A, M, rng):
     from tisearch.kernels import search as ks
-    from tisearch.koopman import KoopmanBalance
-    from tisearch.plane import Grid
-    from tisearch.potential import SobolevPotential, sobolev_weights
-    from tisearch.sensor import RBF_SUPPORT
+    from tisearch.search.koopman import KoopmanBalance
+    from tisearch.ocean.plane import Grid
+    from tisearch.search.potential import SobolevPotential, sobolev_weights
+    from tisearch.search.sensor import RBF_SUPPORT
 
     f = np.float32
     g = Grid(-600e3, -600e3, 1200e3 / n, n, n)

@@ -4,7 +4,7 @@
 
 A still ocean, 4 aircraft for one 2 h window, 500 targets per realization, on (a) a
 static round Gaussian (sigma 30 km) and (b) a filamentary, multi-lobed density like a
-drifted area (tisearch.idealized). The "reported" lawnmower sweeps the box holding the
+drifted area (tisearch.search.idealized). The "reported" lawnmower sweeps the box holding the
 central 90 % of the density on each axis. Prints the mean final success, its standard
 error, and the paired difference against mDSMC with its standard error.
 """
@@ -23,10 +23,10 @@ def main():
     ap.add_argument("--realizations", type=int, default=16)
     args = ap.parse_args()
     info = backend.init("cpu", "f32")
-    from tisearch.engine import Simulation
-    from tisearch.idealized import static_setup, success
-    from tisearch.koopman import optimal_detection_gaussian
-    from tisearch.sensor import sweep_width_detection
+    from tisearch.search.engine import Simulation
+    from tisearch.search.idealized import static_setup, success
+    from tisearch.search.koopman import optimal_detection_gaussian
+    from tisearch.search.sensor import sweep_width_detection
 
     w = sweep_width_detection(1500.0, 380 / 3.6, 2.0)
     effort = 4 * 380 / 3.6 * 7200 * w

@@ -3,7 +3,7 @@
     python benchmarks/ocean_stats.py [--shared ../shared/data]
 
 The CMEMS files are 1 degree, 5-day means, so the synthetic field is compared both raw and
-block-averaged the same way (tisearch.synth.coarsen_like_cmems). Box 85-110 E, 42-18 S.
+block-averaged the same way (tisearch.ocean.synth.coarsen_like_cmems). Box 85-110 E, 42-18 S.
 """
 
 import argparse
@@ -12,8 +12,8 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from tisearch import synth
-from tisearch.currents import open_currents
+from tisearch.ocean import synth
+from tisearch.ocean.currents import open_currents
 
 BOX = (85.0, 110.0, -42.0, -18.0)
 

@@ -355,7 +355,7 @@ def test_run_batch_invariance(run_out, scenario_file, tmp_path):
 
 def _rk4_lonlat(lon, lat, t0_s, t1_s, dt_s=300.0):
     """Reference trajectories: classical RK4 in (lon, lat) on the analytic synthetic velocity."""
-    from tisearch import synth
+    from tisearch.ocean import synth
 
     r = synth.EARTH_RADIUS_M
 

@@ -11,7 +11,7 @@ import xarray as xr
 from xarray.backends import BackendArray
 from xarray.core import indexing
 
-from tisearch.currents import interp_bilinear, open_currents
+from tisearch.ocean.currents import interp_bilinear, open_currents
 from tisearch.errors import InputError
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"

@@ -25,7 +25,7 @@ SHAPES = [(3, 16, 32), (2, 64, 64), (1, 256, 128), (2, 8, 8)]
 @pytest.fixture(scope="module")
 def dct_cls():
     backend.init("cpu", "f32")
-    from tisearch.dct_taichi import TaichiDCT2
+    from tisearch.search.dct_taichi import TaichiDCT2
 
     return TaichiDCT2
 
@@ -154,7 +154,7 @@ import json, sys
 import numpy as np, scipy.fft as sfft
 from tisearch import backend
 backend.init("cpu", "f64")
-from tisearch.dct_taichi import TaichiDCT2
+from tisearch.search.dct_taichi import TaichiDCT2
 out = []
 for shape in [(3, 16, 32), (2, 64, 64), (1, 256, 128)]:
     x = np.random.default_rng(sum(shape)).standard_normal(shape)

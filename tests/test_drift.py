@@ -12,20 +12,20 @@ def f64():
 
 
 def _grid(n=200, dx=1000.0):
-    from tisearch.plane import Grid
+    from tisearch.ocean.plane import Grid
 
     return Grid(-n * dx / 2, -n * dx / 2, dx, n, n)
 
 
 def _solid_body(omega=1e-5):
-    from tisearch.flow import FlowField
+    from tisearch.ocean.flow import FlowField
 
     # linear in space: bilinear sampling is exact, so only the time integrator errs
     return FlowField.from_function(_grid(), [0.0], lambda x, y, t: (-omega * y, omega * x))
 
 
 def _error(method, flow, dt, T, r0=5e4, omega=1e-5):
-    from tisearch.drift import Drifter, Particles
+    from tisearch.search.drift import Drifter, Particles
 
     p = Particles(np.array([r0]), np.array([0.0]))
     Drifter(flow, method, dt).advance(p, 0.0, T)
@@ -46,7 +46,7 @@ def test_convergence_order_solid_body(method, order):
 def test_rk45_meets_tolerance():
     flow = _solid_body()
     T = 0.5 * np.pi / 1e-5
-    from tisearch.drift import Drifter, Particles
+    from tisearch.search.drift import Drifter, Particles
 
     for tol in (10.0, 0.1):
         p = Particles(np.array([5e4]), np.array([0.0]))
@@ -62,8 +62,8 @@ def test_moving_eddy_exact_trajectory():
     The field is linear in space and in time, so bilinear-in-space and linear-in-time
     sampling are exact and RK4 converges to the exact solution at 4th order.
     """
-    from tisearch.drift import Drifter, Particles
-    from tisearch.flow import FlowField
+    from tisearch.search.drift import Drifter, Particles
+    from tisearch.ocean.flow import FlowField
 
     w, U, V = 2e-5, 0.1, -0.05
     c0 = np.array([-2e4, 1e4])
@@ -91,8 +91,8 @@ def test_moving_eddy_exact_trajectory():
 
 
 def test_zero_current_and_zero_dt_leave_positions():
-    from tisearch.drift import Drifter, Particles
-    from tisearch.flow import FlowField
+    from tisearch.search.drift import Drifter, Particles
+    from tisearch.ocean.flow import FlowField
 
     g = _grid()
     still = FlowField.from_function(g, [0.0], lambda x, y, t: (0 * x, 0 * y))
@@ -106,8 +106,8 @@ def test_zero_current_and_zero_dt_leave_positions():
 
 
 def test_beaching_stops_particles_on_land():
-    from tisearch.drift import BEACHED, Drifter, Particles
-    from tisearch.flow import FlowField
+    from tisearch.search.drift import BEACHED, Drifter, Particles
+    from tisearch.ocean.flow import FlowField
 
     g = _grid(100, 1000.0)
     land = np.zeros((g.ny, g.nx), np.uint8)
@@ -124,8 +124,8 @@ def test_beaching_stops_particles_on_land():
 
 
 def test_density_conserves_mass():
-    from tisearch.drift import Particles, density
-    from tisearch.plane import Grid
+    from tisearch.search.drift import Particles, density
+    from tisearch.ocean.plane import Grid
 
     rng = np.random.default_rng(3)
     p = Particles(rng.normal(0, 3e4, 20000), rng.normal(0, 3e4, 20000))
@@ -137,8 +137,8 @@ def test_density_conserves_mass():
 
 
 def test_snapshots_streamed_two_at_a_time():
-    from tisearch.drift import Drifter, Particles
-    from tisearch.flow import FlowField
+    from tisearch.search.drift import Drifter, Particles
+    from tisearch.ocean.flow import FlowField
 
     g = _grid(50, 2000.0)
     times = np.arange(0.0, 10 * 86400.0 + 1, 3 * 3600.0)
@@ -152,8 +152,8 @@ def test_snapshots_streamed_two_at_a_time():
 
 
 def test_run_to_run_identical():
-    from tisearch.drift import Drifter, Particles
-    from tisearch.flow import FlowField
+    from tisearch.search.drift import Drifter, Particles
+    from tisearch.ocean.flow import FlowField
 
     g = _grid(100, 2000.0)
     flow = FlowField.from_function(g, [0.0, 86400.0], lambda x, y, t: (0.2 * np.sin(y / 3e4), 0.2 * np.cos(x / 2e4)))
@@ -170,7 +170,7 @@ def test_run_to_run_identical():
 def test_halton_seeding_fills_polygon_evenly():
     import shapely
 
-    from tisearch.seeding import halton_in_polygon
+    from tisearch.search.seeding import halton_in_polygon
 
     poly = shapely.Polygon([(0, 0), (1e5, 0), (1e5, 5e4), (0, 5e4)])
     pts = halton_in_polygon(poly, 10000)
@@ -183,7 +183,7 @@ def test_halton_seeding_fills_polygon_evenly():
 
 def test_plane_velocity_rotation_matches_trajectory_on_sphere():
     """A due-east current at the plane's centre maps onto +x; elsewhere it is rotated and scaled."""
-    from tisearch.plane import EARTH_RADIUS_M, Plane
+    from tisearch.ocean.plane import EARTH_RADIUS_M, Plane
 
     pl = Plane(97.0, -30.0)
     u, v = pl.velocity_to_plane(np.array([97.0]), np.array([-30.0]), np.array([1.0]), np.array([0.0]))

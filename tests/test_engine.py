@@ -12,8 +12,8 @@ def f32():
 
 
 def _run(realizations, kind="gaussian", strategies=("mdsmc", "dsmc"), **kw):
-    from tisearch.engine import Simulation
-    from tisearch.idealized import static_setup
+    from tisearch.search.engine import Simulation
+    from tisearch.search.idealized import static_setup
 
     st = static_setup(kind, strategies=strategies, realizations=len(realizations), **kw)
     return Simulation(st).run(np.asarray(realizations))
@@ -48,7 +48,7 @@ def test_same_seed_same_numbers_and_batch_invariance(gaussian_runs):
 
 def test_success_rises_only_inside_windows():
     out = _run([0, 1], strategies=("mdsmc", "lawnmower-matched"), days=2, window_h=1.0)
-    from tisearch.idealized import static_setup
+    from tisearch.search.idealized import static_setup
 
     wins = static_setup(days=2, window_h=1.0).windows
     for det in out["det_abs"].values():
@@ -61,11 +61,11 @@ def test_success_rises_only_inside_windows():
 
 def test_coverage_drifts_without_blur_and_conserves_total():
     """Lagrangian coverage samples carried by a current: the rebuilt footprint is the fresh one, moved."""
-    from tisearch.drift import Drifter, Particles
-    from tisearch.flow import FlowField
+    from tisearch.search.drift import Drifter, Particles
+    from tisearch.ocean.flow import FlowField
     from tisearch.kernels import search as ks
-    from tisearch.plane import Grid
-    from tisearch.sensor import RBF_SUPPORT
+    from tisearch.ocean.plane import Grid
+    from tisearch.search.sensor import RBF_SUPPORT
 
     g = Grid(0.0, 0.0, 1000.0, 200, 100)
     fg = Grid(-1e5, -1e5, 5000.0, 100, 80)
@@ -105,8 +105,8 @@ def test_per_aircraft_speeds():
     """Each aircraft flies its own speed; its coverage per metre of track is the same."""
     import dataclasses
 
-    from tisearch.engine import Simulation
-    from tisearch.idealized import static_setup
+    from tisearch.search.engine import Simulation
+    from tisearch.search.idealized import static_setup
 
     speeds = (80.0, 120.0)
     st = dataclasses.replace(static_setup(strategies=("mdsmc",), realizations=1, aircraft=2, window_h=0.5),
@@ -124,8 +124,8 @@ def test_matched_lawnmower_plans_on_its_posterior():
     """Day after day, planning on p * exp(-c) (what is still unfound) beats replanning on p alone."""
     import dataclasses
 
-    from tisearch.engine import Simulation
-    from tisearch.idealized import static_setup, success
+    from tisearch.search.engine import Simulation
+    from tisearch.search.idealized import static_setup, success
 
     res = {}
     for post in (False, True):
@@ -140,8 +140,8 @@ def test_taichi_dct_path_matches_scipy_path():
     """The GPU code path (Taichi FFT-based DCT for the potential), run on the CPU, searches alike."""
     import dataclasses
 
-    from tisearch.engine import Simulation
-    from tisearch.idealized import static_setup, success
+    from tisearch.search.engine import Simulation
+    from tisearch.search.idealized import static_setup, success
 
     base = static_setup(strategies=("mdsmc",), realizations=3, grid_cells=128)
     a = success(Simulation(base).run())["mdsmc"]
@@ -154,8 +154,8 @@ def test_device_array_layout_gives_the_same_numbers():
     """The GPU layout (grids in Taichi ndarrays, nothing copied per step), run on the CPU, is bit-identical."""
     import dataclasses
 
-    from tisearch.engine import Simulation
-    from tisearch.idealized import static_setup
+    from tisearch.search.engine import Simulation
+    from tisearch.search.idealized import static_setup
 
     base = dataclasses.replace(static_setup(strategies=("mdsmc", "dsmc", "lawnmower-matched"), realizations=2,
                                             grid_cells=64, days=2, window_h=0.5), use_taichi_dct=True)

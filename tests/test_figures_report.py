@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 import xarray as xr
 
-from tisearch import figures, report
+from tisearch.outputs import figures, report
 from tisearch.errors import InputError
 
 T0 = np.datetime64("2014-03-28T00:00:00", "ns")
@@ -349,7 +349,7 @@ def test_half_mass_area():
     """A density uniform on 40 cells of 2 km x 2 km holds half its mass on 20 of them: 80 km2."""
     import xarray as xr
 
-    from tisearch.report import half_mass_area_km2
+    from tisearch.outputs.report import half_mass_area_km2
 
     p = np.zeros((1, 10, 10))
     p[0, 2:6, 0:10] = 1.0 / (40 * 4e6)
@@ -367,8 +367,8 @@ def test_effort_poc():
     POC of the densest Z equals the hand count."""
     import xarray as xr
 
-    from tisearch.report import effort_poc
-    from tisearch.sensor import sweep_width_detection
+    from tisearch.outputs.report import effort_poc
+    from tisearch.search.sensor import sweep_width_detection
 
     w = sweep_width_detection(1500.0, 380 / 3.6, 2.0)
     z = 10 * 380e3 * w  # m2

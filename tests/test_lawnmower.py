@@ -12,7 +12,7 @@ from shapely import affinity
 from shapely.geometry import LineString, MultiPolygon, Polygon, box
 
 from tisearch.errors import InputError
-from tisearch.lawnmower import (
+from tisearch.search.lawnmower import (
     join_tracks,
     matched_region,
     parallel_tracks,

@@ -10,7 +10,7 @@ from matplotlib.image import imread
 from shapely.geometry import Polygon
 
 from tisearch.errors import InputError
-from tisearch.mixing import (
+from tisearch.ocean.mixing import (
     ELLIPTIC,
     FLAG_MEANINGS,
     HYPERBOLIC,

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import xarray as xr
 
-from tisearch import render
+from tisearch.outputs import render
 from tisearch.errors import InputError
 
 T0 = np.datetime64("2014-03-18T00:00:00", "ns")

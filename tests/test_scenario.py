@@ -14,7 +14,7 @@ import pytest
 import shapely
 from pyproj import Geod, Transformer
 
-from tisearch import scenario as sc
+from tisearch.config import scenario as sc
 from tisearch.errors import InputError
 
 SHARED_DATA = Path(__file__).resolve().parents[2] / "shared" / "data"

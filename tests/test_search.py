@@ -17,7 +17,7 @@ def f64():
 
 
 def test_alpha_against_brute_force():
-    from tisearch.koopman import KoopmanBalance
+    from tisearch.search.koopman import KoopmanBalance
 
     rng = np.random.default_rng(1)
     lnp = np.log(rng.gamma(2.0, 1.0, 500) * 1e-9)
@@ -39,7 +39,7 @@ def test_alpha_against_brute_force():
 
 
 def test_koopman_optimal_pod_gaussian_closed_form():
-    from tisearch.koopman import KoopmanBalance, optimal_detection_gaussian
+    from tisearch.search.koopman import KoopmanBalance, optimal_detection_gaussian
 
     s = 20e3
     n, dx = 400, 500.0
@@ -60,7 +60,7 @@ def test_koopman_optimal_pod_gaussian_closed_form():
 
 @pytest.mark.parametrize("length", [0.0, 2000.0])
 def test_potential_of_single_cosine_mode(length):
-    from tisearch.potential import sobolev_potential, sobolev_weights
+    from tisearch.search.potential import sobolev_potential, sobolev_weights
 
     ny, nx, dx = 48, 64, 3000.0
     W, H = nx * dx, ny * dx
@@ -78,7 +78,7 @@ def test_potential_of_single_cosine_mode(length):
 
 def test_taichi_dct_potential_agrees_with_scipy():
     backend.init("cpu", "f32")
-    from tisearch.potential import SobolevPotential, sobolev_weights
+    from tisearch.search.potential import SobolevPotential, sobolev_weights
 
     rng = np.random.default_rng(0)
     s = rng.random((3, 64, 32)).astype(np.float32)
@@ -92,7 +92,7 @@ def test_taichi_dct_potential_agrees_with_scipy():
 
 
 def test_sweep_widths():
-    from tisearch.sensor import (
+    from tisearch.search.sensor import (
         calibrated_rate,
         literal_rate,
         pass_detection_probability,
@@ -113,7 +113,7 @@ def test_sweep_widths():
 
 def _splat(segments, grid, rate_dt, sigma=3000.0):
     from tisearch.kernels import search as ks
-    from tisearch.sensor import RBF_SUPPORT
+    from tisearch.search.sensor import RBF_SUPPORT
 
     n = len(segments)
     a = np.asarray(segments, float)
@@ -126,7 +126,7 @@ def _splat(segments, grid, rate_dt, sigma=3000.0):
 
 
 def test_coverage_integral_is_effort_even_at_the_edge():
-    from tisearch.plane import Grid
+    from tisearch.ocean.plane import Grid
 
     g = Grid(0.0, 0.0, 1000.0, 100, 80)
     q, dt = 3.7e5, 10.0
@@ -138,8 +138,8 @@ def test_coverage_integral_is_effort_even_at_the_edge():
 
 def test_grid_sweep_width_equals_detection_model():
     """A long straight pass splatted on the grid: integral across it of 1 - exp(-c) equals W."""
-    from tisearch.plane import Grid
-    from tisearch.sensor import calibrated_rate, sweep_width_detection
+    from tisearch.ocean.plane import Grid
+    from tisearch.search.sensor import calibrated_rate, sweep_width_detection
 
     g = Grid(0.0, 0.0, 500.0, 200, 120)
     q = calibrated_rate(1500.0, V, 2.0, 3000.0)
@@ -180,7 +180,7 @@ def test_straight_pass_exposure_closed_form():
     chord = 2 * np.sqrt(np.clip(1500.0**2 - d**2, 0, None))
     assert np.allclose(exp_, chord / (V * 2.0), rtol=1e-9, atol=1e-12)
     # the detection probability of the pass: 1 - exp(-exposure) against the closed form
-    from tisearch.sensor import pass_detection_probability
+    from tisearch.search.sensor import pass_detection_probability
 
     assert np.allclose(1 - np.exp(-exp_), pass_detection_probability(d, 1500.0, V, 2.0))
 
@@ -232,8 +232,8 @@ def test_lawnmower_rectangle_detects_analytic_fraction():
     """Parallel tracks spaced S > 2r over uniform static targets: fraction = W / S."""
     import shapely
 
-    from tisearch import lawnmower as lm
-    from tisearch.sensor import sweep_width_detection
+    from tisearch.search import lawnmower as lm
+    from tisearch.search.sensor import sweep_width_detection
 
     S = 4000.0
     rect = shapely.box(0, 0, 80e3, 40e3)
@@ -267,7 +267,7 @@ def _steer(u, px, py, hx, hy, grid, land=None, dt=10.0, speed=V):
 
 
 def test_agents_climb_gradient_at_constant_speed():
-    from tisearch.plane import Grid
+    from tisearch.ocean.plane import Grid
 
     g = Grid(0.0, 0.0, 1000.0, 64, 64)
     xx, yy = np.meshgrid(g.x, g.y)
@@ -281,7 +281,7 @@ def test_agents_climb_gradient_at_constant_speed():
 
 
 def test_flat_potential_keeps_heading_and_walls_reflect():
-    from tisearch.plane import Grid
+    from tisearch.ocean.plane import Grid
 
     g = Grid(0.0, 0.0, 1000.0, 32, 32)
     u = np.zeros((1, 32, 32))
@@ -295,7 +295,7 @@ def test_flat_potential_keeps_heading_and_walls_reflect():
 
 
 def test_agents_do_not_enter_land():
-    from tisearch.plane import Grid
+    from tisearch.ocean.plane import Grid
 
     g = Grid(0.0, 0.0, 1000.0, 32, 32)
     land = np.zeros((32, 32), np.uint8)

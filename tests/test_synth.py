@@ -1,4 +1,4 @@
-"""Tests of the embedded synthetic ocean (tisearch.synth)."""
+"""Tests of the embedded synthetic ocean (tisearch.ocean.synth)."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 import xarray as xr
 
-from tisearch import synth
+from tisearch.ocean import synth
 from tisearch.errors import InputError
 
 R = synth.EARTH_RADIUS_M
@@ -50,7 +50,7 @@ def small_file(tmp_path_factory):
 
 def test_same_seed_same_file_in_another_process_other_seed_differs(tmp_path, small_file):
     other = tmp_path / "again.nc"
-    code = (f"from tisearch import synth; synth.synthesize({str(other)!r}, box={SMALL['box']!r}, "
+    code = (f"from tisearch.ocean import synth; synth.synthesize({str(other)!r}, box={SMALL['box']!r}, "
             f"start={SMALL['start']!r}, end={SMALL['end']!r}, step_h={SMALL['step_h']!r}, "
             f"res_deg={SMALL['res_deg']!r})")
     subprocess.run([sys.executable, "-c", code], check=True, cwd=REPO)

@@ -119,8 +119,8 @@ def _size(s: str):
 
 
 def cmd_run(args):
-    from tisearch import scenario as scn
-    from tisearch.runner import run_scenario
+    from tisearch.config import scenario as scn
+    from tisearch.jobs.run import run_scenario
 
     _start_backend(args)
     s = scn.load_scenario(args.scenario)
@@ -148,7 +148,7 @@ def cmd_run(args):
 
 
 def cmd_drift(args):
-    from tisearch import driftjob
+    from tisearch.jobs import drift as driftjob
 
     if args.points or args.currents:
         if not (args.points and args.currents and args.start):
@@ -159,7 +159,7 @@ def cmd_drift(args):
         return 0
     if not args.scenario:
         raise InputError("command line", "drift", "a SCENARIO, or --currents/--points/--start")
-    from tisearch import scenario as scn
+    from tisearch.config import scenario as scn
 
     _start_backend(args)
     s = scn.load_scenario(args.scenario)
@@ -168,7 +168,7 @@ def cmd_drift(args):
 
 
 def cmd_scenarios(args):
-    from tisearch import scenario as scn
+    from tisearch.config import scenario as scn
 
     for name, desc in scn.list_scenarios():
         print(f"{name:16s} {desc}")
@@ -176,14 +176,14 @@ def cmd_scenarios(args):
 
 
 def cmd_show(args):
-    from tisearch import scenario as scn
+    from tisearch.config import scenario as scn
 
     print(scn.show(scn.load_scenario(args.scenario)))
     return 0
 
 
 def cmd_ocean(args):
-    from tisearch import synth
+    from tisearch.ocean import synth
 
     if args.ocean_command != "synth":
         raise InputError("command line", "ocean", "the subcommand synth")
@@ -202,8 +202,8 @@ def cmd_ocean(args):
 
 
 def cmd_mixing(args):
-    from tisearch import scenario as scn
-    from tisearch.mixingjob import mixing_map
+    from tisearch.config import scenario as scn
+    from tisearch.jobs.mixing import mixing_map
 
     _start_backend(args)
     s = scn.load_scenario(args.scenario)
@@ -212,7 +212,7 @@ def cmd_mixing(args):
 
 
 def cmd_render(args):
-    from tisearch.render import render_video
+    from tisearch.outputs.render import render_video
 
     info = render_video(args.results, args.out, realization=args.realization, fps=args.fps, speed=args.speed,
                         size=_size(args.size), frames_dir=args.frames, log=_log,

@@ -13,7 +13,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from tisearch.plane import Grid, Plane
+from tisearch.ocean.plane import Grid, Plane
 
 
 class FlowField:
@@ -74,14 +74,14 @@ class FlowField:
 
     @staticmethod
     def from_currents(currents, plane: Plane, grid: Grid, t_ref, dtype=np.float64) -> FlowField:
-        """Regrid a :class:`tisearch.currents.Currents` onto ``grid`` of ``plane``.
+        """Regrid a :class:`tisearch.ocean.currents.Currents` onto ``grid`` of ``plane``.
 
         Each snapshot is interpolated bilinearly in lon/lat at the grid's cell centres
         (land as zero weight, renormalised by the water fraction), and the east/north
         components are rotated and scaled into the plane's axes. Cells whose water
         fraction is under one half, or that fall outside the file, are land.
         """
-        from tisearch.currents import interp_bilinear
+        from tisearch.ocean.currents import interp_bilinear
 
         lon, lat = plane.lonlat_grid(grid)
         # the file's longitude convention: bring the grid's longitudes into it

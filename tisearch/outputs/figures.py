@@ -27,9 +27,9 @@ from matplotlib.patches import Patch
 from matplotlib.ticker import MaxNLocator
 
 from tisearch.errors import InputError
-from tisearch.report import order_delays, window_success
+from tisearch.outputs.report import order_delays, window_success
 
-# The same strategy colours as the videos (tisearch.render, there in BGR), so a reader can match them.
+# The same strategy colours as the videos (tisearch.outputs.render, there in BGR), so a reader can match them.
 STRATEGY_COLOURS = {
     "mdsmc": "#eb4646",
     "dsmc": "#ff9628",

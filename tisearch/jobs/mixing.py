@@ -7,9 +7,9 @@ from pathlib import Path
 import numpy as np
 
 from tisearch import backend
-from tisearch.drift import OUTSIDE, Drifter, Particles
-from tisearch.plane import Grid
-from tisearch.seeding import halton_in_polygon
+from tisearch.search.drift import OUTSIDE, Drifter, Particles
+from tisearch.ocean.plane import Grid
+from tisearch.search.seeding import halton_in_polygon
 
 
 def flow_map(flow, x0, y0, t1_s: float, t2_s: float, method="rk4", dt_s=3600.0):
@@ -25,10 +25,10 @@ def flow_map(flow, x0, y0, t1_s: float, t2_s: float, method="rk4", dt_s=3600.0):
 def mixing_map(scenario, t_from, days: float, out_dir, points: int = 200, margin_km: float = 300.0,
                log=print) -> dict:
     """Write mixing.nc and mixing.png for the flow from ``t_from`` over ``days`` around the splash area."""
-    from tisearch import mixing
+    from tisearch.ocean import mixing
     from tisearch.errors import InputError
-    from tisearch.experiment import prepare_drift
-    from tisearch.results import write_atomic
+    from tisearch.config.assemble import prepare_drift
+    from tisearch.outputs.results import write_atomic
 
     t1 = np.datetime64(t_from, "ns")
     t2 = t1 + np.timedelta64(int(round(days * 86400)), "s")

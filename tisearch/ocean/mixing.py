@@ -258,7 +258,7 @@ def mixing_dataset(x0, y0, xT, yT, t1, t2, lon=None, lat=None, attrs=None) -> xr
         "Conventions": "CF-1.10",
         "title": "Mesochronic analysis (hypergraph) of surface mixing",
         "references": "Mezic, Loire, Fonoberov & Hogan (2010), Science 330:486-489",
-        "source": "tisearch.mixing",
+        "source": "tisearch.ocean.mixing",
         **(dict(attrs) if attrs else {}),
         "t1": _iso(t1_),
         "t2": _iso(t2_),

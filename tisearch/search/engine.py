@@ -21,13 +21,13 @@ import shapely
 from shapely.geometry import MultiPoint, Polygon
 
 from tisearch import backend
-from tisearch.drift import ADRIFT, OUTSIDE, Drifter, Particles, density
-from tisearch.flow import FlowField
-from tisearch.koopman import KoopmanBalance
-from tisearch.plane import Grid, Plane
-from tisearch.potential import SobolevPotential, sobolev_weights
-from tisearch.seeding import halton_in_polygon, realization_rng, uniform_in_polygon
-from tisearch.sensor import RBF_SUPPORT, coverage_rate, sweep_width_detection
+from tisearch.search.drift import ADRIFT, OUTSIDE, Drifter, Particles, density
+from tisearch.ocean.flow import FlowField
+from tisearch.search.koopman import KoopmanBalance
+from tisearch.ocean.plane import Grid, Plane
+from tisearch.search.potential import SobolevPotential, sobolev_weights
+from tisearch.search.seeding import halton_in_polygon, realization_rng, uniform_in_polygon
+from tisearch.search.sensor import RBF_SUPPORT, coverage_rate, sweep_width_detection
 
 STEERED = ("mdsmc", "dsmc")
 LAWNMOWERS = ("lawnmower-reported", "lawnmower-hull", "lawnmower-matched")
@@ -209,7 +209,7 @@ class Simulation:
 
     # ------------------------------------------------------------------ run
     def run(self, realizations=None, progress=None) -> dict:
-        """Simulate a batch; returns arrays keyed as in the results file (see tisearch.results)."""
+        """Simulate a batch; returns arrays keyed as in the results file (see tisearch.outputs.results)."""
         s = self.s
         R = np.asarray(s.realizations if realizations is None else realizations)
         nR, M, A = R.size, s.targets, self.max_aircraft
@@ -409,7 +409,7 @@ class Simulation:
 
     def _spawn(self, agents, steered, trackers, w: Window, R, tracers, hull, p, rec):
         """Aircraft enter at the window start: steered ones at seeded random positions."""
-        from tisearch import lawnmower as lm
+        from tisearch.search import lawnmower as lm
 
         s, g = self.s, self.s.grid
         n = w.aircraft
@@ -458,7 +458,7 @@ class Simulation:
 
     def _follow_plans(self, ag: _Agents, t_rel: float, offset):
         """Lawnmower agents: the point of their planned track reached after t_rel seconds."""
-        from tisearch.lawnmower import polyline_length, position_along
+        from tisearch.search.lawnmower import polyline_length, position_along
 
         ag.ax[:], ag.ay[:] = ag.px, ag.py
         for a, pl in enumerate(ag.plans[: ag.px.shape[1]]):

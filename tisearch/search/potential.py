@@ -45,7 +45,7 @@ class SobolevPotential:
         if use_taichi:
             import taichi as ti
 
-            from tisearch.dct_taichi import TaichiDCT2
+            from tisearch.search.dct_taichi import TaichiDCT2
 
             ny, nx = weights.shape
             self._ti = TaichiDCT2(batch, ny, nx, dtype=weights.dtype)

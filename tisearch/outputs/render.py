@@ -29,7 +29,7 @@ import cv2
 import numpy as np
 import xarray as xr
 
-from tisearch.atomic import publish
+from tisearch.outputs.atomic import publish
 from tisearch.errors import InputError
 
 # --- colours (BGR) ------------------------------------------------------------------------

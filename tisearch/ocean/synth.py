@@ -42,7 +42,7 @@ import tempfile
 import numpy as np
 from scipy.stats import qmc
 
-from tisearch.atomic import publish
+from tisearch.outputs.atomic import publish
 from tisearch.errors import InputError, TisearchError
 
 FORMAT_VERSION = 1
@@ -543,7 +543,7 @@ def _write_header(nc, lon, lat, hours, n_t, *, box, seed, step_h, res_deg) -> No
         "Conventions": "CF-1.6",
         "title": "tisearch synthetic ocean: analytic surface currents, southeast Indian Ocean (HYCOM layout)",
         "institution": "tisearch (synthetic, not an observation or a model run)",
-        "source": "tisearch.synth, analytic field",
+        "source": "tisearch.ocean.synth, analytic field",
         "synthetic": "yes",
         "tisearch_synthetic_format": np.int32(FORMAT_VERSION),
         "seed": np.int64(seed),
@@ -559,7 +559,7 @@ def _write_header(nc, lon, lat, hours, n_t, *, box, seed, step_h, res_deg) -> No
             "drift (-0.015, +0.010) m/s. phi: -eps*delta*log(cosh(psi_eddy/delta)) (convergence on the "
             "fronts between eddies, eps = 0.12) and a ridge on the jet axis (convergence zone)."
         ),
-        "history": "written by tisearch.synth.synthesize",
+        "history": "written by tisearch.ocean.synth.synthesize",
     })
 
 

@@ -11,12 +11,12 @@ import shapely
 from shapely.ops import unary_union
 
 from tisearch import backend
-from tisearch.drift import Drifter, Particles
-from tisearch.engine import STEERED, SimulationSetup, SteeringSettings, Window
+from tisearch.search.drift import Drifter, Particles
+from tisearch.search.engine import STEERED, SimulationSetup, SteeringSettings, Window
 from tisearch.errors import InputError
-from tisearch.flow import FlowField
-from tisearch.plane import Grid, Plane
-from tisearch.seeding import halton_in_polygon
+from tisearch.ocean.flow import FlowField
+from tisearch.ocean.plane import Grid, Plane
+from tisearch.search.seeding import halton_in_polygon
 
 MAX_DRIFT_CELLS = 1500
 
@@ -29,7 +29,7 @@ def currents_source(scenario, progress=None):
     """The currents the scenario names: a path/glob/list, or the embedded synthetic ocean."""
     src = scenario.currents.source
     if src == "synthetic":
-        from tisearch import synth
+        from tisearch.ocean import synth
 
         return str(synth.ensure_default(progress=progress))
     return src
@@ -41,7 +41,7 @@ def clipped_box(source, lon, lat, margin_deg: float, what_file, what_field: str,
     Opening without a box reads coordinates only. Points outside the file's extent are the
     caller's error (``what_file``: ``what_field``), not the currents file's.
     """
-    from tisearch.currents import open_currents
+    from tisearch.ocean.currents import open_currents
 
     with open_currents(source, time_shift=time_shift) as full:
         lo0, lo1 = float(full.lon.min()), float(full.lon.max())
@@ -60,7 +60,7 @@ def clipped_box(source, lon, lat, margin_deg: float, what_file, what_field: str,
 
 def open_scenario_currents(scenario, t0, t1, progress=None):
     """Open the scenario's currents lazily over the box around all its areas and [t0, t1]."""
-    from tisearch.currents import open_currents
+    from tisearch.ocean.currents import open_currents
 
     allp = np.concatenate([np.asarray(p, float) for p in scenario.all_polygons_lonlat()])
     shift = None

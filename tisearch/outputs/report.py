@@ -208,7 +208,7 @@ def effort_poc(ds: xr.Dataset, day: int = 0) -> float:
     Effort area Z = aircraft x speed x window length x sweep width; the fraction of the
     density held by the Z km2 of densest cells. Convergence raises it; dispersion lowers it.
     """
-    from tisearch.sensor import sweep_width_detection
+    from tisearch.search.sensor import sweep_width_detection
 
     need = ("speed_kmh", "sensor_radius_m", "detection_time_s")
     if any(k not in ds.attrs for k in need) or "aircraft" not in ds or "window_end" not in ds:

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from tisearch import backend
-from tisearch.flow import FlowField
+from tisearch.ocean.flow import FlowField
 
 METHODS = ("euler", "rk4", "rk45")
 ADRIFT, BEACHED, OUTSIDE = 0, 1, 2

@@ -13,15 +13,15 @@ import shapely
 import xarray as xr
 
 from tisearch import __version__, backend
-from tisearch.drift import Drifter, Particles, density
+from tisearch.search.drift import Drifter, Particles, density
 from tisearch.errors import InputError
-from tisearch.flow import FlowField
-from tisearch.plane import Grid, Plane
-from tisearch.seeding import halton_in_polygon
+from tisearch.ocean.flow import FlowField
+from tisearch.ocean.plane import Grid, Plane
+from tisearch.search.seeding import halton_in_polygon
 
 
 def _atomic_netcdf(ds: xr.Dataset, path: Path) -> Path:
-    from tisearch.results import write_atomic
+    from tisearch.outputs.results import write_atomic
 
     return write_atomic(ds, path)
 
@@ -32,7 +32,7 @@ def _seconds(t, t_ref) -> float:
 
 def drift_scenario(scenario, until, out_dir, grid_cells: int = 400, log=print) -> dict:
     """Drift the scenario's splash tracers to ``until``; write density.nc and density.png in out_dir."""
-    from tisearch.experiment import prepare_drift
+    from tisearch.config.assemble import prepare_drift
 
     plane, flow, splash, currents, t_splash = prepare_drift(scenario, until)
     xy = halton_in_polygon(splash, scenario.drift.tracers)
@@ -100,7 +100,7 @@ def _density_png(ds, splash, path: Path) -> Path:
     ax.set_ylabel("y (km)")
     ax.set_title(f"{ds.attrs['title']}\n{ds.attrs['time']} UTC")
     ax.legend(loc="upper right", fontsize=7)
-    from tisearch.atomic import atomic_output
+    from tisearch.outputs.atomic import atomic_output
 
     with atomic_output(path, ".png") as tmp:
         fig.savefig(tmp)
@@ -141,8 +141,8 @@ def read_points(path) -> np.ndarray:
 def drift_points(currents_path, points_csv, start, until, out_path, dt_s: float = 3600.0,
                  method: str = "rk4", margin_deg: float = 5.0, log=print) -> Path:
     """Drift lon/lat points from ``start`` to ``until``; write a CF trajectory NetCDF (OpenDrift's layout)."""
-    from tisearch.currents import open_currents
-    from tisearch.experiment import drift_grid_for
+    from tisearch.ocean.currents import open_currents
+    from tisearch.config.assemble import drift_grid_for
 
     pts = read_points(points_csv)
     t0, t1 = np.datetime64(start, "ns"), np.datetime64(until, "ns")
@@ -150,7 +150,7 @@ def drift_points(currents_path, points_csv, start, until, out_path, dt_s: float 
         raise InputError("--until", "until", f"a time not before --start {start}", got=str(until))
     if dt_s < 0:
         raise InputError("--dt", "dt", "a step of 0 s or more", got=dt_s)
-    from tisearch.experiment import clipped_box
+    from tisearch.config.assemble import clipped_box
 
     box = clipped_box(currents_path, pts[:, 0], pts[:, 1], margin_deg, points_csv, "lon/lat")
     cur = open_currents(currents_path, box=box, time_range=(t0, t1))

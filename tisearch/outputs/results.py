@@ -30,7 +30,7 @@ def success_curve(det_abs: np.ndarray, times_s: np.ndarray) -> np.ndarray:
 
 
 def build_dataset(setup, meta: dict, runs: list, strategies, realizations, attrs: dict) -> xr.Dataset:
-    """Assemble batches of :meth:`tisearch.engine.Simulation.run` output into one Dataset."""
+    """Assemble batches of :meth:`tisearch.search.engine.Simulation.run` output into one Dataset."""
     t_ref = meta["t_splash"]
     g = setup.grid
     wins = setup.windows
@@ -106,7 +106,7 @@ def build_dataset(setup, meta: dict, runs: list, strategies, realizations, attrs
 
 def write_atomic(ds: xr.Dataset, path) -> Path:
     """Write ``ds`` to ``path`` (NetCDF4, compressed) via a temporary file and a rename."""
-    from tisearch.atomic import atomic_output
+    from tisearch.outputs.atomic import atomic_output
 
     enc = {name: {"zlib": True, "complevel": 3} for name, var in ds.data_vars.items() if var.dtype.kind == "f"}
     with atomic_output(path, ".nc") as tmp:

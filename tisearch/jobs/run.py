@@ -10,9 +10,9 @@ from pathlib import Path
 import numpy as np
 
 from tisearch import __version__, backend
-from tisearch.engine import Simulation
-from tisearch.experiment import build_setup
-from tisearch.results import build_dataset, write_atomic
+from tisearch.search.engine import Simulation
+from tisearch.config.assemble import build_setup
+from tisearch.outputs.results import build_dataset, write_atomic
 
 
 def _versions() -> dict:
@@ -27,7 +27,7 @@ def _versions() -> dict:
 def run_one(scenario, out_dir: Path, delay_days: int = 0, strategies=None, log=print, show_progress=True,
             label: str = "") -> tuple:
     """Run one scenario (one delay) into ``out_dir``; returns (Dataset, runtime_s)."""
-    from tisearch import scenario as scn
+    from tisearch.config import scenario as scn
 
     t_start = time.perf_counter()
     info = backend.current()
@@ -76,7 +76,7 @@ def run_one(scenario, out_dir: Path, delay_days: int = 0, strategies=None, log=p
 def run_scenario(scenario, out_dir, strategies=None, video=False, log=print, show_progress=True,
                  command: str | None = None) -> dict:
     """Run every delay of a scenario, write results, figures and report.md (and a video)."""
-    from tisearch import figures, report
+    from tisearch.outputs import figures, report
 
     out_dir = Path(out_dir)
     delays = list(scenario.search.delays_days) or [0]
@@ -90,7 +90,7 @@ def run_scenario(scenario, out_dir, strategies=None, video=False, log=print, sho
         figures.make_all(ds, sub)
         report.write_report(ds, sub / "report.md", runtime_s=rt, command=command)
         if video:
-            from tisearch.render import render_video
+            from tisearch.outputs.render import render_video
 
             info = render_video(ds, sub / "search.mp4", log=log)
             log(f"video: {info['path']} ({info['frames']} frames, {info['codec']})")

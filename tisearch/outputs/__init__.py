@@ -1,0 +1,1 @@
+"""What tisearch writes: results files, figures, the report, videos, and atomic writes."""
