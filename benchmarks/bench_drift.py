@@ -63,8 +63,8 @@ def main():
     import shapely
 
     from tisearch.config import scenario as scn
-    from tisearch.search.drift import Drifter, Particles
     from tisearch.config.assemble import prepare_drift
+    from tisearch.search.drift import Drifter, Particles
     from tisearch.search.seeding import uniform_in_polygon
 
     s = scn.load_scenario("mh370-area-a")

@@ -32,8 +32,8 @@ def timeit(fn, repeats):
 
 def bench_grid(n, args, R, A, M, rng):
     from tisearch.kernels import search as ks
-    from tisearch.search.koopman import KoopmanBalance
     from tisearch.ocean.plane import Grid
+    from tisearch.search.koopman import KoopmanBalance
     from tisearch.search.potential import SobolevPotential, sobolev_weights
     from tisearch.search.sensor import RBF_SUPPORT
 

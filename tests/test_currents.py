@@ -11,8 +11,8 @@ import xarray as xr
 from xarray.backends import BackendArray
 from xarray.core import indexing
 
-from tisearch.ocean.currents import interp_bilinear, open_currents
 from tisearch.errors import InputError
+from tisearch.ocean.currents import interp_bilinear, open_currents
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 CMEMS_2024 = DATA / "cmems_glo_cur_2024-01_1deg_5day.nc"

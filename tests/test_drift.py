@@ -62,8 +62,8 @@ def test_moving_eddy_exact_trajectory():
     The field is linear in space and in time, so bilinear-in-space and linear-in-time
     sampling are exact and RK4 converges to the exact solution at 4th order.
     """
-    from tisearch.search.drift import Drifter, Particles
     from tisearch.ocean.flow import FlowField
+    from tisearch.search.drift import Drifter, Particles
 
     w, U, V = 2e-5, 0.1, -0.05
     c0 = np.array([-2e4, 1e4])
@@ -91,8 +91,8 @@ def test_moving_eddy_exact_trajectory():
 
 
 def test_zero_current_and_zero_dt_leave_positions():
-    from tisearch.search.drift import Drifter, Particles
     from tisearch.ocean.flow import FlowField
+    from tisearch.search.drift import Drifter, Particles
 
     g = _grid()
     still = FlowField.from_function(g, [0.0], lambda x, y, t: (0 * x, 0 * y))
@@ -106,8 +106,8 @@ def test_zero_current_and_zero_dt_leave_positions():
 
 
 def test_beaching_stops_particles_on_land():
-    from tisearch.search.drift import BEACHED, Drifter, Particles
     from tisearch.ocean.flow import FlowField
+    from tisearch.search.drift import BEACHED, Drifter, Particles
 
     g = _grid(100, 1000.0)
     land = np.zeros((g.ny, g.nx), np.uint8)
@@ -124,8 +124,8 @@ def test_beaching_stops_particles_on_land():
 
 
 def test_density_conserves_mass():
-    from tisearch.search.drift import Particles, density
     from tisearch.ocean.plane import Grid
+    from tisearch.search.drift import Particles, density
 
     rng = np.random.default_rng(3)
     p = Particles(rng.normal(0, 3e4, 20000), rng.normal(0, 3e4, 20000))
@@ -137,8 +137,8 @@ def test_density_conserves_mass():
 
 
 def test_snapshots_streamed_two_at_a_time():
-    from tisearch.search.drift import Drifter, Particles
     from tisearch.ocean.flow import FlowField
+    from tisearch.search.drift import Drifter, Particles
 
     g = _grid(50, 2000.0)
     times = np.arange(0.0, 10 * 86400.0 + 1, 3 * 3600.0)
@@ -152,8 +152,8 @@ def test_snapshots_streamed_two_at_a_time():
 
 
 def test_run_to_run_identical():
-    from tisearch.search.drift import Drifter, Particles
     from tisearch.ocean.flow import FlowField
+    from tisearch.search.drift import Drifter, Particles
 
     g = _grid(100, 2000.0)
     flow = FlowField.from_function(g, [0.0, 86400.0], lambda x, y, t: (0.2 * np.sin(y / 3e4), 0.2 * np.cos(x / 2e4)))

@@ -61,10 +61,10 @@ def test_success_rises_only_inside_windows():
 
 def test_coverage_drifts_without_blur_and_conserves_total():
     """Lagrangian coverage samples carried by a current: the rebuilt footprint is the fresh one, moved."""
-    from tisearch.search.drift import Drifter, Particles
-    from tisearch.ocean.flow import FlowField
     from tisearch.kernels import search as ks
+    from tisearch.ocean.flow import FlowField
     from tisearch.ocean.plane import Grid
+    from tisearch.search.drift import Drifter, Particles
     from tisearch.search.sensor import RBF_SUPPORT
 
     g = Grid(0.0, 0.0, 1000.0, 200, 100)

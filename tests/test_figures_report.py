@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 import xarray as xr
 
-from tisearch.outputs import figures, report
 from tisearch.errors import InputError
+from tisearch.outputs import figures, report
 
 T0 = np.datetime64("2014-03-28T00:00:00", "ns")
 H = np.timedelta64(3600, "s")

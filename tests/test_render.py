@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 import xarray as xr
 
-from tisearch.outputs import render
 from tisearch.errors import InputError
+from tisearch.outputs import render
 
 T0 = np.datetime64("2014-03-18T00:00:00", "ns")
 WINDOWS = [("01:00", "01:20"), ("03:00", "03:20")]  # two short windows and a night between

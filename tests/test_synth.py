@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 import xarray as xr
 
-from tisearch.ocean import synth
 from tisearch.errors import InputError
+from tisearch.ocean import synth
 
 R = synth.EARTH_RADIUS_M
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"

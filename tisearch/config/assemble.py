@@ -11,11 +11,11 @@ import shapely
 from shapely.ops import unary_union
 
 from tisearch import backend
-from tisearch.search.drift import Drifter, Particles
-from tisearch.search.engine import STEERED, SimulationSetup, SteeringSettings, Window
 from tisearch.errors import InputError
 from tisearch.ocean.flow import FlowField
 from tisearch.ocean.plane import Grid, Plane
+from tisearch.search.drift import Drifter, Particles
+from tisearch.search.engine import STEERED, SimulationSetup, SteeringSettings, Window
 from tisearch.search.seeding import halton_in_polygon
 
 MAX_DRIFT_CELLS = 1500

@@ -13,10 +13,10 @@ import shapely
 import xarray as xr
 
 from tisearch import __version__, backend
-from tisearch.search.drift import Drifter, Particles, density
 from tisearch.errors import InputError
 from tisearch.ocean.flow import FlowField
 from tisearch.ocean.plane import Grid, Plane
+from tisearch.search.drift import Drifter, Particles, density
 from tisearch.search.seeding import halton_in_polygon
 
 
@@ -141,8 +141,8 @@ def read_points(path) -> np.ndarray:
 def drift_points(currents_path, points_csv, start, until, out_path, dt_s: float = 3600.0,
                  method: str = "rk4", margin_deg: float = 5.0, log=print) -> Path:
     """Drift lon/lat points from ``start`` to ``until``; write a CF trajectory NetCDF (OpenDrift's layout)."""
-    from tisearch.ocean.currents import open_currents
     from tisearch.config.assemble import drift_grid_for
+    from tisearch.ocean.currents import open_currents
 
     pts = read_points(points_csv)
     t0, t1 = np.datetime64(start, "ns"), np.datetime64(until, "ns")

@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 
 from tisearch import backend
-from tisearch.search.drift import OUTSIDE, Drifter, Particles
 from tisearch.ocean.plane import Grid
+from tisearch.search.drift import OUTSIDE, Drifter, Particles
 from tisearch.search.seeding import halton_in_polygon
 
 
@@ -25,9 +25,9 @@ def flow_map(flow, x0, y0, t1_s: float, t2_s: float, method="rk4", dt_s=3600.0):
 def mixing_map(scenario, t_from, days: float, out_dir, points: int = 200, margin_km: float = 300.0,
                log=print) -> dict:
     """Write mixing.nc and mixing.png for the flow from ``t_from`` over ``days`` around the splash area."""
-    from tisearch.ocean import mixing
-    from tisearch.errors import InputError
     from tisearch.config.assemble import prepare_drift
+    from tisearch.errors import InputError
+    from tisearch.ocean import mixing
     from tisearch.outputs.results import write_atomic
 
     t1 = np.datetime64(t_from, "ns")

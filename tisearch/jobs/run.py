@@ -10,9 +10,9 @@ from pathlib import Path
 import numpy as np
 
 from tisearch import __version__, backend
-from tisearch.search.engine import Simulation
 from tisearch.config.assemble import build_setup
 from tisearch.outputs.results import build_dataset, write_atomic
+from tisearch.search.engine import Simulation
 
 
 def _versions() -> dict:

@@ -42,8 +42,8 @@ import tempfile
 import numpy as np
 from scipy.stats import qmc
 
-from tisearch.outputs.atomic import publish
 from tisearch.errors import InputError, TisearchError
+from tisearch.outputs.atomic import publish
 
 FORMAT_VERSION = 1
 DEFAULT_SEED = 20140308

@@ -29,8 +29,8 @@ import cv2
 import numpy as np
 import xarray as xr
 
-from tisearch.outputs.atomic import publish
 from tisearch.errors import InputError
+from tisearch.outputs.atomic import publish
 
 # --- colours (BGR) ------------------------------------------------------------------------
 # The density colour map (plasma) never produces pure green or cyan, and the frame chrome is

@@ -21,10 +21,10 @@ import shapely
 from shapely.geometry import MultiPoint, Polygon
 
 from tisearch import backend
-from tisearch.search.drift import ADRIFT, OUTSIDE, Drifter, Particles, density
 from tisearch.ocean.flow import FlowField
-from tisearch.search.koopman import KoopmanBalance
 from tisearch.ocean.plane import Grid, Plane
+from tisearch.search.drift import ADRIFT, OUTSIDE, Drifter, Particles, density
+from tisearch.search.koopman import KoopmanBalance
 from tisearch.search.potential import SobolevPotential, sobolev_weights
 from tisearch.search.seeding import halton_in_polygon, realization_rng, uniform_in_polygon
 from tisearch.search.sensor import RBF_SUPPORT, coverage_rate, sweep_width_detection

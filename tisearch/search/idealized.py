@@ -8,9 +8,9 @@ import numpy as np
 import shapely
 
 from tisearch import backend
-from tisearch.search.engine import SimulationSetup, SteeringSettings, Window
 from tisearch.ocean.flow import FlowField
 from tisearch.ocean.plane import Grid, Plane
+from tisearch.search.engine import SimulationSetup, SteeringSettings, Window
 
 # the scenarios' defaults (chosen with benchmarks/sweep_steering.py)
 MDSMC = SteeringSettings(beta=-0.5, wavenumber_length_m=0.0, sigma_m=3000.0, coverage_units="calibrated",
