@@ -1,0 +1,69 @@
+"""Every strategy tisearch knows: its name, its label for people, its colour, where it lives.
+
+This is the one table that scenario validation, the figures, the video and the report read.
+Adding a strategy is a module in this package and one line here. The implementing class is
+named by module and attribute and imported only when a simulation needs it, so reading the
+table costs nothing.
+"""
+
+from __future__ import annotations
+
+import importlib
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class StrategyInfo:
+    """One registered strategy.
+
+    name: the key used in scenarios, on the command line and in results files.
+    label: how figures, videos and reports name it.
+    colour: ``#rrggbb`` (matplotlib); :meth:`bgr` gives OpenCV's order.
+    impl: ``"module:attribute"`` of the class, imported on demand.
+    family: ``"steered"`` (agents steered by a potential) or ``"planned"`` (tracks planned at a
+    window's start).
+    """
+
+    name: str
+    label: str
+    colour: str
+    impl: str
+    family: str
+
+    def bgr(self) -> tuple[int, int, int]:
+        """The colour as OpenCV's (blue, green, red), 0-255."""
+        h = self.colour.lstrip("#")
+        r, g, b = (int(h[i:i + 2], 16) for i in (0, 2, 4))
+        return (b, g, r)
+
+    def load(self):
+        """The implementing class."""
+        module, attr = self.impl.split(":")
+        return getattr(importlib.import_module(module), attr)
+
+
+_S = "tisearch.search.strategies"
+REGISTRY: dict[str, StrategyInfo] = {s.name: s for s in (
+    StrategyInfo("mdsmc", "mDSMC", "#eb4646", f"{_S}.steered:MDSMC", "steered"),
+    StrategyInfo("dsmc", "DSMC", "#ff9628", f"{_S}.steered:DSMC", "steered"),
+    StrategyInfo("lawnmower-reported", "lawnmower (reported areas)", "#3c96eb", f"{_S}.lawnmowers:Reported", "planned"),
+    StrategyInfo("lawnmower-hull", "lawnmower (convex hull)", "#c864d2", f"{_S}.lawnmowers:Hull", "planned"),
+    StrategyInfo("lawnmower-matched", "lawnmower (matched)", "#3cbe96", f"{_S}.lawnmowers:Matched", "planned"),
+)}
+
+# colours for strategies a results file names but this table does not (a toy strategy in a test,
+# a file from a newer version)
+SPARE_COLOURS = ("#7f7f7f", "#8c564b", "#17becf", "#bcbd22")
+
+
+def names() -> tuple[str, ...]:
+    """Registered strategy names, in the table's order."""
+    return tuple(REGISTRY)
+
+
+def info(name: str) -> StrategyInfo:
+    """The entry of ``name``; an unregistered name (an old results file) gets a spare colour."""
+    if name in REGISTRY:
+        return REGISTRY[name]
+    spare = SPARE_COLOURS[sum(map(ord, name)) % len(SPARE_COLOURS)]
+    return StrategyInfo(name, name, spare, "", "unknown")
