@@ -1,0 +1,179 @@
+"""tisearch's side of the peer benchmarks: its CLI as a subprocess, and its drift in-process.
+
+Imported only by the scripts that run in tisearch's own environment. The package is being
+reorganised into subpackages, so every tisearch import here tries the new module path first
+and the old flat one second.
+
+Times are seconds, positions degrees.
+"""
+
+from __future__ import annotations
+
+import importlib
+import os
+import pathlib
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+
+def _import_first(*names):
+    """The first of the modules ``names`` that imports (ImportError of the last one otherwise)."""
+    err = None
+    for n in names:
+        try:
+            return importlib.import_module(n)
+        except ImportError as e:  # moved or not there yet
+            err = e
+    raise err
+
+
+def available() -> bool:
+    """Whether tisearch imports in this python."""
+    try:
+        import tisearch  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def version() -> str:
+    import tisearch
+
+    return getattr(tisearch, "__version__", "?")
+
+
+def synthetic_ocean_path(log=print) -> pathlib.Path:
+    """The embedded synthetic ocean file (HYCOM layout), generated on first use.
+
+    Uses the package's own cache function (``synth.ensure_default``, in ``tisearch.ocean.synth``
+    or the older ``tisearch.synth``); falls back to ``python -m tisearch ocean synth`` with the
+    default box and dates, cached under ~/.cache/tisearch-peers/.
+    """
+    try:
+        synth = _import_first("tisearch.ocean.synth", "tisearch.synth")
+        return pathlib.Path(synth.ensure_default())
+    except (ImportError, AttributeError):
+        from _common import CACHE
+
+        out = CACHE / "synthetic_ocean.nc"
+        if not out.exists():
+            log(f"generating the synthetic ocean with the CLI into {out} (a few minutes)")
+            subprocess.run([sys.executable, "-m", "tisearch", "ocean", "synth", "--out", str(out)], check=True)
+        return out
+
+
+def drift_cli(currents, points_csv, start, until, out_nc, dt_s=3600.0, method="rk4", precision="f64",
+              backend="cpu", timeout=None):
+    """Run ``python -m tisearch drift`` on points; return end lon/lat (NaN unless adrift) and wall time.
+
+    Returns
+    -------
+    dict
+        ``lon``, ``lat`` (degrees; NaN for beached or outside particles), ``status`` (0 adrift,
+        1 beached, 2 outside the currents), ``t_total`` (s, the whole subprocess: interpreter
+        start, imports, Taichi start and compilation, reading and regridding, drifting, writing).
+    """
+    import netCDF4
+
+    cmd = [sys.executable, "-m", "tisearch", "drift", "--currents", str(currents), "--points", str(points_csv),
+           "--start", str(start), "--until", str(until), "--dt", repr(float(dt_s)), "--method", method,
+           "--precision", precision, "--backend", backend, "--out", str(out_nc)]
+    t = time.perf_counter()
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
+    wall = time.perf_counter() - t
+    if r.returncode != 0:
+        raise RuntimeError(f"tisearch drift failed (exit {r.returncode}): {(r.stdout + r.stderr).strip()[-2000:]}")
+    with netCDF4.Dataset(out_nc) as nc:
+        lon = np.asarray(nc["lon"][:, -1], np.float64)
+        lat = np.asarray(nc["lat"][:, -1], np.float64)
+        status = np.asarray(nc["status"][:, -1], np.int32)
+    bad = status != 0
+    lon[bad], lat[bad] = np.nan, np.nan
+    return {"lon": lon, "lat": lat, "status": status, "t_total": wall, "cmd": " ".join(cmd)}
+
+
+class _Timers:
+    """Wall time spent in Drifter.advance and, inside it, in FlowField.interval (lazy read + regrid)."""
+
+    def __init__(self):
+        self.advance = 0.0
+        self.interval = 0.0
+        self.steps = 0
+
+
+def drift_inprocess(currents, points_csv, start, until, dt_s=3600.0, method="rk4", precision="f64",
+                    backend="cpu", warmup=True):
+    """Run tisearch's drift job in this process and time its parts.
+
+    The job function (``drift_points``) is the one the CLI calls; ``Drifter.advance`` and
+    ``FlowField.interval`` are wrapped with timers for the duration of the call. A warm-up job
+    (first 100 points, two steps) runs first so that Taichi's kernel compilation is excluded.
+
+    Returns
+    -------
+    dict
+        ``lon``, ``lat``, ``status`` as :func:`drift_cli`; ``t_job`` (the job: open, regrid,
+        drift, write the trajectory file), ``t_advance`` (time inside Drifter.advance),
+        ``t_regrid`` (of which lazy snapshot reading/regridding in FlowField.interval) and
+        ``t_advect`` = t_advance - t_regrid (the RK4 kernels and their launches).
+    """
+    import netCDF4
+
+    backend_mod = importlib.import_module("tisearch.backend")
+    backend_mod.init(backend, precision)
+    job = _import_first("tisearch.jobs.drift", "tisearch.driftjob")
+    drift_mod = _import_first("tisearch.search.drift", "tisearch.drift")
+    flow_mod = _import_first("tisearch.ocean.flow", "tisearch.flow")
+    Drifter, FlowField = drift_mod.Drifter, flow_mod.FlowField
+    timers = _Timers()
+    orig_adv, orig_int = Drifter.advance, FlowField.interval
+
+    def advance(self, particles, t0_s, t1_s):
+        t = time.perf_counter()
+        try:
+            return orig_adv(self, particles, t0_s, t1_s)
+        finally:
+            timers.advance += time.perf_counter() - t
+
+    def interval(self, i):
+        t = time.perf_counter()
+        try:
+            return orig_int(self, i)
+        finally:
+            timers.interval += time.perf_counter() - t
+
+    tmp = pathlib.Path(tempfile.mkdtemp(prefix="tisearch_peers_"))
+    quiet = lambda *a, **k: None  # noqa: E731
+    Drifter.advance, FlowField.interval = advance, interval
+    try:
+        t0 = np.datetime64(start, "s")
+        if warmup:
+            import _common
+
+            lon, lat = _common.read_points(points_csv)
+            wp = _common.write_points(tmp / "warm.csv", lon[:100], lat[:100])
+            job.drift_points(currents, wp, t0, t0 + np.timedelta64(int(2 * dt_s), "s"), tmp / "warm.nc",
+                             dt_s=dt_s, method=method, log=quiet)
+        timers.advance = timers.interval = 0.0
+        t = time.perf_counter()
+        out = job.drift_points(currents, points_csv, t0, np.datetime64(until, "s"), tmp / "traj.nc",
+                               dt_s=dt_s, method=method, log=quiet)
+        t_job = time.perf_counter() - t
+    finally:
+        Drifter.advance, FlowField.interval = orig_adv, orig_int
+    with netCDF4.Dataset(out) as nc:
+        lon = np.asarray(nc["lon"][:, -1], np.float64)
+        lat = np.asarray(nc["lat"][:, -1], np.float64)
+        status = np.asarray(nc["status"][:, -1], np.int32)
+    for p in tmp.iterdir():
+        p.unlink()
+    tmp.rmdir()
+    bad = status != 0
+    lon[bad], lat[bad] = np.nan, np.nan
+    return {"lon": lon, "lat": lat, "status": status, "t_job": t_job, "t_advance": timers.advance,
+            "t_regrid": timers.interval, "t_advect": timers.advance - timers.interval,
+            "threads": os.cpu_count()}
