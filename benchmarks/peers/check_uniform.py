@@ -65,7 +65,7 @@ def main(argv=None):
           f"file {cur}")
     print(f"expected (sphere R = {C.R_EARTH / 1e3:.0f} km) at 35 S: "
           f"dlon = {expected(100.0, -35.0, a.hours)[0] - 100:.5f} deg, dlat = {expected(100.0, -35.0, a.hours)[1] + 35:.5f} deg")
-    print(f"{"tool":38s} {'east ratio':>10s} {'north ratio':>11s} {'n':>3s}  verdict")
+    print(f"{'tool':38s} {'east ratio':>10s} {'north ratio':>11s} {'n':>3s}  verdict")
     rows = []
 
     def report(name, lon1, lat1):
