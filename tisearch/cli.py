@@ -8,13 +8,36 @@ from __future__ import annotations
 
 import argparse
 import os
+import re
 import sys
+import tempfile
 from pathlib import Path
 
 from tisearch.errors import InputError, TisearchError
 
 DEFAULT_SCENARIO = "mh370-area-a"
 DEFAULT_REALIZATIONS = 4  # finishes in a few minutes on a 2-core laptop; the paper ran 100
+
+
+class _UsageError(TisearchError):
+    """A command line argparse refuses, as one line naming the option."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse that raises instead of printing usage and exiting (the CLI prints one line)."""
+
+    def error(self, message):
+        m = re.match(r"argument ([^:]+): (.*)", message)
+        if m:
+            option, what = m.group(1).split("/")[-1], m.group(2)
+            c = re.match(r"invalid choice: (.*) \(choose from (.*)\)$", what)
+            if c:
+                raise InputError("command line", option, "one of " + c.group(2).replace("'", ""), got=c.group(1))
+            c = re.match(r"invalid (\w+) value: (.*)$", what)
+            if c:
+                raise InputError("command line", option, f"a value of type {c.group(1)}", got=c.group(2))
+            raise InputError("command line", option, "a valid value (see --help)", got=what)
+        raise InputError("command line", "arguments", "valid arguments (see --help)", got=message)
 
 
 def _log(msg):
@@ -30,6 +53,9 @@ def _add_backend(p):
 def _start_backend(args):
     from tisearch import backend
 
+    env = os.environ.get("TISEARCH_BACKEND")
+    if args.backend is None and env and env.lower() not in backend.BACKENDS:
+        raise InputError("TISEARCH_BACKEND", "backend", "one of " + ", ".join(backend.BACKENDS), got=repr(env))
     info = backend.init(args.backend, args.precision)
     if info.requested == "auto":
         _log(f"backend auto: took {info.arch}" + (" (GPU)" if info.is_gpu else " (no GPU found)"))
@@ -45,8 +71,33 @@ def _datetime(s: str, what: str):
         raise InputError(what, what.lstrip("-"), "an ISO date-time like 2014-03-28T14:00", got=s) from None
 
 
+def _out_path(path, option: str = "--out", kind: str = "folder") -> Path:
+    """Check, before anything is computed, that ``path`` can be written as a ``kind`` ("folder" or "file").
+
+    Its nearest existing ancestor must be a folder we can create files in (a probe file is made
+    and removed); a folder where a file is asked for, or a file where a folder is, is refused.
+    """
+    p = Path(path).expanduser().absolute()
+    if kind == "file" and p.is_dir():
+        raise InputError(p, option, "a file name (this is an existing folder)")
+    if kind == "folder" and p.exists() and not p.is_dir():
+        raise InputError(p, option, "a folder (this is an existing file)")
+    anc = p.parent if kind == "file" else p
+    while not anc.exists() and anc != anc.parent:
+        anc = anc.parent
+    if not anc.is_dir():
+        raise InputError(anc, option, f"a path inside a folder ({anc.name} is a file)", got=str(path))
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".tisearch-probe-", dir=anc)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as e:
+        raise InputError(anc, option, "a writable folder", got=e.strerror or type(e).__name__) from None
+    return p
+
+
 def parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="tisearch", description="Plan and judge searches for objects adrift at sea.")
+    ap = _Parser(prog="tisearch", description="Plan and judge searches for objects adrift at sea.")
     sub = ap.add_subparsers(dest="command")
 
     p = sub.add_parser("run", help="run a scenario's search ensemble (default: mh370-area-a)")
@@ -59,6 +110,11 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default=None, help="output folder (default results/SCENARIO)")
     p.add_argument("--video", action="store_true", help="also render search.mp4")
     p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace a finished run (or an unfinished one of other settings) in --out")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--scheduler", default=None, help="run the batches on the dask scheduler at tcp://HOST:PORT")
+    g.add_argument("--workers", type=int, default=None, help="run the batches on a local dask cluster of N processes")
     _add_backend(p)
 
     p = sub.add_parser("drift", help="drift a scenario's splash area, or points from a CSV")
@@ -140,9 +196,20 @@ def cmd_run(args):
         changes["search.strategies"] = tuple(x.strip() for x in args.strategies.split(",") if x.strip())
     if changes:
         s = scn.with_overrides(s, **changes)
-    out = Path(args.out or Path("results") / s.name)
+    if args.workers is not None and args.workers < 1:
+        raise InputError("command line", "--workers", "a number of worker processes >= 1", got=args.workers)
+    if args.scheduler is not None and not re.match(r"^(tcp|tls|inproc|ucx|ws|wss)://\S+$", args.scheduler):
+        raise InputError("command line", "--scheduler", "a dask scheduler address like tcp://HOST:8786",
+                         got=args.scheduler)
+    out = _out_path(args.out or Path("results") / s.name)
     command = "python -m tisearch " + " ".join(sys.argv[1:]) if sys.argv[1:] else "python -m tisearch run"
-    run_scenario(s, out, video=args.video, log=_log, show_progress=not args.no_progress, command=command)
+    try:
+        run_scenario(s, out, video=args.video, log=_log, show_progress=not args.no_progress, command=command,
+                     overwrite=args.overwrite, scheduler=args.scheduler, workers=args.workers)
+    except KeyboardInterrupt:
+        print(f"tisearch: interrupted; the finished batches are kept in {out}/.partial: run the same command "
+              "again to resume", file=sys.stderr)
+        return 130
     _log(f"results in {out}/ (results.nc, report.md, figures)")
     return 0
 
@@ -154,6 +221,7 @@ def cmd_drift(args):
         if not (args.points and args.currents and args.start):
             raise InputError("command line", "drift", "--currents FILE --points CSV --start T --until T together")
         _start_backend(args)
+        _out_path(args.out, kind="file")
         driftjob.drift_points(args.currents, args.points, _datetime(args.start, "--start"),
                               _datetime(args.until, "--until"), args.out, dt_s=args.dt, method=args.method, log=_log)
         return 0
@@ -163,6 +231,7 @@ def cmd_drift(args):
 
     _start_backend(args)
     s = scn.load_scenario(args.scenario)
+    _out_path(args.out)
     driftjob.drift_scenario(s, _datetime(args.until, "--until"), args.out, log=_log)
     return 0
 
@@ -196,6 +265,7 @@ def cmd_ocean(args):
             raise InputError("--box", "box", "lon_min,lon_max,lat_min,lat_max", got=args.box) from None
     if args.seed is not None:
         kw["seed"] = args.seed
+    _out_path(args.out, kind="file")
     path = synth.synthesize(args.out, start=args.start, end=args.end, step_h=args.step_h, res_deg=args.res_deg, **kw)
     _log(f"wrote {path}")
     return 0
@@ -207,6 +277,7 @@ def cmd_mixing(args):
 
     _start_backend(args)
     s = scn.load_scenario(args.scenario)
+    _out_path(args.out)
     mixing_map(s, _datetime(args.t_from, "--from"), args.days, args.out, points=args.points, log=_log)
     return 0
 
@@ -214,6 +285,9 @@ def cmd_mixing(args):
 def cmd_render(args):
     from tisearch.outputs.render import render_video
 
+    _out_path(args.out, kind="file")
+    if args.frames:
+        _out_path(args.frames, "--frames")
     info = render_video(args.results, args.out, realization=args.realization, fps=args.fps, speed=args.speed,
                         size=_size(args.size), frames_dir=args.frames, log=_log,
                         transcode_h264=args.h264)
@@ -228,10 +302,10 @@ COMMANDS = {"run": cmd_run, "drift": cmd_drift, "scenarios": cmd_scenarios, "sho
 def main(argv=None) -> int:
     """Run the CLI; returns the exit status (0 ok, 2 bad input, 130 interrupted)."""
     os.environ.setdefault("TI_SKIP_VERSION_CHECK", "ON")
-    args = parser().parse_args(argv)
-    if not args.command:
-        args = parser().parse_args(["run"] + (argv or []))
     try:
+        args = parser().parse_args(argv)
+        if not args.command:
+            args = parser().parse_args(["run"] + (argv or []))
         return COMMANDS[args.command](args)
     except TisearchError as e:
         print(f"tisearch: error: {e}", file=sys.stderr)

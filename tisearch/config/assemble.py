@@ -60,7 +60,7 @@ def clipped_box(source, lon, lat, margin_deg: float, what_file, what_field: str,
 
 def open_scenario_currents(scenario, t0, t1, progress=None):
     """Open the scenario's currents lazily over the box around all its areas and [t0, t1]."""
-    from tisearch.ocean.currents import open_currents
+    from tisearch.ocean.currents import open_currents, validate_currents
 
     allp = np.concatenate([np.asarray(p, float) for p in scenario.all_polygons_lonlat()])
     shift = None
@@ -69,7 +69,8 @@ def open_scenario_currents(scenario, t0, t1, progress=None):
     source = currents_source(scenario, progress)
     box = clipped_box(source, allp[:, 0], allp[:, 1], scenario.drift.margin_deg, scenario.path,
                       "splash.polygon / reported_areas", time_shift=shift)
-    return open_currents(source, box=box, time_range=(t0, t1), time_shift=shift)
+    # the velocities themselves (an all-NaN file, wrong units): one snapshot, read here anyway
+    return validate_currents(open_currents(source, box=box, time_range=(t0, t1), time_shift=shift))
 
 
 def drift_grid_for(currents, plane: Plane, max_cells: int = MAX_DRIFT_CELLS) -> Grid:

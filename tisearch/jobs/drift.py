@@ -132,6 +132,8 @@ def read_points(path) -> np.ndarray:
             raise InputError(path, f"line {n}", "numeric lon and lat", got=",".join(row)) from None
         if not (-90 <= lat <= 90):
             raise InputError(path, f"line {n}: lat", "a latitude in -90..90", got=lat)
+        if not (-180 <= lon <= 360):  # NaN fails this too
+            raise InputError(path, f"line {n}: lon", "a longitude in -180..360", got=lon)
         pts.append((lon, lat))
     if not pts:
         raise InputError(path, "rows", "at least one lon,lat point")
@@ -142,7 +144,7 @@ def drift_points(currents_path, points_csv, start, until, out_path, dt_s: float 
                  method: str = "rk4", margin_deg: float = 5.0, log=print) -> Path:
     """Drift lon/lat points from ``start`` to ``until``; write a CF trajectory NetCDF (OpenDrift's layout)."""
     from tisearch.config.assemble import drift_grid_for
-    from tisearch.ocean.currents import open_currents
+    from tisearch.ocean.currents import open_currents, validate_currents
 
     pts = read_points(points_csv)
     t0, t1 = np.datetime64(start, "ns"), np.datetime64(until, "ns")
@@ -155,6 +157,7 @@ def drift_points(currents_path, points_csv, start, until, out_path, dt_s: float 
     box = clipped_box(currents_path, pts[:, 0], pts[:, 1], margin_deg, points_csv, "lon/lat")
     cur = open_currents(currents_path, box=box, time_range=(t0, t1))
     cur.check_covers(t0, t1)
+    validate_currents(cur)  # the velocities themselves: an all-NaN file, wrong units
     plane = Plane.around(pts[:, 0], pts[:, 1])
     grid = drift_grid_for(cur, plane)
     info = backend.current()

@@ -1,4 +1,9 @@
-"""``tisearch run``: a scenario's ensemble, its results file, figures, report and video."""
+"""``tisearch run``: a scenario's ensemble, its results file, figures, report and video.
+
+The batches of realizations run here or on a Dask cluster (:mod:`tisearch.jobs.ensemble`) and
+each is kept as it finishes (:mod:`tisearch.jobs.checkpoint`), so a run that was killed or
+interrupted resumes where it stopped when started again with the same command.
+"""
 
 from __future__ import annotations
 
@@ -11,6 +16,9 @@ import numpy as np
 
 from tisearch import __version__, backend
 from tisearch.config.assemble import build_setup
+from tisearch.config.checks import check_against_currents
+from tisearch.jobs import checkpoint as ckpt
+from tisearch.jobs.ensemble import close, connect, plan_batches, run_batches
 from tisearch.outputs.results import build_dataset, write_atomic
 from tisearch.search.engine import Simulation
 
@@ -25,18 +33,24 @@ def _versions() -> dict:
 
 
 def run_one(scenario, out_dir: Path, delay_days: int = 0, strategies=None, log=print, show_progress=True,
-            label: str = "") -> tuple:
-    """Run one scenario (one delay) into ``out_dir``; returns (Dataset, runtime_s)."""
+            label: str = "", checkpoint=None, client=None, job=None) -> tuple:
+    """Run one scenario (one delay) into ``out_dir``; returns (Dataset, runtime_s).
+
+    ``checkpoint`` (a :class:`tisearch.jobs.checkpoint.Checkpoint`) keeps each finished batch and
+    gives back those of an interrupted run; ``client`` (a dask.distributed Client) runs the batches
+    on a cluster, with ``job`` the arguments its workers need.
+    """
     from tisearch.config import scenario as scn
 
     t_start = time.perf_counter()
     info = backend.current()
     setup, meta = build_setup(scenario, delay_days=delay_days, strategies=strategies, log=log,
                               progress=lambda *a, **k: None)
+    check_against_currents(setup, scenario)
+    if checkpoint is not None:
+        checkpoint.start()  # only now: a scenario refused above leaves nothing behind
     n_real = scenario.ensemble.realizations
-    bsize = scenario.ensemble.batch or n_real
-    batches = [np.arange(i, min(i + bsize, n_real)) for i in range(0, n_real, bsize)]
-    sim = Simulation(setup)
+    batches = plan_batches(n_real, scenario.ensemble.batch)
     steps_per_batch = sum(int(np.ceil((w.end_s - w.start_s) / setup.step_s - 1e-9)) for w in setup.windows)
     bar = None
     if show_progress:
@@ -44,21 +58,28 @@ def run_one(scenario, out_dir: Path, delay_days: int = 0, strategies=None, log=p
 
         bar = tqdm(total=steps_per_batch * len(batches), unit="step", file=sys.stderr, dynamic_ncols=True,
                    desc=label or scenario.name, mininterval=0.5)
-    runs = []
-    for bi, reals in enumerate(batches):
-        def progress(n, w, bi=bi):
-            if bar is not None:
-                bar.update(n)
-                bar.set_postfix_str(f"{','.join(setup.strategies)} | batch {bi + 1}/{len(batches)} | "
-                                    f"day {w.day + 1}/{len(setup.windows)}", refresh=False)
-        sim.s.tracked = 1 if bi == 0 else 0
-        out = sim.run(reals, progress=progress)
-        if bi > 0:  # only the first batch stores target frames
-            out["target_x"] = runs[0]["target_x"]
-            out["target_y"] = runs[0]["target_y"]
-        runs.append(out)
-    if bar is not None:
-        bar.close()
+    sims = []
+
+    def make_sim():
+        sims.append(Simulation(setup))
+        return sims[-1]
+
+    def progress(n, w):
+        if bar is not None:
+            bar.update(n)
+            bar.set_postfix_str(f"{','.join(setup.strategies)} | day {w.day + 1}/{len(setup.windows)}",
+                                refresh=False)
+
+    def on_batch(bi):
+        if bar is not None and client is not None:
+            bar.update(steps_per_batch)
+
+    try:
+        runs = run_batches(make_sim, batches, delay_days=delay_days, checkpoint=checkpoint, client=client,
+                           job=job, on_batch=on_batch, progress=progress, log=log)
+    finally:
+        if bar is not None:
+            bar.close()
     runtime = time.perf_counter() - t_start
     attrs = {"scenario": scenario.name, "scenario_toml": scn.to_toml(scenario),
              "backend": info.label,
@@ -68,32 +89,68 @@ def run_one(scenario, out_dir: Path, delay_days: int = 0, strategies=None, log=p
     ds = build_dataset(setup, meta, runs, setup.strategies, np.arange(n_real), attrs)
     out_dir.mkdir(parents=True, exist_ok=True)
     write_atomic(ds, out_dir / "results.nc")
-    timings = {k: round(v, 2) for k, v in sim.timings.items()}
-    log(f"{label or scenario.name}: {n_real} realizations in {runtime:.1f} s; stage seconds {timings}")
+    timings = {k: round(v, 2) for k, v in sims[0].timings.items()} if sims else {}
+    where = f" on {len(client.scheduler_info().get('workers', {}))} dask workers" if client is not None else ""
+    log(f"{label or scenario.name}: {n_real} realizations in {runtime:.1f} s{where}; stage seconds {timings}")
     return ds, runtime
 
 
+def settings_digest(scenario, strategies=None) -> str:
+    """The hash that decides whether an output folder's unfinished run is this one (to resume it)."""
+    from tisearch.config import scenario as scn
+
+    info = backend.current()
+    return ckpt.settings_hash(scn.to_toml(scenario), strategies=list(strategies or ()), backend=info.label,
+                              precision=info.precision, tisearch=__version__)
+
+
 def run_scenario(scenario, out_dir, strategies=None, video=False, log=print, show_progress=True,
-                 command: str | None = None) -> dict:
-    """Run every delay of a scenario, write results, figures and report.md (and a video)."""
+                 command: str | None = None, overwrite: bool = False, scheduler: str | None = None,
+                 workers: int | None = None) -> dict:
+    """Run every delay of a scenario, write results, figures and report.md (and a video).
+
+    Parameters
+    ----------
+    overwrite : bool
+        Replace a finished run (or an unfinished one of other settings) in ``out_dir``;
+        without it such a folder is an :class:`InputError` and is left untouched. An
+        unfinished run of the same settings is always resumed.
+    scheduler : str, optional
+        ``tcp://HOST:PORT`` of a dask.distributed scheduler to run the batches on.
+    workers : int, optional
+        Start a local Dask cluster of this many worker processes for the batches.
+    """
     from tisearch.outputs import figures, report
 
     out_dir = Path(out_dir)
+    digest = settings_digest(scenario, strategies)
+    checkpoint = ckpt.prepare(out_dir, digest, overwrite=overwrite)
+    client = job = None
+    if scheduler or workers:
+        client = connect(scheduler, workers)
+        info = backend.current()
+        job = {"scenario": scenario, "strategies": tuple(strategies) if strategies else None,
+               "backend": info.requested, "precision": info.precision, "digest": digest}
     delays = list(scenario.search.delays_days) or [0]
     results, runtimes = {}, {}
-    for d in delays:
-        sub = out_dir if len(delays) == 1 else out_dir / f"delay-{d:02d}d"
-        label = scenario.name if len(delays) == 1 else f"{scenario.name} +{d}d"
-        ds, rt = run_one(scenario, sub, d, strategies, log, show_progress, label)
-        results[f"{d} days"] = ds
-        runtimes[f"{d} days"] = rt
-        figures.make_all(ds, sub)
-        report.write_report(ds, sub / "report.md", runtime_s=rt, command=command)
-        if video:
-            from tisearch.outputs.render import render_video
+    try:
+        for d in delays:
+            sub = out_dir if len(delays) == 1 else out_dir / f"delay-{d:02d}d"
+            label = scenario.name if len(delays) == 1 else f"{scenario.name} +{d}d"
+            ds, rt = run_one(scenario, sub, d, strategies, log, show_progress, label, checkpoint=checkpoint,
+                             client=client, job=job)
+            results[f"{d} days"] = ds
+            runtimes[f"{d} days"] = rt
+            figures.make_all(ds, sub)
+            report.write_report(ds, sub / "report.md", runtime_s=rt, command=command)
+            if video:
+                from tisearch.outputs.render import render_video
 
-            info = render_video(ds, sub / "search.mp4", log=log)
-            log(f"video: {info['path']} ({info['frames']} frames, {info['codec']})")
+                info = render_video(ds, sub / "search.mp4", log=log)
+                log(f"video: {info['path']} ({info['frames']} frames, {info['codec']})")
+    finally:
+        if client is not None:
+            close(client)
     if len(delays) > 1:
         strategy = "mdsmc" if "mdsmc" in results[next(iter(results))].strategy.values else None
         if strategy:
@@ -101,4 +158,6 @@ def run_scenario(scenario, out_dir, strategies=None, video=False, log=print, sho
         first = next(iter(results.values()))
         report.write_report(first, out_dir / "report.md", runtime_s=sum(runtimes.values()), command=command,
                             delayed=results)
+    checkpoint.finish({"scenario": scenario.name, "delays_days": delays, "command": command,
+                       "runtime_s": round(sum(runtimes.values()), 1)})
     return results

@@ -28,7 +28,7 @@ import xarray as xr
 
 from tisearch.errors import InputError
 
-__all__ = ["Currents", "open_currents", "interp_bilinear"]
+__all__ = ["Currents", "open_currents", "validate_currents", "interp_bilinear"]
 
 # (kind, u name, v name): the fixed names of the two product layouts we know.
 _LAYOUT_NAMES = (("hycom", "water_u", "water_v"), ("cmems", "uo", "vo"))
@@ -285,6 +285,9 @@ def _axis_values(ds, name, file, field) -> np.ndarray:
     if a.size == 0 or not np.all(np.isfinite(a)):
         raise InputError(file, field, f"a non-empty finite 1-D {field} coordinate",
                          got=f"{a.size} values, some not finite" if a.size else "no values")
+    if a.size < 2:  # bilinear sampling needs two nodes along each axis
+        raise InputError(file, field, f"at least two {field} values (a grid of one cell cannot be interpolated)",
+                         got=f"{a.size} value")
     return a
 
 
@@ -741,6 +744,38 @@ def open_currents(source, box=None, time_range=None, time_shift=None, depth_inde
                 g.ds.close()
         raise
     return Currents(kept, index, ft.astype("datetime64[ns]"), box, depth_index, time_shift)
+
+
+# Larger speeds are no ocean surface current: mislabelled units (cm/s called m/s) or garbage.
+MAX_PLAUSIBLE_SPEED_MS = 20.0
+
+
+def validate_currents(currents: Currents) -> Currents:
+    """Check the velocities themselves (coordinates are checked at opening); returns ``currents``.
+
+    Reads the first snapshot of the box: each component must have a finite value somewhere
+    (an all-NaN file is all land: nothing would ever drift) and no speed above
+    ``MAX_PLAUSIBLE_SPEED_MS``. Called where a job opens its currents, not by
+    :func:`open_currents` (which reads coordinates only).
+
+    Raises
+    ------
+    InputError
+        Naming the file and the velocity variable.
+    """
+    label = _files_label(currents.files)
+    u, v = currents.snapshot(0)
+    for name, a in zip(currents.variables, (u, v), strict=True):
+        finite = np.isfinite(a)
+        if not finite.any():
+            raise InputError(label, name, "finite velocities somewhere in the box read "
+                             f"(lon {currents.lon[0]:g}..{currents.lon[-1]:g}, lat {currents.lat[0]:g}.."
+                             f"{currents.lat[-1]:g})", got=f"all NaN or fill at {_fmt_time(currents.times[0])}")
+        top = float(np.max(np.abs(a[finite])))
+        if top > MAX_PLAUSIBLE_SPEED_MS:
+            raise InputError(label, name, f"velocities under {MAX_PLAUSIBLE_SPEED_MS:g} m/s after the units "
+                             f"attribute ({currents.variables[0]} units may be wrong)", got=f"{top:.4g} m/s")
+    return currents
 
 
 def interp_bilinear(lon_axis, lat_axis, field, lon_pts, lat_pts) -> tuple[np.ndarray, np.ndarray]:
