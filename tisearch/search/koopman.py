@@ -49,6 +49,26 @@ class KoopmanBalance:
         k = np.clip(k, 1, self.values.size)
         return (self.prefix[k - 1] - e / self.cell_area) / k
 
+    def alpha_after(self, covered_m2, fleet, rate_m2s: float, window_s: float) -> np.ndarray:
+        """Eq. 8: alpha for the coverage spent so far plus the fleet's effort over the next window.
+
+        int_S c_sigma dx + N_1 Delta t = int_S max(ln p - alpha, 0) dx, with the left side
+        assembled here: E = covered + fleet * rate * Delta t.
+
+        Parameters
+        ----------
+        covered_m2 : array (R,)
+            int_S c_sigma dx per realization (m^2 x exposure): the coverage spent so far.
+        fleet : array (R,)
+            N_1, the aircraft flying, in aircraft at the nominal speed (faster ones count more).
+        rate_m2s : float
+            Coverage rate of one aircraft at the nominal speed (m^2/s).
+        window_s : float
+            Delta t, the Koopman window (s).
+        """
+        effort = np.asarray(covered_m2).astype(np.float64) + np.asarray(fleet, np.float64) * rate_m2s * window_s
+        return self.alpha(effort)
+
     def optimal_coverage(self, lnp, effort: float) -> np.ndarray:
         """Eq. 7: c_opt = max(ln p - alpha, 0) on the given ln p values (0 where p = 0)."""
         a = float(self.alpha(effort)[0])

@@ -9,6 +9,8 @@ table costs nothing.
 from __future__ import annotations
 
 import importlib
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 
@@ -67,3 +69,28 @@ def info(name: str) -> StrategyInfo:
         return REGISTRY[name]
     spare = SPARE_COLOURS[sum(map(ord, name)) % len(SPARE_COLOURS)]
     return StrategyInfo(name, name, spare, "", "unknown")
+
+
+def register(entry: StrategyInfo) -> None:
+    """Add ``entry`` to the table (a strategy outside this package: a plug-in, a test's toy).
+
+    Raises ValueError if the name is taken.
+    """
+    if entry.name in REGISTRY:
+        raise ValueError(f"strategy {entry.name!r} is already registered")
+    REGISTRY[entry.name] = entry
+
+
+def unregister(name: str) -> None:
+    """Remove the entry ``name`` (no error if absent)."""
+    REGISTRY.pop(name, None)
+
+
+@contextmanager
+def registered(entry: StrategyInfo) -> Iterator[StrategyInfo]:
+    """``entry`` registered inside the ``with`` block only (tests)."""
+    register(entry)
+    try:
+        yield entry
+    finally:
+        unregister(entry.name)

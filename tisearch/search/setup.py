@@ -1,0 +1,168 @@
+"""The frozen setup the engine runs: a scenario translated once onto the plane (metres, seconds).
+
+:func:`tisearch.config.assemble.build_setup` makes one from a scenario and
+:mod:`tisearch.config.idealized` from the scenario schema's defaults; nothing changes it
+afterwards (per-run choices such as how many realizations store their target frames are
+arguments of :meth:`tisearch.search.engine.Simulation.run`). Every default lives in the scenario
+schema (:mod:`tisearch.config.scenario`), none here.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from types import MappingProxyType
+
+from shapely.geometry import Polygon
+from shapely.geometry.base import BaseGeometry
+
+from tisearch.ocean.flow import FlowField
+from tisearch.ocean.plane import Grid, Plane
+
+
+@dataclass(frozen=True)
+class Window:
+    """One daily search window, in seconds since the splash; ``day`` is its index."""
+
+    start_s: float
+    end_s: float
+    aircraft: int
+    day: int
+
+    @property
+    def duration_s(self) -> float:
+        return self.end_s - self.start_s
+
+    def steps(self, step_s: float) -> int:
+        """Search steps in the window: the window divided into equal steps of at most ``step_s``."""
+        import math
+
+        return int(math.ceil((self.end_s - self.start_s) / step_s - 1e-9))
+
+
+@dataclass(frozen=True)
+class SteeringSettings:
+    """Spectral steering of one steered strategy (scenario sections [mdsmc], [dsmc]).
+
+    beta: Sobolev index of Lambda_k = (1 + |k|^2)^beta (eq. 12); wavenumber_length_m: the length
+    |k| is measured in (0: integer mode indices); sigma_m: RBF footprint scale (m); coverage_units:
+    "calibrated" or "literal"; koopman_window_s: Delta t of eq. 8 (s); potential_update_s: interval
+    between potential updates (s).
+    """
+
+    beta: float
+    wavenumber_length_m: float
+    sigma_m: float
+    coverage_units: str
+    koopman_window_s: float
+    potential_update_s: float
+
+
+@dataclass(frozen=True)
+class SimulationSetup:
+    """Everything the time loop needs, already on the plane (metres, seconds). Frozen.
+
+    Parameters
+    ----------
+    plane, flow, grid : Plane, FlowField, Grid
+        The projection, the currents on the plane and the search grid.
+    splash : Polygon
+        Splash polygon (plane metres): tracers and targets are seeded in it.
+    windows : tuple of Window
+    reported : Mapping
+        Day index -> reported area (plane geometry) or None.
+    strategies : tuple of str
+        Registered strategy names (:mod:`tisearch.search.strategies.registry`), in run order.
+    tracers, targets : int
+        Tracers for the density p; targets per realization.
+    realizations : tuple of int
+        Realization numbers :meth:`Simulation.run` runs when given none.
+    seed : int
+    speed_ms : float
+        Nominal aircraft speed (m/s); coverage rates are per aircraft at this speed.
+    step_s : float
+        Search step (s), at most.
+    radius_m, t_detect_s : float
+        Sensor radius (m) and expected detection time (s).
+    drift_method, drift_dt_s, drift_tolerance_m
+        Drift integrator, its step (s) and RK45 tolerance (m).
+    steering : Mapping
+        Strategy name -> :class:`SteeringSettings` ("mdsmc", "dsmc").
+    coverage_remap_s : float
+        Interval (s) at which drifting coverage is rebuilt from its Lagrangian samples.
+    lawnmower_spacing_m : float
+        Track spacing (m); 0: the window's flight time covers the polygon.
+    lawnmower_move : bool
+        Whether planned tracks move with the tracers' mean drift.
+    agent_start : str
+        "density" or "uniform": where steered aircraft enter.
+    use_taichi_dct : bool
+        The potential's transforms in Taichi (the GPU path) rather than scipy.
+    initial_tracers_xy : array (N, 2) or None
+        Idealised experiments: the tracers (m); None: Halton points in the splash polygon.
+    target_sampler : callable or None
+        Idealised experiments: ``sampler(rng, n) -> (n, 2)``; None: uniform in the splash.
+    aircraft_speeds_ms : tuple or None
+        Per-aircraft speeds (m/s) by aircraft index; None: every aircraft flies ``speed_ms``.
+    matched_posterior : bool
+        lawnmower-matched plans each day on p * exp(-c), c its own drifted coverage.
+    device_arrays : bool or None
+        Grids in Taichi device arrays (the GPU layout); None: on a GPU only.
+    """
+
+    plane: Plane
+    flow: FlowField
+    grid: Grid
+    splash: Polygon
+    windows: tuple[Window, ...]
+    reported: Mapping[int, BaseGeometry | None]
+    strategies: tuple[str, ...]
+    tracers: int
+    targets: int
+    realizations: tuple[int, ...]
+    seed: int
+    speed_ms: float
+    step_s: float
+    radius_m: float
+    t_detect_s: float
+    drift_method: str
+    drift_dt_s: float
+    drift_tolerance_m: float
+    steering: Mapping[str, SteeringSettings]
+    coverage_remap_s: float
+    lawnmower_spacing_m: float
+    lawnmower_move: bool
+    agent_start: str
+    use_taichi_dct: bool = False
+    initial_tracers_xy: object = field(default=None, compare=False)
+    target_sampler: Callable | None = field(default=None, compare=False)
+    aircraft_speeds_ms: tuple[float, ...] | None = None
+    matched_posterior: bool = True
+    device_arrays: bool | None = None
+
+    def __post_init__(self):
+        # lists and dicts become tuples and read-only mappings: nothing can change a setup in place
+        set_ = object.__setattr__
+        set_(self, "windows", tuple(self.windows))
+        set_(self, "strategies", tuple(self.strategies))
+        set_(self, "realizations", tuple(int(r) for r in self.realizations))
+        set_(self, "reported", MappingProxyType(dict(self.reported)))
+        set_(self, "steering", MappingProxyType(dict(self.steering)))
+        if self.aircraft_speeds_ms is not None:
+            set_(self, "aircraft_speeds_ms", tuple(float(v) for v in self.aircraft_speeds_ms) or None)
+        if self.initial_tracers_xy is not None:
+            import numpy as np
+
+            xy = np.array(self.initial_tracers_xy, dtype=np.float64)
+            xy.setflags(write=False)
+            set_(self, "initial_tracers_xy", xy)
+
+    @property
+    def total_steps(self) -> int:
+        """Search steps over all windows."""
+        return sum(w.steps(self.step_s) for w in self.windows)
+
+    @property
+    def max_aircraft(self) -> int:
+        """The largest fleet of any window (at least 1)."""
+        return max([w.aircraft for w in self.windows] + [1])

@@ -1,0 +1,117 @@
+"""The steered strategies: aircraft follow the gradient of a Sobolev potential of a mismatch.
+
+mDSMC (the paper's): mismatch s = max(ln p - alpha - c_sigma, 0) (eq. 9) with alpha from
+Koopman's effort balance (eq. 8), potential with beta = -1/2. DSMC (Mathew & Mezic): s = p -
+c / (N t) (eq. 11), beta = -3/2. Both: u = sum_k Lambda_k s_k f_k (eq. 12), and each aircraft
+flies along grad u at its constant speed. The two differ only in :meth:`Steered.mismatch`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from tisearch.search.coverage import Coverage
+from tisearch.search.drift import ADRIFT
+from tisearch.search.potential import SobolevPotential, sobolev_weights
+from tisearch.search.seeding import realization_rng
+from tisearch.search.sensor import coverage_rate
+from tisearch.search.strategies.base import Context, Density, Step, StepView, Strategy, WindowView
+
+START_STREAM = 100  # realization_rng stream of the day-d starts: START_STREAM + d
+
+
+class Steered(Strategy):
+    """Agents steered by the potential of a mismatch; its settings are ``setup.steering[name]``."""
+
+    family = "steered"
+
+    def __init__(self, name: str, ctx: Context):
+        super().__init__(name, ctx)
+        s, g, lay = ctx.setup, ctx.setup.grid, ctx.layout
+        self.settings = st = s.steering[name]
+        rate = coverage_rate(st.coverage_units, s.radius_m, s.speed_ms, s.t_detect_s, st.sigma_m)
+        self.coverage = Coverage(g, rate, s.speed_ms, st.sigma_m, ctx.n_realizations, ctx.capacity, lay)
+        self.coverages = (self.coverage,)
+        weights = sobolev_weights(g.ny, g.nx, g.width, g.height, st.beta, st.wavenumber_length_m, dtype=lay.dtype)
+        self.potential = SobolevPotential(weights, use_taichi=s.use_taichi_dct or lay.device,
+                                          batch=ctx.n_realizations)
+        self.s = lay.grid((ctx.n_realizations, g.ny, g.nx))  # the mismatch
+        self.u = lay.grid((ctx.n_realizations, g.ny, g.nx))  # its potential
+        self.last_potential_s = -1e300
+        from tisearch.kernels import search as ks  # Taichi: imported when a simulation is built
+
+        self._ks = ks
+
+    def spawn(self, window, view: WindowView) -> dict:
+        """Aircraft enter at seeded random positions: on adrift tracers ('density') or uniformly."""
+        s, g, ag, tr = self.ctx.setup, self.ctx.setup.grid, self.agents, view.tracers
+        ag.active[:] = 0
+        ag.active[:, : window.aircraft] = 1
+        adrift = np.flatnonzero((tr.state == ADRIFT) & (tr.x > g.x0) & (tr.x < g.x0 + g.width)
+                                & (tr.y > g.y0) & (tr.y < g.y0 + g.height))
+        A = ag.px.shape[1]
+        for i, r in enumerate(self.ctx.realizations):
+            rng = realization_rng(s.seed, int(r), START_STREAM + window.day)
+            if s.agent_start == "uniform" or adrift.size == 0:
+                ag.px[i, :] = rng.uniform(g.x0, g.x0 + g.width, A)
+                ag.py[i, :] = rng.uniform(g.y0, g.y0 + g.height, A)
+            else:
+                pick = adrift[rng.integers(0, adrift.size, A)]
+                ag.px[i, :] = tr.x[pick]
+                ag.py[i, :] = tr.y[pick]
+            ang = rng.uniform(0.0, 2.0 * np.pi, A)
+            ag.hx[i, :], ag.hy[i, :] = np.cos(ang), np.sin(ang)
+        ag.ax[:], ag.ay[:] = ag.px, ag.py
+        return {}
+
+    def step(self, now: Step, view: StepView) -> None:
+        """Update the potential when due, fly along its gradient, lay the step's coverage."""
+        ag, g, timer = self.agents, self.ctx.setup.grid, self.ctx.timer
+        if now.t_s - self.last_potential_s >= self.settings.potential_update_s - 1e-6:
+            self.update_potential(view.density)
+            self.last_potential_s = now.t_s
+        with timer("agents"):
+            self._ks.steer_agents(self.u, self.ctx.land, ag.px, ag.py, ag.hx, ag.hy, ag.speed, ag.active,
+                                  ag.ax, ag.ay, now.dt_s, *g.params())
+        with timer("splat"):
+            self.coverage.deposit(ag, now.dt_s)
+
+    def update_potential(self, density: Density) -> None:
+        """s from the mismatch of this strategy, then u = its Sobolev potential (eq. 12)."""
+        with self.ctx.timer("mismatch"):
+            self.mismatch(density)
+        with self.ctx.timer("dct"):
+            if self.ctx.layout.device:
+                self.potential(self.s, out=self.u)  # device to device
+            else:
+                self.u = self.potential(self.s)  # a fresh array: no copy into the old one
+
+    def mismatch(self, density: Density) -> None:
+        """Write the mismatch s (R, ny, nx) of the current density and coverage."""
+        raise NotImplementedError
+
+
+class MDSMC(Steered):
+    """The paper's mDSMC: eq. 9 with alpha from eq. 8 over the next ``koopman_window_s``."""
+
+    def mismatch(self, density: Density) -> None:
+        cov, ag = self.coverage, self.agents
+        nR = self.ctx.n_realizations
+        if density.balance is None:
+            alpha = np.zeros(nR)
+        else:
+            # the fleet in aircraft at the nominal speed: the rate scales with each aircraft's speed
+            fleet = ((ag.active != 0) * ag.speed).sum(axis=1).astype(np.float64) / self.ctx.setup.speed_ms
+            alpha = density.balance.alpha_after(cov.deposited, fleet, cov.rate, self.settings.koopman_window_s)
+        self._ks.mdsmc_mismatch(density.lnp, density.mask, np.ascontiguousarray(alpha, self.ctx.layout.dtype),
+                                cov.cov, self.s)
+
+
+class DSMC(Steered):
+    """Mathew & Mezic's DSMC: eq. 11, the coverage normalised to unit integral."""
+
+    def mismatch(self, density: Density) -> None:
+        tot = self.coverage.deposited.astype(np.float64)
+        inv = np.where(tot > 0, 1.0 / np.where(tot > 0, tot, 1.0), 0.0)
+        self._ks.dsmc_mismatch(density.p_kernel, self.coverage.cov, np.ascontiguousarray(inv, self.ctx.layout.dtype),
+                               self.s)
