@@ -14,9 +14,11 @@ from tisearch import backend
 from tisearch.errors import InputError
 from tisearch.ocean.flow import FlowField
 from tisearch.ocean.plane import Grid, Plane
-from tisearch.search.drift import Drifter, Particles
-from tisearch.search.engine import STEERED, SimulationSetup, SteeringSettings, Window
+from tisearch.search.drift import OUTSIDE, Drifter, Particles
 from tisearch.search.seeding import halton_in_polygon
+from tisearch.search.setup import SimulationSetup, SteeringSettings, Window
+
+STEERING_SECTIONS = ("mdsmc", "dsmc")  # scenario sections holding SteeringSettings, by strategy name
 
 MAX_DRIFT_CELLS = 1500
 
@@ -115,15 +117,25 @@ def prepare_drift(scenario, t_end, progress=None):
     return plane, flow, splash, currents, t_splash
 
 
+def steering_settings(section) -> SteeringSettings:
+    """The engine's steering settings from a scenario's [mdsmc] / [dsmc] section (a SteeringConfig)."""
+    c = section
+    return SteeringSettings(c.beta, c.wavenumber_length_m, c.sigma_m, c.coverage_units, c.koopman_window_s,
+                            c.potential_update_s)
+
+
 def build_setup(scenario, delay_days: int = 0, strategies=None, realizations=None, progress=None,
                 log=None) -> tuple[SimulationSetup, dict]:
-    """Resolve a scenario into a :class:`SimulationSetup` (plane, flow, grid, windows) and metadata."""
+    """Resolve a scenario into the frozen :class:`SimulationSetup` (plane, flow, grid, windows) and metadata.
+
+    The one translation of a scenario's settings into the engine's; the setup is not changed afterwards.
+    """
     info = backend.current()
     sc = scenario
     wins = sc.search.windows(delay_days)
     plane, flow, splash, currents, t_splash = prepare_drift(sc, wins[-1][1], progress=progress)
     fgrid = flow.grid
-    windows = [Window(_seconds(a, t_splash), _seconds(b, t_splash), n, i) for i, (a, b, n) in enumerate(wins)]
+    windows = tuple(Window(_seconds(a, t_splash), _seconds(b, t_splash), n, i) for i, (a, b, n) in enumerate(wins))
     if windows[0].start_s < 0:
         raise InputError(sc.path, "search.days", "search windows after the splash time")
     reported = {}
@@ -143,7 +155,7 @@ def build_setup(scenario, delay_days: int = 0, strategies=None, realizations=Non
         for tt in (w.start_s, w.end_s):
             drifter.advance(probe, t, tt)
             t = tt
-            keep = probe.state != 2
+            keep = probe.state != OUTSIDE
             if keep.any():
                 boxes.append((probe.x[keep].min(), probe.y[keep].min(), probe.x[keep].max(), probe.y[keep].max()))
     for g in reported.values():
@@ -162,16 +174,12 @@ def build_setup(scenario, delay_days: int = 0, strategies=None, realizations=Non
         strategies = tuple(x for x in strategies if x != "lawnmower-reported")
         if log:
             log("lawnmower-reported skipped: the scenario has no reported areas")
-    steering = {}
-    for name in STEERED:
-        c = getattr(sc, name)
-        steering[name] = SteeringSettings(c.beta, c.wavenumber_length_m, c.sigma_m, c.coverage_units,
-                                          c.koopman_window_s, c.potential_update_s)
+    steering = {name: steering_settings(getattr(sc, name)) for name in STEERING_SECTIONS}
     n_real = sc.ensemble.realizations
     setup = SimulationSetup(
         plane=plane, flow=flow, grid=grid, splash=splash, windows=windows, reported=reported,
         strategies=strategies, tracers=sc.drift.tracers, targets=sc.targets.count,
-        realizations=np.arange(n_real) if realizations is None else np.asarray(realizations),
+        realizations=tuple(range(n_real)) if realizations is None else tuple(realizations),
         seed=sc.ensemble.seed, speed_ms=sc.search.speed_ms, step_s=sc.search.step_s,
         radius_m=sc.sensor.radius_m, t_detect_s=sc.sensor.detection_time_s,
         drift_method=sc.drift.method, drift_dt_s=sc.drift.dt_s, drift_tolerance_m=sc.drift.tolerance_m,
