@@ -51,6 +51,7 @@ REGISTRY: dict[str, StrategyInfo] = {s.name: s for s in (
     StrategyInfo("lawnmower-reported", "lawnmower (reported areas)", "#3c96eb", f"{_S}.lawnmowers:Reported", "planned"),
     StrategyInfo("lawnmower-hull", "lawnmower (convex hull)", "#c864d2", f"{_S}.lawnmowers:Hull", "planned"),
     StrategyInfo("lawnmower-matched", "lawnmower (matched)", "#3cbe96", f"{_S}.lawnmowers:Matched", "planned"),
+    StrategyInfo("planner", "planner (drifting frame)", "#1f1f8c", f"{_S}.planner:Planner", "planned"),
 )}
 
 # colours for strategies a results file names but this table does not (a toy strategy in a test,

@@ -1,0 +1,738 @@
+"""The search planner: per-aircraft timed tracks over the drifting density (issue 10).
+
+Pure functions: density (or posterior) on a grid + a flow map + a fleet -> one timed path per
+aircraft. Coordinates are search-plane metres (equal-area), times seconds since the window start.
+
+The bound a day's effort can reach is the probability mass in the densest region whose area is
+the effort Z = sum_i v_i D_i W (`effort_bound`). A plan reaches it when every metre flown sweeps a
+fresh band of width W over the densest ground, at the time the targets are there. So:
+
+- **Drifting frame.** Targets drift; the density at the window start p(x, t0), read in the labels
+  x of the flow map X(t; x), is the density of where each target *will* be. The planner lays its
+  tracks in that label frame and flies each vertex, planned for time t, at X(t; x)
+  (`drift_path`), so a track lands on its targets when the aircraft passes, not where they were.
+- **Strips, not cells.** The label plane is cut into strips one sweep width W wide along the track
+  direction; each strip's mass per metre of track decides which stretches are flown (a threshold
+  lambda, bisected until the fleet's flight is used), so no track sweeps half-empty ground.
+- **Few dead legs.** Flown stretches are grouped into monotone cells (one stretch per strip,
+  neighbouring strips overlapping), each swept in snake order; cells are chained nearest-first
+  and the chain is cut into one piece per aircraft in proportion to its flight length.
+- **Turns.** Between stretches an aircraft flies a Dubins path (minimum turn radius R) rather than
+  a corner; its length is charged to the flight.
+- **Posterior.** The caller passes p exp(-c), c the drifted coverage already flown.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from tisearch.errors import InputError
+
+__all__ = [
+    "PlannerInputError",
+    "AircraftPlan",
+    "Plan",
+    "turn_radius_m",
+    "effort_area_m2",
+    "effort_bound",
+    "dubins_path",
+    "plan_search",
+    "drift_path",
+    "flow_map_from_drifter",
+    "expected_pos",
+]
+
+G = 9.80665  # m s-2
+DEFAULT_BANK_DEG = 30.0  # assumption: a rate-one-ish turn; 2.0 km radius at 380 km/h
+_SUPERSAMPLE = 3  # sub-points per cell side when binning mass into strips
+_DENSIFY_M = 250.0  # vertex spacing of the drifted (ground) paths
+_ARC_STEP_RAD = math.radians(10.0)  # vertex spacing along turns
+_FILL = 0.995  # plan up to this fraction of the flight: the drifted paths are slightly longer
+
+
+class PlannerInputError(InputError, ValueError):
+    """Bad input to the planner (an `InputError` that is also a `ValueError`)."""
+
+
+def _fail(field_: str, expected: str, got=None):
+    raise PlannerInputError("plan_search", field_, expected, got)
+
+
+# --------------------------------------------------------------------------- small pieces
+
+
+def turn_radius_m(speed_ms: float, bank_deg: float = DEFAULT_BANK_DEG) -> float:
+    """Turn radius (m) of a level coordinated turn, R = v^2 / (g tan(bank)).
+
+    Parameters
+    ----------
+    speed_ms : float
+        True airspeed (m/s).
+    bank_deg : float
+        Bank angle (degrees), in (0, 90).
+    """
+    if not 0.0 < bank_deg < 90.0:
+        raise PlannerInputError("turn_radius_m", "bank_deg", "a bank angle in (0, 90) degrees", bank_deg)
+    return float(speed_ms) ** 2 / (G * math.tan(math.radians(bank_deg)))
+
+
+def effort_area_m2(speeds_ms, durations_s, sweep_width_m: float) -> float:
+    """The day's effort area Z = sum_i v_i D_i W (m^2): speeds (m/s), times on station (s), W (m)."""
+    return float(np.sum(np.asarray(speeds_ms, float) * np.asarray(durations_s, float))) * float(sweep_width_m)
+
+
+def effort_bound(density, cell_area_m2: float, area_m2: float) -> float:
+    """The bound: probability mass in the densest region of area ``area_m2``.
+
+    Cells are taken in order of decreasing density, the last one in part, so the bound is
+    continuous in the area. No search of that effort can expect to find more (a sweep of area Z
+    finds at most the mass it sweeps).
+
+    Parameters
+    ----------
+    density : array_like
+        Probability density (m-2) on cells of area ``cell_area_m2`` (m^2); its sum times the cell
+        area is the mass inside the grid (at most 1).
+    cell_area_m2 : float
+    area_m2 : float
+        Effort area Z (m^2).
+
+    Returns
+    -------
+    float
+        Mass (a probability).
+    """
+    p = np.asarray(density, dtype=np.float64).ravel()
+    p = np.sort(p[np.isfinite(p) & (p > 0)])[::-1]
+    if p.size == 0 or area_m2 <= 0:
+        return 0.0
+    k = area_m2 / cell_area_m2
+    whole = min(int(k), p.size)
+    mass = float(p[:whole].sum())
+    if whole < p.size:
+        mass += float(p[whole]) * (k - whole)
+    return mass * cell_area_m2
+
+
+# --------------------------------------------------------------------------- Dubins turns
+
+_TWO_PI = 2.0 * math.pi
+
+
+def _mod2pi(a: float) -> float:
+    return a - _TWO_PI * math.floor(a / _TWO_PI)
+
+
+def _dubins_words(alpha: float, beta: float, d: float):
+    """Normalised (t, p, q) of the six Dubins words (Shkel & Lumelsky 2001), None where infeasible."""
+    sa, sb, ca, cb = math.sin(alpha), math.sin(beta), math.cos(alpha), math.cos(beta)
+    cab = math.cos(alpha - beta)
+    out = {}
+    p2 = 2.0 + d * d - 2.0 * cab + 2.0 * d * (sa - sb)
+    if p2 >= 0:
+        t1 = math.atan2(cb - ca, d + sa - sb)
+        out["LSL"] = (_mod2pi(-alpha + t1), math.sqrt(p2), _mod2pi(beta - t1))
+    p2 = 2.0 + d * d - 2.0 * cab + 2.0 * d * (sb - sa)
+    if p2 >= 0:
+        t1 = math.atan2(ca - cb, d - sa + sb)
+        out["RSR"] = (_mod2pi(alpha - t1), math.sqrt(p2), _mod2pi(-beta + t1))
+    p2 = -2.0 + d * d + 2.0 * cab + 2.0 * d * (sa + sb)
+    if p2 >= 0:
+        p = math.sqrt(p2)
+        t2 = math.atan2(-ca - cb, d + sa + sb) - math.atan2(-2.0, p)
+        out["LSR"] = (_mod2pi(-alpha + t2), p, _mod2pi(-beta + t2))
+    p2 = d * d - 2.0 + 2.0 * cab - 2.0 * d * (sa + sb)
+    if p2 >= 0:
+        p = math.sqrt(p2)
+        t2 = math.atan2(ca + cb, d - sa - sb) - math.atan2(2.0, p)
+        out["RSL"] = (_mod2pi(alpha - t2), p, _mod2pi(beta - t2))
+    c = (6.0 - d * d + 2.0 * cab + 2.0 * d * (sa - sb)) / 8.0
+    if abs(c) <= 1.0:
+        p = _mod2pi(_TWO_PI - math.acos(c))
+        t = _mod2pi(alpha - math.atan2(ca - cb, d - sa + sb) + p / 2.0)
+        out["RLR"] = (t, p, _mod2pi(alpha - beta - t + p))
+    c = (6.0 - d * d + 2.0 * cab + 2.0 * d * (sb - sa)) / 8.0
+    if abs(c) <= 1.0:
+        p = _mod2pi(_TWO_PI - math.acos(c))
+        t = _mod2pi(-alpha + math.atan2(-ca + cb, d + sa - sb) + p / 2.0)
+        out["LRL"] = (t, p, _mod2pi(_mod2pi(beta) - alpha - t + p))
+    return out
+
+
+def _dubins_best(q0, q1, radius: float):
+    dx, dy = q1[0] - q0[0], q1[1] - q0[1]
+    d = math.hypot(dx, dy) / radius
+    th = _mod2pi(math.atan2(dy, dx)) if d > 0 else 0.0
+    alpha, beta = _mod2pi(q0[2] - th), _mod2pi(q1[2] - th)
+    words = _dubins_words(alpha, beta, d)
+    word = min(words, key=lambda k: sum(words[k]))
+    return word, words[word]
+
+
+def dubins_length(q0, q1, radius_m: float) -> float:
+    """Length (m) of the shortest path of curvature <= 1/radius from pose q0 to q1 (x, y, heading)."""
+    if radius_m <= 0:
+        return math.hypot(q1[0] - q0[0], q1[1] - q0[1])
+    _, tpq = _dubins_best(q0, q1, radius_m)
+    return radius_m * sum(tpq)
+
+
+def dubins_path(q0, q1, radius_m: float, step_rad: float = _ARC_STEP_RAD) -> np.ndarray:
+    """Waypoints (K, 2) (m) of the shortest path of turn radius ``radius_m`` from pose q0 to pose q1.
+
+    Poses are (x, y, heading in radians counter-clockwise from +x). The path is one of the six
+    Dubins words (left/right arcs and a straight); arcs are sampled every ``step_rad``. Radius 0:
+    the straight leg. The first point is q0's position, the last q1's.
+    """
+    if radius_m <= 0:
+        return np.array([[q0[0], q0[1]], [q1[0], q1[1]]], float)
+    word, tpq = _dubins_best(q0, q1, radius_m)
+    x, y, h = float(q0[0]), float(q0[1]), float(q0[2])
+    pts = [(x, y)]
+    for kind, seg in zip(word, tpq, strict=True):
+        if kind == "S":
+            x, y = x + seg * radius_m * math.cos(h), y + seg * radius_m * math.sin(h)
+            pts.append((x, y))
+            continue
+        sgn = 1.0 if kind == "L" else -1.0
+        # centre of the turn circle, to the left (L) or right (R) of the heading
+        cx, cy = x - sgn * radius_m * math.sin(h), y + sgn * radius_m * math.cos(h)
+        n = max(1, int(math.ceil(seg / step_rad)))
+        for i in range(1, n + 1):
+            hh = h + sgn * seg * i / n
+            pts.append((cx + sgn * radius_m * math.sin(hh), cy - sgn * radius_m * math.cos(hh)))
+        h = h + sgn * seg
+        x, y = pts[-1]
+    pts[-1] = (float(q1[0]), float(q1[1]))  # land exactly (rounding of the closed forms)
+    return np.asarray(pts, float)
+
+
+# --------------------------------------------------------------------------- strips and runs
+
+
+@dataclass
+class _Strips:
+    """Mass of a set of points binned into strips W wide across the track direction ``angle``."""
+
+    angle: float
+    width: float  # W (m): strip width across the tracks
+    h: float  # bin length along the tracks (m)
+    u0: float
+    v0: float
+    q: np.ndarray  # (nj, nk) mass per bin
+    cq: np.ndarray  # (nj, nk + 1) cumulative mass along each strip
+
+    def to_plane(self, u, v):
+        c, s = math.cos(self.angle), math.sin(self.angle)
+        return u * c - v * s, u * s + v * c
+
+
+def _strip_mass(px, py, pm, angle, width, h) -> _Strips:
+    c, s = math.cos(angle), math.sin(angle)
+    u = px * c + py * s
+    v = -px * s + py * c
+    u0, v0 = float(u.min()) - h, float(v.min())
+    j = np.floor((v - v0) / width).astype(np.int64)
+    k = np.floor((u - u0) / h).astype(np.int64)
+    nj, nk = int(j.max()) + 1, int(k.max()) + 2
+    q = np.bincount(j * nk + k, weights=pm, minlength=nj * nk).reshape(nj, nk)
+    cq = np.concatenate([np.zeros((nj, 1)), np.cumsum(q, axis=1)], axis=1)
+    return _Strips(angle, width, h, u0, v0, q, cq)
+
+
+def _runs(st: _Strips, lam: float, leg_m: float) -> np.ndarray:
+    """Stretches worth flying at a marginal value ``lam`` (mass per metre): rows (j, k0, k1, mass).
+
+    Bins whose mass per metre reaches lam are flown; gaps shorter than a turn's flight are flown
+    through (cheaper than leaving and coming back); a stretch is kept only if it pays for its
+    length and for the turn that reaches it, mass >= lam (length + leg_m).
+    """
+    sel = st.q >= lam * st.h
+    nj, nk = sel.shape
+    pad = np.zeros((nj, nk + 2), np.int8)
+    pad[:, 1:-1] = sel
+    d = np.diff(pad, axis=1)
+    sj, sk = np.nonzero(d == 1)
+    _, ek = np.nonzero(d == -1)
+    if sj.size == 0:
+        return np.empty((0, 4))
+    bridge = max(1, int(leg_m // st.h))
+    new = np.ones(sj.size, bool)
+    new[1:] = (sj[1:] != sj[:-1]) | (sk[1:] - ek[:-1] > bridge)
+    first = np.flatnonzero(new)
+    last = np.concatenate([first[1:], [sj.size]]) - 1
+    j, k0, k1 = sj[first], sk[first], ek[last]
+    mass = st.cq[j, k1] - st.cq[j, k0]
+    keep = mass >= lam * ((k1 - k0) * st.h + leg_m)
+    return np.stack([j[keep], k0[keep], k1[keep], mass[keep]], axis=1)
+
+
+def _cells(runs: np.ndarray):
+    """Group stretches into monotone cells: chains over consecutive strips, one stretch per strip."""
+    n = len(runs)
+    j = runs[:, 0].astype(int)
+    a, b = runs[:, 1], runs[:, 2]
+    by_strip: dict[int, list[int]] = {}
+    for i in range(n):
+        by_strip.setdefault(int(j[i]), []).append(i)
+    down = [[] for _ in range(n)]
+    up = [[] for _ in range(n)]
+    for i in range(n):
+        for k in by_strip.get(int(j[i]) + 1, ()):
+            if a[i] < b[k] and a[k] < b[i]:
+                down[i].append(k)
+                up[k].append(i)
+    nxt = {i: down[i][0] for i in range(n) if len(down[i]) == 1 and len(up[down[i][0]]) == 1}
+    has_prev = set(nxt.values())
+    cells = []
+    for i in range(n):
+        if i in has_prev:
+            continue
+        chain = [i]
+        while chain[-1] in nxt:
+            chain.append(nxt[chain[-1]])
+        cells.append(chain)
+    return cells
+
+
+def _leg(t_from, t_to, radius):
+    """Flight (m) from the end of one track to the start of the next (tracks: x0, y0, x1, y1)."""
+    return dubins_length(_pose_end(t_from), _pose_start(t_to), radius)
+
+
+def _pose_start(t):
+    return (t[0], t[1], math.atan2(t[3] - t[1], t[2] - t[0]))
+
+
+def _pose_end(t):
+    return (t[2], t[3], math.atan2(t[3] - t[1], t[2] - t[0]))
+
+
+def _cell_variants(st: _Strips, runs, chain, radius):
+    """The four ways to sweep a cell (from either end, either first direction): tracks in plane
+    coordinates (x0, y0, x1, y1) in flight order, and the flight each takes (tracks + turns)."""
+    out = []
+    for order in (chain, chain[::-1]):
+        for first_dir in (1, -1):
+            tracks = []
+            d = first_dir
+            for i in order:
+                j, a, b, _ = runs[i]
+                ua, ub = st.u0 + a * st.h, st.u0 + b * st.h
+                v = st.v0 + (j + 0.5) * st.width
+                if d < 0:
+                    ua, ub = ub, ua
+                x0, y0 = st.to_plane(ua, v)
+                x1, y1 = st.to_plane(ub, v)
+                tracks.append((x0, y0, x1, y1))
+                d = -d
+            length = sum(math.hypot(t[2] - t[0], t[3] - t[1]) for t in tracks)
+            length += sum(_leg(p, q, radius) for p, q in zip(tracks[:-1], tracks[1:], strict=True))
+            out.append((tracks, length))
+    return out
+
+
+def _route(pieces, radius: float):
+    """Chain the cells nearest-first; returns tracks in flight order and the flight (m), turns included.
+
+    pieces: list of the four variants of each cell (see `_cell_variants`).
+    """
+    if not pieces:
+        return [], 0.0
+    n = len(pieces)
+    # entry points (n, 4, 2) and each variant's own flight (n, 4)
+    entry = np.array([[v[0][0][:2] for v in p] for p in pieces])
+    inner = np.array([[v[1] for v in p] for p in pieces])
+    mass_xy = entry.mean(axis=(0, 1))
+    # start at an extreme cell (the route then sweeps across rather than out and back)
+    first = int(np.argmax(np.hypot(*(entry[:, 0] - mass_xy).T)))
+    k0 = int(np.argmin(inner[first]))
+    path = list(pieces[first][k0][0])
+    length = float(inner[first][k0])
+    todo = np.ones(n, bool)
+    todo[first] = False
+    while todo.any():
+        end = np.array(path[-1][2:])
+        cost = np.hypot(*(entry - end).transpose(2, 0, 1)) + inner
+        cost[~todo] = np.inf
+        c, k = np.unravel_index(int(np.argmin(cost)), cost.shape)
+        tracks = pieces[c][k][0]
+        length += _leg(path[-1], tracks[0], radius) + float(inner[c][k])
+        path.extend(tracks)
+        todo[c] = False
+    return path, length
+
+
+def _tracks_to_polyline(tracks, radius: float) -> np.ndarray:
+    """Waypoints (K, 2) in the plane: the tracks joined by Dubins legs."""
+    pts = []
+    for i, t in enumerate(tracks):
+        if i > 0:
+            leg = dubins_path(_pose_end(tracks[i - 1]), _pose_start(t), radius)
+            pts.append(leg[1:-1])
+        pts.append(np.array([[t[0], t[1]], [t[2], t[3]]]))
+    xy = np.concatenate(pts, axis=0)
+    keep = np.ones(len(xy), bool)
+    keep[1:] = np.any(np.abs(np.diff(xy, axis=0)) > 1e-9, axis=1)
+    return xy[keep]
+
+
+# --------------------------------------------------------------------------- the plan
+
+
+@dataclass
+class AircraftPlan:
+    """One aircraft's sortie on station.
+
+    label_xy: (K, 2) its path in the window-start (Lagrangian) frame (m).
+    xy: (K, 2) where it flies (m), each vertex at ``t_s``.
+    t_s: (K,) seconds since the window start (constant ground speed along ``xy``).
+    speed_ms: its search speed (m/s). duration_s: its time on station (s).
+    """
+
+    label_xy: np.ndarray
+    xy: np.ndarray
+    t_s: np.ndarray
+    speed_ms: float
+    duration_s: float
+    expected_pos: float = float("nan")
+
+    @property
+    def length_m(self) -> float:
+        d = np.diff(self.xy, axis=0)
+        return float(np.hypot(d[:, 0], d[:, 1]).sum()) if len(self.xy) > 1 else 0.0
+
+
+@dataclass
+class Plan:
+    """A fleet's plan for one window: per aircraft paths, and what the planner expects of it."""
+
+    aircraft: list
+    angle: float
+    sweep_width_m: float
+    turn_radius_m: float
+    effort_area_m2: float
+    bound: float  # mass in the densest area of the effort (a probability)
+    expected_pos: float  # expected probability of success of the plan
+    info: dict = field(default_factory=dict)
+
+    @property
+    def fraction_of_bound(self) -> float:
+        return self.expected_pos / self.bound if self.bound > 0 else float("nan")
+
+
+def _points(density, x, y, sub: int):
+    """Sub-cell points and their masses (piecewise-constant density)."""
+    p = np.asarray(density, dtype=np.float64)
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    dx, dy = abs(x[1] - x[0]), abs(y[1] - y[0])
+    jj, ii = np.nonzero(np.isfinite(p) & (p > 0))
+    m = p[jj, ii] * dx * dy / sub**2
+    off = (np.arange(sub) + 0.5) / sub - 0.5
+    ox, oy = np.meshgrid(off * dx, off * dy)
+    px = (x[ii][:, None] + ox.ravel()[None]).ravel()
+    py = (y[jj][:, None] + oy.ravel()[None]).ravel()
+    cell = np.repeat(jj * p.shape[1] + ii, sub * sub)
+    return px, py, np.repeat(m, sub * sub), dx * dy, cell
+
+
+def _cut(poly: np.ndarray, fractions) -> list[np.ndarray]:
+    """Cut a polyline into consecutive pieces whose lengths are in the given proportions."""
+    seg = np.hypot(*np.diff(poly, axis=0).T)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    cuts = s[-1] * np.concatenate([[0.0], np.cumsum(fractions) / np.sum(fractions)])
+    cuts[-1] = s[-1]
+    pieces = []
+    for a, b in zip(cuts[:-1], cuts[1:], strict=True):
+        inner = (s > a) & (s < b)
+        pa, pb = _along(poly, s, a), _along(poly, s, b)
+        pieces.append(np.concatenate([pa[None], poly[inner], pb[None]], axis=0))
+    return pieces
+
+
+def _along(poly, s, q):
+    i = int(np.clip(np.searchsorted(s, q, side="right") - 1, 0, len(s) - 2))
+    L = s[i + 1] - s[i]
+    t = 0.0 if L <= 0 else min(max((q - s[i]) / L, 0.0), 1.0)
+    return poly[i] + t * (poly[i + 1] - poly[i])
+
+
+def _densify(poly: np.ndarray, step: float) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices at most ``step`` apart (the originals kept) and their arc lengths."""
+    out = [poly[:1]]
+    for a, b in zip(poly[:-1], poly[1:], strict=True):
+        L = math.hypot(*(b - a))
+        n = max(1, int(math.ceil(L / step)))
+        t = (np.arange(1, n + 1) / n)[:, None]
+        out.append(a + t * (b - a))
+    pts = np.concatenate(out, axis=0)
+    s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
+    return pts, s
+
+
+def _fragments(density, cell_area: float, area_m2: float, gap_m: float, dx: float) -> np.ndarray:
+    """Label the fragments of the densest region: (H, W) int, 0 outside, 1..n the fragments.
+
+    The region is the densest 1.5 Z (room for the planner to choose), grown by ``gap_m`` so that
+    pieces closer than a turn are one fragment (one sweep direction, no transit between them).
+    """
+    from scipy import ndimage
+
+    p = np.asarray(density, dtype=np.float64)
+    flat = np.where(np.isfinite(p) & (p > 0), p, 0.0).ravel()
+    order = np.argsort(-flat, kind="stable")
+    k = min(int(math.ceil(1.5 * area_m2 / cell_area)), int((flat > 0).sum()))
+    mask = np.zeros(flat.size, bool)
+    mask[order[:k]] = True
+    mask = mask.reshape(p.shape)
+    grow = max(1, int(math.ceil(gap_m / dx)))
+    lab, _ = ndimage.label(ndimage.binary_dilation(mask, iterations=grow))
+    lab[~(p > 0)] = 0
+    return lab
+
+
+class _Fragment:
+    """One fragment's strips for every track direction tried."""
+
+    def __init__(self, px, py, pm, angles, width, h):
+        self.strips = [_strip_mass(px, py, pm, float(a), width, h) for a in angles]
+        self.mass = float(pm.sum())
+
+    def choose(self, lam: float, leg_m: float):
+        """The direction whose stretches are worth most at lam: (strips, runs, value)."""
+        best = None
+        for st in self.strips:
+            runs = _runs(st, lam, leg_m)
+            if runs.size == 0:
+                continue
+            value = float(runs[:, 3].sum() - lam * ((runs[:, 2] - runs[:, 1]).sum() * st.h + len(runs) * leg_m))
+            if best is None or value > best[2]:
+                best = (st, runs, value)
+        return best
+
+
+def _plan_fragments(frags, lam, leg_m, radius):
+    """Route the stretches worth flying at lam, over all fragments: (tracks, flight m, strip mass, angles)."""
+    pieces, mass, angles = [], 0.0, []
+    for fr in frags:
+        ch = fr.choose(lam, leg_m)
+        if ch is None:
+            continue
+        st, runs, _ = ch
+        mass += float(runs[:, 3].sum())
+        angles.append((st.angle, float(runs[:, 3].sum())))
+        for chain in _cells(runs):
+            pieces.append(_cell_variants(st, runs, chain, radius))
+    tracks, length = _route(pieces, radius)
+    return tracks, length, mass, angles
+
+
+def plan_search(density, x, y, speeds_ms, durations_s, sweep_width_m: float, turn_radius: float | None = None,
+                flow_map: Callable | None = None, angles=None, radius_m: float | None = None,
+                t_detect_s: float | None = None) -> Plan:
+    """Plan one window for a fleet: timed per-aircraft paths over the (posterior) density.
+
+    Parameters
+    ----------
+    density : array_like (H, W)
+        Probability density (m-2) at the window start, posterior of earlier searches.
+    x, y : array_like (W,), (H,)
+        Cell-centre coordinates (m), uniformly spaced.
+    speeds_ms : sequence of float
+        Search speed of each aircraft (m/s).
+    durations_s : sequence of float
+        Time on station of each aircraft (s), from the window start.
+    sweep_width_m : float
+        Sweep width W (m): the track spacing.
+    turn_radius : float, optional
+        Minimum turn radius (m); default `turn_radius_m` of the slowest speed at a 30 degree bank.
+        0: corners.
+    flow_map : callable, optional
+        ``flow_map(xy (N, 2), t_s (N,)) -> (N, 2)``: where a particle at xy at the window start is
+        t_s seconds later. None: a still ocean (the ground paths are the label paths).
+    angles : sequence of float, optional
+        Track directions tried (rad); default every 15 degrees. The plan expecting most wins.
+    radius_m, t_detect_s : float, optional
+        Sensor radius (m) and detection time (s) for the expected POS; without them the POS is
+        the mass of the swept strips.
+
+    Returns
+    -------
+    Plan
+    """
+    speeds = np.atleast_1d(np.asarray(speeds_ms, float))
+    durs = np.atleast_1d(np.asarray(durations_s, float))
+    if speeds.size == 0 or speeds.shape != durs.shape:
+        _fail("speeds_ms", "one speed and one duration per aircraft", f"{speeds.size} and {durs.size}")
+    if np.any(~np.isfinite(speeds)) or np.any(speeds <= 0):
+        _fail("speeds_ms", "speeds > 0 m/s", speeds.tolist())
+    if np.any(~np.isfinite(durs)) or np.any(durs <= 0):
+        _fail("durations_s", "times on station > 0 s", durs.tolist())
+    width = float(sweep_width_m)
+    if not width > 0:
+        _fail("sweep_width_m", "a sweep width > 0 m", sweep_width_m)
+    radius = turn_radius_m(float(speeds.min())) if turn_radius is None else float(turn_radius)
+    px, py, pm, dA, cell = _points(density, x, y, _SUPERSAMPLE)
+    if pm.size == 0:
+        _fail("density", "at least one cell of positive density", "none")
+    flights = speeds * durs
+    budget = float(flights.sum()) * _FILL
+    area = float(flights.sum()) * width
+    bound = effort_bound(density, dA, area)
+    h = width / 2.0
+    if angles is None:
+        angles = np.radians(np.arange(0.0, 180.0, 15.0))
+    # a reversal onto the next strip: what each stretch costs beyond its length
+    leg_m = dubins_length((0.0, 0.0, 0.0), (0.0, width, math.pi), radius)
+    dx = abs(float(np.asarray(x)[1] - np.asarray(x)[0]))
+    lab = _fragments(density, dA, area, max(leg_m, 2 * width), dx).ravel()[cell]
+    frags = [_Fragment(px[m], py[m], pm[m], angles, width, h)
+             for m in (lab == i for i in np.unique(lab[lab > 0]))]
+    qmax = max(float(st.q.max()) / st.h for fr in frags for st in fr.strips)
+    qmin = min(float(st.q[st.q > 0].min()) / st.h for fr in frags for st in fr.strips)
+    lo, hi = 0.5 * qmin, 1.0001 * qmax  # lo: everything (too long, or all there is), hi: nothing
+    best = None
+    res = _plan_fragments(frags, lo, leg_m, radius)
+    if res[1] <= budget and res[0]:
+        best = res
+    else:
+        for _ in range(50):
+            mid = math.sqrt(lo * hi)
+            res = _plan_fragments(frags, mid, leg_m, radius)
+            if res[1] <= budget:
+                hi = mid
+                if res[0]:
+                    best = res
+                if res[1] >= 0.997 * budget:
+                    break
+            else:
+                lo = mid
+            if hi / lo < 1.0 + 1e-7:
+                break
+    if best is None:
+        _fail("durations_s", "a flight long enough for one track and its turn", f"{budget:.6g} m of flight")
+    tracks, length, swept, frag_angles = best
+    main_angle = max(frag_angles, key=lambda t: t[1])[0]
+    poly = _tracks_to_polyline(tracks, radius)
+    pieces = _cut(poly, flights)
+    planes = []
+    for piece, v, dur in zip(pieces, speeds, durs, strict=True):
+        xy, t = drift_path(piece, v, flow_map)
+        planes.append(AircraftPlan(label_xy=piece, xy=xy, t_s=t, speed_ms=float(v), duration_s=float(dur)))
+    plan = Plan(aircraft=planes, angle=main_angle, sweep_width_m=width, turn_radius_m=radius, effort_area_m2=area,
+                bound=bound, expected_pos=swept,
+                info={"planned_length_m": length, "flight_m": float(flights.sum()), "tracks": len(tracks),
+                      "swept_strip_mass": swept, "fragments": len(frag_angles), "fragments_found": len(frags)})
+    if radius_m is not None and t_detect_s is not None:
+        total, per = expected_pos(density, x, y, planes, radius_m, t_detect_s)
+        plan.expected_pos = total
+        for a, e in zip(planes, per, strict=True):
+            a.expected_pos = e
+    return plan
+
+
+# --------------------------------------------------------------------------- drifting frame
+
+
+def drift_path(label_xy: np.ndarray, speed_ms: float, flow_map: Callable | None, iterations: int = 3):
+    """Fly a label-frame path in the drifting frame: ground vertices and their times.
+
+    The aircraft flies at constant ground speed v along the ground path X_k = X(t_k; xi_k), xi_k
+    the label vertices; t_k = s_k / v with s_k the ground arc length. The times depend on the
+    ground path and the ground path on the times, so the fixed point is iterated (the ground
+    path differs from the label path by the drift, a fraction of a percent of the flight, so
+    three rounds settle it to well under a metre).
+
+    Returns
+    -------
+    xy : (K, 2) ground vertices (m); t_s : (K,) seconds since the window start.
+    """
+    pts, s = _densify(np.asarray(label_xy, float), _DENSIFY_M)
+    t = s / speed_ms
+    if flow_map is None:
+        return pts, t
+    xy = pts
+    for _ in range(iterations):
+        xy = np.asarray(flow_map(pts, t), float)
+        sg = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T))])
+        t = sg / speed_ms
+    return xy, t
+
+
+def flow_map_from_drifter(drifter, t0_s: float, horizon_s: float, chunk_s: float = 600.0) -> Callable:
+    """A flow map ``(xy, t) -> positions`` for `plan_search`, by drifting the points in chunks.
+
+    Points are advanced together from t0_s in steps of ``chunk_s``; each point's position at its
+    own time is interpolated linearly between the two chunk ends around it (the flow is smooth on
+    10-minute scales: the error is far below the sweep width).
+
+    Parameters
+    ----------
+    drifter : tisearch.search.drift.Drifter
+    t0_s : float
+        The window start in the flow's time base (s).
+    horizon_s : float
+        Longest time after t0_s asked for (s).
+    """
+    from tisearch.search.drift import Particles
+
+    def fmap(xy, t):
+        xy = np.asarray(xy, float)
+        t = np.clip(np.asarray(t, float), 0.0, horizon_s)
+        n = max(1, int(math.ceil(float(t.max(initial=0.0)) / chunk_s)))
+        p = Particles(xy[:, 0], xy[:, 1])
+        out = xy.copy()
+        prev = xy.copy()
+        for i in range(n):
+            a, b = i * chunk_s, min((i + 1) * chunk_s, horizon_s)
+            if b <= a:
+                break
+            drifter.advance(p, t0_s + a, t0_s + b)
+            cur = np.stack([p.x, p.y], axis=1).astype(float)
+            m = (t >= a) & (t <= b)
+            w = ((t[m] - a) / (b - a))[:, None]
+            out[m] = prev[m] + w * (cur[m] - prev[m])
+            prev = cur
+        return out
+
+    return fmap
+
+
+# --------------------------------------------------------------------------- expected POS
+
+
+def expected_pos(density, x, y, planes, radius_m: float, t_detect_s: float):
+    """Expected probability of success of label-frame paths on a density (the detection model).
+
+    A target at label point z is inside the sensor radius r of an aircraft flying a label path
+    at speed v for (length of path within r) / v seconds; its detection probability is
+    1 - exp(-t / T) with t summed over all passes and aircraft (kernels/search.py `detect`). The
+    paths are sampled every 50 m, each sample standing for 50 m / v seconds.
+
+    Returns
+    -------
+    total : float
+        Expected POS of the fleet (a probability).
+    per_aircraft : list of float
+        Each aircraft's share: the mass it would find alone (sums to more than the total where
+        paths overlap).
+    """
+    px, py, pm, _, _ = _points(density, x, y, _SUPERSAMPLE)
+    tree = cKDTree(np.stack([px, py], axis=1))
+    step = 50.0
+    expo = np.zeros(pm.size)
+    per = []
+    for a in planes:
+        pts, _ = _densify(np.asarray(a.label_xy, float), step)
+        e = np.zeros(pm.size)
+        for idx in tree.query_ball_point(pts, radius_m):
+            if idx:
+                e[idx] += step / (a.speed_ms * t_detect_s)
+        per.append(float(np.sum(pm * (1.0 - np.exp(-e)))))
+        expo += e
+    return float(np.sum(pm * (1.0 - np.exp(-expo)))), per
