@@ -10,7 +10,7 @@ import pytest
 import xarray as xr
 
 from tisearch.errors import InputError
-from tisearch.outputs import render
+from tisearch.outputs import render, style
 
 T0 = np.datetime64("2014-03-18T00:00:00", "ns")
 WINDOWS = [("01:00", "01:20"), ("03:00", "03:20")]  # two short windows and a night between
@@ -123,18 +123,22 @@ def is_colour(img, colour):
     return np.all(img == np.array(colour, np.uint8), axis=-1)
 
 
+def near_colour(img, colour, tol=30):
+    return np.abs(img.astype(int) - np.array(colour)).sum(-1) <= tol
+
+
 def blobs(mask) -> int:
     n, _ = cv2.connectedComponents(mask.astype(np.uint8), connectivity=8)
     return n - 1
 
 
 def panel_box(ds, size, k, cache):
-    """Pixel box (rows, cols slices) of panel k's map, from the transform of the grid's corners."""
+    """Pixel box (rows, cols slices) of panel k's map, from the transform of the map's corners."""
     f = render.panel_transform(ds, size, k, cache)
-    x, y = ds.x.values, ds.y.values
-    c0, r0 = f(x[0] - DX / 2, y[-1] + DX / 2)
-    c1, r1 = f(x[-1] + DX / 2, y[0] - DX / 2)
-    return slice(int(np.rint(r0)), int(np.rint(r1)) + 1), slice(int(np.rint(c0)), int(np.rint(c1)) + 1)
+    lay = render._layout(ds, size, cache)
+    c0, r0 = f(lay.xmin, lay.ymax)
+    c1, r1 = f(lay.xmax, lay.ymin)
+    return slice(int(np.rint(r0 + 0.5)), int(np.rint(r1 + 0.5))), slice(int(np.rint(c0 + 0.5)), int(np.rint(c1 + 0.5)))
 
 
 # --- frame timing ---------------------------------------------------------------------------------
@@ -170,7 +174,12 @@ def test_frame_times_follow_speed_in_windows_and_squeeze_gaps(ds):
 SIZE = (800, 600)
 
 
-def test_found_targets_are_green_crosses_where_the_drift_puts_them(ds):
+def ring_at(mask, c, r, reach=6) -> bool:
+    """A hollow marker centred on (c, r): marked pixels around it, none at its centre."""
+    return bool(mask[r - reach:r + reach + 1, c - reach:c + reach + 1].any()) and not mask[r, c]
+
+
+def test_found_targets_are_hollow_green_rings_where_the_drift_puts_them(ds):
     cache: dict = {}
     t = at("01:12")  # after target 0 is found by strategy 0; between target samples 01:10 and 01:20
     img = render.render_frame(ds, t, 0, SIZE, cache)
@@ -179,24 +188,24 @@ def test_found_targets_are_green_crosses_where_the_drift_puts_them(ds):
     x, y = target_pos(0, t)  # analytic drift, not the stored samples
     for k, want in ((0, True), (1, False)):
         c, r = (int(np.rint(v)) for v in render.panel_transform(ds, SIZE, k, cache)(x, y))
-        assert green[r - 1:r + 2, c - 1:c + 2].any() == want
-        if not want:  # still adrift in that strategy: a small dot, not a cross
+        assert ring_at(green, c, r) == want
+        if not want:  # still adrift in that strategy: a small dot, not a ring
             assert is_colour(img[r - 1:r + 2, c - 1:c + 2], render.TARGET_COLOUR).any()
-    # One cross per found target in each panel, and none outside the maps.
+    # One ring per found target in each panel, and none outside the maps.
     b0, b1 = panel_box(ds, SIZE, 0, cache), panel_box(ds, SIZE, 1, cache)
     assert blobs(green[b0]) == 1 and blobs(green[b1]) == 1
     assert green.sum() == green[b0].sum() + green[b1].sum()
-    # Crosses are at least 5 px across.
+    # Rings are small (5 to 13 px across) and hollow: they do not hide what lies under them.
     rows, cols = np.nonzero(green[b0])
-    assert np.ptp(rows) >= 5 and np.ptp(cols) >= 5
-    # At night, 50 min from the nearest stored target positions, the cross is where the drift is.
+    assert 5 <= np.ptp(rows) <= 13 and 5 <= np.ptp(cols) <= 13
+    # At night, 50 min from the nearest stored target positions, the ring is where the drift is.
     night = render.render_frame(ds, at("02:10"), 0, SIZE, cache)
     c, r = (int(np.rint(v)) for v in render.panel_transform(ds, SIZE, 0, cache)(*target_pos(0, at("02:10"))))
-    assert is_colour(night[r - 1:r + 2, c - 1:c + 2], render.FOUND_COLOUR).any()
+    assert ring_at(is_colour(night, render.FOUND_COLOUR), c, r)
     # Before its detection time the same target is not green.
     early = render.render_frame(ds, at("01:03"), 0, SIZE, cache)
     c, r = (int(np.rint(v)) for v in render.panel_transform(ds, SIZE, 0, cache)(*target_pos(0, at("01:03"))))
-    assert not is_colour(early[r - 1:r + 2, c - 1:c + 2], render.FOUND_COLOUR).any()
+    assert not is_colour(early[r - 6:r + 7, c - 6:c + 7], render.FOUND_COLOUR).any()
 
 
 def test_agents_drawn_at_interpolated_track_positions(ds):
@@ -222,7 +231,8 @@ def test_night_frames_show_no_agents(ds):
     for t in (at("00:30"), at("01:20", 61.0), at("02:10"), at("03:50")):
         img = render.render_frame(ds, t, 0, SIZE, cache)
         assert not is_colour(img, render.AGENT_COLOUR).any()
-        assert not is_colour(img, render.TRAIL_COLOUR).any()
+        for k, name in enumerate(ds.strategy.values):  # no track in the strategy's colour on the map
+            assert not is_colour(img[panel_box(ds, SIZE, k, cache)], style.strategy_bgr(name)).any()
     # The drawn density follows the drift: the pixels in the top 4% of the colour scale (read
     # back through the colour map) are centred on the drifted blob's centre.
     img = render.render_frame(ds, at("02:10"), 0, SIZE, cache)
@@ -348,3 +358,125 @@ def test_failed_render_leaves_no_file(ds, tmp_path, monkeypatch):
         render.render_video(ds, out, size=(320, 240), fps=5, log=lambda m: None)
     assert out.read_bytes() == b"old video"
     assert [p.name for p in tmp_path.iterdir()] == ["v.mp4"]
+
+
+# --- the codec ------------------------------------------------------------------------------------
+
+
+def mp4_top_boxes(path) -> list[str]:
+    """The types of an MP4's top-level boxes, in file order (ISO/IEC 14496-12: size, type, body)."""
+    kinds, data = [], (path.read_bytes() if hasattr(path, "read_bytes") else open(path, "rb").read())
+    i = 0
+    while i + 8 <= len(data):
+        size = int.from_bytes(data[i:i + 4], "big")
+        kinds.append(data[i + 4:i + 8].decode("latin-1"))
+        if size == 1:
+            size = int.from_bytes(data[i + 8:i + 16], "big")
+        elif size == 0:
+            break
+        i += size
+    return kinds
+
+
+def test_default_video_is_h264_yuv420p_with_the_index_first(ds, tmp_path):
+    imageio_ffmpeg = pytest.importorskip("imageio_ffmpeg")
+    out = tmp_path / "v.mp4"
+    messages: list[str] = []
+    info = render.render_video(ds, out, fps=5, speed=1200.0, size=(320, 240), log=messages.append,
+                               night_seconds=0.4)
+    reader = imageio_ffmpeg.read_frames(str(out))
+    meta = next(reader)
+    n = sum(1 for _ in reader)
+    assert info["codec"] == "avc1" and meta["codec"].startswith("h264") and meta["pix_fmt"].startswith("yuv420p")
+    assert n == info["frames"] and tuple(meta["size"]) == (320, 240)
+    boxes = mp4_top_boxes(out)
+    assert "moov" in boxes and "mdat" in boxes and boxes.index("moov") < boxes.index("mdat"), boxes
+    assert any("H.264" in m for m in messages)
+
+
+def test_without_ffmpeg_the_video_is_mp4v_and_says_so(ds, tmp_path, monkeypatch):
+    monkeypatch.setattr(render, "ffmpeg_exe", lambda: None)
+    out = tmp_path / "v.mp4"
+    messages: list[str] = []
+    info = render.render_video(ds, out, fps=5, speed=1200.0, size=(320, 240), log=messages.append,
+                               night_seconds=0.4)
+    cap = cv2.VideoCapture(str(out))
+    fourcc = int(cap.get(cv2.CAP_PROP_FOURCC)).to_bytes(4, "little").decode().lower()
+    cap.release()
+    assert info["codec"] == "mp4v" and fourcc in ("mp4v", "fmp4")  # fmp4: how FFmpeg names MPEG-4 Part 2
+    assert any("no ffmpeg" in m and "mp4v" in m for m in messages)
+
+
+# --- what the frame tells a viewer -----------------------------------------------------------------
+
+
+def test_tracks_are_drawn_over_found_targets(ds):
+    """Where a found target's ring and the strategy's track meet, the track's colour is on top."""
+    cache: dict = {}
+    t = at("01:19")
+    img = render.render_frame(ds, t, 0, SIZE, cache)
+    plain = render.render_frame(ds, t, 0, SIZE, cache)
+    f = render.panel_transform(ds, SIZE, 0, cache)
+    # agent 0 of strategy 0 flies east along y = -6 km: its trail is a horizontal line there
+    track = [f(-12000.0 + 1200.0 * m, -6000.0) for m in np.arange(10.0, 15.0, 0.5)]
+    scene = render._scene(ds, 0, SIZE, cache)
+    colour = style.strategy_bgr("mdsmc")
+    hits = 0
+    for c, r in track:
+        c, r = int(np.rint(c)), int(np.rint(r))
+        hits += near_colour(img[r - 1:r + 2, c - 1:c + 2], colour).any()
+    assert hits >= len(track) - 1
+    # put a found target so that the top of its ring lies on the trail: the trail pixel stays
+    col, row = (int(np.rint(v)) for v in track[3])
+    top = -int(scene.ring[0][scene.ring[1] == 0].min())  # ring radius (px) straight up
+    ox, oy = scene.lay.panel_origin[0]  # the scene holds map-local pixels
+    scene.gcol[:, 0], scene.grow[:, 0] = col - ox, row + top - oy
+    img = render.render_frame(ds, t, 0, SIZE, cache)
+    green = is_colour(img, render.FOUND_COLOUR)
+    assert ring_at(green, col, row + top)  # the ring is drawn...
+    assert not green[row, col] and near_colour(img[row, col], colour)  # ...under the track
+    assert not np.array_equal(img, plain)
+
+
+def test_key_fills_the_empty_panel_slot():
+    names = ["mdsmc", "dsmc", "lawnmower-reported", "lawnmower-hull", "lawnmower-matched"]
+    five = make_results(names)
+    cache: dict = {}
+    img = render.render_frame(five, at("01:10"), 0, (1280, 720), cache)
+    lay = render._layout(five, (1280, 720), cache)
+    x0, y0, x1, y1 = lay.key_rect
+    box = img[y0:y1, x0:x1]
+    # the key shows an aircraft, a found-target ring and a track in a strategy colour
+    assert is_colour(box, render.AGENT_COLOUR).any() and is_colour(box, render.FOUND_COLOUR).any()
+    assert is_colour(box, style.strategy_bgr("mdsmc")).any()
+    # ...in the sixth slot: right of panel 5, below panel 3
+    assert x0 > lay.panel_origin[4][0] and y0 > lay.panel_origin[2][1]
+    assert render._layout(make_results(names[:4]), (1280, 720), {}).key_rect is None  # 2 x 2: no slot
+
+
+def test_panels_zoom_to_the_density_and_tracks(ds):
+    """The map spans the density above the colour floor and all tracks, with a margin, not the whole grid."""
+    cache: dict = {}
+    lay = render._layout(ds, SIZE, cache)
+    ax, ay = ds.agent_x.values, ds.agent_y.values
+    assert lay.xmin <= np.nanmin(ax) and lay.xmax >= np.nanmax(ax)
+    assert lay.ymin <= np.nanmin(ay) and lay.ymax >= np.nanmax(ay)
+    # the panel's shape follows its slot: the map fills at least 90 % of one side of the slot
+    cols, rows = render._grid_shape(ds.sizes["strategy"])
+    assert lay.map_w >= 0.9 * (lay.cell_w - 12) or lay.map_h >= 0.9 * ((SIZE[1] - lay.header_h) * 0.82 / rows - 30)
+
+
+def test_graticule_labels_in_one_style():
+    assert style.format_lat(-30.0) == "30°S" and style.format_lon(98.5) == "98.5°E"
+    assert style.format_lon(262.0) == "98°W" and style.format_lat(10, 1) == "10.0°N"
+    lines = style.graticule(CRS, (-20e3, -20e3, 20e3, 20e3))
+    lats = [g for g in lines if g.kind == "lat"]
+    lons = [g for g in lines if g.kind == "lon"]
+    assert lats and lons and all(g.text.endswith("°S") for g in lats) and all(g.text.endswith("°E") for g in lons)
+    # each line lies on its own meridian or parallel
+    from pyproj import Transformer
+
+    inv = Transformer.from_crs(CRS, "EPSG:4326", always_xy=True)
+    for g in lines:
+        lon, lat = inv.transform(g.xy[:, 0], g.xy[:, 1])
+        np.testing.assert_allclose(lon if g.kind == "lon" else lat, g.value, atol=1e-6)

@@ -28,7 +28,7 @@ def mixing_map(scenario, t_from, days: float, out_dir, points: int = 200, margin
     from tisearch.config.assemble import prepare_drift
     from tisearch.errors import InputError
     from tisearch.ocean import mixing
-    from tisearch.outputs.results import write_atomic
+    from tisearch.outputs.cf import write_netcdf
 
     t1 = np.datetime64(t_from, "ns")
     t2 = t1 + np.timedelta64(int(round(days * 86400)), "s")
@@ -57,7 +57,8 @@ def mixing_map(scenario, t_from, days: float, out_dir, points: int = 200, margin
     Drifter(flow, scenario.drift.method, scenario.drift.dt_s).advance(tr, 0.0, s2)
     keep = tr.state != OUTSIDE
     out_dir = Path(out_dir)
-    nc = write_atomic(ds, out_dir / "mixing.nc")
+    nc = write_netcdf(ds, out_dir / "mixing.nc",
+                      history=f"tisearch mixing {scenario.name} --from {t_from} --days {days:g}")
     png = out_dir / "mixing.png"
     mixing.plot_mixing(ds, png, tracers_xy=np.stack([tr.x[keep], tr.y[keep]], axis=1), polygons=[splash],
                        title=f"{scenario.name}: mesochronic map {str(t1)[:16]} + {days:g} d", lonlat=(lon, lat))

@@ -1,14 +1,19 @@
 """Headless search videos (the paper's supplementary Videos 1 and 2) from a results file.
 
-A frame shows every strategy side by side on the same map: the drifting target density (log
-colour scale, shared colour bar), the reported and hull areas in grey, the agents with their
-last hour of track, targets still adrift as small dots and found ones as green crosses, a km
-scale bar and a lon/lat graticule. A header gives the UTC time, the day of the search and each
-strategy's success rate; a strip below draws the success curves up to the current time.
+A frame shows every strategy side by side on the same map, zoomed to where the density and the
+aircraft are: the drifting target density (log colour scale, shared colour bar), the reported
+and hull areas in grey, targets still adrift as small dots and found ones as small hollow green
+rings, and above them the aircraft (white dots) with their last hour of track in the
+strategy's colour; a km scale bar and a lon/lat graticule ("98°E", "30°S", as in the figures).
+A key of the symbols fills the empty panel slot when there is one. A header gives the UTC time,
+the day of the search and each strategy's success rate; a strip below draws the success curves
+up to the current time, its axis labelled with dates.
 
-Everything is drawn with OpenCV into numpy arrays (no display, no GUI toolkit) and encoded with
-``cv2.VideoWriter``. Frames come only from ``results.nc``, so a video can be made again at
-another size or speed without rerunning the search.
+Everything is drawn with OpenCV into numpy arrays (no display, no GUI toolkit). The video is
+H.264 (yuv420p, index at the front so browsers play it while it loads) through imageio-ffmpeg's
+ffmpeg; only when no ffmpeg can be found is it MPEG-4 Part 2 from ``cv2.VideoWriter`` (logged).
+Frames come only from ``results.nc``, so a video can be made again at another size or speed
+without rerunning the search.
 
 Times inside this module are float seconds since the first success sample (``ds.time[0]``);
 ``numpy.datetime64`` appears only at the public edges.
@@ -19,8 +24,6 @@ from __future__ import annotations
 import contextlib
 import math
 import os
-import subprocess
-import tempfile
 from collections import OrderedDict
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -30,16 +33,20 @@ import numpy as np
 import xarray as xr
 
 from tisearch.errors import InputError
-from tisearch.outputs.atomic import publish
+from tisearch.outputs import style
+from tisearch.outputs.atomic import atomic_output
+from tisearch.outputs.results import ns as _ns
+from tisearch.outputs.results import open_results as _open_results
+from tisearch.outputs.results import source as _source
 
 # --- colours (BGR) ------------------------------------------------------------------------
-# The density colour map (plasma) never produces pure green or cyan, and the frame chrome is
-# grey, so a found-target cross and an agent are the only pixels of exactly these colours:
-# tests (and a reviewer's eye) can find them unambiguously.
+# The density colour map (plasma) never produces pure green or pure white, and the frame chrome
+# is grey, so a found-target ring and an aircraft are the only pixels of exactly these colours:
+# tests (and a reviewer's eye) can find them unambiguously. Strategy colours come from the
+# strategy table (tisearch.outputs.style).
 FOUND_COLOUR = (0, 255, 0)
-AGENT_COLOUR = (255, 255, 0)
-AGENT_OUTLINE = (255, 255, 255)
-TRAIL_COLOUR = (200, 150, 20)
+AGENT_COLOUR = (255, 255, 255)
+AGENT_OUTLINE = (20, 20, 20)
 TARGET_COLOUR = (235, 235, 235)
 REPORTED_COLOUR = (205, 205, 205)
 HULL_COLOUR = (150, 150, 150)
@@ -52,20 +59,10 @@ DIM_TEXT = (160, 160, 160)
 WINDOW_SHADE = (48, 48, 48)
 COLORMAP = cv2.COLORMAP_PLASMA
 
-STRATEGY_COLOURS = {
-    "mdsmc": (70, 70, 235),
-    "dsmc": (40, 150, 255),
-    "lawnmower-reported": (235, 150, 60),
-    "lawnmower-hull": (210, 100, 200),
-    "lawnmower-matched": (150, 190, 60),
-}
-_SPARE_COLOURS = [(180, 180, 250), (120, 200, 230), (230, 200, 160), (200, 160, 230)]
-
 TRAIL_SECONDS = 3600.0  # the agents' trail: their last hour of flight
 LOG_DECADES = 4.0  # the density colour scale spans this many decades below the global maximum
 FONT = cv2.FONT_HERSHEY_SIMPLEX
 
-_NICE_DEGREES = [0.01, 0.02, 0.05, 0.1, 0.2, 0.25, 0.5, 1.0, 2.0, 2.5, 5.0, 10.0, 15.0, 20.0, 30.0]
 _NICE_KM = [0.5, 1, 2, 5, 10, 20, 25, 50, 100, 200, 250, 500, 1000, 2000]
 
 _REQUIRED = (
@@ -236,8 +233,7 @@ def render_video(
     night_seconds : float
         Video seconds (s) for each gap between windows and for the lead-in.
     transcode_h264 : bool
-        When OpenCV can only write mp4v, re-encode to H.264 with imageio-ffmpeg's ffmpeg
-        (logged); OpenCV still draws and writes the frames.
+        Kept for the ``--h264`` flag; H.264 is now the default whenever ffmpeg is found.
 
     Returns
     -------
@@ -259,39 +255,22 @@ def render_video(
             frames_dir.mkdir(parents=True, exist_ok=True)
         log(f"render: {len(times)} frames ({len(times) / fps:.1f} s of video) at {wh[0]}x{wh[1]}, "
             f"{fps:g} fps, {speed:g} sim-s per video-s, realization {realization}")
-        codec = _choose_codec(out.parent, fps, wh, log)
-        fd, tmp_name = tempfile.mkstemp(prefix=f".{out.stem}.", suffix=".part.mp4", dir=out.parent)
-        os.close(fd)
-        tmp = Path(tmp_name)
-        writer = None
-        try:
-            with _quiet_stderr():
-                writer = cv2.VideoWriter(str(tmp), cv2.VideoWriter_fourcc(*codec), float(fps), wh)
-            if not writer.isOpened():
-                raise InputError(str(out), "codec", f"a writable {codec} stream", "VideoWriter failed")
-            secs = scene.seconds(times)
-            for k, ts in enumerate(secs):
-                img = scene.render(float(ts))
-                writer.write(img)
-                if frames_dir is not None:
-                    png = frames_dir / f"frame_{k:06d}.png"
-                    if not cv2.imwrite(str(png), img):
-                        raise InputError(str(png), "--frames", "a writable directory", "write failed")
-            writer.release()
-            writer = None
-            if tmp.stat().st_size == 0:
+        secs = scene.seconds(times)
+        with atomic_output(out, ".mp4") as tmp:
+            enc = _Encoder(tmp, fps, wh, log)
+            try:
+                for k, ts in enumerate(secs):
+                    img = scene.render(float(ts))
+                    enc.write(img)
+                    if frames_dir is not None:
+                        png = frames_dir / f"frame_{k:06d}.png"
+                        if not cv2.imwrite(str(png), img):
+                            raise InputError(str(png), "--frames", "a writable directory", "write failed")
+            finally:
+                enc.close()
+            if os.path.getsize(tmp) == 0:
                 raise InputError(str(out), "video", "a non-empty mp4", "0 bytes written")
-            out_codec = "avc1" if codec in ("avc1", "H264") else "mp4v"
-            if transcode_h264 and out_codec == "mp4v":
-                if _transcode_h264(tmp, log):
-                    out_codec = "avc1"
-            publish(tmp, out)
-        except BaseException:
-            if writer is not None:
-                writer.release()
-            with contextlib.suppress(FileNotFoundError):
-                tmp.unlink()
-            raise
+        out_codec = enc.codec
         log(f"render: wrote {out} ({len(times)} frames, codec {out_codec})")
         return {"frames": int(len(times)), "codec": out_codec, "size": wh, "fps": fps, "path": out}
     finally:
@@ -300,26 +279,6 @@ def render_video(
 
 
 # --- input ------------------------------------------------------------------------------------
-
-
-def _source(ds) -> str:
-    return str(ds.encoding.get("source", "<results dataset>")) if isinstance(ds, xr.Dataset) else str(ds)
-
-
-def _open_results(results):
-    """Return (dataset, source name, whether we opened it)."""
-    if isinstance(results, xr.Dataset):
-        return results, _source(results), False
-    p = Path(results)
-    if p.is_dir():
-        p = p / "results.nc"
-    if not p.is_file():
-        raise InputError(str(p), "results.nc", "an existing results file", "no such file")
-    try:
-        ds = xr.open_dataset(p)
-    except (OSError, ValueError) as e:
-        raise InputError(str(p), "results.nc", "a NetCDF results file", type(e).__name__) from e
-    return ds, str(p), True
 
 
 def _check_size(size, src: str) -> tuple[int, int]:
@@ -350,10 +309,6 @@ def _check_schema(ds: xr.Dataset, src: str) -> None:
         raise InputError(src, "x, y", "ascending cell centres, at least 2 each")
 
 
-def _ns(values) -> np.ndarray:
-    return np.asarray(values).astype("datetime64[ns]").astype(np.int64)
-
-
 def _windows_ns(ds: xr.Dataset, src: str) -> tuple[np.ndarray, np.ndarray]:
     ws, we = _ns(ds["day"].values), _ns(ds["window_end"].values)
     if ws.size == 0:
@@ -378,16 +333,35 @@ def _grid_shape(n: int) -> tuple[int, int]:
     return cols, math.ceil(n / cols)
 
 
-def _nice_step(span: float, target: int, steps) -> float:
-    for s in steps:
-        if span / s <= target:
-            return s
-    return steps[-1]
-
-
 def _text_size(text: str, scale: float, thick: int) -> tuple[int, int]:
     (w, h), base = cv2.getTextSize(text, FONT, scale, thick)
     return w, h + base
+
+
+def _deg_text_size(text: str, scale: float, thick: int) -> tuple[int, int]:
+    """Size of a label whose degree signs :func:`_put_text` draws as small rings (Hershey fonts lack one)."""
+    parts = text.split("°")
+    w = sum(_text_size(p, scale, thick)[0] for p in parts) + (len(parts) - 1) * _deg_width(scale)
+    return w, _text_size("Ag", scale, thick)[1]
+
+
+def _deg_width(scale: float) -> int:
+    return max(3, int(round(9 * scale)))
+
+
+def _put_text(img, text: str, org, scale: float, colour, thick: int) -> None:
+    """cv2.putText, with each "°" drawn as a small ring raised to the cap height."""
+    x, y = int(org[0]), int(org[1])
+    parts = text.split("°")
+    cap = cv2.getTextSize("0", FONT, scale, thick)[0][1]
+    for i, part in enumerate(parts):
+        if part:
+            cv2.putText(img, part, (x, y), FONT, scale, colour, thick, cv2.LINE_AA)
+            x += _text_size(part, scale, thick)[0]
+        if i < len(parts) - 1:
+            r = max(1, int(round(2.2 * scale)))
+            cv2.circle(img, (x + r + 1, y - cap + r), r, colour, 1, cv2.LINE_AA)
+            x += _deg_width(scale)
 
 
 @dataclass
@@ -411,6 +385,8 @@ class _Layout:
     cbar: tuple[int, int, int, int]
     fs: float  # font scale of small labels
     thick: int
+    crop: tuple[int, int, int, int] = (0, 0, 0, 0)  # grid rows r0:r1, columns c0:c1 the map shows
+    key_rect: tuple[int, int, int, int] | None = None  # the empty panel slot: x0, y0, x1, y1
     graticule: list[np.ndarray] = field(default_factory=list)
     graticule_labels: list[tuple[str, tuple[int, int]]] = field(default_factory=list)
     scalebar: tuple = ()
@@ -443,11 +419,10 @@ def _layout(ds: xr.Dataset, size: tuple[int, int], cache: dict | None) -> _Layou
 def _build_layout(ds: xr.Dataset, size: tuple[int, int]) -> _Layout:
     w, h = size
     names = [str(s) for s in ds["strategy"].values]
-    spare = iter(_SPARE_COLOURS * 4)
-    colours = [STRATEGY_COLOURS.get(s) or next(spare) for s in names]
+    colours = [style.strategy_bgr(s) for s in names]
     x, y = np.asarray(ds["x"].values, float), np.asarray(ds["y"].values, float)
-    dx, dy = x[1] - x[0], y[1] - y[0]
-    xmin, xmax, ymin, ymax = x[0] - dx / 2, x[-1] + dx / 2, y[0] - dy / 2, y[-1] + dy / 2
+    dx = x[1] - x[0]
+    gx0, gy0 = x[0] - dx / 2, y[0] - dx / 2
 
     base = h / 720.0
     fs = max(0.3, 0.42 * base)
@@ -464,6 +439,12 @@ def _build_layout(ds: xr.Dataset, size: tuple[int, int]) -> _Layout:
     title_h = _text_size("Ag", fs * 1.15, thick)[1] + int(6 * base)
     pad = max(2, int(6 * base))
     avail_w, avail_h = cell_w - 2 * pad, cell_h - title_h - pad
+    # Zoomed to the density and the tracks, widened to the panel's shape, snapped to grid cells.
+    grid_box = (gx0, gy0, x[-1] + dx / 2, y[-1] + dx / 2)
+    zx0, zy0, zx1, zy1 = style.fit_aspect(style.map_extent(ds, LOG_DECADES), avail_w / avail_h, grid_box)
+    c0, c1 = int(np.floor((zx0 - gx0) / dx + 1e-6)), int(np.ceil((zx1 - gx0) / dx - 1e-6))
+    r0, r1 = int(np.floor((zy0 - gy0) / dx + 1e-6)), int(np.ceil((zy1 - gy0) / dx - 1e-6))
+    xmin, xmax, ymin, ymax = gx0 + c0 * dx, gx0 + c1 * dx, gy0 + r0 * dx, gy0 + r1 * dx
     s = min(avail_w / (xmax - xmin), avail_h / (ymax - ymin))
     map_w, map_h = max(8, int((xmax - xmin) * s)), max(8, int((ymax - ymin) * s))
     origins, titles = [], []
@@ -484,67 +465,33 @@ def _build_layout(ds: xr.Dataset, size: tuple[int, int]) -> _Layout:
     cb_top = header_h + int(0.12 * (area[3] - header_h))
     cbar = (area[2] + int(8 * base), cb_top, area[2] + int(8 * base) + max(6, int(14 * base)),
             area[3] - int(0.08 * (area[3] - header_h)))
+    key_rect = None
+    if cols * rows > len(names):
+        c, r = len(names) % cols, len(names) // cols
+        key_rect = (area[0] + c * cell_w + pad, area[1] + r * cell_h + title_h,
+                    area[0] + (c + 1) * cell_w - pad, area[1] + (r + 1) * cell_h - pad)
     lay = _Layout(size, names, colours, xmin, xmax, ymin, ymax, map_w, map_h, origins, titles,
-                  cell_w, header_h, strip, cbar, fs, thick)
+                  cell_w, header_h, strip, cbar, fs, thick, crop=(r0, r1, c0, c1), key_rect=key_rect)
     _add_graticule(lay, ds.attrs["crs_proj4"])
     _add_scalebar(lay)
     return lay
 
 
 def _add_graticule(lay: _Layout, crs_proj4: str) -> None:
-    """Lon/lat lines through the map, computed from the plane's projection with pyproj."""
-    from pyproj import Transformer
-
-    inv = Transformer.from_crs(crs_proj4, "EPSG:4326", always_xy=True)
-    fwd = Transformer.from_crs("EPSG:4326", crs_proj4, always_xy=True)
-    u = np.linspace(0.0, 1.0, 41)
-    bx = np.concatenate([lay.xmin + u * (lay.xmax - lay.xmin), np.full_like(u, lay.xmax),
-                         lay.xmax - u * (lay.xmax - lay.xmin), np.full_like(u, lay.xmin)])
-    by = np.concatenate([np.full_like(u, lay.ymin), lay.ymin + u * (lay.ymax - lay.ymin),
-                         np.full_like(u, lay.ymax), lay.ymax - u * (lay.ymax - lay.ymin)])
-    lon, lat = inv.transform(bx, by)
-    lon, lat = np.asarray(lon), np.asarray(lat)
-    if not (np.all(np.isfinite(lon)) and np.all(np.isfinite(lat))):
-        return
-    lon_c, _ = inv.transform(0.5 * (lay.xmin + lay.xmax), 0.5 * (lay.ymin + lay.ymax))
-    lon = (lon - lon_c + 180.0) % 360.0 - 180.0 + lon_c  # unwrap across the antimeridian
-    lo0, lo1, la0, la1 = lon.min(), lon.max(), max(lat.min(), -89.9), min(lat.max(), 89.9)
-    dlon = _nice_step(lo1 - lo0, 5, _NICE_DEGREES)
-    dlat = _nice_step(la1 - la0, 5, _NICE_DEGREES)
+    """The shared graticule (tisearch.outputs.style) in map pixels, labelled at the top and left edges."""
     fs, th = lay.fs * 0.9, lay.thick
     lines, labels = [], []
-
-    def decimals(step: float) -> int:
-        return max(0, -math.floor(math.log10(step) + 1e-9)) + (1 if step in (0.25, 2.5) else 0)
-
-    for v in np.arange(math.ceil(lo0 / dlon) * dlon, lo1 + 1e-9, dlon):
-        la = np.linspace(la0, la1, 80)
-        px, py = lay.to_map(*fwd.transform(np.full_like(la, v), la))
-        pts = np.column_stack([px, py])
-        if not np.all(np.isfinite(pts)):
+    for g in style.graticule(crs_proj4, (lay.xmin, lay.ymin, lay.xmax, lay.ymax)):
+        px, py = lay.to_map(g.xy[:, 0], g.xy[:, 1])
+        lines.append(np.rint(np.column_stack([px, py])).astype(np.int32))
+        if g.anchor is None:
             continue
-        lines.append(np.rint(pts).astype(np.int32))
-        # Label where the meridian leaves the top of the map.
-        order = np.argsort(py)
-        col = float(np.interp(2.0, py[order], px[order]))
-        vv = ((v + 180.0) % 360.0) - 180.0
-        text = f"{abs(vv):.{decimals(dlon)}f}{'E' if vv >= 0 else 'W'}"
-        tw, tht = _text_size(text, fs, th)
-        if 0 <= col - tw / 2 and col + tw / 2 < lay.map_w:
-            labels.append((text, (int(col - tw / 2), tht + 1)))
-    for v in np.arange(math.ceil(la0 / dlat) * dlat, la1 + 1e-9, dlat):
-        lo = np.linspace(lo0, lo1, 80)
-        px, py = lay.to_map(*fwd.transform(lo, np.full_like(lo, v)))
-        pts = np.column_stack([px, py])
-        if not np.all(np.isfinite(pts)):
-            continue
-        lines.append(np.rint(pts).astype(np.int32))
-        order = np.argsort(px)
-        row = float(np.interp(3.0, px[order], py[order]))
-        text = f"{abs(v):.{decimals(dlat)}f}{'N' if v >= 0 else 'S'}"
-        tw, tht = _text_size(text, fs, th)
-        if tht * 2 < row < lay.map_h - tht:
-            labels.append((text, (3, int(row - 3))))
+        col, row = (float(v) for v in lay.to_map(*g.anchor))
+        tw, tht = _deg_text_size(g.text, fs, th)
+        if g.kind == "lon" and 0 <= col - tw / 2 and col + tw / 2 < lay.map_w:
+            labels.append((g.text, (int(col - tw / 2), tht + 1)))
+        elif g.kind == "lat" and tht * 2 < row < lay.map_h - tht:
+            labels.append((g.text, (3, int(row - 3))))
     lay.graticule, lay.graticule_labels = lines, labels
 
 
@@ -689,13 +636,11 @@ class _Scene:
 
         base = lay.size[1] / 720.0
         self.agent_r = max(3, int(round(5 * base)))
-        self.trail_th = max(1, int(round(1.5 * base)))
+        self.trail_th = max(2, int(round(2.0 * base)))
         r_dot = max(1, int(round(1.5 * base)))
         self.dot = _stamp_offsets(lambda c, p: cv2.circle(c, p, r_dot, 255, -1, cv2.LINE_8))
-        m = max(7, 2 * int(round(4.5 * base)) + 1)
-        mth = 1 if lay.size[1] < 600 else 2
-        self.cross = _stamp_offsets(
-            lambda c, p: cv2.drawMarker(c, p, 255, cv2.MARKER_TILTED_CROSS, m, mth, cv2.LINE_8))
+        r_ring = max(3, int(round(3.5 * base)))
+        self.ring = _stamp_offsets(lambda c, p: cv2.circle(c, p, r_ring, 255, 1, cv2.LINE_8))
         self.chrome = self._draw_chrome()
 
     # -- data access --
@@ -747,9 +692,12 @@ class _Scene:
         if i in self._dens_cache:
             self._dens_cache.move_to_end(i)
             return self._dens_cache[i]
-        p = np.asarray(self.density[i].values, np.float32)[::-1] * np.float32(1e6)
-        p = np.where(np.isfinite(p), p, 0.0).astype(np.float32)
         lay = self.lay
+        p = np.asarray(self.density[i].values, np.float32) * np.float32(1e6)
+        p = np.where(np.isfinite(p), p, 0.0).astype(np.float32)
+        r0, r1, c0, c1 = lay.crop  # may reach past the grid: padded with zeros (shown empty)
+        pad = ((max(0, -r0), max(0, r1 - p.shape[0])), (max(0, -c0), max(0, c1 - p.shape[1])))
+        p = np.pad(p, pad)[r0 + pad[0][0]:r1 + pad[0][0], c0 + pad[1][0]:c1 + pad[1][0]][::-1]
         # Area-averaging keeps mean density when shrinking; nearest keeps cells honest when growing.
         shrink = lay.map_w < p.shape[1] or lay.map_h < p.shape[0]
         img = cv2.resize(p, (lay.map_w, lay.map_h),
@@ -803,11 +751,12 @@ class _Scene:
     # -- drawing --
 
     def _text(self, img, text, org, scale, colour, thick=None):
-        cv2.putText(img, text, org, FONT, scale, colour, thick or self.lay.thick, cv2.LINE_AA)
+        _put_text(img, text, org, scale, colour, thick or self.lay.thick)
 
     def _strip_x(self, t):
+        """Strip pixel column of time t: nights squeezed (tisearch.outputs.style.compressed_time)."""
         x0, _, x1, _ = self.lay.strip
-        return x0 + (np.asarray(t) - self.t_axis0) / (self.t_axis1 - self.t_axis0) * (x1 - x0)
+        return x0 + np.interp(np.asarray(t, float), *self.t_knots) * (x1 - x0)
 
     def _strip_y(self, s):
         _, y0, _, y1 = self.lay.strip
@@ -844,6 +793,7 @@ class _Scene:
         self.t_axis1 = float(max(self.ts[-1], self.we[-1]))
         if self.t_axis1 <= self.t_axis0:
             self.t_axis1 = self.t_axis0 + 1.0
+        self.t_knots = style.compressed_time(self.ws, self.we, self.t_axis0, self.t_axis1)
         top = float(np.nanmax(self.success)) if np.isfinite(self.success).any() else 0.0
         self.s_max = max(0.1, math.ceil(top * 10 - 1e-9) / 10)
         for a, b in zip(self.ws, self.we, strict=True):
@@ -856,15 +806,17 @@ class _Scene:
             cv2.line(img, (sx0 - 4, yy), (sx0, yy), TEXT_COLOUR, 1)
             tw, _ = _text_size(f"{100 * s:.0f}%", fs, th)
             self._text(img, f"{100 * s:.0f}%", (sx0 - 6 - tw, yy + 4), fs, TEXT_COLOUR)
-        step = max(1, math.ceil(self.n_days / 8))
-        # Window starts as month-day; as hour:minute when all windows fall within a day or two.
-        short = self.ws[-1] - self.ws[0] < 1.5 * 86400.0
+        # Window starts labelled with their date and time (UTC), as many as fit without overlapping.
+        labels = [str(np.datetime64(int(self.ref + a * 1e9), "ns").astype("datetime64[m]")).replace("T", " ")[5:]
+                  for a in self.ws]
+        room = max(_text_size(lb, fs, th)[0] for lb in labels) + int(12 * h / 720)
+        span_px = max(1.0, float(self._strip_x(self.ws[-1]) - self._strip_x(self.ws[0])))
+        step = max(1, math.ceil(room * max(1, self.n_days - 1) / span_px)) if self.n_days > 1 else 1
         for i in range(0, self.n_days, step):
             xx = int(round(float(self._strip_x(self.ws[i]))))
-            label = str(np.datetime64(int(self.ref + self.ws[i] * 1e9), "ns").astype("datetime64[m]"))
-            label = label[11:16] if short else label[5:10]
             cv2.line(img, (xx, sy1), (xx, sy1 + 4), TEXT_COLOUR, 1)
-            self._text(img, label, (xx - _text_size(label, fs, th)[0] // 2, h - 4), fs, TEXT_COLOUR)
+            tw = _text_size(labels[i], fs, th)[0]
+            self._text(img, labels[i], (min(max(0, xx - tw // 2), w - tw), h - 4), fs, TEXT_COLOUR)
         lx = sx1 + int(10 * h / 720)
         lh = _text_size("Ag", fs, th)[1] + 2
         for k, name in enumerate(lay.strategies):
@@ -873,7 +825,46 @@ class _Scene:
             self._text(img, name, (lx + int(20 * h / 720), yy), fs, lay.colours[k])
         self.curves = [np.column_stack([self._strip_x(self.ts), self._strip_y(np.nan_to_num(s))])
                        for s in self.success]
+        if lay.key_rect is not None:
+            self._draw_key(img, lay.key_rect)
         return img
+
+    def _draw_key(self, img, rect) -> None:
+        """The map symbols, drawn as the panels draw them, in the empty panel slot."""
+        lay = self.lay
+        x0, y0, x1, y1 = rect
+        fs, th = lay.fs * 1.05, lay.thick
+        lh = int(_text_size("Ag", fs, th)[1] * 1.7)
+        self._text(img, "key", (x0, y0 + lh // 2), fs * 1.1, TEXT_COLOUR)
+        sym_w = int(30 * lay.size[1] / 720)
+        rows = [("aircraft", "agent"), ("its last hour of track (strategy colour)", "trail"),
+                ("target adrift", "dot"), ("target found", "ring"), ("reported search area", "reported"),
+                ("convex hull of the density", "hull"), ("lawnmower-matched region", "matched"),
+                ("target density p (colour bar)", "density")]
+        for i, (text, kind) in enumerate(rows):
+            yy = y0 + (i + 1) * lh + lh // 2
+            if yy + lh // 2 > y1:
+                break
+            cx, cy = x0 + sym_w // 2, yy - lh // 4
+            if kind == "agent":
+                cv2.circle(img, (cx, cy), self.agent_r, AGENT_COLOUR, -1, cv2.LINE_8)
+                cv2.circle(img, (cx, cy), self.agent_r + 1, AGENT_OUTLINE, 1, cv2.LINE_AA)
+            elif kind == "trail":
+                for k, c in enumerate(lay.colours[:4]):
+                    yk = cy - 4 + 3 * k
+                    cv2.line(img, (x0, yk), (x0 + sym_w, yk), c, self.trail_th, cv2.LINE_AA)
+            elif kind == "dot":
+                _stamp(img, np.array([cx]), np.array([cy]), self.dot, TARGET_COLOUR)
+            elif kind == "ring":
+                _stamp(img, np.array([cx]), np.array([cy]), self.ring, FOUND_COLOUR)
+            elif kind in ("reported", "hull", "matched"):
+                colour = {"reported": REPORTED_COLOUR, "hull": HULL_COLOUR, "matched": MATCHED_COLOUR}[kind]
+                cv2.rectangle(img, (x0 + 2, cy - 6), (x0 + sym_w - 2, cy + 6), colour,
+                              max(1, lay.thick + 1) if kind == "reported" else 1, cv2.LINE_AA)
+            else:
+                ramp = np.linspace(0, 255, sym_w).astype(np.uint8)[None, :].repeat(12, axis=0)
+                img[cy - 6:cy + 6, x0:x0 + sym_w] = cv2.applyColorMap(ramp, COLORMAP)
+            self._text(img, text, (x0 + sym_w + int(10 * lay.size[1] / 720), yy), fs, TEXT_COLOUR)
 
     def _draw_base(self, t: float, day: int) -> np.ndarray:
         """What every panel shares: density, graticule, areas of the day, scale bar."""
@@ -933,14 +924,15 @@ class _Scene:
             polys = self.day_polys[day] if self.day_polys else {}
             if lay.strategies[k] == "lawnmower-matched" and polys.get("matched_polygon"):
                 cv2.polylines(panel, polys["matched_polygon"], True, MATCHED_COLOUR, 1, cv2.LINE_AA)
-            if win >= 0:
-                self._draw_trails(panel, t, k, self.ws[win])
+            # Targets first, the aircraft and their tracks above them: a panel where most targets
+            # are found must still show where the aircraft flew.
             found = self.detect[k] <= t  # NaN (never) compares False
             lost = gok & ~found
             _stamp(panel, gc[lost].astype(np.int32), gr[lost].astype(np.int32), self.dot, TARGET_COLOUR)
             hit = gok & found
-            _stamp(panel, gc[hit].astype(np.int32), gr[hit].astype(np.int32), self.cross, FOUND_COLOUR)
+            _stamp(panel, gc[hit].astype(np.int32), gr[hit].astype(np.int32), self.ring, FOUND_COLOUR)
             if win >= 0:
+                self._draw_trails(panel, t, k, self.ws[win])
                 ac, ar = self._agents_at(t, k)
                 for c, r in zip(ac, ar, strict=True):
                     if np.isfinite(c) and np.isfinite(r) and abs(c) < 1e6 and abs(r) < 1e6:
@@ -985,7 +977,7 @@ class _Scene:
                     pts = np.column_stack([cols[seg, a], rows[seg, a]])
                     lines.append(np.clip(np.rint(pts * 16), -2**26, 2**26).astype(np.int32))
         if lines:
-            cv2.polylines(panel, lines, False, TRAIL_COLOUR, self.trail_th, cv2.LINE_AA, 4)
+            cv2.polylines(panel, lines, False, self.lay.colours[k], self.trail_th, cv2.LINE_AA, 4)
 
     def _draw_header(self, img, t: float, label: str) -> None:
         lay = self.lay
@@ -1037,7 +1029,56 @@ class _Scene:
 
 # --- encoding ---------------------------------------------------------------------------------
 
-_CODEC_CACHE: dict[tuple, str] = {}
+def ffmpeg_exe() -> str | None:
+    """imageio-ffmpeg's ffmpeg (its wheel carries one with libx264), or None when there is none."""
+    try:
+        import imageio_ffmpeg
+
+        return imageio_ffmpeg.get_ffmpeg_exe()
+    except (ImportError, RuntimeError, OSError):
+        return None
+
+
+class _Encoder:
+    """BGR frames into an mp4: H.264 through ffmpeg, or mp4v through OpenCV when ffmpeg is missing."""
+
+    def __init__(self, path, fps: float, size: tuple[int, int], log):
+        self.size = size
+        self._gen = self._cv = None
+        if ffmpeg_exe() is not None:
+            import imageio_ffmpeg
+
+            # yuv420p: the chroma layout every browser decodes; +faststart: the index (moov atom)
+            # goes before the frames, so playback starts before the file is fully loaded.
+            self._gen = imageio_ffmpeg.write_frames(
+                str(path), size, pix_fmt_in="bgr24", pix_fmt_out="yuv420p", fps=float(fps), codec="libx264",
+                quality=None, macro_block_size=2, ffmpeg_log_level="error",
+                output_params=["-crf", "20", "-preset", "medium", "-movflags", "+faststart"])
+            self._gen.send(None)
+            self.codec = "avc1"
+            log("render: codec H.264 (libx264, yuv420p, faststart) through imageio-ffmpeg")
+        else:
+            with _quiet_stderr():
+                self._cv = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), float(fps), size)
+            if not self._cv.isOpened():
+                raise InputError(str(path), "codec", "a writable mp4v stream", "VideoWriter failed")
+            self.codec = "mp4v"
+            log("render: no ffmpeg found (imageio-ffmpeg missing): codec mp4v (MPEG-4 Part 2), "
+                "which browsers do not play")
+
+    def write(self, img: np.ndarray) -> None:
+        if self._gen is not None:
+            self._gen.send(np.ascontiguousarray(img))
+        else:
+            self._cv.write(img)
+
+    def close(self) -> None:
+        if self._gen is not None:
+            self._gen.close()
+            self._gen = None
+        if self._cv is not None:
+            self._cv.release()
+            self._cv = None
 
 
 @contextlib.contextmanager
@@ -1055,59 +1096,3 @@ def _quiet_stderr():
     finally:
         os.dup2(saved, 2)
         os.close(saved)
-
-
-def _choose_codec(directory: Path, fps: float, size: tuple[int, int], log) -> str:
-    """H.264 ('avc1', then 'H264') if this OpenCV can write it, else 'mp4v'; logged either way."""
-    key = (size, float(fps))
-    if key not in _CODEC_CACHE:
-        chosen = "mp4v"
-        for cc in ("avc1", "H264"):
-            fd, probe = tempfile.mkstemp(prefix=".codec-probe.", suffix=".mp4", dir=directory)
-            os.close(fd)
-            try:
-                with _quiet_stderr():
-                    wr = cv2.VideoWriter(probe, cv2.VideoWriter_fourcc(*cc), float(fps), size)
-                    ok = wr.isOpened()
-                    if ok:
-                        wr.write(np.zeros((size[1], size[0], 3), np.uint8))
-                    wr.release()
-                ok = ok and os.path.getsize(probe) > 0
-            finally:
-                with contextlib.suppress(FileNotFoundError):
-                    os.unlink(probe)
-            if ok:
-                chosen = cc
-                break
-        _CODEC_CACHE[key] = chosen
-    chosen = _CODEC_CACHE[key]
-    if chosen == "mp4v":
-        log("render: codec mp4v (MPEG-4 Part 2): this OpenCV build cannot encode H.264")
-    else:
-        log(f"render: codec H.264 (fourcc {chosen})")
-    return chosen
-
-
-def _transcode_h264(path: Path, log) -> bool:
-    """Re-encode an mp4v file to H.264 in place with imageio-ffmpeg's ffmpeg; False if unavailable."""
-    try:
-        import imageio_ffmpeg
-
-        exe = imageio_ffmpeg.get_ffmpeg_exe()
-    except (ImportError, RuntimeError):
-        log("render: imageio-ffmpeg not available; keeping mp4v")
-        return False
-    tmp = path.with_name(path.name + ".h264.mp4")
-    cmd = [exe, "-y", "-loglevel", "error", "-i", str(path), "-c:v", "libx264", "-pix_fmt", "yuv420p",
-           "-crf", "18", "-movflags", "+faststart", str(tmp)]
-    try:
-        res = subprocess.run(cmd, capture_output=True, text=True, check=False)
-        if res.returncode != 0 or not tmp.is_file() or tmp.stat().st_size == 0:
-            log(f"render: H.264 transcode failed ({res.stderr.strip()[:200]}); keeping mp4v")
-            return False
-        os.replace(tmp, path)
-    finally:
-        with contextlib.suppress(FileNotFoundError):
-            tmp.unlink()
-    log("render: transcoded to H.264 (libx264, yuv420p) with imageio-ffmpeg")
-    return True

@@ -1,7 +1,8 @@
 """The results file: an xarray Dataset with CF attributes (layout in README, "results.nc").
 
-Written atomically: to a temporary file in the output folder, then renamed, so an
-interrupted run never leaves a half-written results.nc (nor replaces a good one).
+Written through :func:`tisearch.outputs.cf.write_netcdf` (CF-1.8, atomic: an interrupted run
+never leaves a half-written results.nc nor replaces a good one). The readers every output module
+shares (:func:`open_results`, :func:`source`, :func:`ns`, :func:`text`) live here too.
 """
 
 from __future__ import annotations
@@ -51,12 +52,13 @@ def build_dataset(setup, meta: dict, runs: list, strategies, realizations, attrs
     ends = np.asarray([_dt(t_ref, w.end_s) for w in wins])
     day_p = np.stack([first["day_density"][w.day] for w in wins]).astype(np.float32)
     tracked = np.arange(first["target_x"].shape[0])
+    effort = _effort_m2(setup, attrs.get("sweep_width_m"))
     ds = xr.Dataset(
         data_vars={
             "success": (("strategy", "realization", "time"), success,
                         {"long_name": "fraction of targets detected (cumulative POS estimate)", "units": "1"}),
             "detection_time": (("strategy", "realization", "target"), det_dt,
-                               {"long_name": "time each target was detected (NaT: never)"}),
+                               {"long_name": "time each target was detected (missing: never found)"}),
             "agent_x": (("strategy", "realization", "track_time", "agent"), tracks[..., 0],
                         {"long_name": "aircraft position, plane x", "units": "m"}),
             "agent_y": (("strategy", "realization", "track_time", "agent"), tracks[..., 1],
@@ -72,6 +74,9 @@ def build_dataset(setup, meta: dict, runs: list, strategies, realizations, attrs
             "window_end": (("day",), ends, {"long_name": "end of the search window"}),
             "aircraft": (("day",), np.asarray([w.aircraft for w in wins], np.int32),
                          {"long_name": "aircraft searching that day", "units": "1"}),
+            "effort": (("day",), effort,
+                       {"long_name": "search effort of the window: sweep width x track length flown (area swept)",
+                        "units": "m2"}),
             "reported_polygon": (("day",), np.asarray([first["reported"].get(w.day, "") for w in wins], object),
                                  {"long_name": "reported search area (WKT, plane metres)"}),
             "hull_polygon": (("day",), np.asarray([first["hull"].get(w.day, "") for w in wins], object),
@@ -80,16 +85,19 @@ def build_dataset(setup, meta: dict, runs: list, strategies, realizations, attrs
                                 {"long_name": "lawnmower-matched region (WKT, plane metres)"}),
         },
         coords={
-            "strategy": ("strategy", np.asarray(list(strategies), dtype=object)),
-            "realization": ("realization", np.asarray(realizations, np.int32)),
-            "time": ("time", _dt(t_ref, times_s)),
-            "target": ("target", np.arange(det_time.shape[2], dtype=np.int32)),
-            "agent": ("agent", np.arange(A, dtype=np.int32)),
-            "track_time": ("track_time", _dt(t_ref, first["track_t"])),
-            "tracked": ("tracked", np.asarray(realizations, np.int32)[tracked]),
-            "target_time": ("target_time", _dt(t_ref, first["frame_t"])),
-            "density_time": ("density_time", _dt(t_ref, first["frame_t"])),
-            "day": ("day", days),
+            "strategy": ("strategy", np.asarray(list(strategies), dtype=str), {"long_name": "search strategy"}),
+            "realization": ("realization", np.asarray(realizations, np.int32),
+                            {"long_name": "Monte-Carlo realization number"}),
+            "time": ("time", _dt(t_ref, times_s), {"long_name": "time of the success samples"}),
+            "target": ("target", np.arange(det_time.shape[2], dtype=np.int32), {"long_name": "target number"}),
+            "agent": ("agent", np.arange(A, dtype=np.int32), {"long_name": "aircraft number"}),
+            "track_time": ("track_time", _dt(t_ref, first["track_t"]), {"long_name": "time of the aircraft positions"}),
+            "tracked": ("tracked", np.asarray(realizations, np.int32)[tracked],
+                        {"long_name": "realization whose drifting targets are stored"}),
+            "target_time": ("target_time", _dt(t_ref, first["frame_t"]),
+                            {"long_name": "time of the stored target positions"}),
+            "density_time": ("density_time", _dt(t_ref, first["frame_t"]), {"long_name": "time of the densities"}),
+            "day": ("day", days, {"long_name": "start of the search window"}),
             "x": ("x", g.x, {"standard_name": "projection_x_coordinate", "units": "m"}),
             "y": ("y", g.y, {"standard_name": "projection_y_coordinate", "units": "m"}),
             "lon": (("y", "x"), lon, {"standard_name": "longitude", "units": "degrees_east"}),
@@ -99,28 +107,65 @@ def build_dataset(setup, meta: dict, runs: list, strategies, realizations, attrs
                "dx_m": float(g.dx), "splash_polygon": setup.splash.wkt, "splash_time": str(t_ref),
                "sensor_radius_m": setup.radius_m, "detection_time_s": setup.t_detect_s,
                "speed_kmh": setup.speed_ms * 3.6, "seed": int(setup.seed),
+               "sweep_width_m": float("nan") if attrs.get("sweep_width_m") is None else float(attrs["sweep_width_m"]),
                "realizations": int(len(realizations)), **attrs},
     )
     return ds
 
 
-def write_atomic(ds: xr.Dataset, path) -> Path:
-    """Write ``ds`` to ``path`` (NetCDF4, compressed) via a temporary file and a rename."""
-    from tisearch.outputs.atomic import atomic_output
+def _effort_m2(setup, sweep_width_m) -> np.ndarray:
+    """Effort Z of each window (m2): sweep width x the track length the day's aircraft fly.
 
-    enc = {name: {"zlib": True, "complevel": 3} for name, var in ds.data_vars.items() if var.dtype.kind == "f"}
-    with atomic_output(path, ".nc") as tmp:
-        ds.to_netcdf(tmp, encoding=enc)
-    return Path(path)
+    Each aircraft flies the whole window at its speed (``aircraft_speeds_ms`` when the scenario
+    sets them, else the common speed); NaN when the sweep width is not given.
+    """
+    w = float("nan") if sweep_width_m is None else float(sweep_width_m)
+    speeds = getattr(setup, "aircraft_speeds_ms", None)
+    out = []
+    for win in setup.windows:
+        n = int(win.aircraft)
+        v = np.sum(np.resize(np.asarray(speeds, np.float64), n)) if speeds else n * float(setup.speed_ms)
+        out.append(w * v * float(win.end_s - win.start_s))
+    return np.asarray(out, np.float64)
 
 
-def open_results(path) -> xr.Dataset:
-    """Open a results.nc (or the results.nc inside a folder)."""
+def write_atomic(ds: xr.Dataset, path, history: str | None = None) -> Path:
+    """Write a results Dataset to ``path`` as CF-1.8 NetCDF, atomically (see :mod:`tisearch.outputs.cf`)."""
+    from tisearch.outputs.cf import write_netcdf
+
+    return write_netcdf(ds, path, history)
+
+
+def open_results(results) -> tuple[xr.Dataset, str, bool]:
+    """(Dataset, source name, whether it was opened here) from a folder, a results.nc or a Dataset."""
     from tisearch.errors import InputError
 
-    p = Path(path)
+    if isinstance(results, xr.Dataset):
+        return results, source(results), False
+    p = Path(results)
     if p.is_dir():
         p = p / "results.nc"
-    if not p.exists():
-        raise InputError(p, "file", "a results.nc written by `tisearch run`")
-    return xr.open_dataset(p)
+    if not p.is_file():
+        raise InputError(str(p), "results.nc", "an existing results file", "no such file")
+    try:
+        ds = xr.open_dataset(p)
+    except (OSError, ValueError) as e:
+        raise InputError(str(p), "results.nc", "a NetCDF results file", type(e).__name__) from e
+    return ds, str(p), True
+
+
+def source(ds) -> str:
+    """The file a Dataset was read from, for error messages ("results" when built in memory)."""
+    return str(ds.encoding.get("source", "results")) if isinstance(ds, xr.Dataset) else str(ds)
+
+
+def ns(values) -> np.ndarray:
+    """Datetimes as int64 nanoseconds since 1970 (NaT: the int64 minimum)."""
+    return np.asarray(values).astype("datetime64[ns]").astype(np.int64)
+
+
+def text(v) -> str:
+    """A string value as read back (str, bytes or a missing value) as str."""
+    if v is None or (isinstance(v, float) and np.isnan(v)):
+        return ""
+    return v.decode() if isinstance(v, bytes) else str(v)
