@@ -4,7 +4,7 @@
 
 A still ocean, 4 aircraft for one 2 h window, 500 targets per realization, on (a) a
 static round Gaussian (sigma 30 km) and (b) a filamentary, multi-lobed density like a
-drifted area (tisearch.search.idealized). The "reported" lawnmower sweeps the box holding the
+drifted area (tisearch.config.idealized). The "reported" lawnmower sweeps the box holding the
 central 90 % of the density on each axis. Prints the mean final success, its standard
 error, and the paired difference against mDSMC with its standard error.
 """
@@ -24,7 +24,7 @@ def main():
     args = ap.parse_args()
     info = backend.init("cpu", "f32")
     from tisearch.search.engine import Simulation
-    from tisearch.search.idealized import static_setup, success
+    from tisearch.config.idealized import static_setup, success
     from tisearch.search.koopman import optimal_detection_gaussian
     from tisearch.search.sensor import sweep_width_detection
 

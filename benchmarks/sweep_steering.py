@@ -3,7 +3,7 @@
     python benchmarks/sweep_steering.py [--realizations 8]
 
 Prints one line per setting: mean final success over realizations and its standard
-error, on the static Gaussian and the filamentary density (tisearch.search.idealized). The
+error, on the static Gaussian and the filamentary density (tisearch.config.idealized). The
 defaults in the scenarios were chosen from this table (see README, "Choices measured").
 The idealised problems step every 20 s, so 20 s is also "update every step".
 """
@@ -25,7 +25,7 @@ def main():
     args = ap.parse_args()
     backend.init("cpu", "f32")
     from tisearch.search.engine import Simulation
-    from tisearch.search.idealized import DSMC, MDSMC, static_setup, success
+    from tisearch.config.idealized import DSMC, MDSMC, static_setup, success
 
     variants = [("mdsmc", "default (domain units, update 20 s, calibrated)", MDSMC)]
     for L in (1000.0, 2000.0, 3000.0, 10000.0, 30000.0, 100000.0):

@@ -30,7 +30,7 @@ def splat_point(cov: ti.template(), r, px, py, w, x0, y0, dx, nx, ny, sigma, sup
     """Deposit total weight w (exposure x m^2) around (px, py) in realization r's grid.
 
     The footprint is normalised by its discrete sum over the cells inside the domain, so
-    the grid integral sum(cov) * dx^2 grows by exactly w (the paper's rescaling where the
+    the grid integral sum(cov) * dx^2 grows by exactly w (eq. 5; the paper's rescaling where the
     support leaves the domain). Returns the weight deposited (0 if the footprint misses
     the domain entirely).
     """
@@ -59,7 +59,7 @@ def splat_point(cov: ti.template(), r, px, py, w, x0, y0, dx, nx, ny, sigma, sup
 
 @ti.func
 def splat_segment(cov: ti.template(), r, ax, ay, bx, by, w, x0, y0, dx, nx, ny, sigma, support) -> float:
-    """Line integral of the footprint along the straight segment a -> b (eq. 2-4).
+    """Line integral of the footprint along the straight segment a -> b: eq. 2 smoothed by eq. 4.
 
     Midpoint quadrature with sub-points at most sigma/2 apart: an aircraft flies
     ~6 km a minute, more than sigma, so splatting only at step ends would leave gaps.

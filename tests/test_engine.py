@@ -13,7 +13,7 @@ def f32():
 
 def _run(realizations, kind="gaussian", strategies=("mdsmc", "dsmc"), **kw):
     from tisearch.search.engine import Simulation
-    from tisearch.search.idealized import static_setup
+    from tisearch.config.idealized import static_setup
 
     st = static_setup(kind, strategies=strategies, realizations=len(realizations), **kw)
     return Simulation(st).run(np.asarray(realizations))
@@ -48,7 +48,7 @@ def test_same_seed_same_numbers_and_batch_invariance(gaussian_runs):
 
 def test_success_rises_only_inside_windows():
     out = _run([0, 1], strategies=("mdsmc", "lawnmower-matched"), days=2, window_h=1.0)
-    from tisearch.search.idealized import static_setup
+    from tisearch.config.idealized import static_setup
 
     wins = static_setup(days=2, window_h=1.0).windows
     for det in out["det_abs"].values():
@@ -106,7 +106,7 @@ def test_per_aircraft_speeds():
     import dataclasses
 
     from tisearch.search.engine import Simulation
-    from tisearch.search.idealized import static_setup
+    from tisearch.config.idealized import static_setup
 
     speeds = (80.0, 120.0)
     st = dataclasses.replace(static_setup(strategies=("mdsmc",), realizations=1, aircraft=2, window_h=0.5),
@@ -125,7 +125,7 @@ def test_matched_lawnmower_plans_on_its_posterior():
     import dataclasses
 
     from tisearch.search.engine import Simulation
-    from tisearch.search.idealized import static_setup, success
+    from tisearch.config.idealized import static_setup, success
 
     res = {}
     for post in (False, True):
@@ -141,7 +141,7 @@ def test_taichi_dct_path_matches_scipy_path():
     import dataclasses
 
     from tisearch.search.engine import Simulation
-    from tisearch.search.idealized import static_setup, success
+    from tisearch.config.idealized import static_setup, success
 
     base = static_setup(strategies=("mdsmc",), realizations=3, grid_cells=128)
     a = success(Simulation(base).run())["mdsmc"]
@@ -155,7 +155,7 @@ def test_device_array_layout_gives_the_same_numbers():
     import dataclasses
 
     from tisearch.search.engine import Simulation
-    from tisearch.search.idealized import static_setup
+    from tisearch.config.idealized import static_setup
 
     base = dataclasses.replace(static_setup(strategies=("mdsmc", "dsmc", "lawnmower-matched"), realizations=2,
                                             grid_cells=64, days=2, window_h=0.5), use_taichi_dct=True)

@@ -20,7 +20,6 @@ from tisearch.search.lawnmower import (
     plan_matched,
     polyline_length,
     position_along,
-    spacing_for_duration,
     split_equal_area,
     track_angle,
 )
@@ -161,20 +160,21 @@ def test_parallel_tracks_rotated_rectangle_and_multipolygon():
         (Polygon([(0, 0), (80e3, -10e3), (120e3, 30e3), (60e3, 70e3), (-10e3, 40e3)]), None),
     ],
 )
-def test_spacing_for_duration_fills_the_flight(poly, angle):
+def test_one_aircraft_spacing_fills_the_flight(poly, angle):
     speed, duration = 100.0, 5.0e5  # 50 000 km of flight: spacing near 100 m
-    s = spacing_for_duration(poly, speed, duration, angle)
+    (path,), s = plan_lawnmower(poly, 1, speed, duration, angle=angle)
     angle = track_angle(poly) if angle is None else angle
     length = polyline_length(join_tracks(parallel_tracks(poly, s, angle)))
+    assert polyline_length(path) == pytest.approx(length, rel=1e-9)
     target = speed * duration
     assert length <= target
     assert length == pytest.approx(target, rel=5e-3)
     assert s == pytest.approx(poly.area / target, rel=0.05)
 
 
-def test_spacing_for_duration_too_short_flight_raises():
+def test_too_short_flight_raises():
     with pytest.raises(ValueError, match="duration_s"):
-        spacing_for_duration(box(0, 0, 10e3, 10e3), 100.0, 10.0, 0.0)
+        plan_lawnmower(box(0, 0, 10e3, 10e3), 1, 100.0, 10.0, angle=0.0)
 
 
 def test_plan_lawnmower_rectangle_balanced_and_within_duration():

@@ -116,7 +116,9 @@ def test_area_p_delayed_searches_cover_the_papers_dates(shipped):
 
 def test_demo_runs_every_strategy_with_a_box_each_day(shipped):
     s = shipped["demo"]
-    assert set(s.search.strategies) == set(sc.STRATEGIES)
+    # the paper's four (mDSMC, DSMC, the two lawnmowers), all registered strategies
+    assert {"mdsmc", "dsmc", "lawnmower-reported", "lawnmower-hull"} <= set(s.search.strategies)
+    assert set(s.search.strategies) <= set(sc.STRATEGIES)
     for day in s.search.days:
         assert len(s.reported_on(day)) >= 1
     assert _area_km2(s.reported_areas[0].polygon) == pytest.approx(120.0 * 120.0, rel=0.01)

@@ -4,8 +4,13 @@ import numpy as np
 import pytest
 
 from tisearch import backend
+from tisearch.config.scenario import default
 
-V = 380 / 3.6
+# the sensor and the fleet as a scenario sets them by default (the schema holds the paper's values)
+V = default("search.speed_kmh") / 3.6  # m/s
+R = default("sensor.radius_m")  # m
+T = default("sensor.detection_time_s")  # s
+SIGMA = default("mdsmc.sigma_m")  # m
 
 
 @pytest.fixture(autouse=True)
@@ -100,18 +105,18 @@ def test_sweep_widths():
         sweep_width_model,
     )
 
-    w = sweep_width_detection(1500.0, V, 2.0)
+    w = sweep_width_detection(R, V, T)
     # closed form: integral of 1 - exp(-2 sqrt(r^2 - d^2) / (v T)) by a fine Riemann sum
-    d = np.linspace(-1500, 1500, 200001)
-    assert abs(w - np.trapezoid(pass_detection_probability(d, 1500.0, V, 2.0), d)) < 0.5
-    assert 2900 < w < 3000  # "a little under 2r"
-    lit = sweep_width_model(literal_rate(1500.0, 2.0), 3000.0, V)
+    d = np.linspace(-R, R, 200001)
+    assert abs(w - np.trapezoid(pass_detection_probability(d, R, V, T), d)) < 0.5
+    assert 0.95 * 2 * R < w < 2 * R  # "a little under 2r"
+    lit = sweep_width_model(literal_rate(R, T), SIGMA, V)
     assert lit > 3.5 * w  # the paper's literal units: the model believes in a ~11 km swath
-    q = calibrated_rate(1500.0, V, 2.0, 3000.0)
-    assert abs(sweep_width_model(q, 3000.0, V) - w) < 1e-3
+    q = calibrated_rate(R, V, T, SIGMA)
+    assert abs(sweep_width_model(q, SIGMA, V) - w) < 1e-3
 
 
-def _splat(segments, grid, rate_dt, sigma=3000.0):
+def _splat(segments, grid, rate_dt, sigma=SIGMA):
     from tisearch.kernels import search as ks
     from tisearch.search.sensor import RBF_SUPPORT
 
@@ -142,20 +147,21 @@ def test_grid_sweep_width_equals_detection_model():
     from tisearch.search.sensor import calibrated_rate, sweep_width_detection
 
     g = Grid(0.0, 0.0, 500.0, 200, 120)
-    q = calibrated_rate(1500.0, V, 2.0, 3000.0)
+    q = calibrated_rate(R, V, T, SIGMA)
     # 100 km pass along x at y = 30 km, split into 1-km segments as the engine lays them
     xs = np.arange(0.0, 100e3, 1000.0)
     segs = [(x, 30e3, x + 1000.0, 30e3) for x in xs]
     cov, _ = _splat(segs, g, q * 1000.0 / V)
     mid = cov[:, 100]  # x = 50 km, far from the ends
     w_grid = float((1 - np.exp(-mid)).sum() * g.dx)
-    assert abs(w_grid - sweep_width_detection(1500.0, V, 2.0)) < 0.02 * 2985
+    w = sweep_width_detection(R, V, T)
+    assert abs(w_grid - w) < 0.02 * w
 
 
 # ----------------------------------------------------------------------------- detection
 
 
-def _detect(targets_xy, seg_a, seg_b, dt, radius=1500.0, T=2.0, thresholds=None, t_targets_end=None):
+def _detect(targets_xy, seg_a, seg_b, dt, radius=R, T=T, thresholds=None, t_targets_end=None):
     from tisearch.kernels import search as ks
 
     t = np.asarray(targets_xy, float)
@@ -173,16 +179,16 @@ def _detect(targets_xy, seg_a, seg_b, dt, radius=1500.0, T=2.0, thresholds=None,
 
 
 def test_straight_pass_exposure_closed_form():
-    d = np.array([0.0, 500.0, 1000.0, 1400.0, 1499.0, 1600.0])
+    d = R * np.array([0.0, 0.3, 0.6, 0.9, 0.999, 1.05])
     targets = np.stack([np.full(d.size, 50e3), d], axis=1)
     L = 100e3
     exp_, _ = _detect(targets, [(0.0, 0.0)], [(L, 0.0)], L / V)
-    chord = 2 * np.sqrt(np.clip(1500.0**2 - d**2, 0, None))
-    assert np.allclose(exp_, chord / (V * 2.0), rtol=1e-9, atol=1e-12)
+    chord = 2 * np.sqrt(np.clip(R**2 - d**2, 0, None))
+    assert np.allclose(exp_, chord / (V * T), rtol=1e-9, atol=1e-12)
     # the detection probability of the pass: 1 - exp(-exposure) against the closed form
     from tisearch.search.sensor import pass_detection_probability
 
-    assert np.allclose(1 - np.exp(-exp_), pass_detection_probability(d, 1500.0, V, 2.0))
+    assert np.allclose(1 - np.exp(-exp_), pass_detection_probability(d, R, V, T))
 
 
 def test_detection_independent_of_step_size():
@@ -206,16 +212,16 @@ def test_detection_independent_of_step_size():
 def test_detection_probability_monte_carlo():
     """Exp(1) thresholds give P = 1 - exp(-t_in / T): the detected fraction at offset d."""
     rng = np.random.default_rng(7)
-    M, d = 20000, 1100.0
+    M, d = 20000, 0.7 * R
     targets = np.stack([np.full(M, 50e3), np.full(M, d)], axis=1)
     thr = rng.exponential(1.0, M)
     _, det = _detect(targets, [(0.0, 0.0)], [(100e3, 0.0)], 100e3 / V, thresholds=thr)
-    p = 1 - np.exp(-2 * np.sqrt(1500.0**2 - d**2) / (V * 2.0))
+    p = 1 - np.exp(-2 * np.sqrt(R**2 - d**2) / (V * T))
     frac = np.mean(det >= 0)
     assert abs(frac - p) < 4 * np.sqrt(p * (1 - p) / M)
     # detection times lie within the time the target is inside the disc
-    t_in0 = (50e3 - np.sqrt(1500.0**2 - d**2)) / V
-    t_in1 = (50e3 + np.sqrt(1500.0**2 - d**2)) / V
+    t_in0 = (50e3 - np.sqrt(R**2 - d**2)) / V
+    t_in1 = (50e3 + np.sqrt(R**2 - d**2)) / V
     hit = det[det >= 0]
     assert hit.min() >= t_in0 - 1e-9 and hit.max() <= t_in1 + 1e-9
 
@@ -225,7 +231,7 @@ def test_moving_target_relative_motion():
     dt = 600.0
     a, b = (0.0, 0.0), (V * dt, 0.0)
     exp_, _ = _detect([(0.0, 1000.0)], [a], [b], dt, t_targets_end=[(V * dt, 1000.0)])
-    assert abs(exp_[0] - dt / 2.0) < 1e-9
+    assert abs(exp_[0] - dt / T) < 1e-9
 
 
 def test_lawnmower_rectangle_detects_analytic_fraction():
@@ -235,7 +241,7 @@ def test_lawnmower_rectangle_detects_analytic_fraction():
     from tisearch.search import lawnmower as lm
     from tisearch.search.sensor import sweep_width_detection
 
-    S = 4000.0
+    S = 2.7 * R  # > 2r: the tracks' swaths do not overlap
     rect = shapely.box(0, 0, 80e3, 40e3)
     tracks = lm.parallel_tracks(rect, S, 0.0)
     rng = np.random.default_rng(11)
@@ -247,7 +253,7 @@ def test_lawnmower_rectangle_detects_analytic_fraction():
     b = np.array([t[1] for t in tracks])
     # all tracks at once as separate agents: the same exposure as flying them in sequence
     _, det = _detect(targets, a, b, 80e3 / V, thresholds=thr)
-    expected = sweep_width_detection(1500.0, V, 2.0) / S
+    expected = sweep_width_detection(R, V, T) / S
     frac = np.mean(det >= 0)
     assert abs(frac - expected) < 4 * np.sqrt(expected * (1 - expected) / M)
 

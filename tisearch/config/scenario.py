@@ -30,6 +30,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from tisearch.errors import InputError
+from tisearch.search.strategies import registry
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -37,7 +38,7 @@ else:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
 SHIPPED = ("demo", "mh370-area-a", "mh370-area-b", "mh370-area-p")
-STRATEGIES = ("mdsmc", "dsmc", "lawnmower-reported", "lawnmower-hull", "lawnmower-matched")
+STRATEGIES = registry.names()  # the built-in strategies (the default); validation reads the registry itself
 METHODS = ("euler", "rk4", "rk45")
 AGENT_STARTS = ("density", "uniform")
 COVERAGE_UNITS = ("calibrated", "literal")
@@ -157,9 +158,18 @@ class _Int(_Kind):
 
 
 class _Choice(_Kind):
-    def __init__(self, options: tuple[str, ...]):
-        self.options = options
-        self.expected = "one of " + ", ".join(repr(o) for o in options)
+    """One of ``options``: a tuple, or a function giving them when a value is checked (the registry)."""
+
+    def __init__(self, options):
+        self._options = options
+
+    @property
+    def options(self) -> tuple[str, ...]:
+        return tuple(self._options() if callable(self._options) else self._options)
+
+    @property
+    def expected(self) -> str:
+        return "one of " + ", ".join(repr(o) for o in self.options)
 
     def coerce(self, v, base_dir=None):
         if not isinstance(v, str) or v not in self.options:
@@ -238,8 +248,12 @@ class _Date(_Kind):
 
 
 class _List(_Kind):
-    def __init__(self, item: _Kind, expected: str):
-        self.item, self.expected = item, expected
+    def __init__(self, item: _Kind, expected):
+        self.item, self._expected = item, expected
+
+    @property
+    def expected(self) -> str:
+        return self._expected() if callable(self._expected) else self._expected
 
     def coerce(self, v, base_dir=None):
         if isinstance(v, np.ndarray):
@@ -379,7 +393,7 @@ def _delays(v):
 
 def _strategy_list(v):
     if not v:
-        return "at least one of " + ", ".join(STRATEGIES)
+        return "at least one of " + ", ".join(registry.names())
     if len(set(v)) != len(v):
         return "each strategy at most once"
     return None
@@ -417,6 +431,20 @@ def setting(default, kind: _Kind, check=None, unit: str = "-", doc: str = "", co
 
 def _specs(cls) -> list:
     return [f for f in fields(cls) if "kind" in f.metadata]
+
+
+def default(key: str):
+    """The schema's default of a dotted key (``"sensor.radius_m"``): the one place defaults live.
+
+    Raises KeyError for an unknown key or a required setting (one without a default).
+    """
+    section, name = key.split(".")
+    if section in STEERING_DEFAULTS and name in STEERING_DEFAULTS[section]:
+        return STEERING_DEFAULTS[section][name]
+    for f in _specs(_SECTIONS[section]):
+        if f.name == name and f.default is not MISSING:
+            return f.default
+    raise KeyError(f"{key}: no such setting with a default")
 
 
 def _fmt_one(v) -> str:
@@ -529,7 +557,7 @@ class SearchConfig(_Section):
     )
     domain_margin_km: float = setting(100.0, _Float(), _non_negative, "km", "search domain margin around p")
     strategies: tuple[str, ...] = setting(
-        STRATEGIES, _List(_Choice(STRATEGIES), "a list of strategies from: " + ", ".join(STRATEGIES)),
+        STRATEGIES, _List(_Choice(registry.names), lambda: "a list of strategies from: " + ", ".join(registry.names())),
         _strategy_list, "-", "search strategies compared",
     )
     agent_start: str = setting(

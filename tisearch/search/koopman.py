@@ -77,11 +77,6 @@ class KoopmanBalance:
         return np.maximum(out, 0.0)
 
 
-def koopman_alpha(lnp, cell_area: float, effort) -> np.ndarray:
-    """Eq. 8: alpha with sum(max(ln p - alpha, 0)) * dA = effort, for p > 0 cells. See :class:`KoopmanBalance`."""
-    return KoopmanBalance(lnp, cell_area).alpha(effort)
-
-
 def optimal_detection_gaussian(effort: float, sigma_m: float) -> float:
     """Closed form of Koopman's optimal POD for a circular normal density of st. dev. sigma.
 

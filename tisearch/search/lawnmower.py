@@ -40,7 +40,6 @@ __all__ = [
     "parallel_tracks",
     "join_tracks",
     "polyline_length",
-    "spacing_for_duration",
     "plan_lawnmower",
     "matched_region",
     "plan_matched",
@@ -483,45 +482,6 @@ def _smallest_fitting_spacing(length_of, target: float, guess: float, extent: fl
         else:
             hi = mid
     return hi
-
-
-def spacing_for_duration(region, speed_ms, duration_s, angle=None) -> float:
-    """Track spacing whose planned path (tracks + transit legs) takes duration_s at speed_ms.
-
-    Solved by bisection on the length of the actually planned path, so turns and legs between
-    fragments are included. The path length is a step function of the spacing (whole tracks),
-    so it matches speed * duration from below to within about one track length plus one
-    spacing; the spacing returned is the smallest for which the path still fits.
-
-    Parameters
-    ----------
-    region : shapely Polygon or MultiPolygon
-        Region to sweep (m).
-    speed_ms : float
-        Aircraft speed (m/s), > 0.
-    duration_s : float
-        Time on station (s), > 0.
-    angle : float or None
-        Track direction (rad); None: `track_angle(region)`.
-
-    Returns
-    -------
-    float
-        Spacing (m).
-    """
-    where = "spacing_for_duration"
-    geom = _as_polygonal(region, where, "region")
-    speed = _check_positive(speed_ms, where, "speed_ms")
-    duration = _check_positive(duration_s, where, "duration_s")
-    angle = track_angle(geom) if angle is None else _check_angle(angle, where)
-    tf = _to_track_frame(geom, angle)
-    parts_tf = _polygon_parts(tf)
-    target = speed * duration
-    b = tf.bounds
-    extent = max(b[2] - b[0], b[3] - b[1])
-    return _smallest_fitting_spacing(
-        lambda s: _path_length_tf(parts_tf, s), target, geom.area / target, extent, where
-    )
 
 
 def plan_lawnmower(polygon, n_agents, speed_ms, duration_s, spacing_m=0.0, angle=None):

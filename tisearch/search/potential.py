@@ -1,6 +1,7 @@
-"""The Sobolev-norm potential (paper eq. 10 and the potential u of section 4).
+"""The Sobolev-norm potential: the steering minimises the norm Phi = ||s|| of the mismatch (paper
+eq. 10), the series Phi = sum_k Lambda_k s_k of eq. 12, by flying along grad u.
 
-u = sum_k Lambda_k s_k f_k with Lambda_k = (1 + |k|^2)^beta, f_k the cosine basis of the
+u = sum_k Lambda_k s_k f_k with Lambda_k = (1 + |k|^2)^beta (eq. 12), f_k the cosine basis of the
 rectangle (Neumann modes), s_k the coefficients of the mismatch s. On a grid of cell
 centres the cosine basis is exactly the orthonormal DCT-II, so u is a DCT, a scaling
 and an inverse DCT.
@@ -20,7 +21,7 @@ import scipy.fft
 
 def sobolev_weights(ny: int, nx: int, width_m: float, height_m: float, beta: float, length_m: float = 0.0,
                     dtype=np.float64) -> np.ndarray:
-    """Lambda_k = (1 + |k|^2)^beta on the (ny, nx) DCT index grid (eq. 10)."""
+    """Lambda_k = (1 + |k|^2)^beta (eq. 12) on the (ny, nx) DCT index grid; beta < 0 (dimensionless)."""
     ky = np.arange(ny, dtype=np.float64)[:, None]
     kx = np.arange(nx, dtype=np.float64)[None, :]
     if length_m > 0:
@@ -64,7 +65,8 @@ class SobolevPotential:
 
 def sobolev_potential(s: np.ndarray, weights: np.ndarray, out: np.ndarray | None = None,
                       workers: int = 1) -> np.ndarray:
-    """u = sum_k Lambda_k s_k f_k via scipy.fft (orthonormal DCT-II / DCT-III over the last two axes)."""
+    """u = sum_k Lambda_k s_k f_k, the cosine series of eq. 12, via scipy.fft (orthonormal DCT-II / DCT-III
+    over the last two axes); ``s`` and ``u`` have the mismatch's units."""
     axes = (-2, -1)
     coef = scipy.fft.dctn(s, type=2, norm="ortho", axes=axes, workers=workers)
     coef *= weights
