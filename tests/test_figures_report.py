@@ -1,8 +1,10 @@
 """Summary statistics, report.md and the static figures, on tiny hand-made results Datasets.
 
 Figures are checked where they could be wrong: pixels of the saved PNG at data positions mapped
-through the axes' transData (a found target's green cross, a success line's final mean, the
-density's peak and its empty corner), and the numbers the delayed-start bars carry.
+through the axes' transData (a found target's hollow green ring, a track drawn over it, a success
+line's final mean, the density's peak and its empty corner), the squeezed nights of the success
+axis, the kernel density's bandwidth against a convolution's exact variance, and the numbers the
+delayed-start bars carry.
 """
 
 from __future__ import annotations
@@ -14,7 +16,7 @@ import pytest
 import xarray as xr
 
 from tisearch.errors import InputError
-from tisearch.outputs import figures, report
+from tisearch.outputs import figures, report, style
 
 T0 = np.datetime64("2014-03-28T00:00:00", "ns")
 H = np.timedelta64(3600, "s")
@@ -140,6 +142,11 @@ def any_green(px) -> bool:
     return bool(np.any((px[:, 1] > 150) & (px[:, 0] < 100) & (px[:, 2] < 100)))
 
 
+def ring_at(img, rc, reach=5) -> bool:
+    """A hollow green marker centred on rc: green around it, none on its centre pixel."""
+    return any_green(patch(img, rc, reach)) and not any_green(patch(img, rc, 0))
+
+
 def any_near(px, rgb, tol=35) -> bool:
     return bool(np.any(np.all(np.abs(px - np.asarray(rgb, float)) < tol, axis=1)))
 
@@ -258,7 +265,7 @@ def test_report_delay_effect(tmp_path, fracs, rises):
 # --- figures ------------------------------------------------------------------------------------
 
 
-def test_plot_paths_crosses_found_target_at_its_detection_time_position(tmp_path):
+def test_plot_paths_rings_found_target_at_its_detection_time_position(tmp_path):
     ds = make_ds(np.full((2, 2), 0.5), strategies=("mdsmc", "dsmc"))
     png = figures.plot_paths(ds, tmp_path / "paths.png", realization=0)
     img = mpimg.imread(png)
@@ -268,16 +275,19 @@ def test_plot_paths_crosses_found_target_at_its_detection_time_position(tmp_path
     at_detect = target0(DETECT) / 1e3
     at_before, at_after = target0(TARGET_T[1]) / 1e3, target0(TARGET_T[2]) / 1e3  # the samples around it
     assert img.shape[0] == round(fig.bbox.height)
-    assert any_green(patch(img, pixel_of(fig, ax_m, at_detect)))
-    assert not any_green(patch(img, pixel_of(fig, ax_m, at_before)))  # interpolated, not a stored sample
-    assert not any_green(patch(img, pixel_of(fig, ax_m, at_after)))  # (nor the end position)
-    assert not any_green(patch(img, pixel_of(fig, ax_d, at_detect)))  # dsmc did not find it
-    # Target 1 was found on day 1 (at 15:00 of that day): a cross at its fixed position.
-    assert any_green(patch(img, pixel_of(fig, ax_m, (-35.0, 50.0))))
-    # Only day 1: target 0 (found on day 0) is gone; target 1's cross stays.
+    assert ring_at(img, pixel_of(fig, ax_m, at_detect))
+    assert not any_green(patch(img, pixel_of(fig, ax_m, at_before), 4))  # interpolated, not a stored sample
+    assert not any_green(patch(img, pixel_of(fig, ax_m, at_after), 4))  # (nor the end position)
+    assert not any_green(patch(img, pixel_of(fig, ax_d, at_detect), 4))  # dsmc did not find it
+    # Target 1 was found on day 1 (at 15:00 of that day): a ring at its fixed position.
+    assert ring_at(img, pixel_of(fig, ax_m, (-35.0, 50.0)))
+    # Only day 1: target 0 (found on day 0) is gone; target 1's ring stays.
     img1 = mpimg.imread(figures.plot_paths(ds, tmp_path / "paths1.png", realization=0, day=1))
-    assert not any_green(patch(img1, pixel_of(fig, ax_m, at_detect)))
-    assert any_green(patch(img1, pixel_of(fig, ax_m, (-35.0, 50.0))))
+    assert not any_green(patch(img1, pixel_of(fig, ax_m, at_detect), 4))
+    assert ring_at(img1, pixel_of(fig, ax_m, (-35.0, 50.0)))
+    # The key fills the empty fourth... (two panels: none empty) -- with three strategies, a 1 x 3
+    # grid, no slot either; the key then sits below the panels as a figure legend.
+    assert fig.legends and "target found" in [t.get_text() for t in fig.legends[0].get_texts()]
     with pytest.raises(InputError, match="realization"):
         figures.plot_paths(ds, tmp_path / "bad.png", realization=7)
 
@@ -330,15 +340,18 @@ def test_plot_delayed_bars_are_daily_gains_and_x_is_days_since_start(tmp_path):
         figures.plot_delayed(delayed, tmp_path / "bad.png", strategy="dsmc")
 
 
-def test_histogram_common_bins_and_make_all(tmp_path):
+def test_histogram_one_row_per_strategy_on_common_bins_and_make_all(tmp_path):
     ds = make_ds(FINALS)
     fig = figures._histogram_figure(ds)
-    bars = fig.axes[0].patches
-    per = len(bars) // 3
-    for s in range(3):
-        mine = bars[s * per:(s + 1) * per]
-        assert sum(p.get_height() for p in mine) == FINALS.shape[1]
-        assert [p.get_x() for p in mine] == pytest.approx([p.get_x() for p in bars[:per]])
+    rows = fig.axes[:3]
+    for s, ax in enumerate(rows):
+        bars = ax.patches
+        assert sum(p.get_height() for p in bars) == FINALS.shape[1]  # every realization, once
+        assert [p.get_x() for p in bars] == pytest.approx([p.get_x() for p in rows[0].patches])
+        assert all(p.get_facecolor()[:3] == pytest.approx(
+            tuple(int(style.colour(ds.strategy.values[s]).lstrip("#")[i:i + 2], 16) / 255 for i in (0, 2, 4)))
+            for p in bars)
+    assert rows[0].get_shared_x_axes().joined(rows[0], rows[2])
     paths = figures.make_all(ds, tmp_path / "figs")
     assert [p.name for p in paths] == ["density_day0.png", "paths.png", "success.png", "histogram.png"]
     h, w = mpimg.imread(paths[2]).shape[:2]
@@ -371,7 +384,7 @@ def test_effort_poc():
     from tisearch.search.sensor import sweep_width_detection
 
     w = sweep_width_detection(1500.0, 380 / 3.6, 2.0)
-    z = 10 * 380e3 * w  # m2
+    z = 10 * 380e3 * w  # m2: what tisearch run stores as the window's effort
     dx = 5000.0
     n_dense = int(z / dx**2)  # dense cells one day's effort covers
     p = np.zeros((1, 40, 40))
@@ -379,9 +392,98 @@ def test_effort_poc():
     p[0].flat[: n_dense // 2] = 3.0  # high level on the first half of the covered cells
     t0 = np.datetime64("2014-03-10T14:00", "ns")
     ds = xr.Dataset({"density_day": (("day", "y", "x"), p), "window_end": (("day",), [t0 + np.timedelta64(1, "h")]),
-                     "aircraft": (("day",), [10])},
+                     "aircraft": (("day",), [10]), "effort": (("day",), [z])},
                     coords={"day": [t0], "x": np.arange(40) * dx, "y": np.arange(40) * dx},
                     attrs={"dx_m": dx, "speed_kmh": 380.0, "sensor_radius_m": 1500.0, "detection_time_s": 2.0})
     h = n_dense // 2
     expected = (3.0 * h + 1.0 * (n_dense - h)) / (3.0 * h + 1.0 * (2 * n_dense - h))
     assert effort_poc(ds) == pytest.approx(expected)
+
+
+def test_effort_is_stored_by_build_dataset():
+    """results.nc's effort: sweep width x (sum of the day's aircraft speeds) x window length."""
+    from types import SimpleNamespace
+
+    from tisearch.outputs.results import _effort_m2
+
+    wins = [SimpleNamespace(aircraft=3, start_s=0.0, end_s=3600.0), SimpleNamespace(aircraft=2, start_s=9e4,
+                                                                                    end_s=9e4 + 7200.0)]
+    setup = SimpleNamespace(windows=wins, speed_ms=100.0, aircraft_speeds_ms=None)
+    np.testing.assert_allclose(_effort_m2(setup, 3000.0), [3000.0 * 300.0 * 3600, 3000.0 * 200.0 * 7200])
+    setup = SimpleNamespace(windows=wins, speed_ms=100.0, aircraft_speeds_ms=(100.0, 50.0, 150.0))
+    np.testing.assert_allclose(_effort_m2(setup, 3000.0), [3000.0 * 300.0 * 3600, 3000.0 * 150.0 * 7200])
+    assert np.isnan(_effort_m2(setup, None)).all()
+
+
+def test_success_axis_squeezes_nights_and_labels_dates():
+    ds = make_ds(np.full((1, 2), 0.5), strategies=("mdsmc",))
+    fig = figures._success_figure(ds)
+    fig.canvas.draw()
+    ax = fig.axes[0]
+
+    def px(t):
+        return ax.transData.transform((mdates.date2num(t), 0.0))[0]
+
+    window = px(ENDS[0]) - px(DAYS[0])  # 3 h of search
+    night = px(DAYS[1]) - px(ENDS[0])  # 21 h of night
+    assert night < 0.2 * window  # the night takes a sliver, the windows the width
+    assert px(DAYS[0] + H) - px(DAYS[0]) == pytest.approx(px(DAYS[1] + H) - px(DAYS[1]), rel=1e-3)
+    labels = [t.get_text() for t in ax.get_xticklabels()]
+    assert labels[:2] == ["28 Mar\n14:00", "29 Mar\n14:00"]
+
+
+def test_kde_bandwidth_follows_scotts_rule_and_adds_its_variance():
+    """Gaussian smoothing adds h^2 to a cloud's variance along each axis, keeps its mass, and h
+    shrinks as n^(-1/6) with the tracer count."""
+    dx = 1000.0
+    p = np.zeros((201, 201))
+    yy, xx = np.indices(p.shape)
+    sigma = 10.0  # cells
+    p[:] = np.exp(-((xx - 100) ** 2 + (yy - 100) ** 2) / (2 * sigma**2))
+    p /= p.sum() * dx * dx
+    est, h = figures.kde_density(p, dx, 4096)
+    assert h == pytest.approx(4096 ** (-1 / 6) * sigma * dx, rel=1e-3)
+    w = est / est.sum()
+    var_x = (w * (xx - 100) ** 2).sum() * dx**2
+    assert var_x == pytest.approx((sigma * dx) ** 2 + h**2, rel=0.01)
+    assert est.sum() * dx * dx == pytest.approx(1.0, abs=1e-6)
+    _, h2 = figures.kde_density(p, dx, 4096 * 64)
+    assert h2 == pytest.approx(h / 2, rel=1e-6)
+
+
+def test_drift_density_png_is_the_kde_and_time_stamped(tmp_path):
+    x = (np.arange(80) - 39.5) * 500.0
+    rng = np.random.default_rng(3)
+    pts = rng.normal(0.0, 5000.0, size=(2000, 2))
+    hist, _, _ = np.histogram2d(pts[:, 1], pts[:, 0], bins=[np.append(x - 250, x[-1] + 250)] * 2)
+    ds = xr.Dataset({"density": (("time", "y", "x"), (hist / (2000 * 500.0**2))[None])},
+                    coords={"time": [np.datetime64("2014-03-10T14:00", "ns")], "x": x, "y": x},
+                    attrs={"tracers": 2000, "tracers_adrift": 2000, "title": "drifted density of t",
+                           "crs_proj4": "+proj=laea +lat_0=-30 +lon_0=98 +x_0=0 +y_0=0 +R=6371007.181 +units=m",
+                           "splash_polygon": "POLYGON ((-1000 -1000, 1000 -1000, 1000 1000, -1000 -1000))"})
+    png = figures.plot_drift_density(ds, tmp_path / "density.png")
+    img = mpimg.imread(png)
+    assert img.shape[2] >= 3
+    est, h = figures.kde_density(hist / (2000 * 500.0**2), 500.0, 2000)
+    assert h == pytest.approx(2000 ** (-1 / 6) * 5000.0, rel=0.08)
+    # the noisy histogram (cells of 0-4 tracers) becomes smooth: neighbouring cells differ little
+    core = est[30:50, 30:50]
+    assert np.abs(np.diff(core, axis=1)).max() < 0.1 * core.max()
+
+
+def test_paths_tracks_over_targets_and_key_in_the_empty_slot():
+    names = ("mdsmc", "dsmc", "lawnmower-reported", "lawnmower-hull", "lawnmower-matched")
+    ds = make_ds(np.full((5, 2), 0.5), strategies=names)
+    fig = figures._paths_figure(ds, 0, None)
+    ax = fig.axes[0]
+    tracks = [ln for ln in ax.lines if ln.get_color() == style.colour("mdsmc")]
+    rings = [ln for ln in ax.lines if ln.get_marker() == "o" and ln.get_markerfacecolor() == "none"]
+    assert tracks and rings and min(t.get_zorder() for t in tracks) > max(r.get_zorder() for r in rings)
+    key = fig.axes[5]  # the sixth slot of the 2 x 3 grid
+    assert key.get_visible() and key.get_legend() is not None
+    assert key.get_legend().get_title().get_text() == "key"
+    texts = [t.get_text() for t in key.get_legend().get_texts()]
+    assert "target found" in texts and any(style.label("dsmc") in t for t in texts)
+    # panels zoomed to what they show: the map box is far smaller than the grid
+    x0, x1 = ax.get_xlim()
+    assert x1 - x0 < (X[-1] - X[0] + DX) / 1e3

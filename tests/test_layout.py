@@ -27,7 +27,6 @@ FORBIDDEN = {
 ALLOWED = {
     ("ocean", "outputs.atomic"),          # the synthetic ocean is written atomically
     ("outputs", "search.strategies"),     # names, labels and colours of the strategies
-    ("outputs", "search.sensor"),         # TODO(issue 11): the report recomputes a sweep width; store it instead
 }
 
 

@@ -4,10 +4,14 @@ Every figure is built on a bare :class:`matplotlib.figure.Figure` with the Agg c
 through ``pyplot``: no window is opened, no global figure list keeps it alive, and the figure is
 released as soon as it has been saved. Each public function writes one PNG and returns its path.
 
-Maps are drawn in the search plane, in kilometres (the results store metres), with a labelled
-lon/lat graticule from the file's ``lon``/``lat`` auxiliary coordinates. Densities are shown in
-km^-2 on a log scale spanning :data:`LOG_DECADES` decades below the maximum; cells below that
-(zeros included) are left transparent.
+Maps are drawn in the search plane, in kilometres (the results store metres), zoomed to where
+the density and the aircraft are, with the shared lon/lat graticule ("98°E", "30°S";
+:mod:`tisearch.outputs.style`). Densities are shown in km^-2 on a log scale spanning
+:data:`LOG_DECADES` decades below the maximum; cells below that (zeros included) are left
+transparent. Strategy colours come from the strategy table. Aircraft tracks are drawn above the
+targets; found targets are small hollow rings, so a panel where most are found still shows the
+tracks. Time axes carry dates; success.png squeezes the nights between search windows.
+Every PNG is written atomically.
 """
 
 from __future__ import annotations
@@ -20,35 +24,29 @@ import shapely
 import shapely.wkt
 import xarray as xr
 from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.colors import LogNorm
+from matplotlib.colors import LogNorm, Normalize
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
-from matplotlib.ticker import MaxNLocator
+from matplotlib.ticker import FixedLocator, MaxNLocator
 
 from tisearch.errors import InputError
+from tisearch.outputs import style
+from tisearch.outputs.atomic import atomic_output
 from tisearch.outputs.report import order_delays, window_success
+from tisearch.outputs.results import ns as _ns
+from tisearch.outputs.results import source as _source
+from tisearch.outputs.results import text as _str
 
-# The same strategy colours as the videos (tisearch.outputs.render, there in BGR), so a reader can match them.
-STRATEGY_COLOURS = {
-    "mdsmc": "#eb4646",
-    "dsmc": "#ff9628",
-    "lawnmower-reported": "#3c96eb",
-    "lawnmower-hull": "#c864d2",
-    "lawnmower-matched": "#3cbe96",
-}
-_SPARE_COLOURS = ["#7f7f7f", "#8c564b", "#17becf", "#bcbd22"]
-# Pure green: no strategy colour, density colour map or grey overlay comes near it, so a found
-# target is unambiguous (tests look for these pixels).
-FOUND_COLOUR = "#00d000"
-UNFOUND_COLOUR = "0.45"
-SPLASH_COLOUR = "#8b2be2"
-REPORTED_COLOUR = "0.55"
-HULL_COLOUR = "0.15"
+FOUND_COLOUR = style.FOUND
+UNFOUND_COLOUR = style.ADRIFT
+SPLASH_COLOUR = style.SPLASH
+REPORTED_COLOUR = style.REPORTED
+HULL_COLOUR = style.HULL
 WINDOW_SHADE = "0.92"
+NIGHT_SHADE = "0.80"
 LOG_DECADES = 4.0
 DPI = 100
-_NICE_DEGREES = [0.01, 0.02, 0.05, 0.1, 0.2, 0.25, 0.5, 1.0, 2.0, 2.5, 5.0, 10.0, 15.0, 20.0, 30.0]
 _DAY_NS = 86400 * 10**9
 
 
@@ -216,8 +214,8 @@ def _density_figure(ds: xr.Dataset, day: int, title: str | None) -> Figure:
     hull = _str(ds["hull_polygon"].values[d]) if "hull_polygon" in ds else ""
     if _draw_wkt(ax, hull, edge=HULL_COLOUR, ls="--", lw=1.2):
         handles.append(Line2D([], [], color=HULL_COLOUR, ls="--", lw=1.2, label="convex hull of the density"))
+    _map_axes(ax, ds, _map_box(ds))
     _graticule(ax, ds)
-    _map_axes(ax, ds)
     if handles:
         ax.legend(handles=handles, loc="upper right", fontsize=8, framealpha=0.85)
     if title is None:
@@ -249,11 +247,17 @@ def _paths_figure(ds: xr.Dataset, realization: int, day: int | None) -> Figure:
         t_end = t_hi
         when = f"search day {d + 1}"
         success_end = np.stack([window_success(ds, s)[r, d] for s in strategies])
-    nrows, ncols = _panel_grid(len(strategies))
-    fig = Figure(figsize=(4.6 * ncols, 4.1 * nrows + 0.4), dpi=DPI, layout="constrained")
+    n = len(strategies)
+    nrows, ncols = _panel_grid(n)
+    key_slot = nrows * ncols > n
+    box = _map_box(ds)
+    panel_w = 4.6
+    panel_h = float(np.clip(panel_w * (box[3] - box[1]) / (box[2] - box[0]), 2.4, 6.5))
+    height = round(((panel_h + 0.5) * nrows + 0.4 + (0.0 if key_slot else 0.5)) * DPI) / DPI  # whole pixels
+    fig = Figure(figsize=(panel_w * ncols, height), dpi=DPI, layout="constrained")
     FigureCanvasAgg(fig)
     axes = fig.subplots(nrows, ncols, squeeze=False).ravel()
-    for ax in axes[len(strategies):]:
+    for ax in axes[n:]:
         ax.set_visible(False)
     p0 = np.asarray(ds["density_day"].values[0], np.float64) if "density_day" in ds else None
     norm = _log_norm(p0) if p0 is not None else None
@@ -263,28 +267,45 @@ def _paths_figure(ds: xr.Dataset, realization: int, day: int | None) -> Figure:
         if p0 is not None:
             _draw_density(ax, ds, p0, norm, cmap="Blues", alpha=0.4)
         _draw_strategy_area(ax, ds, name, day)
-        colour = _colour(name, si)
-        ax_x = np.asarray(ds["agent_x"].values[si, r], np.float64)[in_span] / 1e3
-        ax_y = np.asarray(ds["agent_y"].values[si, r], np.float64)[in_span] / 1e3
-        # NaN rows (no flight) break each line, so nights and idle aircraft leave no connecting stroke.
-        for a in range(ax_x.shape[1]):
-            ax.plot(ax_x[:, a], ax_y[:, a], color=colour, lw=0.7, alpha=0.9, zorder=3)
+        colour = style.colour(name)
         if targets is not None and t_end is not None:
             tt_ns, tx, ty = targets
             det = _ns(ds["detection_time"].values[si, r])
             detected = det != np.iinfo(np.int64).min  # NaT
-            # Crosses: found within the shown span; dots: still adrift at its end (found earlier: neither).
+            # Rings: found within the shown span; dots: still adrift at its end (found earlier: neither).
             found = detected & (det >= t_lo) & (det <= t_hi)
             missed = ~(detected & (det <= t_hi))
             fx, fy = _interp_positions(tt_ns, tx, ty, det, found)
             ux, uy = _interp_positions(tt_ns, tx, ty, np.full(det.shape, t_end), missed)
-            ax.plot(ux / 1e3, uy / 1e3, ls="none", marker="o", ms=2.0, color=UNFOUND_COLOUR, zorder=4)
-            ax.plot(fx / 1e3, fy / 1e3, ls="none", marker="x", ms=7.0, mew=2.0, color=FOUND_COLOUR, zorder=5)
+            ax.plot(ux / 1e3, uy / 1e3, ls="none", marker="o", ms=1.6, mew=0, color=UNFOUND_COLOUR, zorder=3)
+            ax.plot(fx / 1e3, fy / 1e3, ls="none", marker="o", ms=4.0, mew=0.8, mfc="none", mec=FOUND_COLOUR,
+                    zorder=3.5)
+        ax_x = np.asarray(ds["agent_x"].values[si, r], np.float64)[in_span] / 1e3
+        ax_y = np.asarray(ds["agent_y"].values[si, r], np.float64)[in_span] / 1e3
+        # Above the targets. NaN rows (no flight) break each line, so nights and idle aircraft leave
+        # no connecting stroke.
+        for a in range(ax_x.shape[1]):
+            ax.plot(ax_x[:, a], ax_y[:, a], color=colour, lw=0.9, alpha=0.95, zorder=4)
+        _map_axes(ax, ds, box)
         _graticule(ax, ds, fontsize=6)
-        _map_axes(ax, ds)
-        ax.set_title(f"{name}: success {100.0 * success_end[si]:.1f} %", fontsize=10)
+        ax.set_title(f"{style.label(name)}: success {100.0 * success_end[si]:.1f} %", fontsize=10, color=colour)
+    handles = [Line2D([], [], color=style.colour(s), lw=1.5, label=f"aircraft tracks, {style.label(s)}")
+               for s in strategies]
+    handles += [Line2D([], [], ls="none", marker="o", ms=5, mew=1.0, mfc="none", mec=FOUND_COLOUR,
+                       label="target found"),
+                Line2D([], [], ls="none", marker="o", ms=3, mew=0, color=UNFOUND_COLOUR,
+                       label="target still adrift at the end"),
+                Line2D([], [], color=REPORTED_COLOUR, ls="--", lw=0.8, label="area a lawnmower was given"),
+                Patch(facecolor="#6baed6", alpha=0.6, label="target density, first search day (log)")]
+    if key_slot:
+        key = axes[n]
+        key.set_visible(True)
+        key.axis("off")
+        key.legend(handles=handles, loc="center", fontsize=8, title="key", frameon=False)
+    else:
+        fig.legend(handles=handles, loc="outside lower center", ncol=min(4, len(handles)), fontsize=7)
     note = "" if targets is not None else " (targets not stored for this realization)"
-    fig.suptitle(f"{ds.attrs.get('scenario', 'tisearch')}: agent paths, realization {realization}, "
+    fig.suptitle(f"{ds.attrs.get('scenario', 'tisearch')}: aircraft tracks, realization {realization}, "
                  f"{when}{note}", fontsize=11)
     return fig
 
@@ -296,27 +317,30 @@ def _success_figure(ds: xr.Dataset) -> Figure:
     FigureCanvasAgg(fig)
     ax = fig.add_subplot()
     time = np.asarray(ds["time"].values).astype("datetime64[ns]")
-    _shade_windows(ax, ds)
+    _squeeze_nights(ax, ds, time)
     top = 0.0
     for si, name in enumerate(str(s) for s in ds["strategy"].values):
         s = 100.0 * np.asarray(ds["success"].values[si], np.float64)
         lo, hi = np.percentile(s, [5.0, 95.0], axis=0)
-        c = _colour(name, si)
+        c = style.colour(name)
         ax.fill_between(time, lo, hi, color=c, alpha=0.18, lw=0, zorder=2)
-        ax.plot(time, s.mean(axis=0), color=c, lw=2.0, label=name, zorder=3)
+        ax.plot(time, s.mean(axis=0), color=c, lw=2.0, label=style.label(name), zorder=3)
         top = max(top, float(hi.max()))
     ax.set_xlim(time[0], time[-1])
     ax.set_ylim(0.0, min(100.0, top + 5.0))
-    _date_axis(ax)
     ax.set_ylabel("success (% of targets detected)")
     ax.set_title(f"{ds.attrs.get('scenario', 'tisearch')}: success rate, mean over "
-                 f"{ds.sizes['realization']} realizations (band: 5-95 %); search windows shaded", fontsize=10)
-    ax.legend(loc="upper left", fontsize=8)
-    ax.grid(alpha=0.3)
+                 f"{ds.sizes['realization']} realizations (band: 5-95 %)", fontsize=10)
+    handles, _ = ax.get_legend_handles_labels()
+    handles += [Patch(color=WINDOW_SHADE, label="search window"),
+                Patch(facecolor="white", edgecolor=NIGHT_SHADE, hatch="///", label="night, squeezed")]
+    ax.legend(handles=handles, loc="upper left", fontsize=8)
+    ax.grid(alpha=0.3, axis="y")
     return fig
 
 
 def _histogram_figure(ds: xr.Dataset) -> Figure:
+    """One row per strategy on a shared axis, so overlapping distributions stay readable."""
     src = _source(ds)
     _require(ds, ("strategy", "success"), src)
     final = 100.0 * np.asarray(ds["success"].values[:, :, -1], np.float64)
@@ -325,19 +349,23 @@ def _histogram_figure(ds: xr.Dataset) -> Figure:
         lo, hi = lo - 1.0, hi + 1.0
     pad = 0.02 * (hi - lo)
     bins = np.linspace(lo - pad, hi + pad, 26)
-    fig = Figure(figsize=(7.5, 4.6), dpi=DPI, layout="constrained")
+    names = [str(s) for s in ds["strategy"].values]
+    fig = Figure(figsize=(7.5, 1.0 + 0.95 * len(names)), dpi=DPI, layout="constrained")
     FigureCanvasAgg(fig)
-    ax = fig.add_subplot()
-    for si, name in enumerate(str(s) for s in ds["strategy"].values):
-        c = _colour(name, si)
-        ax.hist(final[si], bins=bins, color=c, alpha=0.5, label=f"{name} (mean {final[si].mean():.1f} %)")
-        ax.axvline(final[si].mean(), color=c, lw=1.2, ls="--")
-    ax.set_xlabel("final success (% of targets detected)")
-    ax.set_ylabel("realizations")
-    ax.yaxis.set_major_locator(MaxNLocator(integer=True))
-    ax.set_title(f"{ds.attrs.get('scenario', 'tisearch')}: final success over {final.shape[1]} realizations",
+    axes = fig.subplots(len(names), 1, sharex=True, squeeze=False)[:, 0]
+    for si, (ax, name) in enumerate(zip(axes, names, strict=True)):
+        c = style.colour(name)
+        ax.hist(final[si], bins=bins, color=c, alpha=0.85, edgecolor="white", linewidth=0.5)
+        ax.axvline(final[si].mean(), color="0.2", lw=1.0, ls="--")
+        ax.text(0.01, 0.92, f"{style.label(name)}: mean {final[si].mean():.1f} %", transform=ax.transAxes,
+                ha="left", va="top", fontsize=8, color=c, fontweight="bold")
+        ax.yaxis.set_major_locator(MaxNLocator(integer=True, nbins=3))
+        ax.tick_params(labelsize=7)
+        ax.grid(alpha=0.3, axis="x")
+    axes[-1].set_xlabel("final success (% of targets detected); dashed: the mean")
+    fig.supylabel("realizations", fontsize=9)
+    fig.suptitle(f"{ds.attrs.get('scenario', 'tisearch')}: final success over {final.shape[1]} realizations",
                  fontsize=10)
-    ax.legend(fontsize=8)
     return fig
 
 
@@ -386,20 +414,110 @@ def _delayed_figure(results: dict[str, xr.Dataset], strategy: str) -> Figure:
     return fig
 
 
+# --- the drift analyst's density map ---------------------------------------------------------
+
+
+def kde_density(p: np.ndarray, dx_m: float, n_tracers: int) -> tuple[np.ndarray, float]:
+    """A kernel density estimate from a histogram density at a bandwidth suited to the tracer count.
+
+    With n tracers in cells much smaller than their spacing, a histogram is mostly noise (cells of
+    0-3 tracers). Scott's rule for two dimensions gives the bandwidth
+    h = n^(-1/6) sqrt((var_x + var_y) / 2) (the variances of the tracer cloud); the histogram is
+    convolved with a Gaussian of that width (a binned KDE; mass that spreads past the grid's edge
+    is lost, as for any estimate drawn on a finite map).
+
+    Parameters
+    ----------
+    p : numpy.ndarray, shape (ny, nx)
+        Density on square cells (m-2), as in density.nc.
+    dx_m : float
+        Cell size (m).
+    n_tracers : int
+        How many tracers made it (the effective sample size).
+
+    Returns
+    -------
+    (numpy.ndarray, float)
+        The estimate (m-2, same grid) and the bandwidth h (m).
+    """
+    from scipy.ndimage import gaussian_filter
+
+    p = np.where(np.isfinite(p), np.asarray(p, np.float64), 0.0)
+    mass = p.sum()
+    if mass <= 0 or n_tracers < 2:
+        return p, 0.0
+    yy, xx = np.indices(p.shape, dtype=np.float64)
+    w = p / mass
+    mx, my = (w * xx).sum(), (w * yy).sum()
+    var = 0.5 * ((w * (xx - mx) ** 2).sum() + (w * (yy - my) ** 2).sum()) * dx_m**2
+    h = float(n_tracers ** (-1.0 / 6.0) * np.sqrt(var))
+    if h < 0.5 * dx_m:  # the cells are coarse enough already
+        return p, h
+    return gaussian_filter(p, sigma=h / dx_m, mode="constant", truncate=4.0), h
+
+
+def plot_drift_density(ds: xr.Dataset, path) -> Path:
+    """density.png of ``tisearch drift SCENARIO``: the drifted density, as a KDE, with the splash area.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A density.nc Dataset (``density`` on ``y``, ``x``, optionally with a length-1 ``time``;
+        attributes ``tracers_adrift`` or ``tracers``, ``splash_polygon``, ``crs_proj4``, ``title``).
+    path : str or Path
+        PNG to write.
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
+    src = _source(ds)
+    _require(ds, ("density", "x", "y"), src)
+    da = ds["density"]
+    if "time" in da.dims:
+        da = da.isel(time=0)
+    x = np.asarray(ds["x"].values, np.float64)
+    dx = float(x[1] - x[0]) if x.size > 1 else float(ds.attrs.get("dx_m", 1.0))
+    n = int(ds.attrs.get("tracers_adrift", ds.attrs.get("tracers", 0)))
+    est, h = kde_density(np.asarray(da.values, np.float64), dx, n)
+    fig = Figure(figsize=(7.5, 6.5), dpi=DPI, layout="constrained")
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot()
+    # Linear, from 1 % of the peak: the estimate is smooth, and a log scale would paint its
+    # Gaussian flanks as broadly as its core.
+    peak = float(np.nanmax(est)) * 1e6 if est.size else 0.0
+    norm = Normalize(vmin=0.01 * peak, vmax=peak) if peak > 0 else None
+    im = _draw_density(ax, ds, est, norm, cmap="viridis", alpha=1.0)
+    if im is not None:
+        fig.colorbar(im, ax=ax, shrink=0.85, label="target density p (km$^{-2}$)")
+    handles = []
+    if _draw_wkt(ax, ds.attrs.get("splash_polygon", ""), edge=SPLASH_COLOUR, lw=2.0):
+        handles.append(Line2D([], [], color=SPLASH_COLOUR, lw=2.0, label="splash area"))
+    box = _density_box(ds, est, norm)
+    _map_axes(ax, ds, box)
+    _graticule(ax, ds)
+    if handles:
+        ax.legend(handles=handles, loc="upper right", fontsize=8, framealpha=0.85)
+    when = ""
+    if "time" in ds.coords:
+        when = np.datetime_as_string(np.datetime64(np.asarray(ds["time"].values).ravel()[0], "m"), unit="m")
+    ax.set_title(f"{ds.attrs.get('title', 'drifted density')} at {when or ds.attrs.get('time', '?')} UTC\n"
+                 f"kernel density estimate of {n} tracers, Gaussian bandwidth {h / 1e3:.1f} km (Scott's rule)",
+                 fontsize=9)
+    return _save(fig, path)
+
+
 # --- helpers ------------------------------------------------------------------------------------
 
 
 def _save(fig: Figure, path) -> Path:
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     # Saved at the figure's own dpi and without a tight bbox, so display coordinates are PNG pixels.
-    fig.savefig(path, dpi=fig.dpi, format="png")
+    with atomic_output(path, ".png") as tmp:
+        fig.savefig(tmp, dpi=fig.dpi, format="png")
     fig.clear()
     return path
-
-
-def _source(ds: xr.Dataset) -> str:
-    return str(ds.encoding.get("source", "results"))
 
 
 def _require(ds: xr.Dataset, names, src: str) -> None:
@@ -422,20 +540,6 @@ def _strategy_index(ds: xr.Dataset, strategy: str, src: str) -> int:
     return names.index(strategy)
 
 
-def _ns(values) -> np.ndarray:
-    return np.asarray(values).astype("datetime64[ns]").astype(np.int64)
-
-
-def _str(v) -> str:
-    if v is None or (isinstance(v, float) and np.isnan(v)):
-        return ""
-    return v.decode() if isinstance(v, bytes) else str(v)
-
-
-def _colour(name: str, index: int) -> str:
-    return STRATEGY_COLOURS.get(name, _SPARE_COLOURS[index % len(_SPARE_COLOURS)])
-
-
 def _panel_grid(n: int) -> tuple[int, int]:
     """(rows, columns): 1 x n up to three panels, 2 x 2 for four, then rows of three."""
     if n <= 3:
@@ -451,6 +555,35 @@ def _extent_km(ds: xr.Dataset) -> tuple[float, float, float, float]:
     hx = 0.5 * (x[1] - x[0]) if x.size > 1 else float(ds.attrs.get("dx_m", 1.0)) / 2
     hy = 0.5 * (y[1] - y[0]) if y.size > 1 else hx
     return (x[0] - hx) / 1e3, (x[-1] + hx) / 1e3, (y[0] - hy) / 1e3, (y[-1] + hy) / 1e3
+
+
+def _map_box(ds: xr.Dataset) -> tuple[float, float, float, float]:
+    """The plane box (m) a results map shows: the density, the tracks and the searched areas."""
+    x0, y0, x1, y1 = style.map_extent(ds, LOG_DECADES)
+    for var in ("reported_polygon", "hull_polygon", "matched_polygon"):
+        if var in ds:
+            for wkt in np.asarray(ds[var].values).ravel():
+                for ring in _rings(_str(wkt)):
+                    x0, y0 = min(x0, ring[:, 0].min()), min(y0, ring[:, 1].min())
+                    x1, y1 = max(x1, ring[:, 0].max()), max(y1, ring[:, 1].max())
+    g = _extent_km(ds)
+    return max(x0, g[0] * 1e3), max(y0, g[2] * 1e3), min(x1, g[1] * 1e3), min(y1, g[3] * 1e3)
+
+
+def _density_box(ds: xr.Dataset, p: np.ndarray, norm) -> tuple[float, float, float, float]:
+    """The plane box (m) of the density above the colour scale's floor and the splash area, plus a margin."""
+    x, y = np.asarray(ds["x"].values, np.float64), np.asarray(ds["y"].values, np.float64)
+    g = _extent_km(ds)
+    if norm is None:
+        return g[0] * 1e3, g[2] * 1e3, g[1] * 1e3, g[3] * 1e3
+    rows, cols = np.nonzero(p * 1e6 >= norm.vmin)
+    xs, ys = [x[cols.min()], x[cols.max()]], [y[rows.min()], y[rows.max()]]
+    for ring in _rings(ds.attrs.get("splash_polygon", "")):
+        xs += [ring[:, 0].min(), ring[:, 0].max()]
+        ys += [ring[:, 1].min(), ring[:, 1].max()]
+    m = style.ZOOM_MARGIN * max(max(xs) - min(xs), max(ys) - min(ys))
+    return (max(min(xs) - m, g[0] * 1e3), max(min(ys) - m, g[2] * 1e3), min(max(xs) + m, g[1] * 1e3),
+            min(max(ys) + m, g[3] * 1e3))
 
 
 def _log_norm(p: np.ndarray) -> LogNorm | None:
@@ -509,43 +642,34 @@ def _draw_strategy_area(ax, ds: xr.Dataset, name: str, day: int | None) -> None:
         _draw_wkt(ax, _str(ds[var].values[d]), edge=REPORTED_COLOUR, ls="--", lw=0.6)
 
 
-def _nice_step(span: float, target: int = 5) -> float:
-    for s in _NICE_DEGREES:
-        if span / s <= target:
-            return s
-    return _NICE_DEGREES[-1]
-
-
 def _graticule(ax, ds: xr.Dataset, fontsize: float = 7) -> None:
-    if "lon" not in ds.variables or "lat" not in ds.variables:
+    """The shared graticule (tisearch.outputs.style) over the axes' current limits, labelled at the edges."""
+    proj4 = ds.attrs.get("crs_proj4")
+    if not proj4:
         return
-    xk = np.asarray(ds["x"].values, np.float64) / 1e3
-    yk = np.asarray(ds["y"].values, np.float64) / 1e3
-    if xk.size < 2 or yk.size < 2:
-        return
-    for var, fmt in (("lon", _fmt_lon), ("lat", _fmt_lat)):
-        v = np.asarray(ds[var].values, np.float64)
-        if not np.isfinite(v).all():
+    x0, x1 = ax.get_xlim()
+    y0, y1 = ax.get_ylim()
+    box = dict(boxstyle="round,pad=0.1", fc="white", ec="none", alpha=0.7)
+    for g in style.graticule(str(proj4), (x0 * 1e3, y0 * 1e3, x1 * 1e3, y1 * 1e3)):
+        ax.plot(g.xy[:, 0] / 1e3, g.xy[:, 1] / 1e3, color=style.GRATICULE, lw=0.5, ls=":", zorder=2.2)
+        if g.anchor is None:
             continue
-        lo, hi = float(v.min()), float(v.max())
-        step = _nice_step(hi - lo)
-        levels = np.arange(np.ceil(lo / step) * step, hi, step)
-        if levels.size == 0:
-            continue
-        cs = ax.contour(xk, yk, v, levels=levels, colors="0.4", linewidths=0.5, linestyles=":", zorder=2.2)
-        ax.clabel(cs, fmt=fmt, fontsize=fontsize, inline=True)
+        if g.kind == "lon":
+            ax.annotate(g.text, (g.anchor[0] / 1e3, y1), xytext=(0, -2), textcoords="offset points", ha="center",
+                        va="top", fontsize=fontsize, color="0.25", bbox=box, zorder=6, annotation_clip=True)
+        else:
+            ax.annotate(g.text, (x0, g.anchor[1] / 1e3), xytext=(2, 0), textcoords="offset points", ha="left",
+                        va="center", fontsize=fontsize, color="0.25", bbox=box, zorder=6, annotation_clip=True)
+    ax.set_xlim(x0, x1)
+    ax.set_ylim(y0, y1)
 
 
-def _fmt_lon(v: float) -> str:
-    return f"{abs(v):g}°{'E' if v >= 0 else 'W'}"
-
-
-def _fmt_lat(v: float) -> str:
-    return f"{abs(v):g}°{'N' if v >= 0 else 'S'}"
-
-
-def _map_axes(ax, ds: xr.Dataset) -> None:
-    x0, x1, y0, y1 = _extent_km(ds)
+def _map_axes(ax, ds: xr.Dataset, box_m=None) -> None:
+    """Equal-scale plane axes in km over ``box_m`` (xmin, ymin, xmax, ymax, m; default the grid)."""
+    if box_m is None:
+        x0, x1, y0, y1 = _extent_km(ds)
+    else:
+        x0, y0, x1, y1 = (v / 1e3 for v in box_m)
     ax.set_xlim(x0, x1)
     ax.set_ylim(y0, y1)
     ax.set_aspect("equal")
@@ -576,14 +700,45 @@ def _interp_positions(tt_ns, tx, ty, when_ns, mask) -> tuple[np.ndarray, np.ndar
     return px, py
 
 
-def _shade_windows(ax, ds: xr.Dataset) -> None:
-    for a, b in zip(np.asarray(ds["day"].values).astype("datetime64[ns]"),
-                    np.asarray(ds["window_end"].values).astype("datetime64[ns]"), strict=True):
+def _squeeze_nights(ax, ds: xr.Dataset, time: np.ndarray) -> None:
+    """A date axis on which the search windows take the width and each night a sliver.
+
+    The axis scale is piecewise linear in time (:func:`tisearch.outputs.style.compressed_time`);
+    ticks sit at every window's start, labelled with its date and time (UTC); windows are shaded,
+    nights hatched.
+    """
+    ws = mdates.date2num(np.asarray(ds["day"].values).astype("datetime64[ns]"))
+    we = mdates.date2num(np.asarray(ds["window_end"].values).astype("datetime64[ns]"))
+    order = np.argsort(ws)
+    ws, we = ws[order], we[order]
+    t = mdates.date2num(time)
+    kt, ku = style.compressed_time(ws, we, float(t[0]), float(t[-1]))
+
+    def fwd(v):
+        return _interp_linear(v, kt, ku)
+
+    def inv(u):
+        return _interp_linear(u, ku, kt)
+
+    ax.set_xscale("function", functions=(fwd, inv))
+    for i, (a, b) in enumerate(zip(ws, we, strict=True)):
         ax.axvspan(a, b, color=WINDOW_SHADE, lw=0, zorder=0)
+        nxt = ws[i + 1] if i + 1 < ws.size else None
+        if nxt is not None and nxt > b:
+            ax.axvspan(b, nxt, facecolor="white", edgecolor=NIGHT_SHADE, hatch="///", lw=0, zorder=0)
+    step = max(1, int(np.ceil(ws.size / 10)))
+    ax.xaxis.set_major_locator(FixedLocator(ws[::step]))
+    ax.xaxis.set_major_formatter(mdates.DateFormatter("%d %b\n%H:%M"))
+    ax.xaxis.set_minor_locator(FixedLocator(we))
+    ax.tick_params(axis="x", labelsize=8)
+    ax.set_xlabel("time (UTC); nights between search windows squeezed")
 
 
-def _date_axis(ax) -> None:
-    loc = mdates.AutoDateLocator(minticks=3, maxticks=10)
-    ax.xaxis.set_major_locator(loc)
-    ax.xaxis.set_major_formatter(mdates.ConciseDateFormatter(loc))
-    ax.set_xlabel("time (UTC)")
+def _interp_linear(v, xp, fp):
+    """np.interp, extended linearly past both ends (a scale must be invertible everywhere)."""
+    v = np.asarray(v, np.float64)
+    out = np.interp(v, xp, fp)
+    lo = (fp[1] - fp[0]) / (xp[1] - xp[0])
+    hi = (fp[-1] - fp[-2]) / (xp[-1] - xp[-2])
+    out = np.where(v < xp[0], fp[0] + (v - xp[0]) * lo, out)
+    return np.where(v > xp[-1], fp[-1] + (v - xp[-1]) * hi, out)

@@ -19,6 +19,10 @@ import shapely.wkt
 import xarray as xr
 
 from tisearch.errors import InputError
+from tisearch.outputs.atomic import atomic_output
+from tisearch.outputs.results import ns as _ns
+from tisearch.outputs.results import source as _source
+from tisearch.outputs.results import text as _str
 
 try:
     import tomllib
@@ -205,18 +209,15 @@ def half_mass_area_km2(ds: xr.Dataset, day: int = 0) -> float:
 def effort_poc(ds: xr.Dataset, day: int = 0) -> float:
     """POC of the densest area one day's effort can sweep: the planner's best possible day.
 
-    Effort area Z = aircraft x speed x window length x sweep width; the fraction of the
-    density held by the Z km2 of densest cells. Convergence raises it; dispersion lowers it.
+    Effort Z = sweep width x track length flown that day (the results file's ``effort``, m2);
+    the fraction of the density held by the Z m2 of densest cells. Convergence raises it;
+    dispersion lowers it. NaN for a file without ``effort`` (or with a NaN one).
     """
-    from tisearch.search.sensor import sweep_width_detection
-
-    need = ("speed_kmh", "sensor_radius_m", "detection_time_s")
-    if any(k not in ds.attrs for k in need) or "aircraft" not in ds or "window_end" not in ds:
-        return float("nan")  # not a results file from tisearch run
-    v = float(ds.attrs["speed_kmh"]) / 3.6
-    w = sweep_width_detection(float(ds.attrs["sensor_radius_m"]), v, float(ds.attrs["detection_time_s"]))
-    secs = float((ds["window_end"].values[day] - ds["day"].values[day]) / np.timedelta64(1, "s"))
-    z = int(ds["aircraft"].values[day]) * v * secs * w
+    if "effort" not in ds or "density_day" not in ds:
+        return float("nan")
+    z = float(ds["effort"].values[day])
+    if not np.isfinite(z):
+        return float("nan")
     p = np.sort(np.asarray(ds["density_day"].isel(day=day).values, dtype=np.float64).ravel())[::-1]
     dA = float(ds.attrs.get("dx_m", abs(float(ds.x[1] - ds.x[0])))) ** 2
     if p.sum() <= 0:
@@ -317,8 +318,8 @@ def write_report(ds: xr.Dataset, path, runtime_s: float | None = None, command: 
     if notes:
         out += ["", "## Notes", ""]
         out += [f"- {n}" for n in ([notes] if isinstance(notes, str) else list(notes))]
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text("\n".join(out) + "\n", encoding="utf-8")
+    with atomic_output(path, ".md") as tmp:
+        Path(tmp).write_text("\n".join(out) + "\n", encoding="utf-8")
     return path
 
 
@@ -337,10 +338,14 @@ def _settings(ds: xr.Dataset) -> list[str]:
                      f"last closes {np.datetime_as_string(last)} UTC{fleet}")
     if "splash_time" in a:
         lines.append(f"- Splash time: {a['splash_time']}")
-    keys = ("sensor_radius_m", "detection_time_s", "speed_kmh", "dx_m", "seed")
-    phys = [f"{k} = {a[k]}" for k in keys if k in a]
+    keys = ("sensor_radius_m", "detection_time_s", "speed_kmh", "sweep_width_m", "dx_m", "seed")
+    phys = [f"{k} = {a[k]:.1f}" if k == "sweep_width_m" else f"{k} = {a[k]}" for k in keys
+            if k in a and not (k == "sweep_width_m" and not np.isfinite(a[k]))]
     if phys:
         lines.append(f"- Settings: {', '.join(phys)}")
+    if "effort" in ds and np.isfinite(ds["effort"].values).all():
+        lines.append("- Effort per window (sweep width x track flown, km2): "
+                     + ", ".join(f"{v / 1e6:,.0f}" for v in ds["effort"].values))
     lines.append(f"- Backend: {a.get('backend', '?')}, precision {a.get('precision', '?')}")
     vers = [f"{k.removesuffix('_version')} {a[k]}" for k in
             ("tisearch_version", "taichi_version", "numpy_version", "xarray_version") if k in a]
@@ -524,17 +529,3 @@ def _hms(s: float) -> str:
     h, rem = divmod(int(round(s)), 3600)
     m, sec = divmod(rem, 60)
     return f"{h} h {m} min {sec} s" if h else f"{m} min {sec} s"
-
-
-def _source(ds: xr.Dataset) -> str:
-    return str(ds.encoding.get("source", "results"))
-
-
-def _ns(values) -> np.ndarray:
-    return np.asarray(values).astype("datetime64[ns]").astype(np.int64)
-
-
-def _str(v) -> str:
-    if v is None or (isinstance(v, float) and np.isnan(v)):
-        return ""
-    return v.decode() if isinstance(v, bytes) else str(v)
