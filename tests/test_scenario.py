@@ -153,7 +153,9 @@ def test_days_without_a_published_area_reuse_the_previous_box(shipped):
 def test_area_p_polygon_is_about_60000_km2(shipped):
     poly = shipped["mh370-area-p"].splash.polygon
     assert _area_km2(poly) == pytest.approx(60_000, rel=0.15)
-    assert sc.geodesic_area_km2(poly) == pytest.approx(_area_km2(poly), rel=1e-3)
+    from tisearch.config.settings import geodesic_area_km2
+
+    assert geodesic_area_km2(poly) == pytest.approx(_area_km2(poly), rel=1e-3)
 
 
 @pytest.mark.shared_data
