@@ -1,11 +1,17 @@
 """Drift throughput: Taichi RK4 against a plain numpy RK4, side by side, on the synthetic ocean.
 
-    python benchmarks/bench_drift.py [--tracers 100000,1000000] [--hours 48] [--backend cpu]
+    python benchmarks/bench_drift.py [--tracers 100000,1000000] [--hours 48] [--backend cpu] [--precision f32]
 
-Both integrate the same particles through the same regridded snapshots (bilinear in
-space, linear in time, dt = 1 h) over the same period; the numpy version is the obvious
-vectorised one. Prints particle-steps per second and the ratio, and the largest
-difference between the two end positions (they must agree to rounding).
+Both integrate the same particles through the same snapshots over the same period (RK4,
+dt = 1 h): tisearch samples the currents on their own lon/lat grid (bilinear in lon/lat,
+linear in time) with particles on the search plane, mapped to the sphere and back inside the
+kernel; the numpy version is the obvious vectorised RK4 in lon/lat on the same sphere. Prints
+particle-steps per second, the ratio, and the largest distance between the two end positions
+(they must agree to rounding: f64 ~1e-6 m, f32 ~ a metre).
+
+A second line per size gives the cost of the rest of the drift equation: the same drift with
+a 10 m wind (the embedded synthetic wind where the synthetic ocean has one, else a steady
+uniform wind on the currents' grid), an aircraft-debris leeway and K = 10 m^2/s.
 """
 
 import argparse
@@ -15,16 +21,20 @@ import numpy as np
 
 from tisearch import backend
 
+R = 6371007.181
 
-def numpy_rk4(flow, x, y, t0, t1, dt):
-    """Vectorised numpy RK4 with the same sampling as kernels/drift.py (no beaching)."""
-    g = flow.grid
 
-    def bil(f, x, y):
-        fx = np.clip((x - g.x0) / g.dx - 0.5, 0, g.nx - 1)
-        fy = np.clip((y - g.y0) / g.dx - 0.5, 0, g.ny - 1)
-        i = np.clip(np.floor(fx).astype(np.int64), 0, g.nx - 2)
-        j = np.clip(np.floor(fy).astype(np.int64), 0, g.ny - 2)
+def numpy_rk4_lonlat(flow, lon, lat, t0, t1, dt):
+    """Vectorised numpy RK4 in lon/lat (degrees) with the same sampling as kernels/drift.py (no beaching)."""
+    nd = flow.nodes
+    lon0, dlon = np.rad2deg(nd.a0), np.rad2deg(1.0 / nd.ia)
+    lat0, dlat = np.rad2deg(nd.b0), np.rad2deg(1.0 / nd.ib)
+
+    def bil(f, lo, la):
+        fx = np.clip((lo - lon0) / dlon, 0, nd.na - 1)
+        fy = np.clip((la - lat0) / dlat, 0, nd.nb - 1)
+        i = np.clip(np.floor(fx).astype(np.int64), 0, nd.na - 2)
+        j = np.clip(np.floor(fy).astype(np.int64), 0, nd.nb - 2)
         ax, ay = fx - i, fy - j
         return ((1 - ax) * (1 - ay) * f[j, i] + ax * (1 - ay) * f[j, i + 1] + (1 - ax) * ay * f[j + 1, i]
                 + ax * ay * f[j + 1, i + 1])
@@ -37,19 +47,40 @@ def numpy_rk4(flow, x, y, t0, t1, dt):
         h = (b - a) / n
         t = a - flow.times_s[k]
 
-        def vel(x, y, t, ua=ua, va=va, ub=ub, vb=vb, span=span):
+        def vel(lo, la, t, ua=ua, va=va, ub=ub, vb=vb, span=span):
             w = t / span
-            return ((1 - w) * bil(ua, x, y) + w * bil(ub, x, y), (1 - w) * bil(va, x, y) + w * bil(vb, x, y))
+            u = (1 - w) * bil(ua, lo, la) + w * bil(ub, lo, la)
+            v = (1 - w) * bil(va, lo, la) + w * bil(vb, lo, la)
+            return np.rad2deg(u / (R * np.cos(np.deg2rad(la)))), np.rad2deg(v / R)
 
         for _ in range(n):
-            k1 = vel(x, y, t)
-            k2 = vel(x + 0.5 * h * k1[0], y + 0.5 * h * k1[1], t + 0.5 * h)
-            k3 = vel(x + 0.5 * h * k2[0], y + 0.5 * h * k2[1], t + 0.5 * h)
-            k4 = vel(x + h * k3[0], y + h * k3[1], t + h)
-            x = x + h * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0]) / 6
-            y = y + h * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1]) / 6
+            k1 = vel(lon, lat, t)
+            k2 = vel(lon + 0.5 * h * k1[0], lat + 0.5 * h * k1[1], t + 0.5 * h)
+            k3 = vel(lon + 0.5 * h * k2[0], lat + 0.5 * h * k2[1], t + 0.5 * h)
+            k4 = vel(lon + h * k3[0], lat + h * k3[1], t + h)
+            lon = lon + h * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0]) / 6
+            lat = lat + h * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1]) / 6
             t += h
-    return x, y
+    return lon, lat
+
+
+def _wind_for(flow, s, t_end, plane):
+    """The scenario's wind if it has one (the embedded synthetic wind), else a steady 8 m/s south-easterly."""
+    from tisearch.ocean.flow import FlowField
+
+    try:
+        from tisearch.config.assemble import wind_field_for
+
+        w = wind_field_for(s, plane, flow, np.datetime64(s.splash.time, "ns"), t_end)
+        if w is not None:
+            return w, "synthetic 10 m wind"
+    except ImportError:
+        pass
+    nd = flow.nodes
+    u = np.full((nd.nb, nd.na), -5.0)
+    v = np.full((nd.nb, nd.na), 6.0)
+    w = FlowField(flow.grid, [0.0], lambda k: (u, v), flow.land, dtype=flow.dtype, nodes=nd, node_land=flow.node_land)
+    return w, "steady uniform 7.8 m/s wind"
 
 
 def main():
@@ -58,46 +89,55 @@ def main():
     ap.add_argument("--hours", type=float, default=48.0)
     ap.add_argument("--backend", default="cpu")
     ap.add_argument("--precision", default="f64")
+    ap.add_argument("--no-wind", action="store_true", help="skip the wind + leeway + diffusion line")
     args = ap.parse_args()
     info = backend.init(args.backend, args.precision)
     import shapely
 
     from tisearch.config import scenario as scn
     from tisearch.config.assemble import prepare_drift
+    from tisearch.ocean.leeway import classes, draw_leeway
     from tisearch.search.drift import Drifter, Particles
     from tisearch.search.seeding import uniform_in_polygon
 
     s = scn.load_scenario("mh370-area-a")
     t_end = np.datetime64(s.splash.time, "ns") + np.timedelta64(int(args.hours * 3600), "s")
     plane, flow, splash, currents, _ = prepare_drift(s, t_end)
-    # regrid the snapshots once, outside the timing: both integrators then read the same arrays
-    from tisearch.ocean.flow import FlowField
-
-    nk = int(np.searchsorted(flow.times_s, args.hours * 3600)) + 1
-    snaps = [flow.snapshot(k) for k in range(nk)]
-    flow = FlowField.from_arrays(flow.grid, flow.times_s[:nk], [u for u, _ in snaps], [v for _, v in snaps],
-                                 land=flow.land, dtype=flow.dtype)
     area = shapely.box(*splash.buffer(100e3).bounds)
-    print(f"machine: {info.arch} backend, {info.precision}; flow grid {flow.grid.nx}x{flow.grid.ny}; "
-          f"{args.hours:g} h at dt = 1 h; {currents.describe()}")
+    nd = flow.nodes
+    print(f"machine: {info.arch} backend, {info.precision}; currents on their own grid {nd.na}x{nd.nb} "
+          f"(lon x lat); {args.hours:g} h at dt = 1 h; {currents.describe()}")
+    wind, wlabel = (None, "") if args.no_wind else _wind_for(flow, s, t_end, plane)
     print(f"{'tracers':>9s} {'taichi Mps/s':>13s} {'numpy Mps/s':>12s} {'ratio':>6s} {'max |dx| m':>10s}")
     for n in (int(v) for v in args.tracers.split(",")):
         xy = uniform_in_polygon(area, n, np.random.default_rng(0))
         dr = Drifter(flow, "rk4", 3600.0)
         warm = Particles(xy[:1000, 0], xy[:1000, 1])
-        dr.advance(warm, 0.0, 7200.0)  # compile outside the timing
+        dr.advance(warm, 0.0, 7200.0)  # compile and read the first snapshots outside the timing
         p = Particles(xy[:, 0], xy[:, 1])
         t = time.perf_counter()
         dr.advance(p, 0.0, args.hours * 3600)
         t_ti = time.perf_counter() - t
         steps = n * int(args.hours)
+        lon0, lat0 = plane.inverse(xy[:, 0], xy[:, 1])
         t = time.perf_counter()
-        nx, ny = numpy_rk4(flow, xy[:, 0].astype(np.float64), xy[:, 1].astype(np.float64), 0.0, args.hours * 3600,
-                           3600.0)
+        elon, elat = numpy_rk4_lonlat(flow, lon0, lat0, 0.0, args.hours * 3600, 3600.0)
         t_np = time.perf_counter() - t
-        dmax = float(np.max(np.hypot(nx - p.x, ny - p.y)))
+        ex, ey = plane.forward(elon, elat)
+        dmax = float(np.max(np.hypot(ex - p.x, ey - p.y)))
         print(f"{n:9d} {steps / t_ti / 1e6:13.1f} {steps / t_np / 1e6:12.2f} {t_np / t_ti:6.1f} {dmax:10.2e}",
               flush=True)
+        if wind is not None:
+            coef, sign = draw_leeway(classes()["aircraft-debris"], n, np.random.default_rng(1))
+            dw = Drifter(flow, "rk4", 3600.0, wind=wind, diffusivity_m2s=10.0, jibe_per_hour=0.04)
+            dw.advance(Particles(xy[:1000, 0], xy[:1000, 1], coef=coef[:1000], sign=sign[:1000]), 0.0, 7200.0)
+            q = Particles(xy[:, 0], xy[:, 1], coef=coef, sign=sign)
+            t = time.perf_counter()
+            dw.advance(q, 0.0, args.hours * 3600)
+            t_w = time.perf_counter() - t
+            print(f"{'':9s} {steps / t_w / 1e6:13.1f}  "
+                  f"<- with {wlabel}, aircraft-debris leeway, K = 10 m2/s ({t_w / t_ti:.2f} x the time)",
+                  flush=True)
 
 
 if __name__ == "__main__":

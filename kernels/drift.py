@@ -1,12 +1,32 @@
-"""Lagrangian advection kernels: bilinear-in-space, linear-in-time velocity sampling.
+"""Lagrangian advection kernels: the drift equation of Ivic et al. (eq. 1), dX/dt = u(X, t).
 
-Velocities live on a uniform plane grid (cell centres, arrays (ny, nx)); two
-snapshots (a at the start, b at the end of the current interval) are held at a time.
-Times inside a kernel are relative to the interval start, so float32 keeps sub-second
-resolution however long the drift.
+The flow map T^{t0,t1} of eq. 1 is what :func:`advance_fixed` (Euler, RK4) and
+:func:`advance_rk45` (Dormand-Prince 5(4)) compute for every particle. Velocities are
+bilinear in space and linear in time between two snapshots (a at the start, b at the end
+of the current interval); times inside a kernel are relative to the interval start, so
+float32 keeps sub-second resolution however long the drift.
 
-Particle states: 0 = adrift, 1 = beached (reached a land cell, stopped there),
-2 = left the velocity grid (stopped at its last position inside).
+Two layouts of the velocity grid, chosen at compile time by the template flag ``geo``:
+
+* ``geo = 0`` (plane): positions and velocities in plane metres; the grid's nodes are the
+  cell centres of a uniform plane grid (analytic and idealised fields).
+* ``geo = 1`` (the currents' own grid): velocities are eastward / northward (m/s) on the
+  file's uniform lon/lat grid. A particle's plane position (x, y) enters, is mapped to
+  (lon, lat) on the sphere of radius R by the inverse Lambert azimuthal equal-area
+  projection (closed form, Snyder 1987 eq. 24-2, 25-1, 25-3: the same formulas PROJ uses
+  for ``+proj=laea +R=...``), integrated there as dlon/dt = u / (R cos lat),
+  dlat/dt = v / R, and mapped back by the forward projection (Snyder eq. 24-13 to 24-15)
+  on exit. Sampling is on the file's own nodes and the metric is the sphere's: there is
+  no regridding, and no Jacobian to approximate. Positions are integrated in float64 in
+  both layouts (a 10 s step moves a slow particle less than a float32 ulp of longitude).
+
+Grid parameters, in both layouts: ``a0, b0`` the first node (plane m, or lon/lat in
+radians), ``ia, ib`` the inverse node spacing (1/m or 1/rad), ``na, nb`` node counts; the
+arrays are (nb, na[, 4]).
+
+Particle states: 0 = adrift, 1 = beached (its nearest node is land: the grid cell around a
+land node of the file's own mask; it stops there), 2 = left the band the nodes span (it stops
+at its last position inside).
 """
 
 import taichi as ti
@@ -17,66 +37,33 @@ OUTSIDE = 2
 
 
 @ti.func
-def _cell(x, y, x0, y0, dx, nx, ny):
-    """Fractional cell-centre coordinates (fx, fy) of a point."""
-    return (x - x0) / dx - 0.5, (y - y0) / dx - 0.5
+def inside(fa, fb, na, nb) -> ti.i32:
+    """1 if fractional node coordinates (fa, fb) lie in the band the nodes span (bilinear defined)."""
+    return ti.cast((fa >= 0.0) and (fa <= na - 1.0) and (fb >= 0.0) and (fb <= nb - 1.0), ti.i32)
 
 
 @ti.func
-def inside(x, y, x0, y0, dx, nx, ny) -> ti.i32:
-    """1 if (x, y) lies within the band spanned by the cell centres (where bilinear is defined)."""
-    fx, fy = _cell(x, y, x0, y0, dx, nx, ny)
-    return ti.cast((fx >= 0.0) and (fx <= nx - 1.0) and (fy >= 0.0) and (fy <= ny - 1.0), ti.i32)
-
-
-@ti.func
-def bilinear(f: ti.template(), x, y, x0, y0, dx, nx, ny):
-    """Bilinear interpolation of f (ny, nx) at (x, y); clamped at the edges."""
-    fx, fy = _cell(x, y, x0, y0, dx, nx, ny)
-    fx = ti.min(ti.max(fx, 0.0), nx - 1.0)
-    fy = ti.min(ti.max(fy, 0.0), ny - 1.0)
-    i = ti.min(ti.cast(ti.floor(fx), ti.i32), nx - 2)
-    j = ti.min(ti.cast(ti.floor(fy), ti.i32), ny - 2)
-    i = ti.max(i, 0)
-    j = ti.max(j, 0)
-    ax = fx - i
-    ay = fy - j
-    return (
-        (1.0 - ax) * (1.0 - ay) * f[j, i]
-        + ax * (1.0 - ay) * f[j, i + 1]
-        + (1.0 - ax) * ay * f[j + 1, i]
-        + ax * ay * f[j + 1, i + 1]
-    )
-
-
-@ti.func
-def on_land(land: ti.template(), x, y, x0, y0, dx, nx, ny) -> ti.i32:
-    """1 if the cell containing (x, y) is land."""
-    i = ti.cast(ti.floor((x - x0) / dx), ti.i32)
-    j = ti.cast(ti.floor((y - y0) / dx), ti.i32)
-    i = ti.min(ti.max(i, 0), nx - 1)
-    j = ti.min(ti.max(j, 0), ny - 1)
+def on_land(land: ti.template(), fa, fb, na, nb) -> ti.i32:
+    """1 if the node nearest to (fa, fb) is land (the cell centred on it)."""
+    i = ti.min(ti.max(ti.cast(ti.floor(fa + 0.5), ti.i32), 0), na - 1)
+    j = ti.min(ti.max(ti.cast(ti.floor(fb + 0.5), ti.i32), 0), nb - 1)
     return ti.cast(land[j, i] != 0, ti.i32)
 
 
 @ti.func
-def velocity(uv: ti.template(), x, y, t, span, x0, y0, dx, nx, ny):
-    """Velocity (m/s) at (x, y) and time t in [0, span] of the interval (linear in time).
+def sample(uv: ti.template(), fa, fb, w, na, nb):
+    """Bilinear in space at fractional node coordinates (fa, fb), linear in time with weight w.
 
-    ``uv`` is (ny, nx, 4): u and v of the interval's start snapshot, then of its end one,
-    interleaved so that each bilinear corner is one cache line. The cell and weights are
-    found once and shared by the four values.
+    ``uv`` is (nb, na, 4): the two components at the interval's start snapshot, then at
+    its end one, interleaved so that each bilinear corner is one cache line; the cell and
+    weights are found once and shared by the four values. Clamped at the edges.
     """
-    w = 0.0
-    if span > 0.0:
-        w = ti.min(ti.max(t / span, 0.0), 1.0)
-    fx, fy = _cell(x, y, x0, y0, dx, nx, ny)
-    fx = ti.min(ti.max(fx, 0.0), nx - 1.0)
-    fy = ti.min(ti.max(fy, 0.0), ny - 1.0)
-    i = ti.max(ti.min(ti.cast(ti.floor(fx), ti.i32), nx - 2), 0)
-    j = ti.max(ti.min(ti.cast(ti.floor(fy), ti.i32), ny - 2), 0)
-    ax = fx - i
-    ay = fy - j
+    fa = ti.min(ti.max(fa, 0.0), na - 1.0)
+    fb = ti.min(ti.max(fb, 0.0), nb - 1.0)
+    i = ti.max(ti.min(ti.cast(ti.floor(fa), ti.i32), na - 2), 0)
+    j = ti.max(ti.min(ti.cast(ti.floor(fb), ti.i32), nb - 2), 0)
+    ax = fa - i
+    ay = fb - j
     w00 = (1.0 - ax) * (1.0 - ay)
     w10 = ax * (1.0 - ay)
     w01 = (1.0 - ax) * ay
@@ -89,21 +76,141 @@ def velocity(uv: ti.template(), x, y, t, span, x0, y0, dx, nx, ny):
 
 
 @ti.func
-def _settle(px: ti.template(), py: ti.template(), state: ti.template(), p, x, y, xn, yn,
-            land: ti.template(), x0, y0, dx, nx, ny) -> ti.i32:
-    """Apply one accepted step: returns 1 if the particle stopped (beached or outside)."""
-    stopped = 0
-    if inside(xn, yn, x0, y0, dx, nx, ny) == 0:
+def rate(uv: ti.template(), a, b, t, span, a0, b0, ia, ib, na, nb, R, geo: ti.template()):
+    """Eq. 1's right-hand side at (a, b) and interval time t: (da/dt, db/dt).
+
+    Plane: the velocity itself (m/s). Geo: (u / (R cos lat), v / R) in rad/s.
+    """
+    w = 0.0
+    if span > 0.0:
+        w = ti.min(ti.max(t / span, 0.0), 1.0)
+    u, v = sample(uv, (a - a0) * ia, (b - b0) * ib, w, na, nb)
+    ra = ti.cast(u, ti.f64)
+    rb = ti.cast(v, ti.f64)
+    if ti.static(geo):
+        ra = ra / (R * ti.cos(b))
+        rb = rb / R
+    return ra, rb
+
+
+@ti.func
+def to_sphere(x, y, lam0, sp0, cp0, R):
+    """Inverse spherical LAEA: plane (x, y) m -> (lon, lat) rad (Snyder eq. 24-2, 25-1, 25-3).
+
+    With s = rho / 2R, c = 2 asin(s): sin c = (rho / R) sqrt(1 - s^2) and cos c = 1 - 2 s^2,
+    so rho cancels and the centre needs no special case.
+    """
+    s2 = (x * x + y * y) / (4.0 * R * R)
+    q = ti.sqrt(ti.max(1.0 - s2, 0.0))
+    cc = 1.0 - 2.0 * s2
+    lat = ti.asin(ti.min(ti.max(cc * sp0 + y * q * cp0 / R, -1.0), 1.0))
+    lon = lam0 + ti.atan2(x * q / R, cp0 * cc - y * sp0 * q / R)
+    return lon, lat
+
+
+@ti.func
+def to_plane(lon, lat, lam0, sp0, cp0, R):
+    """Forward spherical LAEA: (lon, lat) rad -> plane (x, y) m (Snyder eq. 24-13 to 24-15)."""
+    sl = ti.sin(lat)
+    cl = ti.cos(lat)
+    sd = ti.sin(lon - lam0)
+    cd = ti.cos(lon - lam0)
+    k = ti.sqrt(2.0 / (1.0 + sp0 * sl + cp0 * cl * cd))
+    return R * k * cl * sd, R * k * (cp0 * sl - sp0 * cl * cd)
+
+
+@ti.func
+def _mix(x):
+    """A 32-bit integer hash (lowbias32, C. Wellons): the counter-based generator's round."""
+    x ^= x >> ti.u32(16)
+    x *= ti.u32(0x7FEB352D)
+    x ^= x >> ti.u32(15)
+    x *= ti.u32(0x846CA68B)
+    x ^= x >> ti.u32(16)
+    return x
+
+
+@ti.func
+def uniform(key, n, stream):
+    """A uniform number in (0, 1) from (particle key, step counter, stream): counter-based.
+
+    The same particle key and counter give the same number whatever the thread or the
+    batch, so a realization's random walk does not depend on what else is drifted with it.
+    """
+    h = _mix(ti.cast(key, ti.u32) ^ _mix(ti.cast(n, ti.u32) * ti.u32(4) + ti.cast(stream, ti.u32)
+                                          + ti.u32(0x9E3779B9)))
+    h2 = _mix(h ^ ti.u32(0x85EBCA6B))
+    # 53 random bits: 32 from h, 21 from h2
+    return (ti.cast(h, ti.f64) * 2097152.0 + ti.cast(h2 >> ti.u32(11), ti.f64) + 0.5) / 9007199254740992.0
+
+
+@ti.func
+def normal_pair(key, n):
+    """Two independent standard normal numbers (Box-Muller) for step counter n."""
+    r = ti.sqrt(-2.0 * ti.log(uniform(key, n, 0)))
+    th = 6.283185307179586 * uniform(key, n, 1)
+    return r * ti.cos(th), r * ti.sin(th)
+
+
+@ti.func
+def leeway(we, wn, cd, od, cc, oc, sg):
+    """Leeway velocity (m/s) of an object in 10 m wind (we, wn) (m/s), same axes as the wind.
+
+    Downwind ``cd * W + od`` along the wind, crosswind ``sg * (cc * W + oc)`` to the right of
+    downwind (``sg`` = +1 or -1: a jibe mirrors it); W the wind speed. Written so that a
+    windage-only object (od = cc = oc = 0) gets exactly cd times the wind vector.
+    """
+    w = ti.sqrt(we * we + wn * wn)
+    de = 0.0
+    dn = 0.0
+    if w > 0.0:
+        de = we / w
+        dn = wn / w
+    le = cd * we + sg * cc * wn + (od * de + sg * oc * dn)
+    ln = cd * wn - sg * cc * we + (od * dn - sg * oc * de)
+    return le, ln
+
+
+@ti.func
+def rate_wind(uv: ti.template(), has_wind, wuv: ti.template(), a, b, t, span, a0, b0, ia, ib, na, nb, R,
+              wspan, tw_off, wa0, wb0, wia, wib, wna, wnb, cd, od, cc, oc, sg, geo: ti.template()):
+    """Eq. 1's right-hand side: the current plus (``has_wind``) the leeway of the 10 m wind on its own grid and times.
+
+    Plane: m/s. Geo: (u / (R cos lat), v / R) in rad/s of the summed east/north velocity.
+    """
+    w = 0.0
+    if span > 0.0:
+        w = ti.min(ti.max(t / span, 0.0), 1.0)
+    u, v = sample(uv, (a - a0) * ia, (b - b0) * ib, w, na, nb)
+    le = 0.0
+    ln = 0.0
+    if has_wind != 0:
+        ww = 0.0
+        if wspan > 0.0:
+            ww = ti.min(ti.max((t + tw_off) / wspan, 0.0), 1.0)
+        we, wn = sample(wuv, (a - wa0) * wia, (b - wb0) * wib, ww, wna, wnb)
+        le, ln = leeway(ti.cast(we, ti.f64), ti.cast(wn, ti.f64), cd, od, cc, oc, sg)
+    ra = ti.cast(u, ti.f64) + le
+    rb = ti.cast(v, ti.f64) + ln
+    if ti.static(geo):
+        ra = ra / (R * ti.cos(b))
+        rb = rb / R
+    return ra, rb
+
+
+@ti.func
+def _settle(state: ti.template(), p, an, bn, land: ti.template(), a0, b0, ia, ib, na, nb) -> ti.i32:
+    """Judge an accepted step's end: 0 go on, 1 beached there, 2 outside (keep the step's start)."""
+    fa = (an - a0) * ia
+    fb = (bn - b0) * ib
+    res = 0
+    if inside(fa, fb, na, nb) == 0:
         state[p] = OUTSIDE
-        px[p] = x
-        py[p] = y
-        stopped = 1
-    elif on_land(land, xn, yn, x0, y0, dx, nx, ny) == 1:
+        res = 2
+    elif on_land(land, fa, fb, na, nb) == 1:
         state[p] = BEACHED
-        px[p] = xn
-        py[p] = yn
-        stopped = 1
-    return stopped
+        res = 1
+    return res
 
 
 @ti.kernel
@@ -113,50 +220,117 @@ def advance_fixed(
     state: ti.types.ndarray(ndim=1),
     uv: ti.types.ndarray(ndim=3),
     land: ti.types.ndarray(ndim=2),
-    x0: float,
-    y0: float,
-    dx: float,
-    nx: ti.i32,
-    ny: ti.i32,
+    a0: ti.f64,
+    b0: ti.f64,
+    ia: ti.f64,
+    ib: ti.f64,
+    na: ti.i32,
+    nb: ti.i32,
+    lam0: ti.f64,
+    sp0: ti.f64,
+    cp0: ti.f64,
+    R: ti.f64,
     span: float,
     t_start: float,
     dt: float,
     nsteps: ti.i32,
     order: ti.i32,
+    has_wind: ti.i32,
+    wuv: ti.types.ndarray(ndim=3),
+    wa0: ti.f64,
+    wb0: ti.f64,
+    wia: ti.f64,
+    wib: ti.f64,
+    wna: ti.i32,
+    wnb: ti.i32,
+    wspan: float,
+    tw_off: float,
+    coef: ti.types.ndarray(ndim=2),
+    sign: ti.types.ndarray(ndim=1),
+    key: ti.types.ndarray(ndim=1),
+    counter: ti.i64,
+    sigma_m: ti.f64,
+    jibe_p: ti.f64,
+    geo: ti.template(),
 ):
     """Advance every adrift particle ``nsteps`` steps of ``dt`` from ``t_start`` (s, interval time).
 
     order 1 is forward Euler, order 4 the classical Runge-Kutta (all four stages at
-    their proper times, the last one a full step ahead).
+    their proper times, the last one a full step ahead). ``lam0, sp0, cp0, R``: the
+    plane's centre longitude (rad), sin and cos of its centre latitude, the sphere's
+    radius (m); unused on the plane layout.
+
+    Drift = current + leeway + diffusion. With ``has_wind``, each stage adds the leeway of
+    the 10 m wind ``wuv`` (sampled on its own nodes ``wa0 .. wnb``, linear in time over its
+    interval of length ``wspan``; wind time = t + tw_off) with the particle's coefficients
+    ``coef[p] = (cd, od, cc, oc)`` (downwind slope, offset m/s, crosswind slope, offset m/s)
+    and crosswind sign ``sign[p]``. After each step: a random walk of ``sigma_m`` =
+    sqrt(2 K dt) metres per axis (K the horizontal diffusivity), and a jibe (the crosswind
+    sign flips) with probability ``jibe_p``. Random numbers come from the particle's ``key``
+    and the step counter ``counter + k`` (see :func:`uniform`).
+    One kernel for all of it, the extras behind runtime switches, so that a drift with zero
+    wind and zero K runs the very same arithmetic as the current-only one (bit for bit).
     """
     for p in px:
         if state[p] == ADRIFT:
-            x = px[p]
-            y = py[p]
+            a = ti.cast(px[p], ti.f64)
+            b = ti.cast(py[p], ti.f64)
+            if ti.static(geo):
+                a, b = to_sphere(a, b, lam0, sp0, cp0, R)
+            cd = ti.cast(coef[p, 0], ti.f64)
+            od = ti.cast(coef[p, 1], ti.f64)
+            cc = ti.cast(coef[p, 2], ti.f64)
+            oc = ti.cast(coef[p, 3], ti.f64)
+            sg = ti.cast(sign[p], ti.f64)
+            kp = key[p]
             t = t_start
-            for _ in range(nsteps):
-                xn = x
-                yn = y
+            for k in range(nsteps):
+                an = a
+                bn = b
                 if order == 1:
-                    u1, v1 = velocity(uv, x, y, t, span, x0, y0, dx, nx, ny)
-                    xn = x + dt * u1
-                    yn = y + dt * v1
+                    u1, v1 = rate_wind(uv, has_wind, wuv, a, b, t, span, a0, b0, ia, ib, na, nb, R, wspan,
+                                       tw_off, wa0, wb0, wia, wib, wna, wnb, cd, od, cc, oc, sg, geo)
+                    an = a + dt * u1
+                    bn = b + dt * v1
                 else:
                     h = 0.5 * dt
-                    u1, v1 = velocity(uv, x, y, t, span, x0, y0, dx, nx, ny)
-                    u2, v2 = velocity(uv, x + h * u1, y + h * v1, t + h, span, x0, y0, dx, nx, ny)
-                    u3, v3 = velocity(uv, x + h * u2, y + h * v2, t + h, span, x0, y0, dx, nx, ny)
-                    u4, v4 = velocity(uv, x + dt * u3, y + dt * v3, t + dt, span, x0, y0, dx, nx, ny)
-                    xn = x + dt * (u1 + 2.0 * u2 + 2.0 * u3 + u4) / 6.0
-                    yn = y + dt * (v1 + 2.0 * v2 + 2.0 * v3 + v4) / 6.0
-                if _settle(px, py, state, p, x, y, xn, yn, land, x0, y0, dx, nx, ny) == 1:
+                    u1, v1 = rate_wind(uv, has_wind, wuv, a, b, t, span, a0, b0, ia, ib, na, nb, R, wspan,
+                                       tw_off, wa0, wb0, wia, wib, wna, wnb, cd, od, cc, oc, sg, geo)
+                    u2, v2 = rate_wind(uv, has_wind, wuv, a + h * u1, b + h * v1, t + h, span, a0, b0, ia, ib,
+                                       na, nb, R, wspan, tw_off, wa0, wb0, wia, wib, wna, wnb, cd, od, cc, oc, sg,
+                                       geo)
+                    u3, v3 = rate_wind(uv, has_wind, wuv, a + h * u2, b + h * v2, t + h, span, a0, b0, ia, ib,
+                                       na, nb, R, wspan, tw_off, wa0, wb0, wia, wib, wna, wnb, cd, od, cc, oc, sg,
+                                       geo)
+                    u4, v4 = rate_wind(uv, has_wind, wuv, a + dt * u3, b + dt * v3, t + dt, span, a0, b0, ia, ib,
+                                       na, nb, R, wspan, tw_off, wa0, wb0, wia, wib, wna, wnb, cd, od, cc, oc, sg,
+                                       geo)
+                    an = a + dt * (u1 + 2.0 * u2 + 2.0 * u3 + u4) / 6.0
+                    bn = b + dt * (v1 + 2.0 * v2 + 2.0 * v3 + v4) / 6.0
+                n = counter + k
+                if sigma_m > 0.0:
+                    g1, g2 = normal_pair(kp, n)
+                    if ti.static(geo):
+                        an += sigma_m * g1 / (R * ti.cos(bn))
+                        bn += sigma_m * g2 / R
+                    else:
+                        an += sigma_m * g1
+                        bn += sigma_m * g2
+                if jibe_p > 0.0:
+                    if uniform(kp, n, 2) < jibe_p:
+                        sg = -sg
+                res = _settle(state, p, an, bn, land, a0, b0, ia, ib, na, nb)
+                if res != 2:
+                    a = an
+                    b = bn
+                if res != 0:
                     break
-                x = xn
-                y = yn
                 t += dt
-            if state[p] == ADRIFT:
-                px[p] = x
-                py[p] = y
+            sign[p] = ti.cast(sg, ti.i8)
+            if ti.static(geo):
+                a, b = to_plane(a, b, lam0, sp0, cp0, R)
+            px[p] = a
+            py[p] = b
 
 
 @ti.kernel
@@ -167,87 +341,96 @@ def advance_rk45(
     hstep: ti.types.ndarray(ndim=1),
     uv: ti.types.ndarray(ndim=3),
     land: ti.types.ndarray(ndim=2),
-    x0: float,
-    y0: float,
-    dx: float,
-    nx: ti.i32,
-    ny: ti.i32,
+    a0: ti.f64,
+    b0: ti.f64,
+    ia: ti.f64,
+    ib: ti.f64,
+    na: ti.i32,
+    nb: ti.i32,
+    lam0: ti.f64,
+    sp0: ti.f64,
+    cp0: ti.f64,
+    R: ti.f64,
     span: float,
     t_start: float,
     t_end: float,
     h_max: float,
     tol: float,
     max_steps: ti.i32,
+    geo: ti.template(),
 ):
     """Adaptive Dormand-Prince 5(4) from t_start to t_end, per-particle step in ``hstep`` (s).
 
     The local error estimate (metres, the difference of the 5th- and 4th-order
-    solutions) is kept below ``tol``; the 5th-order solution is taken (local
-    extrapolation). The step is carried over between calls in ``hstep``.
+    solutions; on the sphere converted with R cos lat and R) is kept below ``tol``; the
+    5th-order solution is taken (local extrapolation). The step is carried over between
+    calls in ``hstep``.
     """
     for p in px:
         if state[p] == ADRIFT:
-            x = px[p]
-            y = py[p]
-            t = t_start
-            h = ti.min(ti.max(hstep[p], 1.0), h_max)
+            a = ti.cast(px[p], ti.f64)
+            b = ti.cast(py[p], ti.f64)
+            if ti.static(geo):
+                a, b = to_sphere(a, b, lam0, sp0, cp0, R)
+            t = ti.cast(t_start, ti.f64)
+            te = ti.cast(t_end, ti.f64)
+            h = ti.cast(ti.min(ti.max(hstep[p], 1.0), h_max), ti.f64)
             n = 0
-            while t < t_end - 1e-9 * ti.abs(t_end) - 1e-6 and n < max_steps:
+            while t < te - 1e-9 * ti.abs(te) - 1e-6 and n < max_steps:
                 n += 1
-                hh = ti.min(h, t_end - t)
-                k1u, k1v = velocity(uv, x, y, t, span, x0, y0, dx, nx, ny)
-                k2u, k2v = velocity(
-                    uv, x + hh * (k1u / 5.0), y + hh * (k1v / 5.0), t + hh / 5.0,
-                    span, x0, y0, dx, nx, ny)
-                k3u, k3v = velocity(
-                    uv,
-                    x + hh * (3.0 / 40.0 * k1u + 9.0 / 40.0 * k2u),
-                    y + hh * (3.0 / 40.0 * k1v + 9.0 / 40.0 * k2v),
-                    t + 0.3 * hh, span, x0, y0, dx, nx, ny)
-                k4u, k4v = velocity(
-                    uv,
-                    x + hh * (44.0 / 45.0 * k1u - 56.0 / 15.0 * k2u + 32.0 / 9.0 * k3u),
-                    y + hh * (44.0 / 45.0 * k1v - 56.0 / 15.0 * k2v + 32.0 / 9.0 * k3v),
-                    t + 0.8 * hh, span, x0, y0, dx, nx, ny)
-                k5u, k5v = velocity(
-                    uv,
-                    x + hh * (19372.0 / 6561.0 * k1u - 25360.0 / 2187.0 * k2u
-                              + 64448.0 / 6561.0 * k3u - 212.0 / 729.0 * k4u),
-                    y + hh * (19372.0 / 6561.0 * k1v - 25360.0 / 2187.0 * k2v
-                              + 64448.0 / 6561.0 * k3v - 212.0 / 729.0 * k4v),
-                    t + 8.0 / 9.0 * hh, span, x0, y0, dx, nx, ny)
-                k6u, k6v = velocity(
-                    uv,
-                    x + hh * (9017.0 / 3168.0 * k1u - 355.0 / 33.0 * k2u + 46732.0 / 5247.0 * k3u
-                              + 49.0 / 176.0 * k4u - 5103.0 / 18656.0 * k5u),
-                    y + hh * (9017.0 / 3168.0 * k1v - 355.0 / 33.0 * k2v + 46732.0 / 5247.0 * k3v
-                              + 49.0 / 176.0 * k4v - 5103.0 / 18656.0 * k5v),
-                    t + hh, span, x0, y0, dx, nx, ny)
-                xn = x + hh * (35.0 / 384.0 * k1u + 500.0 / 1113.0 * k3u + 125.0 / 192.0 * k4u
+                hh = ti.min(h, te - t)
+                k1u, k1v = rate(uv, a, b, t, span, a0, b0, ia, ib, na, nb, R, geo)
+                k2u, k2v = rate(uv, a + hh * (k1u / 5.0), b + hh * (k1v / 5.0), t + hh / 5.0,
+                                span, a0, b0, ia, ib, na, nb, R, geo)
+                k3u, k3v = rate(uv, a + hh * (3.0 / 40.0 * k1u + 9.0 / 40.0 * k2u),
+                                b + hh * (3.0 / 40.0 * k1v + 9.0 / 40.0 * k2v),
+                                t + 0.3 * hh, span, a0, b0, ia, ib, na, nb, R, geo)
+                k4u, k4v = rate(uv, a + hh * (44.0 / 45.0 * k1u - 56.0 / 15.0 * k2u + 32.0 / 9.0 * k3u),
+                                b + hh * (44.0 / 45.0 * k1v - 56.0 / 15.0 * k2v + 32.0 / 9.0 * k3v),
+                                t + 0.8 * hh, span, a0, b0, ia, ib, na, nb, R, geo)
+                k5u, k5v = rate(uv, a + hh * (19372.0 / 6561.0 * k1u - 25360.0 / 2187.0 * k2u
+                                              + 64448.0 / 6561.0 * k3u - 212.0 / 729.0 * k4u),
+                                b + hh * (19372.0 / 6561.0 * k1v - 25360.0 / 2187.0 * k2v
+                                          + 64448.0 / 6561.0 * k3v - 212.0 / 729.0 * k4v),
+                                t + 8.0 / 9.0 * hh, span, a0, b0, ia, ib, na, nb, R, geo)
+                k6u, k6v = rate(uv, a + hh * (9017.0 / 3168.0 * k1u - 355.0 / 33.0 * k2u
+                                              + 46732.0 / 5247.0 * k3u + 49.0 / 176.0 * k4u
+                                              - 5103.0 / 18656.0 * k5u),
+                                b + hh * (9017.0 / 3168.0 * k1v - 355.0 / 33.0 * k2v
+                                          + 46732.0 / 5247.0 * k3v + 49.0 / 176.0 * k4v
+                                          - 5103.0 / 18656.0 * k5v),
+                                t + hh, span, a0, b0, ia, ib, na, nb, R, geo)
+                an = a + hh * (35.0 / 384.0 * k1u + 500.0 / 1113.0 * k3u + 125.0 / 192.0 * k4u
                                - 2187.0 / 6784.0 * k5u + 11.0 / 84.0 * k6u)
-                yn = y + hh * (35.0 / 384.0 * k1v + 500.0 / 1113.0 * k3v + 125.0 / 192.0 * k4v
+                bn = b + hh * (35.0 / 384.0 * k1v + 500.0 / 1113.0 * k3v + 125.0 / 192.0 * k4v
                                - 2187.0 / 6784.0 * k5v + 11.0 / 84.0 * k6v)
-                k7u, k7v = velocity(uv, xn, yn, t + hh, span, x0, y0, dx, nx, ny)
+                k7u, k7v = rate(uv, an, bn, t + hh, span, a0, b0, ia, ib, na, nb, R, geo)
                 # 5th minus embedded 4th order solution (Dormand-Prince error coefficients)
                 ex = hh * (71.0 / 57600.0 * k1u - 71.0 / 16695.0 * k3u + 71.0 / 1920.0 * k4u
                            - 17253.0 / 339200.0 * k5u + 22.0 / 525.0 * k6u - 1.0 / 40.0 * k7u)
                 ey = hh * (71.0 / 57600.0 * k1v - 71.0 / 16695.0 * k3v + 71.0 / 1920.0 * k4v
                            - 17253.0 / 339200.0 * k5v + 22.0 / 525.0 * k6v - 1.0 / 40.0 * k7v)
+                if ti.static(geo):
+                    ex = ex * R * ti.cos(b)
+                    ey = ey * R
                 err = ti.sqrt(ex * ex + ey * ey)
                 if err <= tol or hh <= 1.0:
-                    if _settle(px, py, state, p, x, y, xn, yn, land, x0, y0, dx, nx, ny) == 1:
+                    res = _settle(state, p, an, bn, land, a0, b0, ia, ib, na, nb)
+                    if res != 2:
+                        a = an
+                        b = bn
+                    if res != 0:
                         break
-                    x = xn
-                    y = yn
                     t += hh
                 fac = 5.0
                 if err > 0.0:
                     fac = ti.min(5.0, ti.max(0.2, 0.9 * ti.pow(tol / err, 0.2)))
-                h = ti.min(ti.max(hh * fac, 1.0), h_max)
+                h = ti.min(ti.max(hh * fac, 1.0), ti.cast(h_max, ti.f64))
             hstep[p] = h
-            if state[p] == ADRIFT:
-                px[p] = x
-                py[p] = y
+            if ti.static(geo):
+                a, b = to_plane(a, b, lam0, sp0, cp0, R)
+            px[p] = a
+            py[p] = b
 
 
 @ti.kernel

@@ -181,17 +181,180 @@ def test_halton_seeding_fills_polygon_evenly():
     assert np.all(np.abs(q / 10000 - 0.25) < 0.003)
 
 
-def test_plane_velocity_rotation_matches_trajectory_on_sphere():
-    """A due-east current at the plane's centre maps onto +x; elsewhere it is rotated and scaled."""
-    from tisearch.ocean.plane import EARTH_RADIUS_M, Plane
+# ------------------------------------------------- the currents' own lon/lat grid
+R_SPHERE = 6371007.181  # the plane's sphere (authalic radius of WGS84)
 
-    pl = Plane(97.0, -30.0)
-    u, v = pl.velocity_to_plane(np.array([97.0]), np.array([-30.0]), np.array([1.0]), np.array([0.0]))
-    assert abs(u[0] - 1.0) < 1e-6 and abs(v[0]) < 1e-6
-    # one hour of 1 m/s due north at (100E, -25): compare with the projected displacement
-    lon, lat = 100.0, -25.0
-    u, v = pl.velocity_to_plane(np.array([lon]), np.array([lat]), np.array([0.0]), np.array([1.0]))
-    dlat = np.rad2deg(3600.0 / EARTH_RADIUS_M)
-    x0, y0 = pl.forward(lon, lat)
-    x1, y1 = pl.forward(lon, lat + dlat)
-    assert abs((x1 - x0) / 3600.0 - u[0]) < 1e-4 and abs((y1 - y0) / 3600.0 - v[0]) < 1e-4
+
+def _oracle_rk4(lon_ax, lat_ax, U, V, times_s, lon, lat, T, dt):
+    """Independent RK4 in lon/lat on the sphere: bilinear in lon/lat (land = 0), linear in time, f64."""
+    U, V = np.nan_to_num(U), np.nan_to_num(V)
+
+    def bil(F, lo, la):
+        i = np.clip(np.searchsorted(lon_ax, lo, "right") - 1, 0, lon_ax.size - 2)
+        j = np.clip(np.searchsorted(lat_ax, la, "right") - 1, 0, lat_ax.size - 2)
+        tx = (lo - lon_ax[i]) / (lon_ax[i + 1] - lon_ax[i])
+        ty = (la - lat_ax[j]) / (lat_ax[j + 1] - lat_ax[j])
+        return ((1 - tx) * (1 - ty) * F[j, i] + tx * (1 - ty) * F[j, i + 1] + (1 - tx) * ty * F[j + 1, i]
+                + tx * ty * F[j + 1, i + 1])
+
+    def vel(lo, la, t, k):
+        w = (t - times_s[k]) / (times_s[k + 1] - times_s[k])
+        u = (1 - w) * bil(U[k], lo, la) + w * bil(U[k + 1], lo, la)
+        v = (1 - w) * bil(V[k], lo, la) + w * bil(V[k + 1], lo, la)
+        return np.rad2deg(u / (R_SPHERE * np.cos(np.deg2rad(la)))), np.rad2deg(v / R_SPHERE)
+
+    t = 0.0
+    for _ in range(int(round(T / dt))):
+        k = min(int(np.searchsorted(times_s, t + 1e-6, "right")) - 1, times_s.size - 2)  # the step's interval
+        k1 = vel(lon, lat, t, k)
+        k2 = vel(lon + 0.5 * dt * k1[0], lat + 0.5 * dt * k1[1], t + 0.5 * dt, k)
+        k3 = vel(lon + 0.5 * dt * k2[0], lat + 0.5 * dt * k2[1], t + 0.5 * dt, k)
+        k4 = vel(lon + dt * k3[0], lat + dt * k3[1], t + dt, k)
+        lon = lon + dt * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0]) / 6
+        lat = lat + dt * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1]) / 6
+        t += dt
+    return lon, lat
+
+
+def _geo_field(lon, lat, nt):
+    """Eddies and a jet, 0.1-0.6 m/s, changing day to day: (nt, nlat, nlon) u and v (m/s)."""
+    lo, la = np.meshgrid(np.radians(lon), np.radians(lat))
+    u = np.stack([0.3 * np.sin(3 * la + 0.4 * k) * np.cos(2 * lo) + 0.15 for k in range(nt)])
+    v = np.stack([0.25 * np.cos(4 * lo - 0.3 * k) * np.sin(2 * la) - 0.05 for k in range(nt)])
+    return u, v
+
+
+def _cmems_file(path, land):
+    lon = np.arange(-10.0, 20.01, 0.25)  # -180..180 convention, ascending
+    lat = np.arange(-40.0, -19.99, 0.25)
+    times = np.datetime64("2021-01-01", "ns") + np.arange(7) * np.timedelta64(24, "h")
+    u, v = _geo_field(lon, lat, times.size)
+    u[:, land[0], land[1]] = np.nan
+    v[:, land[0], land[1]] = np.nan
+    dims = ("time", "depth", "latitude", "longitude")
+    import xarray as xr
+
+    xr.Dataset({"uo": (dims, u[:, None].astype(np.float32), {"units": "m s-1"}),
+                "vo": (dims, v[:, None].astype(np.float32), {"units": "m s-1"})},
+               coords={"time": times, "depth": ("depth", [0.494], {"positive": "down"}),
+                       "latitude": lat, "longitude": lon}).to_netcdf(path)
+    return lon, lat, u.astype(np.float32).astype(float), v.astype(np.float32).astype(float)
+
+
+def _hycom_file(path, land):
+    """Global 0..360 HYCOM layout (int16, scale_factor, fill), latitudes descending; the field is
+    periodic in longitude, so its -10..20 E part (returned, for the oracle) is the same function."""
+    import netCDF4
+
+    lon = np.arange(0.0, 360.0, 0.25)
+    lon_true = np.arange(-10.0, 20.01, 0.25)
+    lat_true = np.arange(-40.0, -19.99, 0.25)
+    nt = 7
+    u, v = _geo_field(lon, lat_true, nt)
+    raw_u, raw_v = np.round(u / 0.001).astype(np.int16), np.round(v / 0.001).astype(np.int16)
+    li = np.mod(land[1] - 40, lon.size)  # -10 E is column 40 of lon_true's origin
+    raw_u[:, land[0], li] = -30000
+    raw_v[:, land[0], li] = -30000
+    with netCDF4.Dataset(path, "w") as nc:
+        for d, n in (("time", nt), ("depth", 1), ("lat", lat_true.size), ("lon", lon.size)):
+            nc.createDimension(d, n)
+        t = nc.createVariable("time", "f8", ("time",))
+        t.units = "hours since 2000-01-01 00:00:00"
+        t[:] = 184104.0 + 24.0 * np.arange(nt)  # 2021-01-01
+        nc.createVariable("depth", "f8", ("depth",))[:] = [0.0]
+        nc.createVariable("lat", "f8", ("lat",))[:] = lat_true[::-1]  # descending, as some subsets are
+        nc.createVariable("lon", "f8", ("lon",))[:] = lon
+        for name, raw in (("water_u", raw_u), ("water_v", raw_v)):
+            var = nc.createVariable(name, "i2", ("time", "depth", "lat", "lon"), fill_value=-30000)
+            var.set_auto_maskandscale(False)
+            var.scale_factor, var.add_offset, var.units = 0.001, 0.0, "m/s"
+            var[:] = raw[:, None, ::-1, :]
+    cols = np.mod(np.arange(lon_true.size) - 40, lon.size)
+    uu = np.where(raw_u == -30000, np.nan, raw_u * 0.001)[:, :, cols]
+    vv = np.where(raw_v == -30000, np.nan, raw_v * 0.001)[:, :, cols]
+    return lon_true, lat_true, uu, vv
+
+
+@pytest.mark.parametrize("layout", ["cmems", "hycom"])
+def test_drift_on_the_currents_own_grid_matches_an_independent_lonlat_rk4(tmp_path, layout):
+    """5 days, RK4, dt = 1 h, 0.25-degree grid: plane particles follow a lon/lat RK4 on the sphere to < 10 m.
+
+    The oracle samples the file's arrays as built here (bilinear in lon/lat, linear in
+    time) and integrates dlon/dt = u / (R cos lat), dlat/dt = v / R; tisearch's end points
+    are mapped back to lon/lat by pyproj, so the kernel's closed-form projection is
+    checked against PROJ's as well. A land block beaches the particles that reach it.
+    """
+    from tisearch.ocean.currents import open_currents
+    from tisearch.ocean.flow import FlowField
+    from tisearch.ocean.plane import Plane
+    from tisearch.search.drift import BEACHED, Drifter, Particles
+
+    land = np.zeros((81, 121), bool)
+    land[40:52, 52:64] = True  # an island at 3-5.75 E, 30-27.25 S (nodes)
+    land = np.nonzero(land)
+    make = _cmems_file if layout == "cmems" else _hycom_file
+    lon_ax, lat_ax, U, V = make(tmp_path / f"{layout}.nc", land)
+    times_s = np.arange(U.shape[0]) * 86400.0
+    rng = np.random.default_rng(5)
+    lon0, lat0 = rng.uniform(-4.0, 10.0, 400), rng.uniform(-35.0, -25.0, 400)
+    off = ~((lon0 > 2.5) & (lon0 < 6.5) & (lat0 > -30.5) & (lat0 < -26.5))  # start at sea
+    lon0, lat0 = lon0[off], lat0[off]
+    box = (-8.0, 18.0, -38.0, -22.0)  # across the HYCOM file's 0/360 seam
+    t0 = np.datetime64("2021-01-01", "ns")
+    T = 5 * 86400.0
+    cur = open_currents(tmp_path / f"{layout}.nc", box=box, time_range=(t0, t0 + np.timedelta64(5, "D")))
+    plane = Plane.around(lon0, lat0)
+    from tisearch.config.assemble import drift_grid_for
+
+    flow = FlowField.from_currents(cur, plane, drift_grid_for(cur, plane), t0)
+    x, y = plane.forward(lon0, lat0)
+    p = Particles(x, y)
+    Drifter(flow, "rk4", 3600.0).advance(p, 0.0, T)
+    lon1, lat1 = plane.inverse(p.x, p.y)
+    elon, elat = _oracle_rk4(lon_ax, lat_ax, U, V, times_s, lon0, lat0, T, 3600.0)
+    # particles the oracle keeps clear of the island (by more than a cell) are compared
+    clear = ~((elon > 2.5) & (elon < 6.5) & (elat > -30.5) & (elat < -26.5))
+    assert clear.sum() > 250
+    dx = (np.mod(lon1 - elon + 180, 360) - 180) * np.cos(np.radians(elat)) * np.pi / 180 * R_SPHERE
+    dy = (lat1 - elat) * np.pi / 180 * R_SPHERE
+    err = np.hypot(dx, dy)[clear & (p.state == 0)]
+    moved = np.hypot(*plane.forward(elon, elat)) - np.hypot(x, y)
+    assert np.abs(moved).max() > 50e3  # the particles travelled a long way
+    assert err.size == clear.sum() and err.max() < 10.0, err.max()
+    # land: those that reached the island stopped on a land cell (nearest node land)
+    beached = p.state == BEACHED
+    assert beached.any()
+    ib = np.floor((np.mod(lon1[beached] + 10.0, 360.0)) / 0.25 + 0.5).astype(int)
+    jb = np.floor((lat1[beached] + 40.0) / 0.25 + 0.5).astype(int)
+    mask = np.zeros((81, 121), bool)
+    mask[land] = True
+    assert mask[jb, ib].all()
+
+
+def test_geo_layout_uniform_northward_current_is_exact_on_the_sphere(tmp_path):
+    """A steady 0.5 m/s northward current moves a particle by exactly v t / R in latitude."""
+    import xarray as xr
+
+    from tisearch.ocean.currents import open_currents
+    from tisearch.ocean.flow import FlowField
+    from tisearch.ocean.plane import Plane
+    from tisearch.search.drift import Drifter, Particles
+
+    lon, lat = np.arange(90.0, 110.01, 1.0), np.arange(-45.0, -15.0, 1.0)
+    times = np.datetime64("2021-01-01", "ns") + np.arange(3) * np.timedelta64(5, "D")
+    z = np.zeros((3, lat.size, lon.size), np.float32)
+    xr.Dataset({"uo": (("time", "latitude", "longitude"), z, {"units": "m s-1"}),
+                "vo": (("time", "latitude", "longitude"), z + 0.5, {"units": "m s-1"})},
+               coords={"time": times, "latitude": lat, "longitude": lon}).to_netcdf(tmp_path / "n.nc")
+    cur = open_currents(tmp_path / "n.nc")
+    plane = Plane(100.0, -30.0)
+    from tisearch.config.assemble import drift_grid_for
+
+    flow = FlowField.from_currents(cur, plane, drift_grid_for(cur, plane), times[0])
+    lon0, lat0 = np.array([95.0, 100.0, 104.0]), np.array([-40.0, -35.0, -38.0])
+    T = 8 * 86400.0
+    for method in ("euler", "rk4", "rk45"):
+        p = Particles(*plane.forward(lon0, lat0))
+        Drifter(flow, method, 3600.0, 0.01).advance(p, 0.0, T)
+        ex, ey = plane.forward(lon0, lat0 + np.rad2deg(0.5 * T / R_SPHERE))
+        assert np.max(np.hypot(p.x - ex, p.y - ey)) < 1e-3, method  # metres, after 346 km

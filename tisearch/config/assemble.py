@@ -37,31 +37,31 @@ def currents_source(scenario, progress=None):
     return src
 
 
-def clipped_box(source, lon, lat, margin_deg: float, what_file, what_field: str, time_shift=None):
-    """The box around points ``lon``/``lat`` plus a margin, clipped to the currents' extent.
+def clipped_box(lon, lat, margin_deg: float, what_file, what_field: str):
+    """A box function for :func:`open_currents`: the points plus a margin, clipped to the file's extent.
 
-    Opening without a box reads coordinates only. Points outside the file's extent are the
-    caller's error (``what_file``: ``what_field``), not the currents file's.
+    It is called with the currents' extent once their coordinates are read (the file is
+    opened once). Points outside the extent are the caller's error (``what_file``:
+    ``what_field``), not the currents file's.
     """
-    from tisearch.ocean.currents import open_currents
-
-    with open_currents(source, time_shift=time_shift) as full:
-        lo0, lo1 = float(full.lon.min()), float(full.lon.max())
-        la0, la1 = float(full.lat.min()), float(full.lat.max())
     lon = np.asarray(lon, float)
-    if lo1 > 180.0:
-        lon = np.mod(lon, 360.0)
     lat = np.asarray(lat, float)
-    if lon.min() < lo0 or lon.max() > lo1 or lat.min() < la0 or lat.max() > la1:
-        raise InputError(what_file, what_field,
-                         f"positions inside the currents' extent lon {lo0:g}..{lo1:g}, lat {la0:g}..{la1:g}",
-                         got=f"lon {lon.min():.2f}..{lon.max():.2f}, lat {lat.min():.2f}..{lat.max():.2f}")
-    return (max(lon.min() - margin_deg, lo0), min(lon.max() + margin_deg, lo1),
-            max(lat.min() - margin_deg, la0), min(lat.max() + margin_deg, la1))
+
+    def box(extent):
+        lo0, lo1, la0, la1 = extent
+        lo = np.mod(lon, 360.0) if lo1 > 180.0 else lon
+        if lo.min() < lo0 or lo.max() > lo1 or lat.min() < la0 or lat.max() > la1:
+            raise InputError(what_file, what_field,
+                             f"positions inside the currents' extent lon {lo0:g}..{lo1:g}, lat {la0:g}..{la1:g}",
+                             got=f"lon {lo.min():.2f}..{lo.max():.2f}, lat {lat.min():.2f}..{lat.max():.2f}")
+        return (max(lo.min() - margin_deg, lo0), min(lo.max() + margin_deg, lo1),
+                max(lat.min() - margin_deg, la0), min(lat.max() + margin_deg, la1))
+
+    return box
 
 
 def open_scenario_currents(scenario, t0, t1, progress=None):
-    """Open the scenario's currents lazily over the box around all its areas and [t0, t1]."""
+    """Open the scenario's currents lazily (once) over the box around all its areas and [t0, t1]."""
     from tisearch.ocean.currents import open_currents, validate_currents
 
     allp = np.concatenate([np.asarray(p, float) for p in scenario.all_polygons_lonlat()])
@@ -69,14 +69,18 @@ def open_scenario_currents(scenario, t0, t1, progress=None):
     if scenario.currents.time_shift_days:
         shift = np.timedelta64(int(round(scenario.currents.time_shift_days * 86400)), "s")
     source = currents_source(scenario, progress)
-    box = clipped_box(source, allp[:, 0], allp[:, 1], scenario.drift.margin_deg, scenario.path,
-                      "splash.polygon / reported_areas", time_shift=shift)
+    box = clipped_box(allp[:, 0], allp[:, 1], scenario.drift.margin_deg, scenario.path,
+                      "splash.polygon / reported_areas")
     # the velocities themselves (an all-NaN file, wrong units): one snapshot, read here anyway
     return validate_currents(open_currents(source, box=box, time_range=(t0, t1), time_shift=shift))
 
 
 def drift_grid_for(currents, plane: Plane, max_cells: int = MAX_DRIFT_CELLS) -> Grid:
-    """The plane grid inscribed in the currents' lon/lat box, at half the file's spacing."""
+    """The plane rectangle inscribed in the currents' lon/lat box, at the file's spacing.
+
+    The drift samples the currents on their own grid; this rectangle bounds the search
+    domain and carries the search's land raster (nearest node of the file's mask).
+    """
     lon, lat = currents.lon, currents.lat
     n = 64
     bl, bb = np.linspace(lon[0], lon[-1], n), np.linspace(lat[0], lat[-1], n)
@@ -89,7 +93,7 @@ def drift_grid_for(currents, plane: Plane, max_cells: int = MAX_DRIFT_CELLS) -> 
         raise InputError(currents.files[0] if currents.files else "currents", "box",
                          "currents covering the scenario's areas")
     dlat = np.median(np.diff(lat)) * np.pi / 180.0 * 6371e3 if lat.size > 1 else 10e3
-    dx = max(0.5 * dlat, max(xmax - xmin, ymax - ymin) / max_cells)
+    dx = max(dlat, max(xmax - xmin, ymax - ymin) / max_cells)
     nx, ny = int((xmax - xmin) // dx), int((ymax - ymin) // dx)
     return Grid(xmin, ymin, dx, max(nx, 2), max(ny, 2))
 
@@ -105,8 +109,7 @@ def prepare_drift(scenario, t_end, progress=None):
     splash_ll = np.asarray(sc.splash.polygon, float)
     allp = np.concatenate([np.asarray(p, float) for p in sc.all_polygons_lonlat()])
     plane = Plane.around(allp[:, 0], allp[:, 1])
-    currents = open_scenario_currents(sc, t_splash, t_end, progress=progress)
-    currents.check_covers(t_splash, t_end)
+    currents = open_scenario_currents(sc, t_splash, t_end, progress=progress)  # covers [t_splash, t_end]
     fgrid = drift_grid_for(currents, plane)
     flow = FlowField.from_currents(currents, plane, fgrid, t_splash, dtype=info.dtype)
     splash = plane.polygon_to_plane(splash_ll)

@@ -40,14 +40,26 @@ _STD_PAIRS = tuple(
     for pre in ("", "surface_")
 )
 
+# What a vector field's reader looks for: the currents here, the 10 m wind in ocean/wind.py.
+@dataclass(frozen=True)
+class VectorSpec:
+    """Names of one kind of east/north vector field: product layouts, CF standard-name pairs."""
+
+    layouts: tuple  # (kind, u name, v name)
+    std_pairs: tuple  # (eastward standard_name, northward standard_name)
+    accepted: str  # the InputError's "expected" text
+
+
 _ACCEPTED_VARIABLES = (
     "HYCOM water_u/water_v, CMEMS uo/vo, or variables with CF standard_name "
     "[surface_]eastward_sea_water_velocity[_assuming_no_tide] and the northward one"
 )
 
+CURRENTS = VectorSpec(_LAYOUT_NAMES, _STD_PAIRS, _ACCEPTED_VARIABLES)
+
 _LON_NAMES = ("lon", "longitude", "x", "nav_lon")
 _LAT_NAMES = ("lat", "latitude", "y", "nav_lat")
-_TIME_NAMES = ("time", "t", "time_counter", "mt")
+_TIME_NAMES = ("time", "t", "time_counter", "mt", "valid_time")
 _DEPTH_NAMES = ("depth", "z", "deptht", "depthu", "depthv", "lev", "level", "zlev", "elevation")
 _LON_UNITS = ("degrees_east", "degree_east", "degrees_e", "degree_e", "degreese", "degreee")
 _LAT_UNITS = ("degrees_north", "degree_north", "degrees_n", "degree_n", "degreesn", "degreen")
@@ -150,10 +162,11 @@ def _open(path: str) -> xr.Dataset:
                      got=f"{type(first).__name__}: {first}") from first
 
 
-def _velocity_names(ds: xr.Dataset, file) -> tuple[str, str, str]:
+def _velocity_names(ds: xr.Dataset, file, spec=None) -> tuple[str, str, str]:
     """(kind, u name, v name)."""
+    spec = CURRENTS if spec is None else spec
     names = set(ds.data_vars) | set(ds.coords)
-    for kind, u, v in _LAYOUT_NAMES:
+    for kind, u, v in spec.layouts:
         if u in names and v in names:
             return kind, u, v
     by_std: dict[str, str] = {}
@@ -161,11 +174,11 @@ def _velocity_names(ds: xr.Dataset, file) -> tuple[str, str, str]:
         std = str(ds.variables[name].attrs.get("standard_name", "")).strip().lower()
         if std and std not in by_std:
             by_std[std] = str(name)
-    for su, sv in _STD_PAIRS:
+    for su, sv in spec.std_pairs:
         if su in by_std and sv in by_std:
             return "cf", by_std[su], by_std[sv]
     found = sorted(str(n) for n in ds.data_vars) or sorted(str(n) for n in ds.variables)
-    raise InputError(file, "variables", _ACCEPTED_VARIABLES, got=", ".join(found) or "no variables")
+    raise InputError(file, "variables", spec.accepted, got=", ".join(found) or "no variables")
 
 
 def _units_factor(var, file, name) -> float:
@@ -387,8 +400,8 @@ class _FileGrid:
     fv: float
 
 
-def _analyse(ds, label, owned, box, time_shift, depth_index) -> _FileGrid:
-    kind, u, v = _velocity_names(ds, label)
+def _analyse(ds, label, owned, box, time_shift, depth_index, spec=None) -> _FileGrid:
+    kind, u, v = _velocity_names(ds, label, spec)
     if ds.variables[u].dims != ds.variables[v].dims:
         raise InputError(label, "variables", f"{u} and {v} on the same dimensions",
                          got=f"{ds.variables[u].dims} and {ds.variables[v].dims}")
@@ -622,7 +635,27 @@ def _check_covers(label, times, t0, t1, time_shift=None) -> None:
                          got=got)
 
 
-def open_currents(source, box=None, time_range=None, time_shift=None, depth_index=0) -> Currents:
+def _check_box(box):
+    """The box as four floats, validated (InputError otherwise)."""
+    try:
+        box = tuple(float(b) for b in box)
+    except (TypeError, ValueError) as exc:
+        raise InputError("box", "box", "(lon_min, lon_max, lat_min, lat_max) in degrees",
+                         got=repr(box)) from exc
+    if len(box) != 4 or not all(np.isfinite(box)):
+        raise InputError("box", "box", "(lon_min, lon_max, lat_min, lat_max) in degrees", got=box)
+    w0, w1, s0, s1 = box
+    if not w0 < w1:
+        raise InputError("box", "box", "lon_min < lon_max; a box crossing the antimeridian is "
+                         "given in 0..360 (e.g. 170, 190)", got=box)
+    if not (-180.0 <= w0 and w1 <= 360.0 and w1 - w0 <= 360.0) or (w0 < 0.0 and w1 > 180.0):
+        raise InputError("box", "box", "longitudes all in -180..180 or all in 0..360", got=box)
+    if not -90.0 <= s0 < s1 <= 90.0:
+        raise InputError("box", "box", "-90 <= lat_min < lat_max <= 90", got=box)
+    return box
+
+
+def open_currents(source, box=None, time_range=None, time_shift=None, depth_index=0, spec=None) -> Currents:
     """Open surface currents lazily: only coordinates are read here.
 
     Parameters
@@ -636,6 +669,8 @@ def open_currents(source, box=None, time_range=None, time_shift=None, depth_inde
         whatever the file uses. Only the box plus a one-cell margin is ever read. A box
         crossing the antimeridian is given in 0..360 (e.g. 170, 190). None reads the whole
         grid in the file's own convention.
+        Or a callable ``box((lon_min, lon_max, lat_min, lat_max)) -> box`` given the first
+        file's extent (in its own convention), for a box that depends on it.
     time_range : tuple of numpy.datetime64, optional
         (t0, t1): keep only the snapshots that bracket [t0, t1]. The files must cover it.
     time_shift : numpy.timedelta64, optional
@@ -643,6 +678,8 @@ def open_currents(source, box=None, time_range=None, time_shift=None, depth_inde
     depth_index : int
         Level along the file's depth dimension (0 = the first, the surface in HYCOM and
         CMEMS); must be 0 for files without one.
+    spec : VectorSpec, optional
+        Which vector field to look for (default :data:`CURRENTS`; the wind reader passes its own).
 
     Returns
     -------
@@ -655,22 +692,11 @@ def open_currents(source, box=None, time_range=None, time_shift=None, depth_inde
         non-monotonic coordinates, unknown velocity units, a box outside the file, a time
         range the files do not cover.
     """
+    box_of_extent = box if callable(box) else None
+    if box_of_extent is not None:
+        box = None
     if box is not None:
-        try:
-            box = tuple(float(b) for b in box)
-        except (TypeError, ValueError) as exc:
-            raise InputError("box", "box", "(lon_min, lon_max, lat_min, lat_max) in degrees",
-                             got=repr(box)) from exc
-        if len(box) != 4 or not all(np.isfinite(box)):
-            raise InputError("box", "box", "(lon_min, lon_max, lat_min, lat_max) in degrees", got=box)
-        w0, w1, s0, s1 = box
-        if not w0 < w1:
-            raise InputError("box", "box", "lon_min < lon_max; a box crossing the antimeridian is "
-                             "given in 0..360 (e.g. 170, 190)", got=box)
-        if not (-180.0 <= w0 and w1 <= 360.0 and w1 - w0 <= 360.0) or (w0 < 0.0 and w1 > 180.0):
-            raise InputError("box", "box", "longitudes all in -180..180 or all in 0..360", got=box)
-        if not -90.0 <= s0 < s1 <= 90.0:
-            raise InputError("box", "box", "-90 <= lat_min < lat_max <= 90", got=box)
+        box = _check_box(box)
     if time_shift is not None:
         # a bare number has no unit: refuse it rather than guess nanoseconds
         shift = np.timedelta64(time_shift, "ns") if isinstance(
@@ -693,7 +719,14 @@ def open_currents(source, box=None, time_range=None, time_shift=None, depth_inde
             else:
                 label, ds, owned = it, _open(it), True
             try:
-                grids.append(_analyse(ds, label, owned, box, time_shift, depth_index))
+                if box_of_extent is not None:
+                    # the box depends on the file's extent: read it from the coordinates of the
+                    # first file, already open (each file is opened once)
+                    g = _analyse(ds, label, owned, None, time_shift, depth_index, spec)
+                    box = _check_box(box_of_extent((float(g.lon.min()), float(g.lon.max()),
+                                                    float(g.lat.min()), float(g.lat.max()))))
+                    box_of_extent = None
+                grids.append(_analyse(ds, label, owned, box, time_shift, depth_index, spec))
             except BaseException:
                 if owned:
                     ds.close()

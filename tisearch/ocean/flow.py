@@ -1,42 +1,117 @@
-"""Currents on the search plane: regridded, rotated into the plane's axes, streamed.
+"""Velocity fields as the drift kernels read them: node grid, snapshots, land, streamed.
 
-A :class:`FlowField` serves velocity snapshots on a uniform plane grid (the drift
-grid) at the file's times, converted lazily and at most two at a time, so memory does
-not grow with the length of a drift. Analytic fields (tests, idealised flows) enter
-through :meth:`FlowField.from_arrays` / :meth:`FlowField.from_function`.
+A :class:`FlowField` serves velocity snapshots at its times, converted lazily and at most
+two at a time, so memory does not grow with the length of a drift. Two layouts:
+
+* on the currents' own lon/lat grid (:meth:`FlowField.from_currents`): eastward/northward
+  velocities exactly as the file holds them, land (NaN) as zero velocity; the kernels map
+  each particle from the plane to the sphere and back by the closed-form projection, so
+  nothing is regridded and the only interpolation is the kernel's bilinear-in-lon/lat,
+  linear-in-time sampling (``kernels/drift.py``);
+* on a uniform plane grid (:meth:`FlowField.from_arrays`, :meth:`FlowField.from_function`):
+  plane-axis velocities at cell centres (analytic and idealised fields).
+
+Either way ``grid`` is a plane rectangle (for the currents: the one inscribed in their
+lon/lat box) and ``land`` a plane raster on it, which the search uses for its own land
+mask; the kernels use :attr:`FlowField.nodes` and :attr:`FlowField.node_land`.
 """
 
 from __future__ import annotations
 
 from collections import OrderedDict
 from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 
-from tisearch.ocean.plane import Grid, Plane
+from tisearch.errors import InputError
+from tisearch.ocean.plane import EARTH_RADIUS_M, Grid, Plane
+
+
+@dataclass(frozen=True)
+class Nodes:
+    """The velocity nodes as the kernels take them (see ``kernels/drift.py``).
+
+    Attributes
+    ----------
+    a0, b0 : float
+        First node: plane metres (plane layout) or lon/lat in radians (geo layout).
+    ia, ib : float
+        Inverse node spacing (1/m or 1/rad).
+    na, nb : int
+        Node counts; arrays are (nb, na).
+    geo : int
+        1 on the currents' own lon/lat grid, 0 on a plane grid.
+    lam0, sp0, cp0 : float
+        The plane's centre longitude (rad) and the sine and cosine of its centre latitude.
+    radius_m : float
+        The sphere's radius (m): the plane's.
+    """
+
+    a0: float
+    b0: float
+    ia: float
+    ib: float
+    na: int
+    nb: int
+    geo: int = 0
+    lam0: float = 0.0
+    sp0: float = 0.0
+    cp0: float = 1.0
+    radius_m: float = EARTH_RADIUS_M
+
+    def params(self) -> tuple:
+        """The scalars in the kernels' order: a0, b0, ia, ib, na, nb, lam0, sp0, cp0, R."""
+        return (float(self.a0), float(self.b0), float(self.ia), float(self.ib), int(self.na), int(self.nb),
+                float(self.lam0), float(self.sp0), float(self.cp0), float(self.radius_m))
+
+    @staticmethod
+    def of_grid(grid: Grid) -> Nodes:
+        """A plane grid's cell centres as nodes."""
+        return Nodes(grid.x0 + 0.5 * grid.dx, grid.y0 + 0.5 * grid.dx, 1.0 / grid.dx, 1.0 / grid.dx,
+                     grid.nx, grid.ny)
+
+
+def _uniform_axis(axis, label, name) -> tuple[float, float]:
+    """(first value, step) of a uniformly spaced ascending axis (degrees); InputError otherwise."""
+    a = np.asarray(axis, np.float64)
+    if a.size < 2:
+        raise InputError(label, name, "at least two grid nodes along each axis", got=f"{a.size}")
+    step = (a[-1] - a[0]) / (a.size - 1)
+    # float32 coordinates in files err by ~1e-6 degrees; a non-uniform axis by a good part of a cell
+    if np.max(np.abs(a - (a[0] + step * np.arange(a.size)))) > 1e-3 * step:
+        raise InputError(label, name, "uniformly spaced coordinates within the drift's box",
+                         got=f"spacings {np.diff(a).min():g} .. {np.diff(a).max():g} degrees")
+    return float(a[0]), float(step)
 
 
 class FlowField:
-    """Velocity snapshots on a plane grid.
+    """Velocity snapshots on a node grid (the currents' own, or a plane grid).
 
     Parameters
     ----------
     grid : Grid
-        The drift grid (velocities at cell centres).
+        The plane rectangle the field covers (for a plane layout: its velocity grid, values
+        at cell centres).
     times_s : array of float
         Snapshot times (s since the field's reference time ``t_ref``), ascending.
     provider : callable
-        ``provider(i) -> (u, v)`` plane-axis velocities (m/s), arrays (ny, nx).
-    land : array of bool or uint8, (ny, nx)
-        Land cells (particles that enter one stop there).
+        ``provider(i) -> (u, v)``: arrays (nb, na) of m/s, plane axes (plane layout) or
+        east/north (geo layout), finite everywhere.
+    land : array of bool or uint8, (grid.ny, grid.nx)
+        Land on the plane raster ``grid``.
     t_ref : numpy.datetime64, optional
         The datetime of ``times_s == 0``.
     dtype : numpy dtype
         Float dtype of the arrays handed to kernels.
+    nodes : Nodes, optional
+        The velocity nodes; default the cell centres of ``grid``.
+    node_land : array (nb, na), optional
+        Land on the nodes (a particle whose nearest node is land beaches); default ``land``.
     """
 
     def __init__(self, grid: Grid, times_s, provider: Callable, land, t_ref=None, dtype=np.float64,
-                 description: str = ""):
+                 description: str = "", nodes: Nodes | None = None, node_land=None):
         self.grid = grid
         self.times_s = np.asarray(times_s, dtype=np.float64)
         if self.times_s.ndim != 1 or self.times_s.size < 1:
@@ -45,6 +120,9 @@ class FlowField:
             raise ValueError("snapshot times must be strictly ascending")
         self._provider = provider
         self.land = np.ascontiguousarray(np.asarray(land, dtype=np.uint8))
+        self.nodes = Nodes.of_grid(grid) if nodes is None else nodes
+        self.node_land = self.land if node_land is None else np.ascontiguousarray(
+            np.asarray(node_land, dtype=np.uint8))
         self.t_ref = t_ref
         self.dtype = np.dtype(dtype)
         self.description = description
@@ -74,42 +152,40 @@ class FlowField:
 
     @staticmethod
     def from_currents(currents, plane: Plane, grid: Grid, t_ref, dtype=np.float64) -> FlowField:
-        """Regrid a :class:`tisearch.ocean.currents.Currents` onto ``grid`` of ``plane``.
+        """The currents on their own lon/lat grid, for particles on ``plane``.
 
-        Each snapshot is interpolated bilinearly in lon/lat at the grid's cell centres
-        (land as zero weight, renormalised by the water fraction), and the east/north
-        components are rotated and scaled into the plane's axes. Cells whose water
-        fraction is under one half, or that fall outside the file, are land.
+        Snapshots are the reader's east/north velocities untouched, land and fill (NaN) set
+        to zero; a node where the first snapshot has no velocity is land (the reader's
+        definition), and a particle whose nearest node is land beaches. ``grid`` is only the
+        plane rectangle the search may use (its ``land`` raster takes the nearest node).
         """
-        from tisearch.ocean.currents import interp_bilinear
-
+        label = currents.files[0] if currents.files else "currents"
+        lon_first, dlon = _uniform_axis(currents.lon, label, "longitude")
+        lat_first, dlat = _uniform_axis(currents.lat, label, "latitude")
+        # the kernel's longitudes are lam0 + (-pi..pi]: put the axis in the plane's window
+        mid = lon_first + 0.5 * dlon * (currents.lon.size - 1)
+        lon_first -= 360.0 * np.round((mid - plane.lon0) / 360.0)
+        phi0 = np.deg2rad(plane.lat0)
+        nodes = Nodes(np.deg2rad(lon_first), np.deg2rad(lat_first), 1.0 / np.deg2rad(dlon), 1.0 / np.deg2rad(dlat),
+                      currents.lon.size, currents.lat.size, 1, np.deg2rad(plane.lon0), np.sin(phi0),
+                      np.cos(phi0), EARTH_RADIUS_M)
+        node_land = currents.land_mask()
+        # the search's raster: the nearest node of each plane cell centre (outside the nodes: land)
         lon, lat = plane.lonlat_grid(grid)
-        # the file's longitude convention: bring the grid's longitudes into it
-        if currents.lon.max() > 180.0:
-            lon = np.mod(lon, 360.0)
-        # projection Jacobian once: plane velocity = A @ (u_east, v_north)
-        one, zero = np.ones_like(lon), np.zeros_like(lon)
-        a11, a21 = plane.velocity_to_plane(lon, lat, one, zero)
-        a12, a22 = plane.velocity_to_plane(lon, lat, zero, one)
-        u0, v0 = currents.snapshot(0)
-        _, wet = interp_bilinear(currents.lon, currents.lat, np.where(np.isfinite(u0), 1.0, np.nan),
-                                 lon.ravel(), lat.ravel())
-        land = (wet.reshape(lon.shape) < 0.5).astype(np.uint8)
+        fa = (np.mod(lon - lon_first + 180.0, 360.0) - 180.0) / dlon
+        fb = (lat - lat_first) / dlat
+        i, j = np.floor(fa + 0.5).astype(np.int64), np.floor(fb + 0.5).astype(np.int64)
+        ok = (fa >= 0) & (fa <= nodes.na - 1) & (fb >= 0) & (fb <= nodes.nb - 1)
+        land = np.ones(lon.shape, np.uint8)
+        land[ok] = node_land[j[ok], i[ok]]
         times_s = (currents.times - np.datetime64(t_ref, "ns")) / np.timedelta64(1, "s")
 
-        def provider(i):
-            ue, vn = currents.snapshot(i)
-            ui, _ = interp_bilinear(currents.lon, currents.lat, ue, lon.ravel(), lat.ravel())
-            vi, _ = interp_bilinear(currents.lon, currents.lat, vn, lon.ravel(), lat.ravel())
-            ui = np.nan_to_num(ui.reshape(lon.shape))
-            vi = np.nan_to_num(vi.reshape(lon.shape))
-            up, vp = a11 * ui + a12 * vi, a21 * ui + a22 * vi
-            up[land == 1] = 0.0
-            vp[land == 1] = 0.0
-            return up, vp
+        def provider(k):
+            ue, vn = currents.snapshot(k)
+            return np.nan_to_num(ue, nan=0.0), np.nan_to_num(vn, nan=0.0)
 
         return FlowField(grid, times_s, provider, land, t_ref=t_ref, dtype=dtype,
-                         description=currents.describe())
+                         description=currents.describe(), nodes=nodes, node_land=node_land)
 
     # ----------------------------------------------------------------- access
     def snapshot(self, i: int) -> tuple[np.ndarray, np.ndarray]:
@@ -126,7 +202,7 @@ class FlowField:
         return pair
 
     def interval(self, i: int) -> np.ndarray:
-        """The velocities the kernels read over interval i: (ny, nx, 4) = u, v at snapshot i, then at i + 1.
+        """The velocities the kernels read over interval i: (nb, na, 4) = u, v at snapshot i, then at i + 1.
 
         Interleaved so that each bilinear corner is one cache line (15 % faster RK4 than four
         separate arrays). A steady (one-snapshot) field repeats snapshot 0. Only the current

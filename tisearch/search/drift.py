@@ -4,6 +4,14 @@ The launcher walks the snapshot intervals of the field, holding two snapshots at
 time, and hands each interval to one kernel launch (Euler, RK4 or adaptive RK45).
 Steps never straddle a snapshot time: the step is shortened to divide each interval
 exactly, so the linear-in-time interpolation is exact within a step's stages.
+
+Drift = current + leeway + diffusion (the fixed-step methods): with a 10 m ``wind`` field
+(on its own grid and times; the intervals of both time axes are merged so that no step
+straddles either), each particle moves with the current plus its leeway (per-particle
+coefficients ``Particles.coef`` and crosswind sign ``Particles.sign``, see
+:mod:`tisearch.ocean.leeway`) and a random walk of diffusivity K; random numbers are
+counter-based on ``Particles.key`` and ``Particles.steps``, so a particle's path depends
+only on its key, never on what else is drifted with it.
 """
 
 from __future__ import annotations
@@ -24,13 +32,21 @@ class Particles:
     """Positions (plane metres) and states of a set of particles.
 
     ``state``: 0 adrift, 1 beached, 2 left the currents grid. ``h`` holds the
-    adaptive RK45 step of each particle (s) between calls.
+    adaptive RK45 step of each particle (s) between calls. ``coef`` (n, 4): leeway
+    downwind slope (1), downwind offset (m/s), crosswind slope (1), crosswind offset (m/s),
+    zero by default (no leeway); ``sign``: the crosswind side, +1 right of downwind, -1 left;
+    ``key``: each particle's random stream (uint32); ``steps``: steps taken (the streams'
+    counter).
     """
 
     x: np.ndarray
     y: np.ndarray
     state: np.ndarray = field(default=None)
     h: np.ndarray = field(default=None)
+    coef: np.ndarray = field(default=None)
+    sign: np.ndarray = field(default=None)
+    key: np.ndarray = field(default=None)
+    steps: int = 0
 
     def __post_init__(self):
         dtype = backend.current().dtype
@@ -43,6 +59,13 @@ class Particles:
             self.state = np.zeros(self.x.size, np.int8)
         if self.h is None:
             self.h = np.full(self.x.size, 600.0, dtype=dtype)
+        n = self.x.size
+        self.coef = np.zeros((n, 4), dtype) if self.coef is None else np.ascontiguousarray(self.coef, dtype)
+        self.sign = np.ones(n, np.int8) if self.sign is None else np.ascontiguousarray(self.sign, np.int8)
+        # default streams: the particle's index (set keys per realization for independent ensembles)
+        self.key = np.arange(n, dtype=np.uint32) if self.key is None else np.ascontiguousarray(self.key, np.uint32)
+        if self.coef.shape != (n, 4) or self.sign.shape != (n,) or self.key.shape != (n,):
+            raise ValueError("coef must be (n, 4), sign and key (n,)")
 
     @property
     def n(self) -> int:
@@ -55,10 +78,8 @@ class Particles:
                 "outside": int((s == OUTSIDE).sum())}
 
     def copy(self) -> Particles:
-        return Particles(self.x.copy(), self.y.copy(), self.state.copy(), self.h.copy())
-
-    def xy(self) -> np.ndarray:
-        return np.stack([self.x, self.y], axis=-1)
+        return Particles(self.x.copy(), self.y.copy(), self.state.copy(), self.h.copy(), self.coef.copy(),
+                         self.sign.copy(), self.key.copy(), self.steps)
 
 
 class Drifter:
@@ -72,14 +93,32 @@ class Drifter:
         Step (s) for the fixed-step methods; the maximum step for RK45.
     tolerance_m : float
         RK45 local error tolerance (m).
+    wind : FlowField, optional
+        10 m wind (m/s) in the same layout as ``flow`` (east/north on its own lon/lat grid,
+        or plane axes) and the same time base; each particle's leeway is ``Particles.coef``.
+    diffusivity_m2s : float
+        Horizontal diffusivity K (m^2/s): a random walk of sqrt(2 K dt) m per axis and step.
+    jibe_per_hour : float
+        Probability per hour that a particle's crosswind leeway changes side (jibes).
     """
 
-    def __init__(self, flow: FlowField, method: str = "rk4", dt_s: float = 3600.0, tolerance_m: float = 1.0):
+    def __init__(self, flow: FlowField, method: str = "rk4", dt_s: float = 3600.0, tolerance_m: float = 1.0,
+                 wind: FlowField | None = None, diffusivity_m2s: float = 0.0, jibe_per_hour: float = 0.0):
         if method not in METHODS:
             raise ValueError(f"method: expected one of {METHODS}, got {method!r}")
         if dt_s < 0:
             raise ValueError("dt_s must not be negative")
+        if not diffusivity_m2s >= 0.0:
+            raise ValueError(f"diffusivity_m2s must be >= 0, got {diffusivity_m2s!r}")
+        if not 0.0 <= jibe_per_hour < 1.0:
+            raise ValueError(f"jibe_per_hour must be in [0, 1), got {jibe_per_hour!r}")
+        if wind is not None and wind.nodes.geo != flow.nodes.geo:
+            raise ValueError("wind and currents must be in the same layout (both lon/lat, or both plane)")
+        self.physics = wind is not None or diffusivity_m2s > 0.0 or jibe_per_hour > 0.0
+        if self.physics and method == "rk45":
+            raise ValueError("wind, leeway and diffusion need a fixed-step method (euler or rk4), not rk45")
         self.flow, self.method, self.dt_s, self.tolerance_m = flow, method, float(dt_s), float(tolerance_m)
+        self.wind, self.diffusivity_m2s, self.jibe_per_hour = wind, float(diffusivity_m2s), float(jibe_per_hour)
         from tisearch.kernels import drift as k
 
         self._k = k
@@ -95,7 +134,8 @@ class Drifter:
         if not flow.covers(t0_s, t1_s):
             raise ValueError(
                 f"the currents cover {flow.start_s:.0f}..{flow.end_s:.0f} s, not {t0_s:.0f}..{t1_s:.0f} s")
-        g = flow.grid
+        g = flow.nodes.params()
+        geo = int(flow.nodes.geo)
         steady = flow.times_s.size == 1
         for i, a, b in flow.intervals(t0_s, t1_s):
             uv = flow.interval(i)
@@ -103,17 +143,45 @@ class Drifter:
             span = 0.0 if steady else float(flow.times_s[i + 1] - flow.times_s[i])
             if self.method == "rk45":
                 self._k.advance_rk45(particles.x, particles.y, particles.state, particles.h,
-                                     uv, flow.land, g.x0, g.y0, g.dx, g.nx, g.ny,
-                                     span, a - t_base, b - t_base, self.dt_s, self.tolerance_m, 100000)
+                                     uv, flow.node_land, *g,
+                                     span, a - t_base, b - t_base, self.dt_s, self.tolerance_m, 100000, geo)
                 self.particle_steps += particles.n
             else:
-                nsteps = max(1, int(np.ceil((b - a) / self.dt_s - 1e-9)))
-                dt = (b - a) / nsteps
-                self._k.advance_fixed(particles.x, particles.y, particles.state,
-                                      uv, flow.land, g.x0, g.y0, g.dx, g.nx, g.ny,
-                                      span, a - t_base, dt, nsteps, 1 if self.method == "euler" else 4)
-                self.particle_steps += particles.n * nsteps
+                self._advance_fixed(particles, uv, g, geo, span, t_base, a, b)
         return particles
+
+    def _advance_fixed(self, particles, uv, g, geo, span, t_base, a, b):
+        """One currents interval [a, b], fixed steps; with a wind, split at the wind's times too."""
+        wind = self.wind
+        if wind is None:
+            pieces = [(None, a, b)]
+        else:
+            if not wind.covers(a, b):
+                raise ValueError(f"the wind covers {wind.start_s:.0f}..{wind.end_s:.0f} s, not {a:.0f}..{b:.0f} s")
+            pieces = list(wind.intervals(a, b))
+        for k, c, d in pieces:
+            if k is None:
+                wuv, wg, wspan, tw_off = _NO_WIND, (0.0, 0.0, 1.0, 1.0, 2, 2), 0.0, 0.0
+            else:
+                wuv = wind.interval(k)
+                wg = wind.nodes.params()[:6]
+                wsteady = wind.times_s.size == 1
+                wspan = 0.0 if wsteady else float(wind.times_s[k + 1] - wind.times_s[k])
+                tw_off = 0.0 if wsteady else float(t_base - wind.times_s[k])
+            nsteps = max(1, int(np.ceil((d - c) / self.dt_s - 1e-9)))
+            dt = (d - c) / nsteps
+            sigma = float(np.sqrt(2.0 * self.diffusivity_m2s * dt))
+            # per-step jibe probability of a Poisson process of rate -ln(1 - p_hour) per hour
+            jibe_p = float(-np.expm1(np.log1p(-self.jibe_per_hour) * dt / 3600.0))
+            self._k.advance_fixed(particles.x, particles.y, particles.state, uv, self.flow.node_land, *g,
+                                  span, c - t_base, dt, nsteps, 1 if self.method == "euler" else 4,
+                                  0 if k is None else 1, wuv, *wg, wspan, tw_off, particles.coef, particles.sign,
+                                  particles.key, int(particles.steps), sigma, jibe_p, geo)
+            particles.steps += nsteps
+            self.particle_steps += particles.n * nsteps
+
+
+_NO_WIND = np.zeros((2, 2, 4), np.float64)
 
 
 def density(particles: Particles, grid, n_total: int | None = None, smooth_cells: float = 0.0) -> np.ndarray:
