@@ -154,9 +154,8 @@ def drift_points(currents_path, points_csv, start, until, out_path, dt_s: float 
         raise InputError("--dt", "dt", "a step of 0 s or more", got=dt_s)
     from tisearch.config.assemble import clipped_box
 
-    box = clipped_box(currents_path, pts[:, 0], pts[:, 1], margin_deg, points_csv, "lon/lat")
-    cur = open_currents(currents_path, box=box, time_range=(t0, t1))
-    cur.check_covers(t0, t1)
+    box = clipped_box(pts[:, 0], pts[:, 1], margin_deg, points_csv, "lon/lat")
+    cur = open_currents(currents_path, box=box, time_range=(t0, t1))  # opened once, coverage checked there
     validate_currents(cur)  # the velocities themselves: an all-NaN file, wrong units
     plane = Plane.around(pts[:, 0], pts[:, 1])
     grid = drift_grid_for(cur, plane)
