@@ -35,8 +35,8 @@ class Steered(Strategy):
         weights = sobolev_weights(g.ny, g.nx, g.width, g.height, st.beta, st.wavenumber_length_m, dtype=lay.dtype)
         self.potential = SobolevPotential(weights, use_taichi=s.use_taichi_dct or lay.device,
                                           batch=ctx.n_realizations)
-        self.s = lay.grid((ctx.n_realizations, g.ny, g.nx))  # the mismatch
-        self.u = lay.grid((ctx.n_realizations, g.ny, g.nx))  # its potential
+        self.s_grid = lay.grid((ctx.n_realizations, g.ny, g.nx))  # the mismatch s (eq. 9 or 11)
+        self.u_grid = lay.grid((ctx.n_realizations, g.ny, g.nx))  # its potential u (eq. 12)
         self.last_potential_s = -1e300
         from tisearch.kernels import search as ks  # Taichi: imported when a simulation is built
 
@@ -71,7 +71,7 @@ class Steered(Strategy):
             self.update_potential(view.density)
             self.last_potential_s = now.t_s
         with timer("agents"):
-            self._ks.steer_agents(self.u, self.ctx.land, ag.px, ag.py, ag.hx, ag.hy, ag.speed, ag.active,
+            self._ks.steer_agents(self.u_grid, self.ctx.land, ag.px, ag.py, ag.hx, ag.hy, ag.speed, ag.active,
                                   ag.ax, ag.ay, now.dt_s, *g.params())
         with timer("splat"):
             self.coverage.deposit(ag, now.dt_s)
@@ -82,12 +82,12 @@ class Steered(Strategy):
             self.mismatch(density)
         with self.ctx.timer("dct"):
             if self.ctx.layout.device:
-                self.potential(self.s, out=self.u)  # device to device
+                self.potential(self.s_grid, out=self.u_grid)  # device to device
             else:
-                self.u = self.potential(self.s)  # a fresh array: no copy into the old one
+                self.u_grid = self.potential(self.s_grid)  # a fresh array: no copy into the old one
 
     def mismatch(self, density: Density) -> None:
-        """Write the mismatch s (R, ny, nx) of the current density and coverage."""
+        """Write the mismatch ``s_grid`` (R, ny, nx) of the current density and coverage."""
         raise NotImplementedError
 
 
@@ -104,7 +104,7 @@ class MDSMC(Steered):
             fleet = ((ag.active != 0) * ag.speed).sum(axis=1).astype(np.float64) / self.ctx.setup.speed_ms
             alpha = density.balance.alpha_after(cov.deposited, fleet, cov.rate, self.settings.koopman_window_s)
         self._ks.mdsmc_mismatch(density.lnp, density.mask, np.ascontiguousarray(alpha, self.ctx.layout.dtype),
-                                cov.cov, self.s)
+                                cov.cov, self.s_grid)
 
 
 class DSMC(Steered):
@@ -114,4 +114,4 @@ class DSMC(Steered):
         tot = self.coverage.deposited.astype(np.float64)
         inv = np.where(tot > 0, 1.0 / np.where(tot > 0, tot, 1.0), 0.0)
         self._ks.dsmc_mismatch(density.p_kernel, self.coverage.cov, np.ascontiguousarray(inv, self.ctx.layout.dtype),
-                               self.s)
+                               self.s_grid)
