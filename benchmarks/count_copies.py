@@ -1,0 +1,99 @@
+"""Count host<->device grid transfers per search step of a small search.
+
+    python benchmarks/count_copies.py [--backend gpu] [--scenario demo] [--device-arrays 1]
+
+Wraps Taichi's ndarray transfers (``Ndarray.to_numpy`` / ``from_numpy``) and every kernel launch
+(a numpy array handed to a kernel on a GPU is copied to the device and back at each launch), runs
+one realization of the scenario with the chosen layout, and prints the transfers per search step
+of arrays at least as large as one search grid ("grids") and of smaller arrays (agents, targets).
+The device layout (grids in Taichi ndarrays, the default on a GPU) must show zero grids per step.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+from collections import Counter
+
+import numpy as np
+
+from tisearch import backend
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--backend", default="cpu")
+    ap.add_argument("--scenario", default="demo")
+    ap.add_argument("--device-arrays", type=int, choices=(0, 1), default=1)
+    args = ap.parse_args()
+    backend.init(args.backend, "f32")
+    import taichi.lang._ndarray as tnd
+    import taichi.lang.kernel_impl as tk
+
+    from tisearch.config import scenario as scn
+    from tisearch.config.assemble import build_setup
+    from tisearch.search.engine import Simulation
+
+    sc = scn.load_scenario(args.scenario)
+    setup, _ = build_setup(sc, realizations=(0,))
+    if args.device_arrays and not backend.current().is_gpu:
+        # the device layout uses the Taichi DCT, which takes power-of-two grids (assemble picks them on a GPU)
+        from tisearch.ocean.plane import Grid
+
+        setup = dataclasses.replace(setup, grid=Grid.covering_pow2(setup.grid.bounds(), sc.search.grid_cells))
+    setup = dataclasses.replace(setup, device_arrays=bool(args.device_arrays))
+    grid_cells = setup.grid.nx * setup.grid.ny
+    counts: Counter = Counter()
+    on = {"active": False}
+
+    def kind(a) -> str:
+        return "grids" if int(np.prod(getattr(a, "shape", (0,)))) >= grid_cells else "small"
+
+    nd = tnd.ScalarNdarray  # the grids' type (ti.ndarray of a scalar dtype)
+    orig_to, orig_from, orig_call = nd.to_numpy, nd.from_numpy, tk.Kernel.__call__
+
+    def to_numpy(self, *a, **k):
+        if on["active"]:
+            counts[f"device->host {kind(self)}"] += 1
+        return orig_to(self, *a, **k)
+
+    def from_numpy(self, arr, *a, **k):
+        if on["active"]:
+            counts[f"host->device {kind(arr)}"] += 1
+        return orig_from(self, arr, *a, **k)
+
+    def call(self, *a, **k):
+        if on["active"] and backend.current().is_gpu:
+            for x in list(a) + list(k.values()):
+                if isinstance(x, np.ndarray):
+                    counts[f"kernel numpy argument (round trip) {kind(x)}"] += 1
+        return orig_call(self, *a, **k)
+
+    nd.to_numpy, nd.from_numpy, tk.Kernel.__call__ = to_numpy, from_numpy, call
+    sim = Simulation(setup)
+    steps = {"n": 0}
+    per_step: list[int] = []  # grid transfers between one progress call and the next
+    last = {"grids": 0}
+
+    def progress(n, w):
+        steps["n"] += n
+        g = sum(v for k, v in counts.items() if k.endswith("grids"))
+        if on["active"]:
+            per_step.append(g - last["grids"])
+        last["grids"] = g
+        on["active"] = True  # count from the first step on: uploads while building are once per run
+
+    sim.run(np.array([0]), progress=progress)
+    n = max(1, steps["n"])
+    info = backend.current()
+    print(f"{info.label}; device arrays {bool(args.device_arrays)}; {n} search steps; grid {setup.grid.nx}x"
+          f"{setup.grid.ny}")
+    per = np.asarray(per_step or [0])
+    print(f"  steps with no grid transfer: {int((per == 0).sum())} of {per.size}; the others (window openings, "
+          f"hourly coverage remaps, density updates) move {int(per.sum())} grids in all")
+    for key in sorted(set(counts) | {"device->host grids", "host->device grids"}):
+        print(f"  {key:45s} {counts[key] / n:8.3f} per step ({counts[key]} in all)")
+
+
+if __name__ == "__main__":
+    main()
