@@ -103,6 +103,27 @@ class CurrentsConfig(_Section):
     )
 
 
+def _leeway_classes() -> tuple[str, ...]:
+    from tisearch.ocean.leeway import classes
+
+    return tuple(classes())
+
+
+def _fraction_of_wind(v):
+    return None if 0.0 <= v <= 0.2 else "a fraction of the wind in 0 .. 0.2 (e.g. 0.03)"
+
+
+@dataclass(frozen=True)
+class WindConfig(_Section):
+    """Where the 10 m wind comes from (leeway of the targets and tracers; none by default)."""
+
+    SECTION: ClassVar[str] = "wind"
+    source: str | tuple[str, ...] | None = setting(
+        None, _Source(), None, "-",
+        "10 m wind: 'synthetic' (embedded default wind), a NetCDF path, a glob, or a list; unset: no wind",
+    )
+
+
 @dataclass(frozen=True)
 class SplashConfig(_Section):
     """The splash: when targets and tracers are seeded, and the polygon they are seeded in."""
@@ -130,6 +151,7 @@ class DriftConfig(_Section):
     dt_s: float = setting(3600.0, _Float(), _positive, "s", "drift time step (rk45: initial, maximum step)")
     tolerance_m: float = setting(1.0, _Float(), _positive, "m", "rk45 local error tolerance per step")
     margin_deg: float = setting(5.0, _Float(), _non_negative, "deg", "currents box margin around all areas")
+    diffusivity_m2s: float = setting(0.0, _Float(), _non_negative, "m2/s", "horizontal diffusivity K (random walk)")
 
 
 @dataclass(frozen=True)
@@ -232,6 +254,12 @@ class TargetsConfig(_Section):
     count: int = setting(
         1000, _Int(), _int_at_least(1), "targets", "targets per realization, uniform in the splash polygon"
     )
+    leeway_class: str | None = setting(
+        None, _Choice(_leeway_classes), None, "-", "leeway class of the drifting object (needs [wind]); unset: none"
+    )
+    windage: float | None = setting(
+        None, _Float(), _fraction_of_wind, "1", "or a simple windage: fraction of the 10 m wind, downwind"
+    )
 
 
 @dataclass(frozen=True)
@@ -308,6 +336,7 @@ class ReportedArea(_Section):
 
 _SECTIONS: dict[str, type] = {
     "currents": CurrentsConfig,
+    "wind": WindConfig,
     "splash": SplashConfig,
     "drift": DriftConfig,
     "search": SearchConfig,
@@ -339,6 +368,7 @@ class Scenario:
     description: str
     path: str = field(compare=False)
     currents: CurrentsConfig
+    wind: WindConfig
     splash: SplashConfig
     drift: DriftConfig
     search: SearchConfig
@@ -437,6 +467,13 @@ def validate(s: Scenario) -> None:
             f"a first search window opening after splash.time {_iso_utc(sp.time)}",
             f"a first window at {_iso_utc(first_open)}",
         )
+    tg = s.targets
+    if tg.leeway_class is not None and tg.windage is not None:
+        raise InputError(file, "targets.windage", "either targets.leeway_class or targets.windage, not both",
+                         "both")
+    if (tg.leeway_class is not None or tg.windage is not None) and s.wind.source is None:
+        raise InputError(file, "wind.source", "a [wind] source for targets.leeway_class / targets.windage",
+                         "none")
     days = set(se.days)
     for i, ra in enumerate(s.reported_areas):
         if ra.day not in days:
@@ -684,6 +721,8 @@ def to_toml(scenario: Scenario) -> str:
             if f.name == "polygon_csv":
                 if v is not None:
                     out.append(f"# polygon read from {v}")
+                continue
+            if v is None:  # TOML has no null: an unset optional setting is left out
                 continue
             out.append(f"{f.name} = {f.metadata['kind'].toml(v)}")
     for r in scenario.reported_areas:
