@@ -66,7 +66,7 @@ def write_points(path, lon, lat) -> pathlib.Path:
     with open(path, "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["lon", "lat"])
-        for a, b in zip(np.asarray(lon, float), np.asarray(lat, float)):
+        for a, b in zip(np.asarray(lon, float), np.asarray(lat, float), strict=True):
             w.writerow([repr(float(a)), repr(float(b))])
     return path
 
@@ -204,3 +204,80 @@ def run_peer(peer, currents, points_csv, start, duration_h, dt_s, out_npz, extra
 def main_python() -> str:
     """The python running this script (tisearch's environment)."""
     return sys.executable
+
+
+# ----------------------------------------------------------------------------- test cases
+
+CMEMS_BOX = (50.0, 140.0, -65.0, 5.0)  # lon0, lon1, lat0, lat1 of the regional CMEMS subset
+
+
+def cmems_subset(src=CMEMS_FILE, box=CMEMS_BOX) -> pathlib.Path:
+    """A regional copy of the CMEMS file (values untouched), cached under CACHE; returns its path.
+
+    The global file's last latitude step is 0.54 degree (89.46 -> 90 N) where all others are 1
+    degree; OpenDrift's CF reader refuses a grid whose spacing varies by more than 5 %
+    ("delta_y is not constant!"). Every tool therefore reads this regular 1-degree subset
+    (``box`` = 50-140 E, 65 S-5 N, far wider than 20 days of drift from 80-110 E, 40-20 S).
+    """
+    import xarray as xr
+
+    src = pathlib.Path(src)
+    out = CACHE / f"{src.stem}_{box[0]:g}-{box[1]:g}E_{-box[2]:g}S-{box[3]:g}N.nc"
+    if out.exists() and out.stat().st_mtime >= src.stat().st_mtime:
+        return out
+    with xr.open_dataset(src) as ds:
+        sub = ds.sel(longitude=slice(box[0], box[1]), latitude=slice(box[2], box[3])).load()
+    dy = np.diff(sub["latitude"].values)
+    dx = np.diff(sub["longitude"].values)
+    assert np.ptp(dy) < 1e-3 and np.ptp(dx) < 1e-3, "subset grid is not regular"
+    sub.attrs["history"] = (f"regional subset {box} of {src.name} by tisearch benchmarks/peers "
+                            "(values unchanged)")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(out.name + ".tmp")
+    sub.to_netcdf(tmp)
+    os.replace(tmp, out)
+    return out
+
+
+def first_snapshot(path):
+    """(lon 1-D, lat 1-D ascending, u 2-D, v 2-D) of the first time of a currents file; NaN on land."""
+    import xarray as xr
+
+    with xr.open_dataset(path) as ds:
+        un = next(v for v in ds.data_vars if ds[v].attrs.get("standard_name") == "eastward_sea_water_velocity")
+        vn = next(v for v in ds.data_vars if ds[v].attrs.get("standard_name") == "northward_sea_water_velocity")
+        u = ds[un].isel(time=0).squeeze()
+        v = ds[vn].isel(time=0).squeeze()
+        latn = next(d for d in u.dims if d.startswith("lat"))
+        lonn = next(d for d in u.dims if d.startswith("lon"))
+        u = u.transpose(latn, lonn)
+        v = v.transpose(latn, lonn)
+        lat, lon = u[latn].values.astype(float), u[lonn].values.astype(float)
+        u, v = u.values.astype(float), v.values.astype(float)
+    if lat[0] > lat[-1]:
+        lat, u, v = lat[::-1], u[::-1], v[::-1]
+    return lon, lat, u, v
+
+
+def wet_points(path, lon, lat):
+    """Boolean mask: the four grid nodes around each point have finite u and v at the first time."""
+    glon, glat, u, v = first_snapshot(path)
+    i = np.searchsorted(glon, lon) - 1
+    j = np.searchsorted(glat, lat) - 1
+    ok = (i >= 0) & (i < glon.size - 1) & (j >= 0) & (j < glat.size - 1)
+    i, j = np.clip(i, 0, glon.size - 2), np.clip(j, 0, glat.size - 2)
+    wet = np.isfinite(u) & np.isfinite(v)
+    return ok & wet[j, i] & wet[j, i + 1] & wet[j + 1, i] & wet[j + 1, i + 1]
+
+
+def random_wet_points(path, n, box, seed=0):
+    """``n`` points uniform in lon/lat over ``box`` (lon0, lon1, lat0, lat1), on fully wet cells only."""
+    rng = np.random.default_rng(seed)
+    lon, lat = np.empty(0), np.empty(0)
+    while lon.size < n:
+        m = max(2 * (n - lon.size), 100)
+        x = rng.uniform(box[0], box[1], m)
+        y = rng.uniform(box[2], box[3], m)
+        keep = wet_points(path, x, y)
+        lon, lat = np.concatenate([lon, x[keep]]), np.concatenate([lat, y[keep]])
+    return lon[:n], lat[:n]

@@ -12,11 +12,13 @@ from __future__ import annotations
 import importlib
 import os
 import pathlib
+import re
 import subprocess
 import sys
 import tempfile
 import time
 
+import _common
 import numpy as np
 
 
@@ -57,43 +59,73 @@ def synthetic_ocean_path(log=print) -> pathlib.Path:
         synth = _import_first("tisearch.ocean.synth", "tisearch.synth")
         return pathlib.Path(synth.ensure_default())
     except (ImportError, AttributeError):
-        from _common import CACHE
-
-        out = CACHE / "synthetic_ocean.nc"
+        out = _common.CACHE / "synthetic_ocean.nc"
         if not out.exists():
             log(f"generating the synthetic ocean with the CLI into {out} (a few minutes)")
             subprocess.run([sys.executable, "-m", "tisearch", "ocean", "synth", "--out", str(out)], check=True)
         return out
 
 
+# tisearch refuses a whole run when one point lies outside the plane rectangle it inscribes in
+# the currents' lon/lat box (the corners of a wide seeding box can fall outside it); the message
+# names the point. Such points are left out of the tisearch run (NaN end point, status REFUSED)
+# and the run is repeated, so that the other tools still drift the full set.
+_OUTSIDE = re.compile(r"point (\d+): expected points inside the currents' coverage")
+REFUSED = 9  # status of a point tisearch refused to drift
+
+
+def _refused_point(message):
+    m = _OUTSIDE.search(message)
+    return int(m.group(1)) - 1 if m else None
+
+
 def drift_cli(currents, points_csv, start, until, out_nc, dt_s=3600.0, method="rk4", precision="f64",
-              backend="cpu", timeout=None):
+              backend="cpu", timeout=None, log=print, max_refused=50):
     """Run ``python -m tisearch drift`` on points; return end lon/lat (NaN unless adrift) and wall time.
 
     Returns
     -------
     dict
-        ``lon``, ``lat`` (degrees; NaN for beached or outside particles), ``status`` (0 adrift,
-        1 beached, 2 outside the currents), ``t_total`` (s, the whole subprocess: interpreter
-        start, imports, Taichi start and compilation, reading and regridding, drifting, writing).
+        ``lon``, ``lat`` (degrees; NaN for beached, outside or refused particles), ``status``
+        (0 adrift, 1 beached, 2 outside the currents, 9 refused at the start: see _OUTSIDE),
+        ``t_total`` (s, the whole subprocess that succeeded: interpreter start, imports, Taichi
+        start and compilation, reading and regridding, drifting, writing), ``refused`` (indices).
     """
     import netCDF4
 
-    cmd = [sys.executable, "-m", "tisearch", "drift", "--currents", str(currents), "--points", str(points_csv),
-           "--start", str(start), "--until", str(until), "--dt", repr(float(dt_s)), "--method", method,
-           "--precision", precision, "--backend", backend, "--out", str(out_nc)]
-    t = time.perf_counter()
-    r = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
-    wall = time.perf_counter() - t
-    if r.returncode != 0:
-        raise RuntimeError(f"tisearch drift failed (exit {r.returncode}): {(r.stdout + r.stderr).strip()[-2000:]}")
+    lon0, lat0 = _common.read_points(points_csv)
+    keep = np.arange(lon0.size)
+    refused = []
+    csv = pathlib.Path(points_csv)
+    while True:
+        cmd = [sys.executable, "-m", "tisearch", "drift", "--currents", str(currents), "--points", str(csv),
+               "--start", str(start), "--until", str(until), "--dt", repr(float(dt_s)), "--method", method,
+               "--precision", precision, "--backend", backend, "--out", str(out_nc)]
+        t = time.perf_counter()
+        r = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
+        wall = time.perf_counter() - t
+        if r.returncode == 0:
+            break
+        k = _refused_point(r.stdout + r.stderr)
+        if k is None or len(refused) >= max_refused:
+            raise RuntimeError(f"tisearch drift failed (exit {r.returncode}): {(r.stdout + r.stderr).strip()[-2000:]}")
+        refused.append(int(keep[k]))
+        keep = np.delete(keep, k)
+        csv = _common.write_points(pathlib.Path(out_nc).with_suffix(".kept.csv"), lon0[keep], lat0[keep])
+    if refused:
+        log(f"  tisearch refused {len(refused)} point(s) outside its plane grid (left out, NaN): "
+            + ", ".join(f"{lon0[i]:.2f},{lat0[i]:.2f}" for i in refused))
     with netCDF4.Dataset(out_nc) as nc:
-        lon = np.asarray(nc["lon"][:, -1], np.float64)
-        lat = np.asarray(nc["lat"][:, -1], np.float64)
-        status = np.asarray(nc["status"][:, -1], np.int32)
+        lk = np.asarray(nc["lon"][:, -1], np.float64)
+        bk = np.asarray(nc["lat"][:, -1], np.float64)
+        sk = np.asarray(nc["status"][:, -1], np.int32)
+    lon = np.full(lon0.size, np.nan)
+    lat = np.full(lon0.size, np.nan)
+    status = np.full(lon0.size, REFUSED, np.int32)
+    lon[keep], lat[keep], status[keep] = lk, bk, sk
     bad = status != 0
     lon[bad], lat[bad] = np.nan, np.nan
-    return {"lon": lon, "lat": lat, "status": status, "t_total": wall, "cmd": " ".join(cmd)}
+    return {"lon": lon, "lat": lat, "status": status, "t_total": wall, "cmd": " ".join(cmd), "refused": refused}
 
 
 class _Timers:
@@ -119,7 +151,8 @@ def drift_inprocess(currents, points_csv, start, until, dt_s=3600.0, method="rk4
         ``lon``, ``lat``, ``status`` as :func:`drift_cli`; ``t_job`` (the job: open, regrid,
         drift, write the trajectory file), ``t_advance`` (time inside Drifter.advance),
         ``t_regrid`` (of which lazy snapshot reading/regridding in FlowField.interval) and
-        ``t_advect`` = t_advance - t_regrid (the RK4 kernels and their launches).
+        ``t_advect`` = t_advance - t_regrid (the RK4 kernels and their launches); points
+        tisearch refuses (see _OUTSIDE) are left out and get status REFUSED, NaN end points.
     """
     import netCDF4
 
@@ -152,23 +185,41 @@ def drift_inprocess(currents, points_csv, start, until, dt_s=3600.0, method="rk4
     try:
         t0 = np.datetime64(start, "s")
         if warmup:
-            import _common
-
             lon, lat = _common.read_points(points_csv)
             wp = _common.write_points(tmp / "warm.csv", lon[:100], lat[:100])
-            job.drift_points(currents, wp, t0, t0 + np.timedelta64(int(2 * dt_s), "s"), tmp / "warm.nc",
-                             dt_s=dt_s, method=method, log=quiet)
-        timers.advance = timers.interval = 0.0
-        t = time.perf_counter()
-        out = job.drift_points(currents, points_csv, t0, np.datetime64(until, "s"), tmp / "traj.nc",
-                               dt_s=dt_s, method=method, log=quiet)
-        t_job = time.perf_counter() - t
+            try:  # compiles the kernels; a refused point here only means no warm-up
+                job.drift_points(currents, wp, t0, t0 + np.timedelta64(int(2 * dt_s), "s"), tmp / "warm.nc",
+                                 dt_s=dt_s, method=method, log=quiet)
+            except Exception as e:
+                if _refused_point(str(e)) is None:
+                    raise
+        lon0, lat0 = _common.read_points(points_csv)
+        keep = np.arange(lon0.size)
+        csv = points_csv
+        while True:
+            timers.advance = timers.interval = 0.0
+            t = time.perf_counter()
+            try:
+                out = job.drift_points(currents, csv, t0, np.datetime64(until, "s"), tmp / "traj.nc",
+                                       dt_s=dt_s, method=method, log=quiet)
+            except Exception as e:  # tisearch's InputError for a point outside its grid: see _OUTSIDE
+                k = _refused_point(str(e))
+                if k is None or lon0.size - keep.size >= 50:
+                    raise
+                keep = np.delete(keep, k)
+                csv = _common.write_points(tmp / "kept.csv", lon0[keep], lat0[keep])
+                continue
+            t_job = time.perf_counter() - t
+            break
     finally:
         Drifter.advance, FlowField.interval = orig_adv, orig_int
+    lon = np.full(lon0.size, np.nan)
+    lat = np.full(lon0.size, np.nan)
+    status = np.full(lon0.size, REFUSED, np.int32)
     with netCDF4.Dataset(out) as nc:
-        lon = np.asarray(nc["lon"][:, -1], np.float64)
-        lat = np.asarray(nc["lat"][:, -1], np.float64)
-        status = np.asarray(nc["status"][:, -1], np.int32)
+        lon[keep] = np.asarray(nc["lon"][:, -1], np.float64)
+        lat[keep] = np.asarray(nc["lat"][:, -1], np.float64)
+        status[keep] = np.asarray(nc["status"][:, -1], np.int32)
     for p in tmp.iterdir():
         p.unlink()
     tmp.rmdir()

@@ -22,9 +22,8 @@ from __future__ import annotations
 import argparse
 import sys
 
-import numpy as np
-
 import _common as C
+import numpy as np
 
 U, V = 0.1, 0.05  # m/s
 
@@ -63,8 +62,9 @@ def main(argv=None):
     start = "2021-01-01T00:00"
     print(f"uniform current u = {U} m/s, v = {V} m/s; {lon0.size} points; {a.hours:g} h at dt = {a.dt_s:g} s; "
           f"file {cur}")
-    print(f"expected (sphere R = {C.R_EARTH / 1e3:.0f} km) at 35 S: "
-          f"dlon = {expected(100.0, -35.0, a.hours)[0] - 100:.5f} deg, dlat = {expected(100.0, -35.0, a.hours)[1] + 35:.5f} deg")
+    elon, elat = expected(100.0, -35.0, a.hours)
+    print(f"expected (sphere R = {C.R_EARTH / 1e3:.0f} km) from 100 E, 35 S: "
+          f"dlon = {elon - 100:.5f} deg, dlat = {elat + 35:.5f} deg")
     print(f"{'tool':38s} {'east ratio':>10s} {'north ratio':>11s} {'n':>3s}  verdict")
     rows = []
 
@@ -84,11 +84,13 @@ def main(argv=None):
         else:
             print("tisearch: skipped (does not import in this python)")
     for peer in [p for p in a.peers.split(",") if p]:
-        variants = [(f"--ot-reader={r}", r) for r in a.ot_readers.split(",")] if peer == "oceantracker" else [(None, None)]
+        variants = [(None, None)]
+        if peer == "oceantracker":
+            variants = [(f"--ot-reader={r}", r) for r in a.ot_readers.split(",")]
         for flag, label in variants:
             extra = [flag, "--workdir", str(d)] if flag else []
-            res = C.run_peer(peer, cur, pts, start, a.hours, a.dt_s, d / f"uniform_{peer}{'_' + label if label else ''}.npz",
-                             extra=extra)
+            out = d / f"uniform_{peer}{'_' + label if label else ''}.npz"
+            res = C.run_peer(peer, cur, pts, start, a.hours, a.dt_s, out, extra=extra)
             if res is None:
                 continue
             name = f"{peer} {res['meta'].get('version', '?')}" + (f" ({label} reader)" if label else "")

@@ -90,7 +90,8 @@ def open_uv(path, t0, t1, pad_steps=1):
     for d in list(ds.dims):
         if d not in ("time", "latitude", "longitude"):
             if ds.sizes[d] != 1:
-                raise SystemExit(f"{path}: dimension {d} of size {ds.sizes[d]}: only surface (2-D) currents are supported")
+                raise SystemExit(f"{path}: dimension {d} of size {ds.sizes[d]}: "
+                                 "only surface (2-D) currents are supported")
             ds = ds.isel({d: 0}, drop=True)
     ds = ds.drop_vars([c for c in ds.coords if c not in ("time", "latitude", "longitude")])
     times = ds["time"].values
@@ -309,7 +310,8 @@ def run_oceantracker(a, lon, lat, log):
         ot = OceanTracker()
         ot.settings(run_output_dir=str(work / tag), time_step=float(a.dt_s), use_dispersion=False,
                     use_resuspension=False, write_tracks=False, screen_output_time_interval=1e12,
-                    max_run_duration=hours * 3600.0, write_dry_cell_flag=False)
+                    max_run_duration=hours * 3600.0, write_dry_cell_flag=False,
+                    NUMBA_cache_code=True)  # compiled code cached on disk: later runs start faster
         extra = {"dimension_map": {"row": "latitude", "col": "longitude"}} if a.ot_reader == "centre" else {}
         ot.add_class("reader", class_name=OT_READERS[a.ot_reader], input_dir=str(work / "in"), file_mask="*.nc",
                      **extra)
