@@ -23,8 +23,8 @@ def main():
     ap.add_argument("--realizations", type=int, default=16)
     args = ap.parse_args()
     info = backend.init("cpu", "f32")
-    from tisearch.search.engine import Simulation
     from tisearch.config.idealized import static_setup, success
+    from tisearch.search.engine import Simulation
     from tisearch.search.koopman import optimal_detection_gaussian
     from tisearch.search.sensor import sweep_width_detection
 

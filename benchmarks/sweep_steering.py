@@ -24,8 +24,8 @@ def main():
     ap.add_argument("--only", default="", help="run only settings whose label contains this text")
     args = ap.parse_args()
     backend.init("cpu", "f32")
-    from tisearch.search.engine import Simulation
     from tisearch.config.idealized import DSMC, MDSMC, static_setup, success
+    from tisearch.search.engine import Simulation
 
     variants = [("mdsmc", "default (domain units, update 20 s, calibrated)", MDSMC)]
     for L in (1000.0, 2000.0, 3000.0, 10000.0, 30000.0, 100000.0):

@@ -12,8 +12,8 @@ def f32():
 
 
 def _run(realizations, kind="gaussian", strategies=("mdsmc", "dsmc"), **kw):
-    from tisearch.search.engine import Simulation
     from tisearch.config.idealized import static_setup
+    from tisearch.search.engine import Simulation
 
     st = static_setup(kind, strategies=strategies, realizations=len(realizations), **kw)
     return Simulation(st).run(np.asarray(realizations))
@@ -61,25 +61,29 @@ def test_success_rises_only_inside_windows():
 
 def test_coverage_drifts_without_blur_and_conserves_total():
     """Lagrangian coverage samples carried by a current: the rebuilt footprint is the fresh one, moved."""
-    from tisearch.kernels import search as ks
+    from types import SimpleNamespace
+
     from tisearch.ocean.flow import FlowField
     from tisearch.ocean.plane import Grid
-    from tisearch.search.drift import Drifter, Particles
-    from tisearch.search.sensor import RBF_SUPPORT
+    from tisearch.search.arrays import ArrayLayout
+    from tisearch.search.coverage import Coverage
+    from tisearch.search.drift import Drifter
 
     g = Grid(0.0, 0.0, 1000.0, 200, 100)
     fg = Grid(-1e5, -1e5, 5000.0, 100, 80)
     U = 0.3
     flow = FlowField.from_function(fg, [0.0], lambda x, y, t: (0 * x + U, 0 * y), dtype=np.float32)
-    a = Particles([30e3, 31e3], [50e3, 50e3])
-    b = Particles([31e3, 32e3], [50e3, 50e3])
-
-    def rebuild():
-        cov = np.zeros((1, g.ny, g.nx), np.float32)
-        dep = np.zeros(1, np.float32)
-        ks.splat_samples(cov, a.x[None], a.y[None], b.x[None], b.y[None], np.full((1, 2), 5e5, np.float32),
-                         np.array([2], np.int32), dep, *g.params(), 3000.0, RBF_SUPPORT)
-        return cov[0].astype(np.float64)
+    cov = Coverage(g, rate_m2s=5e5, nominal_speed_ms=100.0, sigma_m=3000.0, n_realizations=1, capacity=4,
+                   layout=ArrayLayout(device=False, dtype=np.float32))
+    f32 = lambda *v: np.array([v], np.float32)  # noqa: E731
+    # two aircraft, one 1-km segment each in a 1-s step at the nominal speed: 5e5 m^2 each
+    cov.deposit(SimpleNamespace(ax=f32(30e3, 31e3), ay=f32(50e3, 50e3), px=f32(31e3, 32e3), py=f32(50e3, 50e3),
+                                speed=f32(100.0, 100.0), active=np.ones((1, 2), np.int32)), 1.0)
+    fresh = cov.host()[0].astype(np.float64)
+    cov.rebuild()
+    c0 = cov.host()[0].astype(np.float64)
+    assert np.array_equal(c0, fresh)  # the samples hold exactly what was laid
+    assert abs(float(cov.deposited[0]) - 1e6) < 1e-6 * 1e6
 
     def moments(c):
         xx, yy = np.meshgrid(g.x, g.y)
@@ -87,26 +91,48 @@ def test_coverage_drifts_without_blur_and_conserves_total():
         cx, cy = (c * xx).sum() / m, (c * yy).sum() / m
         return m, cx, cy, (c * (xx - cx) ** 2).sum() / m, (c * (yy - cy) ** 2).sum() / m
 
-    c0 = rebuild()
     dr = Drifter(flow, "rk4", 3600.0)
     for k in range(24):  # a day of hourly remaps
-        dr.advance(a, k * 3600.0, (k + 1) * 3600.0)
-        dr.advance(b, k * 3600.0, (k + 1) * 3600.0)
-    c1 = rebuild()
+        for p in cov.particles:
+            dr.advance(p, k * 3600.0, (k + 1) * 3600.0)
+        cov.rebuild()
+    c1 = cov.host()[0].astype(np.float64)
     m0, x0, y0, vx0, vy0 = moments(c0)
     m1, x1, y1, vx1, vy1 = moments(c1)
     assert abs(m1 - m0) < 1e-5 * m0
+    assert abs(m0 * g.cell_area - 1e6) < 1e-5 * 1e6  # sum(c) dA = the effort laid (eq. 3, 5)
     assert abs((x1 - x0) - U * 86400.0) < 1.0
     # no blur: the footprint's spread is unchanged (a grid remap every hour would widen it)
     assert abs(np.sqrt(vx1) - np.sqrt(vx0)) < 10.0 and abs(np.sqrt(vy1) - np.sqrt(vy0)) < 10.0
+
+
+def test_setup_is_frozen_and_tracked_is_an_argument_of_run():
+    """Nothing changes a setup; what differs per batch (stored target frames) is passed to run()."""
+    import dataclasses
+
+    from tisearch.config.idealized import static_setup
+    from tisearch.search.engine import Simulation
+
+    st = static_setup(strategies=("lawnmower-matched",), realizations=2, window_h=0.25, tracers=20000)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        st.step_s = 1.0
+    with pytest.raises(TypeError):
+        st.reported[0] = None
+    assert isinstance(st.windows, tuple) and isinstance(st.realizations, tuple)
+    sim = Simulation(st)
+    a, b = sim.run(tracked=1), sim.run(tracked=0)
+    assert a["target_x"].shape[0] == 1 and b["target_x"].shape[0] == 0
+    found = a["det_abs"]["lawnmower-matched"]
+    assert np.isfinite(found).any()  # a second run of the same setup finds the same targets at the same times
+    assert np.array_equal(found, b["det_abs"]["lawnmower-matched"], equal_nan=True)
 
 
 def test_per_aircraft_speeds():
     """Each aircraft flies its own speed; its coverage per metre of track is the same."""
     import dataclasses
 
-    from tisearch.search.engine import Simulation
     from tisearch.config.idealized import static_setup
+    from tisearch.search.engine import Simulation
 
     speeds = (80.0, 120.0)
     st = dataclasses.replace(static_setup(strategies=("mdsmc",), realizations=1, aircraft=2, window_h=0.5),
@@ -124,8 +150,8 @@ def test_matched_lawnmower_plans_on_its_posterior():
     """Day after day, planning on p * exp(-c) (what is still unfound) beats replanning on p alone."""
     import dataclasses
 
-    from tisearch.search.engine import Simulation
     from tisearch.config.idealized import static_setup, success
+    from tisearch.search.engine import Simulation
 
     res = {}
     for post in (False, True):
@@ -140,8 +166,8 @@ def test_taichi_dct_path_matches_scipy_path():
     """The GPU code path (Taichi FFT-based DCT for the potential), run on the CPU, searches alike."""
     import dataclasses
 
-    from tisearch.search.engine import Simulation
     from tisearch.config.idealized import static_setup, success
+    from tisearch.search.engine import Simulation
 
     base = static_setup(strategies=("mdsmc",), realizations=3, grid_cells=128)
     a = success(Simulation(base).run())["mdsmc"]
@@ -154,8 +180,8 @@ def test_device_array_layout_gives_the_same_numbers():
     """The GPU layout (grids in Taichi ndarrays, nothing copied per step), run on the CPU, is bit-identical."""
     import dataclasses
 
-    from tisearch.search.engine import Simulation
     from tisearch.config.idealized import static_setup
+    from tisearch.search.engine import Simulation
 
     base = dataclasses.replace(static_setup(strategies=("mdsmc", "dsmc", "lawnmower-matched"), realizations=2,
                                             grid_cells=64, days=2, window_h=0.5), use_taichi_dct=True)

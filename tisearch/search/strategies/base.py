@@ -38,7 +38,7 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping
 from contextlib import AbstractContextManager
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import Any
 
 import numpy as np
 from shapely.geometry.base import BaseGeometry
@@ -160,8 +160,6 @@ class Strategy:
     Subclasses set ``agents`` (by default :meth:`Agents.grounded`) and ``coverages`` and implement
     :meth:`spawn` and :meth:`step`.
     """
-
-    family: ClassVar[str] = ""
 
     def __init__(self, name: str, ctx: Context):
         self.name, self.ctx = name, ctx

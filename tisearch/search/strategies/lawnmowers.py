@@ -21,8 +21,6 @@ from tisearch.search.strategies.base import Context, Step, StepView, Strategy, W
 class Planned(Strategy):
     """Fly a plan made at the window's start; subclasses say which plan (:meth:`plan`)."""
 
-    family = "planned"
-
     def __init__(self, name: str, ctx: Context):
         super().__init__(name, ctx)
         self._tracer_ref = (0.0, 0.0)

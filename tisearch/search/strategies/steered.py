@@ -23,8 +23,6 @@ START_STREAM = 100  # realization_rng stream of the day-d starts: START_STREAM +
 class Steered(Strategy):
     """Agents steered by the potential of a mismatch; its settings are ``setup.steering[name]``."""
 
-    family = "steered"
-
     def __init__(self, name: str, ctx: Context):
         super().__init__(name, ctx)
         s, g, lay = ctx.setup, ctx.setup.grid, ctx.layout
