@@ -20,7 +20,9 @@ from tisearch.config.checks import check_against_currents
 from tisearch.jobs import checkpoint as ckpt
 from tisearch.jobs.ensemble import close, connect, plan_batches, run_batches
 from tisearch.outputs.results import build_dataset, write_atomic
+from tisearch.outputs.trajectories import write_run_trajectories
 from tisearch.search.engine import Simulation
+from tisearch.search.sensor import sweep_width_detection
 
 
 def _versions() -> dict:
@@ -85,10 +87,13 @@ def run_one(scenario, out_dir: Path, delay_days: int = 0, strategies=None, log=p
              "backend": info.label,
              "precision": info.precision, "delay_days": int(delay_days), "currents": meta["currents"],
              "runtime_s": round(runtime, 1), "history": f"{time.strftime('%Y-%m-%dT%H:%M:%SZ', time.gmtime())} "
-             f"tisearch run {scenario.name}", **_versions()}
+             f"tisearch run {scenario.name}", **_versions(),
+             # stored so the report needs no physics (effort per window = sweep width x track flown)
+             "sweep_width_m": sweep_width_detection(setup.radius_m, setup.speed_ms, setup.t_detect_s)}
     ds = build_dataset(setup, meta, runs, setup.strategies, np.arange(n_real), attrs)
     out_dir.mkdir(parents=True, exist_ok=True)
     write_atomic(ds, out_dir / "results.nc")
+    write_run_trajectories(ds, out_dir)  # targets.nc, aircraft.nc: CF trajectories in lon/lat
     timings = {k: round(v, 2) for k, v in sims[0].timings.items()} if sims else {}
     where = f" on {len(client.scheduler_info().get('workers', {}))} dask workers" if client is not None else ""
     log(f"{label or scenario.name}: {n_real} realizations in {runtime:.1f} s{where}; stage seconds {timings}")

@@ -100,6 +100,11 @@ def conform(ds: xr.Dataset, history: str | None = None) -> tuple[xr.Dataset, dic
                 var.attrs["grid_mapping"] = "crs"
         for axis, name in (("X", "x"), ("Y", "y")):
             ds[name].attrs.setdefault("axis", axis)
+    # object arrays of str (xarray's vlen strings) become fixed-width str, written as char arrays below
+    for name in [n for n, v in ds.variables.items() if v.dtype.kind == "O"]:
+        v = ds.variables[name]
+        fixed = xr.Variable(v.dims, np.asarray(v.values).astype(str), v.attrs)
+        ds = ds.assign_coords({name: fixed}) if name in ds.coords else ds.assign({name: fixed})
     ref = _time_reference(ds)
     for name in list(ds.variables):
         var = ds[name].variable
@@ -115,8 +120,6 @@ def conform(ds: xr.Dataset, history: str | None = None) -> tuple[xr.Dataset, dic
                 var.attrs.setdefault("axis", "T")
         elif kind in "OUS":
             # a char array as wide as the longest string (xarray sizes the dimension)
-            if kind == "O":
-                var.values = np.asarray(var.values).astype(str)
             e = {"dtype": "S1", "char_dim_name": f"{name}_strlen", "_FillValue": None}
         elif kind == "f":
             if name in ds.coords:
@@ -132,6 +135,8 @@ def conform(ds: xr.Dataset, history: str | None = None) -> tuple[xr.Dataset, dic
                     raise ValueError(f"{name}: integers beyond 32 bits cannot be written as CF-1.8")
                 e["dtype"] = "int32"
             e["_FillValue"] = None
+            if name in ds.coords and "units" not in var.attrs and "flag_values" not in var.attrs:
+                var.attrs["units"] = "1"  # an index or a count: dimensionless (CF 3.1 wants units)
         if e:
             enc[name] = e
     return ds, enc
