@@ -48,7 +48,7 @@ __all__ = [
 ]
 
 G = 9.80665  # m s-2
-DEFAULT_BANK_DEG = 30.0  # assumption: a rate-one-ish turn; 2.0 km radius at 380 km/h
+DEFAULT_BANK_DEG = 30.0  # assumption: a gentle search-pattern turn; 1.97 km radius at 380 km/h
 _SUPERSAMPLE = 3  # sub-points per cell side when binning mass into strips
 _DENSIFY_M = 250.0  # vertex spacing of the drifted (ground) paths
 _ARC_STEP_RAD = math.radians(10.0)  # vertex spacing along turns
@@ -532,9 +532,250 @@ def _plan_fragments(frags, lam, leg_m, radius):
     return tracks, length, mass, angles
 
 
+# --------------------------------------------------------------------------- contour-parallel rings
+
+_FINE = 2  # the rings are traced on a grid this many times finer than the density's
+
+
+def _fine_density(p, x, y, f: int):
+    """The density interpolated (bilinear) onto a grid f times finer, and its cell centres."""
+    from scipy import ndimage
+
+    pf = np.clip(ndimage.zoom(np.where(np.isfinite(p) & (p > 0), p, 0.0), f, order=1), 0.0, None)
+    dx, dy = (x[1] - x[0]) / f, (y[1] - y[0]) / f
+    xf = x[0] - (x[1] - x[0]) / 2 + dx * (np.arange(pf.shape[1]) + 0.5)
+    yf = y[0] - (y[1] - y[0]) / 2 + dy * (np.arange(pf.shape[0]) + 0.5)
+    return pf, xf, yf
+
+
+def _rings(pf, xf, yf, area_m2: float, width: float, smooth_m: float) -> list[np.ndarray]:
+    """Closed tracks W apart inside the densest region of area ``area_m2``: its inward offsets.
+
+    The level sets d = W/2, 3W/2, ... of the distance d to the region's edge (a Euclidean distance
+    transform) are offset curves exactly W apart, so each ring sweeps a band W wide that touches
+    the next: contour-parallel coverage (pocket milling's tool paths), tracks along the shape of
+    the density rather than across it, and no reversal turns. The region is smoothed at
+    ``smooth_m`` first (a Gaussian of the mask, thresholded at one half: corners of radius about
+    smooth_m, so rings can be flown at that turn radius).
+    """
+    import contourpy
+    from scipy import ndimage
+
+    dx = abs(float(xf[1] - xf[0]))
+    dA = dx * abs(float(yf[1] - yf[0]))
+    s = _sorted_desc(pf)
+    k = min(int(area_m2 / dA), int((s > 0).sum()) - 1)
+    if k < 1:
+        return []
+    mask = pf >= s[k]
+    # work on the region's bounding box (plus the smoothing's reach): the rest is background
+    r, c = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
+    pad = int(3 * smooth_m / dx) + 2
+    rs, cs = slice(max(r[0] - pad, 0), r[-1] + pad + 1), slice(max(c[0] - pad, 0), c[-1] + pad + 1)
+    mask, xf, yf = mask[rs, cs], xf[cs], yf[rs]
+    if smooth_m > 0:
+        mask = ndimage.gaussian_filter(mask.astype(np.float64), smooth_m / dx) >= 0.5
+    d = ndimage.distance_transform_edt(mask) * dx
+    gen = contourpy.contour_generator(xf, yf, d)
+    out = []
+    lev = 0.5 * width
+    while lev <= float(d.max()):
+        for line in gen.lines(lev):
+            line = np.asarray(line, float)
+            if len(line) >= 3 and _length(line) > 2.0 * width:
+                out.append(line)
+        lev += width
+    return out
+
+
+_SORTED: dict = {}
+
+
+def _sorted_desc(a: np.ndarray) -> np.ndarray:
+    """``a`` sorted in decreasing order, remembered for the array last asked about (bisections ask often)."""
+    key = (id(a), a.shape, float(a.sum()))
+    if _SORTED.get("key") != key:
+        _SORTED.clear()
+        _SORTED.update(key=key, value=np.sort(a.ravel())[::-1], ref=a)
+    return _SORTED["value"]
+
+
+def _length(pts) -> float:
+    return float(np.hypot(*np.diff(pts, axis=0).T).sum()) if len(pts) > 1 else 0.0
+
+
+def _ring_route(rings, starts: int = 4):
+    """Chain rings nearest-first: each entered at its point nearest the aircraft, flown round once.
+
+    The chain is tried from each of the ``starts`` longest rings and the one with the least transit
+    kept. Returns items ``("loop", pts)`` and ``("jump", pts)`` (straight transits) in flight order.
+    """
+    from shapely.geometry import LineString, Point
+
+    if not rings:
+        return []
+    lens = [_length(r) for r in rings]
+    lines = [LineString(r) for r in rings]
+    best_items, best_jump = None, math.inf
+    for first in sorted(range(len(rings)), key=lambda k: -lens[k])[:starts]:
+        todo = set(range(len(rings)))
+        items, cur, jump = [], None, 0.0
+        while todo:
+            if cur is None:
+                i, s0 = first, 0.0
+            else:
+                best = None
+                for k in todo:
+                    s = lines[k].project(Point(cur))
+                    q = lines[k].interpolate(s)
+                    dd = math.hypot(q.x - cur[0], q.y - cur[1])
+                    if best is None or dd < best[0]:
+                        best = (dd, k, s)
+                _, i, s0 = best
+            r = rings[i]
+            sr = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(r, axis=0).T))])
+            q0 = _along(r, sr, s0)
+            if np.allclose(r[0], r[-1]):
+                loop = np.concatenate([q0[None], r[sr > s0], r[1:][sr[1:] <= s0], q0[None]])
+            else:  # a ring cut by the grid's edge: fly it end to end
+                loop = r
+            if cur is not None:
+                items.append(("jump", np.array([cur, loop[0]])))
+                jump += math.hypot(*(loop[0] - cur))
+            items.append(("loop", loop))
+            cur = loop[-1]
+            todo.remove(i)
+        if jump < best_jump:
+            best_items, best_jump = items, jump
+    return best_items
+
+
+def _pack(items, flights):
+    """Share a route among aircraft in order, each up to its flight (m); None if it does not fit.
+
+    A fresh aircraft starts on station where it is needed, so a transit is flown only by an
+    aircraft that has more flight left than the transit is long; otherwise that aircraft ends
+    there and the next one starts at the far side.
+    """
+    pieces, cur = [], []
+    k, cap = 0, float(flights[0])
+
+    def close():
+        nonlocal k, cap, cur
+        pieces.append(np.concatenate(cur) if cur else np.empty((0, 2)))
+        cur = []
+        k += 1
+        cap = float(flights[k]) if k < len(flights) else 0.0
+
+    for kind, pts in items:
+        L = _length(pts)
+        if kind == "jump":
+            if not cur:
+                continue
+            if L > cap:
+                close()
+                if k >= len(flights):
+                    return None
+            else:
+                cur.append(pts)
+                cap -= L
+            continue
+        while L > 0:
+            if L <= cap:
+                cur.append(pts)
+                cap -= L
+                break
+            sp = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
+            cut = _along(pts, sp, cap)
+            cur.append(np.concatenate([pts[sp < cap], cut[None]]))
+            pts = np.concatenate([cut[None], pts[sp > cap]])
+            L = _length(pts)
+            close()
+            if k >= len(flights):
+                return None
+    if cur:
+        close()
+    while len(pieces) < len(flights):
+        pieces.append(np.empty((0, 2)))
+    return pieces[: len(flights)]
+
+
+def _fit_rings(pf, xf, yf, flights, width: float, smooth_m: float, lo: float, hi: float):
+    """Bisect the region's area until its rings just fit the flights: (pieces, area) or None."""
+    best = None
+    for _ in range(14):
+        mid = 0.5 * (lo + hi)
+        pieces = _pack(_ring_route(_rings(pf, xf, yf, mid, width, smooth_m)), flights)
+        if pieces is not None and any(len(p) for p in pieces):
+            lo, best = mid, (pieces, mid)
+        else:
+            hi = mid
+        if hi / lo < 1.005:
+            break
+    return best
+
+
+def _plan_rings(density, x, y, flights, width: float, smooth_m: float):
+    """Rings over the densest region the fleet can fly: per-aircraft label paths (or None).
+
+    First one region for the whole fleet. When that region falls into separate groups (lobes
+    farther apart than a few sweep widths), the transits between them cost flight, so each group
+    is also planned on its own with a whole number of aircraft (in proportion to the flight its
+    rings need, largest remainders), every aircraft staying in its group; the better of the two
+    plans (by the mass it sweeps) is kept.
+    """
+    from scipy import ndimage
+
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    pf, xf, yf = _fine_density(np.asarray(density, float), x, y, _FINE)
+    flights = np.asarray(flights, float)
+    total = float(flights.sum())
+    whole = _fit_rings(pf, xf, yf, flights, width, smooth_m, 0.5 * total * width, 1.2 * total * width)
+    if whole is None or len(flights) < 2:
+        return None if whole is None else whole[0]
+    # the groups of the region the whole fleet sweeps
+    dx = abs(float(xf[1] - xf[0]))
+    s = _sorted_desc(pf)
+    mask = pf >= s[min(int(whole[1] / dx**2), s.size - 1)]
+    grown = ndimage.binary_dilation(mask, iterations=max(1, int(4 * width / dx)))
+    lab, n_groups = ndimage.label(grown)
+    if n_groups < 2:
+        return whole[0]
+    need = []
+    for g in range(1, n_groups + 1):
+        pg = np.where(lab == g, pf, 0.0)
+        items = _ring_route(_rings(pg, xf, yf, float((mask & (lab == g)).sum()) * dx**2, width, smooth_m))
+        need.append(sum(_length(p) for _, p in items))
+    share = np.asarray(need) / np.sum(need) * len(flights)
+    k = np.floor(share).astype(int)
+    for i in np.argsort(-(share - k))[: len(flights) - int(k.sum())]:
+        k[i] += 1
+    pieces, a0 = [], 0
+    for g in np.flatnonzero(k > 0):
+        f = flights[a0: a0 + k[g]]
+        pg = np.where(lab == g + 1, pf, 0.0)
+        sub = _fit_rings(pg, xf, yf, f, width, smooth_m, 0.3 * f.sum() * width, 1.5 * f.sum() * width)
+        pieces.extend(sub[0] if sub is not None else [np.empty((0, 2))] * k[g])
+        a0 += k[g]
+    if _band_mass(density, x, y, pieces, width) > _band_mass(density, x, y, whole[0], width):
+        return pieces
+    return whole[0]
+
+
+def _band_mass(density, x, y, pieces, width: float) -> float:
+    """Mass within W/2 of any path (label frame): what the paths sweep, overlaps counted once."""
+    px, py, pm, _, _ = _points(density, x, y, _SUPERSAMPLE)
+    pts = [_densify(np.asarray(p, float), width / 8)[0] for p in pieces if len(p) > 1]
+    if not pts:
+        return 0.0
+    tree = cKDTree(np.concatenate(pts))
+    dist, _ = tree.query(np.stack([px, py], axis=1), distance_upper_bound=width)
+    return float(pm[dist <= 0.5 * width].sum())
+
+
 def plan_search(density, x, y, speeds_ms, durations_s, sweep_width_m: float, turn_radius: float | None = None,
                 flow_map: Callable | None = None, angles=None, radius_m: float | None = None,
-                t_detect_s: float | None = None) -> Plan:
+                t_detect_s: float | None = None, methods=("rings",)) -> Plan:
     """Plan one window for a fleet: timed per-aircraft paths over the (posterior) density.
 
     Parameters
@@ -559,7 +800,11 @@ def plan_search(density, x, y, speeds_ms, durations_s, sweep_width_m: float, tur
         Track directions tried (rad); default every 15 degrees. The plan expecting most wins.
     radius_m, t_detect_s : float, optional
         Sensor radius (m) and detection time (s) for the expected POS; without them the POS is
-        the mass of the swept strips.
+        the mass within W/2 of the paths.
+    methods : tuple of {"rings", "strips"}
+        Track layouts tried; the one sweeping most mass is kept. "rings": closed tracks W apart
+        along the region's shape (`_rings`); "strips": straight parallel tracks per fragment with
+        Dubins reversals. Strips are also the fallback when no ring fits.
 
     Returns
     -------
@@ -587,47 +832,61 @@ def plan_search(density, x, y, speeds_ms, durations_s, sweep_width_m: float, tur
     h = width / 2.0
     if angles is None:
         angles = np.radians(np.arange(0.0, 180.0, 15.0))
-    # a reversal onto the next strip: what each stretch costs beyond its length
-    leg_m = dubins_length((0.0, 0.0, 0.0), (0.0, width, math.pi), radius)
     dx = abs(float(np.asarray(x)[1] - np.asarray(x)[0]))
-    lab = _fragments(density, dA, area, max(leg_m, 2 * width), dx).ravel()[cell]
-    frags = [_Fragment(px[m], py[m], pm[m], angles, width, h)
-             for m in (lab == i for i in np.unique(lab[lab > 0]))]
-    qmax = max(float(st.q.max()) / st.h for fr in frags for st in fr.strips)
-    qmin = min(float(st.q[st.q > 0].min()) / st.h for fr in frags for st in fr.strips)
-    lo, hi = 0.5 * qmin, 1.0001 * qmax  # lo: everything (too long, or all there is), hi: nothing
-    best = None
-    res = _plan_fragments(frags, lo, leg_m, radius)
-    if res[1] <= budget and res[0]:
-        best = res
-    else:
-        for _ in range(50):
-            mid = math.sqrt(lo * hi)
-            res = _plan_fragments(frags, mid, leg_m, radius)
-            if res[1] <= budget:
-                hi = mid
-                if res[0]:
-                    best = res
-                if res[1] >= 0.997 * budget:
+
+    def strips():
+        # a reversal onto the next strip: what each stretch costs beyond its length
+        leg_m = dubins_length((0.0, 0.0, 0.0), (0.0, width, math.pi), radius)
+        lab = _fragments(density, dA, area, max(leg_m, 2 * width), dx).ravel()[cell]
+        frags = [_Fragment(px[m], py[m], pm[m], angles, width, h)
+                 for m in (lab == i for i in np.unique(lab[lab > 0]))]
+        qmax = max(float(st.q.max()) / st.h for fr in frags for st in fr.strips)
+        qmin = min(float(st.q[st.q > 0].min()) / st.h for fr in frags for st in fr.strips)
+        lo, hi = 0.5 * qmin, 1.0001 * qmax  # lo: everything (too long, or all there is), hi: nothing
+        best = None
+        res = _plan_fragments(frags, lo, leg_m, radius)
+        if res[1] <= budget and res[0]:
+            best = res
+        else:
+            for _ in range(50):
+                mid = math.sqrt(lo * hi)
+                res = _plan_fragments(frags, mid, leg_m, radius)
+                if res[1] <= budget:
+                    hi = mid
+                    if res[0]:
+                        best = res
+                    if res[1] >= 0.997 * budget:
+                        break
+                else:
+                    lo = mid
+                if hi / lo < 1.0 + 1e-7:
                     break
-            else:
-                lo = mid
-            if hi / lo < 1.0 + 1e-7:
-                break
-    if best is None:
+        if best is None:
+            return None
+        tracks, _, _, frag_angles = best
+        return _cut(_tracks_to_polyline(tracks, radius), flights), max(frag_angles, key=lambda t: t[1])[0]
+
+    candidates, main_angle = {}, float("nan")
+    if "rings" in methods:
+        ringed = _plan_rings(density, x, y, flights, width, max(radius, dx / 2))
+        if ringed is not None:
+            candidates["rings"] = ringed
+    if "strips" in methods or not candidates:
+        st = strips()
+        if st is not None:
+            candidates["strips"], main_angle = st
+    if not candidates:
         _fail("durations_s", "a flight long enough for one track and its turn", f"{budget:.6g} m of flight")
-    tracks, length, swept, frag_angles = best
-    main_angle = max(frag_angles, key=lambda t: t[1])[0]
-    poly = _tracks_to_polyline(tracks, radius)
-    pieces = _cut(poly, flights)
+    swept = {k: _band_mass(density, x, y, v, width) for k, v in candidates.items()}
+    method = max(swept, key=swept.get)
     planes = []
-    for piece, v, dur in zip(pieces, speeds, durs, strict=True):
+    for piece, v, dur in zip(candidates[method], speeds, durs, strict=True):
         xy, t = drift_path(piece, v, flow_map)
         planes.append(AircraftPlan(label_xy=piece, xy=xy, t_s=t, speed_ms=float(v), duration_s=float(dur)))
-    plan = Plan(aircraft=planes, angle=main_angle, sweep_width_m=width, turn_radius_m=radius, effort_area_m2=area,
-                bound=bound, expected_pos=swept,
-                info={"planned_length_m": length, "flight_m": float(flights.sum()), "tracks": len(tracks),
-                      "swept_strip_mass": swept, "fragments": len(frag_angles), "fragments_found": len(frags)})
+    plan = Plan(aircraft=planes, angle=main_angle if method == "strips" else float("nan"), sweep_width_m=width,
+                turn_radius_m=radius, effort_area_m2=area, bound=bound, expected_pos=swept[method],
+                info={"method": method, "swept": swept, "flight_m": float(flights.sum()),
+                      "planned_m": float(sum(a.length_m for a in planes))})
     if radius_m is not None and t_detect_s is not None:
         total, per = expected_pos(density, x, y, planes, radius_m, t_detect_s)
         plan.expected_pos = total
@@ -652,6 +911,8 @@ def drift_path(label_xy: np.ndarray, speed_ms: float, flow_map: Callable | None,
     -------
     xy : (K, 2) ground vertices (m); t_s : (K,) seconds since the window start.
     """
+    if len(label_xy) == 0:
+        return np.empty((0, 2)), np.empty(0)
     pts, s = _densify(np.asarray(label_xy, float), _DENSIFY_M)
     t = s / speed_ms
     if flow_map is None:
