@@ -30,7 +30,12 @@ Rules: a strategy reads ``ctx.setup`` but never changes it; randomness comes fro
 or in a batch. Per-realization arrays have a leading axis of ``len(ctx.realizations)``.
 
 Adding a strategy: a module with a subclass of :class:`Strategy`, and one line in
-:data:`.registry.REGISTRY` (or, for a test, :func:`.registry.registered`).
+:data:`.registry.REGISTRY` (or, for a test, :func:`.registry.registered`). Two family bases
+do most of the work: :class:`.steered.Steered` (write ``mismatch(density)`` into ``s_grid``; the
+potential, the steering and the coverage are done) and :class:`.lawnmowers.Planned` (write
+``plan(window, view) -> (waypoints per aircraft, polygons)``; ``follow`` flies the waypoints at
+each aircraft's speed, ``after_step(now)`` is a hook for bookkeeping such as the strategy's own
+coverage).
 """
 
 from __future__ import annotations
