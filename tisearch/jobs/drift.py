@@ -20,10 +20,10 @@ from tisearch.search.drift import Drifter, Particles, density
 from tisearch.search.seeding import halton_in_polygon
 
 
-def _atomic_netcdf(ds: xr.Dataset, path: Path) -> Path:
-    from tisearch.outputs.results import write_atomic
+def _atomic_netcdf(ds: xr.Dataset, path: Path, history: str | None = None) -> Path:
+    from tisearch.outputs.cf import write_netcdf
 
-    return write_atomic(ds, path)
+    return write_netcdf(ds, path, history)
 
 
 def _seconds(t, t_ref) -> float:
@@ -51,9 +51,10 @@ def drift_scenario(scenario, until, out_dir, grid_cells: int = 400, log=print) -
     counts = tr.counts()
     info = backend.current()
     ds = xr.Dataset(
-        {"density": (("y", "x"), p.astype(np.float32),
+        {"density": (("time", "y", "x"), p.astype(np.float32)[None],
                      {"long_name": "tracer probability density", "units": "m-2"})},
-        coords={"x": ("x", grid.x, {"standard_name": "projection_x_coordinate", "units": "m"}),
+        coords={"time": ("time", [np.datetime64(until, "ns")], {"long_name": "time of the drifted density"}),
+                "x": ("x", grid.x, {"standard_name": "projection_x_coordinate", "units": "m"}),
                 "y": ("y", grid.y, {"standard_name": "projection_y_coordinate", "units": "m"}),
                 "lon": (("y", "x"), lon, {"standard_name": "longitude", "units": "degrees_east"}),
                 "lat": (("y", "x"), lat, {"standard_name": "latitude", "units": "degrees_north"})},
@@ -67,44 +68,12 @@ def drift_scenario(scenario, until, out_dir, grid_cells: int = 400, log=print) -
                "tisearch_version": __version__},
     )
     out_dir = Path(out_dir)
-    nc = _atomic_netcdf(ds, out_dir / "density.nc")
-    png = _density_png(ds, splash, out_dir / "density.png")
+    nc = _atomic_netcdf(ds, out_dir / "density.nc", history=f"tisearch drift {scenario.name} --until {until}")
+    from tisearch.outputs.figures import plot_drift_density
+
+    png = plot_drift_density(ds, out_dir / "density.png")
     log(f"drifted {tr.n} tracers to {np.datetime64(until, 's')}: {counts}; wrote {nc} and {png}")
     return {"density": nc, "png": png, "counts": counts}
-
-
-def _density_png(ds, splash, path: Path) -> Path:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    from matplotlib.colors import LogNorm
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(7, 6), dpi=120)
-    ax = fig.add_subplot(111)
-    p = ds.density.values.astype(float) * 1e6  # per km2
-    x, y = ds.x.values / 1e3, ds.y.values / 1e3
-    pos = p[p > 0]
-    if pos.size:
-        im = ax.pcolormesh(x, y, np.ma.masked_less_equal(p, 0), norm=LogNorm(pos.min(), pos.max()),
-                           cmap="viridis", shading="nearest")
-        fig.colorbar(im, ax=ax, label="density (km$^{-2}$)")
-    sx, sy = splash.exterior.xy
-    ax.plot(np.asarray(sx) / 1e3, np.asarray(sy) / 1e3, color="purple", lw=1.5, label="splash area")
-    cs = ax.contour(x, y, ds.lon.values, colors="0.6", linewidths=0.4)
-    ax.clabel(cs, fmt="%.0f°E", fontsize=6)
-    cs = ax.contour(x, y, ds.lat.values, colors="0.6", linewidths=0.4)
-    ax.clabel(cs, fmt="%.0f°", fontsize=6)
-    ax.set_aspect("equal")
-    ax.set_xlabel("x (km)")
-    ax.set_ylabel("y (km)")
-    ax.set_title(f"{ds.attrs['title']}\n{ds.attrs['time']} UTC")
-    ax.legend(loc="upper right", fontsize=7)
-    from tisearch.outputs.atomic import atomic_output
-
-    with atomic_output(path, ".png") as tmp:
-        fig.savefig(tmp)
-    return path
 
 
 def read_points(path) -> np.ndarray:
@@ -141,8 +110,15 @@ def read_points(path) -> np.ndarray:
 
 
 def drift_points(currents_path, points_csv, start, until, out_path, dt_s: float = 3600.0,
-                 method: str = "rk4", margin_deg: float = 5.0, log=print) -> Path:
-    """Drift lon/lat points from ``start`` to ``until``; write a CF trajectory NetCDF (OpenDrift's layout)."""
+                 method: str = "rk4", margin_deg: float = 5.0, log=print, wind_path=None, windage=None,
+                 leeway_class=None, diffusivity_m2s: float = 0.0, seed: int = 0) -> Path:
+    """Drift lon/lat points from ``start`` to ``until``; write a CF trajectory NetCDF (OpenDrift's layout).
+
+    Drift = current + leeway + diffusion: with ``wind_path`` (10 m wind, read on its own grid and
+    times), each point drifts with a simple ``windage`` (fraction of the wind, downwind) or the
+    coefficients it draws from ``leeway_class``; ``diffusivity_m2s`` (m^2/s) adds a random walk.
+    ``seed`` makes the draws and the walk reproducible.
+    """
     from tisearch.config.assemble import drift_grid_for
     from tisearch.ocean.currents import open_currents, validate_currents
 
@@ -152,7 +128,15 @@ def drift_points(currents_path, points_csv, start, until, out_path, dt_s: float 
         raise InputError("--until", "until", f"a time not before --start {start}", got=str(until))
     if dt_s < 0:
         raise InputError("--dt", "dt", "a step of 0 s or more", got=dt_s)
-    from tisearch.config.assemble import clipped_box
+    from tisearch.config.assemble import clipped_box, leeway_drawer, open_wind_for
+
+    if not diffusivity_m2s >= 0:
+        raise InputError("--diffusivity", "diffusivity", "a horizontal diffusivity >= 0 m2/s", got=diffusivity_m2s)
+    draw, jibe = leeway_drawer(leeway_class, windage, where="--leeway-class" if leeway_class else "--windage")
+    if draw is not None and wind_path is None:
+        raise InputError("--wind", "wind", "a 10 m wind file for --windage / --leeway-class", got="none")
+    if method == "rk45" and (wind_path is not None or diffusivity_m2s > 0):
+        raise InputError("--method", "method", "euler or rk4 with wind or diffusion", got="rk45")
 
     box = clipped_box(pts[:, 0], pts[:, 1], margin_deg, points_csv, "lon/lat")
     cur = open_currents(currents_path, box=box, time_range=(t0, t1))  # opened once, coverage checked there
@@ -161,6 +145,9 @@ def drift_points(currents_path, points_csv, start, until, out_path, dt_s: float 
     grid = drift_grid_for(cur, plane)
     info = backend.current()
     flow = FlowField.from_currents(cur, plane, grid, t0, dtype=info.dtype)
+    wind = None
+    if wind_path is not None:
+        wind = FlowField.from_currents(open_wind_for(wind_path, cur, t0, t1), plane, grid, t0, dtype=info.dtype)
     x, y = plane.forward(pts[:, 0], pts[:, 1])
     inside = shapely.contains_xy(shapely.box(*grid.bounds()), x, y)
     if not inside.all():
@@ -171,8 +158,11 @@ def drift_points(currents_path, points_csv, start, until, out_path, dt_s: float 
     step_out = dt_s if dt_s > 0 else max(total, 1.0)
     nout = int(np.ceil(total / step_out - 1e-9)) if total > 0 else 0
     times = [0.0] + [min(total, (k + 1) * step_out) for k in range(nout)]
-    part = Particles(x, y)
-    dr = Drifter(flow, method, dt_s if dt_s > 0 else max(total, 1.0))
+    rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0x1EE3A7]))
+    coef, sign = draw(x.size, rng) if draw is not None else (None, None)
+    part = Particles(x, y, coef=coef, sign=sign, key=rng.integers(0, 2**32, x.size, dtype=np.uint32))
+    dr = Drifter(flow, method, dt_s if dt_s > 0 else max(total, 1.0), wind=wind, diffusivity_m2s=diffusivity_m2s,
+                 jibe_per_hour=jibe)
     X = np.empty((part.n, len(times)))
     Y = np.empty_like(X)
     S = np.empty((part.n, len(times)), np.int8)
@@ -187,23 +177,19 @@ def drift_points(currents_path, points_csv, start, until, out_path, dt_s: float 
     lon, lat = plane.inverse(X, Y)
     lon = np.where(lon > 180, lon - 360, lon)
     tt = t0 + (np.asarray(times) * 1e9).astype("int64").astype("timedelta64[ns]")
-    ds = xr.Dataset(
-        {"lon": (("trajectory", "time"), lon.astype(np.float32),
-                 {"standard_name": "longitude", "units": "degrees_east"}),
-         "lat": (("trajectory", "time"), lat.astype(np.float32),
-                 {"standard_name": "latitude", "units": "degrees_north"}),
-         "status": (("trajectory", "time"), S,
-                    {"long_name": "particle status", "flag_values": np.array([0, 1, 2], np.int8),
-                     "flag_meanings": "adrift beached outside_currents"}),
-         "end_lon": (("trajectory",), lon[:, -1].astype(np.float32), {"units": "degrees_east"}),
-         "end_lat": (("trajectory",), lat[:, -1].astype(np.float32), {"units": "degrees_north"})},
-        coords={"trajectory": ("trajectory", np.arange(1, part.n + 1, dtype=np.int32), {"cf_role": "trajectory_id"}),
-                "time": ("time", tt, {"standard_name": "time"})},
-        attrs={"Conventions": "CF-1.8", "featureType": "trajectory", "title": "tisearch drift of points",
-               "currents": cur.describe(), "method": method, "dt_s": float(dt_s),
-               "backend": info.label, "precision": info.precision,
-               "tisearch_version": __version__},
-    )
-    out = _atomic_netcdf(ds, Path(out_path))
+    from tisearch.outputs.trajectories import trajectory_dataset
+
+    ds = trajectory_dataset(
+        lon, lat, tt, "tisearch drift of points",
+        {"end_lon": (lon[:, -1].astype(np.float32), {"standard_name": "longitude", "long_name": "longitude at the end",
+                                                     "units": "degrees_east"}),
+         "end_lat": (lat[:, -1].astype(np.float32), {"standard_name": "latitude", "long_name": "latitude at the end",
+                                                     "units": "degrees_north"})},
+        {"currents": cur.describe(), "method": method, "dt_s": float(dt_s), "backend": info.label,
+         "precision": info.precision, "tisearch_version": __version__})
+    ds["status"] = (("trajectory", "time"), S, {"long_name": "particle status", "flag_meanings": "adrift beached "
+                                                "outside_currents", "flag_values": np.array([0, 1, 2], np.int8)})
+    out = _atomic_netcdf(ds, Path(out_path), history=f"tisearch drift --currents {currents_path} --points {points_csv} "
+                         f"--start {start} --until {until} --dt {dt_s:g} --method {method}")
     log(f"drifted {part.n} points {start} -> {until}: {part.counts()}; wrote {out}")
     return out
