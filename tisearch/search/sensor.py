@@ -13,6 +13,8 @@ it has: that is the calibration below.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 from scipy.integrate import quad
 from scipy.optimize import brentq
@@ -77,6 +79,7 @@ def literal_rate(radius_m: float, t_detect_s: float) -> float:
     return float(np.pi * radius_m**2 / t_detect_s)
 
 
+@functools.lru_cache(maxsize=64)  # a pure function of floats costing ~1 s of quadratures: once per run, not per batch
 def calibrated_rate(radius_m: float, speed_ms: float, t_detect_s: float, sigma_m: float,
                     support: float = RBF_SUPPORT) -> float:
     """The coverage rate (m^2/s) whose model sweep width equals the detection model's.
