@@ -37,13 +37,12 @@ import functools
 import math
 import os
 import pathlib
-import tempfile
 
 import numpy as np
 from scipy.stats import qmc
 
 from tisearch.errors import InputError, TisearchError
-from tisearch.outputs.atomic import publish
+from tisearch.outputs.atomic import atomic_output
 
 FORMAT_VERSION = 1
 DEFAULT_SEED = 20140308
@@ -479,12 +478,11 @@ def synthesize(
 
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
-        os.close(fd)
+        if not os.access(path.parent, os.W_OK):
+            raise PermissionError(f"{path.parent} is not writable")
     except OSError as exc:
         raise InputError(path, "directory", "a writable directory", str(exc)) from exc
-    tmp = pathlib.Path(tmp_name)
-    try:
+    with atomic_output(path, ".part") as tmp:
         with netCDF4.Dataset(tmp, "w", format="NETCDF4") as nc:
             _write_header(nc, lon, lat, hours, n_t, box=(lon0, lon1, lat0, lat1), seed=seed,
                           step_h=step_h, res_deg=res_deg)
@@ -495,10 +493,6 @@ def synthesize(
                 vv[k, 0] = _pack(v)
                 if progress is not None:
                     progress(k + 1, n_t)
-        publish(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
     return path
 
 
@@ -514,7 +508,7 @@ def _write_header(nc, lon, lat, hours, n_t, *, box, seed, step_h, res_deg) -> No
     nc.createDimension("lat", lat.size)
     nc.createDimension("lon", lon.size)
     vt = nc.createVariable("time", "f8", ("time",))
-    vt.setncatts({"long_name": "Valid Time", "units": "hours since 2000-01-01 00:00:00",
+    vt.setncatts({"long_name": "Valid Time", "standard_name": "time", "units": "hours since 2000-01-01 00:00:00",
                   "time_origin": "2000-01-01 00:00:00", "calendar": "gregorian", "axis": "T"})
     vt[:] = hours
     vd = nc.createVariable("depth", "f8", ("depth",))
@@ -540,7 +534,7 @@ def _write_header(nc, lon, lat, hours, n_t, *, box, seed, step_h, res_deg) -> No
                        "missing_value": FILL})
         var.set_auto_maskandscale(False)
     nc.setncatts({
-        "Conventions": "CF-1.6",
+        "Conventions": "CF-1.8",
         "title": "tisearch synthetic ocean: analytic surface currents, southeast Indian Ocean (HYCOM layout)",
         "institution": "tisearch (synthetic, not an observation or a model run)",
         "source": "tisearch.ocean.synth, analytic field",
