@@ -74,6 +74,21 @@ _OUTSIDE = re.compile(r"point (\d+): expected points inside the currents' covera
 REFUSED = 9  # status of a point tisearch refused to drift
 
 
+def read_end(path):
+    """End lon, lat (float64, NaN where missing) and status (0 adrift; 2 assumed where the file has none and
+    the position is missing) of a tisearch trajectory file (OpenDrift layout: lon/lat on trajectory, time)."""
+    import netCDF4
+
+    with netCDF4.Dataset(path) as nc:
+        lon = np.ma.filled(nc["lon"][:, -1].astype(np.float64), np.nan)
+        lat = np.ma.filled(nc["lat"][:, -1].astype(np.float64), np.nan)
+        if "status" in nc.variables:
+            status = np.ma.filled(nc["status"][:, -1].astype(np.int32), 2)
+        else:
+            status = np.where(np.isfinite(lon) & np.isfinite(lat), 0, 2).astype(np.int32)
+    return lon, lat, status
+
+
 def _refused_point(message):
     m = _OUTSIDE.search(message)
     return int(m.group(1)) - 1 if m else None
@@ -91,7 +106,6 @@ def drift_cli(currents, points_csv, start, until, out_nc, dt_s=3600.0, method="r
         ``t_total`` (s, the whole subprocess that succeeded: interpreter start, imports, Taichi
         start and compilation, reading and regridding, drifting, writing), ``refused`` (indices).
     """
-    import netCDF4
 
     lon0, lat0 = _common.read_points(points_csv)
     keep = np.arange(lon0.size)
@@ -115,10 +129,7 @@ def drift_cli(currents, points_csv, start, until, out_nc, dt_s=3600.0, method="r
     if refused:
         log(f"  tisearch refused {len(refused)} point(s) outside its plane grid (left out, NaN): "
             + ", ".join(f"{lon0[i]:.2f},{lat0[i]:.2f}" for i in refused))
-    with netCDF4.Dataset(out_nc) as nc:
-        lk = np.asarray(nc["lon"][:, -1], np.float64)
-        bk = np.asarray(nc["lat"][:, -1], np.float64)
-        sk = np.asarray(nc["status"][:, -1], np.int32)
+    lk, bk, sk = read_end(out_nc)
     lon = np.full(lon0.size, np.nan)
     lat = np.full(lon0.size, np.nan)
     status = np.full(lon0.size, REFUSED, np.int32)
@@ -154,7 +165,6 @@ def drift_inprocess(currents, points_csv, start, until, dt_s=3600.0, method="rk4
         ``t_advect`` = t_advance - t_regrid (the RK4 kernels and their launches); points
         tisearch refuses (see _OUTSIDE) are left out and get status REFUSED, NaN end points.
     """
-    import netCDF4
 
     backend_mod = importlib.import_module("tisearch.backend")
     backend_mod.init(backend, precision)
@@ -216,10 +226,7 @@ def drift_inprocess(currents, points_csv, start, until, dt_s=3600.0, method="rk4
     lon = np.full(lon0.size, np.nan)
     lat = np.full(lon0.size, np.nan)
     status = np.full(lon0.size, REFUSED, np.int32)
-    with netCDF4.Dataset(out) as nc:
-        lon[keep] = np.asarray(nc["lon"][:, -1], np.float64)
-        lat[keep] = np.asarray(nc["lat"][:, -1], np.float64)
-        status[keep] = np.asarray(nc["status"][:, -1], np.int32)
+    lon[keep], lat[keep], status[keep] = read_end(out)
     for p in tmp.iterdir():
         p.unlink()
     tmp.rmdir()
