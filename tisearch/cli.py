@@ -126,6 +126,12 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--start")
     p.add_argument("--dt", type=float, default=3600.0, help="step and output interval (s)")
     p.add_argument("--method", choices=("euler", "rk4", "rk45"), default="rk4")
+    p.add_argument("--wind", help="10 m wind NetCDF (ERA5 u10/v10 or CF) for --windage / --leeway-class")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--windage", type=float, help="fraction of the 10 m wind, downwind (e.g. 0.03)")
+    g.add_argument("--leeway-class", help="leeway class (e.g. person-in-water, aircraft-debris, or OpenDrift's key)")
+    p.add_argument("--diffusivity", type=float, default=0.0, help="horizontal diffusivity K (m2/s)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the leeway draws and the random walk")
     _add_backend(p)
 
     sub.add_parser("scenarios", help="list the shipped scenarios")
@@ -142,6 +148,7 @@ def parser() -> argparse.ArgumentParser:
     q.add_argument("--step-h", type=float, default=3.0)
     q.add_argument("--res-deg", type=float, default=1 / 12)
     q.add_argument("--seed", type=int, default=None)
+    q.add_argument("--wind-out", default=None, help="also write the synthetic 10 m wind there (ERA5 layout)")
 
     p = sub.add_parser("mixing", help="mesochronic (hypergraph) map of the flow")
     p.add_argument("scenario")
@@ -223,7 +230,9 @@ def cmd_drift(args):
         _start_backend(args)
         _out_path(args.out, kind="file")
         driftjob.drift_points(args.currents, args.points, _datetime(args.start, "--start"),
-                              _datetime(args.until, "--until"), args.out, dt_s=args.dt, method=args.method, log=_log)
+                              _datetime(args.until, "--until"), args.out, dt_s=args.dt, method=args.method, log=_log,
+                              wind_path=args.wind, windage=args.windage, leeway_class=args.leeway_class,
+                              diffusivity_m2s=args.diffusivity, seed=args.seed)
         return 0
     if not args.scenario:
         raise InputError("command line", "drift", "a SCENARIO, or --currents/--points/--start")
@@ -268,6 +277,15 @@ def cmd_ocean(args):
     _out_path(args.out, kind="file")
     path = synth.synthesize(args.out, start=args.start, end=args.end, step_h=args.step_h, res_deg=args.res_deg, **kw)
     _log(f"wrote {path}")
+    if args.wind_out:
+        from tisearch.ocean import synth_wind
+
+        _out_path(args.wind_out, kind="file")
+        box = kw.get("box")
+        wkw = {"box": (box[0] - 1, box[1] + 1, box[2] - 1, box[3] + 1)} if box else {}
+        if args.seed is not None:
+            wkw["seed"] = args.seed
+        _log(f"wrote {synth_wind.synthesize(args.wind_out, start=args.start, end=args.end, **wkw)}")
     return 0
 
 

@@ -75,6 +75,43 @@ def open_scenario_currents(scenario, t0, t1, progress=None):
     return validate_currents(open_currents(source, box=box, time_range=(t0, t1), time_shift=shift))
 
 
+def open_wind_for(source, currents, t0, t1, time_shift=None):
+    """Open the 10 m wind (lazily, once) over the currents' box and [t0, t1]; InputError if it does not cover them."""
+    from tisearch.ocean.wind import open_wind
+
+    box = (float(currents.lon[0]), float(currents.lon[-1]), float(currents.lat[0]), float(currents.lat[-1]))
+    return open_wind(source, box=box, time_range=(t0, t1), time_shift=time_shift)
+
+
+def wind_source(scenario, progress=None):
+    """The wind the scenario names (a path/glob/list, or the embedded synthetic wind), or None."""
+    src = scenario.wind.source
+    if src == "synthetic":
+        from tisearch.ocean import synth_wind
+
+        return str(synth_wind.ensure_default(progress=progress))
+    return src
+
+
+def leeway_drawer(leeway_class=None, windage=None, where="targets"):
+    """How each particle's leeway is drawn: (draw(n, rng) -> (coef, sign), jibes per hour), or (None, 0).
+
+    ``leeway_class``: a class of :mod:`tisearch.ocean.leeway` (each particle draws its own
+    coefficients; jibes at its rate); ``windage``: a fraction of the wind, downwind.
+    """
+    from tisearch.ocean import leeway
+
+    if leeway_class is not None and windage is not None:
+        raise InputError(where, "leeway_class", "either a leeway class or a windage, not both", got="both")
+    if leeway_class is not None:
+        cls = leeway.leeway_class(leeway_class, where)
+        return (lambda n, rng: leeway.draw_leeway(cls, n, rng)), leeway.JIBE_PER_HOUR
+    if windage is not None:
+        leeway.windage_coefficients(windage, 0, where)  # checks the range
+        return (lambda n, rng: leeway.windage_coefficients(windage, n, where)), 0.0
+    return None, 0.0
+
+
 def drift_grid_for(currents, plane: Plane, max_cells: int = MAX_DRIFT_CELLS) -> Grid:
     """The plane rectangle inscribed in the currents' lon/lat box, at the file's spacing.
 
