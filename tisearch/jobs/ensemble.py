@@ -65,7 +65,7 @@ def worker_batch(scenario, delay_days: int, strategies, backend_name: str, preci
     return _WORKER_SIMS[key].run(np.asarray(realizations), tracked=tracked)
 
 
-def connect(scheduler: str | None = None, workers: int | None = None):
+def connect(scheduler: str | None = None, workers: int | None = None, timeout: str = "20s"):
     """A dask.distributed Client: to ``scheduler`` (``tcp://HOST:PORT``), or a local cluster of ``workers``.
 
     The local cluster's workers are spawned processes with one thread each (Taichi runs one
@@ -80,7 +80,7 @@ def connect(scheduler: str | None = None, workers: int | None = None):
         raise InputError("--scheduler/--workers", "dask", "dask[distributed] installed") from None
     if scheduler:
         try:
-            return Client(scheduler, timeout="20s")
+            return Client(scheduler, timeout=timeout)
         except (OSError, TimeoutError, ValueError) as e:
             raise InputError("--scheduler", "scheduler", "a reachable dask scheduler address such as "
                              "tcp://HOST:8786", got=f"{scheduler} ({type(e).__name__}: {e})") from None

@@ -1,0 +1,186 @@
+"""Checkpoint and resume: a run killed with SIGKILL, started again, ends as if never stopped.
+
+A tiny scenario of 3 realizations in 3 batches. The killed run is a real process, killed as soon
+as its first batch file is durable; the reference and the resumed runs go through
+``tisearch.cli.main`` in this process. Results are compared array by array, bit for bit (NaN
+where NaN), which holds because a realization's numbers do not depend on its batch or process.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import xarray as xr
+from test_bad_input import currents_ds, one_line, scenario_text, tree, write_nc
+
+from tisearch import cli
+from tisearch.jobs import checkpoint as ckpt
+
+REPO = Path(__file__).resolve().parents[1]
+VOLATILE = {"runtime_s", "history"}  # attributes that differ between any two runs
+
+
+@pytest.fixture(autouse=True)
+def _cpu(monkeypatch):
+    monkeypatch.setenv("TISEARCH_BACKEND", "cpu")
+    monkeypatch.setenv("TI_SKIP_VERSION_CHECK", "ON")
+
+
+@pytest.fixture(scope="module")
+def scenario(tmp_path_factory) -> Path:
+    d = tmp_path_factory.mktemp("resume")
+    nc = write_nc(d / "ocean.nc", currents_ds())
+    p = d / "tiny.toml"
+    p.write_text(scenario_text(nc, **{"ensemble.realizations": "3", "ensemble.batch": "1",
+                                      "search.strategies": '["mdsmc", "lawnmower-hull"]',
+                                      "search.window_end_utc": '"14:30"', "targets.count": "50"}))
+    return p
+
+
+@pytest.fixture(scope="module")
+def reference_run(scenario, tmp_path_factory) -> Path:
+    """The uninterrupted run's output folder (one process)."""
+    out = tmp_path_factory.mktemp("ref") / "out"
+    assert cli.main(["run", str(scenario), "--out", str(out), "--no-progress"]) == 0
+    return out
+
+
+@pytest.fixture(scope="module")
+def reference(reference_run) -> xr.Dataset:
+    return load(reference_run / "results.nc")
+
+
+def load(path) -> xr.Dataset:
+    with xr.open_dataset(path) as ds:
+        return ds.load()
+
+
+def assert_identical(a: xr.Dataset, b: xr.Dataset) -> None:
+    """Same variables, coordinates and attributes, every array bit for bit."""
+    assert set(a.variables) == set(b.variables)
+    for name in a.variables:
+        x, y = a[name].values, b[name].values
+        assert x.dtype == y.dtype and x.shape == y.shape, name
+        if x.dtype.kind in "mM":
+            x, y = x.view("int64"), y.view("int64")
+        if x.dtype.kind == "f":
+            assert np.array_equal(x, y, equal_nan=True), name
+            assert np.array_equal(x.view(f"u{x.itemsize}"), y.view(f"u{y.itemsize}")), f"{name}: not bit for bit"
+        else:
+            assert np.array_equal(x, y), name
+    # compared as text: NaN attributes equal each other there
+    assert {k: repr(v) for k, v in a.attrs.items() if k not in VOLATILE} == \
+        {k: repr(v) for k, v in b.attrs.items() if k not in VOLATILE}
+
+
+def start(scenario: Path, out: Path) -> subprocess.Popen:
+    env = dict(os.environ, TI_SKIP_VERSION_CHECK="ON", TISEARCH_BACKEND="cpu")
+    env["PYTHONPATH"] = os.pathsep.join([str(REPO)] + [p for p in [os.environ.get("PYTHONPATH")] if p])
+    return subprocess.Popen([sys.executable, "-m", "tisearch", "run", str(scenario), "--out", str(out),
+                             "--no-progress"], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def wait_for_first_batch(proc: subprocess.Popen, out: Path, timeout: float = 240.0) -> None:
+    first = out / ckpt.PARTIAL / "d00-b0000.pkl"
+    t0 = time.monotonic()
+    while not first.exists():
+        assert proc.poll() is None, f"the run ended before its first batch: {proc.communicate()}"
+        assert time.monotonic() - t0 < timeout, "no batch file appeared"
+        time.sleep(0.02)
+
+
+def test_sigkill_then_resume_gives_the_uninterrupted_results(scenario, reference, tmp_path, capsys):
+    out = tmp_path / "out"
+    proc = start(scenario, out)
+    wait_for_first_batch(proc, out)
+    proc.send_signal(signal.SIGKILL)
+    proc.communicate()
+    assert proc.returncode == -signal.SIGKILL
+    done = sorted(p.name for p in (out / ckpt.PARTIAL).glob("d*-b*.pkl"))
+    assert 1 <= len(done) < 3 and not (out / "results.nc").exists(), done
+
+    capsys.readouterr()
+    assert cli.main(["run", str(scenario), "--out", str(out), "--no-progress"]) == 0
+    log = capsys.readouterr().out
+    assert f"resuming: {len(done)} of 3 batches already done" in log, log
+    assert_identical(load(out / "results.nc"), reference)
+    assert not (out / ckpt.PARTIAL).exists()
+    assert json.loads((out / ckpt.FINISHED).read_text())["scenario"] == "tiny"
+
+
+def test_sigint_stops_cleanly_and_keeps_finished_batches(scenario, tmp_path):
+    out = tmp_path / "out"
+    proc = start(scenario, out)
+    wait_for_first_batch(proc, out)
+    proc.send_signal(signal.SIGINT)
+    stdout, stderr = proc.communicate(timeout=120)
+    if proc.returncode == 0:
+        pytest.skip("the run finished before the interrupt arrived")
+    assert proc.returncode == 130, stderr
+    assert "Traceback" not in stdout + stderr
+    assert stderr.strip().splitlines()[-1].startswith("tisearch: interrupted"), stderr
+    assert ".partial" in stderr and "resume" in stderr
+    ck = ckpt.Checkpoint(out, json.loads((out / ckpt.PARTIAL / ckpt.MANIFEST).read_text())["settings_hash"])
+    first = ck.load(0, 0)
+    assert first is not None and set(first["det_abs"]) == {"mdsmc", "lawnmower-hull"}
+    assert not (out / "results.nc").exists()
+
+
+def test_finished_run_needs_overwrite(scenario, reference_run, tmp_path, capsys):
+    out = tmp_path / "out"
+    shutil.copytree(reference_run, out)  # a finished run of the same settings
+    before = tree(tmp_path)
+    capsys.readouterr()
+    msg = one_line(cli.main(["run", str(scenario), "--out", str(out), "--no-progress"]), *capsys.readouterr())
+    assert msg.startswith(str(out)) and "--overwrite" in msg and "finished run" in msg, msg
+    assert tree(tmp_path) == before, "the finished run was touched"
+    # other settings: refused the same way
+    msg = one_line(cli.main(["run", str(scenario), "--out", str(out), "--seed", "8"]), *capsys.readouterr())
+    assert "--overwrite" in msg
+    assert tree(tmp_path) == before
+    # --overwrite lets it through (and only drops the finished marker, before any result is replaced)
+    ck = ckpt.prepare(out, "2" * 64, overwrite=True)
+    assert not (out / ckpt.FINISHED).exists() and (out / "results.nc").exists() and not ck.dir.exists()
+
+
+def test_unfinished_run_of_other_settings_needs_overwrite(scenario, tmp_path, capsys):
+    out = tmp_path / "out"
+    ck = ckpt.Checkpoint(out, "0" * 64)  # an interrupted run of other settings
+    ck.start()
+    ck.save(0, 0, {"det_abs": {}})
+    before = tree(tmp_path)
+    capsys.readouterr()
+    msg = one_line(cli.main(["run", str(scenario), "--out", str(out), "--no-progress", "--seed", "8"]),
+                   *capsys.readouterr())
+    assert "other settings" in msg and "--overwrite" in msg, msg
+    assert tree(tmp_path) == before
+
+
+def test_settings_hash_ignores_the_path_but_not_the_values():
+    a = "# Resolved settings of scenario 'x' (from /a/x.toml).\nname = \"x\"\n[ensemble]\nseed = 1\n"
+    b = a.replace("/a/x.toml", "/b/y.toml")
+    c = a.replace("seed = 1", "seed = 2")
+    assert ckpt.settings_hash(a, backend="cpu") == ckpt.settings_hash(b, backend="cpu")
+    assert ckpt.settings_hash(a, backend="cpu") != ckpt.settings_hash(c, backend="cpu")
+    assert ckpt.settings_hash(a, backend="cpu") != ckpt.settings_hash(a, backend="cuda")
+
+
+def test_a_damaged_batch_file_is_computed_again(tmp_path):
+    ck = ckpt.Checkpoint(tmp_path, "1" * 64)
+    ck.start()
+    ck.save(0, 0, {"x": np.arange(3)})
+    ck.save(0, 1, {"x": np.arange(4)})
+    p = tmp_path / ckpt.PARTIAL / "d00-b0001.pkl"
+    p.write_bytes(p.read_bytes()[:10])
+    assert np.array_equal(ck.load(0, 0)["x"], np.arange(3))
+    assert ck.load(0, 1) is None
+    assert ck.load(0, 2) is None
