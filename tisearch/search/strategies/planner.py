@@ -10,6 +10,8 @@ vertex times are the arc length over the speed, so :meth:`Planned.follow` flies 
 
 from __future__ import annotations
 
+from typing import ClassVar
+
 import numpy as np
 
 from tisearch.search import planner as pl
@@ -28,7 +30,11 @@ class Planner(Planned):
     """Plan each window with :func:`tisearch.search.planner.plan_search` on the posterior.
 
     ``last_plan`` keeps the latest :class:`tisearch.search.planner.Plan` (its bound and expected POS).
+    ``drifting_frame``: False flies the label paths as they are, fixed on the ground (a test's
+    control: what planning in the drifting frame gains).
     """
+
+    drifting_frame: ClassVar[bool] = True
 
     def __init__(self, name: str, ctx: Context):
         super().__init__(name, ctx)
@@ -49,7 +55,9 @@ class Planner(Planned):
         dens = view.density.p * np.exp(-self.coverage.host()[0])
         n = window.aircraft
         speeds = np.asarray(self.agents.speed[0, :n], dtype=np.float64)
-        fmap = pl.flow_map_from_drifter(Drifter(s.flow, "rk4", FLOW_MAP_DT_S), window.start_s, window.duration_s)
+        fmap = None
+        if self.drifting_frame:
+            fmap = pl.flow_map_from_drifter(Drifter(s.flow, "rk4", FLOW_MAP_DT_S), window.start_s, window.duration_s)
         plan = pl.plan_search(dens, g.x, g.y, speeds, np.full(n, window.duration_s), self.ctx.sweep_width_m,
                               flow_map=fmap, radius_m=s.radius_m, t_detect_s=s.t_detect_s)
         self.plans_made.append(plan)

@@ -1,0 +1,225 @@
+"""The planner (tisearch/search/planner.py) and its strategy: geometry, the bound, the drifting frame.
+
+Analytic checks first (the bound on a uniform patch, Dubins lengths, rings of a disk, a uniform
+current), then the planner in the engine on still and drifting idealised oceans.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from tisearch.search import planner as pl
+from tisearch.search.sensor import sweep_width_detection
+
+V = 380 / 3.6
+W = sweep_width_detection(1500.0, V, 2.0)
+
+
+def _grid(half=100e3, n=200):
+    x = -half + (np.arange(n) + 0.5) * 2 * half / n
+    return x, x.copy()
+
+
+# --------------------------------------------------------------------------- the bound
+
+
+def test_effort_bound_on_a_uniform_patch_is_area_over_patch_area():
+    # 100 cells of 1 km2 holding mass 1 uniformly: any area a <= 100 km2 holds a / 100 (a partial cell counts in part)
+    p = np.zeros((20, 20))
+    p[5:15, 5:15] = 1.0 / (100 * 1e6)
+    assert pl.effort_bound(p, 1e6, 25.5e6) == pytest.approx(0.255, rel=1e-12)
+    assert pl.effort_bound(p, 1e6, 500e6) == pytest.approx(1.0, rel=1e-12)
+    assert pl.effort_bound(p, 1e6, 0.0) == 0.0
+
+
+def test_effort_bound_of_a_gaussian_is_the_disk_mass():
+    # the densest area Z of a round normal is a disk: mass 1 - exp(-Z / (2 pi sigma^2))
+    x, y = _grid(200e3, 400)
+    s = 30e3
+    X, Y = np.meshgrid(x, y)
+    p = np.exp(-(X**2 + Y**2) / (2 * s * s)) / (2 * np.pi * s * s)
+    Z = 9e9
+    assert pl.effort_bound(p, 1e6, Z) == pytest.approx(1 - math.exp(-Z / (2 * math.pi * s * s)), abs=2e-3)
+
+
+# --------------------------------------------------------------------------- Dubins turns
+
+
+@pytest.mark.parametrize("offset_r", [2.0, 3.0, 5.0])
+def test_dubins_reversal_wide_enough_is_a_half_circle_plus_the_gap(offset_r):
+    # from heading +x to heading -x, offset d >= 2R to the left: half a circle and a straight d - 2R
+    R = 1000.0
+    d = offset_r * R
+    L = pl.dubins_length((0, 0, 0), (0, d, math.pi), R)
+    assert L == pytest.approx(math.pi * R + d - 2 * R, rel=1e-9)
+
+
+def test_dubins_path_lands_on_the_pose_and_has_the_closed_form_length():
+    R = 1968.0
+    q0, q1 = (0.0, 0.0, 0.3), (5000.0, 2985.0, math.pi)
+    pts = pl.dubins_path(q0, q1, R, step_rad=math.radians(1.0))
+    assert np.allclose(pts[0], q0[:2]) and np.allclose(pts[-1], q1[:2], atol=1e-6)
+    chord = float(np.hypot(*np.diff(pts, axis=0).T).sum())
+    L = pl.dubins_length(q0, q1, R)
+    # sampled arcs are chords: shorter than the arc by at most 1 - sinc(step/2) ~ 1.3e-5
+    assert L * (1 - 2e-5) <= chord <= L * (1 + 1e-9)
+    # a reversal onto the next track (offset W < 2R) costs more than the corner a turnless model flies
+    assert pl.dubins_length((0, 0, 0), (0, W, math.pi), R) > math.pi * R > W
+
+
+def test_dubins_straight_ahead_is_the_distance():
+    assert pl.dubins_length((0, 0, 0.7), (1e4 * math.cos(0.7), 1e4 * math.sin(0.7), 0.7), 2000.0) == pytest.approx(1e4)
+
+
+# --------------------------------------------------------------------------- rings and plans
+
+
+def test_rings_of_a_disk_are_circles_a_sweep_width_apart():
+    # uniform density on a disk of radius 30 km: ring k is the circle of radius 30 km - (k + 1/2) W
+    x, y = _grid(60e3, 240)
+    X, Y = np.meshgrid(x, y)
+    a = 30e3
+    p = np.where(X**2 + Y**2 <= a * a, 1.0, 0.0) * (1 + 1e-9 * np.hypot(X, Y))  # ties broken outward
+    pf, xf, yf = pl._fine_density(p, x, y, 2)
+    rings = pl._rings(pf, xf, yf, math.pi * a * a, W, 0.0)
+    radii = sorted((float(np.mean(np.hypot(r[:, 0], r[:, 1]))) for r in rings), reverse=True)
+    want = [a - (k + 0.5) * W for k in range(len(radii))]
+    assert len(radii) == int(a / W + 0.5)
+    assert np.allclose(radii, want, atol=600.0)  # the disk's edge on a 500 m grid
+    assert np.all(-np.diff(radii) == pytest.approx(W, abs=150.0))
+
+
+def _gaussian(sigma=30e3):
+    x, y = _grid(200e3, 128)
+    X, Y = np.meshgrid(x, y)
+    return np.exp(-(X**2 + Y**2) / (2 * sigma**2)) / (2 * np.pi * sigma**2), x, y
+
+
+def test_plan_on_a_gaussian_sweeps_nearly_the_bound_with_balanced_flights():
+    p, x, y = _gaussian()
+    speeds = [V, V, 0.8 * V, V]
+    durs = [7200.0, 7200.0, 7200.0, 5400.0]
+    plan = pl.plan_search(p, x, y, speeds, durs, W)
+    assert plan.effort_area_m2 == pytest.approx(sum(v * d for v, d in zip(speeds, durs, strict=True)) * W)
+    assert plan.expected_pos >= 0.96 * plan.bound
+    for a, v, d in zip(plan.aircraft, speeds, durs, strict=True):
+        # each aircraft flies within its flight, and uses at least 90 % of it
+        assert 0.9 * v * d <= a.length_m <= v * d * (1 + 1e-9)
+        assert a.t_s[-1] == pytest.approx(a.length_m / v)
+
+
+def test_plan_on_the_posterior_moves_away_from_what_was_searched():
+    p, x, y = _gaussian()
+    first = pl.plan_search(p, x, y, [V] * 2, [3600.0] * 2, W)
+    # the posterior after a perfect search of the first plan's band: exp(-c) with c large there
+    px, py = np.meshgrid(x, y)
+    pts = np.concatenate([pl._densify(a.label_xy, 200.0)[0] for a in first.aircraft])
+    from scipy.spatial import cKDTree
+
+    d, _ = cKDTree(pts).query(np.stack([px.ravel(), py.ravel()], axis=1))
+    post = p * np.exp(-np.where(d.reshape(p.shape) < W / 2, 20.0, 0.0))
+    second = pl.plan_search(post, x, y, [V] * 2, [3600.0] * 2, W)
+    searched = p * (d.reshape(p.shape) < W / 2)
+    swept_again = pl._band_mass(searched, x, y, [a.label_xy for a in second.aircraft], W)
+    # (the band's edge cells, 3 km on this grid, are half in and half out: a little overlap remains)
+    assert swept_again < 0.2 * pl._band_mass(searched, x, y, [a.label_xy for a in first.aircraft], W)
+    # and it sweeps fresh ground: a good part of what the posterior's densest area holds (the annulus
+    # around the searched disk, whose inner edge the 3 km cells blur)
+    assert second.expected_pos > 0.6 * second.bound
+
+
+def test_drift_path_in_a_uniform_current_flies_each_vertex_where_its_water_is():
+    U = np.array([0.4, -0.3])  # m/s
+    label = np.array([[0.0, 0.0], [30e3, 0.0], [30e3, 3e3], [0.0, 3e3]])
+
+    def fmap(xy, t):
+        return xy + np.asarray(t)[:, None] * U
+
+    xy, t = pl.drift_path(label, V, fmap)
+    sg = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T))])
+    # times are ground arc length over the speed, and each vertex is its label moved U t
+    assert np.allclose(t * V, sg, atol=0.5)
+    lab_dense, _ = pl._densify(label, pl._DENSIFY_M)
+    assert np.allclose(xy, lab_dense + t[:, None] * U, atol=1e-6)
+
+
+def test_bad_fleet_is_an_input_error():
+    p, x, y = _gaussian()
+    with pytest.raises(pl.PlannerInputError, match="durations_s"):
+        pl.plan_search(p, x, y, [V], [-1.0], W)
+    with pytest.raises(pl.PlannerInputError, match="speeds_ms"):
+        pl.plan_search(p, x, y, [V, V], [3600.0], W)
+
+
+# --------------------------------------------------------------------------- in the engine
+
+
+def _run(setup):
+    from tisearch.search.engine import Simulation
+
+    out = Simulation(setup).run()
+    return {k: np.mean(~np.isnan(v), axis=1) for k, v in out["det_abs"].items()}, out
+
+
+def _bound(setup, out):
+    w = setup.windows[0]
+    Z = w.aircraft * setup.speed_ms * w.duration_s * W
+    return pl.effort_bound(out["day_density"][0].astype(float), setup.grid.cell_area, Z)
+
+
+def test_planner_in_the_engine_reaches_the_bound_and_its_expected_pos_on_a_still_gaussian():
+    from tisearch.config.idealized import static_setup
+    from tisearch.search.strategies import planner as sp
+
+    setup = static_setup("gaussian", strategies=("planner",), realizations=8)
+    made = []
+    orig = sp.Planner.plan
+
+    def spy(self, window, view):
+        r = orig(self, window, view)
+        made.append(self.last_plan)
+        return r
+
+    sp.Planner.plan = spy
+    try:
+        succ, out = _run(setup)
+    finally:
+        sp.Planner.plan = orig
+    s = succ["planner"]
+    se = s.std(ddof=1) / math.sqrt(s.size)
+    assert s.mean() >= 0.95 * _bound(setup, out)
+    # the plan's own expectation agrees with the simulated detections of drifting targets
+    assert abs(s.mean() - made[0].expected_pos) <= 2 * se + 0.005
+
+
+def test_planning_in_the_drifting_frame_keeps_the_bound_in_a_current():
+    """In a uniform 0.5 m/s current the targets move 3.6 km (more than a sweep width) over the
+    2 h window: tracks laid where the density was at the window's start miss, tracks flown in the
+    drifting frame do not."""
+    from tisearch.config.idealized import static_setup
+    from tisearch.ocean.flow import FlowField
+    from tisearch.search.strategies import planner as sp
+    from tisearch.search.strategies import registry
+
+    class Fixed(sp.Planner):
+        drifting_frame = False
+
+    sp.FixedForTest = Fixed
+    entry = registry.StrategyInfo("planner-fixed", "planner, fixed on the ground", "#777777",
+                                  "tisearch.search.strategies.planner:FixedForTest", "planned")
+    setup = static_setup("gaussian", strategies=("planner", "planner-fixed"), realizations=4)
+    fg = setup.flow.grid
+    flow = FlowField.from_function(fg, [0.0], lambda x, y, t: (0 * x + 0.5, 0 * y), dtype=setup.flow.dtype)
+    setup = dataclasses.replace(setup, flow=flow)
+    try:
+        with registry.registered(entry):
+            succ, out = _run(setup)
+    finally:
+        del sp.FixedForTest
+    b = _bound(setup, out)
+    assert succ["planner"].mean() >= 0.95 * b
+    assert succ["planner"].mean() - succ["planner-fixed"].mean() >= 0.05
