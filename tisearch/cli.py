@@ -13,7 +13,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from tisearch.errors import InputError, TisearchError
+from tisearch.errors import InputError, NumericalError, TisearchError
 
 DEFAULT_SCENARIO = "mh370-area-a"
 DEFAULT_REALIZATIONS = 4  # finishes in a few minutes on a 2-core laptop; the paper ran 100
@@ -158,6 +158,14 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--points", type=int, default=200, help="starting points along the longer side")
     _add_backend(p)
 
+    p = sub.add_parser("plan", help="plan a search window for every aircraft, exported for the crews")
+    p.add_argument("scenario")
+    p.add_argument("--day", default=None, help="the search day planned (YYYY-MM-DD; default the first)")
+    p.add_argument("--strategy", default="planner")
+    p.add_argument("--searched", nargs="+", action="extend", default=[], help="tracks flown (GPX, GeoJSON, CSV)")
+    p.add_argument("--out", required=True)
+    _add_backend(p)
+
     p = sub.add_parser("render", help="render a search video from a results folder")
     p.add_argument("results")
     p.add_argument("--out", required=True)
@@ -300,6 +308,18 @@ def cmd_mixing(args):
     return 0
 
 
+def cmd_plan(args):
+    from tisearch.config import scenario as scn
+    from tisearch.jobs.plan import run_plan
+
+    _start_backend(args)
+    s = scn.load_scenario(args.scenario)
+    out = _out_path(args.out)
+    run_plan(s, out, day=args.day, strategy=args.strategy, searched=args.searched, log=_log,
+             command="python -m tisearch " + " ".join(sys.argv[1:]))
+    return 0
+
+
 def cmd_render(args):
     from tisearch.outputs.render import render_video
 
@@ -314,17 +334,20 @@ def cmd_render(args):
 
 
 COMMANDS = {"run": cmd_run, "drift": cmd_drift, "scenarios": cmd_scenarios, "show": cmd_show,
-            "ocean": cmd_ocean, "mixing": cmd_mixing, "render": cmd_render}
+            "ocean": cmd_ocean, "mixing": cmd_mixing, "render": cmd_render, "plan": cmd_plan}
 
 
 def main(argv=None) -> int:
-    """Run the CLI; returns the exit status (0 ok, 2 bad input, 130 interrupted)."""
+    """Run the CLI; returns the exit status (0 ok, 2 bad input, 3 NaN/inf in the simulation, 130 interrupted)."""
     os.environ.setdefault("TI_SKIP_VERSION_CHECK", "ON")
     try:
         args = parser().parse_args(argv)
         if not args.command:
             args = parser().parse_args(["run"] + (argv or []))
         return COMMANDS[args.command](args)
+    except NumericalError as e:
+        print(f"tisearch: error: {e}", file=sys.stderr)
+        return 3
     except TisearchError as e:
         print(f"tisearch: error: {e}", file=sys.stderr)
         return 2

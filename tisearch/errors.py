@@ -32,3 +32,24 @@ class InputError(TisearchError):
 
 class BackendError(TisearchError):
     """The requested compute backend cannot be had."""
+
+
+class NumericalError(TisearchError):
+    """A NaN or infinity appeared in a stage of the simulation; nothing of it was kept.
+
+    Parameters
+    ----------
+    when : str
+        The simulated time (date and seconds after the splash), or where it was found.
+    stage : str
+        The stage of the step (``drift (targets)``, ``density``, ``mdsmc step (aircraft)``...).
+    what : str
+        The quantity that went non-finite.
+    count : int
+        How many values.
+    """
+
+    def __init__(self, when: str, stage: str, what: str, count: int):
+        self.when, self.stage, self.what, self.count = when, stage, what, int(count)
+        super().__init__(f"numerical failure at {when}, stage {stage}: {self.count} non-finite {what}; "
+                         "nothing of this batch was written")

@@ -53,15 +53,15 @@ def worker_batch(scenario, delay_days: int, strategies, backend_name: str, preci
     os.environ.setdefault("TI_SKIP_VERSION_CHECK", "ON")
     from tisearch import backend
     from tisearch.config.assemble import build_setup
-    from tisearch.search.engine import Simulation
+    from tisearch.jobs.guard import GuardedSimulation
 
     backend.init(backend_name, precision)
     key = (digest, int(delay_days))
     if key not in _WORKER_SIMS:
         _WORKER_SIMS.clear()
-        setup, _ = build_setup(scenario, delay_days=delay_days, strategies=strategies,
-                               progress=lambda *a, **k: None)
-        _WORKER_SIMS[key] = Simulation(setup)
+        setup, meta = build_setup(scenario, delay_days=delay_days, strategies=strategies,
+                                  progress=lambda *a, **k: None)
+        _WORKER_SIMS[key] = GuardedSimulation(setup, t_ref=meta["t_splash"])
     return _WORKER_SIMS[key].run(np.asarray(realizations), tracked=tracked)
 
 

@@ -19,9 +19,9 @@ from tisearch.config.assemble import build_setup
 from tisearch.config.checks import check_against_currents
 from tisearch.jobs import checkpoint as ckpt
 from tisearch.jobs.ensemble import close, connect, plan_batches, run_batches
+from tisearch.jobs.guard import GuardedSimulation, check_results
 from tisearch.outputs.results import build_dataset, write_atomic
 from tisearch.outputs.trajectories import write_run_trajectories
-from tisearch.search.engine import Simulation
 from tisearch.search.sensor import sweep_width_detection
 
 
@@ -63,7 +63,7 @@ def run_one(scenario, out_dir: Path, delay_days: int = 0, strategies=None, log=p
     sims = []
 
     def make_sim():
-        sims.append(Simulation(setup))
+        sims.append(GuardedSimulation(setup, t_ref=meta["t_splash"]))
         return sims[-1]
 
     def progress(n, w):
@@ -91,6 +91,7 @@ def run_one(scenario, out_dir: Path, delay_days: int = 0, strategies=None, log=p
              # stored so the report needs no physics (effort per window = sweep width x track flown)
              "sweep_width_m": sweep_width_detection(setup.radius_m, setup.speed_ms, setup.t_detect_s)}
     ds = build_dataset(setup, meta, runs, setup.strategies, np.arange(n_real), attrs)
+    check_results(ds)  # never written with an infinity, or NaN where a number must be
     out_dir.mkdir(parents=True, exist_ok=True)
     write_atomic(ds, out_dir / "results.nc")
     write_run_trajectories(ds, out_dir)  # targets.nc, aircraft.nc: CF trajectories in lon/lat
