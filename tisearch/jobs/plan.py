@@ -1,0 +1,263 @@
+"""``tisearch plan``: the next sortie of every aircraft of a search window, exported for the crews.
+
+The density is drifted from the splash to the window's start exactly as ``run`` drifts it; tracks
+already flown (``--searched``) make it the posterior p exp(-c); the planner
+(:func:`tisearch.search.planner.plan_search`) lays the tracks in the drifting frame; the outputs
+(:mod:`tisearch.outputs.plan_export`) are plan.geojson, plan.kml, plan.gpx, waypoints.csv,
+probability.nc, containment.geojson, plan.png and plan.md. Every input is checked before the
+first file is written, and each file is written whole or not at all.
+"""
+
+from __future__ import annotations
+
+import time as _time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from tisearch import backend
+from tisearch.errors import InputError
+
+PLAN_STRATEGIES = ("planner",)
+CONTAINMENT = (0.5, 0.9, 0.99)
+LATLON_STEP_DEG = 0.02  # probability.nc grid (about 2 km, the search grid's scale)
+
+
+@dataclass
+class PlanResult:
+    """What ``plan`` computed, before anything is written (plane metres, seconds since the splash)."""
+
+    scenario: object
+    setup: object
+    window: object
+    t_splash: np.datetime64
+    prior: np.ndarray  # (ny, nx) p at the window start, posterior of --searched (m-2)
+    prior_raw: np.ndarray  # p before --searched
+    after: np.ndarray  # posterior if the plan finds nothing
+    plan: object  # tisearch.search.planner.Plan
+    searched: list = field(default_factory=list)
+    runtime_s: float = 0.0
+
+    @property
+    def window_start(self) -> np.datetime64:
+        return self.t_splash + np.timedelta64(int(round(self.window.start_s)), "s")
+
+
+def _window_scenario(sc, day):
+    """The scenario cut down to the one window planned (day: a date string or None: the first)."""
+    from tisearch.config import scenario as scn
+
+    days = [np.datetime64(d, "D") for d in sc.search.days]
+    if day is None:
+        k = 0
+    else:
+        try:
+            want = np.datetime64(str(day), "D")
+        except ValueError:
+            raise InputError("command line", "--day", "a date YYYY-MM-DD", day) from None
+        if want not in days:
+            raise InputError("command line", "--day", "one of the scenario's search days " +
+                             ", ".join(str(d) for d in days), day)
+        k = days.index(want)
+    d0 = sc.search.days[k]
+    changes = {"search.days": [d0], "search.aircraft": [sc.search.aircraft[k]], "search.delays_days": [0],
+               "reported_areas": [r for r in sc.reported_areas if r.day == d0]}
+    return scn.with_overrides(sc, **changes), k
+
+
+def plan_window(sc, day=None, strategy: str = "planner", searched=(), log=print) -> PlanResult:
+    """Plan one window of a scenario; nothing is written.
+
+    Parameters
+    ----------
+    sc : Scenario
+    day : str, optional
+        The search day planned (YYYY-MM-DD, one of ``search.days``); default the first.
+    strategy : str
+        ``planner`` (the default and, for now, the only one the command exports).
+    searched : sequence of path
+        Track files already flown (GPX, GeoJSON, CSV): the plan is made on what they left unfound.
+    """
+    from tisearch.config.assemble import build_setup
+    from tisearch.outputs.plan_export import read_tracks
+    from tisearch.search import planner as pl
+    from tisearch.search.drift import Drifter
+    from tisearch.search.engine import Simulation
+
+    if strategy not in PLAN_STRATEGIES:
+        raise InputError("command line", "--strategy", "one of " + ", ".join(PLAN_STRATEGIES), strategy)
+    t_start = _time.perf_counter()
+    tracks = [(Path(f), read_tracks(f)) for f in searched]
+    sc1, _ = _window_scenario(sc, day)
+    setup, meta = build_setup(sc1, strategies=("planner",))
+    w = setup.windows[0]
+    t_splash = np.datetime64(meta["t_splash"], "s")
+    plane = setup.plane
+
+    def seconds(t):
+        return (np.asarray(t).astype("datetime64[ms]") - t_splash).astype(np.int64) / 1000.0
+
+    flown = []
+    for f, trs in tracks:
+        for a in trs:
+            ts = seconds(a["time"])
+            if ts.min() < 0 or ts.max() > w.start_s + 1e-6:
+                raise InputError(f, f"{a['name']}: time", f"times between the splash ({t_splash}Z) and the "
+                                 f"planned window's start ({t_splash + np.timedelta64(int(w.start_s), 's')}Z)",
+                                 f"{a['time'][0]} .. {a['time'][-1]}")
+            x, y = plane.forward(a["lon"], a["lat"])
+            flown.append((np.stack([x, y], axis=1), ts))
+    sim = Simulation(setup)
+    tracers = sim.initial_tracers()
+    sim.drifter.advance(tracers, 0.0, w.start_s)
+    p_raw = sim._density(tracers).p
+    g = setup.grid
+    surv = pl.searched_survival(g.x, g.y, flown, w.start_s, setup.radius_m, setup.t_detect_s,
+                                drifter=Drifter(setup.flow, "rk4", 600.0)) if flown else np.ones_like(p_raw)
+    prior = p_raw * surv
+    n = w.aircraft
+    speeds = np.full(n, setup.speed_ms)
+    if setup.aircraft_speeds_ms:
+        speeds[:] = np.asarray(setup.aircraft_speeds_ms, float)[:n]
+    fmap = pl.flow_map_from_drifter(Drifter(setup.flow, "rk4", 600.0), w.start_s, w.duration_s)
+    plan = pl.plan_search(prior, g.x, g.y, speeds, np.full(n, w.duration_s), sim.sweep_width_m, flow_map=fmap,
+                          radius_m=setup.radius_m, t_detect_s=setup.t_detect_s)
+    # what the plan leaves if it finds nothing: its own exposure, in the window-start (label) frame
+    label = []
+    for a in plan.aircraft:
+        if len(a.label_xy) >= 2:
+            arc = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(a.label_xy, axis=0).T))])
+            label.append((a.label_xy, arc / a.speed_ms))
+    after = prior * pl.searched_survival(g.x, g.y, label, w.start_s, setup.radius_m, setup.t_detect_s)
+    res = PlanResult(scenario=sc1, setup=setup, window=w, t_splash=t_splash, prior=prior, prior_raw=p_raw,
+                     after=after, plan=plan, searched=[str(f) for f, _ in tracks])
+    res.runtime_s = _time.perf_counter() - t_start
+    log(f"{sc.name}: planned {n} aircraft for {res.window_start}Z in {res.runtime_s:.1f} s: expected POS "
+        f"{plan.expected_pos:.3f}, bound {plan.bound:.3f} ({plan.fraction_of_bound:.2f} of it)")
+    return res
+
+
+def _aircraft_dicts(res: PlanResult) -> list[dict]:
+    plane, w, plan = res.setup.plane, res.window, res.plan
+    out = []
+    for i, a in enumerate(plan.aircraft):
+        lon, lat = plane.inverse(a.xy[:, 0], a.xy[:, 1]) if len(a.xy) else (np.empty(0), np.empty(0))
+        t = res.t_splash + np.round((w.start_s + a.t_s) * 1000).astype("timedelta64[ms]")
+        out.append({"name": f"aircraft-{i + 1}", "lon": np.asarray(lon), "lat": np.asarray(lat), "time": t,
+                    "properties": {"speed_kmh": round(a.speed_ms * 3.6, 3),
+                                   "track_spacing_m": round(plan.sweep_width_m, 1),
+                                   "length_km": round(a.length_m / 1e3, 3),
+                                   "expected_pos": round(float(a.expected_pos), 5)}})
+    return out
+
+
+def _containment(res: PlanResult) -> dict:
+    from tisearch.search.lawnmower import matched_region
+
+    g = res.setup.grid
+    p = np.asarray(res.prior, float)
+    srt = np.sort(p.ravel())[::-1]
+    mass = np.cumsum(srt) * g.cell_area
+    out = {}
+    for q in CONTAINMENT:
+        k = int(np.searchsorted(mass, q * mass[-1])) + 1
+        reg = matched_region(p, g.x, g.y, k * g.cell_area)
+        out[q] = (res.setup.plane.geometry_to_lonlat(reg), k * g.cell_area / 1e6)
+    return out
+
+
+def _latlon(res: PlanResult, field_: np.ndarray):
+    """A plane-grid density on a regular lat/lon grid (bilinear; densities per m2 are unchanged by the
+    equal-area projection)."""
+    from scipy.interpolate import RegularGridInterpolator
+
+    g, plane = res.setup.grid, res.setup.plane
+    xx, yy = np.meshgrid([g.x[0], g.x[-1]], [g.y[0], g.y[-1]])
+    lon_c, lat_c = plane.inverse(xx.ravel(), yy.ravel())
+    step = LATLON_STEP_DEG
+    lon = np.arange(np.floor(lon_c.min() / step), np.ceil(lon_c.max() / step) + 1) * step
+    lat = np.arange(np.floor(lat_c.min() / step), np.ceil(lat_c.max() / step) + 1) * step
+    LON, LAT = np.meshgrid(lon, lat)
+    x, y = plane.forward(LON, LAT)
+    f = RegularGridInterpolator((g.y, g.x), np.asarray(field_, float), bounds_error=False, fill_value=0.0)
+    return lon, lat, f(np.stack([y.ravel(), x.ravel()], axis=1)).reshape(LON.shape)
+
+
+def _summary(res: PlanResult, aircraft: list[dict], command: str) -> str:
+    plan, w = res.plan, res.window
+    W = plan.sweep_width_m
+    lines = [f"# Search plan: {res.scenario.name}, window {res.window_start}Z, {w.duration_s / 3600:.2f} h", "",
+             f"Command: `{command}`" if command else "", "",
+             f"Planner: {plan.info.get('method', '')} tracks {W:.0f} m apart (the sweep width), laid in the "
+             "drifting frame (each vertex where its water is when the aircraft passes), turn radius "
+             f"{plan.turn_radius_m:.0f} m." + (f" Posterior of {len(res.searched)} searched track file(s): "
+                                               + ", ".join(res.searched) + "." if res.searched else ""), "",
+             "| aircraft | speed (km/h) | track length on station (km) | effort (km2) | coverage factor | "
+             "expected POS | POC of the region it sweeps |", "|---|---|---|---|---|---|---|"]
+    from tisearch.search import planner as pl
+
+    g = res.setup.grid
+    tot_len = 0.0
+    for a, d in zip(plan.aircraft, aircraft, strict=True):
+        L = a.length_m
+        tot_len += L
+        poc = pl._band_mass(res.prior, g.x, g.y, [a.label_xy], W)
+        area = L * W
+        cf = area / max(area, 1.0)  # own band: swept once
+        lines.append(f"| {d['name']} | {a.speed_ms * 3.6:.0f} | {L / 1e3:.1f} | {area / 1e6:.0f} | {cf:.2f} | "
+                     f"{a.expected_pos:.4f} | {poc:.4f} |")
+    poc_all = pl._band_mass(res.prior, g.x, g.y, [a.label_xy for a in plan.aircraft], W)
+    swept_area = tot_len * W
+    lines += [f"| **total** | | {tot_len / 1e3:.1f} | {swept_area / 1e6:.0f} | "
+              f"{swept_area / max(plan.effort_area_m2, 1):.2f} | **{plan.expected_pos:.4f}** | {poc_all:.4f} |", "",
+              f"Effort of the window Z = sum of speed x time on station x sweep width = "
+              f"{plan.effort_area_m2 / 1e6:.0f} km2. The bound, the probability in the densest "
+              f"{plan.effort_area_m2 / 1e6:.0f} km2: "
+              f"**{plan.bound:.4f}**; the plan expects **{plan.fraction_of_bound:.3f}** of it.", "",
+              "Coverage factor: area swept (track length x sweep width) over the area searched; per aircraft it is "
+              "1 (its own tracks do not overlap), in total it is the fraction of the window's effort that is "
+              "flown on station (the rest: transits).", "",
+              f"Planned in {res.runtime_s:.1f} s ({backend.current().label})."]
+    return "\n".join(lines) + "\n"
+
+
+def write_plan(res: PlanResult, out_dir, command: str = "") -> list[Path]:
+    """Write every output of a plan into out_dir; returns the paths."""
+    from tisearch.outputs import plan_export as pe
+    from tisearch.search.strategies import registry
+
+    out = Path(out_dir)
+    aircraft = _aircraft_dicts(res)
+    colours = [registry.info(n).colour for n in registry.names()]
+    lon, lat, prior = _latlon(res, res.prior)
+    _, _, after = _latlon(res, res.after)
+    props = {"scenario": res.scenario.name, "window_start": str(res.window_start) + "Z",
+             "window_end": str(res.t_splash + np.timedelta64(int(round(res.window.end_s)), "s")) + "Z",
+             "expected_pos": round(res.plan.expected_pos, 5), "bound": round(res.plan.bound, 5),
+             "fraction_of_bound": round(res.plan.fraction_of_bound, 4),
+             "effort_km2": round(res.plan.effort_area_m2 / 1e6, 1),
+             "sweep_width_m": round(res.plan.sweep_width_m, 1), "searched": res.searched}
+    paths = {n: out / n for n in ("plan.geojson", "plan.kml", "plan.gpx", "waypoints.csv", "probability.nc",
+                                  "containment.geojson", "plan.png", "plan.md")}
+    pe.write_geojson(paths["plan.geojson"], aircraft, props)
+    pe.write_kml(paths["plan.kml"], aircraft, colours)
+    pe.write_gpx(paths["plan.gpx"], aircraft)
+    pe.write_waypoints_csv(paths["waypoints.csv"], aircraft)
+    pe.write_probability(paths["probability.nc"], lon, lat, prior, after, res.window_start,
+                         {"scenario": res.scenario.name, "source": "tisearch plan"})
+    pe.write_containment(paths["containment.geojson"], _containment(res))
+    pe.write_map(paths["plan.png"], lon, lat, prior, aircraft, colours=colours,
+                 title=f"{res.scenario.name}: plan for {res.window_start}Z (expected POS {res.plan.expected_pos:.3f}, "
+                       f"{res.plan.fraction_of_bound:.2f} of the bound)")
+    pe.write_text(paths["plan.md"], _summary(res, aircraft, command))
+    return list(paths.values())
+
+
+def run_plan(sc, out_dir, day=None, strategy: str = "planner", searched=(), log=print, command: str = "") -> PlanResult:
+    """``tisearch plan``: plan, then write (nothing is written when an input is bad)."""
+    res = plan_window(sc, day, strategy, searched, log)
+    write_plan(res, out_dir, command)
+    log(f"plan in {out_dir}/ (plan.geojson, plan.kml, plan.gpx, waypoints.csv, probability.nc, "
+        "containment.geojson, plan.png, plan.md)")
+    return res

@@ -1,0 +1,288 @@
+"""A search plan in the forms its users open: GeoJSON, KML, GPX, CSV, CF NetCDF, a map, a summary.
+
+Plain data in (lon/lat degrees WGS84, numpy datetime64 times, numbers), files out, each written
+whole or not at all (:mod:`tisearch.outputs.atomic`). Track files are also read back here
+(`read_tracks`: GPX, GeoJSON or CSV) for ``plan --searched`` and ``run --strategies tracks:FILE``.
+
+An aircraft's plan is a dict: ``name``, ``lon``, ``lat`` (K,), ``time`` (K,) datetime64, and
+``properties`` (speed, spacing, expected POS, ...) copied into the GeoJSON feature.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+
+from tisearch.errors import InputError
+from tisearch.outputs.atomic import atomic_output
+
+COORD_DECIMALS = 7  # 1e-7 degree is about 1 cm: vertices round-trip to the plane well within 10 m
+
+
+def _iso(t) -> str:
+    return str(np.datetime64(t, "s")) + "Z"
+
+
+def write_geojson(path, aircraft: list[dict], properties: dict | None = None) -> None:
+    """One LineString feature per aircraft (RFC 7946: lon, lat), a time for every vertex."""
+    feats = []
+    for a in aircraft:
+        coords = [[round(float(lo), COORD_DECIMALS), round(float(la), COORD_DECIMALS)]
+                  for lo, la in zip(a["lon"], a["lat"], strict=True)]
+        times = [_iso(t) for t in a["time"]]
+        props = {"aircraft": a["name"], **a.get("properties", {}),
+                 "start_time": times[0] if times else None, "end_time": times[-1] if times else None,
+                 "times": times}
+        feats.append({"type": "Feature", "geometry": {"type": "LineString", "coordinates": coords},
+                      "properties": props})
+    doc = {"type": "FeatureCollection", "features": feats, "properties": properties or {}}
+    with atomic_output(path) as tmp:
+        Path(tmp).write_text(json.dumps(doc))
+
+
+def write_kml(path, aircraft: list[dict], colours: list[str] | None = None) -> None:
+    """Google Earth: a line and a start placemark per aircraft (simplekml)."""
+    import simplekml
+
+    kml = simplekml.Kml(name="tisearch plan")
+    for i, a in enumerate(aircraft):
+        if len(a["lon"]) == 0:
+            continue
+        ls = kml.newlinestring(name=a["name"], coords=list(zip(np.round(a["lon"], COORD_DECIMALS),
+                                                               np.round(a["lat"], COORD_DECIMALS), strict=True)))
+        ls.description = "; ".join(f"{k}: {v}" for k, v in a.get("properties", {}).items())
+        ls.style.linestyle.width = 2
+        if colours:
+            h = colours[i % len(colours)].lstrip("#")
+            ls.style.linestyle.color = simplekml.Color.rgb(int(h[0:2], 16), int(h[2:4], 16), int(h[4:6], 16))
+        pt = kml.newpoint(name=f"{a['name']} start {_iso(a['time'][0])}", coords=[(a["lon"][0], a["lat"][0])])
+        pt.timestamp.when = _iso(a["time"][0])
+    with atomic_output(path) as tmp:
+        kml.save(tmp)
+
+
+def write_gpx(path, aircraft: list[dict]) -> None:
+    """Flight systems: one route per aircraft, every waypoint with its time (gpxpy)."""
+    import datetime as dt
+
+    import gpxpy.gpx
+
+    g = gpxpy.gpx.GPX()
+    g.creator = "tisearch plan"
+    for a in aircraft:
+        r = gpxpy.gpx.GPXRoute(name=a["name"])
+        for lo, la, t in zip(a["lon"], a["lat"], a["time"], strict=True):
+            when = dt.datetime.fromisoformat(str(np.datetime64(t, "ms"))).replace(tzinfo=dt.timezone.utc)
+            r.points.append(gpxpy.gpx.GPXRoutePoint(latitude=round(float(la), COORD_DECIMALS),
+                                                     longitude=round(float(lo), COORD_DECIMALS), time=when))
+        g.routes.append(r)
+    with atomic_output(path) as tmp:
+        Path(tmp).write_text(g.to_xml())
+
+
+def write_waypoints_csv(path, aircraft: list[dict]) -> None:
+    """``aircraft, seq, lon, lat, time_utc``: one row a vertex."""
+    with atomic_output(path) as tmp:
+        with open(tmp, "w", newline="") as f:
+            w = csv.writer(f)
+            w.writerow(["aircraft", "seq", "lon", "lat", "time_utc"])
+            for a in aircraft:
+                for i, (lo, la, t) in enumerate(zip(a["lon"], a["lat"], a["time"], strict=True)):
+                    w.writerow([a["name"], i, f"{lo:.{COORD_DECIMALS}f}", f"{la:.{COORD_DECIMALS}f}", _iso(t)])
+
+
+def write_containment(path, regions: dict) -> None:
+    """Probability regions (shapely geometries in lon/lat) keyed by the mass they hold (0.5, 0.9, 0.99)."""
+    import shapely
+
+    feats = [{"type": "Feature", "geometry": json.loads(shapely.to_geojson(g, indent=None)),
+              "properties": {"probability": float(q), "area_km2": round(float(a), 1)}}
+             for q, (g, a) in sorted(regions.items())]
+    with atomic_output(path) as tmp:
+        Path(tmp).write_text(json.dumps({"type": "FeatureCollection", "features": feats}))
+
+
+def write_probability(path, lon, lat, prior, posterior, time, attrs: dict | None = None) -> None:
+    """CF-1.8 NetCDF on a regular lat/lon grid: the prior p for the window and the posterior if
+    the plan finds nothing, both probability densities (m-2, equal-area: p dA is a probability)."""
+    import xarray as xr
+
+    ds = xr.Dataset(
+        {"prior": (("lat", "lon"), np.asarray(prior, np.float32),
+                   {"long_name": "probability density of the target at the window start",
+                    "units": "m-2"}),
+         "posterior": (("lat", "lon"), np.asarray(posterior, np.float32),
+                       {"long_name": "probability density if the plan finds nothing (not renormalised)",
+                        "units": "m-2"})},
+        coords={"lon": ("lon", np.asarray(lon, float), {"standard_name": "longitude", "units": "degrees_east"}),
+                "lat": ("lat", np.asarray(lat, float), {"standard_name": "latitude", "units": "degrees_north"}),
+                "time": ((), np.datetime64(time, "s"), {"standard_name": "time"})},
+        attrs={"Conventions": "CF-1.8", "title": "tisearch plan: target probability", **(attrs or {})})
+    with atomic_output(path, ".nc") as tmp:
+        ds.to_netcdf(tmp)
+
+
+def write_map(path, lon, lat, prior, aircraft: list[dict], bases=(), colours=None, title: str = "") -> None:
+    """plan.png: p, the tracks, the bases, a graticule and a scale bar."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(9, 8), dpi=110)
+    p = np.ma.masked_less_equal(np.asarray(prior, float), 0.0)
+    m = ax.pcolormesh(lon, lat, p * 1e6, cmap="Greys", shading="auto")
+    fig.colorbar(m, ax=ax, label="probability density (km$^{-2}$)", shrink=0.8)
+    for i, a in enumerate(aircraft):
+        c = colours[i % len(colours)] if colours else None
+        ax.plot(a["lon"], a["lat"], lw=0.7, color=c, label=a["name"])
+    for b in bases:
+        ax.plot(b[0], b[1], "k^", ms=8)
+        ax.annotate(b[2] if len(b) > 2 else "base", (b[0], b[1]), textcoords="offset points", xytext=(4, 4))
+    sel = np.argwhere(np.asarray(prior) > 0)
+    if sel.size:
+        ax.set_xlim(lon[sel[:, 1].min()] - 0.5, lon[sel[:, 1].max()] + 0.5)
+        ax.set_ylim(lat[sel[:, 0].min()] - 0.5, lat[sel[:, 0].max()] + 0.5)
+    lat_c = float(np.mean(ax.get_ylim()))
+    ax.set_aspect(1.0 / np.cos(np.radians(lat_c)))
+    ax.grid(True, lw=0.3, color="0.6")  # the graticule
+    # a 100 km scale bar at the lower left
+    x0, x1 = ax.get_xlim()
+    y0, y1 = ax.get_ylim()
+    dlon = 100.0 / (111.32 * np.cos(np.radians(lat_c)))
+    bx, by = x0 + 0.05 * (x1 - x0), y0 + 0.05 * (y1 - y0)
+    ax.plot([bx, bx + dlon], [by, by], "k-", lw=3)
+    ax.text(bx + dlon / 2, by + 0.015 * (y1 - y0), "100 km", ha="center")
+    ax.set_xlabel("longitude (degrees east)")
+    ax.set_ylabel("latitude (degrees north)")
+    ax.set_title(title, fontsize=9)
+    if aircraft:
+        ax.legend(fontsize=6, loc="upper right")
+    with atomic_output(path, ".png") as tmp:
+        fig.savefig(tmp, format="png")
+    plt.close(fig)
+
+
+def write_text(path, text: str) -> None:
+    with atomic_output(path) as tmp:
+        Path(tmp).write_text(text)
+
+
+# --------------------------------------------------------------------------- reading tracks back
+
+
+def _bad(path, field, expected, got=None):
+    raise InputError(str(path), field, expected, got)
+
+
+def _parse_time(s, path, field):
+    try:
+        t = np.datetime64(str(s).rstrip("Z").replace("+00:00", ""), "s")
+    except (ValueError, TypeError):
+        _bad(path, field, "an ISO 8601 UTC time like 2014-03-28T14:00:00Z", s)
+    if np.isnat(t):
+        _bad(path, field, "an ISO 8601 UTC time", s)
+    return t
+
+
+def read_tracks(path) -> list[dict]:
+    """Flown or planned tracks: a list of ``{"name", "lon", "lat", "time"}`` (one per aircraft).
+
+    GPX (tracks or routes with a time on every point), GeoJSON (LineStrings with a ``times``
+    property, as ``plan.geojson`` writes them) or CSV (columns ``aircraft, lon, lat, time_utc``;
+    ``time`` also accepted). Anything else, or a point without a time: InputError.
+    """
+    path = Path(path)
+    if not path.is_file():
+        _bad(path, "file", "an existing track file (GPX, GeoJSON or CSV)")
+    suffix = path.suffix.lower()
+    if suffix == ".gpx":
+        out = _read_gpx(path)
+    elif suffix in (".geojson", ".json"):
+        out = _read_geojson(path)
+    elif suffix == ".csv":
+        out = _read_csv(path)
+    else:
+        _bad(path, "file", "a .gpx, .geojson or .csv track file", suffix or "no extension")
+    if not out:
+        _bad(path, "tracks", "at least one track of two or more timed points", "none")
+    for a in out:
+        lon, lat = a["lon"], a["lat"]
+        if not (np.all(np.isfinite(lon)) and np.all(np.isfinite(lat)) and np.all(np.abs(lat) <= 90)):
+            _bad(path, f"{a['name']}: coordinates", "finite lon, lat with |lat| <= 90")
+        if np.any(np.diff(a["time"].astype("datetime64[s]").astype(np.int64)) < 0):
+            _bad(path, f"{a['name']}: time", "times that do not go backwards along the track")
+    return out
+
+
+def _read_gpx(path):
+    import gpxpy
+
+    try:
+        g = gpxpy.parse(path.read_text())
+    except Exception as e:  # gpxpy raises its own and XML errors
+        _bad(path, "gpx", "a GPX 1.0/1.1 document", type(e).__name__)
+    out = []
+    groups = [(t.name or f"track-{i + 1}", [p for s in t.segments for p in s.points]) for i, t in enumerate(g.tracks)]
+    groups += [(r.name or f"route-{i + 1}", list(r.points)) for i, r in enumerate(g.routes)]
+    for name, pts in groups:
+        if len(pts) < 2:
+            continue
+        if any(p.time is None for p in pts):
+            _bad(path, f"{name}: time", "a time on every point")
+        times = np.array([np.datetime64(p.time.replace(tzinfo=None).isoformat(), "ms") for p in pts])
+        out.append({"name": name, "lon": np.array([p.longitude for p in pts], float),
+                    "lat": np.array([p.latitude for p in pts], float), "time": times})
+    return out
+
+
+def _read_geojson(path):
+    try:
+        doc = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        _bad(path, "geojson", "a GeoJSON document", type(e).__name__)
+    feats = doc.get("features", [doc]) if isinstance(doc, dict) else None
+    if not isinstance(feats, list):
+        _bad(path, "geojson", "a FeatureCollection or a Feature")
+    out = []
+    for i, f in enumerate(feats):
+        geom = (f or {}).get("geometry") or {}
+        if geom.get("type") != "LineString":
+            continue
+        props = f.get("properties") or {}
+        name = str(props.get("aircraft", f"track-{i + 1}"))
+        coords = np.asarray(geom.get("coordinates", []), float)
+        times = props.get("times")
+        if coords.ndim != 2 or coords.shape[0] < 2 or not isinstance(times, list) or len(times) != len(coords):
+            _bad(path, f"{name}: times", "a 'times' property with one time per vertex")
+        out.append({"name": name, "lon": coords[:, 0], "lat": coords[:, 1],
+                    "time": np.array([_parse_time(t, path, f"{name}: times") for t in times])})
+    return out
+
+
+def _read_csv(path):
+    with open(path, newline="") as f:
+        rows = list(csv.DictReader(f))
+    if not rows:
+        _bad(path, "rows", "a header and at least two rows")
+    cols = {c.strip().lower(): c for c in rows[0].keys() if c}
+    tcol = cols.get("time_utc") or cols.get("time")
+    if "lon" not in cols or "lat" not in cols or tcol is None:
+        _bad(path, "columns", "lon, lat and time_utc (or time), optionally aircraft", ", ".join(cols))
+    by: dict[str, list] = {}
+    for k, r in enumerate(rows, start=2):
+        try:
+            lo, la = float(r[cols["lon"]]), float(r[cols["lat"]])
+        except (TypeError, ValueError):
+            _bad(path, f"line {k}: lon/lat", "numbers", f"{r[cols['lon']]!r}, {r[cols['lat']]!r}")
+        name = r.get(cols.get("aircraft", ""), "track-1") or "track-1"
+        by.setdefault(name, []).append((lo, la, _parse_time(r[tcol], path, f"line {k}: {tcol}")))
+    out = []
+    for name, pts in by.items():
+        if len(pts) >= 2:
+            out.append({"name": name, "lon": np.array([p[0] for p in pts]), "lat": np.array([p[1] for p in pts]),
+                        "time": np.array([p[2] for p in pts])})
+    return out
