@@ -161,3 +161,27 @@ def test_bad_physics_settings_are_refused():
     with pytest.raises(InputError, match="windage"):
         windage_coefficients(0.5, 3)
     assert leeway_class("PIW-1").name == "person-in-water"
+
+
+def test_search_with_leeway_and_diffusion_same_alone_or_in_a_batch():
+    """Targets drift with their own leeway and random walk from per-realization streams: realization 2
+    gives the same detections alone as in a batch of three, and the wind does move the targets."""
+    import dataclasses
+
+    from tisearch.config.assemble import leeway_drawer
+    from tisearch.config.idealized import static_setup
+    from tisearch.ocean.flow import FlowField
+    from tisearch.search.engine import Simulation
+
+    backend.init("cpu", "f32")
+    st = static_setup("gaussian", strategies=("mdsmc",), realizations=3, targets=300, tracers=20000,
+                      grid_cells=64, window_h=0.5)
+    wind = FlowField.from_function(st.flow.grid, [0.0], lambda x, y, t: (0 * x + 8.0, 0 * y - 6.0),
+                                   dtype=st.flow.dtype)
+    draw, jibe = leeway_drawer("aircraft-debris")
+    lw = dataclasses.replace(st, wind=wind, leeway=draw, jibe_per_hour=jibe, diffusivity_m2s=20.0)
+    batch = Simulation(lw).run(np.array([0, 1, 2]))["det_abs"]["mdsmc"]
+    alone = Simulation(lw).run(np.array([2]))["det_abs"]["mdsmc"]
+    assert np.array_equal(alone[0], batch[2], equal_nan=True)
+    calm = Simulation(st).run(np.array([2]))["det_abs"]["mdsmc"]
+    assert not np.array_equal(calm[0], alone[0], equal_nan=True)

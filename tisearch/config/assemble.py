@@ -14,7 +14,7 @@ from tisearch import backend
 from tisearch.errors import InputError
 from tisearch.ocean.flow import FlowField
 from tisearch.ocean.plane import Grid, Plane
-from tisearch.search.drift import OUTSIDE, Drifter, Particles
+from tisearch.search.drift import OUTSIDE, Drifter, Particles, leeway_streams
 from tisearch.search.seeding import halton_in_polygon
 from tisearch.search.setup import SimulationSetup, SteeringSettings, Window
 
@@ -157,6 +157,17 @@ def prepare_drift(scenario, t_end, progress=None):
     return plane, flow, splash, currents, t_splash
 
 
+def scenario_wind(scenario, plane, flow, currents, t0, t1, progress=None):
+    """The scenario's drift physics beyond the current: (wind FlowField or None, leeway drawer or None, jibes/h)."""
+    sc = scenario
+    draw, jibe = leeway_drawer(sc.targets.leeway_class, sc.targets.windage, where=sc.path)
+    src = wind_source(sc, progress)
+    if src is None:
+        return None, draw, jibe
+    w = open_wind_for(src, currents, np.datetime64(t0, "ns"), np.datetime64(t1, "ns"))
+    return FlowField.from_currents(w, plane, flow.grid, t0, dtype=flow.dtype), draw, jibe
+
+
 def steering_settings(section) -> SteeringSettings:
     """The engine's steering settings from a scenario's [mdsmc] / [dsmc] section (a SteeringConfig)."""
     c = section
@@ -174,6 +185,8 @@ def build_setup(scenario, delay_days: int = 0, strategies=None, realizations=Non
     sc = scenario
     wins = sc.search.windows(delay_days)
     plane, flow, splash, currents, t_splash = prepare_drift(sc, wins[-1][1], progress=progress)
+    wind, leeway, jibe = scenario_wind(sc, plane, flow, currents, t_splash, wins[-1][1], progress)
+    physics = {"wind": wind, "diffusivity_m2s": sc.drift.diffusivity_m2s, "jibe_per_hour": jibe}
     fgrid = flow.grid
     windows = tuple(Window(_seconds(a, t_splash), _seconds(b, t_splash), n, i) for i, (a, b, n) in enumerate(wins))
     if windows[0].start_s < 0:
@@ -187,8 +200,9 @@ def build_setup(scenario, delay_days: int = 0, strategies=None, realizations=Non
     # The search domain must hold the drifted density of every window: a first, cheap drift
     # of the tracers finds it (the main run repeats it exactly).
     xy = halton_in_polygon(splash, min(sc.drift.tracers, 20000))
-    probe = Particles(xy[:, 0], xy[:, 1])
-    drifter = Drifter(flow, sc.drift.method, sc.drift.dt_s, sc.drift.tolerance_m)
+    streams = leeway_streams(xy.shape[0], leeway, np.random.default_rng(sc.ensemble.seed))
+    probe = Particles(xy[:, 0], xy[:, 1], **streams)
+    drifter = Drifter(flow, sc.drift.method, sc.drift.dt_s, sc.drift.tolerance_m, **physics)
     t = 0.0
     boxes = [splash.bounds]
     for w in windows:
@@ -227,6 +241,6 @@ def build_setup(scenario, delay_days: int = 0, strategies=None, realizations=Non
         lawnmower_move=sc.lawnmower.move_with_current, agent_start=sc.search.agent_start,
         use_taichi_dct=use_ti_dct,
         aircraft_speeds_ms=tuple(v / 3.6 for v in sc.search.aircraft_speeds_kmh) or None,
-        matched_posterior=sc.lawnmower.matched_posterior)
+        matched_posterior=sc.lawnmower.matched_posterior, leeway=leeway, **physics)
     meta = {"t_splash": t_splash, "windows": wins, "currents": currents.describe(), "delay_days": int(delay_days)}
     return setup, meta

@@ -184,6 +184,18 @@ class Drifter:
 _NO_WIND = np.zeros((2, 2, 4), np.float64)
 
 
+def leeway_streams(n: int, leeway, rng: np.random.Generator) -> dict:
+    """Each particle's leeway coefficients, crosswind side and random-stream key, from one generator.
+
+    ``leeway``: ``draw(n, rng) -> (coef, sign)`` (see ``config.assemble.leeway_drawer``) or None
+    (current only). Returns the keyword arguments of :class:`Particles` (``coef``, ``sign``,
+    ``key``); drawn from the caller's per-realization stream, so a realization's targets get the
+    same coefficients and random walks alone or in a batch.
+    """
+    coef, sign = leeway(n, rng) if leeway is not None else (np.zeros((n, 4)), np.ones(n, np.int8))
+    return {"coef": coef, "sign": sign, "key": rng.integers(0, 2**32, n, dtype=np.uint32)}
+
+
 def density(particles: Particles, grid, n_total: int | None = None, smooth_cells: float = 0.0) -> np.ndarray:
     """Tracer density p (m-2) on ``grid``: counts / (n_total * cell area).
 

@@ -27,7 +27,7 @@ from shapely.geometry import MultiPoint
 
 from tisearch import backend
 from tisearch.search.arrays import ArrayLayout
-from tisearch.search.drift import OUTSIDE, Drifter, Particles, density
+from tisearch.search.drift import OUTSIDE, Drifter, Particles, density, leeway_streams
 from tisearch.search.koopman import KoopmanBalance
 from tisearch.search.recorder import DENSITY_SMOOTH_CELLS, FRAME_OUTSIDE_S, Recorder
 from tisearch.search.seeding import halton_in_polygon, realization_rng, uniform_in_polygon
@@ -40,6 +40,7 @@ __all__ = ["Simulation", "SimulationSetup", "SteeringSettings", "Window", "DENSI
 
 DENSITY_UPDATE_S = 600.0  # tracers advance and p is recomputed this often inside windows
 TARGET_STREAM, THRESHOLD_STREAM = 1, 2  # realization_rng streams of the targets and their thresholds
+LEEWAY_STREAM, TRACER_LEEWAY_STREAM = 3, 4  # the targets' leeway and random walks; the (shared) tracers' ones
 
 
 @dataclass
@@ -107,9 +108,10 @@ class Simulation:
         self.ks = ks
         self.sweep_width_m = sweep_width_detection(setup.radius_m, setup.speed_ms, setup.t_detect_s)
         self.timings: dict[str, float] = {}
-        self.drifter = Drifter(setup.flow, setup.drift_method, setup.drift_dt_s, setup.drift_tolerance_m)
+        physics = {"wind": setup.wind, "diffusivity_m2s": setup.diffusivity_m2s, "jibe_per_hour": setup.jibe_per_hour}
+        self.drifter = Drifter(setup.flow, setup.drift_method, setup.drift_dt_s, setup.drift_tolerance_m, **physics)
         # targets move inside a window with the search step, so detection sees their path per step
-        self.step_drifter = Drifter(setup.flow, "rk4", setup.step_s)
+        self.step_drifter = Drifter(setup.flow, "rk4", setup.step_s, **physics)
         self.land = self.layout.to_kernel(self._search_land())  # static: uploaded once
 
     # ------------------------------------------------------------------ the time loop
@@ -258,11 +260,12 @@ class Simulation:
     def initial_tracers(self) -> Particles:
         s = self.setup
         xy = s.initial_tracers_xy if s.initial_tracers_xy is not None else halton_in_polygon(s.splash, s.tracers)
-        return Particles(xy[:, 0], xy[:, 1])
+        return Particles(xy[:, 0], xy[:, 1],
+                         **leeway_streams(xy.shape[0], s.leeway, realization_rng(s.seed, 0, TRACER_LEEWAY_STREAM)))
 
     def initial_targets(self, realizations) -> tuple[Particles, np.ndarray]:
         s = self.setup
-        xs, thr = [], []
+        xs, thr, lw = [], [], []
         for r in realizations:
             rng = realization_rng(s.seed, r, TARGET_STREAM)
             if s.target_sampler is not None:
@@ -270,8 +273,11 @@ class Simulation:
             else:
                 xs.append(uniform_in_polygon(s.splash, s.targets, rng))
             thr.append(realization_rng(s.seed, r, THRESHOLD_STREAM).exponential(1.0, s.targets))
+            lw.append(leeway_streams(s.targets, s.leeway, realization_rng(s.seed, r, LEEWAY_STREAM)))
         xy = np.concatenate(xs)
-        return Particles(xy[:, 0], xy[:, 1]), np.ascontiguousarray(np.stack(thr), dtype=self.layout.dtype)
+        streams = {k: np.concatenate([d[k] for d in lw]) for k in ("coef", "sign", "key")}
+        return (Particles(xy[:, 0], xy[:, 1], **streams),
+                np.ascontiguousarray(np.stack(thr), dtype=self.layout.dtype))
 
     def _search_land(self) -> np.ndarray:
         """Land on the search grid: nearest drift-grid cell."""

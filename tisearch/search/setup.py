@@ -108,6 +108,10 @@ class SimulationSetup:
         lawnmower-matched plans each day on p * exp(-c), c its own drifted coverage.
     device_arrays : bool or None
         Grids in Taichi device arrays (the GPU layout); None: on a GPU only.
+    wind, diffusivity_m2s, leeway, jibe_per_hour
+        Drift = current + leeway + diffusion (``search.drift.Drifter``): the 10 m wind field (or
+        None), K (m^2/s), ``draw(n, rng) -> (coef, sign)`` of each target's and tracer's leeway
+        (or None), jibes per hour.
     """
 
     plane: Plane
@@ -139,6 +143,10 @@ class SimulationSetup:
     aircraft_speeds_ms: tuple[float, ...] | None = None
     matched_posterior: bool = True
     device_arrays: bool | None = None
+    wind: FlowField | None = field(default=None, compare=False)
+    diffusivity_m2s: float = 0.0
+    leeway: Callable | None = field(default=None, compare=False)
+    jibe_per_hour: float = 0.0
 
     def __post_init__(self):
         # lists and dicts become tuples and read-only mappings: nothing can change a setup in place
