@@ -238,28 +238,38 @@ def test_gdal_opens_density_georeferenced(files):
 
 @pytest.mark.slow
 def test_trajan_reads_the_run_trajectories(files):
-    """trajan's speeds along the aircraft tracks are the aircraft speed; its target positions are the
-    results' plane positions projected to lon/lat."""
+    """trajan's speeds along the aircraft tracks (geodesics on WGS84 between our lon/lat) are the
+    speeds in the search plane (metres, from results.nc) of the same segments; its target positions
+    are the results' plane positions projected back to lon/lat."""
     import pyproj
     import trajan  # noqa: F401  (registers the .traj accessor)
 
     with xr.open_dataset(files["aircraft"]) as air, xr.open_dataset(files["results"]) as res:
-        assert air.traj.is_2d()
-        speed = air.traj.speed().values  # m/s between consecutive positions
+        assert air.traj.is_orthogonal() and air.traj.crs.is_geographic
+        speed = air.traj.speed().values  # (trajectory, time): to the next position, over trajan's timestep
         names = [str(s) for s in air["strategy"].values]
         assert sorted(set(names)) == ["lawnmower-hull", "mdsmc"]
+        tracked = res["tracked"].values
+        ax = res["agent_x"].sel(realization=tracked).values  # (strategy, tracked, time, agent)
+        ay = res["agent_y"].sel(realization=tracked).values
+        t = (res["track_time"].values - res["track_time"].values[0]) / np.timedelta64(1, "s")
         with xr.open_dataset(files["targets"]) as tg:
-            assert tg.traj.is_2d()
+            assert tg.traj.is_orthogonal()
             tlon, tlat = tg.traj.tx.values, tg.traj.ty.values
             tx = res["target_x"].values[0].T  # (target, time) of the first tracked realization
             ty = res["target_y"].values[0].T
             proj4 = res.attrs["crs_proj4"]
             np.testing.assert_array_equal(tg["time"].values, res["target_time"].values)
-    steady = speed[np.isfinite(speed) & (speed > 1.0)]
-    assert steady.size > 20
-    # the plane is equal-area, not conformal: over a few hundred km its lengths differ from the
-    # sphere's by well under 1 %; the aircraft fly at constant speed
-    np.testing.assert_allclose(np.median(steady), SPEED_KMH / 3.6, rtol=0.01)
+    s, r, k, a = ax.shape
+    px = ax.transpose(0, 1, 3, 2).reshape(s * r * a, k)
+    py = ay.transpose(0, 1, 3, 2).reshape(s * r * a, k)
+    dt = np.diff(t)
+    plane = np.hypot(np.diff(px, axis=1), np.diff(py, axis=1)) / dt
+    # trajan divides by its one timestep (the median), so compare the segments of that length
+    regular = np.isclose(dt, np.median(dt))[None, :] & np.isfinite(plane) & np.isfinite(speed[:, :-1])
+    assert regular.sum() > 20 and plane[regular].max() > 50.0  # flying segments, not parked aircraft
+    # equal-area plane on a sphere against geodesics on the ellipsoid: lengths agree to a few 0.1 %
+    np.testing.assert_allclose(speed[:, :-1][regular], plane[regular], rtol=0.01)
     lon, lat = pyproj.Transformer.from_crs(proj4, "EPSG:4326", always_xy=True).transform(tx, ty)
     np.testing.assert_allclose(tlon[: tx.shape[0]], lon, atol=1e-4)
     np.testing.assert_allclose(tlat[: tx.shape[0]], lat, atol=1e-4)
