@@ -12,7 +12,7 @@ from xarray.backends import BackendArray
 from xarray.core import indexing
 
 from tisearch.errors import InputError
-from tisearch.ocean.currents import interp_bilinear, open_currents
+from tisearch.ocean.currents import open_currents
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 CMEMS_2024 = DATA / "cmems_glo_cur_2024-01_1deg_5day.nc"
@@ -375,46 +375,6 @@ def test_missing_coordinates(tmp_path):
 
 
 # ------------------------------------------------------------------------- interpolation
-def test_interp_bilinear_exact_for_linear_field_on_nonuniform_axes():
-    rng = np.random.default_rng(7)
-    xa = np.cumsum(rng.uniform(0.1, 2.0, 12)) + 80.0
-    ya = np.cumsum(rng.uniform(0.1, 2.0, 9)) - 40.0
-
-    def lin(x, y):
-        return 2.0 + 3.0 * x - 0.5 * y
-
-    f = lin(*np.meshgrid(xa, ya))
-    x = rng.uniform(xa[0], xa[-1], 500)
-    y = rng.uniform(ya[0], ya[-1], 500)
-    val, wet = interp_bilinear(xa, ya, f, x, y)
-    np.testing.assert_allclose(val, lin(x, y), rtol=0, atol=1e-11)
-    np.testing.assert_allclose(wet, 1.0, rtol=0, atol=1e-15)
-    # nodes are reproduced exactly, including the last row and column
-    val, _ = interp_bilinear(xa, ya, f, xa[[0, -1, 5]], ya[[0, -1, 3]])
-    np.testing.assert_allclose(val, f[[0, -1, 3], [0, -1, 5]], atol=1e-12)
-
-
-def test_interp_bilinear_land_weight_and_outside():
-    xa, ya = np.array([0.0, 1.0, 3.0]), np.array([0.0, 2.0, 3.0])
-    f = np.array([[1.0, np.nan, 5.0], [2.0, 4.0, 6.0], [np.nan, np.nan, 7.0]])
-    # point at tx = 0.25, ty = 0.5 in cell (0, 0): the NaN corner (0, 1) carries weight 0.25 * 0.5
-    val, wet = interp_bilinear(xa, ya, f, 0.25, 1.0)
-    w00, w01, w10, w11 = 0.75 * 0.5, 0.25 * 0.5, 0.75 * 0.5, 0.25 * 0.5
-    assert wet == pytest.approx(1.0 - w01)
-    assert val == pytest.approx((w00 * 1.0 + w10 * 2.0 + w11 * 4.0) / (w00 + w10 + w11))
-    # a constant wet field stays constant next to land
-    g = np.where(np.isnan(f), np.nan, 0.3)
-    val, _ = interp_bilinear(xa, ya, g, [0.5, 2.0, 2.9], [1.0, 2.5, 0.1])
-    np.testing.assert_allclose(val, 0.3)
-    val, wet = interp_bilinear(xa, ya, f, [-0.1, 1.0, 3.5], [1.0, 3.1, 1.0])
-    assert np.all(np.isnan(val)) and np.all(wet == 0.0)
-    val, wet = interp_bilinear(xa, ya, f, 0.0, 3.0)  # on an all-land node
-    assert np.isnan(val) and wet == 0.0
-
-
-# ------------------------------------------------------------------------- the real CMEMS files
-@pytest.mark.shared_data
-@needs_data
 def test_cmems_real_box_west_of_australia():
     c = open_currents(CMEMS_2024, box=(85.0, 110.0, -42.0, -18.0))
     assert c.kind == "cmems" and c.variables == ("uo", "vo")

@@ -340,3 +340,53 @@ def test_coarsened_speed_resembles_cmems(tmp_path, month):
     assert ours["mean"] == pytest.approx(real["mean"], rel=0.35)
     assert ours["median"] == pytest.approx(real["median"], rel=0.5)
     assert ours["p90"] == pytest.approx(real["p90"], rel=0.5)
+
+
+# ----------------------------------------------------------------------------- the synthetic wind
+@pytest.fixture(scope="module")
+def small_wind(tmp_path_factory):
+    from tisearch.ocean import synth_wind
+
+    path = tmp_path_factory.mktemp("wind") / "wind.nc"
+    return synth_wind.synthesize(path, start="2014-03-08T00:00", end="2014-03-20T00:00", step_h=6.0, res_deg=0.5)
+
+
+def test_synthetic_wind_reads_through_the_era5_reader_and_matches_its_formula(small_wind):
+    from tisearch.ocean import synth_wind
+    from tisearch.ocean.wind import open_wind
+
+    w = open_wind(small_wind, box=(86.0, 109.0, -41.0, -19.0))
+    assert w.kind == "era5" and w.variables == ("u10", "v10")
+    assert np.all(np.diff(w.lat) > 0)  # the file's latitudes descend, as ERA5's
+    k = 7
+    t_s = float((w.times[k] - synth_wind.EPOCH) / np.timedelta64(1, "s"))
+    lo, la = np.meshgrid(w.lon, w.lat)
+    u, v = synth_wind.wind(lo, la, t_s)
+    uu, vv = w.snapshot(k)
+    assert np.max(np.abs(uu - u)) <= 0.5 * synth_wind.SCALE + 1e-9  # int16 packing only
+    assert np.max(np.abs(vv - v)) <= 0.5 * synth_wind.SCALE + 1e-9
+
+
+def test_synthetic_wind_has_trades_westerlies_and_eastward_moving_systems():
+    from tisearch.ocean import synth_wind
+
+    lon, lat = np.arange(85.0, 110.01, 0.5), np.arange(-42.0, -18.0, 0.5)
+    lo, la = np.meshgrid(lon, lat)
+    ts = np.arange(0.0, 30 * 86400.0, 3 * 3600.0)
+    U = np.stack([synth_wind.wind(lo, la, t)[0] for t in ts])
+    V = np.stack([synth_wind.wind(lo, la, t)[1] for t in ts])
+    trades, west = lat >= -28, lat <= -39
+    assert U[:, trades].mean() < -4.0 and V[:, trades].mean() > 1.0  # from the south-east
+    assert U[:, west].mean() > 6.0  # westerlies
+    # the synoptic anomaly at 43 S travels east: its lagged correlation peaks at +SYSTEM_SPEED
+    band = np.argmin(np.abs(lat + 43.0))
+    a = V[:, band, :] - V[:, band, :].mean(axis=0)
+    lag = 4  # 12 h
+    dx_m = np.deg2rad(0.5) * synth_wind.EARTH_RADIUS_M * np.cos(np.deg2rad(43.0))
+    shifts = np.arange(-20, 21)
+    corr = [np.mean(a[:-lag, max(0, -s):a.shape[1] - max(0, s)] * a[lag:, max(0, s):a.shape[1] - max(0, -s)])
+            for s in shifts]
+    speed = shifts[int(np.argmax(corr))] * dx_m / (lag * 3 * 3600.0)
+    assert abs(speed - synth_wind.SYSTEM_SPEED) < 1.5, speed
+    # deterministic: the same seed gives the same field
+    assert np.array_equal(synth_wind.wind(lo, la, 1e5)[0], synth_wind.wind(lo, la, 1e5)[0])

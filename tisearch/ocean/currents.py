@@ -28,7 +28,7 @@ import xarray as xr
 
 from tisearch.errors import InputError
 
-__all__ = ["Currents", "open_currents", "validate_currents", "interp_bilinear"]
+__all__ = ["Currents", "VectorSpec", "CURRENTS", "open_currents", "validate_currents"]
 
 # (kind, u name, v name): the fixed names of the two product layouts we know.
 _LAYOUT_NAMES = (("hycom", "water_u", "water_v"), ("cmems", "uo", "vo"))
@@ -809,58 +809,3 @@ def validate_currents(currents: Currents) -> Currents:
             raise InputError(label, name, f"velocities under {MAX_PLAUSIBLE_SPEED_MS:g} m/s after the units "
                              f"attribute ({currents.variables[0]} units may be wrong)", got=f"{top:.4g} m/s")
     return currents
-
-
-def interp_bilinear(lon_axis, lat_axis, field, lon_pts, lat_pts) -> tuple[np.ndarray, np.ndarray]:
-    """Bilinear interpolation on ascending, possibly non-uniform axes, land-aware.
-
-    Land (NaN) corners get zero value and zero weight; the result is renormalised by the
-    water fraction, so a point next to the coast takes the mean of its wet corners. No
-    longitude wrap: the points must be in the axis's convention.
-
-    Parameters
-    ----------
-    lon_axis : array of float, (nlon,)
-        Ascending longitudes (degrees east).
-    lat_axis : array of float, (nlat,)
-        Ascending latitudes (degrees north).
-    field : array of float, (nlat, nlon)
-        Values at the nodes (e.g. m/s); NaN marks land.
-    lon_pts, lat_pts : array_like of float
-        Points (degrees), broadcast together.
-
-    Returns
-    -------
-    value : numpy.ndarray of float64
-        Bilinear sum of the wet corners divided by the water fraction; NaN where the
-        water fraction is 0 (all four corners land) or the point is outside the axes.
-    water : numpy.ndarray of float64
-        Bilinear weight of the wet corners, in [0, 1]; 0 outside the axes.
-    """
-    xa = np.asarray(lon_axis, dtype=np.float64)
-    ya = np.asarray(lat_axis, dtype=np.float64)
-    f = np.asarray(field, dtype=np.float64)
-    if f.shape != (ya.size, xa.size):
-        raise ValueError(f"field shape {f.shape} is not (nlat, nlon) = ({ya.size}, {xa.size})")
-    if xa.size < 2 or ya.size < 2:
-        raise ValueError("interp_bilinear needs at least two nodes along each axis")
-    x, y = np.broadcast_arrays(np.asarray(lon_pts, dtype=np.float64), np.asarray(lat_pts, dtype=np.float64))
-    shape = x.shape
-    x, y = x.ravel(), y.ravel()
-    inside = (x >= xa[0]) & (x <= xa[-1]) & (y >= ya[0]) & (y <= ya[-1])
-    i = np.clip(np.searchsorted(xa, x, "right") - 1, 0, xa.size - 2)
-    j = np.clip(np.searchsorted(ya, y, "right") - 1, 0, ya.size - 2)
-    tx = np.clip((x - xa[i]) / (xa[i + 1] - xa[i]), 0.0, 1.0)
-    ty = np.clip((y - ya[j]) / (ya[j + 1] - ya[j]), 0.0, 1.0)
-    value = np.zeros(x.size)
-    water = np.zeros(x.size)
-    for dj, di, w in ((0, 0, (1 - tx) * (1 - ty)), (0, 1, tx * (1 - ty)),
-                      (1, 0, (1 - tx) * ty), (1, 1, tx * ty)):
-        c = f[j + dj, i + di]
-        wet = np.isfinite(c)
-        value += w * np.where(wet, c, 0.0)
-        water += w * wet
-    water = np.where(inside, water, 0.0)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        value = np.where(water > 0.0, value / np.where(water > 0.0, water, 1.0), np.nan)
-    return value.reshape(shape), water.reshape(shape)

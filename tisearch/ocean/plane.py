@@ -4,8 +4,9 @@ Why equal-area: tracer densities and coverage are integrals over area, and the
 lawnmower's effort is an area; on an equal-area plane a cell's area is dx * dy
 everywhere, so densities need no metric factors.
 
-The plane uses a sphere of the authalic radius so that the velocity conversion
-(degrees per second from metres per second) is the same sphere the projection uses.
+The plane uses a sphere of the authalic radius: the drift kernels integrate on that same sphere
+(dlon/dt = u / (R cos lat), dlat/dt = v / R) and map to the plane with PROJ's closed-form
+spherical LAEA, so the metric and the projection are one sphere, exactly.
 """
 
 from __future__ import annotations
@@ -139,27 +140,6 @@ class Plane:
     def geometry_to_lonlat(self, geom):
         """A shapely geometry in plane metres -> lon/lat degrees."""
         return _shp_transform(lambda a, b, z=None: self.inverse(a, b), geom)
-
-    def velocity_to_plane(self, lon, lat, u_east, v_north, eps_deg: float = 1e-4):
-        """Rotate and scale east/north velocities (m/s) into the plane's x/y axes (m/s).
-
-        The plane velocity is dX/dt = dX/dlon * dlon/dt + dX/dlat * dlat/dt with
-        dlon/dt = u / (R cos lat) and dlat/dt = v / R (radians per second); the partial
-        derivatives of the projection come from central differences. This maps
-        trajectories on the sphere exactly (to the differencing) onto the plane, rotation
-        and the projection's local scale distortion included.
-        """
-        lon, lat = np.asarray(lon, float), np.asarray(lat, float)
-        xe1, ye1 = self.forward(lon + eps_deg, lat)
-        xe0, ye0 = self.forward(lon - eps_deg, lat)
-        xn1, yn1 = self.forward(lon, lat + eps_deg)
-        xn0, yn0 = self.forward(lon, lat - eps_deg)
-        d = 2.0 * np.deg2rad(eps_deg)
-        dxdl, dydl = (xe1 - xe0) / d, (ye1 - ye0) / d
-        dxdp, dydp = (xn1 - xn0) / d, (yn1 - yn0) / d
-        lam_dot = u_east / (EARTH_RADIUS_M * np.cos(np.deg2rad(lat)))
-        phi_dot = v_north / EARTH_RADIUS_M
-        return dxdl * lam_dot + dxdp * phi_dot, dydl * lam_dot + dydp * phi_dot
 
     def lonlat_grid(self, grid: Grid):
         """2-D lon, lat (degrees) of the grid's cell centres, shape (ny, nx)."""
