@@ -91,3 +91,74 @@ def test_results_with_infinity_or_nan_success_are_refused():
         check_results(ok.assign(agent_x=(("t",), np.array([np.inf, 1.0]))))
     with pytest.raises(NumericalError, match="success"):
         check_results(ok.assign(success=(("t",), np.array([np.nan, 1.0]))))
+
+
+# ----------------------------------------------------------------------------- land
+
+
+COAST_LON = 98.6  # land east of here: the drifted density (0.3 m/s eastward) piles up on this coast
+
+
+def _nearest_node_is_land(lon, lat, nodes_lon, nodes_lat, land):
+    i = np.clip(np.rint((lon - nodes_lon[0]) / (nodes_lon[1] - nodes_lon[0])).astype(int), 0, nodes_lon.size - 1)
+    j = np.clip(np.rint((lat - nodes_lat[0]) / (nodes_lat[1] - nodes_lat[0])).astype(int), 0, nodes_lat.size - 1)
+    return land[j, i]
+
+
+@pytest.fixture(scope="module")
+def coast_run(tmp_path_factory):
+    """A run whose density meets a coast; returns (results, currents nodes lon, lat, land mask)."""
+    from test_bad_input import currents_ds, scenario_text, write_nc
+
+    from tisearch import cli
+
+    d = tmp_path_factory.mktemp("coast")
+    ds = currents_ds()
+    lon = ds.lon.values
+    ds["uo"][:] = np.where(lon[None, None, :] >= COAST_LON, np.nan, 0.3)
+    ds["vo"][:] = np.where(lon[None, None, :] >= COAST_LON, np.nan, 0.0)
+    nc = write_nc(d / "coast.nc", ds)
+    p = d / "coast.toml"
+    p.write_text(scenario_text(nc, **{"search.strategies": '["mdsmc", "lawnmower-hull"]',
+                                      "ensemble.realizations": "2", "targets.count": "200",
+                                      "drift.tracers": "3000", "search.grid_cells": "48"}))
+    assert cli.main(["run", str(p), "--out", str(d / "out"), "--no-progress"]) == 0
+    with xr.open_dataset(d / "out" / "results.nc") as r:
+        r = r.load()
+    return r, lon, ds.lat.values, ~np.isfinite(ds["uo"].values[0])
+
+
+def _lonlat(r, x, y):
+    from pyproj import Transformer
+
+    tr = Transformer.from_crs(r.attrs["crs_proj4"], "EPSG:4326", always_xy=True)
+    ok = np.isfinite(x) & np.isfinite(y)
+    return tr.transform(x[ok], y[ok])
+
+
+def test_the_coast_scenario_reaches_the_coast(coast_run):
+    r, nlon, nlat, land = coast_run
+    lon, _ = _lonlat(r, r.target_x.values.ravel(), r.target_y.values.ravel())
+    assert np.mean(lon > COAST_LON - 0.25) > 0.3  # most targets end within a node of the coast
+
+
+@pytest.mark.xfail(strict=True, reason="beached particles stop on the land node that beached them "
+                   "(kernels/drift.py keeps the step's end when beached); issue 13 point 5, for the drift owner")
+def test_targets_never_on_land(coast_run):
+    r, nlon, nlat, land = coast_run
+    lon, lat = _lonlat(r, r.target_x.values.ravel(), r.target_y.values.ravel())
+    assert not _nearest_node_is_land(lon, lat, nlon, nlat, land).any()
+
+
+def test_aircraft_never_over_land(coast_run):
+    r, nlon, nlat, land = coast_run
+    lon, lat = _lonlat(r, r.agent_x.values.ravel(), r.agent_y.values.ravel())
+    assert not _nearest_node_is_land(lon, lat, nlon, nlat, land).any()
+
+
+@pytest.mark.xfail(strict=True, reason="the density of beached tracers sits on land cells; issue 13 point 5")
+def test_density_zero_on_land(coast_run):
+    r, nlon, nlat, land = coast_run
+    cells = _nearest_node_is_land(r.lon.values, r.lat.values, nlon, nlat, land)
+    assert cells.any()
+    assert float(r.density.values[:, cells].sum()) == 0.0
