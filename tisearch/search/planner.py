@@ -868,7 +868,7 @@ def plan_search(density, x, y, speeds_ms, durations_s, sweep_width_m: float, tur
 
     candidates, main_angle = {}, float("nan")
     if "rings" in methods:
-        ringed = _plan_rings(density, x, y, flights, width, max(radius, dx / 2))
+        ringed = _plan_rings(density, x, y, flights * _FILL, width, max(radius, dx / 2))
         if ringed is not None:
             candidates["rings"] = ringed
     if "strips" in methods or not candidates:
@@ -882,6 +882,16 @@ def plan_search(density, x, y, speeds_ms, durations_s, sweep_width_m: float, tur
     planes = []
     for piece, v, dur in zip(candidates[method], speeds, durs, strict=True):
         xy, t = drift_path(piece, v, flow_map)
+        if len(t) and t[-1] > dur:
+            # the drifted path came out longer than the flight (stretching water): end it on time;
+            # drift_path's vertices are the label path's, densified, so the label path is cut alike
+            lab = _densify(np.asarray(piece, float), _DENSIFY_M)[0]
+            keep = t < dur
+
+            def cut(a, keep=keep, t=t, dur=dur):
+                return np.concatenate([a[keep], [[np.interp(dur, t, a[:, 0]), np.interp(dur, t, a[:, 1])]]])
+
+            xy, piece, t = cut(xy), cut(lab), np.concatenate([t[keep], [dur]])
         planes.append(AircraftPlan(label_xy=piece, xy=xy, t_s=t, speed_ms=float(v), duration_s=float(dur)))
     plan = Plan(aircraft=planes, angle=main_angle if method == "strips" else float("nan"), sweep_width_m=width,
                 turn_radius_m=radius, effort_area_m2=area, bound=bound, expected_pos=swept[method],
