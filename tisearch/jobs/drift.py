@@ -9,7 +9,6 @@ import csv
 from pathlib import Path
 
 import numpy as np
-import shapely
 import xarray as xr
 
 from tisearch import __version__, backend
@@ -149,7 +148,9 @@ def drift_points(currents_path, points_csv, start, until, out_path, dt_s: float 
     if wind_path is not None:
         wind = FlowField.from_currents(open_wind_for(wind_path, cur, t0, t1), plane, grid, t0, dtype=info.dtype)
     x, y = plane.forward(pts[:, 0], pts[:, 1])
-    inside = shapely.contains_xy(shapely.box(*grid.bounds()), x, y)
+    # the drift samples the currents on their own nodes: a point must lie in the band they span
+    lon_pt = np.mod(pts[:, 0] - cur.lon[0], 360.0) + cur.lon[0]
+    inside = (lon_pt <= cur.lon[-1]) & (pts[:, 1] >= cur.lat[0]) & (pts[:, 1] <= cur.lat[-1])
     if not inside.all():
         bad = int(np.flatnonzero(~inside)[0])
         raise InputError(points_csv, f"point {bad + 1}", "points inside the currents' coverage",
