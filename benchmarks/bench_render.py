@@ -2,9 +2,10 @@
 
 512 x 512 density grid, 5 strategies, 1000 tracked targets, 10 agents, two 4-hour windows with a
 night between. Prints, for each frame size, the draw rate (render_frame only) and the rate with
-mp4 encoding (render_video, which also picks the codec and writes atomically).
+mp4 encoding (render_video, which writes atomically): H.264 through imageio-ffmpeg (the default)
+and the mp4v fallback through OpenCV (what a machine without ffmpeg gets), with the file sizes.
 
-    python benchmarks/bench_render.py [--frames 150] [--sizes 1280x720 1920x1080]
+    python benchmarks/bench_render.py [--frames 150] [--sizes 1280x720 1920x1080] [--codecs h264 mp4v]
 """
 
 from __future__ import annotations
@@ -92,6 +93,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--frames", type=int, default=150, help="frames to time per size")
     ap.add_argument("--sizes", nargs="+", default=["1280x720", "1920x1080"])
+    ap.add_argument("--codecs", nargs="+", default=["h264", "mp4v"], choices=["h264", "mp4v"])
     args = ap.parse_args()
     t = time.perf_counter()
     ds = synthetic()
@@ -113,14 +115,22 @@ def main() -> None:
         draw = args.frames / (time.perf_counter() - t)
         sub = ds.sel(day=ds.day.values[:1])  # one window: a full encode run of bounded length
         sub_times = render.frame_times(sub, 25, 600.0 * day0.size / args.frames)
-        with tempfile.TemporaryDirectory() as tmp:
-            t = time.perf_counter()
-            info = render.render_video(sub, Path(tmp) / "bench.mp4", fps=25,
-                                       speed=600.0 * day0.size / args.frames, size=(w, h), log=lambda m: None)
-            enc = info["frames"] / (time.perf_counter() - t)
-        assert info["frames"] == sub_times.size
-        print(f"{w}x{h}: setup {setup:.2f} s, draw {draw:.1f} frames/s, "
-              f"draw + encode ({info['codec']}) {enc:.1f} frames/s over {info['frames']} frames")
+        print(f"{w}x{h}: setup {setup:.2f} s, draw {draw:.1f} frames/s")
+        real_ffmpeg = render.ffmpeg_exe
+        for codec in args.codecs:
+            render.ffmpeg_exe = real_ffmpeg if codec == "h264" else (lambda: None)
+            try:
+                with tempfile.TemporaryDirectory() as tmp:
+                    t = time.perf_counter()
+                    info = render.render_video(sub, Path(tmp) / "bench.mp4", fps=25,
+                                               speed=600.0 * day0.size / args.frames, size=(w, h),
+                                               log=lambda m: None)
+                    enc = info["frames"] / (time.perf_counter() - t)
+                    mb = (Path(tmp) / "bench.mp4").stat().st_size / 1e6
+            finally:
+                render.ffmpeg_exe = real_ffmpeg
+            assert info["frames"] == sub_times.size
+            print(f"  draw + encode ({info['codec']}): {enc:.1f} frames/s over {info['frames']} frames, {mb:.1f} MB")
 
 
 if __name__ == "__main__":
