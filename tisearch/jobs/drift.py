@@ -30,13 +30,21 @@ def _seconds(t, t_ref) -> float:
 
 
 def drift_scenario(scenario, until, out_dir, grid_cells: int = 400, log=print) -> dict:
-    """Drift the scenario's splash tracers to ``until``; write density.nc and density.png in out_dir."""
-    from tisearch.config.assemble import prepare_drift
+    """Drift the scenario's splash tracers to ``until``; write density.nc and density.png in out_dir.
+
+    The tracers drift as the search's do: current, plus the scenario's leeway in its [wind] and
+    its diffusivity when it has them.
+    """
+    from tisearch.config.assemble import prepare_drift, scenario_wind
+    from tisearch.search.drift import leeway_streams
 
     plane, flow, splash, currents, t_splash = prepare_drift(scenario, until)
+    wind, leeway, jibe = scenario_wind(scenario, plane, flow, currents, t_splash, until)
     xy = halton_in_polygon(splash, scenario.drift.tracers)
-    tr = Particles(xy[:, 0], xy[:, 1])
-    dr = Drifter(flow, scenario.drift.method, scenario.drift.dt_s, scenario.drift.tolerance_m)
+    streams = leeway_streams(xy.shape[0], leeway, np.random.default_rng(scenario.ensemble.seed))
+    tr = Particles(xy[:, 0], xy[:, 1], **streams)
+    dr = Drifter(flow, scenario.drift.method, scenario.drift.dt_s, scenario.drift.tolerance_m, wind=wind,
+                 diffusivity_m2s=scenario.drift.diffusivity_m2s, jibe_per_hour=jibe)
     t1 = _seconds(until, t_splash)
     dr.advance(tr, 0.0, t1)
     keep = tr.state != 2
