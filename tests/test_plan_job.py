@@ -34,7 +34,7 @@ def demo_plans(tmp_path_factory):
 
 
 def test_exported_vertices_round_trip_to_the_plane_tracks(demo_plans):
-    from tisearch.outputs.plan_export import read_tracks
+    from tisearch.search.trackfile import read_tracks
 
     _, first, d1, _ = demo_plans
     plane = first.setup.plane
@@ -98,7 +98,9 @@ def test_probability_file_is_cf_on_lat_lon_and_the_posterior_is_lower_where_the_
     # the mass the plan removes from p is what it expects to find (the same detection model)
     dA = first.setup.grid.cell_area
     removed = float((first.prior - first.after).sum() * dA)
-    assert removed == pytest.approx(first.plan.expected_pos, rel=0.03)
+    g, s = first.setup.grid, first.setup
+    on_grid, _ = pl.expected_pos(first.prior, g.x, g.y, first.plan.aircraft, s.radius_m, s.t_detect_s)
+    assert removed == pytest.approx(on_grid, rel=0.03)
 
 
 def test_searched_survival_of_a_straight_pass_is_the_detection_model():
@@ -121,7 +123,9 @@ def test_flown_plan_fed_back_removes_its_expected_pos_and_the_next_plan_moves_el
     dA = second.setup.grid.cell_area
     # targets found on day 1 are gone on day 2 wherever they drifted: the posterior lost the plan's POS
     removed = float((second.prior_raw - second.prior).sum() * dA)
-    assert removed == pytest.approx(first.plan.expected_pos, rel=0.05)
+    g1, s = first.setup.grid, first.setup
+    found, _ = pl.expected_pos(first.prior, g1.x, g1.y, first.plan.aircraft, s.radius_m, s.t_detect_s)
+    assert removed == pytest.approx(found, rel=0.05)
     # the second plan moves to fresh ground: compared with a plan on the prior (which ignores what was
     # flown) it sweeps much less of the searched mass and more of what is left. (On the demo day 1's
     # three aircraft searched nearly all of p, so fresh ground is the rim and what day 1 missed.)
@@ -158,3 +162,24 @@ def test_bad_input_is_one_line_exit_2_nothing_written(case, tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("tisearch: error:")
     assert not out.exists() or not any(out.iterdir())
+
+
+def test_an_exported_plan_flown_by_tracks_file_finds_its_expected_pos(demo_plans):
+    """The loop closes: ``tracks:plan.geojson`` flies the exported vertices on their times against
+    the drifting targets; the simulated first-day success agrees with the plan's expected POS."""
+    from tisearch.config.assemble import build_setup
+    from tisearch.config.scenario import with_overrides
+    from tisearch.search.engine import Simulation
+    from tisearch.search.strategies import registry, tracks
+
+    sc, first, d1, _ = demo_plans
+    name = tracks.PREFIX + str(d1 / "plan.geojson")
+    with registry.registered(tracks.entry(name)):
+        sc1 = with_overrides(sc, **{"search.strategies": [name], "ensemble.realizations": 8})
+        setup, _ = build_setup(sc1)
+        out = Simulation(setup).run()
+    det = out["det_abs"][name]
+    w = setup.windows[0]
+    first_day = np.mean(det <= w.end_s + 1e-6, axis=1)
+    se = first_day.std(ddof=1) / math.sqrt(first_day.size)
+    assert abs(first_day.mean() - first.plan.expected_pos) <= 2 * se

@@ -209,6 +209,11 @@ def cmd_run(args):
         changes["ensemble.batch"] = args.batch
     if args.strategies:
         changes["search.strategies"] = tuple(x.strip() for x in args.strategies.split(",") if x.strip())
+        from tisearch.search.strategies import registry, tracks  # tracks:FILE judges an exported plan
+
+        for name in changes["search.strategies"]:
+            if name.startswith(tracks.PREFIX) and name not in registry.REGISTRY:
+                registry.register(tracks.entry(name))
     if changes:
         s = scn.with_overrides(s, **changes)
     if args.workers is not None and args.workers < 1:

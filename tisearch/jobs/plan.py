@@ -80,10 +80,10 @@ def plan_window(sc, day=None, strategy: str = "planner", searched=(), log=print)
         Track files already flown (GPX, GeoJSON, CSV): the plan is made on what they left unfound.
     """
     from tisearch.config.assemble import build_setup
-    from tisearch.outputs.plan_export import read_tracks
     from tisearch.search import planner as pl
     from tisearch.search.drift import Drifter
     from tisearch.search.engine import Simulation
+    from tisearch.search.trackfile import read_tracks
 
     if strategy not in PLAN_STRATEGIES:
         raise InputError("command line", "--strategy", "one of " + ", ".join(PLAN_STRATEGIES), strategy)
@@ -122,7 +122,8 @@ def plan_window(sc, day=None, strategy: str = "planner", searched=(), log=print)
         speeds[:] = np.asarray(setup.aircraft_speeds_ms, float)[:n]
     fmap = pl.flow_map_from_drifter(Drifter(setup.flow, "rk4", 600.0), w.start_s, w.duration_s)
     plan = pl.plan_search(prior, g.x, g.y, speeds, np.full(n, w.duration_s), sim.sweep_width_m, flow_map=fmap,
-                          radius_m=setup.radius_m, t_detect_s=setup.t_detect_s)
+                          radius_m=setup.radius_m, t_detect_s=setup.t_detect_s,
+                          samples=pl.tracer_samples(tracers, surv, g))
     # what the plan leaves if it finds nothing: its own exposure, in the window-start (label) frame
     label = []
     for a in plan.aircraft:

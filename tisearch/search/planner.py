@@ -775,7 +775,7 @@ def _band_mass(density, x, y, pieces, width: float) -> float:
 
 def plan_search(density, x, y, speeds_ms, durations_s, sweep_width_m: float, turn_radius: float | None = None,
                 flow_map: Callable | None = None, angles=None, radius_m: float | None = None,
-                t_detect_s: float | None = None, methods=("rings",)) -> Plan:
+                t_detect_s: float | None = None, methods=("rings",), samples=None) -> Plan:
     """Plan one window for a fleet: timed per-aircraft paths over the (posterior) density.
 
     Parameters
@@ -805,6 +805,8 @@ def plan_search(density, x, y, speeds_ms, durations_s, sweep_width_m: float, tur
         Track layouts tried; the one sweeping most mass is kept. "rings": closed tracks W apart
         along the region's shape (`_rings`); "strips": straight parallel tracks per fragment with
         Dubins reversals. Strips are also the fallback when no ring fits.
+    samples : (xy (N, 2), weight (N,)), optional
+        Tracers standing for the targets in the expected POS (`expected_pos`, `tracer_samples`).
 
     Returns
     -------
@@ -898,7 +900,7 @@ def plan_search(density, x, y, speeds_ms, durations_s, sweep_width_m: float, tur
                 info={"method": method, "swept": swept, "flight_m": float(flights.sum()),
                       "planned_m": float(sum(a.length_m for a in planes))})
     if radius_m is not None and t_detect_s is not None:
-        total, per = expected_pos(density, x, y, planes, radius_m, t_detect_s)
+        total, per = expected_pos(density, x, y, planes, radius_m, t_detect_s, samples)
         plan.expected_pos = total
         for a, e in zip(planes, per, strict=True):
             a.expected_pos = e
@@ -977,13 +979,19 @@ def flow_map_from_drifter(drifter, t0_s: float, horizon_s: float, chunk_s: float
 # --------------------------------------------------------------------------- expected POS
 
 
-def expected_pos(density, x, y, planes, radius_m: float, t_detect_s: float):
-    """Expected probability of success of label-frame paths on a density (the detection model).
+def expected_pos(density, x, y, planes, radius_m: float, t_detect_s: float, samples=None):
+    """Expected probability of success of label-frame paths (the detection model).
 
     A target at label point z is inside the sensor radius r of an aircraft flying a label path
     at speed v for (length of path within r) / v seconds; its detection probability is
     1 - exp(-t / T) with t summed over all passes and aircraft (kernels/search.py `detect`). The
     paths are sampled every 50 m, each sample standing for 50 m / v seconds.
+
+    The targets are either the density's mass (piecewise constant on its cells) or, better,
+    ``samples``: the tracers at the window start, ``(xy (N, 2), weight (N,))``, each weight the
+    probability the tracer stands for (1 / tracers, times its posterior factor; 0 if beached).
+    The tracers are drawn as the targets are, so they carry no smoothing of p: the estimate then
+    differs from the simulated success only by the targets' sampling noise.
 
     Returns
     -------
@@ -993,12 +1001,19 @@ def expected_pos(density, x, y, planes, radius_m: float, t_detect_s: float):
         Each aircraft's share: the mass it would find alone (sums to more than the total where
         paths overlap).
     """
-    px, py, pm, _, _ = _points(density, x, y, _SUPERSAMPLE)
-    tree = cKDTree(np.stack([px, py], axis=1))
+    if samples is not None:
+        pxy, pm = np.asarray(samples[0], float), np.asarray(samples[1], float)
+    else:
+        px, py, pm, _, _ = _points(density, x, y, _SUPERSAMPLE)
+        pxy = np.stack([px, py], axis=1)
+    tree = cKDTree(pxy)
     step = 50.0
     expo = np.zeros(pm.size)
     per = []
     for a in planes:
+        if len(a.label_xy) < 2:
+            per.append(0.0)
+            continue
         pts, _ = _densify(np.asarray(a.label_xy, float), step)
         e = np.zeros(pm.size)
         for idx in tree.query_ball_point(pts, radius_m):
@@ -1007,6 +1022,20 @@ def expected_pos(density, x, y, planes, radius_m: float, t_detect_s: float):
         per.append(float(np.sum(pm * (1.0 - np.exp(-e)))))
         expo += e
     return float(np.sum(pm * (1.0 - np.exp(-expo)))), per
+
+
+def tracer_samples(tracers, weight_grid=None, grid=None):
+    """Tracers as targets for `expected_pos`: adrift ones, weight 1/N (times the cell's factor)."""
+    from tisearch.search.drift import ADRIFT
+
+    xy = np.stack([tracers.x, tracers.y], axis=1).astype(float)
+    w = (tracers.state == ADRIFT).astype(float) / max(tracers.n, 1)
+    if weight_grid is not None:
+        i = np.clip(((xy[:, 0] - grid.x0) / grid.dx).astype(int), 0, grid.nx - 1)
+        j = np.clip(((xy[:, 1] - grid.y0) / grid.dx).astype(int), 0, grid.ny - 1)
+        w = w * np.asarray(weight_grid)[j, i]
+    keep = w > 0
+    return xy[keep], w[keep]
 
 
 # --------------------------------------------------------------------------- negative information

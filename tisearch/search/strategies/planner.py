@@ -52,14 +52,16 @@ class Planner(Planned):
 
     def plan(self, window, view):
         s, g = self.ctx.setup, self.ctx.setup.grid
-        dens = view.density.p * np.exp(-self.coverage.host()[0])
+        survival = np.exp(-self.coverage.host()[0])
+        dens = view.density.p * survival
         n = window.aircraft
         speeds = np.asarray(self.agents.speed[0, :n], dtype=np.float64)
         fmap = None
         if self.drifting_frame:
             fmap = pl.flow_map_from_drifter(Drifter(s.flow, "rk4", FLOW_MAP_DT_S), window.start_s, window.duration_s)
         plan = pl.plan_search(dens, g.x, g.y, speeds, np.full(n, window.duration_s), self.ctx.sweep_width_m,
-                              flow_map=fmap, radius_m=s.radius_m, t_detect_s=s.t_detect_s)
+                              flow_map=fmap, radius_m=s.radius_m, t_detect_s=s.t_detect_s,
+                              samples=pl.tracer_samples(view.tracers, survival, g))
         self.plans_made.append(plan)
         return [a.xy for a in plan.aircraft], {}
 

@@ -68,6 +68,8 @@ def info(name: str) -> StrategyInfo:
     """The entry of ``name``; an unregistered name (an old results file) gets a spare colour."""
     if name in REGISTRY:
         return REGISTRY[name]
+    if name.startswith("tracks:"):  # given tracks to judge (a worker process that was not told): strategies/tracks.py
+        return StrategyInfo(name, name, "#111111", f"{_S}.tracks:Tracks", "planned")
     spare = SPARE_COLOURS[sum(map(ord, name)) % len(SPARE_COLOURS)]
     return StrategyInfo(name, name, spare, "", "unknown")
 
