@@ -715,7 +715,7 @@ def _fit_rings(pf, xf, yf, flights, width: float, smooth_m: float, lo: float, hi
     return best
 
 
-def _plan_rings(density, x, y, flights, width: float, smooth_m: float):
+def _plan_rings(density, x, y, flights, width: float, smooth_m: float, select_m: float = 0.0):
     """Rings over the densest region the fleet can fly: per-aircraft label paths (or None).
 
     First one region for the whole fleet. When that region falls into separate groups (lobes
@@ -728,6 +728,12 @@ def _plan_rings(density, x, y, flights, width: float, smooth_m: float):
 
     x, y = np.asarray(x, float), np.asarray(y, float)
     pf, xf, yf = _fine_density(np.asarray(density, float), x, y, _FINE)
+    if select_m > 0:
+        # the region is chosen on p smoothed at select_m: a nearly flat p (a fresh splash area) has
+        # its densest cells scattered by sampling noise, and rings around scattered cells are all transit
+        from scipy.ndimage import gaussian_filter
+
+        pf = gaussian_filter(pf, select_m / abs(float(xf[1] - xf[0])), mode="constant")
     flights = np.asarray(flights, float)
     total = float(flights.sum())
     whole = _fit_rings(pf, xf, yf, flights, width, smooth_m, 0.5 * total * width, 1.2 * total * width)
@@ -870,7 +876,7 @@ def plan_search(density, x, y, speeds_ms, durations_s, sweep_width_m: float, tur
 
     candidates, main_angle = {}, float("nan")
     if "rings" in methods:
-        ringed = _plan_rings(density, x, y, flights * _FILL, width, max(radius, dx / 2))
+        ringed = _plan_rings(density, x, y, flights * _FILL, width, max(radius, dx / 2), select_m=width)
         if ringed is not None:
             candidates["rings"] = ringed
     if "strips" in methods or not candidates:
