@@ -110,7 +110,7 @@ def test_area_p_delayed_searches_cover_the_papers_dates(shipped):
     assert spans[0] == (np.datetime64("2014-03-08T14:00"), np.datetime64("2014-03-17T17:00"))
     assert spans[5] == (np.datetime64("2014-03-13T14:00"), np.datetime64("2014-03-22T17:00"))
     assert spans[10] == (np.datetime64("2014-03-18T14:00"), np.datetime64("2014-03-27T17:00"))
-    assert se.strategies == ("mdsmc", "lawnmower-matched")
+    assert se.strategies == ("mdsmc", "lawnmower-matched", "planner")
     assert shipped["mh370-area-p"].reported_areas == ()
 
 
