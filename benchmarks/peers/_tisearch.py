@@ -234,4 +234,4 @@ def drift_inprocess(currents, points_csv, start, until, dt_s=3600.0, method="rk4
     lon[bad], lat[bad] = np.nan, np.nan
     return {"lon": lon, "lat": lat, "status": status, "t_job": t_job, "t_advance": timers.advance,
             "t_regrid": timers.interval, "t_advect": timers.advance - timers.interval,
-            "threads": os.cpu_count()}
+            "threads": os.cpu_count(), "refused": sorted(set(range(lon0.size)) - set(keep.tolist()))}

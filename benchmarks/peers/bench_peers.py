@@ -88,7 +88,8 @@ def run_case(case, n, hours, args, log=print):
                                          "job": r["t_job"], "lon": r["lon"], "lat": r["lat"], "in_process": True}
             log(f"  tisearch {prec} in-process: advect {r['t_advect']:.3f} s (advance {r['t_advance']:.3f} s, "
                 f"of which lazy read/regrid {r['t_regrid']:.3f} s), job {r['t_job']:.2f} s "
-                f"[{time.perf_counter() - t:.1f} s]")
+                f"[{time.perf_counter() - t:.1f} s]"
+                + (f"; refused {len(r['refused'])} point(s) outside its grid" if r["refused"] else ""))
         if not args.no_cli:
             r = T.drift_cli(path, pts, start, until, work / "tisearch.nc", dt_s=args.dt, precision="f64",
                             timeout=args.timeout)

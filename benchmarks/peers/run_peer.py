@@ -260,6 +260,9 @@ def write_ot_input(ds, folder):
 
 def run_oceantracker(a, lon, lat, log):
     """OceanTracker RK4 (RK_order=4), geographic coordinates. Returns (lon_end, lat_end, status, timings, meta)."""
+    # cache numba's compiled code on disk (in the package's __pycache__): must be set before
+    # oceantracker's numba module is first imported, its setting NUMBA_cache_code comes too late
+    os.environ.setdefault("OCEANTRACKER_NUMBA_CACHING", "1")
     t = time.perf_counter()
     import oceantracker
     from oceantracker.main import OceanTracker
