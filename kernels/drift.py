@@ -153,12 +153,14 @@ def normal_pair(key, n):
 
 
 @ti.func
-def leeway(we, wn, cd, od, cc, oc, sg):
+def leeway(we, wn, cd, od, cc, ce, oc, sg):
     """Leeway velocity (m/s) of an object in 10 m wind (we, wn) (m/s), same axes as the wind.
 
-    Downwind ``cd * W + od`` along the wind, crosswind ``sg * (cc * W + oc)`` to the right of
-    downwind (``sg`` = +1 or -1: a jibe mirrors it); W the wind speed. Written so that a
-    windage-only object (od = cc = oc = 0) gets exactly cd times the wind vector.
+    Downwind ``cd * W + od`` along the wind, crosswind ``(sg * cc + ce) * W + oc`` to the right of
+    downwind; W the wind speed. ``cc`` is the class's crosswind slope, whose sign ``sg`` (+1 or
+    -1) a jibe flips; ``ce`` the particle's own slope perturbation and ``oc`` its offset keep
+    theirs (OpenDrift's Leeway model jibes the same way). Written so that a windage-only object
+    (od = cc = ce = oc = 0) gets exactly cd times the wind vector.
     """
     w = ti.sqrt(we * we + wn * wn)
     de = 0.0
@@ -166,14 +168,15 @@ def leeway(we, wn, cd, od, cc, oc, sg):
     if w > 0.0:
         de = we / w
         dn = wn / w
-    le = cd * we + sg * cc * wn + (od * de + sg * oc * dn)
-    ln = cd * wn - sg * cc * we + (od * dn - sg * oc * de)
+    cs = sg * cc + ce
+    le = cd * we + cs * wn + (od * de + oc * dn)
+    ln = cd * wn - cs * we + (od * dn - oc * de)
     return le, ln
 
 
 @ti.func
 def rate_wind(uv: ti.template(), has_wind, wuv: ti.template(), a, b, t, span, a0, b0, ia, ib, na, nb, R,
-              wspan, tw_off, wa0, wb0, wia, wib, wna, wnb, cd, od, cc, oc, sg, geo: ti.template()):
+              wspan, tw_off, wa0, wb0, wia, wib, wna, wnb, cd, od, cc, ce, oc, sg, geo: ti.template()):
     """Eq. 1's right-hand side: the current plus (``has_wind``) the leeway of the 10 m wind on its own grid and times.
 
     Plane: m/s. Geo: (u / (R cos lat), v / R) in rad/s of the summed east/north velocity.
@@ -189,7 +192,7 @@ def rate_wind(uv: ti.template(), has_wind, wuv: ti.template(), a, b, t, span, a0
         if wspan > 0.0:
             ww = ti.min(ti.max((t + tw_off) / wspan, 0.0), 1.0)
         we, wn = sample(wuv, (a - wa0) * wia, (b - wb0) * wib, ww, wna, wnb)
-        le, ln = leeway(ti.cast(we, ti.f64), ti.cast(wn, ti.f64), cd, od, cc, oc, sg)
+        le, ln = leeway(ti.cast(we, ti.f64), ti.cast(wn, ti.f64), cd, od, cc, ce, oc, sg)
     ra = ti.cast(u, ti.f64) + le
     rb = ti.cast(v, ti.f64) + ln
     if ti.static(geo):
@@ -263,7 +266,7 @@ def advance_fixed(
     Drift = current + leeway + diffusion. With ``has_wind``, each stage adds the leeway of
     the 10 m wind ``wuv`` (sampled on its own nodes ``wa0 .. wnb``, linear in time over its
     interval of length ``wspan``; wind time = t + tw_off) with the particle's coefficients
-    ``coef[p] = (cd, od, cc, oc)`` (downwind slope, offset m/s, crosswind slope, offset m/s)
+    ``coef[p] = (cd, od, cc, ce, oc)`` (see :func:`leeway`)
     and crosswind sign ``sign[p]``. After each step: a random walk of ``sigma_m`` =
     sqrt(2 K dt) metres per axis (K the horizontal diffusivity), and a jibe (the crosswind
     sign flips) with probability ``jibe_p``. Random numbers come from the particle's ``key``
@@ -280,7 +283,8 @@ def advance_fixed(
             cd = ti.cast(coef[p, 0], ti.f64)
             od = ti.cast(coef[p, 1], ti.f64)
             cc = ti.cast(coef[p, 2], ti.f64)
-            oc = ti.cast(coef[p, 3], ti.f64)
+            ce = ti.cast(coef[p, 3], ti.f64)
+            oc = ti.cast(coef[p, 4], ti.f64)
             sg = ti.cast(sign[p], ti.f64)
             kp = key[p]
             t = t_start
@@ -289,21 +293,21 @@ def advance_fixed(
                 bn = b
                 if order == 1:
                     u1, v1 = rate_wind(uv, has_wind, wuv, a, b, t, span, a0, b0, ia, ib, na, nb, R, wspan,
-                                       tw_off, wa0, wb0, wia, wib, wna, wnb, cd, od, cc, oc, sg, geo)
+                                       tw_off, wa0, wb0, wia, wib, wna, wnb, cd, od, cc, ce, oc, sg, geo)
                     an = a + dt * u1
                     bn = b + dt * v1
                 else:
                     h = 0.5 * dt
                     u1, v1 = rate_wind(uv, has_wind, wuv, a, b, t, span, a0, b0, ia, ib, na, nb, R, wspan,
-                                       tw_off, wa0, wb0, wia, wib, wna, wnb, cd, od, cc, oc, sg, geo)
+                                       tw_off, wa0, wb0, wia, wib, wna, wnb, cd, od, cc, ce, oc, sg, geo)
                     u2, v2 = rate_wind(uv, has_wind, wuv, a + h * u1, b + h * v1, t + h, span, a0, b0, ia, ib,
-                                       na, nb, R, wspan, tw_off, wa0, wb0, wia, wib, wna, wnb, cd, od, cc, oc, sg,
+                                       na, nb, R, wspan, tw_off, wa0, wb0, wia, wib, wna, wnb, cd, od, cc, ce, oc, sg,
                                        geo)
                     u3, v3 = rate_wind(uv, has_wind, wuv, a + h * u2, b + h * v2, t + h, span, a0, b0, ia, ib,
-                                       na, nb, R, wspan, tw_off, wa0, wb0, wia, wib, wna, wnb, cd, od, cc, oc, sg,
+                                       na, nb, R, wspan, tw_off, wa0, wb0, wia, wib, wna, wnb, cd, od, cc, ce, oc, sg,
                                        geo)
                     u4, v4 = rate_wind(uv, has_wind, wuv, a + dt * u3, b + dt * v3, t + dt, span, a0, b0, ia, ib,
-                                       na, nb, R, wspan, tw_off, wa0, wb0, wia, wib, wna, wnb, cd, od, cc, oc, sg,
+                                       na, nb, R, wspan, tw_off, wa0, wb0, wia, wib, wna, wnb, cd, od, cc, ce, oc, sg,
                                        geo)
                     an = a + dt * (u1 + 2.0 * u2 + 2.0 * u3 + u4) / 6.0
                     bn = b + dt * (v1 + 2.0 * v2 + 2.0 * v3 + v4) / 6.0

@@ -37,18 +37,19 @@ def test_windage_in_still_water_moves_exactly_windage_times_wind_times_t(method)
     np.testing.assert_allclose(p.y, 0.03 * -3.0 * 86400.0, rtol=0, atol=1e-7)
 
 
-def test_leeway_is_downwind_plus_crosswind_to_the_right_and_a_jibe_mirrors_it():
+def test_leeway_is_downwind_plus_crosswind_to_the_right_and_a_jibe_reverses_the_class_slope():
     from tisearch.search.drift import Drifter, Particles
 
     g = _grid()
     still, wind = _const(g, 0.0, 0.0), _const(g, 0.0, 10.0)  # a 10 m/s wind towards +y (north)
-    # slope 2 %, offset 5 cm/s downwind; slope 0.5 %, offset 1 cm/s crosswind
-    coef = np.array([[0.02, 0.05, 0.005, 0.01]] * 2)
+    # downwind slope 2 %, offset 5 cm/s; crosswind class slope 0.5 %, own perturbation 0.1 %, offset 1 cm/s
+    coef = np.array([[0.02, 0.05, 0.005, 0.001, 0.01]] * 2)
     p = Particles(np.zeros(2), np.zeros(2), coef=coef, sign=np.array([1, -1], np.int8))
     Drifter(still, "rk4", 3600.0, wind=wind).advance(p, 0.0, 10 * 3600.0)
-    down, cross = (0.02 * 10 + 0.05) * 36000.0, (0.005 * 10 + 0.01) * 36000.0
+    down = (0.02 * 10 + 0.05) * 36000.0
+    right, jibed = ((0.005 + 0.001) * 10 + 0.01) * 36000.0, ((-0.005 + 0.001) * 10 + 0.01) * 36000.0
     np.testing.assert_allclose(p.y, [down, down], atol=1e-6)
-    np.testing.assert_allclose(p.x, [cross, -cross], atol=1e-6)  # right of a northward wind is east
+    np.testing.assert_allclose(p.x, [right, jibed], atol=1e-6)  # right of a northward wind is east
 
 
 def test_drawn_coefficients_match_the_table():
@@ -64,14 +65,15 @@ def test_drawn_coefficients_match_the_table():
             assert abs(ld.mean() - (cls.dw_slope_pct * 10 + cls.dw_offset_cms)) < 4 * cls.dw_std_cms / np.sqrt(n)
             assert abs(ld.std() / cls.dw_std_cms - 1) < 0.01, cls.name
         assert np.all(coef[:, 0] >= 0.0)
-        # crosswind: each particle on one side, drawn with that side's coefficients (offset and slope
-        # move together: offset - b = (slope - a) * 10, both from the same eps), half each side
+        # crosswind: each particle on one side, drawn with that side's coefficients (its perturbation
+        # moves slope and offset together: offset - b = 10 x slope perturbation), half each side
         side = {}
         for tag, a_pct, b_cms, std in (("r", cls.cwr_slope_pct, cls.cwr_offset_cms, cls.cwr_std_cms),
                                        ("l", cls.cwl_slope_pct, cls.cwl_offset_cms, cls.cwl_std_cms)):
-            on = np.isclose(coef[:, 3] - b_cms / 100, (coef[:, 2] * 100 - a_pct) * 10 / 100, rtol=0, atol=1e-12)
+            on = np.isclose(coef[:, 2] * 100, a_pct, rtol=0, atol=1e-12) & np.isclose(
+                coef[:, 4] - b_cms / 100, coef[:, 3] * 10, rtol=0, atol=1e-12)
             side[tag] = on
-            slope = coef[on, 2] * 100
+            slope = (coef[on, 2] + coef[on, 3]) * 100
             assert abs(slope.mean() - a_pct) < 4 * std / 20 / np.sqrt(on.sum()), (cls.name, tag)
             assert abs(slope.std() * 20 / std - 1) < 0.015, (cls.name, tag)
         assert np.all(side["r"] ^ side["l"])

@@ -10,7 +10,8 @@ and every particle draws its own coefficients the way OpenDrift's Leeway model d
 Allen 2005): eps ~ N(0, std) cm/s, slope a + eps / 20, offset b + eps / 2 (so that at W = 10 m/s
 the drawn leeway's spread is the table's std), a negative downwind slope redrawn; the
 crosswind side (right or left of downwind, with its own coefficients) is chosen with equal
-odds, and a jibe (at ``JIBE_PER_HOUR``) mirrors the crosswind leeway.
+odds, and a jibe (at ``JIBE_PER_HOUR``) reverses the class's crosswind slope (the drawn
+perturbation and the offset keep their sign), as OpenDrift's Leeway model jibes.
 
 A simple windage (a fraction of the wind, downwind) is the class-free alternative.
 """
@@ -81,9 +82,10 @@ def draw_leeway(cls: LeewayClass, n: int, rng: np.random.Generator) -> tuple[np.
 
     Returns
     -------
-    coef : (n, 4) float64
-        Downwind slope (1), downwind offset (m/s), crosswind slope (1), crosswind offset
-        (m/s, positive to the right of downwind): the kernels' ``Particles.coef``.
+    coef : (n, 5) float64
+        Downwind slope (1), downwind offset (m/s), the class's crosswind slope (1, the part a
+        jibe reverses), the particle's crosswind slope perturbation (1), crosswind offset (m/s);
+        crosswind positive to the right of downwind: the kernels' ``Particles.coef``.
     sign : (n,) int8
         +1: the crosswind side as drawn (a jibe flips it).
     """
@@ -96,11 +98,12 @@ def draw_leeway(cls: LeewayClass, n: int, rng: np.random.Generator) -> tuple[np.
     right = rng.random(n) < 0.5
     z = rng.standard_normal(n)
     eps_c = z * np.where(right, cls.cwr_std_cms, cls.cwl_std_cms)
-    coef = np.empty((n, 4))
+    coef = np.empty((n, 5))
     coef[:, 0] = (cls.dw_slope_pct + eps_d / 20.0) / 100.0
     coef[:, 1] = (cls.dw_offset_cms + eps_d / 2.0) / 100.0
-    coef[:, 2] = (np.where(right, cls.cwr_slope_pct, cls.cwl_slope_pct) + eps_c / 20.0) / 100.0
-    coef[:, 3] = (np.where(right, cls.cwr_offset_cms, cls.cwl_offset_cms) + eps_c / 2.0) / 100.0
+    coef[:, 2] = np.where(right, cls.cwr_slope_pct, cls.cwl_slope_pct) / 100.0
+    coef[:, 3] = eps_c / 20.0 / 100.0
+    coef[:, 4] = (np.where(right, cls.cwr_offset_cms, cls.cwl_offset_cms) + eps_c / 2.0) / 100.0
     return coef, np.ones(n, np.int8)
 
 
@@ -108,6 +111,6 @@ def windage_coefficients(windage: float, n: int, where="windage") -> tuple[np.nd
     """Coefficients of a simple windage: ``windage`` (a fraction, 0..0.2) of the wind, downwind."""
     if not 0.0 <= float(windage) <= 0.2:
         raise InputError(where, "windage", "a fraction of the 10 m wind in 0 .. 0.2 (e.g. 0.03)", got=windage)
-    coef = np.zeros((int(n), 4))
+    coef = np.zeros((int(n), 5))
     coef[:, 0] = float(windage)
     return coef, np.ones(int(n), np.int8)

@@ -32,11 +32,12 @@ class Particles:
     """Positions (plane metres) and states of a set of particles.
 
     ``state``: 0 adrift, 1 beached, 2 left the currents grid. ``h`` holds the
-    adaptive RK45 step of each particle (s) between calls. ``coef`` (n, 4): leeway
-    downwind slope (1), downwind offset (m/s), crosswind slope (1), crosswind offset (m/s),
-    zero by default (no leeway); ``sign``: the crosswind side, +1 right of downwind, -1 left;
-    ``key``: each particle's random stream (uint32); ``steps``: steps taken (the streams'
-    counter).
+    adaptive RK45 step of each particle (s) between calls. ``coef`` (n, 5): leeway
+    downwind slope (1), downwind offset (m/s), crosswind slope (1, the part a jibe reverses),
+    crosswind slope perturbation (1), crosswind offset (m/s); zero by default (no leeway);
+    ``sign``: the sign of the class's crosswind slope (+1 as drawn, -1 after an odd number of
+    jibes); ``key``: each particle's random stream (uint32); ``steps``: steps taken (the
+    streams' counter).
     """
 
     x: np.ndarray
@@ -60,12 +61,12 @@ class Particles:
         if self.h is None:
             self.h = np.full(self.x.size, 600.0, dtype=dtype)
         n = self.x.size
-        self.coef = np.zeros((n, 4), dtype) if self.coef is None else np.ascontiguousarray(self.coef, dtype)
+        self.coef = np.zeros((n, 5), dtype) if self.coef is None else np.ascontiguousarray(self.coef, dtype)
         self.sign = np.ones(n, np.int8) if self.sign is None else np.ascontiguousarray(self.sign, np.int8)
         # default streams: the particle's index (set keys per realization for independent ensembles)
         self.key = np.arange(n, dtype=np.uint32) if self.key is None else np.ascontiguousarray(self.key, np.uint32)
-        if self.coef.shape != (n, 4) or self.sign.shape != (n,) or self.key.shape != (n,):
-            raise ValueError("coef must be (n, 4), sign and key (n,)")
+        if self.coef.shape != (n, 5) or self.sign.shape != (n,) or self.key.shape != (n,):
+            raise ValueError("coef must be (n, 5), sign and key (n,)")
 
     @property
     def n(self) -> int:
@@ -192,7 +193,7 @@ def leeway_streams(n: int, leeway, rng: np.random.Generator) -> dict:
     ``key``); drawn from the caller's per-realization stream, so a realization's targets get the
     same coefficients and random walks alone or in a batch.
     """
-    coef, sign = leeway(n, rng) if leeway is not None else (np.zeros((n, 4)), np.ones(n, np.int8))
+    coef, sign = leeway(n, rng) if leeway is not None else (np.zeros((n, 5)), np.ones(n, np.int8))
     return {"coef": coef, "sign": sign, "key": rng.integers(0, 2**32, n, dtype=np.uint32)}
 
 
