@@ -10,8 +10,7 @@ particle-steps per second, the ratio, and the largest distance between the two e
 (they must agree to rounding: f64 ~1e-6 m, f32 ~ a metre).
 
 A second line per size gives the cost of the rest of the drift equation: the same drift with
-a 10 m wind (the embedded synthetic wind where the synthetic ocean has one, else a steady
-uniform wind on the currents' grid), an aircraft-debris leeway and K = 10 m^2/s.
+the embedded synthetic 10 m wind, an aircraft-debris leeway (jibing) and K = 10 m^2/s.
 """
 
 import argparse
@@ -64,23 +63,14 @@ def numpy_rk4_lonlat(flow, lon, lat, t0, t1, dt):
     return lon, lat
 
 
-def _wind_for(flow, s, t_end, plane):
-    """The scenario's wind if it has one (the embedded synthetic wind), else a steady 8 m/s south-easterly."""
-    from tisearch.ocean.flow import FlowField
+def _wind_for(flow, currents, t_end, plane):
+    """The embedded synthetic 10 m wind over the currents' box, as the leeway variant of area A reads it."""
+    from tisearch.config import scenario as scn
+    from tisearch.config.assemble import scenario_wind
 
-    try:
-        from tisearch.config.assemble import wind_field_for
-
-        w = wind_field_for(s, plane, flow, np.datetime64(s.splash.time, "ns"), t_end)
-        if w is not None:
-            return w, "synthetic 10 m wind"
-    except ImportError:
-        pass
-    nd = flow.nodes
-    u = np.full((nd.nb, nd.na), -5.0)
-    v = np.full((nd.nb, nd.na), 6.0)
-    w = FlowField(flow.grid, [0.0], lambda k: (u, v), flow.land, dtype=flow.dtype, nodes=nd, node_land=flow.node_land)
-    return w, "steady uniform 7.8 m/s wind"
+    s = scn.load_scenario("mh370-area-a-leeway")
+    wind, _, _ = scenario_wind(s, plane, flow, currents, np.datetime64(s.splash.time, "ns"), t_end)
+    return wind, "the synthetic 10 m wind (hourly steps split at its 3-hourly times)"
 
 
 def main():
@@ -107,7 +97,7 @@ def main():
     nd = flow.nodes
     print(f"machine: {info.arch} backend, {info.precision}; currents on their own grid {nd.na}x{nd.nb} "
           f"(lon x lat); {args.hours:g} h at dt = 1 h; {currents.describe()}")
-    wind, wlabel = (None, "") if args.no_wind else _wind_for(flow, s, t_end, plane)
+    wind, wlabel = (None, "") if args.no_wind else _wind_for(flow, currents, t_end, plane)
     print(f"{'tracers':>9s} {'taichi Mps/s':>13s} {'numpy Mps/s':>12s} {'ratio':>6s} {'max |dx| m':>10s}")
     for n in (int(v) for v in args.tracers.split(",")):
         xy = uniform_in_polygon(area, n, np.random.default_rng(0))
