@@ -74,7 +74,7 @@ def bench_grid(n, args, R, A, M, rng):
         "mismatch": timeit(lambda: ks.mdsmc_mismatch(lnp, mask, alpha, cov, s), args.repeats),
         "dct": timeit(lambda: pot(s), args.repeats),
         "agents": timeit(lambda: ks.steer_agents(u, land, px, py, hx, hy, speed, active, ax, ay, 10.0,
-                                                 *g.params()), args.repeats),
+                                                 *g.params(), 1), args.repeats),
         "detect": timeit(lambda: ks.detect(tx, ty, tx, ty, ax, ay, px, py, active, expo, thr, det, 0.0, 10.0,
                                            1500.0, 2.0), args.repeats),
     }

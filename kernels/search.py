@@ -199,8 +199,13 @@ def steer_agents(
     dx: float,
     nx: ti.i32,
     ny: ti.i32,
+    f: ti.template(),
 ):
     """First-order motion along grad u at constant speed (mDSMC/DSMC agents).
+
+    ``u`` lives on the search grid coarsened ``f`` times (cells f dx wide from the same corner,
+    ceil(nx / f) x ceil(ny / f) of them; f = 1: the search grid itself); walls and land are the
+    search grid's.
 
     The heading is grad u / |grad u|; where the gradient vanishes (|grad u| is zero or not
     finite) the agent keeps its previous heading. A step that would leave the domain is
@@ -214,7 +219,12 @@ def steer_agents(
         ax[r, a] = x
         ay[r, a] = y
         if active[r, a] != 0:
-            gx, gy = grad_bilinear(u, r, x, y, x0, y0, dx, nx, ny)
+            gx, gy = 0.0, 0.0
+            # f is a compile-time constant: f = 1 compiles to the search-grid arithmetic, bit for bit
+            if ti.static(f == 1):
+                gx, gy = grad_bilinear(u, r, x, y, x0, y0, dx, nx, ny)
+            else:
+                gx, gy = grad_bilinear(u, r, x, y, x0, y0, dx * f, (nx + f - 1) // f, (ny + f - 1) // f)
             g = ti.sqrt(gx * gx + gy * gy)
             vx = hx[r, a]
             vy = hy[r, a]
@@ -254,6 +264,27 @@ def steer_agents(
             hy[r, a] = vy
             px[r, a] = xn
             py[r, a] = yn
+
+
+@ti.kernel
+def coarsen_mean(src: ti.types.ndarray(ndim=3), dst: ti.types.ndarray(ndim=3), f: ti.i32):
+    """dst[r, j, i] = the mean of src over the f x f block of cells (j f .. j f + f - 1, i f .. i f + f - 1).
+
+    Cells of a block that fall beyond src's edge count as zero (the mismatch is zero outside the
+    domain), so dst has ceil(ny / f) x ceil(nx / f) cells. With orthonormal DCTs on both grids the
+    cosine coefficients of dst are those of src's lowest modes (up to the block average's own
+    low-pass factor), so the potential solved on dst is the band-limited potential of src.
+    """
+    ny = src.shape[1]
+    nx = src.shape[2]
+    for r, j, i in ti.ndrange(dst.shape[0], dst.shape[1], dst.shape[2]):
+        acc = 0.0
+        for b, a in ti.ndrange(f, f):
+            y = j * f + b
+            x = i * f + a
+            if y < ny and x < nx:
+                acc += src[r, y, x]
+        dst[r, j, i] = acc / (f * f)
 
 
 # ----------------------------------------------------------------------------- detection

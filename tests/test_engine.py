@@ -190,3 +190,23 @@ def test_device_array_layout_gives_the_same_numbers():
     for name in ("mdsmc", "dsmc", "lawnmower-matched"):
         assert np.array_equal(a["det_abs"][name], b["det_abs"][name], equal_nan=True)
         assert np.array_equal(a["tracks"][name], b["tracks"][name], equal_nan=True)
+
+
+def test_band_limited_potential_still_steers_and_f1_is_the_full_one():
+    """The potential solved on a grid 2x coarser (its low modes) still steers mDSMC onto the density (on a
+    still Gaussian, coarse cells of 3.1 km, about the footprint scale sigma); f = 1 is the full potential bit
+    for bit. Measured here: 0.593 against 0.626 (2 realizations), so the band limit is a speed lever with a
+    cost, off by default."""
+    import dataclasses
+
+    from tisearch.config.idealized import MDSMC, static_setup, success
+    from tisearch.search.engine import Simulation
+
+    def run(cells):
+        st = static_setup(strategies=("mdsmc",), realizations=2, grid_cells=256,
+                          mdsmc=dataclasses.replace(MDSMC, potential_cells=cells))
+        return success(Simulation(st).run())["mdsmc"]
+
+    full, same, half = run(0), run(256), run(128)
+    np.testing.assert_array_equal(same, full)
+    assert half.mean() > 0.9 * full.mean(), (half, full)

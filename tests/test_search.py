@@ -268,7 +268,7 @@ def _steer(u, px, py, hx, hy, grid, land=None, dt=10.0, speed=V):
     land = np.zeros((grid.ny, grid.nx), np.uint8) if land is None else land
     ax, ay = np.zeros_like(px), np.zeros_like(py)
     ks.steer_agents(u, land, px, py, hx, hy, np.full((R, A), speed), np.ones((R, A), np.int32), ax, ay, dt,
-                    *grid.params())
+                    *grid.params(), 1)
     return ax, ay
 
 
@@ -313,3 +313,48 @@ def test_agents_do_not_enter_land():
     for _ in range(5):
         _steer(u, px, py, hx, hy, g, land=land)
         assert px[0, 0] < 20e3
+
+
+# ----------------------------------------------------------------------------- band-limited potential
+
+
+def test_coarsen_mean_is_the_block_mean_with_zero_beyond_the_edge():
+    from tisearch.kernels import search as ks
+
+    rng = np.random.default_rng(5)
+    src = rng.standard_normal((2, 13, 10)).astype(np.float32)
+    f = 4
+    dst = np.zeros((2, 4, 3), np.float32)
+    ks.coarsen_mean(src, dst, f)
+    pad = np.zeros((2, 16, 12), np.float32)
+    pad[:, :13, :10] = src
+    np.testing.assert_allclose(dst, pad.reshape(2, 4, 4, 3, 4).mean(axis=(2, 4)), rtol=1e-6, atol=1e-6)
+
+
+@pytest.mark.parametrize("length_m", [0.0, 2000.0])
+def test_potential_on_a_coarser_grid_is_the_block_mean_of_the_fine_one_for_band_limited_s(length_m):
+    """Block-averaging maps each low cosine mode of the fine grid onto the same mode of the coarse grid
+    (times a factor), so for s with modes below the coarse grid's Nyquist the potential solved on the
+    coarse grid equals the fine potential block-averaged, to rounding."""
+    from tisearch.kernels import search as ks
+    from tisearch.search.potential import sobolev_potential, sobolev_weights
+
+    ny, nx, f, L = 64, 96, 4, 300e3
+    y = (np.arange(ny) + 0.5)[:, None]
+    x = (np.arange(nx) + 0.5)[None, :]
+    s = (1.0 + 0.7 * np.cos(np.pi * 3 * x / nx) * np.cos(np.pi * 2 * y / ny)
+         + 0.4 * np.cos(np.pi * 11 * x / nx) + 0.2 * np.cos(np.pi * 7 * y / ny))[None].astype(np.float64)
+    fine = sobolev_potential(s, sobolev_weights(ny, nx, L * nx / ny, L, -0.5, length_m))
+    sc = np.zeros((1, ny // f, nx // f))
+    ks.coarsen_mean(s, sc, f)
+    coarse = sobolev_potential(sc, sobolev_weights(ny // f, nx // f, L * nx / ny, L, -0.5, length_m))
+    want = fine.reshape(1, ny // f, f, nx // f, f).mean(axis=(2, 4))
+    np.testing.assert_allclose(coarse, want, rtol=1e-9, atol=1e-12)
+
+
+def test_potential_coarsening_factor():
+    from tisearch.ocean.plane import Grid
+    from tisearch.search.strategies.steered import potential_coarsening
+
+    g = Grid(0.0, 0.0, 1000.0, 512, 300)
+    assert [potential_coarsening(g, c) for c in (0, 512, 256, 128, 200, 1000)] == [1, 1, 2, 4, 3, 1]

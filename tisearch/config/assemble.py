@@ -172,7 +172,7 @@ def steering_settings(section) -> SteeringSettings:
     """The engine's steering settings from a scenario's [mdsmc] / [dsmc] section (a SteeringConfig)."""
     c = section
     return SteeringSettings(c.beta, c.wavenumber_length_m, c.sigma_m, c.coverage_units, c.koopman_window_s,
-                            c.potential_update_s)
+                            c.potential_update_s, c.potential_cells)
 
 
 def build_setup(scenario, delay_days: int = 0, strategies=None, realizations=None, progress=None,

@@ -289,6 +289,10 @@ class SteeringConfig(_Section):
         3600.0, _Float(), _positive, "s", "Delta t of the Koopman balance, eq. 8 (mdsmc only)"
     )
     potential_update_s: float = setting(20.0, _Float(), _positive, "s", "interval between updates of u")
+    potential_cells: int = setting(
+        0, _Int(), _non_negative, "-",
+        "cells along the long side of the grid the potential is solved on (0 = the search grid)"
+    )
 
     @classmethod
     def defaults(cls, section: str) -> SteeringConfig:

@@ -47,7 +47,8 @@ class SteeringSettings:
     beta: Sobolev index of Lambda_k = (1 + |k|^2)^beta (eq. 12); wavenumber_length_m: the length
     |k| is measured in (0: integer mode indices); sigma_m: RBF footprint scale (m); coverage_units:
     "calibrated" or "literal"; koopman_window_s: Delta t of eq. 8 (s); potential_update_s: interval
-    between potential updates (s).
+    between potential updates (s); potential_cells: cells along the long side of the grid the
+    potential is solved on, a whole fraction of the search grid (0: the search grid itself).
     """
 
     beta: float
@@ -56,6 +57,7 @@ class SteeringSettings:
     coverage_units: str
     koopman_window_s: float
     potential_update_s: float
+    potential_cells: int = 0
 
 
 @dataclass(frozen=True)

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from tisearch.ocean.plane import Grid
 from tisearch.search.coverage import Coverage
 from tisearch.search.drift import ADRIFT
 from tisearch.search.potential import SobolevPotential, sobolev_weights
@@ -30,11 +31,20 @@ class Steered(Strategy):
         rate = coverage_rate(st.coverage_units, s.radius_m, s.speed_ms, s.t_detect_s, st.sigma_m)
         self.coverage = Coverage(g, rate, s.speed_ms, st.sigma_m, ctx.n_realizations, ctx.capacity, lay)
         self.coverages = (self.coverage,)
-        weights = sobolev_weights(g.ny, g.nx, g.width, g.height, st.beta, st.wavenumber_length_m, dtype=lay.dtype)
+        # the potential may be solved on a coarser grid (its low modes: a band limit); the mismatch
+        # stays on the search grid, where the 3 km coverage footprints are resolved
+        self.coarsen = f = potential_coarsening(g, st.potential_cells)
+        if s.use_taichi_dct or lay.device:  # the Taichi DCT takes power-of-two grids: keep f one too
+            self.coarsen = f = 1 << int(round(np.log2(f)))
+        pg = Grid(g.x0, g.y0, g.dx * f, -(-g.nx // f), -(-g.ny // f))
+        weights = sobolev_weights(pg.ny, pg.nx, pg.width, pg.height, st.beta, st.wavenumber_length_m,
+                                  dtype=lay.dtype)
         self.potential = SobolevPotential(weights, use_taichi=s.use_taichi_dct or lay.device,
                                           batch=ctx.n_realizations)
         self.s_grid = lay.grid((ctx.n_realizations, g.ny, g.nx))  # the mismatch s (eq. 9 or 11)
-        self.u_grid = lay.grid((ctx.n_realizations, g.ny, g.nx))  # its potential u (eq. 12)
+        # s block-averaged onto the potential's grid (None: that grid is the search grid)
+        self.s_coarse = lay.grid((ctx.n_realizations, pg.ny, pg.nx)) if f > 1 else None
+        self.u_grid = lay.grid((ctx.n_realizations, pg.ny, pg.nx))  # its potential u (eq. 12)
         self.last_potential_s = -1e300
         from tisearch.kernels import search as ks  # Taichi: imported when a simulation is built
 
@@ -70,7 +80,7 @@ class Steered(Strategy):
             self.last_potential_s = now.t_s
         with timer("agents"):
             self._ks.steer_agents(self.u_grid, self.ctx.land, ag.px, ag.py, ag.hx, ag.hy, ag.speed, ag.active,
-                                  ag.ax, ag.ay, now.dt_s, *g.params())
+                                  ag.ax, ag.ay, now.dt_s, *g.params(), self.coarsen)
         with timer("splat"):
             self.coverage.deposit(ag, now.dt_s)
 
@@ -79,14 +89,29 @@ class Steered(Strategy):
         with self.ctx.timer("mismatch"):
             self.mismatch(density)
         with self.ctx.timer("dct"):
+            s = self.s_grid
+            if self.s_coarse is not None:
+                self._ks.coarsen_mean(self.s_grid, self.s_coarse, self.coarsen)
+                s = self.s_coarse
             if self.ctx.layout.device:
-                self.potential(self.s_grid, out=self.u_grid)  # device to device
+                self.potential(s, out=self.u_grid)  # device to device
             else:
-                self.u_grid = self.potential(self.s_grid)  # a fresh array: no copy into the old one
+                self.u_grid = self.potential(s)  # a fresh array: no copy into the old one
 
     def mismatch(self, density: Density) -> None:
         """Write the mismatch ``s_grid`` (R, ny, nx) of the current density and coverage."""
         raise NotImplementedError
+
+
+def potential_coarsening(grid: Grid, potential_cells: int) -> int:
+    """The whole factor f by which the potential's grid is coarser than the search grid.
+
+    ``potential_cells`` (cells along the long side, 0 = the search grid) is rounded to the nearest
+    whole fraction of the search grid's long side; f = 1 keeps the search grid.
+    """
+    if potential_cells <= 0:
+        return 1
+    return max(1, int(round(max(grid.nx, grid.ny) / potential_cells)))
 
 
 class MDSMC(Steered):
