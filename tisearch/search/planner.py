@@ -710,7 +710,7 @@ def _fit_rings(pf, xf, yf, flights, width: float, smooth_m: float, lo: float, hi
             lo, best = mid, (pieces, mid)
         else:
             hi = mid
-        if hi / lo < 1.005:
+        if hi / lo < 1.01:  # 1 % of the effort area: well inside the 2 % the transits vary by
             break
     return best
 
@@ -736,7 +736,7 @@ def _plan_rings(density, x, y, flights, width: float, smooth_m: float, select_m:
         pf = gaussian_filter(pf, select_m / abs(float(xf[1] - xf[0])), mode="constant")
     flights = np.asarray(flights, float)
     total = float(flights.sum())
-    whole = _fit_rings(pf, xf, yf, flights, width, smooth_m, 0.5 * total * width, 1.2 * total * width)
+    whole = _fit_rings(pf, xf, yf, flights, width, smooth_m, 0.7 * total * width, 1.1 * total * width)
     if whole is None or len(flights) < 2:
         return None if whole is None else whole[0]
     # the groups of the region the whole fleet sweeps
@@ -809,8 +809,9 @@ def plan_search(density, x, y, speeds_ms, durations_s, sweep_width_m: float, tur
         the mass within W/2 of the paths.
     methods : tuple of {"rings", "strips"}
         Track layouts tried; the one sweeping most mass is kept. "rings": closed tracks W apart
-        along the region's shape (`_rings`); "strips": straight parallel tracks per fragment with
-        Dubins reversals. Strips are also the fallback when no ring fits.
+        along the region's shape (`_rings`), the region chosen on p and on p smoothed at W;
+        "strips": straight parallel tracks per fragment with Dubins reversals. Strips are also the
+        fallback when no ring fits.
     samples : (xy (N, 2), weight (N,)), optional
         Tracers standing for the targets in the expected POS (`expected_pos`, `tracer_samples`).
 
@@ -876,9 +877,12 @@ def plan_search(density, x, y, speeds_ms, durations_s, sweep_width_m: float, tur
 
     candidates, main_angle = {}, float("nan")
     if "rings" in methods:
-        ringed = _plan_rings(density, x, y, flights * _FILL, width, max(radius, dx / 2), select_m=width)
-        if ringed is not None:
-            candidates["rings"] = ringed
+        # the region chosen on p as it is, and on p smoothed at one sweep width (`_plan_rings`): the
+        # second wins where p is nearly flat and noisy, the first where p has sharp structure
+        for key, select in (("rings", 0.0), ("rings-smoothed", width)):
+            ringed = _plan_rings(density, x, y, flights * _FILL, width, max(radius, dx / 2), select_m=select)
+            if ringed is not None:
+                candidates[key] = ringed
     if "strips" in methods or not candidates:
         st = strips()
         if st is not None:
