@@ -287,3 +287,13 @@ def test_results_store_what_the_report_needs(files):
         secs = (ds["window_end"].values - ds["day"].values) / np.timedelta64(1, "s")
     assert w == pytest.approx(sweep_width_detection(1500.0, SPEED_KMH / 3.6, 2.0))
     np.testing.assert_allclose(effort, w * aircraft * SPEED_KMH / 3.6 * secs)
+
+
+@pytest.mark.slow
+def test_every_strategy_has_its_aircraft_tracks(files):
+    """Each strategy's aircraft are stored at every track time in the windows (a recorder that let
+    only the first strategy record left the others with their window-end positions alone)."""
+    with xr.open_dataset(files["results"]) as ds:
+        flying = np.isfinite(ds["agent_x"].values).any(axis=(1, 3)).sum(axis=1)  # track times with a position
+        n = ds.sizes["track_time"]
+    assert (flying >= 0.5 * n).all(), (flying.tolist(), n)

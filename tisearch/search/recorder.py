@@ -70,7 +70,9 @@ class Recorder:
             self.polygons[key][day] = geom.wkt if geom is not None else ""
 
     def wants_track(self, t, w) -> bool:
-        return t - self._last_track >= TRACK_EVERY_S - 1e-6 or abs(t - w.end_s) < 1e-6
+        # every strategy asks at the same t: the first one's call must not stop the others'
+        due = t - self._last_track >= TRACK_EVERY_S - 1e-6 or abs(t - self._last_track) < 1e-6
+        return due or abs(t - w.end_s) < 1e-6
 
     def track(self, name, t, ag) -> None:
         if not self.track_t or abs(self.track_t[-1] - t) > 1e-6:
