@@ -11,9 +11,8 @@ currents only (no wind, no diffusion, no Stokes drift, no vertical motion) with 
 
 - OpenDrift: ``OceanDrift`` with ``drift:advection_scheme = 'runge-kutta4'`` and the generic CF
   NetCDF reader (variables found by their CF standard names). Elements move on the WGS84
-  ellipsoid (``pyproj.Geod.fwd``). Its RK4 samples the reader at t + dt/2 and t + dt, but the
-  reader blocks are interpolated in time for the *step's* time window only, so across a
-  reader time step the scheme is first order in time.
+  ellipsoid (``pyproj.Geod.fwd``). Its RK4 samples the reader at t + dt/2 and t + dt; it is
+  reported to be only first order in time across reader time steps (not examined here).
 - Parcels (v4): ``FieldSet.from_sgrid_conventions`` of ``convert.copernicusmarine_to_sgrid``,
   spherical mesh (radius 6 366 707 m, Parcels' default: 1 degree = 60 nautical miles),
   ``kernels.AdvectionRK4``, float64 particle positions. Particles whose interpolation gives NaN
