@@ -83,9 +83,15 @@ def files(tmp_path_factory) -> dict[str, Path]:
     (d / "pts.csv").write_text("lon,lat\n98.0,-30.6\n98.3,-30.9\n")
     drift_points(ocean, d / "pts.csv", "2014-03-08T00:00", "2014-03-09T00:00", d / "traj.nc", log=quiet)
     mixing_map(s, "2014-03-08T00:30", 1.0, d / "mix", points=40, log=quiet)
+    from tisearch.outputs.plan_export import write_probability
+
+    lon, lat = np.linspace(97.0, 99.0, 9), np.linspace(-31.5, -29.5, 7)
+    prior = np.exp(-((lon[None] - 98.0) ** 2 + (lat[:, None] + 30.5) ** 2)) * 1e-10
+    write_probability(d / "probability.nc", lon, lat, prior, 0.5 * prior, "2014-03-10T14:00")
     return {"results": d / "run" / "results.nc", "targets": d / "run" / "targets.nc",
             "aircraft": d / "run" / "aircraft.nc", "density": d / "drift" / "density.nc",
-            "trajectory": d / "traj.nc", "mixing": d / "mix" / "mixing.nc", "ocean": ocean}
+            "trajectory": d / "traj.nc", "mixing": d / "mix" / "mixing.nc", "ocean": ocean,
+            "probability": d / "probability.nc"}
 
 
 # --- the checkers ------------------------------------------------------------------------------
@@ -124,7 +130,7 @@ def cfchecks(path: Path, tmp_path: Path) -> str:
     return proc.stdout + proc.stderr
 
 
-KINDS = ["results", "targets", "aircraft", "density", "trajectory", "mixing", "ocean"]
+KINDS = ["results", "targets", "aircraft", "density", "trajectory", "mixing", "ocean", "probability"]
 
 
 @pytest.mark.slow

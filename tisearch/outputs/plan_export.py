@@ -120,8 +120,9 @@ def write_probability(path, lon, lat, prior, posterior, time, attrs: dict | None
                 "lat": ("lat", np.asarray(lat, float), {"standard_name": "latitude", "units": "degrees_north"}),
                 "time": ((), np.datetime64(time, "s"), {"standard_name": "time"})},
         attrs={"Conventions": "CF-1.8", "title": "tisearch plan: target probability", **(attrs or {})})
-    with atomic_output(path, ".nc") as tmp:
-        ds.to_netcdf(tmp)
+    from tisearch.outputs.cf import write_netcdf  # the one CF writer (char strings, time encoding, history)
+
+    write_netcdf(ds, path, history="tisearch plan")
 
 
 def write_map(path, lon, lat, prior, aircraft: list[dict], bases=(), colours=None, title: str = "") -> None:
