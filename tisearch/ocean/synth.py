@@ -582,8 +582,13 @@ def default_path() -> pathlib.Path:
     pathlib.Path
         ``$TISEARCH_CACHE`` (or ``~/.cache/tisearch``) / ``synthetic_hycom_v<format>_seed<seed>.nc``.
     """
-    root = os.environ.get("TISEARCH_CACHE") or os.path.join(os.path.expanduser("~"), ".cache", "tisearch")
-    return pathlib.Path(root) / f"synthetic_hycom_v{FORMAT_VERSION}_seed{DEFAULT_SEED}.nc"
+    return cache_dir() / f"synthetic_hycom_v{FORMAT_VERSION}_seed{DEFAULT_SEED}.nc"
+
+
+def cache_dir() -> pathlib.Path:
+    """Where the embedded ocean and wind are cached: ``$TISEARCH_CACHE`` or ``~/.cache/tisearch``."""
+    return pathlib.Path(os.environ.get("TISEARCH_CACHE") or os.path.join(os.path.expanduser("~"), ".cache",
+                                                                           "tisearch"))
 
 
 def _is_complete(path: pathlib.Path) -> bool:

@@ -163,8 +163,9 @@ def synthesize(path, box=DEFAULT_BOX, start="2014-03-08T00:00", end="2014-04-30T
 
 
 def default_path() -> pathlib.Path:
-    root = os.environ.get("TISEARCH_CACHE") or os.path.join(os.path.expanduser("~"), ".cache", "tisearch")
-    return pathlib.Path(root) / f"synthetic_era5_wind_v{FORMAT_VERSION}_seed{DEFAULT_SEED}.nc"
+    from tisearch.ocean.synth import cache_dir  # the one cache location of the embedded data
+
+    return cache_dir() / f"synthetic_era5_wind_v{FORMAT_VERSION}_seed{DEFAULT_SEED}.nc"
 
 
 def _is_complete(path: pathlib.Path) -> bool:
