@@ -227,8 +227,11 @@ def _jet_speed(t: float, seed: int) -> float:
     return JET_SPEED * (1.0 + 0.12 * math.sin(2.0 * np.pi * t / (45.0 * DAY_S) + mod_phase))
 
 
-def _jet(lon_deg, lat_deg, t: float, seed: int):
-    """Jet (rotational) and its convergence (divergent) velocities, broadcast over lon/lat."""
+def _jet(lon_deg, lat_deg, t: float, seed: int, convergence: float = 1.0):
+    """Jet (rotational) and its convergence (divergent) velocities, broadcast over lon/lat.
+
+    ``convergence`` (1) scales the divergent part (see :func:`components`).
+    """
     lat_c, slope = _jet_axis(lon_deg, t, seed)
     lat = np.radians(lat_deg)
     eta = EARTH_RADIUS_M * (lat - lat_c)  # m north of the axis
@@ -239,7 +242,7 @@ def _jet(lon_deg, lat_deg, t: float, seed: int):
     u_rot = U * g
     v_rot = U * g * slope / cos
     # phi = eps U W g: a ridge on the axis, so grad(phi) points toward it (a convergence zone).
-    dphi = -JET_CONVERGENCE_EPS * U * (eta / JET_WIDTH_M) * g  # d(phi)/d(eta)
+    dphi = -(convergence * JET_CONVERGENCE_EPS) * U * (eta / JET_WIDTH_M) * g  # d(phi)/d(eta)
     u_div = -dphi * slope / cos
     v_div = dphi
     return u_rot, v_rot, u_div, v_div
@@ -255,14 +258,16 @@ def _background(lat_deg):
     return u, v
 
 
-def _fronts(psi_e, u_e, v_e):
+def _fronts(psi_e, u_e, v_e, convergence: float = 1.0):
     """grad(phi) for phi = -eps delta log cosh(psi_e / delta): -eps tanh(psi_e/delta) grad(psi_e).
 
     grad(psi_e) = (v_e, -u_e). Tracers converge onto psi_e = 0, the lines between eddies of
-    opposite sign.
+    opposite sign. ``eps`` is ``convergence * FRONT_EPS`` (1 x 0.12 is exactly FRONT_EPS, so
+    the default field is bit for bit the one before the factor existed).
     """
+    eps = convergence * FRONT_EPS
     th = np.tanh(psi_e / FRONT_DELTA)
-    return -FRONT_EPS * th * v_e, FRONT_EPS * th * u_e
+    return -eps * th * v_e, eps * th * u_e
 
 
 def _eddy_points(lon_deg, lat_deg, t: float, seed: int, chunk: int = 4096):
@@ -313,7 +318,7 @@ def _check_time(t_s) -> float:
     return float(t)
 
 
-def components(lon, lat, t_s, seed: int = DEFAULT_SEED) -> dict:
+def components(lon, lat, t_s, seed: int = DEFAULT_SEED, convergence: float = 1.0) -> dict:
     """Each part of the synthetic flow at points, so the rotational and divergent parts can be checked.
 
     Parameters
@@ -324,6 +329,10 @@ def components(lon, lat, t_s, seed: int = DEFAULT_SEED) -> dict:
         Time, s since 2014-03-08T00:00Z.
     seed : int
         Seed of the synthetic ocean.
+    convergence : float
+        Strength of the divergent part (dimensionless factor, >= 0): the fronts' and the jet
+        ridge's grad(phi) are multiplied by it. 1 is the default ocean, 0 a purely rotational
+        (non-divergent) flow, 2 twice today's convergence.
 
     Returns
     -------
@@ -340,9 +349,9 @@ def components(lon, lat, t_s, seed: int = DEFAULT_SEED) -> dict:
     if la.size and (not np.all(np.isfinite(lo)) or np.abs(la).max() >= 89.0):
         raise InputError("synthetic ocean", "lat/lon", "finite positions with |lat| < 89 degrees")
     psi, ue, ve = _eddy_points(lo, la, t, seed) if la.size else (np.zeros(0),) * 3
-    ujr, vjr, ujd, vjd = _jet(lo, la, t, seed)
+    ujr, vjr, ujd, vjd = _jet(lo, la, t, seed, convergence)
     ub, vb = _background(la)
-    uf, vf = _fronts(psi, ue, ve)
+    uf, vf = _fronts(psi, ue, ve, convergence)
     out = {
         "eddies": (ue, ve), "jet": (ujr, vjr), "background": (ub, vb),
         "fronts": (uf, vf), "jet_convergence": (ujd, vjd), "psi_eddies": psi,
@@ -351,7 +360,7 @@ def components(lon, lat, t_s, seed: int = DEFAULT_SEED) -> dict:
             for k, val in out.items()}
 
 
-def velocity(lon, lat, t_s, seed: int = DEFAULT_SEED) -> tuple[np.ndarray, np.ndarray]:
+def velocity(lon, lat, t_s, seed: int = DEFAULT_SEED, convergence: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
     """Analytic surface velocity of the synthetic ocean.
 
     Parameters
@@ -362,24 +371,26 @@ def velocity(lon, lat, t_s, seed: int = DEFAULT_SEED) -> tuple[np.ndarray, np.nd
         Time, s since 2014-03-08T00:00Z.
     seed : int
         Seed of the synthetic ocean; the same seed always gives the same field.
+    convergence : float
+        Strength of the divergent part, 1 = the default ocean (see :func:`components`).
 
     Returns
     -------
     u, v : numpy.ndarray
         Eastward and northward velocity, m/s, in the broadcast shape of ``lon`` and ``lat``.
     """
-    c = components(lon, lat, t_s, seed)
+    c = components(lon, lat, t_s, seed, convergence)
     u = sum(c[k][0] for k in ("eddies", "jet", "background", "fronts", "jet_convergence"))
     v = sum(c[k][1] for k in ("eddies", "jet", "background", "fronts", "jet_convergence"))
     return np.asarray(u), np.asarray(v)
 
 
-def _grid_velocity(lon1d, lat1d, t: float, seed: int):
+def _grid_velocity(lon1d, lat1d, t: float, seed: int, convergence: float = 1.0):
     """velocity() on a lat x lon grid by the separable (matrix-product) path; same numbers."""
     psi, ue, ve = _eddy_grid(lon1d, lat1d, t, seed)
-    ujr, vjr, ujd, vjd = _jet(lon1d[None, :], lat1d[:, None], t, seed)
+    ujr, vjr, ujd, vjd = _jet(lon1d[None, :], lat1d[:, None], t, seed, convergence)
     ub, vb = _background(lat1d[:, None])
-    uf, vf = _fronts(psi, ue, ve)
+    uf, vf = _fronts(psi, ue, ve, convergence)
     return ue + ujr + ujd + ub + uf, ve + vjr + vjd + vb + vf
 
 
@@ -429,6 +440,7 @@ def synthesize(
     res_deg: float = 1 / 12,
     seed: int = DEFAULT_SEED,
     progress=None,
+    convergence: float = 1.0,
 ) -> pathlib.Path:
     """Write the synthetic ocean as a NetCDF file in HYCOM's layout.
 
@@ -452,6 +464,8 @@ def synthesize(
         Seed of the synthetic ocean.
     progress : callable, optional
         Called as ``progress(done, total)`` (time steps) after each step is written.
+    convergence : float
+        Strength of the divergent part (>= 0; 1 = the default ocean, see :func:`components`).
 
     Returns
     -------
@@ -469,6 +483,7 @@ def synthesize(
         raise InputError("synthesize", "res_deg", "a grid spacing in (0, 1] degrees", res_deg)
     if t1 < t0:
         raise InputError("synthesize", "end", f"a time not before start {t0}", end)
+    convergence = _check_convergence(convergence)
     span_s = float((t1 - t0) / np.timedelta64(1, "s"))
     n_t = int(math.floor(span_s / (step_h * 3600.0) + 1e-9)) + 1
     t_s = float((t0 - EPOCH) / np.timedelta64(1, "s")) + np.arange(n_t) * step_h * 3600.0
@@ -485,10 +500,10 @@ def synthesize(
     with atomic_output(path, ".part") as tmp:
         with netCDF4.Dataset(tmp, "w", format="NETCDF4") as nc:
             _write_header(nc, lon, lat, hours, n_t, box=(lon0, lon1, lat0, lat1), seed=seed,
-                          step_h=step_h, res_deg=res_deg)
+                          step_h=step_h, res_deg=res_deg, convergence=convergence)
             vu, vv = nc["water_u"], nc["water_v"]
             for k in range(n_t):
-                u, v = _grid_velocity(lon, lat, float(t_s[k]), seed)
+                u, v = _grid_velocity(lon, lat, float(t_s[k]), seed, convergence)
                 vu[k, 0] = _pack(u)
                 vv[k, 0] = _pack(v)
                 if progress is not None:
@@ -502,7 +517,7 @@ def _pack(x: np.ndarray) -> np.ndarray:
     return q.astype(np.int16)
 
 
-def _write_header(nc, lon, lat, hours, n_t, *, box, seed, step_h, res_deg) -> None:
+def _write_header(nc, lon, lat, hours, n_t, *, box, seed, step_h, res_deg, convergence=1.0) -> None:
     nc.createDimension("time", n_t)
     nc.createDimension("depth", 1)
     nc.createDimension("lat", lat.size)
@@ -541,7 +556,7 @@ def _write_header(nc, lon, lat, hours, n_t, *, box, seed, step_h, res_deg) -> No
         "synthetic": "yes",
         "tisearch_synthetic_format": np.int32(FORMAT_VERSION),
         "seed": np.int64(seed),
-        "fingerprint": _fingerprint(seed),
+        "fingerprint": _fingerprint(seed, convergence),
         "box": np.array(box, dtype="f8"),
         "step_hours": float(step_h),
         "resolution_degrees": float(res_deg),
@@ -555,14 +570,29 @@ def _write_header(nc, lon, lat, hours, n_t, *, box, seed, step_h, res_deg) -> No
         ),
         "history": "written by tisearch.ocean.synth.synthesize",
     })
+    if convergence != 1.0:  # only then: the default file stays byte for byte what it was
+        nc.setncatts({"convergence_factor": float(convergence),
+                      "comment": f"divergent part (fronts and jet ridge) multiplied by {convergence:g}"})
 
 
 # ----------------------------------------------------------------------------- cache
 
 
-def _fingerprint(seed: int = DEFAULT_SEED) -> str:
+def _check_convergence(convergence) -> float:
+    c = float(convergence) if isinstance(convergence, (int, float, np.floating, np.integer)) else math.nan
+    if not (math.isfinite(c) and c >= 0.0):
+        raise InputError("synthetic ocean", "convergence", "a finite factor >= 0 (1 = the default ocean)",
+                         convergence)
+    return c
+
+
+def _fingerprint(seed: int = DEFAULT_SEED, convergence: float = 1.0) -> str:
     """Short hash of the parameters that shape the flow, so a cache written by other settings is
-    regenerated instead of reused (bump FORMAT_VERSION when a formula changes)."""
+    regenerated instead of reused (bump FORMAT_VERSION when a formula changes).
+
+    The convergence factor enters only when it is not 1, so the default ocean's fingerprint is
+    the one it had before the factor existed.
+    """
     import hashlib
 
     params = (
@@ -571,18 +601,25 @@ def _fingerprint(seed: int = DEFAULT_SEED) -> str:
         MERIDIONAL_DRIFT, EDDY_REACH, JET_LAT_DEG, JET_SPEED, JET_WIDTH_M, JET_MODES, FRONT_EPS,
         FRONT_DELTA, JET_CONVERGENCE_EPS, BACKGROUND_U, BACKGROUND_V, BACKGROUND_LAT_DEG,
     )
+    if float(convergence) != 1.0:
+        params = params + (("convergence", float(convergence)),)
     return hashlib.sha256(repr(params).encode()).hexdigest()[:16]
 
 
-def default_path() -> pathlib.Path:
-    """The cache file of the default synthetic ocean.
+def default_path(convergence: float = 1.0) -> pathlib.Path:
+    """The cache file of the default synthetic ocean (or of one with another convergence factor).
 
     Returns
     -------
     pathlib.Path
-        ``$TISEARCH_CACHE`` (or ``~/.cache/tisearch``) / ``synthetic_hycom_v<format>_seed<seed>.nc``.
+        ``$TISEARCH_CACHE`` (or ``~/.cache/tisearch``) / ``synthetic_hycom_v<format>_seed<seed>.nc``;
+        for a convergence factor c other than 1, ``..._seed<seed>_conv<c>_<fingerprint>.nc``.
     """
-    return cache_dir() / f"synthetic_hycom_v{FORMAT_VERSION}_seed{DEFAULT_SEED}.nc"
+    c = _check_convergence(convergence)
+    if c == 1.0:
+        return cache_dir() / f"synthetic_hycom_v{FORMAT_VERSION}_seed{DEFAULT_SEED}.nc"
+    name = f"synthetic_hycom_v{FORMAT_VERSION}_seed{DEFAULT_SEED}_conv{c:g}_{_fingerprint(convergence=c)}.nc"
+    return cache_dir() / name
 
 
 def cache_dir() -> pathlib.Path:
@@ -591,7 +628,7 @@ def cache_dir() -> pathlib.Path:
                                                                            "tisearch"))
 
 
-def _is_complete(path: pathlib.Path) -> bool:
+def _is_complete(path: pathlib.Path, convergence: float = 1.0) -> bool:
     if not path.is_file():
         return False
     try:
@@ -599,13 +636,13 @@ def _is_complete(path: pathlib.Path) -> bool:
 
         with netCDF4.Dataset(path) as nc:
             return (int(getattr(nc, "tisearch_synthetic_format", -1)) == FORMAT_VERSION
-                    and getattr(nc, "fingerprint", "") == _fingerprint())
+                    and getattr(nc, "fingerprint", "") == _fingerprint(convergence=convergence))
     except OSError:
         return False
 
 
-def ensure_default(progress=None) -> pathlib.Path:
-    """The default synthetic ocean file, generated on first use and reused after.
+def ensure_default(progress=None, convergence: float = 1.0) -> pathlib.Path:
+    """The default synthetic ocean file (or one of another convergence), generated on first use and reused after.
 
     A file whose format version or parameter fingerprint differs from this code's is regenerated.
 
@@ -617,14 +654,16 @@ def ensure_default(progress=None) -> pathlib.Path:
     ----------
     progress : callable, optional
         Passed to :func:`synthesize` when the file has to be generated.
+    convergence : float
+        Strength of the divergent part (1 = the default ocean; see :func:`components`).
 
     Returns
     -------
     pathlib.Path
         The cache file, as :func:`default_path` names it.
     """
-    path = default_path()
-    if _is_complete(path):
+    path = default_path(convergence)
+    if _is_complete(path, convergence):
         return path
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -638,8 +677,8 @@ def ensure_default(progress=None) -> pathlib.Path:
             fcntl.flock(lock.fileno(), fcntl.LOCK_EX)
         except ImportError:
             pass
-        if not _is_complete(path):
-            synthesize(path, progress=progress)
+        if not _is_complete(path, convergence):
+            synthesize(path, progress=progress, convergence=convergence)
     finally:
         lock.close()  # releases the flock
     return path
