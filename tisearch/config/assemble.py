@@ -33,7 +33,7 @@ def currents_source(scenario, progress=None):
     if src == "synthetic":
         from tisearch.ocean import synth
 
-        return str(synth.ensure_default(progress=progress))
+        return str(synth.ensure_default(progress=progress, convergence=scenario.currents.synthetic_convergence))
     return src
 
 

@@ -101,6 +101,10 @@ class CurrentsConfig(_Section):
     time_shift_days: float = setting(
         0.0, _Float(), None, "d", "days added to the currents' time axis (relabels another year's data)"
     )
+    synthetic_convergence: float = setting(
+        1.0, _Float(), _non_negative, "1",
+        "factor on the embedded ocean's divergent part (fronts, jet ridge): 0 none, 1 today's, 2 twice",
+    )
 
 
 def _leeway_classes() -> tuple[str, ...]:
@@ -471,6 +475,9 @@ def validate(s: Scenario) -> None:
             f"a first search window opening after splash.time {_iso_utc(sp.time)}",
             f"a first window at {_iso_utc(first_open)}",
         )
+    if s.currents.synthetic_convergence != 1.0 and s.currents.source != "synthetic":
+        raise InputError(file, "currents.synthetic_convergence", "1 unless currents.source is 'synthetic'",
+                         _fmt_got(s.currents.synthetic_convergence))
     tg = s.targets
     if tg.leeway_class is not None and tg.windage is not None:
         raise InputError(file, "targets.windage", "either targets.leeway_class or targets.windage, not both",
