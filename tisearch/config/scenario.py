@@ -342,6 +342,39 @@ class ReportedArea(_Section):
     source: str = setting(MISSING, _Str(), _non_empty, "-", "citation of the area (grade, or 'assumption')")
 
 
+def _longitude(v):
+    return None if -180.0 <= v <= 360.0 else "a longitude in [-180, 360] degrees east"
+
+
+def _latitude(v):
+    return None if -90.0 <= v <= 90.0 else "a latitude in [-90, 90] degrees north"
+
+
+@dataclass(frozen=True)
+class AircraftGroup(_Section):
+    """One group of like aircraft at one base (``[[aircraft]]``): the fleet as a coordinator knows it.
+
+    Without groups the paper's fleet flies: ``search.aircraft`` aircraft at ``search.speed_kmh`` on
+    station for the whole daily window. With groups, aircraft are numbered in the order the groups
+    are declared, each day's ``search.aircraft`` first ones fly, and each is on station from the
+    window's opening for its endurance less the out-and-back transit (:mod:`tisearch.config.fleet`),
+    or over the group's own window when it gives one.
+    """
+
+    SECTION: ClassVar[str] = "aircraft"
+    name: str = setting(MISSING, _Str(), _non_empty, "-", "the group (aircraft type, unit), e.g. 'P-8A'")
+    base_lon_deg: float = setting(MISSING, _Float(), _longitude, "deg E", "base (airfield) longitude")
+    base_lat_deg: float = setting(MISSING, _Float(), _latitude, "deg N", "base (airfield) latitude")
+    cruise_speed_kmh: float = setting(MISSING, _Float(), _positive, "km/h", "transit speed, base to search area")
+    search_speed_kmh: float = setting(MISSING, _Float(), _positive, "km/h", "speed on station (searching)")
+    endurance_h: float = setting(MISSING, _Float(), _positive, "h", "flight time, take-off to landing")
+    count: int = setting(1, _Int(), _int_at_least(1), "aircraft", "aircraft in the group")
+    window_start_utc: str | None = setting(
+        None, _HHMM(), None, "HH:MM UTC", "on station from (with window_end_utc; unset: from the transit)"
+    )
+    window_end_utc: str | None = setting(None, _HHMM(), None, "HH:MM UTC", "on station until, the same day")
+
+
 _SECTIONS: dict[str, type] = {
     "currents": CurrentsConfig,
     "wind": WindConfig,
@@ -357,7 +390,7 @@ _SECTIONS: dict[str, type] = {
     "lawnmower": LawnmowerConfig,
 }
 _REQUIRED_SECTIONS = ("splash", "search")
-_TOP_KEYS = ("name", "description") + tuple(_SECTIONS) + ("reported_areas",)
+_TOP_KEYS = ("name", "description") + tuple(_SECTIONS) + ("reported_areas", "aircraft")
 _TOP_DOCS = {
     "name": "scenario name (output names carry it)",
     "description": "one line about the scenario",
@@ -388,12 +421,34 @@ class Scenario:
     coverage: CoverageConfig
     lawnmower: LawnmowerConfig
     reported_areas: tuple[ReportedArea, ...]
+    aircraft: tuple[AircraftGroup, ...] = ()  # [[aircraft]]: bases and endurance; () the paper's fleet
 
     def __post_init__(self):
         object.__setattr__(self, "path", str(self.path))
         if isinstance(self.reported_areas, (list, tuple)):
             object.__setattr__(self, "reported_areas", tuple(self.reported_areas))
+        if isinstance(self.aircraft, (list, tuple)):
+            object.__setattr__(self, "aircraft", tuple(self.aircraft))
         validate(self)
+
+    def fleet(self) -> list:
+        """One :class:`tisearch.config.fleet.Sortie` per aircraft of ``[[aircraft]]`` (empty without)."""
+        from tisearch.config import fleet
+
+        return fleet.sorties(self.aircraft, self.splash.polygon, self.search.window_start_utc)
+
+    def windows(self, delay_days: int = 0) -> list[tuple[np.datetime64, np.datetime64, int]]:
+        """The daily search windows the engine runs (as ``search.windows``); with ``[[aircraft]]`` each
+        day's window holds every aircraft's time on station (:func:`tisearch.config.fleet.day_span`)."""
+        wins = self.search.windows(delay_days)
+        if not self.aircraft:
+            return wins
+        from tisearch.config import fleet
+
+        t0, t1 = fleet.day_span(self.fleet())
+        day = [np.datetime64(a, "D").astype("datetime64[ns]") for a, _, _ in wins]
+        return [(d + np.timedelta64(int(round(t0)), "s"), d + np.timedelta64(int(round(t1)), "s"), n)
+                for d, (_, _, n) in zip(day, wins, strict=True)]
 
     def all_polygons_lonlat(self) -> list[tuple[tuple[float, float], ...]]:
         """The splash polygon, then every reported area's polygon (for domain and currents boxes)."""
@@ -441,6 +496,10 @@ def validate(s: Scenario) -> None:
         if not isinstance(ra, ReportedArea):
             raise InputError(file, f"reported_areas[{i}]", "a ReportedArea", type(ra).__name__)
         _check_fields(ra, f"reported_areas[{i}]", file)
+    for i, g in enumerate(s.aircraft):
+        if not isinstance(g, AircraftGroup):
+            raise InputError(file, f"aircraft[{i}]", "an AircraftGroup", type(g).__name__)
+        _check_fields(g, f"aircraft[{i}]", file)
 
     se, sp = s.search, s.splash
     if se.aircraft_speeds_kmh and len(se.aircraft_speeds_kmh) < max(se.aircraft):
@@ -468,7 +527,9 @@ def validate(s: Scenario) -> None:
             file, "search.days", f"dates on or after the splash date {_iso_date(splash_day)}",
             _iso_date(se.days[0]),
         )
-    first_open = se.windows(min(se.delays_days))[0][0]
+    if s.aircraft:
+        _validate_fleet(s)
+    first_open = s.windows(min(se.delays_days))[0][0]
     if first_open < sp.time:
         raise InputError(
             file, "search.window_start_utc",
@@ -501,6 +562,32 @@ def validate(s: Scenario) -> None:
                     "a [[reported_areas]] entry for every search day when 'lawnmower-reported' is used",
                     f"none for {_iso_date(d)}",
                 )
+
+
+def _validate_fleet(s: Scenario) -> None:
+    from tisearch.config import fleet
+
+    file, se = s.path, s.search
+    if se.aircraft_speeds_kmh:
+        raise InputError(file, "search.aircraft_speeds_kmh", "no per-aircraft speeds when [[aircraft]] gives "
+                         "them (search_speed_kmh)", _fmt_got(se.aircraft_speeds_kmh))
+    sorties = fleet.check_fleet(s.aircraft, s.splash.polygon, se.window_start_utc, file)
+    if max(se.aircraft) > len(sorties):
+        raise InputError(file, "search.aircraft", f"at most the {len(sorties)} aircraft of the [[aircraft]] "
+                         "groups each day", _fmt_got(se.aircraft))
+    if s.currents.source == "synthetic":
+        from tisearch.ocean.synth import DEFAULT_BOX
+
+        lo0, lo1, la0, la1 = DEFAULT_BOX
+        for i, g in enumerate(s.aircraft):
+            if lo0 <= g.base_lon_deg % 360.0 <= lo1 and la0 <= g.base_lat_deg <= la1:
+                raise InputError(file, f"aircraft[{i}].base_lon_deg", "a base on land (an airfield): the "
+                                 f"embedded ocean is open water over lon {lo0:g}..{lo1:g}, lat {la0:g}..{la1:g}",
+                                 f"({g.base_lon_deg:g}, {g.base_lat_deg:g})")
+    t0, t1 = fleet.day_span(sorties)
+    if len(se.days) > 1 and t1 - t0 > min(np.diff(np.asarray(se.days, "datetime64[s]")).astype(float)):
+        raise InputError(file, "aircraft", "times on station that leave each day's window before the next "
+                         "search day's", f"{(t1 - t0) / 3600:.2f} h")
 
 
 # --------------------------------------------------------------------------------------------
@@ -603,7 +690,15 @@ def _build(raw: dict, file: str, base_dir: Path | None) -> Scenario:
         if isinstance(t, ReportedArea):
             t = {f.name: getattr(t, f.name) for f in _specs(ReportedArea)}
         reported.append(_section(ReportedArea, f"reported_areas[{i}]", t, file, base_dir))
-    return Scenario(path=file, reported_areas=tuple(reported), **top, **sections)
+    groups = raw.get("aircraft", [])
+    if not isinstance(groups, (list, tuple)):
+        raise InputError(file, "aircraft", "an array of tables [[aircraft]]", _fmt_got(groups))
+    fleet = []
+    for i, t in enumerate(groups):
+        if isinstance(t, AircraftGroup):
+            t = {f.name: getattr(t, f.name) for f in _specs(AircraftGroup) if getattr(t, f.name) is not None}
+        fleet.append(_section(AircraftGroup, f"aircraft[{i}]", t, file, base_dir))
+    return Scenario(path=file, reported_areas=tuple(reported), aircraft=tuple(fleet), **top, **sections)
 
 
 def _loads(data: bytes, file: str, base_dir: Path | None) -> Scenario:
@@ -677,6 +772,8 @@ def _to_raw(s: Scenario) -> dict:
         raw[name] = {f.name: getattr(sec, f.name) for f in _specs(sec) if getattr(sec, f.name) is not None}
     raw["splash"].pop("polygon_csv", None)  # the polygon itself is carried
     raw["reported_areas"] = [{f.name: getattr(r, f.name) for f in _specs(r)} for r in s.reported_areas]
+    raw["aircraft"] = [{f.name: getattr(g, f.name) for f in _specs(g) if getattr(g, f.name) is not None}
+                       for g in s.aircraft]
     return raw
 
 
@@ -701,7 +798,7 @@ def with_overrides(scenario: Scenario, **changes) -> Scenario:
         dotted = key.replace("__", ".")
         parts = dotted.split(".")
         if len(parts) == 1:
-            raw[dotted] = list(value) if dotted == "reported_areas" else value
+            raw[dotted] = list(value) if dotted in ("reported_areas", "aircraft") else value
         elif len(parts) == 2:
             sec, k = parts
             if sec not in _SECTIONS:
@@ -739,6 +836,10 @@ def to_toml(scenario: Scenario) -> str:
     for r in scenario.reported_areas:
         out += ["", "[[reported_areas]]"]
         out += [f"{f.name} = {f.metadata['kind'].toml(getattr(r, f.name))}" for f in _specs(r)]
+    for g in scenario.aircraft:
+        out += ["", "[[aircraft]]"]
+        out += [f"{f.name} = {f.metadata['kind'].toml(getattr(g, f.name))}" for f in _specs(g)
+                if getattr(g, f.name) is not None]
     return "\n".join(out) + "\n"
 
 
@@ -765,11 +866,12 @@ def show(scenario: Scenario) -> str:
             se = s.search
             lines.append(_show_line("speed_ms", f"{se.speed_ms:.3f}", "m/s", "(derived) aircraft speed"))
             for delay in se.delays_days:
-                w = se.windows(delay)
+                w = s.windows(delay)
+                span = float((w[0][1] - w[0][0]) / np.timedelta64(1, "s"))
                 lines.append(
                     _show_line(
                         f"windows +{delay} d", f"{_iso_utc(w[0][0])} .. {_iso_utc(w[-1][1])}", "UTC",
-                        f"(derived) {len(w)} windows of {se.window_s / 3600:.2f} h, "
+                        f"(derived) {len(w)} windows of {span / 3600:.2f} h, "
                         f"{sum(n for *_, n in w)} aircraft-windows",
                     )
                 )
@@ -781,4 +883,27 @@ def show(scenario: Scenario) -> str:
                 _show_line(f.name, f.metadata["kind"].text(getattr(r, f.name)), f.metadata["unit"],
                            f.metadata["doc"], indent="    ")
             )
+    lines += ["", f"[[aircraft]]  ({len(s.aircraft)} groups, {sum(g.count for g in s.aircraft)} aircraft)"
+              if s.aircraft else "[[aircraft]]  (none: the paper's fleet, on station for the whole window)"]
+    fleet = s.fleet()
+    first = 0
+    for i, g in enumerate(s.aircraft):
+        lines.append(f"  #{i}")
+        for f in _specs(g):
+            v = getattr(g, f.name)
+            text = "(none)" if v is None else f.metadata["kind"].text(v)
+            lines.append(_show_line(f.name, text, f.metadata["unit"], f.metadata["doc"], indent="    "))
+        so = fleet[first]
+        first += g.count
+        hm = "{:02d}:{:02d}".format
+        lines += [
+            _show_line("transit_km", f"{so.transit_m / 1e3:.1f}", "km", "(derived) great circle (WGS84), base to "
+                       f"the splash area's nearest point ({so.entry[0]:.2f}, {so.entry[1]:.2f})", indent="    "),
+            _show_line("transit_h", f"{so.transit_s / 3600:.2f}", "h", "(derived) one way, at cruise_speed_kmh",
+                       indent="    "),
+            _show_line("on_station_h", f"{so.on_station_s / 3600:.2f}", "h",
+                       "(derived) " + ("the group's window" if so.own_window else "endurance - 2 x transit")
+                       + f", {hm(*divmod(int(so.start_s // 60), 60))}..{hm(*divmod(int(so.end_s // 60), 60))} UTC",
+                       indent="    "),
+        ]
     return "\n".join(lines) + "\n"
