@@ -124,7 +124,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--currents")
     p.add_argument("--points")
     p.add_argument("--start")
-    p.add_argument("--dt", type=float, default=3600.0, help="step and output interval (s)")
+    p.add_argument("--dt", type=float, default=3600.0, help="integration step (s)")
+    p.add_argument("--output-every", type=float, default=3600.0,
+                   help="output interval of --points trajectories (s, a multiple of --dt; the end is always written)")
     p.add_argument("--method", choices=("euler", "rk4", "rk45"), default="rk4")
     p.add_argument("--wind", help="10 m wind NetCDF (ERA5 u10/v10 or CF) for --windage / --leeway-class")
     g = p.add_mutually_exclusive_group()
@@ -245,7 +247,8 @@ def cmd_drift(args):
         driftjob.drift_points(args.currents, args.points, _datetime(args.start, "--start"),
                               _datetime(args.until, "--until"), args.out, dt_s=args.dt, method=args.method, log=_log,
                               wind_path=args.wind, windage=args.windage, leeway_class=args.leeway_class,
-                              diffusivity_m2s=args.diffusivity, seed=args.seed)
+                              diffusivity_m2s=args.diffusivity, seed=args.seed,
+                              output_every_s=args.output_every)
         return 0
     if not args.scenario:
         raise InputError("command line", "drift", "a SCENARIO, or --currents/--points/--start")

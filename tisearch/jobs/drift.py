@@ -14,9 +14,8 @@ import xarray as xr
 from tisearch import __version__, backend
 from tisearch.errors import InputError
 from tisearch.ocean.flow import FlowField
-from tisearch.ocean.plane import Grid, Plane
+from tisearch.ocean.plane import EARTH_RADIUS_M, Grid, Plane
 from tisearch.search.drift import Drifter, Particles, density
-from tisearch.search.seeding import halton_in_polygon
 
 
 def _atomic_netcdf(ds: xr.Dataset, path: Path, history: str | None = None) -> Path:
@@ -37,6 +36,7 @@ def drift_scenario(scenario, until, out_dir, grid_cells: int = 400, log=print) -
     """
     from tisearch.config.assemble import prepare_drift, scenario_wind
     from tisearch.search.drift import leeway_streams
+    from tisearch.search.seeding import halton_in_polygon  # scipy.stats: seconds of import the points drift skips
 
     plane, flow, splash, currents, t_splash = prepare_drift(scenario, until)
     wind, leeway, jibe = scenario_wind(scenario, plane, flow, currents, t_splash, until)
@@ -116,15 +116,68 @@ def read_points(path) -> np.ndarray:
     return np.asarray(pts)
 
 
+def plane_to_lonlat(plane: Plane, x, y) -> tuple[np.ndarray, np.ndarray]:
+    """Plane metres -> (lon, lat) degrees: the closed-form inverse spherical LAEA, vectorised.
+
+    The formulas of the drift kernel's ``to_sphere`` (Snyder 1987 eq. 24-2, 25-1, 25-3 with
+    s = rho / 2R, so the centre needs no special case), in float64 numpy: the same numbers as
+    ``plane.inverse`` (pyproj) to ~1e-12 degree, several times faster, because the drift converts
+    every particle at every output time.
+
+    Parameters
+    ----------
+    plane : Plane
+        The search plane (its centre lon0, lat0; sphere of radius EARTH_RADIUS_M).
+    x, y : array_like
+        Positions on the plane (m).
+
+    Returns
+    -------
+    (ndarray, ndarray)
+        Longitude (degrees east, lon0 - 180 .. lon0 + 180) and latitude (degrees north), float64.
+    """
+    x = np.asarray(x, np.float64)
+    y = np.asarray(y, np.float64)
+    r = EARTH_RADIUS_M
+    phi0 = np.radians(plane.lat0)
+    sp0, cp0 = np.sin(phi0), np.cos(phi0)
+    s2 = (x * x + y * y) * (1.0 / (4.0 * r * r))
+    q = np.sqrt(np.maximum(1.0 - s2, 0.0)) * (1.0 / r)
+    cc = 1.0 - 2.0 * s2
+    yq = y * q
+    lat = np.degrees(np.arcsin(np.clip(cc * sp0 + yq * cp0, -1.0, 1.0)))
+    lon = plane.lon0 + np.degrees(np.arctan2(x * q, cp0 * cc - yq * sp0))
+    return lon, lat
+
+
+def output_times(total_s: float, every_s: float) -> np.ndarray:
+    """Output times (s from the start): 0, every, 2 every, ... and the end itself.
+
+    The end is always an output time (a drift whose length is not a multiple of the interval ends
+    with a shorter one), so a reader's last column is the position at ``--until``.
+    """
+    if total_s <= 0:
+        return np.zeros(1)
+    k = int(np.ceil(total_s / every_s - 1e-9))
+    return np.minimum(np.arange(k + 1) * float(every_s), float(total_s))
+
+
 def drift_points(currents_path, points_csv, start, until, out_path, dt_s: float = 3600.0,
                  method: str = "rk4", margin_deg: float = 5.0, log=print, wind_path=None, windage=None,
-                 leeway_class=None, diffusivity_m2s: float = 0.0, seed: int = 0) -> Path:
+                 leeway_class=None, diffusivity_m2s: float = 0.0, seed: int = 0,
+                 output_every_s: float = 3600.0) -> Path:
     """Drift lon/lat points from ``start`` to ``until``; write a CF trajectory NetCDF (OpenDrift's layout).
 
     Drift = current + leeway + diffusion: with ``wind_path`` (10 m wind, read on its own grid and
     times), each point drifts with a simple ``windage`` (fraction of the wind, downwind) or the
     coefficients it draws from ``leeway_class``; ``diffusivity_m2s`` (m^2/s) adds a random walk.
     ``seed`` makes the draws and the walk reproducible.
+
+    ``dt_s`` (s) is the integration step (0: nothing moves; rk45: its first step); positions are
+    written every ``output_every_s`` (s, a positive multiple of ``dt_s``, as OpenDrift's
+    ``time_step_output``) and at ``until``, streamed to the file as the drift goes
+    (:class:`tisearch.outputs.trajectories.TrajectoryStream`): memory does not grow with the drift's
+    length, and the file appears only when the drift is done.
     """
     from tisearch.config.assemble import drift_grid_for
     from tisearch.ocean.currents import open_currents, validate_currents
@@ -133,8 +186,12 @@ def drift_points(currents_path, points_csv, start, until, out_path, dt_s: float 
     t0, t1 = np.datetime64(start, "ns"), np.datetime64(until, "ns")
     if t1 < t0:
         raise InputError("--until", "until", f"a time not before --start {start}", got=str(until))
-    if dt_s < 0:
+    if not dt_s >= 0:
         raise InputError("--dt", "dt", "a step of 0 s or more", got=dt_s)
+    ratio = output_every_s / dt_s if dt_s > 0 else 1.0
+    if not (np.isfinite(output_every_s) and output_every_s > 0 and abs(ratio - round(ratio)) <= 1e-9 * ratio):
+        raise InputError("--output-every", "output-every", f"a positive multiple of --dt ({dt_s:g} s)",
+                         got=f"{output_every_s:g}")
     from tisearch.config.assemble import clipped_box, leeway_drawer, open_wind_for
 
     if not diffusivity_m2s >= 0:
@@ -164,41 +221,32 @@ def drift_points(currents_path, points_csv, start, until, out_path, dt_s: float 
         raise InputError(points_csv, f"point {bad + 1}", "points inside the currents' coverage",
                          got=f"{pts[bad, 0]:.3f},{pts[bad, 1]:.3f}")
     total = _seconds(t1, t0)
-    step_out = dt_s if dt_s > 0 else max(total, 1.0)
-    nout = int(np.ceil(total / step_out - 1e-9)) if total > 0 else 0
-    times = [0.0] + [min(total, (k + 1) * step_out) for k in range(nout)]
+    times = output_times(total, output_every_s)
     rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0x1EE3A7]))
     coef, sign = draw(x.size, rng) if draw is not None else (None, None)
     part = Particles(x, y, coef=coef, sign=sign, key=rng.integers(0, 2**32, x.size, dtype=np.uint32))
     dr = Drifter(flow, method, dt_s if dt_s > 0 else max(total, 1.0), wind=wind, diffusivity_m2s=diffusivity_m2s,
                  jibe_per_hour=jibe)
-    X = np.empty((part.n, len(times)))
-    Y = np.empty_like(X)
-    S = np.empty((part.n, len(times)), np.int8)
-    X[:, 0], Y[:, 0], S[:, 0] = part.x, part.y, part.state
-    if dt_s > 0:
-        for k in range(1, len(times)):
-            dr.advance(part, times[k - 1], times[k])
-            X[:, k], Y[:, k], S[:, k] = part.x, part.y, part.state
-    else:  # dt = 0: nothing moves
-        for k in range(1, len(times)):
-            X[:, k], Y[:, k], S[:, k] = X[:, 0], Y[:, 0], S[:, 0]
-    lon, lat = plane.inverse(X, Y)
-    lon = np.where(lon > 180, lon - 360, lon)
-    tt = t0 + (np.asarray(times) * 1e9).astype("int64").astype("timedelta64[ns]")
-    from tisearch.outputs.trajectories import trajectory_dataset
+    tt = t0 + (times * 1e9).astype("int64").astype("timedelta64[ns]")
+    from tisearch.outputs.trajectories import TrajectoryStream
 
-    ds = trajectory_dataset(
-        lon, lat, tt, "tisearch drift of points",
-        {"end_lon": (lon[:, -1].astype(np.float32), {"standard_name": "longitude", "long_name": "longitude at the end",
-                                                     "units": "degrees_east"}),
-         "end_lat": (lat[:, -1].astype(np.float32), {"standard_name": "latitude", "long_name": "latitude at the end",
-                                                     "units": "degrees_north"})},
-        {"currents": cur.describe(), "method": method, "dt_s": float(dt_s), "backend": info.label,
-         "precision": info.precision, "tisearch_version": __version__})
-    ds["status"] = (("trajectory", "time"), S, {"long_name": "particle status", "flag_meanings": "adrift beached "
-                                                "outside_currents", "flag_values": np.array([0, 1, 2], np.int8)})
-    out = _atomic_netcdf(ds, Path(out_path), history=f"tisearch drift --currents {currents_path} --points {points_csv} "
-                         f"--start {start} --until {until} --dt {dt_s:g} --method {method}")
-    log(f"drifted {part.n} points {start} -> {until}: {part.counts()}; wrote {out}")
-    return out
+    end = {"standard_name": "longitude", "long_name": "longitude at the end", "units": "degrees_east"}
+    ends = {"end_lon": end, "end_lat": {**end, "standard_name": "latitude", "long_name": "latitude at the end",
+                                        "units": "degrees_north"}}
+    attrs = {"currents": cur.describe(), "method": method, "dt_s": float(dt_s), "output_every_s": float(output_every_s),
+             "backend": info.label, "precision": info.precision, "tisearch_version": __version__}
+    history = (f"tisearch drift --currents {currents_path} --points {points_csv} --start {start} --until {until} "
+               f"--dt {dt_s:g} --output-every {output_every_s:g} --method {method}")
+    with TrajectoryStream(out_path, part.n, tt, "tisearch drift of points", attrs, history, ends) as out:
+        lon, lat = pts[:, 0], pts[:, 1]
+        out.write(lon, lat, part.state)
+        for k in range(1, times.size):
+            if dt_s > 0:  # dt = 0: nothing moves
+                dr.advance(part, times[k - 1], times[k])
+                lon, lat = plane_to_lonlat(plane, part.x, part.y)
+            out.write(lon, lat, part.state)
+        lon = np.where(lon > 180, lon - 360, lon)
+        out.set("end_lon", lon)
+        out.set("end_lat", lat)
+    log(f"drifted {part.n} points {start} -> {until}: {part.counts()}; wrote {out_path}")
+    return Path(out_path)

@@ -7,18 +7,22 @@ multidimensional array" representation of trajectories (CF-1.8 section 9.3.1).
 
 :func:`trajectory_dataset` builds one; :func:`run_trajectories` turns a results file's drifting
 targets and aircraft (plane metres) into two; :func:`write_run_trajectories` writes them beside
-results.nc as ``targets.nc`` and ``aircraft.nc``.
+results.nc as ``targets.nc`` and ``aircraft.nc``. :class:`TrajectoryStream` writes the same layout
+one output time at a time (``drift --points``), so a long drift never holds its whole trajectory.
 """
 
 from __future__ import annotations
 
+import sys
+from contextlib import ExitStack
 from pathlib import Path
 
 import numpy as np
 import xarray as xr
 from pyproj import Transformer
 
-from tisearch.outputs.cf import write_netcdf
+from tisearch.outputs.atomic import atomic_output
+from tisearch.outputs.cf import CONVENTIONS, history_line, write_netcdf
 
 
 def trajectory_dataset(lon, lat, time, title: str, per_trajectory: dict | None = None,
@@ -117,3 +121,153 @@ def write_run_trajectories(ds: xr.Dataset, out_dir) -> list[Path]:
     out = Path(out_dir)
     return [write_netcdf(t, out / f"{name}.nc", history=f"tisearch run {ds.attrs.get('scenario', '')}: {name}")
             for name, t in run_trajectories(ds).items()]
+
+
+STATUS_ATTRS = {"long_name": "particle status", "flag_meanings": "adrift beached outside_currents",
+                "flag_values": np.array([0, 1, 2], np.int8)}
+
+
+class TrajectoryStream:
+    """Write an OpenDrift-layout CF trajectory file (as :func:`trajectory_dataset`) column by column.
+
+    The file has ``lon``, ``lat`` (float32, degrees) and ``status`` (int8, :data:`STATUS_ATTRS`) on
+    ``(trajectory, time)``, preallocated to the known output times, chunked ``(trajectory block,
+    time block)`` and zlib-compressed (level 1 with byte shuffle: the low mantissa bytes of
+    positions are noise, and higher levels cost several times the time for a few per cent of size).
+    :meth:`write` buffers one time block of columns and writes it whole, so memory is about
+    ``3 * n * time_block`` values (flat in the drift's length) and each chunk is compressed once.
+    Attributes follow :mod:`tisearch.outputs.cf` (Conventions, history, time in ``seconds since``
+    the first time, ``standard_name = "time"``, ``axis = "T"``; no ``_FillValue`` on coordinates).
+
+    Use as a context manager: the file is written to a temporary file beside ``path`` and renamed
+    over it only when the block ends without an error and every time was written
+    (:func:`tisearch.outputs.atomic.atomic_output`); otherwise nothing is left.
+
+    Parameters
+    ----------
+    path : str or Path
+        The trajectory file.
+    n : int
+        Number of trajectories.
+    times : array of datetime64, shape (T,)
+        The output times (UTC), increasing.
+    title : str
+        The ``title`` attribute.
+    attrs : dict, optional
+        More global attributes.
+    history : str, optional
+        What made the file (a command line), for ``history``.
+    per_trajectory : dict, optional
+        Name to attrs of float32 variables along ``trajectory``, filled by :meth:`set` before the end.
+    time_block : int
+        Output times per chunk (and per buffered write).
+    trajectory_block : int
+        Trajectories per chunk.
+    """
+
+    def __init__(self, path, n: int, times, title: str, attrs: dict | None = None, history: str | None = None,
+                 per_trajectory: dict | None = None, time_block: int = 24, trajectory_block: int = 16384):
+        self.path = Path(path)
+        self.n = int(n)
+        self.times = np.asarray(times).astype("datetime64[ns]")
+        self.title, self.attrs, self.history = title, dict(attrs or {}), history
+        self.per_trajectory = dict(per_trajectory or {})
+        self.tb = max(1, min(int(time_block), self.times.size))
+        self.nb = max(1, min(int(trajectory_block), self.n))
+        self.k = 0  # columns written or buffered
+        self._done: set[str] = set()
+
+    def __enter__(self) -> TrajectoryStream:
+        import netCDF4
+
+        self._stack = ExitStack()
+        tmp = self._stack.enter_context(atomic_output(self.path, ".nc"))
+        self._nc = None
+        try:
+            self._nc = netCDF4.Dataset(tmp, "w", format="NETCDF4")
+            self._define(self._nc)
+        except BaseException:
+            self._close_quietly()
+            self._stack.__exit__(*sys.exc_info())
+            raise
+        self._buf = {"lon": np.empty((self.tb, self.n), np.float32), "lat": np.empty((self.tb, self.n), np.float32),
+                     "status": np.empty((self.tb, self.n), np.int8)}
+        self._k0 = 0
+        return self
+
+    def _define(self, nc) -> None:
+        nc.createDimension("trajectory", self.n)
+        nc.createDimension("time", self.times.size)
+        t0 = self.times[0].astype("datetime64[s]")
+        ref = str(t0).replace("T", " ")
+        traj = nc.createVariable("trajectory", "i4", ("trajectory",), fill_value=False)
+        traj.setncatts({"cf_role": "trajectory_id", "long_name": "trajectory number", "units": "1"})
+        traj[:] = np.arange(1, self.n + 1, dtype=np.int32)
+        tv = nc.createVariable("time", "f8", ("time",), fill_value=False)
+        tv.setncatts({"long_name": "time", "standard_name": "time", "axis": "T", "units": f"seconds since {ref}",
+                      "calendar": "proleptic_gregorian"})
+        tv[:] = (self.times - t0.astype("datetime64[ns]")) / np.timedelta64(1, "s")
+        chunks = (self.nb, self.tb)
+        packed = {"zlib": True, "complevel": 1, "shuffle": True, "chunksizes": chunks, "fill_value": False}
+        for name, units in (("lon", "degrees_east"), ("lat", "degrees_north")):
+            long = {"lon": "longitude", "lat": "latitude"}[name]
+            v = nc.createVariable(name, "f4", ("trajectory", "time"), **packed)
+            v.setncatts({"standard_name": long, "long_name": long, "units": units})
+        v = nc.createVariable("status", "i1", ("trajectory", "time"), **packed)
+        v.setncatts(STATUS_ATTRS)
+        for name, a in self.per_trajectory.items():
+            v = nc.createVariable(name, "f4", ("trajectory",), zlib=True, complevel=1, shuffle=True,
+                                  fill_value=False)
+            v.setncatts(dict(a))
+        nc.setncatts({"Conventions": CONVENTIONS, "featureType": "trajectory", "title": self.title, **self.attrs,
+                      "history": history_line(self.history or "written")})
+
+    def write(self, lon, lat, status) -> None:
+        """Append the positions at the next output time: lon, lat (degrees) and status, each shape (n,)."""
+        if self.k >= self.times.size:
+            raise ValueError(f"all {self.times.size} output times are written already")
+        j = self.k - self._k0
+        lon = np.asarray(lon, np.float64)
+        self._buf["lon"][j] = np.where(lon > 180.0, lon - 360.0, lon)
+        self._buf["lat"][j] = lat
+        self._buf["status"][j] = status
+        self.k += 1
+        if self.k - self._k0 == self.tb or self.k == self.times.size:
+            self._flush()
+
+    def _flush(self) -> None:
+        m = self.k - self._k0
+        if m:
+            for name, b in self._buf.items():
+                self._nc[name][:, self._k0:self.k] = b[:m].T
+        self._k0 = self.k
+
+    def set(self, name: str, values) -> None:
+        """Fill the per-trajectory variable ``name`` (declared in ``per_trajectory``), shape (n,)."""
+        if name not in self.per_trajectory:
+            raise KeyError(f"{name} is not a per-trajectory variable of this file")
+        self._nc[name][:] = np.asarray(values, np.float32)
+        self._done.add(name)
+
+    def _close_quietly(self) -> None:
+        try:
+            if self._nc is not None and self._nc.isopen():
+                self._nc.close()
+        except Exception:  # the error being raised already says what went wrong
+            pass
+
+    def __exit__(self, exc_type, exc, tb) -> bool:
+        if exc_type is None:
+            try:
+                missing = sorted(set(self.per_trajectory) - self._done)
+                if self.k != self.times.size or missing:
+                    raise RuntimeError(f"{self.path}: {self.k} of {self.times.size} output times written"
+                                       + (f", {', '.join(missing)} not set" if missing else ""))
+                self._nc.close()  # HDF5 writes its last chunks here: a full disk fails here
+            except BaseException:
+                self._close_quietly()
+                self._stack.__exit__(*sys.exc_info())
+                raise
+        else:
+            self._close_quietly()
+        return bool(self._stack.__exit__(exc_type, exc, tb))
