@@ -168,6 +168,23 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True)
     _add_backend(p)
 
+    p = sub.add_parser("sweep", help="run a scenario over a grid of settings: sweep.nc, sweep.png, sweep.md")
+    p.add_argument("scenario")
+    p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=V1,V2,...",
+                   help="a scenario key in dotted form and its values (repeat for more keys)")
+    p.add_argument("--strategies", default=None, help="comma list of strategies (default: the scenario's)")
+    p.add_argument("--realizations", type=int, default=None)
+    p.add_argument("--seed", type=int, default=None)
+    p.add_argument("--batch", type=int, default=None, help="realizations per batch (0 = all)")
+    p.add_argument("--out", default=None, help="output folder (default results/SCENARIO-sweep)")
+    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace a finished sweep (or an unfinished one of other settings) in --out")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--scheduler", default=None, help="run the batches on the dask scheduler at tcp://HOST:PORT")
+    g.add_argument("--workers", type=int, default=None, help="run the batches on a local dask cluster of N processes")
+    _add_backend(p)
+
     p = sub.add_parser("render", help="render a search video from a results folder")
     p.add_argument("results")
     p.add_argument("--out", required=True)
@@ -328,6 +345,38 @@ def cmd_plan(args):
     return 0
 
 
+def cmd_sweep(args):
+    from tisearch.config import scenario as scn
+    from tisearch.jobs.sweep import run_sweep
+
+    if not args.sets:
+        raise InputError("command line", "--set", "at least one --set KEY=V1,V2,...")
+    _start_backend(args)
+    s = scn.load_scenario(args.scenario)
+    changes = {k: v for k, v in (("ensemble.realizations", args.realizations), ("ensemble.seed", args.seed),
+                                 ("ensemble.batch", args.batch)) if v is not None}
+    if args.strategies:
+        changes["search.strategies"] = tuple(x.strip() for x in args.strategies.split(",") if x.strip())
+    if changes:
+        s = scn.with_overrides(s, **changes)
+    if args.workers is not None and args.workers < 1:
+        raise InputError("command line", "--workers", "a number of worker processes >= 1", got=args.workers)
+    if args.scheduler is not None and not re.match(r"^(tcp|tls|inproc|ucx|ws|wss)://\S+$", args.scheduler):
+        raise InputError("command line", "--scheduler", "a dask scheduler address like tcp://HOST:8786",
+                         got=args.scheduler)
+    out = _out_path(args.out or Path("results") / f"{s.name}-sweep")
+    try:
+        run_sweep(s, args.sets, out, log=_log, show_progress=not args.no_progress,
+                  command="python -m tisearch " + " ".join(sys.argv[1:]), overwrite=args.overwrite,
+                  scheduler=args.scheduler, workers=args.workers)
+    except KeyboardInterrupt:
+        print(f"tisearch: interrupted; the finished cells and batches are kept in {out}: run the same command "
+              "again to resume", file=sys.stderr)
+        return 130
+    _log(f"sweep in {out}/ (sweep.nc, sweep.png, sweep.md, cells/)")
+    return 0
+
+
 def cmd_render(args):
     from tisearch.outputs.render import render_video
 
@@ -342,7 +391,8 @@ def cmd_render(args):
 
 
 COMMANDS = {"run": cmd_run, "drift": cmd_drift, "scenarios": cmd_scenarios, "show": cmd_show,
-            "ocean": cmd_ocean, "mixing": cmd_mixing, "render": cmd_render, "plan": cmd_plan}
+            "ocean": cmd_ocean, "mixing": cmd_mixing, "render": cmd_render, "plan": cmd_plan,
+            "sweep": cmd_sweep}
 
 
 def main(argv=None) -> int:
