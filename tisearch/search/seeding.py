@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import numpy as np
 import shapely
-from scipy.stats import qmc
 
 
 def halton_in_polygon(polygon, n: int, seed: int | None = None) -> np.ndarray:
@@ -23,6 +22,8 @@ def halton_in_polygon(polygon, n: int, seed: int | None = None) -> np.ndarray:
         return np.zeros((0, 2))
     xmin, ymin, xmax, ymax = polygon.bounds
     frac = max(polygon.area / max((xmax - xmin) * (ymax - ymin), 1e-300), 1e-6)
+    from scipy.stats import qmc  # here, not at the top: scipy.stats costs a second of every CLI start
+
     sampler = qmc.Halton(d=2, scramble=seed is not None, seed=seed)
     out, have = [], 0
     while have < n:
