@@ -254,12 +254,15 @@ def cmd_run(args):
 
 
 def cmd_drift(args):
-    from tisearch.jobs import drift as driftjob
-
     if args.points or args.currents:
         if not (args.points and args.currents and args.start):
             raise InputError("command line", "drift", "--currents FILE --points CSV --start T --until T together")
+        # Taichi first, then the job's imports: Taichi's decorators scan sys.modules (inspect.getmodule),
+        # which costs seconds once xarray, pandas and scipy are loaded
         _start_backend(args)
+        import tisearch.kernels.drift  # noqa: F401
+        from tisearch.jobs import drift as driftjob
+
         _out_path(args.out, kind="file")
         driftjob.drift_points(args.currents, args.points, _datetime(args.start, "--start"),
                               _datetime(args.until, "--until"), args.out, dt_s=args.dt, method=args.method, log=_log,
@@ -269,9 +272,10 @@ def cmd_drift(args):
         return 0
     if not args.scenario:
         raise InputError("command line", "drift", "a SCENARIO, or --currents/--points/--start")
-    from tisearch.config import scenario as scn
-
     _start_backend(args)
+    from tisearch.config import scenario as scn
+    from tisearch.jobs import drift as driftjob
+
     s = scn.load_scenario(args.scenario)
     _out_path(args.out)
     driftjob.drift_scenario(s, _datetime(args.until, "--until"), args.out, log=_log)
