@@ -1,0 +1,100 @@
+"""The search's cost levers against success, paired (issue 12 point 4).
+
+    python benchmarks/search_levers.py mh370-area-a 8 [--only LABEL,...] [--strategies mdsmc,dsmc]
+
+Runs the scenario's steered strategies under each variant of the levers that set a search step's
+cost (the potential's grid ``potential_cells``, its cadence ``potential_update_s``, the search grid
+``search.grid_cells``) with the same seed, so every variant meets the same targets and aircraft
+starts (paired realizations). Prints per variant and strategy: first-day and final success (mean
+and standard error over realizations), the paired difference from the first variant (today's
+defaults) with its standard error, and the wall time of the run and of its potential stages
+(mismatch + DCT). Success does not depend on the machine's load; the times do.
+"""
+
+import argparse
+import time
+
+import numpy as np
+
+from tisearch import backend
+
+VARIANTS = {
+    # label: overrides applied to both steered strategies' sections (and the search section)
+    "today": {},
+    "pc256": {"potential_cells": 256},
+    "pc128": {"potential_cells": 128},
+    "pc64": {"potential_cells": 64},
+    "up40": {"potential_update_s": 40.0},
+    "up60": {"potential_update_s": 60.0},
+    "pc128-up40": {"potential_cells": 128, "potential_update_s": 40.0},
+    "pc128-up60": {"potential_cells": 128, "potential_update_s": 60.0},
+    "grid384": {"search.grid_cells": 384},
+    "grid256": {"search.grid_cells": 256},
+}
+
+
+def overrides(var: dict, strategies) -> dict:
+    out = {}
+    for k, v in var.items():
+        if "." in k:
+            out[k] = v
+        else:
+            for s in strategies:
+                out[f"{s}.{k}"] = v
+    return out
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("scenario")
+    ap.add_argument("realizations", type=int)
+    ap.add_argument("--only", default="", help="comma-separated variant labels (default all)")
+    ap.add_argument("--strategies", default="mdsmc,dsmc")
+    ap.add_argument("--days", type=int, default=0, help="keep only the first N search days (0 = all)")
+    args = ap.parse_args()
+    backend.init("cpu", "f32")
+    from tisearch.config.assemble import build_setup
+    from tisearch.config.scenario import load_scenario, with_overrides
+    from tisearch.search.engine import Simulation
+
+    strategies = tuple(args.strategies.split(","))
+    labels = [s for s in args.only.split(",") if s] or list(VARIANTS)
+    if "today" not in labels:
+        labels = ["today"] + labels
+    base = load_scenario(args.scenario)
+    base = with_overrides(base, **{"ensemble.realizations": args.realizations, "search.delays_days": [0]})
+    if args.days:
+        days = base.search.days[: args.days]
+        base = with_overrides(base, **{"search.days": days, "search.aircraft": base.search.aircraft[: args.days],
+                                       "reported_areas": [r for r in base.reported_areas if r.day in days]})
+    ref = {}
+    print(f"{args.scenario}: {args.realizations} paired realizations, strategies {','.join(strategies)}", flush=True)
+    print("variant      strategy  first day        d(first)          final            d(final)          "
+          "run s  potential s")
+    for lab in labels:
+        sc = with_overrides(base, **overrides(VARIANTS[lab], strategies))
+        setup, _ = build_setup(sc, delay_days=0, strategies=strategies)
+        sim = Simulation(setup)
+        t0 = time.perf_counter()
+        out = sim.run()
+        wall = time.perf_counter() - t0
+        pot = sim.timings.get("mismatch", 0.0) + sim.timings.get("dct", 0.0)
+        w0 = setup.windows[0]
+        for k in strategies:
+            det = out["det_abs"][k]
+            first = np.mean(det <= w0.end_s + 1e-6, axis=1)
+            final = np.mean(np.isfinite(det), axis=1)
+            n = np.sqrt(first.size)
+            if lab == "today":
+                ref[k] = (first, final)
+            df, dF = first - ref[k][0], final - ref[k][1]
+
+            def pm(a):
+                return f"{100 * a.mean():6.2f} ({100 * a.std(ddof=1) / n:4.2f})"
+
+            print(f"{lab:12s} {k:8s}  {pm(first)}   {pm(df)}   {pm(final)}   {pm(dF)}   {wall:6.0f} {pot:8.0f}",
+                  flush=True)
+
+
+if __name__ == "__main__":
+    main()
