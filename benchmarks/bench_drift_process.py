@@ -190,6 +190,7 @@ def main(argv=None) -> int:
     rows = []
     ti, ti_out = tisearch(a.days)
     rows.append(("tisearch drift", a.days, ti))
+    print("tisearch's own log: " + (work / f"tisearch_{a.days:g}d.log").read_text().strip().splitlines()[-1])
     if not a.skip_numpy:
         npy, np_out = numpy_script(a.days)
         rows.append(("numpy script", a.days, npy))

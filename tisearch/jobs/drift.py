@@ -6,6 +6,7 @@ Outputs are written atomically (temporary file, then rename).
 from __future__ import annotations
 
 import csv
+import time
 from pathlib import Path
 
 import numpy as np
@@ -237,16 +238,23 @@ def drift_points(currents_path, points_csv, start, until, out_path, dt_s: float 
              "backend": info.label, "precision": info.precision, "tisearch_version": __version__}
     history = (f"tisearch drift --currents {currents_path} --points {points_csv} --start {start} --until {until} "
                f"--dt {dt_s:g} --output-every {output_every_s:g} --method {method}")
+    t_drift = 0.0
+    t_start = time.perf_counter()
     with TrajectoryStream(out_path, part.n, tt, "tisearch drift of points", attrs, history, ends) as out:
         lon, lat = pts[:, 0], pts[:, 1]
         out.write(lon, lat, part.state)
         for k in range(1, times.size):
             if dt_s > 0:  # dt = 0: nothing moves
+                t = time.perf_counter()
                 dr.advance(part, times[k - 1], times[k])
+                t_drift += time.perf_counter() - t
                 lon, lat = plane_to_lonlat(plane, part.x, part.y)
             out.write(lon, lat, part.state)
         lon = np.where(lon > 180, lon - 360, lon)
         out.set("end_lon", lon)
         out.set("end_lat", lat)
-    log(f"drifted {part.n} points {start} -> {until}: {part.counts()}; wrote {out_path}")
+    t_out = time.perf_counter() - t_start - t_drift
+    # where the time went, for whoever times the command (the first drift interval includes Taichi's compilation)
+    log(f"drifted {part.n} points {start} -> {until}: {part.counts()}; wrote {out_path} "
+        f"(drift {t_drift:.1f} s, output {t_out:.1f} s)")
     return Path(out_path)
