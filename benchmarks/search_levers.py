@@ -89,7 +89,7 @@ def main():
                 ref[k] = (first, final)
             df, dF = first - ref[k][0], final - ref[k][1]
 
-            def pm(a):
+            def pm(a, n=n):
                 return f"{100 * a.mean():6.2f} ({100 * a.std(ddof=1) / n:4.2f})"
 
             print(f"{lab:12s} {k:8s}  {pm(first)}   {pm(df)}   {pm(final)}   {pm(dF)}   {wall:6.0f} {pot:8.0f}",
