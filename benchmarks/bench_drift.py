@@ -1,13 +1,24 @@
-"""Drift throughput: Taichi RK4 against a plain numpy RK4, side by side, on the synthetic ocean.
+"""Drift throughput: tisearch's RK4 beside a bare Taichi RK4 and a plain numpy RK4, on the synthetic ocean.
 
-    python benchmarks/bench_drift.py [--tracers 100000,1000000] [--hours 48] [--backend cpu] [--precision f32]
+    python benchmarks/bench_drift.py [--tracers 10000,100000,1000000] [--hours 48] [--backend cpu]
+                                     [--precision f32] [--numpy-max 100000] [--no-wind]
 
-Both integrate the same particles through the same snapshots over the same period (RK4,
-dt = 1 h): tisearch samples the currents on their own lon/lat grid (bilinear in lon/lat,
-linear in time) with particles on the search plane, mapped to the sphere and back inside the
-kernel; the numpy version is the obvious vectorised RK4 in lon/lat on the same sphere. Prints
-particle-steps per second, the ratio, and the largest distance between the two end positions
-(they must agree to rounding: f64 ~1e-6 m, f32 ~ a metre).
+All three integrate the same particles through the same snapshots over the same period (RK4,
+dt = 1 h, steps shortened to divide each snapshot interval): tisearch (``Drifter``) takes
+particles on the search plane, maps them to the sphere once per call, samples the currents on
+their own lon/lat grid (bilinear in lon/lat, linear in time), and maps them back; handles land,
+the domain's edge and particle states. The **bare Taichi RK4** is the reference line: the
+simplest kernel on the same snapshot layout (the (nb, na, 4) interval arrays ``FlowField.interval``
+hands the kernels), particles already in lon/lat radians of the run's precision, one cosine per
+stage, no states, no land, no projections; what tisearch loses against it is its overhead.
+The numpy version is the obvious vectorised RK4 in lon/lat in float64 (run on at most
+``--numpy-max`` of the particles; the end points of those are compared: they must agree to
+rounding, f64 ~1e-6 m, f32 ~ a metre).
+
+Columns: ``tisearch`` the whole ``Drifter.advance`` call (particle-steps per second, M), ``advect``
+the same without the time spent reading snapshots from the file (``FlowField.interval``, which the
+bare kernel is not charged for either: its intervals are read beforehand), ``bare``, ``numpy``,
+``tis/bare`` the advect ratio, ``max |dx|`` tisearch against numpy (m).
 
 A second line per size gives the cost of the rest of the drift equation: the same drift with
 the embedded synthetic 10 m wind, an aircraft-debris leeway (jibing) and K = 10 m^2/s.
@@ -17,6 +28,7 @@ import argparse
 import time
 
 import numpy as np
+import taichi as ti
 
 from tisearch import backend
 
@@ -63,6 +75,80 @@ def numpy_rk4_lonlat(flow, lon, lat, t0, t1, dt):
     return lon, lat
 
 
+# ------------------------------------------------------------------ the bare Taichi RK4 (reference)
+@ti.func
+def _bare_rate(uv: ti.template(), a, b, w, a0, b0, ia, ib, na, nb, r):
+    """Bilinear in lon/lat, linear in time with weight w; (u / (r cos lat), v / r) in rad/s."""
+    fa = ti.min(ti.max((a - a0) * ia, 0.0), na - 1.0)
+    fb = ti.min(ti.max((b - b0) * ib, 0.0), nb - 1.0)
+    i = ti.max(ti.min(ti.cast(ti.floor(fa), ti.i32), na - 2), 0)
+    j = ti.max(ti.min(ti.cast(ti.floor(fb), ti.i32), nb - 2), 0)
+    ax = fa - i
+    ay = fb - j
+    w00 = (1.0 - ax) * (1.0 - ay)
+    w10 = ax * (1.0 - ay)
+    w01 = (1.0 - ax) * ay
+    w11 = ax * ay
+    c = ti.Vector([0.0, 0.0, 0.0, 0.0])
+    for q in ti.static(range(4)):
+        c[q] = w00 * uv[j, i, q] + w10 * uv[j, i + 1, q] + w01 * uv[j + 1, i, q] + w11 * uv[j + 1, i + 1, q]
+    u = (1.0 - w) * c[0] + w * c[2]
+    v = (1.0 - w) * c[1] + w * c[3]
+    return u / (r * ti.cos(b)), v / r
+
+
+@ti.kernel
+def bare_rk4(lon: ti.types.ndarray(ndim=1), lat: ti.types.ndarray(ndim=1), uv: ti.types.ndarray(ndim=3),
+             a0: float, b0: float, ia: float, ib: float, na: ti.i32, nb: ti.i32, r: float, span: float,
+             t0: float, dt: float, nsteps: ti.i32):
+    """RK4 of every particle (lon, lat in rad) for nsteps steps of dt from interval time t0."""
+    for p in lon:
+        a = lon[p]
+        b = lat[p]
+        t = t0
+        h = 0.5 * dt
+        for _ in range(nsteps):
+            u1, v1 = _bare_rate(uv, a, b, t / span, a0, b0, ia, ib, na, nb, r)
+            u2, v2 = _bare_rate(uv, a + h * u1, b + h * v1, (t + h) / span, a0, b0, ia, ib, na, nb, r)
+            u3, v3 = _bare_rate(uv, a + h * u2, b + h * v2, (t + h) / span, a0, b0, ia, ib, na, nb, r)
+            u4, v4 = _bare_rate(uv, a + dt * u3, b + dt * v3, (t + dt) / span, a0, b0, ia, ib, na, nb, r)
+            a += dt * (u1 + 2.0 * u2 + 2.0 * u3 + u4) / 6.0
+            b += dt * (v1 + 2.0 * v2 + 2.0 * v3 + v4) / 6.0
+            t += dt
+        lon[p] = a
+        lat[p] = b
+
+
+def bare_drift(flow, pieces, lon, lat, dt):
+    """The bare kernel over the pre-read intervals ``pieces`` = [(i, a, b, uv)], in place."""
+    nd = flow.nodes
+    for i, a, b, uv in pieces:
+        n = max(1, int(np.ceil((b - a) / dt - 1e-9)))
+        bare_rk4(lon, lat, uv, nd.a0, nd.b0, nd.ia, nd.ib, nd.na, nd.nb, nd.radius_m,
+                 float(flow.times_s[i + 1] - flow.times_s[i]), a - flow.times_s[i], (b - a) / n, n)
+
+
+class _ReadTimer:
+    """Seconds spent in ``flow.interval`` (reading and interleaving snapshots) while active."""
+
+    def __init__(self, flow):
+        self.flow, self.seconds, self._orig = flow, 0.0, flow.interval
+
+    def __enter__(self):
+        def timed(i):
+            t = time.perf_counter()
+            try:
+                return self._orig(i)
+            finally:
+                self.seconds += time.perf_counter() - t
+
+        self.flow.interval = timed
+        return self
+
+    def __exit__(self, *exc):
+        del self.flow.interval
+
+
 def _wind_for(flow, currents, t_end, plane):
     """The embedded synthetic 10 m wind over the currents' box, as the leeway variant of area A reads it."""
     from tisearch.config import scenario as scn
@@ -75,10 +161,12 @@ def _wind_for(flow, currents, t_end, plane):
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--tracers", default="100000,1000000")
+    ap.add_argument("--tracers", default="10000,100000,1000000")
     ap.add_argument("--hours", type=float, default=48.0)
     ap.add_argument("--backend", default="cpu")
-    ap.add_argument("--precision", default="f64")
+    ap.add_argument("--precision", default="f32")
+    ap.add_argument("--numpy-max", type=int, default=100000, help="numpy RK4 on at most this many particles")
+    ap.add_argument("--repeats", type=int, default=2, help="timed runs of each (the fastest is reported)")
     ap.add_argument("--no-wind", action="store_true", help="skip the wind + leeway + diffusion line")
     args = ap.parse_args()
     info = backend.init(args.backend, args.precision)
@@ -91,43 +179,57 @@ def main():
     from tisearch.search.seeding import uniform_in_polygon
 
     s = scn.load_scenario("mh370-area-a")
-    t_end = np.datetime64(s.splash.time, "ns") + np.timedelta64(int(args.hours * 3600), "s")
+    t1 = args.hours * 3600.0
+    t_end = np.datetime64(s.splash.time, "ns") + np.timedelta64(int(t1), "s")
     plane, flow, splash, currents, _ = prepare_drift(s, t_end)
     area = shapely.box(*splash.buffer(100e3).bounds)
     nd = flow.nodes
+    dtype = info.dtype
     print(f"machine: {info.arch} backend, {info.precision}; currents on their own grid {nd.na}x{nd.nb} "
           f"(lon x lat); {args.hours:g} h at dt = 1 h; {currents.describe()}")
     wind, wlabel = (None, "") if args.no_wind else _wind_for(flow, currents, t_end, plane)
-    print(f"{'tracers':>9s} {'taichi Mps/s':>13s} {'numpy Mps/s':>12s} {'ratio':>6s} {'max |dx| m':>10s}")
-    for n in (int(v) for v in args.tracers.split(",")):
+    pieces = [(i, a, b, flow.interval(i).astype(dtype)) for i, a, b in flow.intervals(0.0, t1)]
+    print(f"{'tracers':>9s} {'tisearch':>9s} {'advect':>7s} {'bare':>7s} {'numpy':>7s} {'tis/bare':>8s} "
+          f"{'max |dx| m':>10s}   (M particle-steps/s)")
+    for n in (int(float(v)) for v in args.tracers.split(",")):
         xy = uniform_in_polygon(area, n, np.random.default_rng(0))
-        dr = Drifter(flow, "rk4", 3600.0)
-        warm = Particles(xy[:1000, 0], xy[:1000, 1])
-        dr.advance(warm, 0.0, 7200.0)  # compile and read the first snapshots outside the timing
-        p = Particles(xy[:, 0], xy[:, 1])
-        t = time.perf_counter()
-        dr.advance(p, 0.0, args.hours * 3600)
-        t_ti = time.perf_counter() - t
-        steps = n * int(args.hours)
+        steps = n * int(round(args.hours))
         lon0, lat0 = plane.inverse(xy[:, 0], xy[:, 1])
+        dr = Drifter(flow, "rk4", 3600.0)
+        dr.advance(Particles(xy[:1000, 0], xy[:1000, 1]), 0.0, 7200.0)  # compile outside the timing
+        bare_drift(flow, pieces[:1], np.deg2rad(lon0[:1000]).astype(dtype), np.deg2rad(lat0[:1000]).astype(dtype),
+                   3600.0)
+        t_ti, t_adv, t_bare = [], [], []
+        for _ in range(args.repeats):  # alternated, so that the machine's load meets both alike
+            p = Particles(xy[:, 0], xy[:, 1])
+            with _ReadTimer(flow) as rt:
+                t = time.perf_counter()
+                dr.advance(p, 0.0, t1)
+                t_ti.append(time.perf_counter() - t)
+            t_adv.append(t_ti[-1] - rt.seconds)
+            lo, la = np.deg2rad(lon0).astype(dtype), np.deg2rad(lat0).astype(dtype)
+            t = time.perf_counter()
+            bare_drift(flow, pieces, lo, la, 3600.0)
+            t_bare.append(time.perf_counter() - t)
+        m = min(n, args.numpy_max)
         t = time.perf_counter()
-        elon, elat = numpy_rk4_lonlat(flow, lon0, lat0, 0.0, args.hours * 3600, 3600.0)
+        elon, elat = numpy_rk4_lonlat(flow, lon0[:m], lat0[:m], 0.0, t1, 3600.0)
         t_np = time.perf_counter() - t
         ex, ey = plane.forward(elon, elat)
-        dmax = float(np.max(np.hypot(ex - p.x, ey - p.y)))
-        print(f"{n:9d} {steps / t_ti / 1e6:13.1f} {steps / t_np / 1e6:12.2f} {t_np / t_ti:6.1f} {dmax:10.2e}",
-              flush=True)
+        dmax = float(np.max(np.hypot(ex - p.x[:m], ey - p.y[:m])))
+        mps = [steps / min(v) / 1e6 for v in (t_ti, t_adv, t_bare)]
+        print(f"{n:9d} {mps[0]:9.2f} {mps[1]:7.2f} {mps[2]:7.2f} {m * round(args.hours) / t_np / 1e6:7.2f} "
+              f"{min(t_bare) / min(t_adv):8.2f} {dmax:10.2e}", flush=True)
         if wind is not None:
             coef, sign = draw_leeway(classes()["aircraft-debris"], n, np.random.default_rng(1))
             dw = Drifter(flow, "rk4", 3600.0, wind=wind, diffusivity_m2s=10.0, jibe_per_hour=0.04)
             dw.advance(Particles(xy[:1000, 0], xy[:1000, 1], coef=coef[:1000], sign=sign[:1000]), 0.0, 7200.0)
             q = Particles(xy[:, 0], xy[:, 1], coef=coef, sign=sign)
             t = time.perf_counter()
-            dw.advance(q, 0.0, args.hours * 3600)
+            dw.advance(q, 0.0, t1)
             t_w = time.perf_counter() - t
-            print(f"{'':9s} {steps / t_w / 1e6:13.1f}  "
-                  f"<- with {wlabel}, aircraft-debris leeway, K = 10 m2/s ({t_w / t_ti:.2f} x the time)",
-                  flush=True)
+            print(f"{'':9s} {steps / t_w / 1e6:9.2f}  <- with {wlabel}, aircraft-debris leeway, K = 10 m2/s "
+                  f"({t_w / min(t_ti):.2f} x the time)", flush=True)
 
 
 if __name__ == "__main__":

@@ -76,19 +76,19 @@ def sample(uv: ti.template(), fa, fb, w, na, nb):
 
 
 @ti.func
-def rate(uv: ti.template(), a, b, t, span, a0, b0, ia, ib, na, nb, R, geo: ti.template()):
-    """Eq. 1's right-hand side at (a, b) and interval time t: (da/dt, db/dt).
+def rate(uv: ti.template(), a, b, bref, t, span, a0, b0, ia, ib, na, nb, R, geo: ti.template()):
+    """Eq. 1's right-hand side at (a, b) and interval time t, in float64: (da/dt, db/dt).
 
-    Plane: the velocity itself (m/s). Geo: (u / (R cos lat), v / R) in rad/s.
+    Plane: the velocity itself (m/s). Geo: (u / (R cos lat), v / R) in rad/s, lat = b + bref.
     """
-    w = 0.0
+    w = ti.cast(0.0, ti.f64)
     if span > 0.0:
         w = ti.min(ti.max(t / span, 0.0), 1.0)
     u, v = sample(uv, (a - a0) * ia, (b - b0) * ib, w, na, nb)
     ra = ti.cast(u, ti.f64)
     rb = ti.cast(v, ti.f64)
     if ti.static(geo):
-        ra = ra / (R * ti.cos(b))
+        ra = ra / (R * ti.cos(b + bref))
         rb = rb / R
     return ra, rb
 
@@ -175,35 +175,52 @@ def leeway(we, wn, cd, od, cc, ce, oc, sg):
 
 
 @ti.func
-def rate_wind(uv: ti.template(), has_wind, wuv: ti.template(), a, b, t, span, a0, b0, ia, ib, na, nb, R,
-              wspan, tw_off, wa0, wb0, wia, wib, wna, wnb, cd, od, cc, ce, oc, sg, geo: ti.template()):
-    """Eq. 1's right-hand side: the current plus (``has_wind``) the leeway of the 10 m wind on its own grid and times.
+def stage_cos(b, cb, sb, bs):
+    """cos(lat + bs - b) from cb = cos(lat), sb = sin(lat): the angle-sum formula to second order in d = bs - b.
 
-    Plane: m/s. Geo: (u / (R cos lat), v / R) in rad/s of the summed east/north velocity.
+    Within a step d is what the particle moves north in a fraction of it (1 m/s for an hour: 6e-4
+    rad); the omitted term, sb d^3 / 6, is below 4e-11 of the cosine, far under float32's and float64's
+    rounding of a step's displacement; so each step pays one sine and one cosine, not four cosines.
+    """
+    d = bs - b
+    return cb * (1.0 - 0.5 * d * d) - sb * d
+
+
+@ti.func
+def rate_fixed(uv: ti.template(), wuv: ti.template(), a, b, cb, t, span, a0, b0, ia, ib, na, nb, R,
+               wspan, tw_off, wa0, wb0, wia, wib, wna, wnb, cd, od, cc, ce, oc, sg, geo: ti.template(), wind):
+    """Eq. 1's right-hand side, in the run's precision: the current plus (``wind``) the leeway of the 10 m wind.
+
+    ``cb`` is cos(lat) at (a, b) (geo only). Plane: m/s. Geo: (u / (R cos lat), v / R) in rad/s of
+    the summed east/north velocity. The wind is sampled on its own nodes and times.
     """
     w = 0.0
     if span > 0.0:
         w = ti.min(ti.max(t / span, 0.0), 1.0)
     u, v = sample(uv, (a - a0) * ia, (b - b0) * ib, w, na, nb)
-    le = 0.0
-    ln = 0.0
-    if has_wind != 0:
+    ra = ti.cast(u, float)
+    rb = ti.cast(v, float)
+    if wind != 0:
         ww = 0.0
         if wspan > 0.0:
             ww = ti.min(ti.max((t + tw_off) / wspan, 0.0), 1.0)
         we, wn = sample(wuv, (a - wa0) * wia, (b - wb0) * wib, ww, wna, wnb)
-        le, ln = leeway(ti.cast(we, ti.f64), ti.cast(wn, ti.f64), cd, od, cc, ce, oc, sg)
-    ra = ti.cast(u, ti.f64) + le
-    rb = ti.cast(v, ti.f64) + ln
+        le, ln = leeway(ti.cast(we, float), ti.cast(wn, float), cd, od, cc, ce, oc, sg)
+        ra += le
+        rb += ln
     if ti.static(geo):
-        ra = ra / (R * ti.cos(b))
+        ra = ra / (R * cb)
         rb = rb / R
     return ra, rb
 
 
 @ti.func
 def _settle(state: ti.template(), p, an, bn, land: ti.template(), a0, b0, ia, ib, na, nb) -> ti.i32:
-    """Judge an accepted step's end: 0 go on, 1 beached there, 2 outside (keep the step's start)."""
+    """Judge a step's end: 0 go on, 1 beached (its nearest node is land), 2 outside the nodes.
+
+    Either way but 0 the caller keeps the step's start, the particle's last wet position, so no
+    particle ever rests on a land cell (issue 13).
+    """
     fa = (an - a0) * ia
     fb = (bn - b0) * ib
     res = 0
@@ -217,33 +234,73 @@ def _settle(state: ti.template(), p, an, bn, land: ti.template(), a0, b0, ia, ib
 
 
 @ti.kernel
-def advance_fixed(
+def to_lonlat(
     px: ti.types.ndarray(ndim=1),
     py: ti.types.ndarray(ndim=1),
     state: ti.types.ndarray(ndim=1),
-    uv: ti.types.ndarray(ndim=3),
-    land: ti.types.ndarray(ndim=2),
-    a0: ti.f64,
-    b0: ti.f64,
-    ia: ti.f64,
-    ib: ti.f64,
-    na: ti.i32,
-    nb: ti.i32,
-    lam0: ti.f64,
+    pa: ti.types.ndarray(ndim=1),
+    pb: ti.types.ndarray(ndim=1),
     sp0: ti.f64,
     cp0: ti.f64,
+    phi0: ti.f64,
     R: ti.f64,
+):
+    """Each adrift particle's plane (x, y) m -> (lon - lam0, lat - phi0) rad, computed in float64.
+
+    Offsets from the plane's centre (lam0, phi0) keep float32 positions to ~1e-8 rad (under 0.1 m)
+    across a drift's area, where absolute longitudes would round to 0.8 m.
+    """
+    for p in px:
+        if state[p] == ADRIFT:
+            lon, lat = to_sphere(ti.cast(px[p], ti.f64), ti.cast(py[p], ti.f64), ti.cast(0.0, ti.f64), sp0, cp0, R)
+            pa[p] = lon
+            pb[p] = lat - phi0
+
+
+@ti.kernel
+def to_xy(
+    pa: ti.types.ndarray(ndim=1),
+    pb: ti.types.ndarray(ndim=1),
+    moved: ti.types.ndarray(ndim=1),
+    px: ti.types.ndarray(ndim=1),
+    py: ti.types.ndarray(ndim=1),
+    sp0: ti.f64,
+    cp0: ti.f64,
+    phi0: ti.f64,
+    R: ti.f64,
+):
+    """The inverse of :func:`to_lonlat` for the particles with ``moved[p] == 0`` (adrift when it ran), in float64."""
+    for p in px:
+        if moved[p] == ADRIFT:
+            x, y = to_plane(ti.cast(pa[p], ti.f64), ti.cast(pb[p], ti.f64) + phi0, ti.cast(0.0, ti.f64), sp0, cp0, R)
+            px[p] = x
+            py[p] = y
+
+
+@ti.kernel
+def advance_fixed(
+    pa: ti.types.ndarray(ndim=1),
+    pb: ti.types.ndarray(ndim=1),
+    state: ti.types.ndarray(ndim=1),
+    uv: ti.types.ndarray(ndim=3),
+    land: ti.types.ndarray(ndim=2),
+    a0: float,
+    b0: float,
+    ia: float,
+    ib: float,
+    na: ti.i32,
+    nb: ti.i32,
+    bref: float,
+    R: float,
     span: float,
     t_start: float,
     dt: float,
     nsteps: ti.i32,
-    order: ti.i32,
-    has_wind: ti.i32,
     wuv: ti.types.ndarray(ndim=3),
-    wa0: ti.f64,
-    wb0: ti.f64,
-    wia: ti.f64,
-    wib: ti.f64,
+    wa0: float,
+    wb0: float,
+    wia: float,
+    wib: float,
     wna: ti.i32,
     wnb: ti.i32,
     wspan: float,
@@ -252,95 +309,104 @@ def advance_fixed(
     sign: ti.types.ndarray(ndim=1),
     key: ti.types.ndarray(ndim=1),
     counter: ti.i64,
-    sigma_m: ti.f64,
-    jibe_p: ti.f64,
+    sigma_m: float,
+    jibe_p: float,
+    wind: ti.i32,
+    order: ti.template(),
     geo: ti.template(),
 ):
     """Advance every adrift particle ``nsteps`` steps of ``dt`` from ``t_start`` (s, interval time).
 
-    order 1 is forward Euler, order 4 the classical Runge-Kutta (all four stages at
-    their proper times, the last one a full step ahead). ``lam0, sp0, cp0, R``: the
-    plane's centre longitude (rad), sin and cos of its centre latitude, the sphere's
-    radius (m); unused on the plane layout.
+    Positions ``pa, pb``: plane metres (plane layout) or (lon - lam0, lat - phi0) in radians (geo,
+    see :func:`to_lonlat`), with the nodes ``a0, b0`` in the same frame and ``bref`` = phi0. The
+    arithmetic is the run's precision (``default_fp``): float32 positions, velocities and
+    trigonometry in f32 runs. ``order`` 1 is forward Euler, 4 the classical Runge-Kutta (all four
+    stages at their proper times, the last one a full step ahead); on the sphere each step takes
+    one sine and cosine of its start latitude and the stages' cosines from them (:func:`stage_cos`).
 
-    Drift = current + leeway + diffusion. With ``has_wind``, each stage adds the leeway of
-    the 10 m wind ``wuv`` (sampled on its own nodes ``wa0 .. wnb``, linear in time over its
+    Drift = current + leeway + diffusion. With ``wind``, each stage adds the leeway of
+    the 10 m wind ``wuv`` (sampled on its own nodes ``wa0 .. wnb``, same frame, linear in time over its
     interval of length ``wspan``; wind time = t + tw_off) with the particle's coefficients
     ``coef[p] = (cd, od, cc, ce, oc)`` (see :func:`leeway`)
     and crosswind sign ``sign[p]``. After each step: a random walk of ``sigma_m`` =
     sqrt(2 K dt) metres per axis (K the horizontal diffusivity), and a jibe (the crosswind
     sign flips) with probability ``jibe_p``. Random numbers come from the particle's ``key``
-    and the step counter ``counter + k`` (see :func:`uniform`).
-    One kernel for all of it, the extras behind runtime switches, so that a drift with zero
-    wind and zero K runs the very same arithmetic as the current-only one (bit for bit).
+    and the step counter ``counter + k`` (see :func:`uniform`). A step whose end is on land
+    or outside the nodes is not taken: the particle stays at its start (beached or outside).
+    ``order`` is a compile-time switch, ``wind`` a runtime one: one compiled kernel for both, so
+    that a drift with zero wind and zero K runs the very same arithmetic as the current-only one
+    (bit for bit; two compiled variants could differ in rounding under fast-math).
     """
-    for p in px:
+    for p in pa:
         if state[p] == ADRIFT:
-            a = ti.cast(px[p], ti.f64)
-            b = ti.cast(py[p], ti.f64)
-            if ti.static(geo):
-                a, b = to_sphere(a, b, lam0, sp0, cp0, R)
-            cd = ti.cast(coef[p, 0], ti.f64)
-            od = ti.cast(coef[p, 1], ti.f64)
-            cc = ti.cast(coef[p, 2], ti.f64)
-            ce = ti.cast(coef[p, 3], ti.f64)
-            oc = ti.cast(coef[p, 4], ti.f64)
-            sg = ti.cast(sign[p], ti.f64)
+            a = ti.cast(pa[p], float)
+            b = ti.cast(pb[p], float)
+            cd = 0.0
+            od = 0.0
+            cc = 0.0
+            ce = 0.0
+            oc = 0.0
+            if wind != 0:
+                cd = ti.cast(coef[p, 0], float)
+                od = ti.cast(coef[p, 1], float)
+                cc = ti.cast(coef[p, 2], float)
+                ce = ti.cast(coef[p, 3], float)
+                oc = ti.cast(coef[p, 4], float)
+            sg = ti.cast(sign[p], float)
             kp = key[p]
             t = t_start
+            h = 0.5 * dt
             for k in range(nsteps):
-                an = a
-                bn = b
-                if order == 1:
-                    u1, v1 = rate_wind(uv, has_wind, wuv, a, b, t, span, a0, b0, ia, ib, na, nb, R, wspan,
-                                       tw_off, wa0, wb0, wia, wib, wna, wnb, cd, od, cc, ce, oc, sg, geo)
-                    an = a + dt * u1
-                    bn = b + dt * v1
-                else:
-                    h = 0.5 * dt
-                    u1, v1 = rate_wind(uv, has_wind, wuv, a, b, t, span, a0, b0, ia, ib, na, nb, R, wspan,
-                                       tw_off, wa0, wb0, wia, wib, wna, wnb, cd, od, cc, ce, oc, sg, geo)
-                    u2, v2 = rate_wind(uv, has_wind, wuv, a + h * u1, b + h * v1, t + h, span, a0, b0, ia, ib,
-                                       na, nb, R, wspan, tw_off, wa0, wb0, wia, wib, wna, wnb, cd, od, cc, ce, oc, sg,
-                                       geo)
-                    u3, v3 = rate_wind(uv, has_wind, wuv, a + h * u2, b + h * v2, t + h, span, a0, b0, ia, ib,
-                                       na, nb, R, wspan, tw_off, wa0, wb0, wia, wib, wna, wnb, cd, od, cc, ce, oc, sg,
-                                       geo)
-                    u4, v4 = rate_wind(uv, has_wind, wuv, a + dt * u3, b + dt * v3, t + dt, span, a0, b0, ia, ib,
-                                       na, nb, R, wspan, tw_off, wa0, wb0, wia, wib, wna, wnb, cd, od, cc, ce, oc, sg,
-                                       geo)
+                cb = 1.0
+                sb = 0.0
+                if ti.static(geo):
+                    cb = ti.cos(b + bref)
+                    sb = ti.sin(b + bref)
+                u1, v1 = rate_fixed(uv, wuv, a, b, cb, t, span, a0, b0, ia, ib, na, nb, R, wspan, tw_off,
+                                    wa0, wb0, wia, wib, wna, wnb, cd, od, cc, ce, oc, sg, geo, wind)
+                an = a + dt * u1
+                bn = b + dt * v1
+                if ti.static(order != 1):
+                    b2 = b + h * v1
+                    u2, v2 = rate_fixed(uv, wuv, a + h * u1, b2, stage_cos(b, cb, sb, b2), t + h, span, a0, b0,
+                                        ia, ib, na, nb, R, wspan, tw_off, wa0, wb0, wia, wib, wna, wnb,
+                                        cd, od, cc, ce, oc, sg, geo, wind)
+                    b3 = b + h * v2
+                    u3, v3 = rate_fixed(uv, wuv, a + h * u2, b3, stage_cos(b, cb, sb, b3), t + h, span, a0, b0,
+                                        ia, ib, na, nb, R, wspan, tw_off, wa0, wb0, wia, wib, wna, wnb,
+                                        cd, od, cc, ce, oc, sg, geo, wind)
+                    b4 = b + dt * v3
+                    u4, v4 = rate_fixed(uv, wuv, a + dt * u3, b4, stage_cos(b, cb, sb, b4), t + dt, span, a0, b0,
+                                        ia, ib, na, nb, R, wspan, tw_off, wa0, wb0, wia, wib, wna, wnb,
+                                        cd, od, cc, ce, oc, sg, geo, wind)
                     an = a + dt * (u1 + 2.0 * u2 + 2.0 * u3 + u4) / 6.0
                     bn = b + dt * (v1 + 2.0 * v2 + 2.0 * v3 + v4) / 6.0
                 n = counter + k
                 if sigma_m > 0.0:
                     g1, g2 = normal_pair(kp, n)
                     if ti.static(geo):
-                        an += sigma_m * g1 / (R * ti.cos(bn))
-                        bn += sigma_m * g2 / R
+                        an += sigma_m * ti.cast(g1, float) / (R * ti.cos(bn + bref))
+                        bn += sigma_m * ti.cast(g2, float) / R
                     else:
-                        an += sigma_m * g1
-                        bn += sigma_m * g2
+                        an += sigma_m * ti.cast(g1, float)
+                        bn += sigma_m * ti.cast(g2, float)
                 if jibe_p > 0.0:
                     if uniform(kp, n, 2) < jibe_p:
                         sg = -sg
-                res = _settle(state, p, an, bn, land, a0, b0, ia, ib, na, nb)
-                if res != 2:
-                    a = an
-                    b = bn
-                if res != 0:
+                if _settle(state, p, an, bn, land, a0, b0, ia, ib, na, nb) != 0:
                     break
+                a = an
+                b = bn
                 t += dt
             sign[p] = ti.cast(sg, ti.i8)
-            if ti.static(geo):
-                a, b = to_plane(a, b, lam0, sp0, cp0, R)
-            px[p] = a
-            py[p] = b
+            pa[p] = a
+            pb[p] = b
 
 
 @ti.kernel
 def advance_rk45(
-    px: ti.types.ndarray(ndim=1),
-    py: ti.types.ndarray(ndim=1),
+    pa: ti.types.ndarray(ndim=1),
+    pb: ti.types.ndarray(ndim=1),
     state: ti.types.ndarray(ndim=1),
     hstep: ti.types.ndarray(ndim=1),
     uv: ti.types.ndarray(ndim=3),
@@ -351,90 +417,83 @@ def advance_rk45(
     ib: ti.f64,
     na: ti.i32,
     nb: ti.i32,
-    lam0: ti.f64,
-    sp0: ti.f64,
-    cp0: ti.f64,
+    bref: ti.f64,
     R: ti.f64,
-    span: float,
-    t_start: float,
-    t_end: float,
-    h_max: float,
-    tol: float,
+    span: ti.f64,
+    t_start: ti.f64,
+    t_end: ti.f64,
+    h_max: ti.f64,
+    tol: ti.f64,
     max_steps: ti.i32,
     geo: ti.template(),
 ):
-    """Adaptive Dormand-Prince 5(4) from t_start to t_end, per-particle step in ``hstep`` (s).
+    """Adaptive Dormand-Prince 5(4) from t_start to t_end, per-particle step in ``hstep`` (s), in float64.
 
-    The local error estimate (metres, the difference of the 5th- and 4th-order
-    solutions; on the sphere converted with R cos lat and R) is kept below ``tol``; the
-    5th-order solution is taken (local extrapolation). The step is carried over between
-    calls in ``hstep``.
+    Positions as :func:`advance_fixed` takes them. The local error estimate (metres, the
+    difference of the 5th- and 4th-order solutions; on the sphere converted with R cos lat and
+    R) is kept below ``tol``; the 5th-order solution is taken (local extrapolation). The step is
+    carried over between calls in ``hstep``. A step that would end on land or outside is not
+    taken (the particle stays at its start, beached or outside).
     """
-    for p in px:
+    for p in pa:
         if state[p] == ADRIFT:
-            a = ti.cast(px[p], ti.f64)
-            b = ti.cast(py[p], ti.f64)
-            if ti.static(geo):
-                a, b = to_sphere(a, b, lam0, sp0, cp0, R)
-            t = ti.cast(t_start, ti.f64)
-            te = ti.cast(t_end, ti.f64)
+            a = ti.cast(pa[p], ti.f64)
+            b = ti.cast(pb[p], ti.f64)
+            t = t_start
+            te = t_end
             h = ti.cast(ti.min(ti.max(hstep[p], 1.0), h_max), ti.f64)
             n = 0
             while t < te - 1e-9 * ti.abs(te) - 1e-6 and n < max_steps:
                 n += 1
                 hh = ti.min(h, te - t)
-                k1u, k1v = rate(uv, a, b, t, span, a0, b0, ia, ib, na, nb, R, geo)
-                k2u, k2v = rate(uv, a + hh * (k1u / 5.0), b + hh * (k1v / 5.0), t + hh / 5.0,
+                k1u, k1v = rate(uv, a, b, bref, t, span, a0, b0, ia, ib, na, nb, R, geo)
+                k2u, k2v = rate(uv, a + hh * (k1u / 5.0), b + hh * (k1v / 5.0), bref, t + hh / 5.0,
                                 span, a0, b0, ia, ib, na, nb, R, geo)
                 k3u, k3v = rate(uv, a + hh * (3.0 / 40.0 * k1u + 9.0 / 40.0 * k2u),
-                                b + hh * (3.0 / 40.0 * k1v + 9.0 / 40.0 * k2v),
+                                b + hh * (3.0 / 40.0 * k1v + 9.0 / 40.0 * k2v), bref,
                                 t + 0.3 * hh, span, a0, b0, ia, ib, na, nb, R, geo)
                 k4u, k4v = rate(uv, a + hh * (44.0 / 45.0 * k1u - 56.0 / 15.0 * k2u + 32.0 / 9.0 * k3u),
-                                b + hh * (44.0 / 45.0 * k1v - 56.0 / 15.0 * k2v + 32.0 / 9.0 * k3v),
+                                b + hh * (44.0 / 45.0 * k1v - 56.0 / 15.0 * k2v + 32.0 / 9.0 * k3v), bref,
                                 t + 0.8 * hh, span, a0, b0, ia, ib, na, nb, R, geo)
                 k5u, k5v = rate(uv, a + hh * (19372.0 / 6561.0 * k1u - 25360.0 / 2187.0 * k2u
                                               + 64448.0 / 6561.0 * k3u - 212.0 / 729.0 * k4u),
                                 b + hh * (19372.0 / 6561.0 * k1v - 25360.0 / 2187.0 * k2v
-                                          + 64448.0 / 6561.0 * k3v - 212.0 / 729.0 * k4v),
+                                          + 64448.0 / 6561.0 * k3v - 212.0 / 729.0 * k4v), bref,
                                 t + 8.0 / 9.0 * hh, span, a0, b0, ia, ib, na, nb, R, geo)
                 k6u, k6v = rate(uv, a + hh * (9017.0 / 3168.0 * k1u - 355.0 / 33.0 * k2u
                                               + 46732.0 / 5247.0 * k3u + 49.0 / 176.0 * k4u
                                               - 5103.0 / 18656.0 * k5u),
                                 b + hh * (9017.0 / 3168.0 * k1v - 355.0 / 33.0 * k2v
                                           + 46732.0 / 5247.0 * k3v + 49.0 / 176.0 * k4v
-                                          - 5103.0 / 18656.0 * k5v),
+                                          - 5103.0 / 18656.0 * k5v), bref,
                                 t + hh, span, a0, b0, ia, ib, na, nb, R, geo)
                 an = a + hh * (35.0 / 384.0 * k1u + 500.0 / 1113.0 * k3u + 125.0 / 192.0 * k4u
                                - 2187.0 / 6784.0 * k5u + 11.0 / 84.0 * k6u)
                 bn = b + hh * (35.0 / 384.0 * k1v + 500.0 / 1113.0 * k3v + 125.0 / 192.0 * k4v
                                - 2187.0 / 6784.0 * k5v + 11.0 / 84.0 * k6v)
-                k7u, k7v = rate(uv, an, bn, t + hh, span, a0, b0, ia, ib, na, nb, R, geo)
+                k7u, k7v = rate(uv, an, bn, bref, t + hh, span, a0, b0, ia, ib, na, nb, R, geo)
                 # 5th minus embedded 4th order solution (Dormand-Prince error coefficients)
                 ex = hh * (71.0 / 57600.0 * k1u - 71.0 / 16695.0 * k3u + 71.0 / 1920.0 * k4u
                            - 17253.0 / 339200.0 * k5u + 22.0 / 525.0 * k6u - 1.0 / 40.0 * k7u)
                 ey = hh * (71.0 / 57600.0 * k1v - 71.0 / 16695.0 * k3v + 71.0 / 1920.0 * k4v
                            - 17253.0 / 339200.0 * k5v + 22.0 / 525.0 * k6v - 1.0 / 40.0 * k7v)
                 if ti.static(geo):
-                    ex = ex * R * ti.cos(b)
+                    ex = ex * R * ti.cos(b + bref)
                     ey = ey * R
                 err = ti.sqrt(ex * ex + ey * ey)
                 if err <= tol or hh <= 1.0:
-                    res = _settle(state, p, an, bn, land, a0, b0, ia, ib, na, nb)
-                    if res != 2:
-                        a = an
-                        b = bn
-                    if res != 0:
+                    if _settle(state, p, an, bn, land, a0, b0, ia, ib, na, nb) != 0:
                         break
+                    a = an
+                    b = bn
                     t += hh
-                fac = 5.0
+                fac = ti.cast(5.0, ti.f64)
                 if err > 0.0:
                     fac = ti.min(5.0, ti.max(0.2, 0.9 * ti.pow(tol / err, 0.2)))
-                h = ti.min(ti.max(hh * fac, 1.0), ti.cast(h_max, ti.f64))
+                h = ti.min(ti.max(hh * fac, 1.0), h_max)
             hstep[p] = h
-            if ti.static(geo):
-                a, b = to_plane(a, b, lam0, sp0, cp0, R)
-            px[p] = a
-            py[p] = b
+            pa[p] = a
+            pb[p] = b
 
 
 @ti.kernel

@@ -105,7 +105,7 @@ def test_zero_current_and_zero_dt_leave_positions():
     assert np.array_equal(p.x, x0)
 
 
-def test_beaching_stops_particles_on_land():
+def test_beaching_stops_particles_at_sea_before_the_coast():
     from tisearch.ocean.flow import FlowField
     from tisearch.search.drift import BEACHED, Drifter, Particles
 
@@ -118,8 +118,9 @@ def test_beaching_stops_particles_on_land():
     Drifter(flow, "rk4", 600.0).advance(p, 0.0, 86400.0)
     assert list(p.state) == [BEACHED, 0, BEACHED]
     assert p.counts()["beached"] == 2
-    # stopped where they hit: inside the first land column, no further
-    assert np.all((p.x[[0, 2]] >= 30e3) & (p.x[[0, 2]] < 30e3 + 0.5 * 600 + 1))
+    # stopped at their last wet position: the start of the step that would have ended on land
+    # (nodes are cell centres, so land begins at x = 30 km; a step is 0.5 m/s x 600 s = 300 m)
+    assert np.all((p.x[[0, 2]] < 30e3) & (p.x[[0, 2]] >= 30e3 - 0.5 * 600 - 1e-6))
     assert abs(p.x[1] - (-45e3 + 0.5 * 86400)) < 1e-6
 
 
@@ -321,14 +322,22 @@ def test_drift_on_the_currents_own_grid_matches_an_independent_lonlat_rk4(tmp_pa
     moved = np.hypot(*plane.forward(elon, elat)) - np.hypot(x, y)
     assert np.abs(moved).max() > 50e3  # the particles travelled a long way
     assert err.size == clear.sum() and err.max() < 10.0, err.max()
-    # land: those that reached the island stopped on a land cell (nearest node land)
+    # land: those that reached the island stopped at sea (nearest node wet), next to it (a land
+    # node within one node and a step of 0.6 m/s x 1 h)
     beached = p.state == BEACHED
     assert beached.any()
-    ib = np.floor((np.mod(lon1[beached] + 10.0, 360.0)) / 0.25 + 0.5).astype(int)
-    jb = np.floor((lat1[beached] + 40.0) / 0.25 + 0.5).astype(int)
+    fa, fb = np.mod(lon1[beached] + 10.0, 360.0) / 0.25, (lat1[beached] + 40.0) / 0.25
     mask = np.zeros((81, 121), bool)
     mask[land] = True
-    assert mask[jb, ib].all()
+    assert not mask[np.floor(fb + 0.5).astype(int), np.floor(fa + 0.5).astype(int)].any()
+    reach = 0.5 + 0.6 * 3600.0 / (R_SPHERE * np.deg2rad(0.25) * np.cos(np.deg2rad(31.0)))  # nodes
+    near = np.zeros(beached.sum(), bool)
+    for dj in np.arange(-2, 3):
+        for di in np.arange(-2, 3):
+            jj, ii = np.floor(fb).astype(int) + dj, np.floor(fa).astype(int) + di
+            close = (np.abs(ii - fa) <= reach) & (np.abs(jj - fb) <= reach)
+            near |= close & mask[np.clip(jj, 0, 80), np.clip(ii, 0, 120)]
+    assert near.all()
 
 
 def test_geo_layout_uniform_northward_current_is_exact_on_the_sphere(tmp_path):
