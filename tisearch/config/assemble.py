@@ -175,6 +175,26 @@ def steering_settings(section) -> SteeringSettings:
                             c.potential_update_s, c.potential_cells)
 
 
+def fleet_settings(scenario, currents=None):
+    """The engine's per-aircraft speeds (m/s) and times on station (s after the window start), or None.
+
+    Without ``[[aircraft]]``: ``search.aircraft_speeds_kmh`` (or None) and None (the whole window).
+    With it: each aircraft's search speed, and its time on station (:mod:`tisearch.config.fleet`)
+    relative to the day's window, which opens at the earliest of them. ``currents``, when given,
+    judges the bases: one in the currents' open water is an InputError.
+    """
+    sc = scenario
+    if not sc.aircraft:
+        return tuple(v / 3.6 for v in sc.search.aircraft_speeds_kmh) or None, None
+    from tisearch.config import fleet
+
+    if currents is not None:
+        fleet.check_bases_on_land(sc.aircraft, sc.path, currents.land_mask(), currents.lon, currents.lat)
+    sorties = sc.fleet()
+    t0, _ = fleet.day_span(sorties)
+    return tuple(s.search_ms for s in sorties), tuple((s.start_s - t0, s.end_s - t0) for s in sorties)
+
+
 def build_setup(scenario, delay_days: int = 0, strategies=None, realizations=None, progress=None,
                 log=None) -> tuple[SimulationSetup, dict]:
     """Resolve a scenario into the frozen :class:`SimulationSetup` (plane, flow, grid, windows) and metadata.
@@ -183,8 +203,9 @@ def build_setup(scenario, delay_days: int = 0, strategies=None, realizations=Non
     """
     info = backend.current()
     sc = scenario
-    wins = sc.search.windows(delay_days)
+    wins = sc.windows(delay_days)  # with [[aircraft]]: each day's window holds every time on station
     plane, flow, splash, currents, t_splash = prepare_drift(sc, wins[-1][1], progress=progress)
+    speeds_ms, on_station = fleet_settings(sc, currents)
     wind, leeway, jibe = scenario_wind(sc, plane, flow, currents, t_splash, wins[-1][1], progress)
     physics = {"wind": wind, "diffusivity_m2s": sc.drift.diffusivity_m2s, "jibe_per_hour": jibe}
     fgrid = flow.grid
@@ -240,7 +261,7 @@ def build_setup(scenario, delay_days: int = 0, strategies=None, realizations=Non
         steering=steering, coverage_remap_s=sc.coverage.remap_s, lawnmower_spacing_m=sc.lawnmower.spacing_m,
         lawnmower_move=sc.lawnmower.move_with_current, agent_start=sc.search.agent_start,
         use_taichi_dct=use_ti_dct,
-        aircraft_speeds_ms=tuple(v / 3.6 for v in sc.search.aircraft_speeds_kmh) or None,
+        aircraft_speeds_ms=speeds_ms, aircraft_on_station_s=on_station,
         matched_posterior=sc.lawnmower.matched_posterior, leeway=leeway, **physics)
     meta = {"t_splash": t_splash, "windows": wins, "currents": currents.describe(), "delay_days": int(delay_days)}
     return setup, meta

@@ -131,16 +131,17 @@ def check_fleet(groups, splash_polygon, window_start_utc: str, file: str) -> lis
     besides the transits, a window given by half, one that does not close after it opens, a time on
     station running past midnight.
     """
+    for i, g in enumerate(groups):
+        if (g.window_start_utc is None) != (g.window_end_utc is None):
+            missing = "window_end_utc" if g.window_end_utc is None else "window_start_utc"
+            raise InputError(file, f"aircraft[{i}].{missing}", "both window_start_utc and window_end_utc, or neither",
+                             "only one")
     out = sorties(groups, splash_polygon, window_start_utc)
     first = 0
     for i, g in enumerate(groups):
         s = out[first]
         first += g.count
         key = f"aircraft[{i}]"
-        if (g.window_start_utc is None) != (g.window_end_utc is None):
-            missing = "window_end_utc" if g.window_end_utc is None else "window_start_utc"
-            raise InputError(file, f"{key}.{missing}", "both window_start_utc and window_end_utc, or neither",
-                             "only one")
         trip = f"out-and-back transit 2 x {s.transit_m / 1e3:.0f} km at {g.cruise_speed_kmh:g} km/h = " \
                f"{2 * s.transit_s / 3600:.2f} h"
         if 2 * s.transit_s >= s.endurance_s:

@@ -144,9 +144,12 @@ class Simulation:
                 self.remap_coverage(b, now)
                 tx0, ty0 = self.drift_targets(b, now)
                 for name, strategy in b.strategies.items():
+                    waiting = self.hold_off_station(strategy.agents, now)
                     strategy.step(now, StepView(b.density, b.tracer_particles))
                     self.detect(b, name, tx0, ty0, now)
                     self.record_track(b, name, now, w)
+                    for a, act in waiting:
+                        strategy.agents.active[:, a] = act
                 if progress is not None:
                     progress(1, w)
             self.close_window(b, w)
@@ -231,6 +234,22 @@ class Simulation:
             self.ks.detect(tx0.reshape(nR, M), ty0.reshape(nR, M), tg.x.reshape(nR, M), tg.y.reshape(nR, M),
                            ag.ax, ag.ay, ag.px, ag.py, ag.active, d.exposure, b.thresholds, d.det_rel, now.t_rel_s,
                            now.dt_s, s.radius_m, s.t_detect_s)
+
+    def hold_off_station(self, agents, now: Step) -> list:
+        """Per-aircraft times on station (``setup.aircraft_on_station_s``): an aircraft past its end lands;
+        one before its start waits, inactive over the step (it neither moves nor detects). Returns the
+        waiting aircraft and their activity, given back after the step. Nothing without such times."""
+        ons = self.setup.aircraft_on_station_s
+        waiting = []
+        if ons is None:
+            return waiting
+        for a, (t0, t1) in enumerate(ons[: agents.active.shape[1]]):
+            if now.t_rel_s >= t1 - 1e-6:
+                agents.active[:, a] = 0
+            elif now.t_rel_s < t0 - 1e-6:
+                waiting.append((a, agents.active[:, a].copy()))
+                agents.active[:, a] = 0
+        return waiting
 
     def record_track(self, b: _Batch, name: str, now: Step, w: Window) -> None:
         t = now.t_s + now.dt_s

@@ -114,6 +114,10 @@ class SimulationSetup:
         Drift = current + leeway + diffusion (``search.drift.Drifter``): the 10 m wind field (or
         None), K (m^2/s), ``draw(n, rng) -> (coef, sign)`` of each target's and tracer's leeway
         (or None), jibes per hour.
+    aircraft_on_station_s : tuple or None
+        Per-aircraft time on station, (start, end) in seconds after each window's start, by aircraft
+        index (a scenario's ``[[aircraft]]``: transits from the bases); None: every aircraft is on
+        station for the whole window.
     """
 
     plane: Plane
@@ -149,6 +153,7 @@ class SimulationSetup:
     diffusivity_m2s: float = 0.0
     leeway: Callable | None = field(default=None, compare=False)
     jibe_per_hour: float = 0.0
+    aircraft_on_station_s: tuple[tuple[float, float], ...] | None = None
 
     def __post_init__(self):
         # lists and dicts become tuples and read-only mappings: nothing can change a setup in place
@@ -160,6 +165,8 @@ class SimulationSetup:
         set_(self, "steering", MappingProxyType(dict(self.steering)))
         if self.aircraft_speeds_ms is not None:
             set_(self, "aircraft_speeds_ms", tuple(float(v) for v in self.aircraft_speeds_ms) or None)
+        if self.aircraft_on_station_s is not None:
+            set_(self, "aircraft_on_station_s", tuple((float(a), float(b)) for a, b in self.aircraft_on_station_s))
         if self.initial_tracers_xy is not None:
             import numpy as np
 

@@ -60,10 +60,11 @@ class Planned(Strategy):
         """Move each active aircraft to the point of its plan reached ``t_rel_s`` after the start."""
         ag = self.agents
         ag.ax[:], ag.ay[:] = ag.px, ag.py
+        ons = self.ctx.setup.aircraft_on_station_s  # an aircraft flies its plan from its own start
         for a, pl in enumerate(ag.plans[: ag.px.shape[1]]):
             if ag.active[0, a] == 0:
                 continue
-            dist = float(ag.speed[0, a]) * t_rel_s
+            dist = float(ag.speed[0, a]) * (t_rel_s - ons[a][0] if ons else t_rel_s)
             pos = lm.position_along(pl, np.array([dist]))[0]
             ag.px[:, a] = pos[0] + offset[0]
             ag.py[:, a] = pos[1] + offset[1]

@@ -59,9 +59,12 @@ class Planner(Planned):
         fmap = None
         if self.drifting_frame:
             fmap = pl.flow_map_from_drifter(Drifter(s.flow, "rk4", FLOW_MAP_DT_S), window.start_s, window.duration_s)
-        plan = pl.plan_search(dens, g.x, g.y, speeds, np.full(n, window.duration_s), self.ctx.sweep_width_m,
+        starts, ends = np.zeros(n), np.full(n, window.duration_s)
+        if s.aircraft_on_station_s:  # transits from the bases: each aircraft's own time on station
+            starts, ends = np.asarray(s.aircraft_on_station_s[:n], float).T
+        plan = pl.plan_search(dens, g.x, g.y, speeds, ends - starts, self.ctx.sweep_width_m,
                               flow_map=fmap, radius_m=s.radius_m, t_detect_s=s.t_detect_s,
-                              samples=pl.tracer_samples(view.tracers, survival, g))
+                              samples=pl.tracer_samples(view.tracers, survival, g), starts_s=starts)
         self.plans_made.append(plan)
         return [a.xy for a in plan.aircraft], {}
 
