@@ -120,16 +120,19 @@ def plan_window(sc, day=None, strategy: str = "planner", searched=(), log=print)
     speeds = np.full(n, setup.speed_ms)
     if setup.aircraft_speeds_ms:
         speeds[:] = np.asarray(setup.aircraft_speeds_ms, float)[:n]
+    starts, ends = np.zeros(n), np.full(n, w.duration_s)
+    if setup.aircraft_on_station_s:  # [[aircraft]]: each aircraft's time on station after its transit
+        starts, ends = np.asarray(setup.aircraft_on_station_s[:n], float).T
     fmap = pl.flow_map_from_drifter(Drifter(setup.flow, "rk4", 600.0), w.start_s, w.duration_s)
-    plan = pl.plan_search(prior, g.x, g.y, speeds, np.full(n, w.duration_s), sim.sweep_width_m, flow_map=fmap,
+    plan = pl.plan_search(prior, g.x, g.y, speeds, ends - starts, sim.sweep_width_m, flow_map=fmap,
                           radius_m=setup.radius_m, t_detect_s=setup.t_detect_s,
-                          samples=pl.tracer_samples(tracers, surv, g))
+                          samples=pl.tracer_samples(tracers, surv, g), starts_s=starts)
     # what the plan leaves if it finds nothing: its own exposure, in the window-start (label) frame
     label = []
     for a in plan.aircraft:
         if len(a.label_xy) >= 2:
             arc = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(a.label_xy, axis=0).T))])
-            label.append((a.label_xy, arc / a.speed_ms))
+            label.append((a.label_xy, a.t_s[0] + arc / a.speed_ms))
     after = prior * pl.searched_survival(g.x, g.y, label, w.start_s, setup.radius_m, setup.t_detect_s)
     res = PlanResult(scenario=sc1, setup=setup, window=w, t_splash=t_splash, prior=prior, prior_raw=p_raw,
                      after=after, plan=plan, searched=[str(f) for f, _ in tracks])
@@ -150,6 +153,34 @@ def _aircraft_dicts(res: PlanResult) -> list[dict]:
                                    "track_spacing_m": round(plan.sweep_width_m, 1),
                                    "length_km": round(a.length_m / 1e3, 3),
                                    "expected_pos": round(float(a.expected_pos), 5)}})
+    return out
+
+
+def _transits(res: PlanResult, aircraft: list[dict]) -> list[dict]:
+    """The transit legs of a fleet with bases (``[[aircraft]]``): base to the first vertex of the aircraft's
+    plan and its last vertex back to base, along the great circle (WGS84) at the cruise speed, timed to
+    arrive on station at the plan's start and leaving at its end. Track-like dicts flagged transit."""
+    from tisearch.config import fleet
+
+    sorties = res.scenario.fleet()
+    out = []
+    for d, so in zip(aircraft, sorties, strict=False):
+        if len(d["lon"]) == 0:
+            continue
+        legs = (("out", so.base, (d["lon"][0], d["lat"][0]), d["time"][0], -1.0),
+                ("back", (d["lon"][-1], d["lat"][-1]), so.base, d["time"][-1], 1.0))
+        for leg, a, b, t_station, sign in legs:
+            ll = fleet.great_circle(float(a[0]), float(a[1]), float(b[0]), float(b[1]))
+            seg = np.array([fleet.geodesic_m(*ll[k], *ll[k + 1]) for k in range(len(ll) - 1)])
+            arc = np.concatenate([[0.0], np.cumsum(seg)]) / so.cruise_ms
+            rel = arc - arc[-1] if sign < 0 else arc  # the out leg ends at the station time, back starts there
+            t = t_station + np.round(rel * 1000).astype("timedelta64[ms]")
+            out.append({"name": f"{d['name']} transit {leg}", "lon": ll[:, 0], "lat": ll[:, 1], "time": t,
+                        "properties": {"aircraft": d["name"], "transit": True, "leg": leg, "group": so.group,
+                                       "base_lon": so.base[0], "base_lat": so.base[1],
+                                       "distance_km": round(float(seg.sum()) / 1e3, 2),
+                                       "duration_h": round(float(arc[-1]) / 3600, 3),
+                                       "cruise_speed_kmh": round(so.cruise_ms * 3.6, 3)}})
     return out
 
 
@@ -185,7 +216,31 @@ def _latlon(res: PlanResult, field_: np.ndarray):
     return lon, lat, f(np.stack([y.ravel(), x.ravel()], axis=1)).reshape(LON.shape)
 
 
-def _summary(res: PlanResult, aircraft: list[dict], command: str) -> str:
+def _transit_table(res: PlanResult, aircraft: list[dict], transits: list[dict]) -> list[str]:
+    if not transits:
+        return ["Transits: none (the paper's fleet: every aircraft on station for the whole window).", ""]
+    legs = {(t["properties"]["aircraft"], t["properties"]["leg"]): t for t in transits}
+    lines = ["Transits (great circle on WGS84 at the cruise speed; the time on station follows from them unless "
+             "the group gives a window):", "",
+             "| aircraft | group | base (lon, lat) | transit out (km, h) | on station (UTC) | time on station (h) | "
+             "transit back (km, h) | airborne (h) | endurance (h) | left (h) |", "|---" * 10 + "|"]
+    for d, so in zip(aircraft, res.scenario.fleet(), strict=False):
+        o, b = legs.get((d["name"], "out")), legs.get((d["name"], "back"))
+        if o is None or b is None:
+            continue
+        op, bp = o["properties"], b["properties"]
+        on = float((d["time"][-1] - d["time"][0]) / np.timedelta64(1, "s")) / 3600
+        air = op["duration_h"] + on + bp["duration_h"]
+        lines.append(f"| {d['name']} | {so.group} | {so.base[0]:.3f}, {so.base[1]:.3f} | {op['distance_km']:.0f}, "
+                     f"{op['duration_h']:.2f} | {str(d['time'][0])[11:16]}..{str(d['time'][-1])[11:16]} | {on:.2f} | "
+                     f"{bp['distance_km']:.0f}, {bp['duration_h']:.2f} | {air:.2f} | {so.endurance_s / 3600:.2f} | "
+                     f"{so.endurance_s / 3600 - air:+.2f} |")
+    return lines + ["", "Left: endurance less the time airborne. The time on station was set from the transit to the "
+                    "splash area's nearest point; the plan's first and last vertices lie farther in, so a negative "
+                    "value is the time the crew must take off the sortie (or the endurance reserve it uses).", ""]
+
+
+def _summary(res: PlanResult, aircraft: list[dict], command: str, transits=()) -> str:
     plan, w = res.plan, res.window
     W = plan.sweep_width_m
     lines = [f"# Search plan: {res.scenario.name}, window {res.window_start}Z, {w.duration_s / 3600:.2f} h", "",
@@ -219,6 +274,7 @@ def _summary(res: PlanResult, aircraft: list[dict], command: str) -> str:
               "Coverage factor: area swept (track length x sweep width) over the area searched; per aircraft it is "
               "1 (its own tracks do not overlap), in total it is the fraction of the window's effort that is "
               "flown on station (the rest: transits).", "",
+              *_transit_table(res, aircraft, list(transits)),
               f"Planned in {res.runtime_s:.1f} s ({backend.current().label})."]
     return "\n".join(lines) + "\n"
 
@@ -230,6 +286,11 @@ def write_plan(res: PlanResult, out_dir, command: str = "") -> list[Path]:
 
     out = Path(out_dir)
     aircraft = _aircraft_dicts(res)
+    transits = _transits(res, aircraft)
+    at: dict = {}  # groups at one base share its label
+    for g in res.scenario.aircraft:
+        at.setdefault((g.base_lon_deg, g.base_lat_deg), []).append(g.name)
+    bases = [(lo, la, ", ".join(names)) for (lo, la), names in at.items()]
     colours = [registry.info(n).colour for n in registry.names()]
     lon, lat, prior = _latlon(res, res.prior)
     _, _, after = _latlon(res, res.after)
@@ -241,17 +302,17 @@ def write_plan(res: PlanResult, out_dir, command: str = "") -> list[Path]:
              "sweep_width_m": round(res.plan.sweep_width_m, 1), "searched": res.searched}
     paths = {n: out / n for n in ("plan.geojson", "plan.kml", "plan.gpx", "waypoints.csv", "probability.nc",
                                   "containment.geojson", "plan.png", "plan.md")}
-    pe.write_geojson(paths["plan.geojson"], aircraft, props)
-    pe.write_kml(paths["plan.kml"], aircraft, colours)
-    pe.write_gpx(paths["plan.gpx"], aircraft)
+    pe.write_geojson(paths["plan.geojson"], aircraft, props, transits)
+    pe.write_kml(paths["plan.kml"], aircraft, colours, transits)
+    pe.write_gpx(paths["plan.gpx"], aircraft, transits)
     pe.write_waypoints_csv(paths["waypoints.csv"], aircraft)
     pe.write_probability(paths["probability.nc"], lon, lat, prior, after, res.window_start,
                          {"scenario": res.scenario.name, "source": "tisearch plan"})
     pe.write_containment(paths["containment.geojson"], _containment(res))
-    pe.write_map(paths["plan.png"], lon, lat, prior, aircraft, colours=colours,
+    pe.write_map(paths["plan.png"], lon, lat, prior, aircraft, bases=bases, colours=colours, transits=transits,
                  title=f"{res.scenario.name}: plan for {res.window_start}Z (expected POS {res.plan.expected_pos:.3f}, "
                        f"{res.plan.fraction_of_bound:.2f} of the bound)")
-    pe.write_text(paths["plan.md"], _summary(res, aircraft, command))
+    pe.write_text(paths["plan.md"], _summary(res, aircraft, command, transits))
     return list(paths.values())
 
 

@@ -91,6 +91,9 @@ def run_one(scenario, out_dir: Path, delay_days: int = 0, strategies=None, log=p
              # stored so the report needs no physics (effort per window = sweep width x track flown)
              "sweep_width_m": sweep_width_detection(setup.radius_m, setup.speed_ms, setup.t_detect_s)}
     ds = build_dataset(setup, meta, runs, setup.strategies, np.arange(n_real), attrs)
+    ds["effort_bound"] = (("day",), _effort_bounds(ds), {
+        "long_name": "effort bound: probability in the densest area of the window's effort at its start "
+                     "(planner.effort_bound)", "units": "1"})
     check_results(ds)  # never written with an infinity, or NaN where a number must be
     out_dir.mkdir(parents=True, exist_ok=True)
     write_atomic(ds, out_dir / "results.nc")
@@ -99,6 +102,15 @@ def run_one(scenario, out_dir: Path, delay_days: int = 0, strategies=None, log=p
     where = f" on {len(client.scheduler_info().get('workers', {}))} dask workers" if client is not None else ""
     log(f"{label or scenario.name}: {n_real} realizations in {runtime:.1f} s{where}; stage seconds {timings}")
     return ds, runtime
+
+
+def _effort_bounds(ds) -> np.ndarray:
+    """Each window's bound: the mass in the densest ``effort`` m2 of the window-start density as saved."""
+    from tisearch.search.planner import effort_bound
+
+    dA = float(ds.attrs["dx_m"]) ** 2
+    return np.asarray([effort_bound(ds["density_day"].values[d], dA, float(z)) if np.isfinite(z) else np.nan
+                       for d, z in enumerate(ds["effort"].values)], np.float64)
 
 
 def settings_digest(scenario, strategies=None) -> str:

@@ -25,10 +25,11 @@ def _iso(t) -> str:
     return str(np.datetime64(t, "s")) + "Z"
 
 
-def write_geojson(path, aircraft: list[dict], properties: dict | None = None) -> None:
-    """One LineString feature per aircraft (RFC 7946: lon, lat), a time for every vertex."""
+def write_geojson(path, aircraft: list[dict], properties: dict | None = None, transits=()) -> None:
+    """One LineString feature per aircraft (RFC 7946: lon, lat), a time for every vertex; transit legs
+    (base to station and back) as further features whose properties say ``"transit": true``."""
     feats = []
-    for a in aircraft:
+    for a in list(aircraft) + list(transits):
         coords = [[round(float(lo), COORD_DECIMALS), round(float(la), COORD_DECIMALS)]
                   for lo, la in zip(a["lon"], a["lat"], strict=True)]
         times = [_iso(t) for t in a["time"]]
@@ -42,11 +43,20 @@ def write_geojson(path, aircraft: list[dict], properties: dict | None = None) ->
         Path(tmp).write_text(json.dumps(doc))
 
 
-def write_kml(path, aircraft: list[dict], colours: list[str] | None = None) -> None:
-    """Google Earth: a line and a start placemark per aircraft (simplekml)."""
+def write_kml(path, aircraft: list[dict], colours: list[str] | None = None, transits=()) -> None:
+    """Google Earth: a line and a start placemark per aircraft (simplekml); transit legs as thin grey
+    lines in a folder of their own."""
     import simplekml
 
     kml = simplekml.Kml(name="tisearch plan")
+    if transits:
+        folder = kml.newfolder(name="transits")
+        for t in transits:
+            ls = folder.newlinestring(name=t["name"], coords=list(zip(np.round(t["lon"], COORD_DECIMALS),
+                                                                      np.round(t["lat"], COORD_DECIMALS), strict=True)))
+            ls.description = "; ".join(f"{k}: {v}" for k, v in t.get("properties", {}).items())
+            ls.style.linestyle.width = 1
+            ls.style.linestyle.color = simplekml.Color.rgb(120, 120, 120)
     for i, a in enumerate(aircraft):
         if len(a["lon"]) == 0:
             continue
@@ -63,16 +73,19 @@ def write_kml(path, aircraft: list[dict], colours: list[str] | None = None) -> N
         kml.save(tmp)
 
 
-def write_gpx(path, aircraft: list[dict]) -> None:
-    """Flight systems: one route per aircraft, every waypoint with its time (gpxpy)."""
+def write_gpx(path, aircraft: list[dict], transits=()) -> None:
+    """Flight systems: one route per aircraft, every waypoint with its time (gpxpy); transit legs as
+    further routes of ``<type>transit</type>``."""
     import datetime as dt
 
     import gpxpy.gpx
 
     g = gpxpy.gpx.GPX()
     g.creator = "tisearch plan"
-    for a in aircraft:
+    for a in list(aircraft) + list(transits):
         r = gpxpy.gpx.GPXRoute(name=a["name"])
+        if a.get("properties", {}).get("transit"):
+            r.type = "transit"
         for lo, la, t in zip(a["lon"], a["lat"], a["time"], strict=True):
             when = dt.datetime.fromisoformat(str(np.datetime64(t, "ms"))).replace(tzinfo=dt.timezone.utc)
             r.points.append(gpxpy.gpx.GPXRoutePoint(latitude=round(float(la), COORD_DECIMALS),
@@ -125,23 +138,27 @@ def write_probability(path, lon, lat, prior, posterior, time, attrs: dict | None
     write_netcdf(ds, path, history="tisearch plan")
 
 
-def write_map(path, lon, lat, prior, aircraft: list[dict], bases=(), colours=None, title: str = "") -> None:
-    """plan.png: p, the tracks, the bases, a graticule and a scale bar."""
+def write_map(path, lon, lat, prior, aircraft: list[dict], bases=(), colours=None, title: str = "",
+              transits=()) -> None:
+    """plan.png: p, the tracks, a graticule and a scale bar; with bases (lon, lat, name) a second panel,
+    the overview: the bases, the transit legs (dashed) and the search area's box."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(9, 8), dpi=110)
+    if bases:
+        fig, (ax, ov) = plt.subplots(1, 2, figsize=(14, 7), dpi=110, gridspec_kw={"width_ratios": [3, 2]})
+    else:
+        fig, ax = plt.subplots(figsize=(9, 8), dpi=110)
     p = np.ma.masked_less_equal(np.asarray(prior, float), 0.0)
     m = ax.pcolormesh(lon, lat, p * 1e6, cmap="Greys", shading="auto")
     fig.colorbar(m, ax=ax, label="probability density (km$^{-2}$)", shrink=0.8)
     for i, a in enumerate(aircraft):
         c = colours[i % len(colours)] if colours else None
         ax.plot(a["lon"], a["lat"], lw=0.7, color=c, label=a["name"])
-    for b in bases:
-        ax.plot(b[0], b[1], "k^", ms=8)
-        ax.annotate(b[2] if len(b) > 2 else "base", (b[0], b[1]), textcoords="offset points", xytext=(4, 4))
+    for t in transits:  # their first and last kilometres, toward the base
+        ax.plot(t["lon"], t["lat"], lw=0.5, ls="--", color="0.45")
     sel = np.argwhere(np.asarray(prior) > 0)
     if sel.size:
         ax.set_xlim(lon[sel[:, 1].min()] - 0.5, lon[sel[:, 1].max()] + 0.5)
@@ -161,6 +178,25 @@ def write_map(path, lon, lat, prior, aircraft: list[dict], bases=(), colours=Non
     ax.set_title(title, fontsize=9)
     if aircraft:
         ax.legend(fontsize=6, loc="upper right")
+    if bases:
+        for t in transits:
+            ov.plot(t["lon"], t["lat"], lw=0.6, ls="--", color="0.45")
+        for i, a in enumerate(aircraft):
+            ov.plot(a["lon"], a["lat"], lw=0.8, color=colours[i % len(colours)] if colours else None)
+        ov.plot([x0, x1, x1, x0, x0], [y0, y0, y1, y1, y0], "k-", lw=0.6)  # the left panel's box
+        for b in bases:
+            ov.plot(b[0], b[1], "k^", ms=8)
+            ov.annotate(b[2] if len(b) > 2 else "base", (b[0], b[1]), textcoords="offset points", xytext=(4, 4),
+                        fontsize=8)
+        xs = [x0, x1] + [b[0] for b in bases]
+        ys = [y0, y1] + [b[1] for b in bases]
+        pad = 0.08 * max(max(xs) - min(xs), max(ys) - min(ys), 1.0)
+        ov.set_xlim(min(xs) - pad, max(xs) + pad)
+        ov.set_ylim(min(ys) - pad, max(ys) + pad)
+        ov.set_aspect(1.0 / np.cos(np.radians(float(np.mean(ov.get_ylim())))))
+        ov.grid(True, lw=0.3, color="0.6")
+        ov.set_xlabel("longitude (degrees east)")
+        ov.set_title("bases and transits (great circles, dashed)", fontsize=9)
     with atomic_output(path, ".png") as tmp:
         fig.savefig(tmp, format="png")
     plt.close(fig)

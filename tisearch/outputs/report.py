@@ -191,6 +191,57 @@ def ordering(rows: list[dict]) -> tuple[bool | None, str]:
     return False, f"**no**: {'; '.join(broken)}{extra}."
 
 
+def bound_fractions(ds: xr.Dataset) -> list[dict] | None:
+    """Every strategy's fraction of the effort bound, day by day.
+
+    The bound of a window (``effort_bound``, recorded by ``run``) is the probability held by the
+    densest area of the window's effort in the density at its start (``planner.effort_bound``): no
+    search of that effort can expect to find more that day. A strategy's fraction on day d is the
+    success it gains in window d (success at its end less success at the previous window's end,
+    per realization) over the bound; on later days the bound is that of the prior, not of the
+    strategy's own posterior, so the fraction is a lower one than its planner would quote.
+
+    Returns
+    -------
+    list of dict or None
+        Per strategy: ``strategy``, ``mean`` and ``sem`` (arrays over days; NaN where the bound is 0
+        or not finite, sem NaN with one realization); None when the file has no ``effort_bound``.
+    """
+    if "effort_bound" not in ds:
+        return None
+    bound = np.asarray(ds["effort_bound"].values, np.float64)
+    ok = np.isfinite(bound) & (bound > 0)
+    rows = []
+    for name in (str(v) for v in ds["strategy"].values):
+        w = window_success(ds, name)
+        gain = np.diff(np.concatenate([np.zeros((w.shape[0], 1)), w], axis=1), axis=1)
+        frac = np.where(ok, gain / np.where(ok, bound, 1.0), np.nan)
+        n = frac.shape[0]
+        sem = frac.std(axis=0, ddof=1) / math.sqrt(n) if n > 1 else np.full(frac.shape[1], np.nan)
+        rows.append({"strategy": name, "mean": frac.mean(axis=0), "sem": sem})
+    return rows
+
+
+def _bound_lines(ds: xr.Dataset) -> list[str]:
+    rows = bound_fractions(ds)
+    if rows is None:
+        return ["## Fraction of the effort bound", "", "Not recorded in this results file (no `effort_bound`).", ""]
+    days = [np.datetime_as_string(np.datetime64(d, "D")) for d in ds["day"].values]
+    bound = np.asarray(ds["effort_bound"].values, np.float64)
+    out = ["## Fraction of the effort bound, day by day", "",
+           "Bound: the probability in the densest area of the window's effort (sweep width x track length "
+           "on station) in the density at the window's start, the most any search of that effort can expect "
+           "to find that day. Fraction: success gained in the window over the bound, mean ± standard error "
+           "over realizations (after day 1 the bound is the prior's, not the strategy's own posterior).", "",
+           "| strategy | " + " | ".join(days) + " |", "|---|" + "---|" * len(days),
+           "| bound (%) | " + " | ".join(_pct(b) for b in bound) + " |"]
+    for r in rows:
+        cells = ["–" if not np.isfinite(m) else f"{m:.3f}" + (f" ± {e:.3f}" if np.isfinite(e) else "")
+                 for m, e in zip(r["mean"], r["sem"], strict=True)]
+        out.append(f"| {r['strategy']} | " + " | ".join(cells) + " |")
+    return out + [""]
+
+
 def half_mass_area_km2(ds: xr.Dataset, day: int = 0) -> float:
     """Area (km2) of the densest cells that hold half of the density on a search day.
 
@@ -300,6 +351,7 @@ def write_report(ds: xr.Dataset, path, runtime_s: float | None = None, command: 
     hull = area_poc(ds, "hull_polygon", 0)
     if hull is not None:
         out += [f"Planner figure: POC of the convex hull on day 0 = {_pct(hull)} %.", ""]
+    out += _bound_lines(ds)
     out += _paper_section(ds, rows, scenario, delayed)
     out += ["", "## Figures", ""]
     media = sorted(p for p in path.parent.rglob("*") if p.suffix.lower() in _MEDIA and p.is_file()

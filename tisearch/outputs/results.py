@@ -117,13 +117,19 @@ def _effort_m2(setup, sweep_width_m) -> np.ndarray:
     """Effort Z of each window (m2): sweep width x the track length the day's aircraft fly.
 
     Each aircraft flies the whole window at its speed (``aircraft_speeds_ms`` when the scenario
-    sets them, else the common speed); NaN when the sweep width is not given.
+    sets them, else the common speed), or its own time on station (``aircraft_on_station_s``);
+    NaN when the sweep width is not given.
     """
     w = float("nan") if sweep_width_m is None else float(sweep_width_m)
     speeds = getattr(setup, "aircraft_speeds_ms", None)
+    on_station = getattr(setup, "aircraft_on_station_s", None)  # [[aircraft]]: each its own time on station
     out = []
     for win in setup.windows:
         n = int(win.aircraft)
+        if on_station:
+            v = np.resize(np.asarray(speeds or [setup.speed_ms], np.float64), n)
+            out.append(w * float(np.sum(v * np.asarray([b - a for a, b in on_station[:n]], np.float64))))
+            continue
         v = np.sum(np.resize(np.asarray(speeds, np.float64), n)) if speeds else n * float(setup.speed_ms)
         out.append(w * v * float(win.end_s - win.start_s))
     return np.asarray(out, np.float64)

@@ -69,8 +69,10 @@ def _read_gpx(path):
     except Exception as e:  # gpxpy raises its own and XML errors
         _bad(path, "gpx", "a GPX 1.0/1.1 document", type(e).__name__)
     out = []
-    groups = [(t.name or f"track-{i + 1}", [p for s in t.segments for p in s.points]) for i, t in enumerate(g.tracks)]
-    groups += [(r.name or f"route-{i + 1}", list(r.points)) for i, r in enumerate(g.routes)]
+    # transit legs (plan.gpx: <type>transit</type>) are not searched
+    groups = [(t.name or f"track-{i + 1}", [p for s in t.segments for p in s.points]) for i, t in enumerate(g.tracks)
+              if t.type != "transit"]
+    groups += [(r.name or f"route-{i + 1}", list(r.points)) for i, r in enumerate(g.routes) if r.type != "transit"]
     for name, pts in groups:
         if len(pts) < 2:
             continue
@@ -96,6 +98,8 @@ def _read_geojson(path):
         if geom.get("type") != "LineString":
             continue
         props = f.get("properties") or {}
+        if props.get("transit"):  # plan.geojson's transit legs, base to station and back: not searched
+            continue
         name = str(props.get("aircraft", f"track-{i + 1}"))
         coords = np.asarray(geom.get("coordinates", []), float)
         times = props.get("times")
