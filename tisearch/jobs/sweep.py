@@ -108,20 +108,26 @@ def parse_set(text: str) -> tuple[str, list]:
     return key, vals
 
 
-def _as_field_value(f, scenario, key: str, v):
-    """A --set value in the form the key's schema kind reads (scalars broadcast to list keys)."""
+def _as_field_value(f, scenario, key: str, v, n_days: int):
+    """A --set value in the form the key's schema kind reads (scalars broadcast to list keys).
+
+    A scalar for ``search.aircraft`` is that count on each of the ``n_days`` search days; for
+    ``search.delays_days`` it is one delay; for another list key it is repeated to the key's length.
+    """
     from tisearch.config.settings import _List
 
     if isinstance(f.metadata["kind"], _List) and not isinstance(v, (list, tuple)):
         if key == DELAYS:
             return [v]
+        if key == "search.aircraft":
+            return [v] * n_days
         section, name = key.split(".")
         return [v] * max(1, len(getattr(getattr(scenario, section), name)))
     return v
 
 
 def _label(f, stored) -> str:
-    return f.metadata["kind"].text(stored)
+    return stored if isinstance(stored, str) else f.metadata["kind"].text(stored)
 
 
 def _coord(values: tuple) -> tuple | None:
@@ -159,16 +165,21 @@ def build_axes(scenario, sets: list[str]) -> tuple[list[Axis], dict]:
             raise InputError("--set", key, "each key in one --set (values separated by commas)", got="twice")
         if key in NOT_SWEPT:
             raise InputError("--set", key, NOT_SWEPT[key], got=text)
-        raw[key] = [_as_field_value(f, scenario, key, v) for v in vals]
-    fixed = {k: v[0] for k, v in raw.items() if len(v) == 1}
-    base = _override(scenario, fixed) if fixed else scenario
+        raw[key] = vals
+    n_days = len(raw["search.days"][0]) if len(raw.get("search.days", ())) == 1 and \
+        isinstance(raw["search.days"][0], list) else len(scenario.search.days)
+    vals_of = {k: [_as_field_value(_field(scenario, k), scenario, k, v, n_days) for v in vals]
+               for k, vals in raw.items()}
+    fixed = {k: v[0] for k, v in vals_of.items() if len(v) == 1}
+    # the first cell: every fixed setting and each swept key's first value, checked together
+    base = _override(scenario, {k: v[0] for k, v in vals_of.items()})
     axes = []
-    for key, vals in raw.items():
+    for key, vals in vals_of.items():
         if len(vals) == 1:
             continue
         f = _field(scenario, key)
         stored = []
-        for v in vals:  # each value alone on the fixed settings: the schema names the key at fault
+        for v in vals:  # each value alone on the first cell: the schema names the key at fault
             sc = _override(base, {key: v})
             section, name = key.split(".")
             stored.append(getattr(getattr(sc, section), name))
