@@ -137,6 +137,26 @@ def test_density_conserves_mass():
         assert abs(d.sum() * g.cell_area - inside) < 1e-9
 
 
+def test_density_with_land_is_zero_there_and_conserves_mass():
+    """Smoothing confined to the sea: no density on land cells, the tracers' mass kept to rounding."""
+    from tisearch.ocean.plane import Grid
+    from tisearch.search.drift import Particles, density
+
+    rng = np.random.default_rng(4)
+    g = Grid(-5e4, -5e4, 2000.0, 50, 50)
+    land = np.zeros((g.ny, g.nx), np.uint8)
+    land[:, 35:] = 1  # a coast at x = +20 km ...
+    land[10:14, 5:9] = 1  # ... and an island
+    p = Particles(rng.uniform(-5e4, 2.1e4, 20000), rng.normal(0, 2e4, 20000))  # some in the first land column
+    inside = np.mean((np.abs(p.x) < 5e4) & (np.abs(p.y) < 5e4))
+    d = density(p, g, smooth_cells=1.5, land=land)
+    assert d[land == 1].max() == 0.0
+    assert abs(d.sum() * g.cell_area - inside) < 1e-9
+    assert d[:, 34].min() > 0  # the sea next to the coast holds the mass the smoothing would have put ashore
+    plain = density(p, g, land=land)  # unsmoothed: the first land column's tracers are dropped
+    assert plain[land == 1].max() == 0.0 and plain.sum() < d.sum()
+
+
 def test_snapshots_streamed_two_at_a_time():
     from tisearch.ocean.flow import FlowField
     from tisearch.search.drift import Drifter, Particles

@@ -142,8 +142,6 @@ def test_the_coast_scenario_reaches_the_coast(coast_run):
     assert np.mean(lon > COAST_LON - 0.25) > 0.3  # most targets end within a node of the coast
 
 
-@pytest.mark.xfail(strict=True, reason="beached particles stop on the land node that beached them "
-                   "(kernels/drift.py keeps the step's end when beached); issue 13 point 5, for the drift owner")
 def test_targets_never_on_land(coast_run):
     r, nlon, nlat, land = coast_run
     lon, lat = _lonlat(r, r.target_x.values.ravel(), r.target_y.values.ravel())
@@ -161,7 +159,6 @@ def test_aircraft_never_over_land(coast_run):
     assert not _nearest_node_is_land(lon, lat, nlon, nlat, land).any()
 
 
-@pytest.mark.xfail(strict=True, reason="the density of beached tracers sits on land cells; issue 13 point 5")
 def test_density_zero_on_land(coast_run):
     r, nlon, nlat, land = coast_run
     cells = _nearest_node_is_land(r.lon.values, r.lat.values, nlon, nlat, land)

@@ -217,12 +217,18 @@ def leeway_streams(n: int, leeway, rng: np.random.Generator) -> dict:
     return {"coef": coef, "sign": sign, "key": rng.integers(0, 2**32, n, dtype=np.uint32)}
 
 
-def density(particles: Particles, grid, n_total: int | None = None, smooth_cells: float = 0.0) -> np.ndarray:
+def density(particles: Particles, grid, n_total: int | None = None, smooth_cells: float = 0.0,
+            land: np.ndarray | None = None) -> np.ndarray:
     """Tracer density p (m-2) on ``grid``: counts / (n_total * cell area).
 
     Integer counts make it independent of thread order. ``sum(p) * dA`` is the fraction
     of the ``n_total`` tracers inside the grid (mass conservation); optional Gaussian
     smoothing (``smooth_cells`` standard deviations, reflecting edges) keeps that sum.
+    ``land`` (grid.ny, grid.nx), nonzero on land: the density is zero there. The smoothing
+    then spreads each cell's mass over the sea cells of its kernel only, p = sea * G(p / G(sea))
+    (G symmetric, so the sum is kept exactly), which also moves the mass of a tracer that sits
+    in a land cell of the grid (at sea by the currents' nodes, the grids differ at a coast) to
+    the sea next to it; without smoothing such mass is dropped.
     """
     from tisearch.kernels import drift as k
 
@@ -230,8 +236,18 @@ def density(particles: Particles, grid, n_total: int | None = None, smooth_cells
     k.histogram(particles.x, particles.y, particles.state, counts, grid.x0, grid.y0, grid.dx, grid.nx, grid.ny)
     n_total = particles.n if n_total is None else n_total
     p = counts.astype(np.float64) / (max(n_total, 1) * grid.cell_area)
+    sea = None if land is None else (np.asarray(land) == 0).astype(np.float64)
     if smooth_cells > 0:
         from scipy.ndimage import gaussian_filter
 
-        p = gaussian_filter(p, smooth_cells, mode="reflect", truncate=3.0)
+        def smooth(f):
+            return gaussian_filter(f, smooth_cells, mode="reflect", truncate=3.0)
+
+        if sea is None:
+            p = smooth(p)
+        else:
+            g = smooth(sea)
+            p = sea * smooth(np.divide(p, g, out=np.zeros_like(p), where=g > 1e-12))
+    elif sea is not None:
+        p = p * sea
     return p

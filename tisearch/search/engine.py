@@ -77,7 +77,8 @@ class _Batch:
         self.coverage = [c for st in self.strategies.values() for c in st.coverages]
         self.detections = {name: _Detections(exposure=lay.zeros((nR, M)), det_rel=np.full((nR, M), -1.0, lay.dtype),
                                              det_abs=np.full((nR, M), np.nan)) for name in s.strategies}
-        self.rec = Recorder(s.windows, s.strategies, nR, M, s.max_aircraft, tracked=min(tracked, nR))
+        self.rec = Recorder(s.windows, s.strategies, nR, M, s.max_aircraft, tracked=min(tracked, nR),
+                            land=sim._search_land())
         self.density: Density | None = None
         self.next_density_s = 0.0
         self.next_remap_s = 0.0
@@ -308,7 +309,7 @@ class Simulation:
     def _density(self, tracers: Particles) -> Density:
         """p of the tracers, with ln p, its mask and Koopman's balance, in the kernels' form."""
         g, lay = self.setup.grid, self.layout
-        p = density(tracers, g, tracers.n, DENSITY_SMOOTH_CELLS)
+        p = density(tracers, g, tracers.n, DENSITY_SMOOTH_CELLS, land=self._search_land())  # zero on land
         mask = (p > 0).astype(np.uint8)
         with np.errstate(divide="ignore"):
             lnp = np.where(mask == 1, np.log(np.where(mask == 1, p, 1.0)), 0.0)

@@ -28,9 +28,12 @@ class Recorder:
     n_realizations, n_targets, n_aircraft : int
     tracked : int
         Realizations (the batch's first) whose target positions are stored in the frames.
+    land : array (ny, nx), optional
+        Land on the search grid: the densities the recorder computes are zero there.
     """
 
-    def __init__(self, windows, strategies, n_realizations, n_targets, n_aircraft, tracked):
+    def __init__(self, windows, strategies, n_realizations, n_targets, n_aircraft, tracked, land=None):
+        self.land = land
         self.windows = windows
         self.nR, self.M, self.A, self.tracked = n_realizations, n_targets, n_aircraft, tracked
         self.track_t: list[float] = []
@@ -58,7 +61,7 @@ class Recorder:
         self.frames_tx.append(np.asarray(targets.x[:k], np.float32).reshape(self.tracked, self.M).copy())
         self.frames_ty.append(np.asarray(targets.y[:k], np.float32).reshape(self.tracked, self.M).copy())
         if p is None:
-            p = density(tracers, grid, tracers.n, DENSITY_SMOOTH_CELLS)
+            p = density(tracers, grid, tracers.n, DENSITY_SMOOTH_CELLS, land=self.land)
         self.frames_p.append(np.asarray(p, np.float32))
 
     def day(self, w, p) -> None:
