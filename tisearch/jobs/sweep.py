@@ -328,7 +328,7 @@ def run_sweep(scenario, sets: list[str], out_dir, strategies=None, log=print, sh
         if isinstance(a.coord[0], str):
             coords[d] = (d, np.asarray(a.coord, dtype=object), attrs)
         else:
-            coords[d] = (d, np.asarray(a.coord, dtype=float), {**attrs, "units": a.unit})
+            coords[d] = (d, np.asarray(a.coord), {**attrs, "units": a.unit})  # int64 is written as int32
     coords["strategy"] = ("strategy", np.asarray(names, dtype=object), {"long_name": "search strategy"})
     coords["realization"] = ("realization", np.arange(n_real, dtype=np.int32),
                              {"long_name": "realization number (its seed derives from ensemble.seed)"})
