@@ -93,6 +93,45 @@ def test_rings_of_a_disk_are_circles_a_sweep_width_apart():
     assert np.all(-np.diff(radii) == pytest.approx(W, abs=150.0))
 
 
+def _circle(cx, cy, r, n=400):
+    t = np.linspace(0.0, 2 * np.pi, n)
+    t[-1] = 0.0  # closed: last vertex on the first
+    return np.stack([cx + r * np.cos(t), cy + r * np.sin(t)], axis=1)
+
+
+def _transit(items):
+    return sum(pl._length(q) for kind, q in items if kind == "jump")
+
+
+def test_ring_route_of_two_nested_disks_in_any_order_transits_one_sweep_width_per_ring_and_the_gap():
+    # two disks 100 km apart (centres), 5 concentric rings W apart each, given in a shuffled order: the
+    # route can step inward W per ring and cross once, so its transit is at most 2 x 4 W plus the
+    # centre distance (less: it leaves one disk from a ring's edge); a route going back and forth
+    # between the disks would pay 100 km a crossing
+    rings = [_circle(cx, 0.0, 20e3 - k * W) for cx in (0.0, 100e3) for k in range(5)]
+    order = np.random.default_rng(3).permutation(len(rings))
+    items = pl._ring_route([rings[i] for i in order])
+    loops = [q for kind, q in items if kind == "loop"]
+    assert len(loops) == len(rings)
+    assert sum(pl._length(q) for q in loops) == pytest.approx(sum(pl._length(r) for r in rings))
+    assert _transit(items) <= 2 * 4 * W * 1.02 + 100e3
+
+
+@pytest.mark.parametrize("dense", [False, True])
+def test_ring_route_drops_a_far_ring_that_does_not_pay_for_its_transit(dense):
+    # a disk's 5 rings above the region's edge density lam, and a small ring 60 km away (length 2 pi 3 km,
+    # about 19 km; reaching it from the disk's edge costs about 37 km): at density lam it sweeps less
+    # than its length plus transit would at the edge (dropped); at 10 lam it pays (kept)
+    lam = 1e-9
+    rings = [_circle(0.0, 0.0, 20e3 - k * W) for k in range(5)] + [_circle(60e3, 0.0, 3e3)]
+    values = [lam * 1.2] * 5 + [lam * (10.0 if dense else 1.0)]
+    items = pl._ring_route(rings, values, lam, W)
+    far = [q for kind, q in items if kind == "loop" and np.hypot(*q.mean(axis=0) - (60e3, 0.0)) < 5e3]
+    assert len(far) == (1 if dense else 0)
+    # the disk's rings, which cost one sweep width each to reach, are all kept
+    assert sum(1 for kind, _ in items if kind == "loop") == (6 if dense else 5)
+
+
 def _gaussian(sigma=30e3):
     x, y = _grid(200e3, 128)
     X, Y = np.meshgrid(x, y)

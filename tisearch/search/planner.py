@@ -604,50 +604,100 @@ def _length(pts) -> float:
     return float(np.hypot(*np.diff(pts, axis=0).T).sum()) if len(pts) > 1 else 0.0
 
 
-def _ring_route(rings, starts: int = 4):
-    """Chain rings nearest-first: each entered at its point nearest the aircraft, flown round once.
+def _ring_route(rings, values=None, lam: float = 0.0, width: float = 0.0):
+    """Chain rings into one route: items ``("loop", pts)`` and ``("jump", pts)`` (straight transits) in flight order.
 
-    The chain is tried from each of the ``starts`` longest rings and the one with the least transit
-    kept. Returns items ``("loop", pts)`` and ``("jump", pts)`` (straight transits) in flight order.
+    The order is built by cheapest insertion, longest ring first: each ring goes where it adds the
+    least transit (a small ring next to its neighbour, not at the end of a nearest-first chain,
+    where the leftovers lie far apart). A closed ring is entered at its vertex nearest the aircraft
+    and flown round once; a ring cut by the grid's edge is flown end to end.
+
+    ``values`` (mean density along each ring, m-2) and ``lam`` (the density at the region's edge)
+    prune the rings that do not pay for their transit: a ring is dropped when reaching it costs more
+    than a sweep width and its mass (about value x length x W) is below what its length plus its
+    transit would sweep at the region's edge (lam x (length + transit) x W); the flight saved
+    grows the region instead (the caller's bisection).
     """
-    from shapely.geometry import LineString, Point
-
     if not rings:
         return []
-    lens = [_length(r) for r in rings]
-    lines = [LineString(r) for r in rings]
-    best_items, best_jump = None, math.inf
-    for first in sorted(range(len(rings)), key=lambda k: -lens[k])[:starts]:
-        todo = set(range(len(rings)))
-        items, cur, jump = [], None, 0.0
-        while todo:
-            if cur is None:
-                i, s0 = first, 0.0
-            else:
-                best = None
-                for k in todo:
-                    s = lines[k].project(Point(cur))
-                    q = lines[k].interpolate(s)
-                    dd = math.hypot(q.x - cur[0], q.y - cur[1])
-                    if best is None or dd < best[0]:
-                        best = (dd, k, s)
-                _, i, s0 = best
-            r = rings[i]
-            sr = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(r, axis=0).T))])
-            q0 = _along(r, sr, s0)
-            if np.allclose(r[0], r[-1]):
-                loop = np.concatenate([q0[None], r[sr > s0], r[1:][sr[1:] <= s0], q0[None]])
-            else:  # a ring cut by the grid's edge: fly it end to end
-                loop = r
-            if cur is not None:
-                items.append(("jump", np.array([cur, loop[0]])))
-                jump += math.hypot(*(loop[0] - cur))
-            items.append(("loop", loop))
-            cur = loop[-1]
-            todo.remove(i)
-        if jump < best_jump:
-            best_items, best_jump = items, jump
-    return best_items
+    rings = [np.asarray(r, float) for r in rings]
+    closed = [bool(np.allclose(r[0], r[-1])) for r in rings]
+    trees = [cKDTree(r) for r in rings]
+    lens = np.array([_length(r) for r in rings])
+    by_len = [int(k) for k in np.argsort(-lens, kind="stable")]
+    seq = [by_len[0]]
+    p_in = [rings[by_len[0]][0]]  # where each ring of the sequence is entered ...
+    p_out = [rings[by_len[0]][0] if closed[by_len[0]] else rings[by_len[0]][-1]]  # ... and left
+    for i in by_len[1:]:
+        P_out, P_in = np.asarray(p_out), np.asarray(p_in)
+        if closed[i]:
+            d, q = trees[i].query(P_out)  # entered (and left) nearest where the previous ring is left
+            qi = qo = rings[i][q]
+        else:  # fixed orientation, the better one of the two
+            rr = rings[i] if lens[i] == 0 or _open_cost(rings[i], P_out) <= _open_cost(rings[i][::-1], P_out) \
+                else rings[i][::-1]
+            rings[i] = rr
+            d = np.hypot(*(P_out - rr[0]).T)
+            qi, qo = np.repeat(rr[:1], len(seq), 0), np.repeat(rr[-1:], len(seq), 0)
+        # after sequence item k (k = -1: before the first)
+        nxt = np.hypot(*(qo[:-1] - P_in[1:]).T) - np.hypot(*(P_out[:-1] - P_in[1:]).T)
+        cost = np.concatenate([d[:-1] + nxt, [d[-1]]])
+        d_first = float(np.hypot(*(rings[i][-1] - P_in[0])))
+        if closed[i]:
+            d_first, q0 = trees[i].query(P_in[0])
+        k = int(np.argmin(cost))
+        if d_first < cost[k]:
+            if closed[i]:
+                qi = qo = np.repeat(rings[i][q0][None], len(seq), 0)
+            seq.insert(0, i)
+            p_in.insert(0, qi[0])
+            p_out.insert(0, qo[0])
+        else:
+            seq.insert(k + 1, i)
+            p_in.insert(k + 1, qi[k])
+            p_out.insert(k + 1, qo[k])
+    items, entries = _ring_walk(rings, closed, trees, seq)
+    for _ in range(2 if values is not None else 0):
+        if len(seq) < 3:
+            break
+        # each ring's transit in this route: the detour it adds over going straight past it
+        e = np.asarray([en[0] for en in entries])
+        x_ = np.asarray([en[1] for en in entries])
+        detour = np.zeros(len(seq))
+        detour[1:-1] = (np.hypot(*(e[1:-1] - x_[:-2]).T) + np.hypot(*(e[2:] - x_[1:-1]).T)
+                        - np.hypot(*(e[2:] - x_[:-2]).T))
+        detour[0] = np.hypot(*(e[1] - x_[0]))
+        detour[-1] = np.hypot(*(e[-1] - x_[-2]))
+        v = np.asarray([values[i] for i in seq])
+        L = lens[seq]
+        drop = (detour > width) & (v * L < lam * (L + detour))
+        if not drop.any():
+            break
+        seq = [i for i, dr in zip(seq, drop, strict=True) if not dr]
+        items, entries = _ring_walk(rings, closed, trees, seq)
+    return items
+
+
+def _open_cost(r, pts):
+    return float(np.min(np.hypot(*(pts - r[0]).T)))
+
+
+def _ring_walk(rings, closed, trees, seq):
+    """Fly the rings in the order ``seq``: items, and each ring's (entry, exit) points."""
+    items, entries, cur = [], [], None
+    for i in seq:
+        r = rings[i]
+        if closed[i] and cur is not None:
+            _, q = trees[i].query(cur)
+            loop = np.concatenate([r[q:], r[1: q + 1]]) if q > 0 else r
+        else:
+            loop = r
+        if cur is not None:
+            items.append(("jump", np.array([cur, loop[0]])))
+        items.append(("loop", loop))
+        entries.append((loop[0], loop[-1]))
+        cur = loop[-1]
+    return items, entries
 
 
 def _pack(items, flights):
@@ -705,7 +755,9 @@ def _fit_rings(pf, xf, yf, flights, width: float, smooth_m: float, lo: float, hi
     best = None
     for _ in range(14):
         mid = 0.5 * (lo + hi)
-        pieces = _pack(_ring_route(_rings(pf, xf, yf, mid, width, smooth_m)), flights)
+        rings = _rings(pf, xf, yf, mid, width, smooth_m)
+        pieces = _pack(_ring_route(rings, _ring_values(rings, pf, xf, yf), _edge_density(pf, xf, yf, mid), width),
+                       flights)
         if pieces is not None and any(len(p) for p in pieces):
             lo, best = mid, (pieces, mid)
         else:
@@ -713,6 +765,25 @@ def _fit_rings(pf, xf, yf, flights, width: float, smooth_m: float, lo: float, hi
         if hi / lo < 1.01:  # 1 % of the effort area: well inside the 2 % the transits vary by
             break
     return best
+
+
+def _edge_density(pf, xf, yf, area_m2: float) -> float:
+    """The density at the edge of the densest region of area ``area_m2`` (m-2): what the flight freed buys."""
+    s = _sorted_desc(pf)
+    dA = abs(float(xf[1] - xf[0]) * float(yf[1] - yf[0]))
+    return float(s[max(min(int(area_m2 / dA), int((s > 0).sum()) - 1), 0)])
+
+
+def _ring_values(rings, pf, xf, yf) -> list[float]:
+    """Mean density (m-2) along each ring (bilinear on the fine grid)."""
+    from scipy import ndimage
+
+    dx, dy = float(xf[1] - xf[0]), float(yf[1] - yf[0])
+    out = []
+    for r in rings:
+        rc = np.stack([(r[:, 1] - yf[0]) / dy, (r[:, 0] - xf[0]) / dx])
+        out.append(float(ndimage.map_coordinates(pf, rc, order=1, mode="nearest").mean()))
+    return out
 
 
 def _plan_rings(density, x, y, flights, width: float, smooth_m: float, select_m: float = 0.0):
