@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import csv
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -117,6 +118,25 @@ def read_points(path) -> np.ndarray:
     return np.asarray(pts)
 
 
+@contextmanager
+def _read_chunk_cache(size_bytes: int = 8 << 20):
+    """Files opened inside get an HDF5 chunk cache of ``size_bytes`` per variable (restored after).
+
+    The drift reads each snapshot once (two at a time); netCDF's default cache (64 MiB per
+    variable) would keep the chunks read, and the memory would grow with the drift's length until
+    it is full (measured: 0.45 MB per 3-hourly snapshot of the embedded ocean). A few MiB still
+    hold the chunks of files chunked along time, which several snapshots share.
+    """
+    import netCDF4
+
+    cache = netCDF4.get_chunk_cache()
+    netCDF4.set_chunk_cache(int(size_bytes), 61, 1.0)
+    try:
+        yield
+    finally:
+        netCDF4.set_chunk_cache(*cache)
+
+
 def plane_to_lonlat(plane: Plane, x, y) -> tuple[np.ndarray, np.ndarray]:
     """Plane metres -> (lon, lat) degrees: the closed-form inverse spherical LAEA, vectorised.
 
@@ -204,7 +224,8 @@ def drift_points(currents_path, points_csv, start, until, out_path, dt_s: float 
         raise InputError("--method", "method", "euler or rk4 with wind or diffusion", got="rk45")
 
     box = clipped_box(pts[:, 0], pts[:, 1], margin_deg, points_csv, "lon/lat")
-    cur = open_currents(currents_path, box=box, time_range=(t0, t1))  # opened once, coverage checked there
+    with _read_chunk_cache():
+        cur = open_currents(currents_path, box=box, time_range=(t0, t1))  # opened once, coverage checked there
     validate_currents(cur)  # the velocities themselves: an all-NaN file, wrong units
     plane = Plane.around(pts[:, 0], pts[:, 1])
     grid = drift_grid_for(cur, plane)
@@ -212,7 +233,9 @@ def drift_points(currents_path, points_csv, start, until, out_path, dt_s: float 
     flow = FlowField.from_currents(cur, plane, grid, t0, dtype=info.dtype)
     wind = None
     if wind_path is not None:
-        wind = FlowField.from_currents(open_wind_for(wind_path, cur, t0, t1), plane, grid, t0, dtype=info.dtype)
+        with _read_chunk_cache():
+            wind_file = open_wind_for(wind_path, cur, t0, t1)
+        wind = FlowField.from_currents(wind_file, plane, grid, t0, dtype=info.dtype)
     x, y = plane.forward(pts[:, 0], pts[:, 1])
     # the drift samples the currents on their own nodes: a point must lie in the band they span
     lon_pt = np.mod(pts[:, 0] - cur.lon[0], 360.0) + cur.lon[0]

@@ -183,6 +183,11 @@ class TrajectoryStream:
         self._stack = ExitStack()
         tmp = self._stack.enter_context(atomic_output(self.path, ".nc"))
         self._nc = None
+        # Every write is whole chunks: with no chunk cache each is compressed and written at once.
+        # HDF5's default (64 MiB per variable, taken when the file is made) would hold them until
+        # close, and grow the memory with the drift's length; per-variable settings come too late.
+        cache = netCDF4.get_chunk_cache()
+        netCDF4.set_chunk_cache(0, 1, 1.0)
         try:
             self._nc = netCDF4.Dataset(tmp, "w", format="NETCDF4")
             self._define(self._nc)
@@ -190,6 +195,8 @@ class TrajectoryStream:
             self._close_quietly()
             self._stack.__exit__(*sys.exc_info())
             raise
+        finally:
+            netCDF4.set_chunk_cache(*cache)
         self._buf = {"lon": np.empty((self.tb, self.n), np.float32), "lat": np.empty((self.tb, self.n), np.float32),
                      "status": np.empty((self.tb, self.n), np.int8)}
         self._k0 = 0
