@@ -34,6 +34,7 @@ import taichi as ti
 ADRIFT = 0
 BEACHED = 1
 OUTSIDE = 2
+LANES = 4  # particles one thread advances together: four independent chains of dependent loads hide their latency
 
 
 @ti.func
@@ -337,70 +338,105 @@ def advance_fixed(
     that a drift with zero wind and zero K runs the very same arithmetic as the current-only one
     (bit for bit; two compiled variants could differ in rounding under fast-math).
     """
-    for p in pa:
-        if state[p] == ADRIFT:
-            a = ti.cast(pa[p], float)
-            b = ti.cast(pb[p], float)
-            cd = 0.0
-            od = 0.0
-            cc = 0.0
-            ce = 0.0
-            oc = 0.0
-            if wind != 0:
-                cd = ti.cast(coef[p, 0], float)
-                od = ti.cast(coef[p, 1], float)
-                cc = ti.cast(coef[p, 2], float)
-                ce = ti.cast(coef[p, 3], float)
-                oc = ti.cast(coef[p, 4], float)
-            sg = ti.cast(sign[p], float)
-            kp = key[p]
-            t = t_start
-            h = 0.5 * dt
-            for k in range(nsteps):
-                cb = 1.0
-                sb = 0.0
-                if ti.static(geo):
-                    cb = ti.cos(b + bref)
-                    sb = ti.sin(b + bref)
-                u1, v1 = rate_fixed(uv, wuv, a, b, cb, t, span, a0, b0, ia, ib, na, nb, R, wspan, tw_off,
-                                    wa0, wb0, wia, wib, wna, wnb, cd, od, cc, ce, oc, sg, geo, wind)
-                an = a + dt * u1
-                bn = b + dt * v1
-                if ti.static(order != 1):
-                    b2 = b + h * v1
-                    u2, v2 = rate_fixed(uv, wuv, a + h * u1, b2, stage_cos(b, cb, sb, b2), t + h, span, a0, b0,
-                                        ia, ib, na, nb, R, wspan, tw_off, wa0, wb0, wia, wib, wna, wnb,
-                                        cd, od, cc, ce, oc, sg, geo, wind)
-                    b3 = b + h * v2
-                    u3, v3 = rate_fixed(uv, wuv, a + h * u2, b3, stage_cos(b, cb, sb, b3), t + h, span, a0, b0,
-                                        ia, ib, na, nb, R, wspan, tw_off, wa0, wb0, wia, wib, wna, wnb,
-                                        cd, od, cc, ce, oc, sg, geo, wind)
-                    b4 = b + dt * v3
-                    u4, v4 = rate_fixed(uv, wuv, a + dt * u3, b4, stage_cos(b, cb, sb, b4), t + dt, span, a0, b0,
-                                        ia, ib, na, nb, R, wspan, tw_off, wa0, wb0, wia, wib, wna, wnb,
-                                        cd, od, cc, ce, oc, sg, geo, wind)
-                    an = a + dt * (u1 + 2.0 * u2 + 2.0 * u3 + u4) / 6.0
-                    bn = b + dt * (v1 + 2.0 * v2 + 2.0 * v3 + v4) / 6.0
-                n = counter + k
-                if sigma_m > 0.0:
-                    g1, g2 = normal_pair(kp, n)
-                    if ti.static(geo):
-                        an += sigma_m * ti.cast(g1, float) / (R * ti.cos(bn + bref))
-                        bn += sigma_m * ti.cast(g2, float) / R
+    n = pa.shape[0]
+    h = 0.5 * dt
+    for g in range((n + LANES - 1) // LANES):
+        a = ti.Vector([0.0] * LANES)
+        b = ti.Vector([0.0] * LANES)
+        act = ti.Vector([0] * LANES)  # lane adrift
+        cd = ti.Vector([0.0] * LANES)
+        od = ti.Vector([0.0] * LANES)
+        cc = ti.Vector([0.0] * LANES)
+        ce = ti.Vector([0.0] * LANES)
+        oc = ti.Vector([0.0] * LANES)
+        sg = ti.Vector([1.0] * LANES)
+        kp = ti.Vector([0] * LANES, dt=ti.i64)
+        for q in ti.static(range(LANES)):
+            p = g * LANES + q
+            if p < n:
+                if state[p] == ADRIFT:
+                    act[q] = 1
+                    a[q] = ti.cast(pa[p], float)
+                    b[q] = ti.cast(pb[p], float)
+                    if wind != 0:
+                        cd[q] = ti.cast(coef[p, 0], float)
+                        od[q] = ti.cast(coef[p, 1], float)
+                        cc[q] = ti.cast(coef[p, 2], float)
+                        ce[q] = ti.cast(coef[p, 3], float)
+                        oc[q] = ti.cast(coef[p, 4], float)
+                    sg[q] = ti.cast(sign[p], float)
+                    kp[q] = ti.cast(key[p], ti.i64)
+        started = act
+        t = t_start
+        for k in range(nsteps):
+            if act.sum() == 0:
+                break
+            cb = ti.Vector([1.0] * LANES)
+            sb = ti.Vector([0.0] * LANES)
+            if ti.static(geo):
+                for q in ti.static(range(LANES)):
+                    cb[q] = ti.cos(b[q] + bref)
+                    sb[q] = ti.sin(b[q] + bref)
+            u1 = ti.Vector([0.0] * LANES)
+            v1 = ti.Vector([0.0] * LANES)
+            for q in ti.static(range(LANES)):
+                u1[q], v1[q] = rate_fixed(uv, wuv, a[q], b[q], cb[q], t, span, a0, b0, ia, ib, na, nb, R, wspan,
+                                          tw_off, wa0, wb0, wia, wib, wna, wnb, cd[q], od[q], cc[q], ce[q], oc[q],
+                                          sg[q], geo, wind)
+            an = a + dt * u1
+            bn = b + dt * v1
+            if ti.static(order != 1):
+                u2 = ti.Vector([0.0] * LANES)
+                v2 = ti.Vector([0.0] * LANES)
+                u3 = ti.Vector([0.0] * LANES)
+                v3 = ti.Vector([0.0] * LANES)
+                u4 = ti.Vector([0.0] * LANES)
+                v4 = ti.Vector([0.0] * LANES)
+                for q in ti.static(range(LANES)):
+                    b2 = b[q] + h * v1[q]
+                    u2[q], v2[q] = rate_fixed(uv, wuv, a[q] + h * u1[q], b2, stage_cos(b[q], cb[q], sb[q], b2),
+                                              t + h, span, a0, b0, ia, ib, na, nb, R, wspan, tw_off, wa0, wb0,
+                                              wia, wib, wna, wnb, cd[q], od[q], cc[q], ce[q], oc[q], sg[q], geo, wind)
+                for q in ti.static(range(LANES)):
+                    b3 = b[q] + h * v2[q]
+                    u3[q], v3[q] = rate_fixed(uv, wuv, a[q] + h * u2[q], b3, stage_cos(b[q], cb[q], sb[q], b3),
+                                              t + h, span, a0, b0, ia, ib, na, nb, R, wspan, tw_off, wa0, wb0,
+                                              wia, wib, wna, wnb, cd[q], od[q], cc[q], ce[q], oc[q], sg[q], geo, wind)
+                for q in ti.static(range(LANES)):
+                    b4 = b[q] + dt * v3[q]
+                    u4[q], v4[q] = rate_fixed(uv, wuv, a[q] + dt * u3[q], b4, stage_cos(b[q], cb[q], sb[q], b4),
+                                              t + dt, span, a0, b0, ia, ib, na, nb, R, wspan, tw_off, wa0, wb0,
+                                              wia, wib, wna, wnb, cd[q], od[q], cc[q], ce[q], oc[q], sg[q], geo, wind)
+                an = a + dt * (u1 + 2.0 * u2 + 2.0 * u3 + u4) / 6.0
+                bn = b + dt * (v1 + 2.0 * v2 + 2.0 * v3 + v4) / 6.0
+            m = counter + k
+            for q in ti.static(range(LANES)):
+                if act[q] == 1:
+                    x = an[q]
+                    y = bn[q]
+                    if sigma_m > 0.0:
+                        g1, g2 = normal_pair(kp[q], m)
+                        if ti.static(geo):
+                            x += sigma_m * ti.cast(g1, float) / (R * ti.cos(y + bref))
+                            y += sigma_m * ti.cast(g2, float) / R
+                        else:
+                            x += sigma_m * ti.cast(g1, float)
+                            y += sigma_m * ti.cast(g2, float)
+                    if jibe_p > 0.0:
+                        if uniform(kp[q], m, 2) < jibe_p:
+                            sg[q] = -sg[q]
+                    if _settle(state, g * LANES + q, x, y, land, a0, b0, ia, ib, na, nb) != 0:
+                        act[q] = 0
                     else:
-                        an += sigma_m * ti.cast(g1, float)
-                        bn += sigma_m * ti.cast(g2, float)
-                if jibe_p > 0.0:
-                    if uniform(kp, n, 2) < jibe_p:
-                        sg = -sg
-                if _settle(state, p, an, bn, land, a0, b0, ia, ib, na, nb) != 0:
-                    break
-                a = an
-                b = bn
-                t += dt
-            sign[p] = ti.cast(sg, ti.i8)
-            pa[p] = a
-            pb[p] = b
+                        a[q] = x
+                        b[q] = y
+            t += dt
+        for q in ti.static(range(LANES)):
+            if started[q] == 1:
+                p = g * LANES + q
+                sign[p] = ti.cast(sg[q], ti.i8)
+                pa[p] = a[q]
+                pb[p] = b[q]
 
 
 @ti.kernel
