@@ -162,7 +162,7 @@ class TrajectoryStream:
     time_block : int
         Output times per chunk (and per buffered write).
     trajectory_block : int
-        Trajectories per chunk.
+        Most trajectories per chunk (the blocks are made equal).
     """
 
     def __init__(self, path, n: int, times, title: str, attrs: dict | None = None, history: str | None = None,
@@ -173,7 +173,9 @@ class TrajectoryStream:
         self.title, self.attrs, self.history = title, dict(attrs or {}), history
         self.per_trajectory = dict(per_trajectory or {})
         self.tb = max(1, min(int(time_block), self.times.size))
-        self.nb = max(1, min(int(trajectory_block), self.n))
+        # equal blocks (7 of 14 286 for 1e5, not 6 of 16 384 and a padded seventh): no chunk is mostly padding
+        blocks = -(-max(self.n, 1) // max(1, int(trajectory_block)))
+        self.nb = max(1, -(-self.n // blocks))
         self.k = 0  # columns written or buffered
         self._done: set[str] = set()
 
