@@ -148,10 +148,6 @@ def test_targets_never_on_land(coast_run):
     assert not _nearest_node_is_land(lon, lat, nlon, nlat, land).any()
 
 
-@pytest.mark.xfail(strict=False, reason="aircraft reach 98.63 E, past the midpoint between the last water node "
-                   "(98.5) and the first land node (98.75): the search grid's land mask and the drift's nearest-node "
-                   "mask differ there; passed before kernels/search.py steer_agents took a land argument. Issue 13 "
-                   "point 5, for the strategies' owner")
 def test_aircraft_never_over_land(coast_run):
     r, nlon, nlat, land = coast_run
     lon, lat = _lonlat(r, r.agent_x.values.ravel(), r.agent_y.values.ravel())

@@ -187,6 +187,38 @@ class FlowField:
         return FlowField(grid, times_s, provider, land, t_ref=t_ref, dtype=dtype,
                          description=currents.describe(), nodes=nodes, node_land=node_land)
 
+    def land_covering(self, plane: Plane, grid: Grid) -> np.ndarray:
+        """Land on ``grid`` (ny, nx uint8) wherever any part of a cell is nearest to a land node.
+
+        The drift beaches a particle whose *nearest node* is land; a search cell whose centre is
+        at sea can still reach past the midline to a land node. Marking every cell that any of its
+        k x k sample points (corners and edges included, k set so samples are closer than half a
+        node spacing) puts on land keeps aircraft and the density off every point the drift calls
+        land. Plane layouts (nodes at the grid's own cell centres) return ``land`` itself.
+        """
+        n = self.nodes
+        if not n.geo:
+            return self.land
+        spacing_m = n.radius_m * min(1.0 / n.ia, 1.0 / n.ib) * max(n.cp0, 0.1)  # the nodes' smallest spacing
+        k = int(min(9, max(3, np.ceil(2.0 * grid.dx / max(spacing_m, 1.0)) + 1)))
+        frac = np.linspace(0.0, 1.0, k)
+        land = np.zeros((grid.ny, grid.nx), bool)
+        lam0 = np.rad2deg(n.lam0)
+        for fy in frac:
+            for fx in frac:
+                xx, yy = np.meshgrid(grid.x0 + (np.arange(grid.nx) + fx) * grid.dx,
+                                     grid.y0 + (np.arange(grid.ny) + fy) * grid.dx)
+                lon, lat = plane.inverse(xx, yy)
+                lon = lam0 + (np.mod(lon - lam0 + 180.0, 360.0) - 180.0)  # the kernel's window about lam0
+                fa = (np.deg2rad(lon) - n.a0) * n.ia
+                fb = (np.deg2rad(lat) - n.b0) * n.ib
+                i, j = np.floor(fa + 0.5).astype(np.int64), np.floor(fb + 0.5).astype(np.int64)
+                ok = (fa >= 0) & (fa <= n.na - 1) & (fb >= 0) & (fb <= n.nb - 1)
+                hit = np.ones(lon.shape, bool)
+                hit[ok] = self.node_land[j[ok], i[ok]] != 0
+                land |= hit
+        return land.astype(np.uint8)
+
     # ----------------------------------------------------------------- access
     def snapshot(self, i: int) -> tuple[np.ndarray, np.ndarray]:
         """Snapshot ``i`` as C-contiguous arrays of the kernel dtype; at most two are kept."""

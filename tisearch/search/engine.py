@@ -300,11 +300,21 @@ class Simulation:
                 np.ascontiguousarray(np.stack(thr), dtype=self.layout.dtype))
 
     def _search_land(self) -> np.ndarray:
-        """Land on the search grid: nearest drift-grid cell."""
-        s, g, fg = self.setup, self.setup.grid, self.setup.flow.grid
-        i = np.clip(((g.x - fg.x0) / fg.dx).astype(int), 0, fg.nx - 1)
-        j = np.clip(((g.y - fg.y0) / fg.dx).astype(int), 0, fg.ny - 1)
-        return np.ascontiguousarray(s.flow.land[np.ix_(j, i)].astype(np.uint8))
+        """Land on the search grid (computed once): every cell any part of which the drift calls land.
+
+        On the currents' own nodes that is :meth:`FlowField.land_covering` (no aircraft, target or
+        density on a point whose nearest node is land); on a plane flow grid, its nearest cell.
+        """
+        if getattr(self, "_land_np", None) is None:
+            s, g, fg = self.setup, self.setup.grid, self.setup.flow.grid
+            if s.flow.nodes.geo:
+                land = s.flow.land_covering(s.plane, g)
+            else:
+                i = np.clip(((g.x - fg.x0) / fg.dx).astype(int), 0, fg.nx - 1)
+                j = np.clip(((g.y - fg.y0) / fg.dx).astype(int), 0, fg.ny - 1)
+                land = s.flow.land[np.ix_(j, i)]
+            self._land_np = np.ascontiguousarray(np.asarray(land, np.uint8))
+        return self._land_np
 
     def _density(self, tracers: Particles) -> Density:
         """p of the tracers, with ln p, its mask and Koopman's balance, in the kernels' form."""
