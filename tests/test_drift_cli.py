@@ -15,6 +15,7 @@ import pytest
 import xarray as xr
 
 from tisearch import backend, cli
+from tisearch.errors import InputError
 from tisearch.jobs import drift as job
 from tisearch.ocean.plane import Plane
 from tisearch.outputs.trajectories import TrajectoryStream
@@ -108,6 +109,18 @@ def test_output_times_end_at_until():
     np.testing.assert_array_equal(job.output_times(9000.0, 3600.0), [0, 3600, 7200, 9000])
     np.testing.assert_array_equal(job.output_times(900.0, 3600.0), [0, 900])
     np.testing.assert_array_equal(job.output_times(0.0, 3600.0), [0])
+
+
+def test_output_interval_default_and_checks():
+    assert job.output_interval(900.0) == 3600.0
+    assert job.output_interval(7200.0) == 7200.0  # a step alone is never an error
+    assert job.output_interval(1000.0) == 4000.0
+    assert job.output_interval(0.0) == 3600.0
+    assert job.output_interval(900.0, 1800.0) == 1800.0
+    assert job.output_interval(0.0, 10.0) == 10.0
+    for bad in (1000.0, 450.0, 0.0, -900.0, float("nan"), float("inf")):
+        with pytest.raises(InputError, match="multiple of --dt"):
+            job.output_interval(900.0, bad)
 
 
 @pytest.mark.parametrize("every", ["1000", "0", "-900", "nan"])

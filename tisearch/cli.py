@@ -125,8 +125,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--points")
     p.add_argument("--start")
     p.add_argument("--dt", type=float, default=3600.0, help="integration step (s)")
-    p.add_argument("--output-every", type=float, default=3600.0,
-                   help="output interval of --points trajectories (s, a multiple of --dt; the end is always written)")
+    p.add_argument("--output-every", type=float, default=None,
+                   help="output interval of --points trajectories (s, a multiple of --dt; default 3600, or the first "
+                        "multiple of --dt above it; the end is always written)")
     p.add_argument("--method", choices=("euler", "rk4", "rk45"), default="rk4")
     p.add_argument("--wind", help="10 m wind NetCDF (ERA5 u10/v10 or CF) for --windage / --leeway-class")
     g = p.add_mutually_exclusive_group()

@@ -171,6 +171,22 @@ def plane_to_lonlat(plane: Plane, x, y) -> tuple[np.ndarray, np.ndarray]:
     return lon, lat
 
 
+def output_interval(dt_s: float, output_every_s: float | None = None) -> float:
+    """The output interval (s): ``output_every_s`` checked, or the default.
+
+    Default (None): one hour, or the first multiple of ``dt_s`` above it when ``dt_s`` does not
+    divide an hour (a step of 7200 s alone is not an error). A given interval must be a positive
+    multiple of ``dt_s`` (any positive interval when ``dt_s`` is 0): else an InputError.
+    """
+    if output_every_s is None:
+        return 3600.0 if dt_s <= 0 else float(dt_s * np.ceil(3600.0 / dt_s - 1e-9))
+    ratio = output_every_s / dt_s if dt_s > 0 else 1.0
+    if not (np.isfinite(output_every_s) and output_every_s > 0 and abs(ratio - round(ratio)) <= 1e-9 * ratio):
+        raise InputError("--output-every", "output-every", f"a positive multiple of --dt ({dt_s:g} s)",
+                         got=f"{output_every_s:g}")
+    return float(output_every_s)
+
+
 def output_times(total_s: float, every_s: float) -> np.ndarray:
     """Output times (s from the start): 0, every, 2 every, ... and the end itself.
 
@@ -186,7 +202,7 @@ def output_times(total_s: float, every_s: float) -> np.ndarray:
 def drift_points(currents_path, points_csv, start, until, out_path, dt_s: float = 3600.0,
                  method: str = "rk4", margin_deg: float = 5.0, log=print, wind_path=None, windage=None,
                  leeway_class=None, diffusivity_m2s: float = 0.0, seed: int = 0,
-                 output_every_s: float = 3600.0) -> Path:
+                 output_every_s: float | None = None) -> Path:
     """Drift lon/lat points from ``start`` to ``until``; write a CF trajectory NetCDF (OpenDrift's layout).
 
     Drift = current + leeway + diffusion: with ``wind_path`` (10 m wind, read on its own grid and
@@ -196,7 +212,7 @@ def drift_points(currents_path, points_csv, start, until, out_path, dt_s: float 
 
     ``dt_s`` (s) is the integration step (0: nothing moves; rk45: its first step); positions are
     written every ``output_every_s`` (s, a positive multiple of ``dt_s``, as OpenDrift's
-    ``time_step_output``) and at ``until``, streamed to the file as the drift goes
+    ``time_step_output``; None: see :func:`output_interval`) and at ``until``, streamed to the file as the drift goes
     (:class:`tisearch.outputs.trajectories.TrajectoryStream`): memory does not grow with the drift's
     length, and the file appears only when the drift is done.
     """
@@ -209,10 +225,7 @@ def drift_points(currents_path, points_csv, start, until, out_path, dt_s: float 
         raise InputError("--until", "until", f"a time not before --start {start}", got=str(until))
     if not dt_s >= 0:
         raise InputError("--dt", "dt", "a step of 0 s or more", got=dt_s)
-    ratio = output_every_s / dt_s if dt_s > 0 else 1.0
-    if not (np.isfinite(output_every_s) and output_every_s > 0 and abs(ratio - round(ratio)) <= 1e-9 * ratio):
-        raise InputError("--output-every", "output-every", f"a positive multiple of --dt ({dt_s:g} s)",
-                         got=f"{output_every_s:g}")
+    output_every_s = output_interval(dt_s, output_every_s)
     from tisearch.config.assemble import clipped_box, leeway_drawer, open_wind_for
 
     if not diffusivity_m2s >= 0:
