@@ -387,3 +387,36 @@ def test_geo_layout_uniform_northward_current_is_exact_on_the_sphere(tmp_path):
         Drifter(flow, method, 3600.0, 0.01).advance(p, 0.0, T)
         ex, ey = plane.forward(lon0, lat0 + np.rad2deg(0.5 * T / R_SPHERE))
         assert np.max(np.hypot(p.x - ex, p.y - ey)) < 1e-3, method  # metres, after 346 km
+
+
+def test_f32_drift_on_the_currents_own_grid_follows_the_f64_oracle_to_a_few_metres(tmp_path):
+    """--precision f32 (float32 positions, velocities and trigonometry between the f64 mappings):
+    720 RK4 steps of 10 min over 5 days stay within 5 m of the float64 lon/lat oracle (measured
+    1.4 m max, 0.2 m median), against ~0.8 m of rounding per step had positions been absolute
+    float32 longitudes."""
+    from tisearch.config.assemble import drift_grid_for
+    from tisearch.ocean.currents import open_currents
+    from tisearch.ocean.flow import FlowField
+    from tisearch.ocean.plane import Plane
+    from tisearch.search.drift import Drifter, Particles
+
+    backend.init("cpu", "f32")
+    lon_ax, lat_ax, U, V = _cmems_file(tmp_path / "c.nc", (np.array([], int), np.array([], int)))
+    rng = np.random.default_rng(6)
+    lon0, lat0 = rng.uniform(-4.0, 10.0, 300), rng.uniform(-35.0, -25.0, 300)
+    t0 = np.datetime64("2021-01-01", "ns")
+    T, dt = 5 * 86400.0, 600.0
+    cur = open_currents(tmp_path / "c.nc", box=(-8.0, 18.0, -38.0, -22.0),
+                        time_range=(t0, t0 + np.timedelta64(5, "D")))
+    plane = Plane.around(lon0, lat0)
+    flow = FlowField.from_currents(cur, plane, drift_grid_for(cur, plane), t0, dtype=np.float32)
+    p = Particles(*plane.forward(lon0, lat0))
+    assert p.x.dtype == np.float32
+    Drifter(flow, "rk4", dt).advance(p, 0.0, T)
+    lon1, lat1 = plane.inverse(p.x.astype(np.float64), p.y.astype(np.float64))
+    elon, elat = _oracle_rk4(lon_ax, lat_ax, U, V, np.arange(U.shape[0]) * 86400.0, lon0, lat0, T, dt)
+    dx = (lon1 - elon) * np.cos(np.radians(elat)) * np.pi / 180 * R_SPHERE
+    dy = (lat1 - elat) * np.pi / 180 * R_SPHERE
+    err = np.hypot(dx, dy)[p.state == 0]
+    assert err.size > 250 and err.max() < 5.0, err.max()
+    assert np.median(err) > 0.0  # float32 arithmetic did run (the f64 path agrees to millimetres)
