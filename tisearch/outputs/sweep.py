@@ -124,14 +124,17 @@ def plot(ds: xr.Dataset, path) -> Path:
 
     dims = swept_dims(ds)
     names = [str(s) for s in ds["strategy"].values]
-    fig, axs = plt.subplots(2, len(dims), figsize=(4.6 * len(dims) + 1.0, 7.2), squeeze=False,
-                            constrained_layout=True)
+    rows = VARIABLES
+    if np.array_equal(ds["success_first_day"].values, ds["success_final"].values):  # one search window
+        rows = (("success_first_day", "first day = final"),)
+    fig, axs = plt.subplots(len(rows), len(dims), figsize=(4.6 * len(dims) + 1.0, 3.6 * len(rows)),
+                            squeeze=False, constrained_layout=True)
     for col, dim in enumerate(dims):
         others = [d for d in dims if d != dim]
         x = ds[dim].values
         numeric = x.dtype.kind in "fiu"
         xs = x if numeric else np.arange(x.size)
-        for row, (var, what) in enumerate(VARIABLES):
+        for row, (var, what) in enumerate(rows):
             ax = axs[row, col]
             da = ds[var].transpose(*others, dim, "strategy", "realization")
             for k, combo in enumerate(itertools.product(*(range(ds.sizes[d]) for d in others))):
