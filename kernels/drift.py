@@ -280,9 +280,18 @@ def to_xy(
 
 @ti.kernel
 def advance_fixed(
+    px: ti.types.ndarray(ndim=1),
+    py: ti.types.ndarray(ndim=1),
     pa: ti.types.ndarray(ndim=1),
     pb: ti.types.ndarray(ndim=1),
     state: ti.types.ndarray(ndim=1),
+    moved: ti.types.ndarray(ndim=1),
+    map_in: ti.i32,
+    map_out: ti.i32,
+    sp0: ti.f64,
+    cp0: ti.f64,
+    phi0: ti.f64,
+    r64: ti.f64,
     uv: ti.types.ndarray(ndim=3),
     land: ti.types.ndarray(ndim=2),
     a0: float,
@@ -319,7 +328,11 @@ def advance_fixed(
     """Advance every adrift particle ``nsteps`` steps of ``dt`` from ``t_start`` (s, interval time).
 
     Positions ``pa, pb``: plane metres (plane layout) or (lon - lam0, lat - phi0) in radians (geo,
-    see :func:`to_lonlat`), with the nodes ``a0, b0`` in the same frame and ``bref`` = phi0. The
+    see :func:`to_lonlat`), with the nodes ``a0, b0`` in the same frame and ``bref`` = phi0. On the
+    geo layout a call that is the first of a ``Drifter.advance`` (``map_in``) reads the plane
+    positions ``px, py`` instead and maps them as :func:`to_lonlat` does, and the last one
+    (``map_out``) writes them back as :func:`to_xy` does, for every particle adrift when the advance
+    began (``moved[p] == 0``): a one-interval advance is one launch. The
     arithmetic is the run's precision (``default_fp``): float32 positions, velocities and
     trigonometry in f32 runs. ``order`` 1 is forward Euler, 4 the classical Runge-Kutta (all four
     stages at their proper times, the last one a full step ahead); on the sphere each step takes
@@ -351,13 +364,26 @@ def advance_fixed(
         oc = ti.Vector([0.0] * LANES)
         sg = ti.Vector([1.0] * LANES)
         kp = ti.Vector([0] * LANES, dt=ti.i64)
+        mine = ti.Vector([0] * LANES)  # adrift when the advance began: mapped back by map_out
         for q in ti.static(range(LANES)):
             p = g * LANES + q
             if p < n:
+                if moved[p] == ADRIFT:
+                    mine[q] = 1
+                    if ti.static(geo):
+                        if map_in != 0:
+                            lon, lat = to_sphere(ti.cast(px[p], ti.f64), ti.cast(py[p], ti.f64),
+                                                 ti.cast(0.0, ti.f64), sp0, cp0, r64)
+                            a[q] = ti.cast(lon, float)
+                            b[q] = ti.cast(lat - phi0, float)
+                        else:
+                            a[q] = ti.cast(pa[p], float)
+                            b[q] = ti.cast(pb[p], float)
+                    else:
+                        a[q] = ti.cast(pa[p], float)
+                        b[q] = ti.cast(pb[p], float)
                 if state[p] == ADRIFT:
                     act[q] = 1
-                    a[q] = ti.cast(pa[p], float)
-                    b[q] = ti.cast(pb[p], float)
                     if wind != 0:
                         cd[q] = ti.cast(coef[p, 0], float)
                         od[q] = ti.cast(coef[p, 1], float)
@@ -432,11 +458,22 @@ def advance_fixed(
                         b[q] = y
             t += dt
         for q in ti.static(range(LANES)):
+            p = g * LANES + q
             if started[q] == 1:
-                p = g * LANES + q
                 sign[p] = ti.cast(sg[q], ti.i8)
-                pa[p] = a[q]
-                pb[p] = b[q]
+            if mine[q] == 1:
+                if ti.static(geo):
+                    if map_out != 0:
+                        x, y = to_plane(ti.cast(a[q], ti.f64), ti.cast(b[q], ti.f64) + phi0, ti.cast(0.0, ti.f64),
+                                        sp0, cp0, r64)
+                        px[p] = x
+                        py[p] = y
+                    else:
+                        pa[p] = a[q]
+                        pb[p] = b[q]
+                else:
+                    pa[p] = a[q]
+                    pb[p] = b[q]
 
 
 @ti.kernel

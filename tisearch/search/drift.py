@@ -129,7 +129,9 @@ class Drifter:
         """Drift ``particles`` in place from t0_s to t1_s (s in the field's time base) and return them.
 
         On the currents' own grid the adrift particles are mapped to the sphere once (float64),
-        advanced there through every snapshot interval of [t0_s, t1_s], and mapped back once.
+        advanced there through every snapshot interval of [t0_s, t1_s], and mapped back once: the
+        fixed-step kernels do it in their first and last launch, so an advance within one snapshot
+        interval (the search's steps) is a single launch.
         """
         if t1_s < t0_s:
             raise ValueError("backward drift is not supported: t1_s < t0_s")
@@ -141,65 +143,72 @@ class Drifter:
                 f"the currents cover {flow.start_s:.0f}..{flow.end_s:.0f} s, not {t0_s:.0f}..{t1_s:.0f} s")
         nd = flow.nodes
         geo = int(nd.geo)
-        if geo:
-            # positions as offsets (rad) from the plane's centre, in the kernels' working precision
-            phi0 = float(np.arctan2(nd.sp0, nd.cp0))
-            dtype = np.float64 if self.method == "rk45" else particles.x.dtype
-            pa, pb = np.empty(particles.n, dtype), np.empty(particles.n, dtype)
-            moved = particles.state.copy()  # adrift now: mapped back at the end
-            self._k.to_lonlat(particles.x, particles.y, particles.state, pa, pb, nd.sp0, nd.cp0, phi0, nd.radius_m)
-            shift = (float(nd.lam0), phi0)
-        else:
-            phi0, pa, pb, shift = 0.0, particles.x, particles.y, (0.0, 0.0)
+        # on the sphere: positions as offsets (rad) from the plane's centre, so that float32 keeps ~0.1 m
+        phi0 = float(np.arctan2(nd.sp0, nd.cp0)) if geo else 0.0
+        shift = (float(nd.lam0), phi0) if geo else (0.0, 0.0)
         g = (float(nd.a0) - shift[0], float(nd.b0) - shift[1], float(nd.ia), float(nd.ib), int(nd.na), int(nd.nb),
              phi0, float(nd.radius_m))
+        mapping = (float(nd.sp0), float(nd.cp0), phi0, float(nd.radius_m))
         steady = flow.times_s.size == 1
-        for i, a, b in flow.intervals(t0_s, t1_s):
-            uv = flow.interval(i)
-            t_base = a if steady else flow.times_s[i]
-            span = 0.0 if steady else float(flow.times_s[i + 1] - flow.times_s[i])
-            if self.method == "rk45":
-                self._k.advance_rk45(pa, pb, particles.state, particles.h, uv, flow.node_land, *g,
+        intervals = [(i, a, b, a if steady else float(flow.times_s[i]),
+                      0.0 if steady else float(flow.times_s[i + 1] - flow.times_s[i]))
+                     for i, a, b in flow.intervals(t0_s, t1_s)]
+        if self.method == "rk45":
+            pa, pb = particles.x, particles.y
+            if geo:
+                pa, pb = np.empty(particles.n), np.empty(particles.n)
+                moved = particles.state.copy()  # adrift now: mapped back at the end
+                self._k.to_lonlat(particles.x, particles.y, particles.state, pa, pb, *mapping)
+            for i, a, b, t_base, span in intervals:
+                self._k.advance_rk45(pa, pb, particles.state, particles.h, flow.interval(i), flow.node_land, *g,
                                      span, a - t_base, b - t_base, self.dt_s, self.tolerance_m, 100000, geo)
                 self.particle_steps += particles.n
-            else:
-                self._advance_fixed(particles, pa, pb, uv, g, shift, geo, span, t_base, a, b)
-        if geo:
-            self._k.to_xy(pa, pb, moved, particles.x, particles.y, nd.sp0, nd.cp0, phi0, nd.radius_m)
-        return particles
-
-    def _advance_fixed(self, particles, pa, pb, uv, g, shift, geo, span, t_base, a, b):
-        """One currents interval [a, b], fixed steps; with a wind, split at the wind's times too."""
-        wind = self.wind
-        if wind is None:
-            pieces = [(None, a, b)]
-        else:
-            if not wind.covers(a, b):
-                raise ValueError(f"the wind covers {wind.start_s:.0f}..{wind.end_s:.0f} s, not {a:.0f}..{b:.0f} s")
-            pieces = list(wind.intervals(a, b))
-        order = 1 if self.method == "euler" else 4
-        for k, c, d in pieces:
-            if k is None:
-                wuv, wg, wspan, tw_off = _NO_WIND, (0.0, 0.0, 1.0, 1.0, 2, 2), 0.0, 0.0
-            else:
-                wuv = wind.interval(k)
-                wn = wind.nodes
-                wg = (float(wn.a0) - shift[0], float(wn.b0) - shift[1], float(wn.ia), float(wn.ib), int(wn.na),
-                      int(wn.nb))
-                wsteady = wind.times_s.size == 1
-                wspan = 0.0 if wsteady else float(wind.times_s[k + 1] - wind.times_s[k])
-                tw_off = 0.0 if wsteady else float(t_base - wind.times_s[k])
+            if geo:
+                self._k.to_xy(pa, pb, moved, particles.x, particles.y, *mapping)
+            return particles
+        launches = [(i, t_base, span, piece) for i, a, b, t_base, span in intervals
+                    for piece in self._wind_pieces(a, b, t_base)]
+        if geo and len(launches) > 1:
+            pa, pb = np.empty_like(particles.x), np.empty_like(particles.y)
+            moved = particles.state.copy()  # adrift now: mapped back by the last launch
+        else:  # plane positions in place, or one launch that maps in and out itself
+            pa, pb, moved = particles.x, particles.y, particles.state
+        for n, (i, t_base, span, (k, wg, wspan, tw_off, has_wind, c, d)) in enumerate(launches):
+            wuv = self.wind.interval(k) if has_wind else _NO_WIND  # read here, in order: two at a time
             nsteps = max(1, int(np.ceil((d - c) / self.dt_s - 1e-9)))
             dt = (d - c) / nsteps
             sigma = float(np.sqrt(2.0 * self.diffusivity_m2s * dt))
             # per-step jibe probability of a Poisson process of rate -ln(1 - p_hour) per hour
             jibe_p = float(-np.expm1(np.log1p(-self.jibe_per_hour) * dt / 3600.0))
-            self._k.advance_fixed(pa, pb, particles.state, uv, self.flow.node_land, *g,
-                                  span, c - t_base, dt, nsteps, wuv, *wg, wspan, tw_off, particles.coef,
-                                  particles.sign, particles.key, int(particles.steps), sigma, jibe_p,
-                                  0 if k is None else 1, order, geo)
+            wg = (wg[0] - shift[0], wg[1] - shift[1]) + tuple(wg[2:])
+            self._k.advance_fixed(particles.x, particles.y, pa, pb, particles.state, moved,
+                                  int(geo and n == 0), int(geo and n == len(launches) - 1), *mapping,
+                                  flow.interval(i), flow.node_land, *g, span, c - t_base, dt, nsteps, wuv, *wg,
+                                  wspan, tw_off, particles.coef, particles.sign, particles.key, int(particles.steps),
+                                  sigma, jibe_p, has_wind, 1 if self.method == "euler" else 4, geo)
             particles.steps += nsteps
             self.particle_steps += particles.n * nsteps
+        return particles
+
+    def _wind_pieces(self, a, b, t_base):
+        """The pieces of currents interval [a, b] between the wind's times, each with its wind arguments.
+
+        Yields (k, (wa0, wb0, wia, wib, wna, wnb), wspan, tw_off, has_wind, c, d) for [c, d], k the
+        wind's interval (read by the caller when it gets there); one piece without wind when there is none.
+        """
+        wind = self.wind
+        if wind is None:
+            yield -1, (0.0, 0.0, 1.0, 1.0, 2, 2), 0.0, 0.0, 0, a, b
+            return
+        if not wind.covers(a, b):
+            raise ValueError(f"the wind covers {wind.start_s:.0f}..{wind.end_s:.0f} s, not {a:.0f}..{b:.0f} s")
+        wn = wind.nodes
+        wg = (float(wn.a0), float(wn.b0), float(wn.ia), float(wn.ib), int(wn.na), int(wn.nb))
+        wsteady = wind.times_s.size == 1
+        for k, c, d in wind.intervals(a, b):
+            wspan = 0.0 if wsteady else float(wind.times_s[k + 1] - wind.times_s[k])
+            tw_off = 0.0 if wsteady else float(t_base - wind.times_s[k])
+            yield k, wg, wspan, tw_off, 1, c, d
 
 
 _NO_WIND = np.zeros((2, 2, 4), np.float64)
