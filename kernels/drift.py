@@ -11,22 +11,27 @@ Two layouts of the velocity grid, chosen at compile time by the template flag ``
 * ``geo = 0`` (plane): positions and velocities in plane metres; the grid's nodes are the
   cell centres of a uniform plane grid (analytic and idealised fields).
 * ``geo = 1`` (the currents' own grid): velocities are eastward / northward (m/s) on the
-  file's uniform lon/lat grid. A particle's plane position (x, y) enters, is mapped to
-  (lon, lat) on the sphere of radius R by the inverse Lambert azimuthal equal-area
-  projection (closed form, Snyder 1987 eq. 24-2, 25-1, 25-3: the same formulas PROJ uses
-  for ``+proj=laea +R=...``), integrated there as dlon/dt = u / (R cos lat),
-  dlat/dt = v / R, and mapped back by the forward projection (Snyder eq. 24-13 to 24-15)
-  on exit. Sampling is on the file's own nodes and the metric is the sphere's: there is
-  no regridding, and no Jacobian to approximate. Positions are integrated in float64 in
-  both layouts (a 10 s step moves a slow particle less than a float32 ulp of longitude).
+  file's uniform lon/lat grid. A particle's plane position (x, y) is mapped to (lon, lat) on
+  the sphere of radius R by the inverse Lambert azimuthal equal-area projection (closed form,
+  Snyder 1987 eq. 24-2, 25-1, 25-3: the same formulas PROJ uses for ``+proj=laea +R=...``),
+  once per ``Drifter.advance`` (in float64, by the first launch or :func:`to_lonlat`),
+  integrated there as dlon/dt = u / (R cos lat), dlat/dt = v / R through every interval of
+  the call, and mapped back by the forward projection (Snyder eq. 24-13 to 24-15) by the last
+  launch or :func:`to_xy`. Sampling is on the file's own nodes and the metric is the sphere's:
+  there is no regridding, and no Jacobian to approximate. Between the mappings a position is
+  its offset (lon - lam0, lat - phi0) from the plane's centre, in radians: in float32 runs
+  that keeps ~1e-8 rad (0.1 m) across a drift's area where an absolute longitude would keep
+  1.2e-7 rad (0.8 m), so the fixed-step kernel computes in the run's precision (``float``:
+  f32 positions, velocities and trigonometry in f32 runs); RK45 is float64 throughout.
 
-Grid parameters, in both layouts: ``a0, b0`` the first node (plane m, or lon/lat in
-radians), ``ia, ib`` the inverse node spacing (1/m or 1/rad), ``na, nb`` node counts; the
+Grid parameters, in both layouts: ``a0, b0`` the first node (plane m, or the lon/lat offsets
+in radians), ``ia, ib`` the inverse node spacing (1/m or 1/rad), ``na, nb`` node counts; the
 arrays are (nb, na[, 4]).
 
-Particle states: 0 = adrift, 1 = beached (its nearest node is land: the grid cell around a
-land node of the file's own mask; it stops there), 2 = left the band the nodes span (it stops
-at its last position inside).
+Particle states: 0 = adrift, 1 = beached (the step would end where the nearest node is land:
+the grid cell around a land node of the file's own mask), 2 = would leave the band the nodes
+span. Either way the step is not taken: the particle stops at its last wet position inside
+(the step's start), so no particle rests on a land cell.
 """
 
 import taichi as ti
