@@ -7,7 +7,7 @@ The scenario is cut to its first search day; the engine runs the strategies (pai
 targets) and prints each one's success at the end of the window, its standard error over the
 realizations, and that divided by the bound: the probability in the densest region of the day's
 effort area (aircraft x speed x window x sweep width) of the density at the window's start. The
-planner's plan time, expected POS and fraction are printed as it plans.
+planner's plan time, expected POS, fraction and transit (share of the flight) are printed as it plans.
 """
 
 import sys
@@ -38,8 +38,12 @@ def main():
         t0 = time.perf_counter()
         out = orig(self, window, view)
         p = self.last_plan
+        # transit: label-path legs longer than 1.2 sweep widths (a ring's vertices are far closer), of the flight
+        legs = [np.hypot(*np.diff(a.label_xy, axis=0).T) for a in p.aircraft if len(a.label_xy) > 1]
+        transit = sum(float(s[s > 1.2 * p.sweep_width_m].sum()) for s in legs) / p.info["flight_m"]
         print(f"  planner: plan {time.perf_counter() - t0:.1f} s, expected POS {p.expected_pos:.4f}, bound "
-              f"{p.bound:.4f}, fraction {p.fraction_of_bound:.3f} ({p.info['method']})", flush=True)
+              f"{p.bound:.4f}, fraction {p.fraction_of_bound:.3f} ({p.info['method']}), transit {transit:.3f} "
+              "of the flight", flush=True)
         return out
 
     sp.Planner.plan = plan
