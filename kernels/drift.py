@@ -39,7 +39,10 @@ import taichi as ti
 ADRIFT = 0
 BEACHED = 1
 OUTSIDE = 2
-LANES = 4  # particles one thread advances together: four independent chains of dependent loads hide their latency
+# Particles one thread advances together. 4 was 1.06-1.18x faster, but LLVM vectorised the lanes
+# unevenly under fast-math: a particle's last bit depended on its index mod 4, so results changed
+# with the batch (tests/test_cli.py::test_run_batch_invariance). 1 keeps every particle's arithmetic alike.
+LANES = 1
 
 
 @ti.func
