@@ -3,8 +3,10 @@
     python benchmarks/cost_law.py [--scenario demo] [--repeat 1] [--only realizations,targets,agents,grid,days]
 
 Each measurement is a fresh process (so its peak resident memory is its own) that builds the
-scenario with one size changed and times ``Simulation(setup).run()`` (the search alone: start-up,
-compilation and the scenario's loading excluded; one warm-up run of the smallest size first). For
+scenario with one size changed and times ``Simulation(setup).run()``
+(wall and CPU seconds: CPU time is what a loaded machine distorts least; the search alone: start-up,
+compilation and the scenario's loading excluded: each process runs once to compile, then ``--repeat``
+timed runs, the best kept). For
 every size axis (realizations, targets per realization, aircraft, search grid cells) it prints the
 times at four or more sizes and the exponent b of the least-squares fit t = a n^b in log-log; for
 the number of search days it prints the peak memory (MiB) beside the time, which must stay flat.
@@ -38,13 +40,16 @@ if ndays:
                     "reported_areas": [dataclasses.replace(sc.reported_areas[0], day=d) for d in days]})
 sc = with_overrides(sc, **changes)
 setup, _ = build_setup(sc, delay_days=0, strategies=tuple(sc.search.strategies))
-best = float("inf")
+def cpu():
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    return r.ru_utime + r.ru_stime
+best, best_cpu = float("inf"), float("inf")
 for _ in range(repeat + 1):  # the first run compiles the kernels
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), cpu()
     Simulation(setup).run()
-    best = min(best, time.perf_counter() - t0)
+    best, best_cpu = min(best, time.perf_counter() - t0), min(best_cpu, cpu() - c0)
 rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
-print("RESULT " + json.dumps({"s": best, "rss_mib": rss}))
+print("RESULT " + json.dumps({"s": best, "cpu_s": best_cpu, "rss_mib": rss}))
 """
 
 AXES = {
@@ -77,12 +82,15 @@ def main():
         for n in sizes:
             value = [n, n] if key == "search.aircraft" else n  # the demo has two days
             r = measure(args.scenario, {key: value}, args.repeat)
-            rows.append((n, r["s"], r["rss_mib"]))
-            print(f"{axis:13s} {n:6d}  {r['s']:8.2f} s  {r['rss_mib']:8.0f} MiB peak", flush=True)
-        n, t = np.array([r[0] for r in rows], float), np.array([r[1] for r in rows])
-        b = np.polyfit(np.log(n), np.log(t), 1)[0]
-        m = np.array([r[2] for r in rows])
-        print(f"{axis:13s} exponent of time {b:.2f}; peak memory {m.min():.0f}-{m.max():.0f} MiB", flush=True)
+            rows.append((n, r["s"], r["cpu_s"], r["rss_mib"]))
+            print(f"{axis:13s} {n:6d}  {r['s']:8.2f} s wall  {r['cpu_s']:8.2f} s CPU  {r['rss_mib']:8.0f} MiB peak",
+                  flush=True)
+        n = np.array([r[0] for r in rows], float)
+        bw = np.polyfit(np.log(n), np.log([r[1] for r in rows]), 1)[0]
+        bc = np.polyfit(np.log(n), np.log([r[2] for r in rows]), 1)[0]
+        m = np.array([r[3] for r in rows])
+        print(f"{axis:13s} exponent of CPU time {bc:.2f} (wall {bw:.2f}); peak memory {m.min():.0f}-{m.max():.0f} MiB",
+              flush=True)
 
 
 if __name__ == "__main__":
