@@ -1,0 +1,89 @@
+"""Drift throughput before and after a change: an earlier commit's Drifter and kernel beside today's, in one process.
+
+    python benchmarks/bench_drift_before_after.py [--before 4cbbbaa] [--precision f32] [--tracers 10000,100000]
+
+The earlier ``kernels/drift.py`` and ``tisearch/search/drift.py`` are read with ``git show`` and
+loaded as modules of their own; both drift the same particles (area A's synthetic ocean, RK4,
+dt = 1 h, 48 h), alternated, fastest of ``--repeats``, so the machine's load meets both alike.
+Prints M particle-steps per second of wall time and per CPU-second (all threads), the ratio, and
+the largest end-point difference (m).
+"""
+
+import argparse
+import importlib.util
+import pathlib
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+from tisearch import backend
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+
+
+def _load(name, commit, path, tmp):
+    src = subprocess.run(["git", "-C", str(ROOT), "show", f"{commit}:{path}"], check=True, capture_output=True,
+                         text=True).stdout
+    f = pathlib.Path(tmp) / f"{name}.py"
+    f.write_text(src)  # Taichi reads a kernel's source from its file: keep it there while it runs
+    spec = importlib.util.spec_from_file_location(name, f)
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[name] = mod
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--before", default="4cbbbaa", help="the earlier commit")
+    ap.add_argument("--precision", default="f32")
+    ap.add_argument("--tracers", default="10000,100000,1000000")
+    ap.add_argument("--hours", type=int, default=48)
+    ap.add_argument("--repeats", type=int, default=2)
+    a = ap.parse_args()
+    backend.init("cpu", a.precision)
+    import shapely
+
+    from tisearch.config import scenario as scn
+    from tisearch.config.assemble import prepare_drift
+    from tisearch.search.drift import Drifter, Particles
+    from tisearch.search.seeding import uniform_in_polygon
+
+    tmp = tempfile.mkdtemp(prefix="tisearch_before_")
+    old_k = _load("drift_kernels_before", a.before, "kernels/drift.py", tmp)
+    old_d = _load("drift_before", a.before, "tisearch/search/drift.py", tmp)
+    s = scn.load_scenario("mh370-area-a")
+    H = a.hours
+    plane, flow, splash, _, _ = prepare_drift(s, np.datetime64(s.splash.time, "ns") + np.timedelta64(H * 3600, "s"))
+    area = shapely.box(*splash.buffer(100e3).bounds)
+    print(f"{a.precision}, {H} h of RK4 at dt = 1 h; before = {a.before}")
+    for n in (int(float(v)) for v in a.tracers.split(",")):
+        xy = uniform_in_polygon(area, n, np.random.default_rng(0))
+        wall, cpu, end = {}, {}, {}
+        for _ in range(a.repeats):
+            for name in ("before", "after"):
+                if name == "before":
+                    dr, P = old_d.Drifter(flow, "rk4", 3600.0), old_d.Particles
+                    dr._k = old_k
+                else:
+                    dr, P = Drifter(flow, "rk4", 3600.0), Particles
+                dr.advance(P(xy[:1000, 0], xy[:1000, 1]), 0.0, 7200.0)  # compile outside the timing
+                p = P(xy[:, 0], xy[:, 1])
+                c, t = time.process_time(), time.perf_counter()
+                dr.advance(p, 0.0, H * 3600.0)
+                wall.setdefault(name, []).append(time.perf_counter() - t)
+                cpu.setdefault(name, []).append(time.process_time() - c)
+                end[name] = p
+        d = np.hypot(end["before"].x - end["after"].x, end["before"].y - end["after"].y)
+        f = {k: n * H / min(v) / 1e6 for k, v in wall.items()}
+        g = {k: n * H / min(v) / 1e6 for k, v in cpu.items()}
+        print(f"{n:9d}: before {f['before']:.2f} M/s, after {f['after']:.2f} M/s ({f['after'] / f['before']:.2f}x); "
+              f"per CPU-second {g['before']:.2f} / {g['after']:.2f}; max |dx| {d.max():.3g} m; "
+              f"same states {np.array_equal(end['before'].state, end['after'].state)}", flush=True)
+
+
+if __name__ == "__main__":
+    main()
