@@ -146,9 +146,9 @@ def test_ensure_default_generates_once_even_when_two_threads_race(tmp_path, monk
     calls = []
     real = synth.synthesize
 
-    def small(p, progress=None):
+    def small(p, progress=None, **kw):
         calls.append(p)
-        return real(p, progress=progress, **SMALL)
+        return real(p, progress=progress, **{**SMALL, **kw})
 
     monkeypatch.setattr(synth, "synthesize", small)
     barrier, got = threading.Barrier(2), []
