@@ -44,6 +44,21 @@ def _log(msg):
     print(msg, file=sys.stderr if os.environ.get("TISEARCH_QUIET") else sys.stdout, flush=True)
 
 
+def _add_ensemble(p, what: str, default_out: str) -> None:
+    """The options `run` and `sweep` share: realizations, seed, batches, output folder, dask, backend."""
+    p.add_argument("--realizations", type=int, default=None)
+    p.add_argument("--seed", type=int, default=None)
+    p.add_argument("--batch", type=int, default=None, help="realizations per batch (0 = all)")
+    p.add_argument("--out", default=None, help=f"output folder (default {default_out})")
+    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--overwrite", action="store_true",
+                   help=f"replace a finished {what} (or an unfinished one of other settings) in --out")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--scheduler", default=None, help="run the batches on the dask scheduler at tcp://HOST:PORT")
+    g.add_argument("--workers", type=int, default=None, help="run the batches on a local dask cluster of N processes")
+    _add_backend(p)
+
+
 def _add_backend(p):
     p.add_argument("--backend", choices=("cpu", "gpu", "auto"), default=None,
                    help="compute backend (default: $TISEARCH_BACKEND or cpu)")
@@ -104,18 +119,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("scenario", nargs="?", default=DEFAULT_SCENARIO)
     p.add_argument("--strategies", default=None,
                    help="comma list of mdsmc,dsmc,lawnmower-reported,lawnmower-hull,lawnmower-matched")
-    p.add_argument("--realizations", type=int, default=None)
-    p.add_argument("--seed", type=int, default=None)
-    p.add_argument("--batch", type=int, default=None, help="realizations per batch (0 = all)")
-    p.add_argument("--out", default=None, help="output folder (default results/SCENARIO)")
     p.add_argument("--video", action="store_true", help="also render search.mp4")
-    p.add_argument("--no-progress", action="store_true")
-    p.add_argument("--overwrite", action="store_true",
-                   help="replace a finished run (or an unfinished one of other settings) in --out")
-    g = p.add_mutually_exclusive_group()
-    g.add_argument("--scheduler", default=None, help="run the batches on the dask scheduler at tcp://HOST:PORT")
-    g.add_argument("--workers", type=int, default=None, help="run the batches on a local dask cluster of N processes")
-    _add_backend(p)
+    _add_ensemble(p, "run", "results/SCENARIO")
 
     p = sub.add_parser("drift", help="drift a scenario's splash area, or points from a CSV")
     p.add_argument("scenario", nargs="?")
@@ -174,17 +179,7 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=V1,V2,...",
                    help="a scenario key in dotted form and its values (repeat for more keys)")
     p.add_argument("--strategies", default=None, help="comma list of strategies (default: the scenario's)")
-    p.add_argument("--realizations", type=int, default=None)
-    p.add_argument("--seed", type=int, default=None)
-    p.add_argument("--batch", type=int, default=None, help="realizations per batch (0 = all)")
-    p.add_argument("--out", default=None, help="output folder (default results/SCENARIO-sweep)")
-    p.add_argument("--no-progress", action="store_true")
-    p.add_argument("--overwrite", action="store_true",
-                   help="replace a finished sweep (or an unfinished one of other settings) in --out")
-    g = p.add_mutually_exclusive_group()
-    g.add_argument("--scheduler", default=None, help="run the batches on the dask scheduler at tcp://HOST:PORT")
-    g.add_argument("--workers", type=int, default=None, help="run the batches on a local dask cluster of N processes")
-    _add_backend(p)
+    _add_ensemble(p, "sweep", "results/SCENARIO-sweep")
 
     p = sub.add_parser("render", help="render a search video from a results folder")
     p.add_argument("results")
