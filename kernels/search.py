@@ -136,6 +136,32 @@ def dsmc_mismatch(
             s[r, j, i] = p[j, i] - cov[r, j, i] * inv_total[r]
 
 
+@ti.kernel
+def dsmc_mismatch_coarse(
+    p: ti.types.ndarray(ndim=2),
+    cov: ti.types.ndarray(ndim=3),
+    inv_total: ti.types.ndarray(ndim=1),
+    s: ti.types.ndarray(ndim=3),
+    f: ti.template(),
+):
+    """Eq. 11 averaged over f x f blocks: what :func:`dsmc_mismatch` then :func:`coarsen_mean` give, in one pass.
+
+    ``s`` is the potential's coarse grid (ceil(ny / f), ceil(nx / f)); cells beyond the search grid's
+    edge count as zero. The sums run in coarsen_mean's order, so the two routes agree to rounding;
+    fused, the fine mismatch is never written (f = 2 on area A: 2.5 times less memory traffic).
+    """
+    ny = cov.shape[1]
+    nx = cov.shape[2]
+    for r, j, i in ti.ndrange(s.shape[0], s.shape[1], s.shape[2]):
+        acc = 0.0
+        for b, a in ti.static(ti.ndrange(f, f)):
+            y = j * f + b
+            x = i * f + a
+            if y < ny and x < nx:
+                acc += p[y, x] - cov[r, y, x] * inv_total[r]
+        s[r, j, i] = acc / (f * f)
+
+
 # ----------------------------------------------------------------------------- agents
 
 

@@ -157,8 +157,8 @@ def test_density_with_land_is_zero_there_and_conserves_mass():
     assert plain[land == 1].max() == 0.0 and plain.sum() < d.sum()
 
 
-def test_snapshots_streamed_two_at_a_time():
-    from tisearch.ocean.flow import FlowField
+def test_snapshots_streamed_a_few_at_a_time():
+    from tisearch.ocean.flow import INTERVALS_KEPT, SNAPSHOTS_KEPT, FlowField
     from tisearch.search.drift import Drifter, Particles
 
     g = _grid(50, 2000.0)
@@ -166,8 +166,19 @@ def test_snapshots_streamed_two_at_a_time():
     flow = FlowField.from_function(g, times, lambda x, y, t: (0 * x + 0.1 * np.cos(t / 86400), 0 * y))
     p = Particles(np.zeros(10), np.zeros(10))
     Drifter(flow, "rk4", 3600.0).advance(p, 0.0, times[-1])
-    assert len(flow._cache) <= 2
+    assert len(flow._cache) <= SNAPSHOTS_KEPT and len(flow._pairs) <= INTERVALS_KEPT
     assert flow.snapshots_loaded == times.size  # each snapshot converted once, in order
+    # three populations on their own clocks across a snapshot boundary (the search's tracers, targets and
+    # coverage samples) read each snapshot once, not once per turn
+    flow2 = FlowField.from_function(g, times, lambda x, y, t: (0 * x + 0.1 * np.cos(t / 86400), 0 * y))
+    d = Drifter(flow2, "rk4", 600.0)
+    pops = [Particles(np.zeros(3), np.zeros(3)) for _ in range(3)]
+    clocks = [2 * 3600.0, 2.5 * 3600.0, 1.5 * 3600.0]
+    for _ in range(12):
+        for k, q in enumerate(pops):
+            d.advance(q, clocks[k], clocks[k] + 600.0)
+            clocks[k] += 600.0
+    assert flow2.snapshots_loaded == 3  # snapshots 0, 1, 2: every interval the clocks touched
     # analytic: x = 0.1 * 86400 * sin(t / 86400); linear time interpolation of a cosine errs O(dt^2)
     assert abs(p.x[0] - 0.1 * 86400 * np.sin(times[-1] / 86400)) < 100.0
 

@@ -331,6 +331,31 @@ def test_coarsen_mean_is_the_block_mean_with_zero_beyond_the_edge():
     np.testing.assert_allclose(dst, pad.reshape(2, 4, 4, 3, 4).mean(axis=(2, 4)), rtol=1e-6, atol=1e-6)
 
 
+@pytest.mark.parametrize("f", [2, 3])
+def test_fused_dsmc_mismatch_on_the_coarse_grid_is_mismatch_then_block_mean(f):
+    """dsmc_mismatch_coarse (one pass) gives what dsmc_mismatch followed by coarsen_mean give, with the
+    ragged last blocks of odd-sized grids counting zero beyond the edge, bit for bit in float32."""
+    from tisearch.kernels import search as ks
+
+    rng = np.random.default_rng(5)
+    R, ny, nx = 3, 13, 11
+    p = rng.random((ny, nx)).astype(np.float32)
+    cov = rng.random((R, ny, nx)).astype(np.float32)
+    inv = np.array([0.0, 0.25, 3.0], np.float32)
+    fine = np.zeros((R, ny, nx), np.float32)
+    ks.dsmc_mismatch(p, cov, inv, fine)
+    two_pass = np.zeros((R, -(-ny // f), -(-nx // f)), np.float32)
+    ks.coarsen_mean(fine, two_pass, f)
+    fused = np.full_like(two_pass, np.nan)
+    ks.dsmc_mismatch_coarse(p, cov, inv, fused, f)
+    np.testing.assert_array_equal(fused, two_pass)
+    # and both are the block mean of eq. 11
+    pad = np.zeros((R, two_pass.shape[1] * f, two_pass.shape[2] * f))
+    pad[:, :ny, :nx] = p[None].astype(np.float64) - cov * inv[:, None, None].astype(np.float64)
+    want = pad.reshape(R, two_pass.shape[1], f, two_pass.shape[2], f).mean(axis=(2, 4))
+    np.testing.assert_allclose(fused, want, rtol=1e-5, atol=1e-6)
+
+
 @pytest.mark.parametrize("length_m", [0.0, 2000.0])
 def test_potential_on_a_coarser_grid_is_the_block_mean_of_the_fine_one_for_band_limited_s(length_m):
     """Block-averaging maps each low cosine mode of the fine grid onto the same mode of the coarse grid

@@ -27,6 +27,13 @@ import numpy as np
 from tisearch.errors import InputError
 from tisearch.ocean.plane import EARTH_RADIUS_M, Grid, Plane
 
+# A search drifts three populations on their own clocks (tracers up to 10 min ahead, targets at the
+# step, coverage samples up to an hour behind), which straddle a snapshot boundary for part of every
+# window: with one interval kept they reread the file in turn (1,900 reads in one area A day). Three
+# intervals (four snapshots) serve them all; each is (nb, na, 4) floats, 0.6 MB on area A's currents.
+SNAPSHOTS_KEPT = 4
+INTERVALS_KEPT = 3
+
 
 @dataclass(frozen=True)
 class Nodes:
@@ -127,8 +134,7 @@ class FlowField:
         self.dtype = np.dtype(dtype)
         self.description = description
         self._cache: OrderedDict[int, tuple[np.ndarray, np.ndarray]] = OrderedDict()
-        self._pair_key: int | None = None
-        self._pair: np.ndarray | None = None
+        self._pairs: OrderedDict[int, np.ndarray] = OrderedDict()
         self.snapshots_loaded = 0  # how many conversions were done (streaming is tested on it)
 
     # ----------------------------------------------------------------- builders
@@ -221,7 +227,7 @@ class FlowField:
 
     # ----------------------------------------------------------------- access
     def snapshot(self, i: int) -> tuple[np.ndarray, np.ndarray]:
-        """Snapshot ``i`` as C-contiguous arrays of the kernel dtype; at most two are kept."""
+        """Snapshot ``i`` as C-contiguous arrays of the kernel dtype; the SNAPSHOTS_KEPT latest used are kept."""
         if i in self._cache:
             self._cache.move_to_end(i)
             return self._cache[i]
@@ -229,7 +235,7 @@ class FlowField:
         pair = (np.ascontiguousarray(u, dtype=self.dtype), np.ascontiguousarray(v, dtype=self.dtype))
         self.snapshots_loaded += 1
         self._cache[i] = pair
-        while len(self._cache) > 2:
+        while len(self._cache) > SNAPSHOTS_KEPT:
             self._cache.popitem(last=False)
         return pair
 
@@ -237,16 +243,18 @@ class FlowField:
         """The velocities the kernels read over interval i: (nb, na, 4) = u, v at snapshot i, then at i + 1.
 
         Interleaved so that each bilinear corner is one cache line (15 % faster RK4 than four
-        separate arrays). A steady (one-snapshot) field repeats snapshot 0. Only the current
-        interval is kept, so memory stays that of a few snapshots however long the drift.
+        separate arrays). A steady (one-snapshot) field repeats snapshot 0. The INTERVALS_KEPT
+        latest used are kept, so memory stays that of a few snapshots however long the drift.
         """
-        if self._pair_key == i and self._pair is not None:
-            return self._pair
+        if i in self._pairs:
+            self._pairs.move_to_end(i)
+            return self._pairs[i]
         ua, va = self.snapshot(i)
         ub, vb = (ua, va) if self.times_s.size == 1 else self.snapshot(i + 1)
-        self._pair = np.ascontiguousarray(np.stack([ua, va, ub, vb], axis=-1))
-        self._pair_key = i
-        return self._pair
+        self._pairs[i] = pair = np.ascontiguousarray(np.stack([ua, va, ub, vb], axis=-1))
+        while len(self._pairs) > INTERVALS_KEPT:
+            self._pairs.popitem(last=False)
+        return pair
 
     @property
     def start_s(self) -> float:

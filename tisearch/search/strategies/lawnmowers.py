@@ -24,6 +24,7 @@ class Planned(Strategy):
     def __init__(self, name: str, ctx: Context):
         super().__init__(name, ctx)
         self._tracer_ref = (0.0, 0.0)
+        self._paths: list = []  # lm.Polyline of each aircraft's plan (None: no plan)
 
     def plan(self, window, view: WindowView) -> tuple[list, dict]:
         """Waypoints (K, 2) per aircraft for ``window``, and polygons to record (key -> geometry)."""
@@ -33,6 +34,7 @@ class Planned(Strategy):
         ag = self.agents
         plans, polygons = self.plan(window, view) if window.aircraft > 0 else ([], {})
         ag.plans = tuple(np.asarray(pl, dtype=np.float64) for pl in plans)
+        self._paths = [lm.Polyline(pl) if pl.shape[0] >= 1 else None for pl in ag.plans]  # measured once
         ag.active[:] = 0
         for a, pl in enumerate(ag.plans[: ag.px.shape[1]]):
             if pl.shape[0] >= 1:
@@ -61,15 +63,15 @@ class Planned(Strategy):
         ag = self.agents
         ag.ax[:], ag.ay[:] = ag.px, ag.py
         ons = self.ctx.setup.aircraft_on_station_s  # an aircraft flies its plan from its own start
-        for a, pl in enumerate(ag.plans[: ag.px.shape[1]]):
+        for a, path in enumerate(self._paths[: ag.px.shape[1]]):
             if ag.active[0, a] == 0:
                 continue
             dist = float(ag.speed[0, a]) * (t_rel_s - ons[a][0] if ons else t_rel_s)
-            pos = lm.position_along(pl, np.array([dist]))[0]
+            pos = path.at(dist)[0]
             ag.px[:, a] = pos[0] + offset[0]
             ag.py[:, a] = pos[1] + offset[1]
             # lands one step after the end of its plan (so the last leg is flown to its end)
-            if dist > lm.polyline_length(pl) + float(ag.speed[0, a]) * self.ctx.setup.step_s:
+            if dist > path.length + float(ag.speed[0, a]) * self.ctx.setup.step_s:
                 ag.active[:, a] = 0
 
 

@@ -41,7 +41,10 @@ class Steered(Strategy):
                                   dtype=lay.dtype)
         self.potential = SobolevPotential(weights, use_taichi=s.use_taichi_dct or lay.device,
                                           batch=ctx.n_realizations)
-        self.s_grid = lay.grid((ctx.n_realizations, g.ny, g.nx))  # the mismatch s (eq. 9 or 11)
+        # the mismatch s (eq. 9 or 11) on the search grid; not kept by a strategy that writes its block
+        # average straight onto a coarser potential grid (fuses_coarsening)
+        fine = f == 1 or not self.fuses_coarsening
+        self.s_grid = lay.grid((ctx.n_realizations, g.ny, g.nx)) if fine else None
         # s block-averaged onto the potential's grid (None: that grid is the search grid)
         self.s_coarse = lay.grid((ctx.n_realizations, pg.ny, pg.nx)) if f > 1 else None
         self.u_grid = lay.grid((ctx.n_realizations, pg.ny, pg.nx))  # its potential u (eq. 12)
@@ -84,19 +87,25 @@ class Steered(Strategy):
         with timer("splat"):
             self.coverage.deposit(ag, now.dt_s)
 
+    fuses_coarsening = False  # True: potential_source writes s_coarse without the fine s_grid
+
     def update_potential(self, density: Density) -> None:
         """s from the mismatch of this strategy, then u = its Sobolev potential (eq. 12)."""
         with self.ctx.timer("mismatch"):
-            self.mismatch(density)
+            s = self.potential_source(density)
         with self.ctx.timer("dct"):
-            s = self.s_grid
-            if self.s_coarse is not None:
-                self._ks.coarsen_mean(self.s_grid, self.s_coarse, self.coarsen)
-                s = self.s_coarse
             if self.ctx.layout.device:
                 self.potential(s, out=self.u_grid)  # device to device
             else:
                 self.u_grid = self.potential(s)  # a fresh array: no copy into the old one
+
+    def potential_source(self, density: Density):
+        """The grid the potential is solved on: the mismatch, block-averaged when the potential's grid is coarser."""
+        self.mismatch(density)
+        if self.s_coarse is None:
+            return self.s_grid
+        self._ks.coarsen_mean(self.s_grid, self.s_coarse, self.coarsen)
+        return self.s_coarse
 
     def mismatch(self, density: Density) -> None:
         """Write the mismatch ``s_grid`` (R, ny, nx) of the current density and coverage."""
@@ -133,8 +142,21 @@ class MDSMC(Steered):
 class DSMC(Steered):
     """Mathew & Mezic's DSMC: eq. 11, the coverage normalised to unit integral."""
 
-    def mismatch(self, density: Density) -> None:
+    fuses_coarsening = True
+
+    def _inv_total(self) -> np.ndarray:
+        """1 / (N t) per realization (m^-2), the coverage's normalisation; 0 before any is laid."""
         tot = self.coverage.deposited.astype(np.float64)
         inv = np.where(tot > 0, 1.0 / np.where(tot > 0, tot, 1.0), 0.0)
-        self._ks.dsmc_mismatch(density.p_kernel, self.coverage.cov, np.ascontiguousarray(inv, self.ctx.layout.dtype),
-                               self.s_grid)
+        return np.ascontiguousarray(inv, self.ctx.layout.dtype)
+
+    def mismatch(self, density: Density) -> None:
+        self._ks.dsmc_mismatch(density.p_kernel, self.coverage.cov, self._inv_total(), self.s_grid)
+
+    def potential_source(self, density: Density):
+        """Eq. 11 block-averaged straight onto the coarser potential grid (one pass), else the fine mismatch."""
+        if self.s_coarse is None:
+            return super().potential_source(density)
+        self._ks.dsmc_mismatch_coarse(density.p_kernel, self.coverage.cov, self._inv_total(), self.s_coarse,
+                                      self.coarsen)
+        return self.s_coarse
