@@ -183,3 +183,31 @@ def test_f64_matches_scipy_to_double_rounding():
     errors = np.array(json.loads(line[len("RESULT ") :]))
     assert errors.shape == (3, 3)
     assert errors.max() <= 1e-12
+
+
+def test_fast_dct_lengths_are_5_smooth_multiples_of_8_and_the_smallest():
+    """fast_dct_length(n): the least m >= n, m = 8 k, with no prime factor above 5 (checked by brute force)."""
+    from tisearch.ocean.plane import fast_dct_length
+
+    def smooth(m):
+        for p in (2, 3, 5):
+            while m % p == 0:
+                m //= p
+        return m == 1
+
+    for n in range(1, 1100):
+        m = fast_dct_length(n)
+        assert m >= max(n, 8) and m % 8 == 0 and smooth(m)
+        assert not any(q % 8 == 0 and smooth(q) for q in range(max(n, 8), m))
+    assert fast_dct_length(427) == 432 and fast_dct_length(468) == 480 and fast_dct_length(512) == 512
+
+
+def test_covering_fast_keeps_the_cell_size_and_covers_the_bounds_centred():
+    from tisearch.ocean.plane import Grid
+
+    b = (-213.4e3, 10e3, 300e3, 437.3e3)  # 513.4 km x 427.3 km
+    g0, g = Grid.covering(b, 512), Grid.covering_fast(b, 512)
+    assert g.dx == g0.dx and (g0.nx, g0.ny) == (512, 427) and (g.nx, g.ny) == (512, 432)
+    x0, y0, x1, y1 = g.bounds()
+    assert x0 <= b[0] and y0 <= b[1] and x1 >= b[2] and y1 >= b[3]
+    assert np.isclose(0.5 * (y0 + y1), 0.5 * (b[1] + b[3])) and np.isclose(0.5 * (x0 + x1), 0.5 * (b[0] + b[2]))

@@ -242,7 +242,7 @@ def build_setup(scenario, delay_days: int = 0, strategies=None, realizations=Non
     fb = fgrid.bounds()
     bounds = (max(bounds[0], fb[0]), max(bounds[1], fb[1]), min(bounds[2], fb[2]), min(bounds[3], fb[3]))
     use_ti_dct = info.is_gpu
-    grid = (Grid.covering_pow2 if use_ti_dct else Grid.covering)(bounds, sc.search.grid_cells)
+    grid = (Grid.covering_pow2 if use_ti_dct else Grid.covering_fast)(bounds, sc.search.grid_cells)
 
     strategies = tuple(strategies) if strategies else tuple(sc.search.strategies)
     if "lawnmower-reported" in strategies and not sc.reported_areas:

@@ -83,6 +83,22 @@ class Grid:
         return Grid(cx - 0.5 * nx * dx, cy - 0.5 * ny * dx, dx, nx, ny)
 
     @staticmethod
+    def covering_fast(bounds, cells_long_side: int) -> Grid:
+        """Like :meth:`covering` with each side rounded up to a fast DCT length (:func:`fast_dct_length`).
+
+        The potential's two DCTs per update are most of a steered search's time, and their cost
+        depends on the sides' prime factors: on area A's 512 x 427 grid (427 = 7 x 61) they took
+        1.7 times as long as on 512 x 432 (benchmarks/bench_dct.py). The few extra cells are split
+        evenly between the two edges, so the domain grows by under 8 cells a side.
+        """
+        xmin, ymin, xmax, ymax = bounds
+        dx = max(xmax - xmin, ymax - ymin) / cells_long_side
+        nx = fast_dct_length(int(np.ceil((xmax - xmin) / dx - 1e-9)))
+        ny = fast_dct_length(int(np.ceil((ymax - ymin) / dx - 1e-9)))
+        cx, cy = 0.5 * (xmin + xmax), 0.5 * (ymin + ymax)
+        return Grid(cx - 0.5 * nx * dx, cy - 0.5 * ny * dx, dx, nx, ny)
+
+    @staticmethod
     def covering_pow2(bounds, cells_long_side: int) -> Grid:
         """Like :meth:`covering` but with both sides a power of two (for FFT-based DCTs)."""
         n = 1 << int(np.ceil(np.log2(max(cells_long_side, 8))))
@@ -94,6 +110,23 @@ class Grid:
         ny = 1 << int(np.ceil(np.log2(max(ny_need, 8))))
         cx, cy = 0.5 * (xmin + xmax), 0.5 * (ymin + ymax)
         return Grid(cx - 0.5 * nx * dx, cy - 0.5 * ny * dx, dx, min(nx, n), min(ny, n))
+
+
+def fast_dct_length(n: int) -> int:
+    """The smallest m >= n that is a multiple of 8 with no prime factor above 5 (m >= 8).
+
+    Such lengths are fast for scipy.fft's DCTs, and so are m / 2, m / 4 and m / 8: the potential's
+    coarser grids (``potential_cells``) stay fast too.
+    """
+    m = max(8, -(-int(n) // 8) * 8)
+    while True:
+        r = m
+        for p in (2, 3, 5):
+            while r % p == 0:
+                r //= p
+        if r == 1:
+            return m
+        m += 8
 
 
 class Plane:
