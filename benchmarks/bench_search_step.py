@@ -4,7 +4,8 @@
 
 Stages as the engine runs them each step (tisearch/search/engine.py): splat (coverage along
 each agent's segment), alpha (Koopman balance for every realization; the sort is done
-when p changes, timed separately), mismatch (eq. 9), DCT round trip (the potential),
+when p changes, timed separately), mismatch (eq. 9: on the CPU the engine's numpy twin of the
+kernel, whose own time is the last column), DCT round trip (the potential),
 agents (gradient of u at the agent and the move; the gradient is computed inside the
 steering kernel), detection (1000 targets x 10 agents per realization). The DCT round
 trip is compared with a bare scipy.fft.dctn + idctn of the same arrays in the same
@@ -36,6 +37,7 @@ def bench_grid(n, args, R, A, M, rng):
     from tisearch.search.koopman import KoopmanBalance
     from tisearch.search.potential import SobolevPotential, sobolev_weights
     from tisearch.search.sensor import RBF_SUPPORT
+    from tisearch.search.strategies.steered import mdsmc_mismatch_host
 
     f = np.float32
     g = Grid(-600e3, -600e3, 1200e3 / n, n, n)
@@ -67,11 +69,16 @@ def bench_grid(n, args, R, A, M, rng):
     kb = KoopmanBalance(lnp[mask == 1], g.cell_area)
     eff = rng.uniform(1e9, 1e10, R)
     alpha = kb.alpha(eff).astype(f)
+    sea = mask.astype(f)
+    host = not backend.current().is_gpu
+    kernel_mismatch = timeit(lambda: ks.mdsmc_mismatch(lnp, mask, alpha, cov, s), args.repeats)
     res = {
         "splat": timeit(lambda: ks.splat_samples(cov, ax, ay, px, py, w, np.full(R, A, np.int32), dep,
                                                  *g.params(), 3000.0, RBF_SUPPORT), args.repeats),
         "alpha": timeit(lambda: kb.alpha(eff), args.repeats),
-        "mismatch": timeit(lambda: ks.mdsmc_mismatch(lnp, mask, alpha, cov, s), args.repeats),
+        # what the engine runs: the numpy twin on the host layout, the kernel on the device one
+        "mismatch": (timeit(lambda: mdsmc_mismatch_host(lnp, sea, alpha, cov, s), args.repeats) if host
+                     else timeit(lambda: ks.mdsmc_mismatch(lnp, mask, alpha, cov, s), args.repeats)),
         "dct": timeit(lambda: pot(s), args.repeats),
         "agents": timeit(lambda: ks.steer_agents(u, land, px, py, hx, hy, speed, active, ax, ay, 10.0,
                                                  *g.params(), 1), args.repeats),
@@ -83,7 +90,7 @@ def bench_grid(n, args, R, A, M, rng):
     total = sum(res.values())
     print(f"{n:4d}x{n:<4d} {res['splat']:7.1f} {res['alpha']:7.2f} {t_sort:7.1f} {res['mismatch']:8.1f} "
           f"{res['dct']:8.1f} {res['agents']:7.2f} {res['detect']:7.1f} {total:7.1f} | {bare:10.1f} "
-          f"{res['dct'] / bare:8.2f}", flush=True)
+          f"{res['dct'] / bare:8.2f} {kernel_mismatch:8.1f}", flush=True)
 
 
 
@@ -101,7 +108,7 @@ def main():
     rng = np.random.default_rng(0)
     print(f"{info.arch} backend, f32; {R} realizations x {A} agents x {M} targets; ms per step (median)")
     print(f"{'grid':>9s} {'splat':>7s} {'alpha':>7s} {'sort':>7s} {'mismatch':>8s} {'DCT rt':>8s} "
-          f"{'agents':>7s} {'detect':>7s} {'total':>7s} | {'bare scipy':>10s} {'DCT/bare':>8s}")
+          f"{'agents':>7s} {'detect':>7s} {'total':>7s} | {'bare scipy':>10s} {'DCT/bare':>8s} {'mismatch kernel':>8s}")
     for n in (int(v) for v in args.grids.split(",")):
         bench_grid(n, args, R, A, M, rng)
 

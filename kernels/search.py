@@ -114,12 +114,16 @@ def mdsmc_mismatch(
     cov: ti.types.ndarray(ndim=3),
     s: ti.types.ndarray(ndim=3),
 ):
-    """Eq. 9: s = max(ln p - alpha - c_sigma, 0) where p > 0, else 0."""
+    """Eq. 9: s = max(ln p - alpha - c_sigma, 0) where p > 0, else 0.
+
+    Written ln p - (alpha + c), the grouping LLVM chose for ln p - alpha - c under fast-math anyway,
+    so that the host's numpy twin (``strategies.steered.mdsmc_mismatch_host``) gives the same bits.
+    """
     for r, j in ti.ndrange(cov.shape[0], cov.shape[1]):
         for i in range(cov.shape[2]):
             val = 0.0
             if mask[j, i] != 0:
-                val = ti.max(lnp[j, i] - alpha[r] - cov[r, j, i], 0.0)
+                val = ti.max(lnp[j, i] - (alpha[r] + cov[r, j, i]), 0.0)
             s[r, j, i] = val
 
 
@@ -373,14 +377,30 @@ def detect(
     """
     for r, m in ti.ndrange(tx0.shape[0], tx0.shape[1]):
         if det_time[r, m] < 0.0:
+            # the target's values held in registers over the agents: read once, written once (the
+            # compiler cannot prove the arrays distinct, so it reloaded them per agent)
+            x0 = tx0[r, m]
+            y0 = ty0[r, m]
+            x1 = tx1[r, m]
+            y1 = ty1[r, m]
+            thr = threshold[r, m]
             e = exposure[r, m]
+            det = -1.0
+            reach = radius + ti.abs(x1 - x0) + ti.abs(y1 - y0)  # radius plus the target's own move
             for a in range(ax.shape[1]):
-                if active[r, a] != 0 and det_time[r, m] < 0.0:
-                    f_in, f_out = time_inside(tx0[r, m] - ax[r, a], ty0[r, m] - ay[r, a],
-                                              tx1[r, m] - bx[r, a], ty1[r, m] - by[r, a], radius)
-                    if f_out > f_in:
-                        gain = (f_out - f_in) * dt / t_detect
-                        if e + gain >= threshold[r, m]:
-                            det_time[r, m] = t0 + f_in * dt + (threshold[r, m] - e) * t_detect
-                        e += gain
+                if active[r, a] != 0 and det < 0.0:
+                    # cheap reject: a target farther from both segment ends than radius plus the segment's
+                    # length (plus its own move) cannot come within radius during the step
+                    sx = bx[r, a] - ax[r, a]
+                    sy = by[r, a] - ay[r, a]
+                    lim = reach + ti.abs(sx) + ti.abs(sy)
+                    if ti.abs(x0 - ax[r, a]) <= lim and ti.abs(y0 - ay[r, a]) <= lim:
+                        f_in, f_out = time_inside(x0 - ax[r, a], y0 - ay[r, a], x1 - bx[r, a], y1 - by[r, a], radius)
+                        if f_out > f_in:
+                            gain = (f_out - f_in) * dt / t_detect
+                            if e + gain >= thr:
+                                det = t0 + f_in * dt + (thr - e) * t_detect
+                            e += gain
             exposure[r, m] = e
+            if det >= 0.0:
+                det_time[r, m] = det

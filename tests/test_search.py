@@ -331,6 +331,28 @@ def test_coarsen_mean_is_the_block_mean_with_zero_beyond_the_edge():
     np.testing.assert_allclose(dst, pad.reshape(2, 4, 4, 3, 4).mean(axis=(2, 4)), rtol=1e-6, atol=1e-6)
 
 
+def test_mdsmc_mismatch_host_twin_is_the_kernel_bit_for_bit_and_eq_9():
+    """The host's numpy eq. 9 (mdsmc_mismatch_host) gives the kernel's bits, and both are max(ln p - alpha - c, 0)
+    on the sea and 0 on land or where p = 0."""
+    from tisearch.kernels import search as ks
+    from tisearch.search.strategies.steered import mdsmc_mismatch_host
+
+    rng = np.random.default_rng(9)
+    R, ny, nx = 3, 37, 29
+    mask = (rng.random((ny, nx)) > 0.3).astype(np.uint8)
+    lnp = np.where(mask == 1, rng.normal(-20.0, 2.0, (ny, nx)), 0.0).astype(np.float32)
+    alpha = np.array([-21.0, -19.5, -25.0], np.float32)
+    cov = np.where(rng.random((R, ny, nx)) > 0.5, rng.exponential(1.0, (R, ny, nx)), 0.0).astype(np.float32)
+    kern = np.full((R, ny, nx), np.nan, np.float32)
+    ks.mdsmc_mismatch(lnp, mask, alpha, cov, kern)
+    host = np.full_like(kern, np.nan)
+    mdsmc_mismatch_host(lnp, mask.astype(np.float32), alpha, cov, host)
+    np.testing.assert_array_equal(host, kern)
+    want = np.where(mask == 1, np.maximum(lnp.astype(np.float64) - alpha[:, None, None] - cov, 0.0), 0.0)
+    np.testing.assert_allclose(host, want, rtol=0, atol=1e-5)
+    assert 0 < np.count_nonzero(host) < host.size  # both branches exercised
+
+
 @pytest.mark.parametrize("f", [2, 3])
 def test_fused_dsmc_mismatch_on_the_coarse_grid_is_mismatch_then_block_mean(f):
     """dsmc_mismatch_coarse (one pass) gives what dsmc_mismatch followed by coarsen_mean give, with the

@@ -126,6 +126,8 @@ def potential_coarsening(grid: Grid, potential_cells: int) -> int:
 class MDSMC(Steered):
     """The paper's mDSMC: eq. 9 with alpha from eq. 8 over the next ``koopman_window_s``."""
 
+    _sea: tuple = (None, None)  # (the density's mask it was made from, that mask as 0/1 floats)
+
     def mismatch(self, density: Density) -> None:
         cov, ag = self.coverage, self.agents
         nR = self.ctx.n_realizations
@@ -135,8 +137,31 @@ class MDSMC(Steered):
             # the fleet in aircraft at the nominal speed: the rate scales with each aircraft's speed
             fleet = ((ag.active != 0) * ag.speed).sum(axis=1).astype(np.float64) / self.ctx.setup.speed_ms
             alpha = density.balance.alpha_after(cov.deposited, fleet, cov.rate, self.settings.koopman_window_s)
-        self._ks.mdsmc_mismatch(density.lnp, density.mask, np.ascontiguousarray(alpha, self.ctx.layout.dtype),
-                                cov.cov, self.s_grid)
+        alpha = np.ascontiguousarray(alpha, self.ctx.layout.dtype)
+        if self.ctx.layout.device:
+            self._ks.mdsmc_mismatch(density.lnp, density.mask, alpha, cov.cov, self.s_grid)
+            return
+        if self._sea[0] is not density.mask:
+            self._sea = (density.mask, density.mask.astype(self.ctx.layout.dtype))
+        mdsmc_mismatch_host(density.lnp, self._sea[1], alpha, cov.cov, self.s_grid)
+
+
+def mdsmc_mismatch_host(lnp: np.ndarray, sea: np.ndarray, alpha: np.ndarray, cov: np.ndarray,
+                        out: np.ndarray) -> None:
+    """Eq. 9 on the host, bit for bit the kernel ``mdsmc_mismatch``: s = max(ln p - (alpha + c_sigma), 0) where p > 0.
+
+    ``sea`` is 1 where p > 0 and 0 elsewhere, in the grids' float type; ``lnp`` (ny, nx) is 0 where p = 0,
+    ``alpha`` (R,), ``cov`` and ``out`` (R, ny, nx), all dimensionless. numpy's vectorised passes over one
+    realization at a time (its grid stays in the cache) take about a third of the Taichi kernel's time
+    on the CPU (benchmarks/bench_search_step.py); the sum is grouped as the kernel's compiled code groups
+    it, so the two give the same bits (tests/test_search.py).
+    """
+    for r in range(out.shape[0]):
+        o = out[r]
+        np.add(cov[r], alpha[r], out=o)
+        np.subtract(lnp, o, out=o)
+        np.maximum(o, 0.0, out=o)
+        np.multiply(o, sea, out=o)
 
 
 class DSMC(Steered):
