@@ -85,7 +85,8 @@ def main() -> None:
         print(f"  {k:28s} {v:8.2f} s")
     w0 = setup.windows[0]
     for k, det in out["det_abs"].items():
-        print(f"  success {k:20s} first day {np.mean(det <= w0.end_s + 1e-6):.4f}  final {np.mean(np.isfinite(det)):.4f}")
+        first, final = np.mean(det <= w0.end_s + 1e-6), np.mean(np.isfinite(det))
+        print(f"  success {k:20s} first day {first:.4f}  final {final:.4f}")
 
 
 if __name__ == "__main__":

@@ -756,7 +756,10 @@ class Polyline:
         self.length = float(self.s[-1])  # m
 
     def at(self, s_m) -> np.ndarray:
-        """Positions (M, 2) (m) at arc lengths ``s_m`` (m, float or (M,)) from the first waypoint, clipped to the path."""
+        """Positions (M, 2) (m) at arc lengths ``s_m`` (m, float or (M,)) from the first waypoint.
+
+        Arc lengths beyond either end are clipped to the path.
+        """
         w, seg, s = self.w, self.seg, self.s
         s_q = np.atleast_1d(np.asarray(s_m, dtype=float)).ravel()
         if w.shape[0] == 1:
