@@ -1,7 +1,7 @@
 """Velocity fields as the drift kernels read them: node grid, snapshots, land, streamed.
 
 A :class:`FlowField` serves velocity snapshots at its times, converted lazily and at most
-two at a time, so memory does not grow with the length of a drift. Two layouts:
+four at a time (SNAPSHOTS_KEPT), so memory does not grow with the length of a drift. Two layouts:
 
 * on the currents' own lon/lat grid (:meth:`FlowField.from_currents`): eastward/northward
   velocities exactly as the file holds them, land (NaN) as zero velocity; the kernels map
