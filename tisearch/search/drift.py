@@ -1,7 +1,8 @@
 """Drift: advect particles through a :class:`FlowField` with Taichi kernels.
 
-The launcher walks the snapshot intervals of the field, reading the field's snapshots a
-few at a time (FlowField keeps them), and hands each interval to one kernel launch (Euler, RK4 or adaptive RK45).
+The launcher walks the snapshot intervals of the field, reading its snapshots a few at a
+time (FlowField keeps them), and hands each interval to one kernel launch (Euler, RK4 or
+adaptive RK45).
 Steps never straddle a snapshot time: the step is shortened to divide each interval
 exactly, so the linear-in-time interpolation is exact within a step's stages.
 
