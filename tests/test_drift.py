@@ -431,3 +431,47 @@ def test_f32_drift_on_the_currents_own_grid_follows_the_f64_oracle_to_a_few_metr
     err = np.hypot(dx, dy)[p.state == 0]
     assert err.size > 250 and err.max() < 5.0, err.max()
     assert np.median(err) > 0.0  # float32 arithmetic did run (the f64 path agrees to millimetres)
+
+
+@pytest.mark.parametrize("precision", ["f64", "f32"])
+def test_drift_left_on_the_sphere_between_calls_is_the_plane_route(tmp_path, precision):
+    """advance(..., on_sphere=True) hour by hour and lonlat() give the lon/lat of advancing on the plane and
+    projecting back (to the plane's centre rounding in f64, f32 rounding in f32), the same particles beach
+    on the land patch and keep their last wet position, and mixing the two routes is refused."""
+    from tisearch.config.assemble import drift_grid_for
+    from tisearch.ocean.currents import open_currents
+    from tisearch.ocean.flow import FlowField
+    from tisearch.ocean.plane import Plane
+    from tisearch.search.drift import Drifter, Particles
+
+    backend.init("cpu", precision)
+    land = np.meshgrid(np.arange(40, 48), np.arange(50, 60), indexing="ij")
+    _cmems_file(tmp_path / "c.nc", (land[0].ravel(), land[1].ravel()))
+    rng = np.random.default_rng(3)
+    lon0, lat0 = rng.uniform(-4.0, 10.0, 400), rng.uniform(-35.0, -25.0, 400)
+    t0 = np.datetime64("2021-01-01", "ns")
+    cur = open_currents(tmp_path / "c.nc", box=(-8.0, 18.0, -38.0, -22.0), time_range=(t0, t0 + np.timedelta64(4, "D")))
+    plane = Plane.around(lon0, lat0)
+    dtype = np.float32 if precision == "f32" else np.float64
+    flow = FlowField.from_currents(cur, plane, drift_grid_for(cur, plane), t0, dtype=dtype)
+    dr = Drifter(flow, "rk4", 1800.0)
+    a, b = Particles(*plane.forward(lon0, lat0)), Particles(*plane.forward(lon0, lat0))
+    dr.put_on_sphere(b, lon0, lat0)
+    lon_s, lat_s = dr.lonlat(b)
+    assert np.abs(lon_s - lon0).max() < (1e-5 if precision == "f32" else 1e-12)
+    assert np.abs(lat_s - lat0).max() < (1e-5 if precision == "f32" else 1e-12)
+    for k in range(72):  # 3 days, hourly, across daily snapshot boundaries
+        dr.advance(a, 3600.0 * k, 3600.0 * (k + 1))
+        dr.advance(b, 3600.0 * k, 3600.0 * (k + 1), on_sphere=True)
+    lon_a, lat_a = plane.inverse(a.x.astype(np.float64), a.y.astype(np.float64))
+    lon_b, lat_b = dr.lonlat(b)
+    np.testing.assert_array_equal(a.state, b.state)
+    assert (a.state == 1).sum() > 0  # some beached on the patch
+    d_m = np.hypot((lon_a - lon_b) * np.cos(np.radians(lat_a)), lat_a - lat_b) * np.pi / 180 * R_SPHERE
+    # f64: the plane route drifts positions shifted by the plane's pyproj centre, rounded to 1e-6 degree
+    # (about 5 cm here); the sphere route starts from lon/lat themselves
+    assert d_m.max() < (2.0 if precision == "f32" else 0.1), d_m.max()
+    with pytest.raises(ValueError, match="on the sphere"):
+        dr.advance(b, 72 * 3600.0, 73 * 3600.0)
+    with pytest.raises(ValueError, match="on the plane"):
+        dr.lonlat(a)

@@ -279,12 +279,16 @@ def drift_points(currents_path, points_csv, start, until, out_path, dt_s: float 
     with TrajectoryStream(out_path, part.n, tt, "tisearch drift of points", attrs, history, ends) as out:
         lon, lat = pts[:, 0], pts[:, 1]
         out.write(lon, lat, part.state)
+        # fixed steps on the currents' own grid stay on the sphere between outputs: no projection per output
+        sphere = method != "rk45" and flow.nodes.geo
+        if sphere:
+            dr.put_on_sphere(part, pts[:, 0], pts[:, 1])
         for k in range(1, times.size):
             if dt_s > 0:  # dt = 0: nothing moves
                 t = time.perf_counter()
-                dr.advance(part, times[k - 1], times[k])
+                dr.advance(part, times[k - 1], times[k], on_sphere=sphere)
                 t_drift += time.perf_counter() - t
-                lon, lat = plane_to_lonlat(plane, part.x, part.y)
+                lon, lat = dr.lonlat(part) if sphere else plane_to_lonlat(plane, part.x, part.y)
             out.write(lon, lat, part.state)
         lon = np.where(lon > 180, lon - 360, lon)
         out.set("end_lon", lon)

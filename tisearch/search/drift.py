@@ -49,6 +49,9 @@ class Particles:
     sign: np.ndarray = field(default=None)
     key: np.ndarray = field(default=None)
     steps: int = 0
+    # (lon - lam0, lat - phi0) rad, in the run's float type, while the particles live on the sphere
+    # (``Drifter.advance(..., on_sphere=True)``); x and y are then stale. None: x, y are current.
+    sphere: tuple | None = None
 
     def __post_init__(self):
         dtype = backend.current().dtype
@@ -126,13 +129,19 @@ class Drifter:
         self._k = k
         self.particle_steps = 0  # particle-steps done (for throughput figures)
 
-    def advance(self, particles: Particles, t0_s: float, t1_s: float) -> Particles:
+    def advance(self, particles: Particles, t0_s: float, t1_s: float, on_sphere: bool = False) -> Particles:
         """Drift ``particles`` in place from t0_s to t1_s (s in the field's time base) and return them.
 
         On the currents' own grid the adrift particles are mapped to the sphere once (float64),
         advanced there through every snapshot interval of [t0_s, t1_s], and mapped back once: the
         fixed-step kernels do it in their first and last launch, so an advance within one snapshot
         interval (the search's steps) is a single launch.
+
+        ``on_sphere`` (fixed-step methods on the currents' own grid): leave the particles on the
+        sphere, in ``particles.sphere``, and skip the mapping back; the next such call skips the
+        mapping in. A drift that only reports lon/lat (the ``drift`` job, :meth:`lonlat`) pays for the
+        projections once instead of at every call: with hourly output at dt = 1 h they cost as much
+        as the RK4 step itself. ``x`` and ``y`` are stale while ``particles.sphere`` is set.
         """
         if t1_s < t0_s:
             raise ValueError("backward drift is not supported: t1_s < t0_s")
@@ -169,7 +178,18 @@ class Drifter:
             return particles
         launches = [(i, t_base, span, piece) for i, a, b, t_base, span in intervals
                     for piece in self._wind_pieces(a, b, t_base)]
-        if geo and len(launches) > 1:
+        on_sphere = bool(on_sphere and geo)
+        was_on_sphere = particles.sphere is not None
+        if was_on_sphere and not on_sphere:
+            raise ValueError("particles on the sphere: advance them with on_sphere=True or read them with lonlat()")
+        if on_sphere:
+            if not was_on_sphere:  # every particle mapped once, whatever its state (beached ones keep theirs)
+                pa, pb = np.empty_like(particles.x), np.empty_like(particles.y)
+                self._k.to_lonlat(particles.x, particles.y, np.zeros_like(particles.state), pa, pb, *mapping)
+                particles.sphere = (pa, pb)
+            pa, pb = particles.sphere
+            moved = particles.state.copy()  # adrift now: written back to pa, pb by every launch
+        elif geo and len(launches) > 1:
             pa, pb = np.empty_like(particles.x), np.empty_like(particles.y)
             moved = particles.state.copy()  # adrift now: mapped back by the last launch
         else:  # plane positions in place, or one launch that maps in and out itself
@@ -182,14 +202,47 @@ class Drifter:
             # per-step jibe probability of a Poisson process of rate -ln(1 - p_hour) per hour
             jibe_p = float(-np.expm1(np.log1p(-self.jibe_per_hour) * dt / 3600.0))
             wg = (wg[0] - shift[0], wg[1] - shift[1]) + tuple(wg[2:])
-            self._k.advance_fixed(particles.x, particles.y, pa, pb, particles.state, moved,
-                                  int(geo and n == 0), int(geo and n == len(launches) - 1), *mapping,
+            map_in = geo and n == 0 and not on_sphere
+            map_out = geo and n == len(launches) - 1 and not on_sphere
+            self._k.advance_fixed(particles.x, particles.y, pa, pb, particles.state, moved, int(map_in), int(map_out),
+                                  *mapping,
                                   flow.interval(i), flow.node_land, *g, span, c - t_base, dt, nsteps, wuv, *wg,
                                   wspan, tw_off, particles.coef, particles.sign, particles.key, int(particles.steps),
                                   sigma, jibe_p, has_wind, 1 if self.method == "euler" else 4, geo)
             particles.steps += nsteps
             self.particle_steps += particles.n * nsteps
         return particles
+
+    def put_on_sphere(self, particles: Particles, lon_deg, lat_deg) -> Particles:
+        """Place particles on the sphere at (lon, lat) degrees, for ``advance(..., on_sphere=True)``.
+
+        The offsets from the plane's centre are taken from lon/lat themselves, not from x, y: the
+        plane's pyproj definition rounds its centre to 1e-6 degree (up to 5 cm), which a trip through
+        x, y would carry into the positions. Returns ``particles``.
+        """
+        nd = self.flow.nodes
+        if not nd.geo:
+            raise ValueError("put_on_sphere needs currents on their own lon/lat grid")
+        phi0 = float(np.arctan2(nd.sp0, nd.cp0))
+        lam = np.deg2rad(np.asarray(lon_deg, np.float64)) - float(nd.lam0)
+        lam = np.mod(lam + np.pi, 2.0 * np.pi) - np.pi  # the kernels' window about the centre
+        dtype = particles.x.dtype
+        particles.sphere = (np.ascontiguousarray(lam, dtype),
+                            np.ascontiguousarray(np.deg2rad(np.asarray(lat_deg, np.float64)) - phi0, dtype))
+        return particles
+
+    def lonlat(self, particles: Particles) -> tuple[np.ndarray, np.ndarray]:
+        """(lon, lat) in degrees (float64) of particles left on the sphere by ``advance(..., on_sphere=True)``.
+
+        The offsets plus the plane's centre: no projection. Longitudes as the kernels keep them, in a
+        window about the plane's centre (they may pass 180).
+        """
+        if particles.sphere is None:
+            raise ValueError("particles are on the plane: lonlat() reads those advanced with on_sphere=True")
+        nd = self.flow.nodes
+        phi0 = float(np.arctan2(nd.sp0, nd.cp0))
+        pa, pb = particles.sphere
+        return np.rad2deg(pa.astype(np.float64) + float(nd.lam0)), np.rad2deg(pb.astype(np.float64) + phi0)
 
     def _wind_pieces(self, a, b, t_base):
         """The pieces of currents interval [a, b] between the wind's times, each with its wind arguments.
