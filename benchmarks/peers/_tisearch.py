@@ -175,10 +175,10 @@ def drift_inprocess(currents, points_csv, start, until, dt_s=3600.0, method="rk4
     timers = _Timers()
     orig_adv, orig_int = Drifter.advance, FlowField.interval
 
-    def advance(self, particles, t0_s, t1_s):
+    def advance(self, particles, t0_s, t1_s, **kw):
         t = time.perf_counter()
         try:
-            return orig_adv(self, particles, t0_s, t1_s)
+            return orig_adv(self, particles, t0_s, t1_s, **kw)
         finally:
             timers.advance += time.perf_counter() - t
 
