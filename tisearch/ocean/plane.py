@@ -73,12 +73,18 @@ class Grid:
         return (float(self.x0), float(self.y0), float(self.dx), int(self.nx), int(self.ny))
 
     @staticmethod
-    def covering(bounds, cells_long_side: int) -> Grid:
-        """A grid of ``cells_long_side`` cells along the longer side of ``bounds`` (xmin, ymin, xmax, ymax)."""
+    def covering(bounds, cells_long_side: int, side=None) -> Grid:
+        """A grid of ``cells_long_side`` cells along the longer side of ``bounds`` (xmin, ymin, xmax, ymax).
+
+        ``side``, if given, rounds each side's cell count (``fast_dct_length``): the extra cells are
+        split evenly between the two edges.
+        """
         xmin, ymin, xmax, ymax = bounds
         dx = max(xmax - xmin, ymax - ymin) / cells_long_side
         nx = max(1, int(np.ceil((xmax - xmin) / dx - 1e-9)))
         ny = max(1, int(np.ceil((ymax - ymin) / dx - 1e-9)))
+        if side is not None:
+            nx, ny = side(nx), side(ny)
         cx, cy = 0.5 * (xmin + xmax), 0.5 * (ymin + ymax)
         return Grid(cx - 0.5 * nx * dx, cy - 0.5 * ny * dx, dx, nx, ny)
 
@@ -88,15 +94,10 @@ class Grid:
 
         The potential's two DCTs per update are most of a steered search's time, and their cost
         depends on the sides' prime factors: on area A's 512 x 427 grid (427 = 7 x 61) they took
-        1.7 times as long as on 512 x 432 (benchmarks/bench_dct.py). The few extra cells are split
-        evenly between the two edges, so the domain grows by under 8 cells a side.
+        1.45 times as long as on 512 x 432 (``benchmarks/bench_dct.py --sides-only``). The domain
+        grows by under 8 cells a side.
         """
-        xmin, ymin, xmax, ymax = bounds
-        dx = max(xmax - xmin, ymax - ymin) / cells_long_side
-        nx = fast_dct_length(int(np.ceil((xmax - xmin) / dx - 1e-9)))
-        ny = fast_dct_length(int(np.ceil((ymax - ymin) / dx - 1e-9)))
-        cx, cy = 0.5 * (xmin + xmax), 0.5 * (ymin + ymax)
-        return Grid(cx - 0.5 * nx * dx, cy - 0.5 * ny * dx, dx, nx, ny)
+        return Grid.covering(bounds, cells_long_side, side=fast_dct_length)
 
     @staticmethod
     def covering_pow2(bounds, cells_long_side: int) -> Grid:

@@ -154,7 +154,7 @@ class Drifter:
         nd = flow.nodes
         geo = int(nd.geo)
         # on the sphere: positions as offsets (rad) from the plane's centre, so that float32 keeps ~0.1 m
-        phi0 = float(np.arctan2(nd.sp0, nd.cp0)) if geo else 0.0
+        phi0 = _centre_lat(nd) if geo else 0.0
         shift = (float(nd.lam0), phi0) if geo else (0.0, 0.0)
         g = (float(nd.a0) - shift[0], float(nd.b0) - shift[1], float(nd.ia), float(nd.ib), int(nd.na), int(nd.nb),
              phi0, float(nd.radius_m))
@@ -223,7 +223,7 @@ class Drifter:
         nd = self.flow.nodes
         if not nd.geo:
             raise ValueError("put_on_sphere needs currents on their own lon/lat grid")
-        phi0 = float(np.arctan2(nd.sp0, nd.cp0))
+        phi0 = _centre_lat(nd)
         lam = np.deg2rad(np.asarray(lon_deg, np.float64)) - float(nd.lam0)
         lam = np.mod(lam + np.pi, 2.0 * np.pi) - np.pi  # the kernels' window about the centre
         dtype = particles.x.dtype
@@ -240,7 +240,7 @@ class Drifter:
         if particles.sphere is None:
             raise ValueError("particles are on the plane: lonlat() reads those advanced with on_sphere=True")
         nd = self.flow.nodes
-        phi0 = float(np.arctan2(nd.sp0, nd.cp0))
+        phi0 = _centre_lat(nd)
         pa, pb = particles.sphere
         return np.rad2deg(pa.astype(np.float64) + float(nd.lam0)), np.rad2deg(pb.astype(np.float64) + phi0)
 
@@ -263,6 +263,11 @@ class Drifter:
             wspan = 0.0 if wsteady else float(wind.times_s[k + 1] - wind.times_s[k])
             tw_off = 0.0 if wsteady else float(t_base - wind.times_s[k])
             yield k, wg, wspan, tw_off, 1, c, d
+
+
+def _centre_lat(nodes) -> float:
+    """phi0, the plane centre's latitude (rad): the origin of the kernels' latitude offsets."""
+    return float(np.arctan2(nodes.sp0, nodes.cp0))
 
 
 _NO_WIND = np.zeros((2, 2, 4), np.float64)

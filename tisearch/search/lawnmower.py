@@ -749,7 +749,7 @@ class Polyline:
     def __init__(self, waypoints):
         w = np.asarray(waypoints, dtype=float)
         if w.ndim != 2 or w.shape[1] != 2 or w.shape[0] < 1:
-            _fail("position_along", "waypoints", "an array (K, 2) with K >= 1", f"shape {w.shape}")
+            _fail("Polyline", "waypoints", "an array (K, 2) with K >= 1", f"shape {w.shape}")
         self.w = w
         self.seg = np.hypot(*np.diff(w, axis=0).T) if w.shape[0] > 1 else np.zeros(0)
         self.s = np.concatenate([[0.0], np.cumsum(self.seg)])

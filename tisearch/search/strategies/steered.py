@@ -152,7 +152,7 @@ def mdsmc_mismatch_host(lnp: np.ndarray, sea: np.ndarray, alpha: np.ndarray, cov
 
     ``sea`` is 1 where p > 0 and 0 elsewhere, in the grids' float type; ``lnp`` (ny, nx) is 0 where p = 0,
     ``alpha`` (R,), ``cov`` and ``out`` (R, ny, nx), all dimensionless. numpy's vectorised passes over one
-    realization at a time (its grid stays in the cache) take about a third of the Taichi kernel's time
+    realization at a time (its grid stays in the cache) take about 0.6 of the Taichi kernel's time
     on the CPU (benchmarks/bench_search_step.py); the sum is grouped as the kernel's compiled code groups
     it, so the two give the same bits (tests/test_search.py).
     """
