@@ -9,7 +9,11 @@ kernel, whose own time is the last column), DCT round trip (the potential),
 agents (gradient of u at the agent and the move; the gradient is computed inside the
 steering kernel), detection (1000 targets x 10 agents per realization). The DCT round
 trip is compared with a bare scipy.fft.dctn + idctn of the same arrays in the same
-process. Median of --repeats steps after a warm-up.
+process. A second line times mDSMC's host route instead: eq. 9, the forward DCT and u on the
+aircraft's patches only, one realization per thread (MDSMC.host_coefficients), against the
+mismatch and the round trip; the patches' fit alone against the inverse DCT it replaces; and the
+gradient read from the patches at every step. Median of
+--repeats steps after a warm-up.
 """
 
 import argparse
@@ -35,9 +39,9 @@ def bench_grid(n, args, R, A, M, rng):
     from tisearch.kernels import search as ks
     from tisearch.ocean.plane import Grid
     from tisearch.search.koopman import KoopmanBalance
-    from tisearch.search.potential import SobolevPotential, sobolev_weights
+    from tisearch.search.potential import PotentialPatches, SobolevPotential, sobolev_weights
     from tisearch.search.sensor import RBF_SUPPORT
-    from tisearch.search.strategies.steered import mdsmc_mismatch_host
+    from tisearch.search.strategies.steered import mdsmc_mismatch_host, mdsmc_mismatch_one
 
     f = np.float32
     g = Grid(-600e3, -600e3, 1200e3 / n, n, n)
@@ -69,7 +73,7 @@ def bench_grid(n, args, R, A, M, rng):
     kb = KoopmanBalance(lnp[mask == 1], g.cell_area)
     eff = rng.uniform(1e9, 1e10, R)
     alpha = kb.alpha(eff).astype(f)
-    sea = mask.astype(f)
+    lnp_sea = np.where(mask == 1, lnp, -np.inf).astype(f)
     host = not backend.current().is_gpu
     kernel_mismatch = timeit(lambda: ks.mdsmc_mismatch(lnp, mask, alpha, cov, s), args.repeats)
     res = {
@@ -77,7 +81,7 @@ def bench_grid(n, args, R, A, M, rng):
                                                  *g.params(), 3000.0, RBF_SUPPORT), args.repeats),
         "alpha": timeit(lambda: kb.alpha(eff), args.repeats),
         # what the engine runs: the numpy twin on the host layout, the kernel on the device one
-        "mismatch": (timeit(lambda: mdsmc_mismatch_host(lnp, sea, alpha, cov, s), args.repeats) if host
+        "mismatch": (timeit(lambda: mdsmc_mismatch_host(lnp_sea, alpha, cov, s), args.repeats) if host
                      else timeit(lambda: ks.mdsmc_mismatch(lnp, mask, alpha, cov, s), args.repeats)),
         "dct": timeit(lambda: pot(s), args.repeats),
         "agents": timeit(lambda: ks.steer_agents(u, land, px, py, hx, hy, speed, active, ax, ay, 10.0,
@@ -87,10 +91,28 @@ def bench_grid(n, args, R, A, M, rng):
     }
     bare = timeit(lambda: scipy.fft.idctn(scipy.fft.dctn(s, type=2, norm="ortho", axes=(1, 2), workers=2),
                                           type=2, norm="ortho", axes=(1, 2), workers=2), args.repeats)
+    # the host engine's route: u only on the patches the aircraft read (reach 1), and for mDSMC eq. 9,
+    # the forward DCT and the patches' fit run one realization per thread (MDSMC.host_coefficients)
+    patches = PotentialPatches(g, 1, f)
+    coef = pot.coefficients(s)
+    only_fit = timeit(lambda: patches.fit(coef, px, py, pot.workers), args.repeats)
+    grad = timeit(lambda: patches.gradient(px, py), args.repeats)
+    inverse = timeit(lambda: scipy.fft.idctn(coef, type=2, norm="ortho", axes=(1, 2), workers=2), args.repeats)
+
+    def fused_route():
+        patches.prepare(coef, px, py)
+        pot.coefficients_of(lambda r, grid: mdsmc_mismatch_one(lnp_sea, alpha[r], cov[r], grid), R, coef,
+                            patches.fit_one)
+
+    fused = timeit(fused_route, args.repeats)
     total = sum(res.values())
     print(f"{n:4d}x{n:<4d} {res['splat']:7.1f} {res['alpha']:7.2f} {t_sort:7.1f} {res['mismatch']:8.1f} "
           f"{res['dct']:8.1f} {res['agents']:7.2f} {res['detect']:7.1f} {total:7.1f} | {bare:10.1f} "
           f"{res['dct'] / bare:8.2f} {kernel_mismatch:8.1f}", flush=True)
+    print(f"{'':9s} host route: eq. 9 + forward DCT + patches (side {patches.size}, {A * patches.size} columns) "
+          f"fused per realization {fused:.1f} against mismatch + DCT round trip {res['mismatch'] + res['dct']:.1f}; "
+          f"patches' fit alone {only_fit:.1f} against the inverse DCT's {inverse:.1f}; gradient per step {grad:.2f}",
+          flush=True)
 
 
 

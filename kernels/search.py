@@ -211,6 +211,60 @@ def free_cell(land: ti.template(), x, y, x0, y0, dx, nx, ny) -> ti.i32:
     return ok
 
 
+@ti.func
+def move_agent(gx, gy, land: ti.template(), px: ti.template(), py: ti.template(), hx: ti.template(),
+               hy: ti.template(), speed: ti.template(), r, a, dt, x0, y0, dx, nx, ny):
+    """One first-order step of aircraft (r, a) along (gx, gy) at its constant speed (mDSMC/DSMC agents).
+
+    The heading is grad u / |grad u|; where the gradient vanishes (|grad u| is zero or not
+    finite) the agent keeps its previous heading. A step that would leave the domain is
+    reflected off the wall (the heading component normal to it flips); a step onto land
+    turns the heading in 45-degree increments until the cell ahead is free (the agent
+    waits in place if none is). (px, py) becomes the step's end.
+    """
+    x = px[r, a]
+    y = py[r, a]
+    g = ti.sqrt(gx * gx + gy * gy)
+    vx = hx[r, a]
+    vy = hy[r, a]
+    if g > 0.0 and g < 1e300:
+        vx = gx / g
+        vy = gy / g
+    step = speed[r, a] * dt
+    xn = x + vx * step
+    yn = y + vy * step
+    xmax = x0 + nx * dx
+    ymax = y0 + ny * dx
+    if xn < x0 or xn > xmax:
+        vx = -vx
+        xn = x + vx * step
+    if yn < y0 or yn > ymax:
+        vy = -vy
+        yn = y + vy * step
+    xn = ti.min(ti.max(xn, x0), xmax - 1e-6 * dx)
+    yn = ti.min(ti.max(yn, y0), ymax - 1e-6 * dx)
+    if free_cell(land, xn, yn, x0, y0, dx, nx, ny) == 0:
+        c = ti.cos(0.25 * 3.141592653589793)
+        sn = ti.sin(0.25 * 3.141592653589793)
+        moved = 0
+        for _ in range(7):
+            if moved == 0:
+                tx = c * vx - sn * vy
+                vy = sn * vx + c * vy
+                vx = tx
+                xn = x + vx * step
+                yn = y + vy * step
+                if free_cell(land, xn, yn, x0, y0, dx, nx, ny) == 1:
+                    moved = 1
+        if moved == 0:
+            xn = x
+            yn = y
+    hx[r, a] = vx
+    hy[r, a] = vy
+    px[r, a] = xn
+    py[r, a] = yn
+
+
 @ti.kernel
 def steer_agents(
     u: ti.types.ndarray(ndim=3),
@@ -231,17 +285,11 @@ def steer_agents(
     ny: ti.i32,
     f: ti.template(),
 ):
-    """First-order motion along grad u at constant speed (mDSMC/DSMC agents).
+    """A step of every active aircraft along grad u read from the grid u (:func:`move_agent`).
 
     ``u`` lives on the search grid coarsened ``f`` times (cells f dx wide from the same corner,
     ceil(nx / f) x ceil(ny / f) of them; f = 1: the search grid itself); walls and land are the
-    search grid's.
-
-    The heading is grad u / |grad u|; where the gradient vanishes (|grad u| is zero or not
-    finite) the agent keeps its previous heading. A step that would leave the domain is
-    reflected off the wall (the heading component normal to it flips); a step onto land
-    turns the heading in 45-degree increments until the cell ahead is free (the agent
-    waits in place if none is). Writes the segment start (ax, ay); (px, py) becomes its end.
+    search grid's. Writes the segment start (ax, ay); (px, py) becomes its end.
     """
     for r, a in ti.ndrange(px.shape[0], px.shape[1]):
         x = px[r, a]
@@ -255,45 +303,35 @@ def steer_agents(
                 gx, gy = grad_bilinear(u, r, x, y, x0, y0, dx, nx, ny)
             else:
                 gx, gy = grad_bilinear(u, r, x, y, x0, y0, dx * f, (nx + f - 1) // f, (ny + f - 1) // f)
-            g = ti.sqrt(gx * gx + gy * gy)
-            vx = hx[r, a]
-            vy = hy[r, a]
-            if g > 0.0 and g < 1e300:
-                vx = gx / g
-                vy = gy / g
-            step = speed[r, a] * dt
-            xn = x + vx * step
-            yn = y + vy * step
-            xmax = x0 + nx * dx
-            ymax = y0 + ny * dx
-            if xn < x0 or xn > xmax:
-                vx = -vx
-                xn = x + vx * step
-            if yn < y0 or yn > ymax:
-                vy = -vy
-                yn = y + vy * step
-            xn = ti.min(ti.max(xn, x0), xmax - 1e-6 * dx)
-            yn = ti.min(ti.max(yn, y0), ymax - 1e-6 * dx)
-            if free_cell(land, xn, yn, x0, y0, dx, nx, ny) == 0:
-                c = ti.cos(0.25 * 3.141592653589793)
-                sn = ti.sin(0.25 * 3.141592653589793)
-                moved = 0
-                for _ in range(7):
-                    if moved == 0:
-                        tx = c * vx - sn * vy
-                        vy = sn * vx + c * vy
-                        vx = tx
-                        xn = x + vx * step
-                        yn = y + vy * step
-                        if free_cell(land, xn, yn, x0, y0, dx, nx, ny) == 1:
-                            moved = 1
-                if moved == 0:
-                    xn = x
-                    yn = y
-            hx[r, a] = vx
-            hy[r, a] = vy
-            px[r, a] = xn
-            py[r, a] = yn
+            move_agent(gx, gy, land, px, py, hx, hy, speed, r, a, dt, x0, y0, dx, nx, ny)
+
+
+@ti.kernel
+def steer_agents_along(
+    gxs: ti.types.ndarray(ndim=2),
+    gys: ti.types.ndarray(ndim=2),
+    land: ti.types.ndarray(ndim=2),
+    px: ti.types.ndarray(ndim=2),
+    py: ti.types.ndarray(ndim=2),
+    hx: ti.types.ndarray(ndim=2),
+    hy: ti.types.ndarray(ndim=2),
+    speed: ti.types.ndarray(ndim=2),
+    active: ti.types.ndarray(ndim=2),
+    ax: ti.types.ndarray(ndim=2),
+    ay: ti.types.ndarray(ndim=2),
+    dt: float,
+    x0: float,
+    y0: float,
+    dx: float,
+    nx: ti.i32,
+    ny: ti.i32,
+):
+    """:func:`steer_agents` with the gradient given per aircraft (gxs, gys) (R, A), e.g. from potential patches."""
+    for r, a in ti.ndrange(px.shape[0], px.shape[1]):
+        ax[r, a] = px[r, a]
+        ay[r, a] = py[r, a]
+        if active[r, a] != 0:
+            move_agent(gxs[r, a], gys[r, a], land, px, py, hx, hy, speed, r, a, dt, x0, y0, dx, nx, ny)
 
 
 @ti.kernel

@@ -346,7 +346,7 @@ def test_mdsmc_mismatch_host_twin_is_the_kernel_bit_for_bit_and_eq_9():
     kern = np.full((R, ny, nx), np.nan, np.float32)
     ks.mdsmc_mismatch(lnp, mask, alpha, cov, kern)
     host = np.full_like(kern, np.nan)
-    mdsmc_mismatch_host(lnp, mask.astype(np.float32), alpha, cov, host)
+    mdsmc_mismatch_host(np.where(mask == 1, lnp, -np.inf).astype(np.float32), alpha, cov, host)
     np.testing.assert_array_equal(host, kern)
     want = np.where(mask == 1, np.maximum(lnp.astype(np.float64) - alpha[:, None, None] - cov, 0.0), 0.0)
     np.testing.assert_allclose(host, want, rtol=0, atol=1e-5)
@@ -376,6 +376,31 @@ def test_fused_dsmc_mismatch_on_the_coarse_grid_is_mismatch_then_block_mean(f):
     pad[:, :ny, :nx] = p[None].astype(np.float64) - cov * inv[:, None, None].astype(np.float64)
     want = pad.reshape(R, two_pass.shape[1], f, two_pass.shape[2], f).mean(axis=(2, 4))
     np.testing.assert_allclose(fused, want, rtol=1e-5, atol=1e-6)
+
+
+@pytest.mark.parametrize("f", [1, 2, 3])
+def test_dsmc_mismatch_host_twin_is_the_kernels_to_rounding(f):
+    """dsmc_mismatch_one (numpy, one realization, the host route) gives the kernels' eq. 11 and block mean,
+    ragged last blocks included, to float32 rounding (the kernel may fuse c / (N t) into the difference)."""
+    from tisearch.kernels import search as ks
+    from tisearch.search.strategies.steered import dsmc_mismatch_one
+
+    rng = np.random.default_rng(6)
+    R, ny, nx = 3, 13, 11
+    p = rng.random((ny, nx)).astype(np.float32)
+    cov = rng.random((R, ny, nx)).astype(np.float32)
+    inv = np.array([0.0, 0.25, 3.0], np.float32)
+    kern = np.full((R, -(-ny // f), -(-nx // f)), np.nan, np.float32)
+    if f == 1:
+        ks.dsmc_mismatch(p, cov, inv, kern)
+    else:
+        ks.dsmc_mismatch_coarse(p, cov, inv, kern, f)
+    fine = np.zeros((kern.shape[1] * f, kern.shape[2] * f), np.float32) if f > 1 else None
+    for r in range(R):
+        host = np.full(kern.shape[1:], np.nan, np.float32)
+        dsmc_mismatch_one(p, cov[r], inv[r], f, host, fine)
+        np.testing.assert_allclose(host, kern[r], rtol=0, atol=4e-7 * (1 + inv[r]))
+    assert np.ptp(kern) > 1.0  # the realizations differ: a wrong r would show
 
 
 @pytest.mark.parametrize("length_m", [0.0, 2000.0])

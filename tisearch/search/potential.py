@@ -15,6 +15,10 @@ Mezic's papers on a unit square).
 
 from __future__ import annotations
 
+import concurrent.futures
+import functools
+import threading
+
 import numpy as np
 import scipy.fft
 
@@ -62,6 +66,43 @@ class SobolevPotential:
             return out
         return sobolev_potential(s, self.weights, out=out, workers=self.workers)
 
+    def coefficients(self, s: np.ndarray) -> np.ndarray:
+        """Lambda_k s_k (R, ny, nx): the cosine coefficients of u (eq. 12), a fresh array (host only)."""
+        coef = scipy.fft.dctn(s, type=2, norm="ortho", axes=(-2, -1), workers=self.workers)
+        coef *= self.weights
+        return coef
+
+    def coefficients_of(self, fill, n_realizations: int, out: np.ndarray | None = None, then=None) -> np.ndarray:
+        """Lambda_k s_k (R, ny, nx) of mismatches written one realization at a time by ``fill(r, grid)``.
+
+        Each of ``workers`` threads takes every workers-th realization and runs it whole, the mismatch
+        into a grid of its own and that grid's DCT in place, while the grid is still in its core's cache:
+        the batch route streams the (R, ny, nx) mismatch through memory twice more. The coefficients are
+        the batch route's bit for bit (the same one-grid transforms; tests/test_potential_patches.py).
+        ``out`` (R, ny, nx), reused between calls, receives them; ``then(r, coef_r)``, if given, runs in
+        the same thread while realization r's coefficients are still in its cache (the patches' fit).
+        """
+        ny, nx = self.weights.shape
+        out = np.empty((n_realizations, ny, nx), self.weights.dtype) if out is None else out
+        scratch = threading.local()
+
+        def one(r: int) -> None:
+            grid = getattr(scratch, "grid", None)
+            if grid is None:
+                grid = scratch.grid = np.empty((ny, nx), self.weights.dtype)
+            fill(r, grid)
+            c = scipy.fft.dctn(grid, type=2, norm="ortho", workers=1, overwrite_x=True)
+            np.multiply(c, self.weights, out=out[r])
+            if then is not None:
+                then(r, out[r])
+
+        per_realization(one, n_realizations, self.workers)
+        return out
+
+    def inverse(self, coef: np.ndarray) -> np.ndarray:
+        """u on the whole grid from its coefficients (overwrites ``coef``)."""
+        return scipy.fft.idctn(coef, type=2, norm="ortho", axes=(-2, -1), workers=self.workers, overwrite_x=True)
+
 
 def sobolev_potential(s: np.ndarray, weights: np.ndarray, out: np.ndarray | None = None,
                       workers: int = 1) -> np.ndarray:
@@ -77,6 +118,161 @@ def sobolev_potential(s: np.ndarray, weights: np.ndarray, out: np.ndarray | None
         out[...] = u
         return out
     return u
+
+
+def cosine_basis(n: int, dtype=np.float64) -> np.ndarray:
+    """The orthonormal cosine basis at n cell centres, B (n, n) with idct(c, type=2, norm="ortho") = B @ c.
+
+    B[j, k] = a_k cos(pi k (2 j + 1) / (2 n)), a_0 = sqrt(1 / n), a_k = sqrt(2 / n): column k is the
+    Neumann mode f_k of eq. 12 sampled at the centres of cells j = 0 .. n - 1 (dimensionless).
+    """
+    j = np.arange(n, dtype=np.float64)[:, None]
+    k = np.arange(n, dtype=np.float64)[None, :]
+    b = np.cos(np.pi * k * (2.0 * j + 1.0) / (2.0 * n)) * np.sqrt(2.0 / n)
+    b[:, 0] = np.sqrt(1.0 / n)
+    return b.astype(dtype)
+
+
+class PotentialPatches:
+    """u (eq. 12) on the few grid nodes the steering reads: a P x P patch of nodes around each aircraft.
+
+    The steering reads u only through ``grad_bilinear`` (kernels/search.py), the centred differences of
+    u at the four cell centres around an aircraft, which touch a 4 x 4 block of nodes. Between two
+    potential updates an aircraft moves at most ``reach`` cells, so a patch of P = 4 + 2 reach nodes
+    around its position at the update holds every node it reads until the next one. The patch is the
+    inverse cosine transform restricted to those rows and columns, U = B_y[rows] C B_x[cols]^T, one
+    matrix product per realization with P columns per aircraft: for ten aircraft it costs a fraction of
+    the full inverse DCT of a 512 x 432 grid, and gives the same node values to rounding.
+
+    ``grid`` is the potential's grid (plane metres); ``reach`` in cells.
+    """
+
+    def __init__(self, grid, reach: int, dtype=np.float64):
+        self.grid = grid
+        self.reach = int(reach)
+        self.size = 4 + 2 * self.reach
+        if self.size > min(grid.nx, grid.ny):
+            raise ValueError(f"potential patch: {self.size} nodes do not fit a {grid.ny} x {grid.nx} grid")
+        self.by = cosine_basis(grid.ny, dtype)
+        self.bx = cosine_basis(grid.nx, dtype)
+        self.coef = None
+        self.patch = None  # (R, A, P, P): patch[r, a, p, q] = u[r, oj + p, oi + q]
+        self.oi = self.oj = None  # (R, A) the patches' first column and row
+        self.refits = 0  # aircraft refitted because they left their patch (none when reach holds)
+
+    def cells(self, x: np.ndarray, y: np.ndarray):
+        """The lower-left cell (i, j) of the four grad_bilinear reads at (x, y), and the weights (wx, wy)."""
+        g = self.grid
+        x, y = np.asarray(x, np.float64), np.asarray(y, np.float64)
+        fx = np.clip((x - g.x0) / g.dx - 0.5, 0.0, g.nx - 1.0)
+        fy = np.clip((y - g.y0) / g.dx - 0.5, 0.0, g.ny - 1.0)
+        i = np.clip(np.floor(fx).astype(np.int64), 0, g.nx - 2)
+        j = np.clip(np.floor(fy).astype(np.int64), 0, g.ny - 2)
+        return i, j, fx - i, fy - j
+
+    def prepare(self, coef: np.ndarray, x: np.ndarray, y: np.ndarray) -> None:
+        """Place the patches around the aircraft at (x, y) (R, A) for the coefficients ``coef`` (R, ny, nx).
+
+        :meth:`fit_one` then fills realization r's patches; ``coef`` must hold its values by then.
+        """
+        self.coef = coef
+        i, j, _, _ = self.cells(x, y)
+        self.oi, self.oj = self._origin(i, self.grid.nx), self._origin(j, self.grid.ny)
+        shape = (*self.oi.shape, self.size, self.size)
+        if self.patch is None or self.patch.shape != shape:
+            self.patch = np.empty(shape, self.by.dtype)
+
+    def fit_one(self, r: int, coef_r: np.ndarray) -> None:
+        """Realization r's patches from its coefficients (ny, nx), after :meth:`prepare`."""
+        self.patch[r] = self._patches(coef_r[None], self.oi[r][None], self.oj[r][None])[0]
+
+    def fit(self, coef: np.ndarray, x: np.ndarray, y: np.ndarray, workers: int = 1) -> None:
+        """Patches of u = IDCT(coef) (coef (R, ny, nx), Lambda_k s_k) around the aircraft at (x, y) (R, A)."""
+        self.prepare(coef, x, y)
+        per_realization(lambda r: self.fit_one(r, coef[r]), coef.shape[0], workers)
+
+    def _origin(self, c: np.ndarray, n: int) -> np.ndarray:
+        return np.clip(c - 1 - self.reach, 0, n - self.size)
+
+    def _patches(self, coef, oi, oj):
+        R, A = oi.shape
+        P, ny = self.size, self.grid.ny
+        span = np.arange(P)
+        # B_x rows of every aircraft's columns, as (R, nx, A P): one GEMM per realization
+        bx = self.bx[oi[..., None] + span].reshape(R, A * P, -1).transpose(0, 2, 1)
+        t = np.matmul(coef, bx)  # (R, ny, A P): u's columns of every patch, all rows
+        t = t.reshape(R, ny, A, P).transpose(0, 2, 1, 3)  # (R, A, ny, P)
+        return np.matmul(self.by[oj[..., None] + span], t)  # (R, A, P, P)
+
+    def gradient(self, x: np.ndarray, y: np.ndarray):
+        """grad u at (x, y) (R, A), as ``grad_bilinear`` computes it on the full grid (units of u per metre)."""
+        g, P = self.grid, self.size
+        i, j, wx, wy = self.cells(x, y)
+        pi, pj = i - 1 - self.oi, j - 1 - self.oj  # the 4 x 4 block's first node, in patch indices
+        lost = (np.maximum(pi, -self.oi) < 0) | (np.minimum(pi + 3, g.nx - 1 - self.oi) >= P) \
+            | (np.maximum(pj, -self.oj) < 0) | (np.minimum(pj + 3, g.ny - 1 - self.oj) >= P)
+        if lost.any():  # an aircraft outran its patch (reach too small): refit it from the coefficients
+            r, a = np.nonzero(lost)
+            self.refits += r.size
+            ci, cj = self._origin(i[r, a], g.nx), self._origin(j[r, a], g.ny)
+            self.oi[r, a], self.oj[r, a] = ci, cj
+            sub = self._patches(self.coef[r], ci[:, None], cj[:, None])
+            self.patch[r, a] = sub[:, 0]
+        rr, aa = np.indices(x.shape)
+
+        def u(jj, ii):  # u at global node (jj, ii) of each aircraft
+            return self.patch[rr, aa, jj - self.oj, ii - self.oi].astype(np.float64)
+
+        def grad_at(jc, ic):  # centred differences, one-sided at the walls (grad_at_cell)
+            il, ir = np.maximum(ic - 1, 0), np.minimum(ic + 1, g.nx - 1)
+            jl, jr = np.maximum(jc - 1, 0), np.minimum(jc + 1, g.ny - 1)
+            return ((u(jc, ir) - u(jc, il)) / ((ir - il) * g.dx), (u(jr, ic) - u(jl, ic)) / ((jr - jl) * g.dx))
+
+        g00, g10, g01, g11 = grad_at(j, i), grad_at(j, i + 1), grad_at(j + 1, i), grad_at(j + 1, i + 1)
+        w00, w10, w01, w11 = (1 - wx) * (1 - wy), wx * (1 - wy), (1 - wx) * wy, wx * wy
+        gx = w00 * g00[0] + w10 * g10[0] + w01 * g01[0] + w11 * g11[0]
+        gy = w00 * g00[1] + w10 * g10[1] + w01 * g01[1] + w11 * g11[1]
+        return gx, gy
+
+
+def per_realization(fn, n_realizations: int, workers: int) -> None:
+    """fn(r) for every realization r, on ``workers`` threads (each takes every workers-th r), in-thread BLAS.
+
+    BLAS is held to one thread meanwhile: the realizations are the parallel work, and OpenBLAS's own
+    threads would compete with ours (and spin after each call, taking the cores from Taichi's kernels).
+    A thread's error is raised here.
+    """
+    n = max(1, min(int(workers), n_realizations))
+
+    def run(first: int) -> None:
+        for r in range(first, n_realizations, n):
+            fn(r)
+
+    with _blas_limit():
+        if n == 1:
+            run(0)
+            return
+        for f in [_pool(n).submit(run, i) for i in range(n)]:
+            f.result()
+
+
+def _blas_limit():
+    """A context holding BLAS to one thread (threadpoolctl), made once: finding the libraries takes ~10 ms."""
+    global _BLAS
+    if _BLAS is None:
+        from threadpoolctl import ThreadpoolController
+
+        _BLAS = ThreadpoolController()
+    return _BLAS.limit(limits=1, user_api="blas")
+
+
+_BLAS = None
+
+
+@functools.cache
+def _pool(n: int) -> concurrent.futures.ThreadPoolExecutor:
+    """A process-wide pool of n threads for per-realization work (numpy and scipy.fft release the GIL)."""
+    return concurrent.futures.ThreadPoolExecutor(n, thread_name_prefix="tisearch-potential")
 
 
 def _cpu_count() -> int:

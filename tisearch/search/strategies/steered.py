@@ -8,17 +8,25 @@ flies along grad u at its constant speed. The two differ only in :meth:`Steered.
 
 from __future__ import annotations
 
+import threading
+
 import numpy as np
 
 from tisearch.ocean.plane import Grid
 from tisearch.search.coverage import Coverage
 from tisearch.search.drift import ADRIFT
-from tisearch.search.potential import SobolevPotential, sobolev_weights
+from tisearch.search.potential import PotentialPatches, SobolevPotential, sobolev_weights
 from tisearch.search.seeding import realization_rng
 from tisearch.search.sensor import coverage_rate
 from tisearch.search.strategies.base import Context, Density, Step, StepView, Strategy, WindowView
 
 START_STREAM = 100  # realization_rng stream of the day-d starts: START_STREAM + d
+# Host runs read u from patches (PotentialPatches) instead of the full inverse DCT while the patches'
+# matrix product has at most this many columns per realization (patch side x aircraft). Its cost grows
+# linearly with them; on this 2-core CPU (benchmarks/bench_search_step.py, 100 realizations, 432 x 512
+# grid) 66 columns (11 aircraft, patches of 6) cost 75-86 ms against the inverse DCT's 209-211, so the
+# two meet near 170 columns; 128 keeps a margin.
+PATCH_COLUMNS_MAX = 128
 
 
 class Steered(Strategy):
@@ -41,13 +49,26 @@ class Steered(Strategy):
                                   dtype=lay.dtype)
         self.potential = SobolevPotential(weights, use_taichi=s.use_taichi_dct or lay.device,
                                           batch=ctx.n_realizations)
+        # on the host a strategy may fuse its mismatch with the forward DCT (host_coefficients), one
+        # realization at a time: it then keeps no mismatch grid at all
+        self.host_fused = (self.fuses_transform and (f == 1 or self.fuses_coarsening)
+                           and not (s.use_taichi_dct or lay.device))
         # the mismatch s (eq. 9 or 11) on the search grid; not kept by a strategy that writes its block
         # average straight onto a coarser potential grid (fuses_coarsening)
-        fine = f == 1 or not self.fuses_coarsening
+        fine = (f == 1 or not self.fuses_coarsening) and not self.host_fused
         self.s_grid = lay.grid((ctx.n_realizations, g.ny, g.nx)) if fine else None
         # s block-averaged onto the potential's grid (None: that grid is the search grid)
         self.s_coarse = lay.grid((ctx.n_realizations, pg.ny, pg.nx)) if f > 1 else None
-        self.u_grid = lay.grid((ctx.n_realizations, pg.ny, pg.nx))  # its potential u (eq. 12)
+        # its potential u (eq. 12): the whole grid, or on the host (when cheaper) only the patches of
+        # nodes around each aircraft that the steering reads until the next update
+        self.patches = None
+        if not (s.use_taichi_dct or lay.device):
+            vmax = float(np.max(ctx.setup.aircraft_speeds_ms or [s.speed_ms]))
+            reach = int(np.ceil(vmax * st.potential_update_s / pg.dx))
+            if (4 + 2 * reach) * s.max_aircraft <= PATCH_COLUMNS_MAX and 4 + 2 * reach <= min(pg.nx, pg.ny):
+                self.patches = PotentialPatches(pg, reach, lay.dtype)
+        self.u_grid = lay.grid((ctx.n_realizations, pg.ny, pg.nx)) if self.patches is None else None
+        self.potential_grid = pg
         self.last_potential_s = -1e300
         from tisearch.kernels import search as ks  # Taichi: imported when a simulation is built
 
@@ -82,22 +103,66 @@ class Steered(Strategy):
             self.update_potential(view.density)
             self.last_potential_s = now.t_s
         with timer("agents"):
-            self._ks.steer_agents(self.u_grid, self.ctx.land, ag.px, ag.py, ag.hx, ag.hy, ag.speed, ag.active,
-                                  ag.ax, ag.ay, now.dt_s, *g.params(), self.coarsen)
+            if self.patches is not None:
+                gx, gy = self.patches.gradient(ag.px, ag.py)
+                dt = ag.px.dtype
+                self._ks.steer_agents_along(gx.astype(dt), gy.astype(dt), self.ctx.land, ag.px, ag.py, ag.hx, ag.hy,
+                                            ag.speed, ag.active, ag.ax, ag.ay, now.dt_s, *g.params())
+            else:
+                self._ks.steer_agents(self.u_grid, self.ctx.land, ag.px, ag.py, ag.hx, ag.hy, ag.speed, ag.active,
+                                      ag.ax, ag.ay, now.dt_s, *g.params(), self.coarsen)
         with timer("splat"):
             self.coverage.deposit(ag, now.dt_s)
 
-    fuses_coarsening = False  # True: potential_source writes s_coarse without the fine s_grid
+    fuses_coarsening = False  # True: potential_source (and host_mismatch) write s_coarse without the fine s_grid
+    fuses_transform = False  # True: host_mismatch fills one realization's grid (host_coefficients)
 
     def update_potential(self, density: Density) -> None:
-        """s from the mismatch of this strategy, then u = its Sobolev potential (eq. 12)."""
-        with self.ctx.timer("mismatch"):
-            s = self.potential_source(density)
-        with self.ctx.timer("dct"):
-            if self.ctx.layout.device:
+        """s from the mismatch of this strategy, then u = its Sobolev potential (eq. 12).
+
+        On a device (or with the Taichi DCT) u is a whole grid, transformed device to device. On the
+        host the coefficients Lambda_k s_k come from :meth:`host_coefficients` when the strategy fuses
+        its mismatch with the transform, else from the mismatch grid; u is then either read on the
+        aircraft's patches (``patches``) or inverted on the whole grid.
+        """
+        timer = self.ctx.timer
+        if self.potential.use_taichi:
+            with timer("mismatch"):
+                s = self.potential_source(density)
+            with timer("dct"):
                 self.potential(s, out=self.u_grid)  # device to device
-            else:
-                self.u_grid = self.potential(s)  # a fresh array: no copy into the old one
+            return
+        if self.host_fused:
+            with timer("mismatch+dct"):
+                coef = self.host_coefficients(density)
+        else:
+            with timer("mismatch"):
+                s = self.potential_source(density)
+            with timer("dct"):
+                coef = self.potential.coefficients(s)
+        with timer("dct"):
+            if self.patches is None:
+                self.u_grid = self.potential.inverse(coef)
+            elif not self.host_fused:  # the fused route fitted them as it went
+                self.patches.fit(coef, self.agents.px, self.agents.py, self.potential.workers)
+
+    def host_coefficients(self, density: Density) -> np.ndarray:
+        """Lambda_k s_k (R, ny, nx) on the host, the mismatch, its DCT and the patches' fit run one
+        realization per thread while its grid is in that core's cache (``fuses_transform``)."""
+        fill = self.host_mismatch(density)
+        nR, then = self.ctx.n_realizations, None
+        if self._coef is None:
+            self._coef = np.empty((nR, *self.potential.weights.shape), self.potential.weights.dtype)
+        if self.patches is not None:
+            self.patches.prepare(self._coef, self.agents.px, self.agents.py)
+            then = self.patches.fit_one
+        return self.potential.coefficients_of(fill, nR, self._coef, then)
+
+    def host_mismatch(self, density: Density):
+        """fill(r, grid): realization r's mismatch on the potential's grid, on the host (``fuses_transform``)."""
+        raise NotImplementedError
+
+    _coef = None  # the host route's coefficients, reused from one update to the next
 
     def potential_source(self, density: Density):
         """The grid the potential is solved on: the mismatch, block-averaged when the potential's grid is coarser."""
@@ -126,9 +191,11 @@ def potential_coarsening(grid: Grid, potential_cells: int) -> int:
 class MDSMC(Steered):
     """The paper's mDSMC: eq. 9 with alpha from eq. 8 over the next ``koopman_window_s``."""
 
-    _sea: tuple = (None, None)  # (the density's mask it was made from, that mask as 0/1 floats)
+    fuses_transform = True
+    _sea: tuple = (None, None)  # (the density it was made from, its ln p with -inf off the sea)
 
-    def mismatch(self, density: Density) -> None:
+    def _alpha(self, density: Density) -> np.ndarray:
+        """alpha (R,) of eq. 8 for the coverage laid so far and the fleet now."""
         cov, ag = self.coverage, self.agents
         nR = self.ctx.n_realizations
         if density.balance is None:
@@ -137,37 +204,60 @@ class MDSMC(Steered):
             # the fleet in aircraft at the nominal speed: the rate scales with each aircraft's speed
             fleet = ((ag.active != 0) * ag.speed).sum(axis=1).astype(np.float64) / self.ctx.setup.speed_ms
             alpha = density.balance.alpha_after(cov.deposited, fleet, cov.rate, self.settings.koopman_window_s)
-        alpha = np.ascontiguousarray(alpha, self.ctx.layout.dtype)
+        return np.ascontiguousarray(alpha, self.ctx.layout.dtype)
+
+    def mismatch(self, density: Density) -> None:
+        cov = self.coverage
+        alpha = self._alpha(density)
         if self.ctx.layout.device:
             self._ks.mdsmc_mismatch(density.lnp, density.mask, alpha, cov.cov, self.s_grid)
             return
-        if self._sea[0] is not density.mask:
-            self._sea = (density.mask, density.mask.astype(self.ctx.layout.dtype))
-        mdsmc_mismatch_host(density.lnp, self._sea[1], alpha, cov.cov, self.s_grid)
+        mdsmc_mismatch_host(self._lnp_sea(density), alpha, cov.cov, self.s_grid)
+
+    def host_mismatch(self, density: Density):
+        """Eq. 9 for one realization at a time (:func:`mdsmc_mismatch_one`)."""
+        alpha, lnp, cov = self._alpha(density), self._lnp_sea(density), self.coverage.cov
+
+        def fill(r: int, grid: np.ndarray) -> None:
+            mdsmc_mismatch_one(lnp, alpha[r], cov[r], grid)
+
+        return fill
+
+    def _lnp_sea(self, density: Density) -> np.ndarray:
+        """ln p where p > 0 and -inf elsewhere (the host twin's form of ln p and the mask), made once per density."""
+        if self._sea[0] is not density:
+            sea = np.asarray(density.mask) != 0
+            self._sea = (density, np.where(sea, density.lnp, -np.inf).astype(self.ctx.layout.dtype))
+        return self._sea[1]
 
 
-def mdsmc_mismatch_host(lnp: np.ndarray, sea: np.ndarray, alpha: np.ndarray, cov: np.ndarray,
-                        out: np.ndarray) -> None:
+def mdsmc_mismatch_host(lnp_sea: np.ndarray, alpha: np.ndarray, cov: np.ndarray, out: np.ndarray) -> None:
     """Eq. 9 on the host, bit for bit the kernel ``mdsmc_mismatch``: s = max(ln p - (alpha + c_sigma), 0) where p > 0.
 
-    ``sea`` is 1 where p > 0 and 0 elsewhere, in the grids' float type; ``lnp`` (ny, nx) is 0 where p = 0,
-    ``alpha`` (R,), ``cov`` and ``out`` (R, ny, nx), all dimensionless. numpy's vectorised passes over one
-    realization at a time (its grid stays in the cache) take about 0.6 of the Taichi kernel's time
-    on the CPU (benchmarks/bench_search_step.py); the sum is grouped as the kernel's compiled code groups
-    it, so the two give the same bits (tests/test_search.py).
+    ``lnp_sea`` (ny, nx) is ln p where p > 0 and -inf elsewhere, so that max(..., 0) gives the kernel's 0
+    off the sea without a pass over the mask; ``alpha`` (R,), ``cov`` and ``out`` (R, ny, nx), all
+    dimensionless. One realization at a time (:func:`mdsmc_mismatch_one`).
     """
     for r in range(out.shape[0]):
-        o = out[r]
-        np.add(cov[r], alpha[r], out=o)
-        np.subtract(lnp, o, out=o)
-        np.maximum(o, 0.0, out=o)
-        np.multiply(o, sea, out=o)
+        mdsmc_mismatch_one(lnp_sea, alpha[r], cov[r], out[r])
+
+
+def mdsmc_mismatch_one(lnp_sea: np.ndarray, alpha, cov: np.ndarray, out: np.ndarray) -> None:
+    """Eq. 9 for one realization (ny, nx) in three vectorised passes that stay in the cache.
+
+    The sum is grouped as the kernel's compiled code groups it (ln p - (alpha + c)), so the two give the
+    same bits (tests/test_search.py); numpy's passes take about 0.6 of the Taichi kernel's time on the CPU.
+    """
+    np.add(cov, alpha, out=out)
+    np.subtract(lnp_sea, out, out=out)
+    np.maximum(out, 0.0, out=out)
 
 
 class DSMC(Steered):
     """Mathew & Mezic's DSMC: eq. 11, the coverage normalised to unit integral."""
 
     fuses_coarsening = True
+    fuses_transform = True
 
     def _inv_total(self) -> np.ndarray:
         """1 / (N t) per realization (m^-2), the coverage's normalisation; 0 before any is laid."""
@@ -185,3 +275,45 @@ class DSMC(Steered):
         self._ks.dsmc_mismatch_coarse(density.p_kernel, self.coverage.cov, self._inv_total(), self.s_coarse,
                                       self.coarsen)
         return self.s_coarse
+
+    def host_mismatch(self, density: Density):
+        """Eq. 11 for one realization at a time, block-averaged onto the potential grid (dsmc_mismatch_one)."""
+        p, cov, inv, f = np.asarray(density.p_kernel), self.coverage.cov, self._inv_total(), self.coarsen
+        scratch = threading.local()
+
+        def fill(r: int, grid: np.ndarray) -> None:
+            fine = getattr(scratch, "fine", None)
+            if fine is None and f > 1:
+                fine = scratch.fine = np.zeros((grid.shape[0] * f, grid.shape[1] * f), grid.dtype)
+            dsmc_mismatch_one(p, cov[r], inv[r], f, grid, fine)
+
+        return fill
+
+
+def dsmc_mismatch_one(p: np.ndarray, cov: np.ndarray, inv_total, f: int, out: np.ndarray,
+                      fine: np.ndarray | None = None) -> None:
+    """Eq. 11 for one realization, s = p - c / (N t), averaged over f x f blocks onto ``out`` (the host's
+    twin of the kernels ``dsmc_mismatch`` (f = 1) and ``dsmc_mismatch_coarse``).
+
+    ``p`` (ny, nx) in m^-2, ``cov`` (ny, nx) the coverage, ``inv_total`` 1 / (N t); ``out`` is
+    (ceil(ny / f), ceil(nx / f)). Cells beyond the search grid's edge count as zero, as in the kernel;
+    ``fine``, a zeroed (f ny_out, f nx_out) scratch grid, holds the fine mismatch (its margin stays
+    zero). The block sums run in the kernel's order; the kernel's compiled arithmetic may fuse the
+    product into the difference, so the two agree to float rounding (tests/test_search.py).
+    """
+    ny, nx = cov.shape
+    if f == 1:
+        np.multiply(cov, inv_total, out=out)
+        np.subtract(p, out, out=out)
+        return
+    if fine is None:
+        fine = np.zeros((out.shape[0] * f, out.shape[1] * f), out.dtype)
+    d = fine[:ny, :nx]
+    np.multiply(cov, inv_total, out=d)
+    np.subtract(p, d, out=d)
+    out[...] = fine[0::f, 0::f]
+    for b in range(f):
+        for a in range(f):
+            if a or b:
+                out += fine[b::f, a::f]
+    out /= f * f
