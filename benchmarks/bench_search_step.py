@@ -12,11 +12,13 @@ trip is compared with a bare scipy.fft.dctn + idctn of the same arrays in the sa
 process. A second line times mDSMC's host route instead: eq. 9, the forward DCT and u on the
 aircraft's patches only, one realization per thread (MDSMC.host_coefficients), against the
 mismatch and the round trip; the patches' fit alone against the inverse DCT it replaces; and the
-gradient read from the patches at every step. Median of
+gradient read from the patches at every step. A third line does the same for DSMC on a 2x coarser
+potential grid (its default on areas A and B). Median of
 --repeats steps after a warm-up.
 """
 
 import argparse
+import threading
 import time
 
 import numpy as np
@@ -41,7 +43,7 @@ def bench_grid(n, args, R, A, M, rng):
     from tisearch.search.koopman import KoopmanBalance
     from tisearch.search.potential import PotentialPatches, SobolevPotential, sobolev_weights
     from tisearch.search.sensor import RBF_SUPPORT
-    from tisearch.search.strategies.steered import mdsmc_mismatch_host, mdsmc_mismatch_one
+    from tisearch.search.strategies.steered import dsmc_mismatch_one, mdsmc_mismatch_host, mdsmc_mismatch_one
 
     f = np.float32
     g = Grid(-600e3, -600e3, 1200e3 / n, n, n)
@@ -105,6 +107,34 @@ def bench_grid(n, args, R, A, M, rng):
                             patches.fit_one)
 
     fused = timeit(fused_route, args.repeats)
+    # DSMC on its 2x coarser potential grid (areas A and B): the fused kernel + batch DCT + fit, against
+    # the host route (numpy eq. 11 and block mean, DCT and fit one realization per thread)
+    pg = Grid(g.x0, g.y0, 2 * g.dx, n // 2, n // 2)
+    dpot = SobolevPotential(sobolev_weights(pg.ny, pg.nx, pg.width, pg.height, -1.5, dtype=f))
+    dpatches = PotentialPatches(pg, 1, f)
+    s_coarse = np.zeros((R, pg.ny, pg.nx), f)
+    dcoef = np.zeros_like(s_coarse)
+    inv = np.full(R, 1.0 / 3.7e9, f)
+
+    pf = p.astype(f)
+
+    def dsmc_kernel_route():
+        ks.dsmc_mismatch_coarse(pf, cov, inv, s_coarse, 2)
+        dpatches.fit(dpot.coefficients(s_coarse), px, py, dpot.workers)
+
+    scratch = threading.local()  # each thread's fine grid, as DSMC.host_mismatch keeps it
+
+    def dsmc_fill(r, grid):
+        if not hasattr(scratch, "fine"):
+            scratch.fine = np.zeros((2 * grid.shape[0], 2 * grid.shape[1]), f)
+        dsmc_mismatch_one(pf, cov[r], inv[r], 2, grid, scratch.fine)
+
+    def dsmc_host_route():
+        dpatches.prepare(dcoef, px, py)
+        dpot.coefficients_of(dsmc_fill, R, dcoef, dpatches.fit_one)
+
+    dsmc_kernel = timeit(dsmc_kernel_route, args.repeats)
+    dsmc_host = timeit(dsmc_host_route, args.repeats)
     total = sum(res.values())
     print(f"{n:4d}x{n:<4d} {res['splat']:7.1f} {res['alpha']:7.2f} {t_sort:7.1f} {res['mismatch']:8.1f} "
           f"{res['dct']:8.1f} {res['agents']:7.2f} {res['detect']:7.1f} {total:7.1f} | {bare:10.1f} "
@@ -113,6 +143,8 @@ def bench_grid(n, args, R, A, M, rng):
           f"fused per realization {fused:.1f} against mismatch + DCT round trip {res['mismatch'] + res['dct']:.1f}; "
           f"patches' fit alone {only_fit:.1f} against the inverse DCT's {inverse:.1f}; gradient per step {grad:.2f}",
           flush=True)
+    print(f"{'':9s} DSMC, potential on a {pg.ny} x {pg.nx} grid: host route {dsmc_host:.1f} against the fused kernel, "
+          f"batch DCT and fit {dsmc_kernel:.1f}", flush=True)
 
 
 
