@@ -42,17 +42,17 @@ class Steered(Strategy):
         # the potential may be solved on a coarser grid (its low modes: a band limit); the mismatch
         # stays on the search grid, where the 3 km coverage footprints are resolved
         self.coarsen = f = potential_coarsening(g, st.potential_cells)
-        if s.use_taichi_dct or lay.device:  # the Taichi DCT takes power-of-two grids: keep f one too
+        taichi_dct = s.use_taichi_dct or lay.device  # the grid route, transformed by Taichi (on the device)
+        if taichi_dct:  # the Taichi DCT takes power-of-two grids: keep f one too
             self.coarsen = f = 1 << int(round(np.log2(f)))
         pg = Grid(g.x0, g.y0, g.dx * f, -(-g.nx // f), -(-g.ny // f))
         weights = sobolev_weights(pg.ny, pg.nx, pg.width, pg.height, st.beta, st.wavenumber_length_m,
                                   dtype=lay.dtype)
-        self.potential = SobolevPotential(weights, use_taichi=s.use_taichi_dct or lay.device,
+        self.potential = SobolevPotential(weights, use_taichi=taichi_dct,
                                           batch=ctx.n_realizations)
         # on the host a strategy may fuse its mismatch with the forward DCT (host_coefficients), one
         # realization at a time: it then keeps no mismatch grid at all
-        self.host_fused = (self.fuses_transform and (f == 1 or self.fuses_coarsening)
-                           and not (s.use_taichi_dct or lay.device))
+        self.host_fused = self.fuses_transform and (f == 1 or self.fuses_coarsening) and not taichi_dct
         # the mismatch s (eq. 9 or 11) on the search grid; not kept by a strategy that writes its block
         # average straight onto a coarser potential grid (fuses_coarsening)
         fine = (f == 1 or not self.fuses_coarsening) and not self.host_fused
@@ -62,13 +62,12 @@ class Steered(Strategy):
         # its potential u (eq. 12): the whole grid, or on the host (when cheaper) only the patches of
         # nodes around each aircraft that the steering reads until the next update
         self.patches = None
-        if not (s.use_taichi_dct or lay.device):
-            vmax = float(np.max(ctx.setup.aircraft_speeds_ms or [s.speed_ms]))
+        if not taichi_dct:
+            vmax = float(np.max(s.aircraft_speeds_ms or [s.speed_ms]))
             reach = int(np.ceil(vmax * st.potential_update_s / pg.dx))
             if (4 + 2 * reach) * s.max_aircraft <= PATCH_COLUMNS_MAX and 4 + 2 * reach <= min(pg.nx, pg.ny):
                 self.patches = PotentialPatches(pg, reach, lay.dtype)
         self.u_grid = lay.grid((ctx.n_realizations, pg.ny, pg.nx)) if self.patches is None else None
-        self.potential_grid = pg
         self.last_potential_s = -1e300
         from tisearch.kernels import search as ks  # Taichi: imported when a simulation is built
 
