@@ -196,6 +196,24 @@ def stage_cos(b, cb, sb, bs):
 
 
 @ti.func
+def turn(cb, sb, d):
+    """(cos, sin) of lat + d from cb = cos(lat), sb = sin(lat): a rotation by d, the step's move north (rad).
+
+    cos d and sin d from their Taylor series to d^4 and d^5, whose first omitted terms (d^6 / 720,
+    d^7 / 5040) are below 2e-21 for |d| <= 1e-3 rad (6 km, a step of 1.8 m/s for an hour); moves over
+    0.01 rad take the trigonometric functions themselves. Each turn rounds like a product or two, so
+    the carried pair stays within a few float64 ulps of cos and sin over thousands of steps.
+    """
+    d2 = d * d
+    cd = 1.0 - 0.5 * d2 * (1.0 - d2 / 12.0)
+    sd = d * (1.0 - d2 / 6.0 * (1.0 - d2 / 20.0))
+    if ti.abs(d) > 0.01:
+        cd = ti.cos(d)
+        sd = ti.sin(d)
+    return cb * cd - sb * sd, sb * cd + cb * sd
+
+
+@ti.func
 def rate_fixed(uv: ti.template(), wuv: ti.template(), a, b, cb, t, span, a0, b0, ia, ib, na, nb, R,
                wspan, tw_off, wa0, wb0, wia, wib, wna, wnb, cd, od, cc, ce, oc, sg, geo: ti.template(), wind):
     """Eq. 1's right-hand side, in the run's precision: the current plus (``wind``) the leeway of the 10 m wind.
@@ -330,8 +348,13 @@ def advance_fixed(
     sigma_m: float,
     jibe_p: float,
     wind: ti.i32,
+    trig_c: ti.types.ndarray(ndim=1),
+    trig_s: ti.types.ndarray(ndim=1),
+    trig_in: ti.i32,
+    trig_out: ti.i32,
     order: ti.template(),
     geo: ti.template(),
+    carry: ti.template(),
 ):
     """Advance every adrift particle ``nsteps`` steps of ``dt`` from ``t_start`` (s, interval time).
 
@@ -355,6 +378,13 @@ def advance_fixed(
     sign flips) with probability ``jibe_p``. Random numbers come from the particle's ``key``
     and the step counter ``counter + k`` (see :func:`uniform`). A step whose end is on land
     or outside the nodes is not taken: the particle stays at its start (beached or outside).
+    ``carry`` (compile time, geo only; the float64 runs): each particle's cos and sin of latitude
+    are computed once per launch and carried from step to step by :func:`turn` instead of taken at
+    every step (1.14-1.18x in float64, where a sine and a cosine cost a sixth of a step; in float32 they
+    are cheap and the turn costs as much, so those runs keep the per-step functions and their bits).
+    With ``trig_in`` the launch starts from the pair ``trig_c, trig_s`` an earlier launch left there
+    (``trig_out``), so a drift on the sphere in one-step launches (the ``drift`` job's hourly outputs)
+    takes no trigonometric function per step either.
     ``order`` is a compile-time switch, ``wind`` a runtime one: one compiled kernel for both, so
     that a drift with zero wind and zero K runs the very same arithmetic as the current-only one
     (bit for bit; two compiled variants could differ in rounding under fast-math).
@@ -401,13 +431,22 @@ def advance_fixed(
                     sg[q] = ti.cast(sign[p], float)
                     kp[q] = ti.cast(key[p], ti.i64)
         started = act
+        cb = ti.Vector([1.0] * LANES)
+        sb = ti.Vector([0.0] * LANES)
+        if ti.static(geo and carry):  # cos and sin of each particle's latitude, carried by turn()
+            for q in ti.static(range(LANES)):
+                if act[q] == 1:
+                    if trig_in != 0:
+                        cb[q] = ti.cast(trig_c[g * LANES + q], float)
+                        sb[q] = ti.cast(trig_s[g * LANES + q], float)
+                    else:
+                        cb[q] = ti.cos(b[q] + bref)
+                        sb[q] = ti.sin(b[q] + bref)
         t = t_start
         for k in range(nsteps):
             if act.sum() == 0:
                 break
-            cb = ti.Vector([1.0] * LANES)
-            sb = ti.Vector([0.0] * LANES)
-            if ti.static(geo):
+            if ti.static(geo and not carry):
                 for q in ti.static(range(LANES)):
                     cb[q] = ti.cos(b[q] + bref)
                     sb[q] = ti.sin(b[q] + bref)
@@ -450,7 +489,10 @@ def advance_fixed(
                     y = bn[q]
                     if sigma_m > 0.0:
                         g1, g2 = normal_pair(kp[q], m)
-                        if ti.static(geo):
+                        if ti.static(geo and carry):
+                            x += sigma_m * ti.cast(g1, float) / (R * stage_cos(b[q], cb[q], sb[q], y))
+                            y += sigma_m * ti.cast(g2, float) / R
+                        elif ti.static(geo):
                             x += sigma_m * ti.cast(g1, float) / (R * ti.cos(y + bref))
                             y += sigma_m * ti.cast(g2, float) / R
                         else:
@@ -462,6 +504,8 @@ def advance_fixed(
                     if _settle(state, g * LANES + q, x, y, land, a0, b0, ia, ib, na, nb) != 0:
                         act[q] = 0
                     else:
+                        if ti.static(geo and carry):
+                            cb[q], sb[q] = turn(cb[q], sb[q], y - b[q])
                         a[q] = x
                         b[q] = y
             t += dt
@@ -469,6 +513,10 @@ def advance_fixed(
             p = g * LANES + q
             if started[q] == 1:
                 sign[p] = ti.cast(sg[q], ti.i8)
+                if ti.static(geo and carry):
+                    if trig_out != 0:
+                        trig_c[p] = cb[q]
+                        trig_s[p] = sb[q]
             if mine[q] == 1:
                 if ti.static(geo):
                     if map_out != 0:

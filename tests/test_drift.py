@@ -475,3 +475,46 @@ def test_drift_left_on_the_sphere_between_calls_is_the_plane_route(tmp_path, pre
         dr.advance(b, 72 * 3600.0, 73 * 3600.0)
     with pytest.raises(ValueError, match="on the plane"):
         dr.lonlat(a)
+
+
+def test_f64_drift_on_the_sphere_carrying_cos_and_sin_follows_the_oracle_to_rounding(tmp_path):
+    """float64 launches carry each particle's cos and sin of latitude from step to step and, on the
+    sphere, from one launch to the next (kernels/drift.py: turn): 96 one-step launches (hourly calls at
+    dt = 1 h, 4 days across daily snapshots) and one 96-step call both end within 1e-7 m (measured 1e-8;
+    a turn without its cubic term gives 3.5e-7) of the independent lon/lat RK4, whose cosines are taken
+    at every stage, with no projection between."""
+    from tisearch.config.assemble import drift_grid_for
+    from tisearch.ocean.currents import open_currents
+    from tisearch.ocean.flow import FlowField
+    from tisearch.ocean.plane import Plane
+    from tisearch.search.drift import Drifter, Particles
+
+    backend.init("cpu", "f64")
+    lon_ax, lat_ax, U, V = _cmems_file(tmp_path / "c.nc", (np.array([], int), np.array([], int)))
+    rng = np.random.default_rng(11)
+    lon0, lat0 = rng.uniform(-2.0, 12.0, 300), rng.uniform(-35.0, -25.0, 300)
+    t0 = np.datetime64("2021-01-01", "ns")
+    cur = open_currents(tmp_path / "c.nc", box=(-8.0, 18.0, -38.0, -22.0), time_range=(t0, t0 + np.timedelta64(5, "D")))
+    plane = Plane.around(lon0, lat0)
+    flow = FlowField.from_currents(cur, plane, drift_grid_for(cur, plane), t0, dtype=np.float64)
+    dr = Drifter(flow, "rk4", 3600.0)
+    hourly, whole = Particles(*plane.forward(lon0, lat0)), Particles(*plane.forward(lon0, lat0))
+    dr.put_on_sphere(hourly, lon0, lat0)
+    dr.put_on_sphere(whole, lon0, lat0)
+    for k in range(96):
+        dr.advance(hourly, 3600.0 * k, 3600.0 * (k + 1), on_sphere=True)
+    assert hourly.sphere_trig is not None  # the pair was carried between the calls
+    dr.advance(whole, 0.0, 96 * 3600.0, on_sphere=True)
+    elon, elat = _oracle_rk4(lon_ax, lat_ax, U, V, np.arange(7) * 86400.0, lon0, lat0, 96 * 3600.0, 3600.0)
+    assert np.hypot(*plane.forward(elon, elat)).max() > 0.0
+    moved = np.hypot((elon - lon0) * np.cos(np.radians(lat0)), elat - lat0) * np.pi / 180 * R_SPHERE
+    assert moved.min() > 20e3  # every particle travelled
+    for p in (hourly, whole):
+        assert (p.state == 0).all()
+        lon1, lat1 = dr.lonlat(p)
+        d_m = np.hypot((lon1 - elon) * np.cos(np.radians(elat)), lat1 - elat) * np.pi / 180 * R_SPHERE
+        assert d_m.max() < 1e-7, d_m.max()
+    # the carried pair is the particles' own cos and sin of latitude, to float64 rounding
+    lat1 = np.radians(dr.lonlat(hourly)[1])
+    np.testing.assert_allclose(hourly.sphere_trig[0], np.cos(lat1), rtol=0, atol=1e-14)
+    np.testing.assert_allclose(hourly.sphere_trig[1], np.sin(lat1), rtol=0, atol=1e-14)

@@ -52,6 +52,9 @@ class Particles:
     # (lon - lam0, lat - phi0) rad, in the run's float type, while the particles live on the sphere
     # (``Drifter.advance(..., on_sphere=True)``); x and y are then stale. None: x, y are current.
     sphere: tuple | None = None
+    # (cos, sin) of each particle's latitude as the float64 kernel left them at its last launch on the
+    # sphere (kernels/drift.py: turn), so that the next launch starts from them; None: take cos and sin
+    sphere_trig: tuple | None = None
 
     def __post_init__(self):
         dtype = backend.current().dtype
@@ -186,7 +189,7 @@ class Drifter:
             if not was_on_sphere:  # every particle mapped once, whatever its state (beached ones keep theirs)
                 pa, pb = np.empty_like(particles.x), np.empty_like(particles.y)
                 self._k.to_lonlat(particles.x, particles.y, np.zeros_like(particles.state), pa, pb, *mapping)
-                particles.sphere = (pa, pb)
+                particles.sphere, particles.sphere_trig = (pa, pb), None
             pa, pb = particles.sphere
             moved = particles.state.copy()  # adrift now: written back to pa, pb by every launch
         elif geo and len(launches) > 1:
@@ -194,6 +197,18 @@ class Drifter:
             moved = particles.state.copy()  # adrift now: mapped back by the last launch
         else:  # plane positions in place, or one launch that maps in and out itself
             pa, pb, moved = particles.x, particles.y, particles.state
+        # float64 runs carry each particle's cos and sin of latitude through a launch's steps, and on the
+        # sphere from one launch to the next (kernels/drift.py: turn); float32 ones take them every step
+        carry = int(bool(geo) and particles.x.dtype == np.float64)
+        trig, trig_in = _NO_TRIG, False
+        if carry and on_sphere:
+            trig_in = particles.sphere_trig is not None
+            if not trig_in:
+                particles.sphere_trig = (np.empty(particles.n), np.empty(particles.n))
+            trig = particles.sphere_trig
+        elif carry and len(launches) > 1:  # from one launch of this call to the next
+            trig = (np.empty(particles.n), np.empty(particles.n))
+        carried = trig is not _NO_TRIG
         for n, (i, t_base, span, (k, wg, wspan, tw_off, has_wind, c, d)) in enumerate(launches):
             wuv = self.wind.interval(k) if has_wind else _NO_WIND  # read here, in order: two at a time
             nsteps = max(1, int(np.ceil((d - c) / self.dt_s - 1e-9)))
@@ -208,7 +223,8 @@ class Drifter:
                                   *mapping,
                                   flow.interval(i), flow.node_land, *g, span, c - t_base, dt, nsteps, wuv, *wg,
                                   wspan, tw_off, particles.coef, particles.sign, particles.key, int(particles.steps),
-                                  sigma, jibe_p, has_wind, 1 if self.method == "euler" else 4, geo)
+                                  sigma, jibe_p, has_wind, *trig, int(carried and (trig_in or n > 0)), int(carried),
+                                  1 if self.method == "euler" else 4, geo, carry)
             particles.steps += nsteps
             self.particle_steps += particles.n * nsteps
         return particles
@@ -227,6 +243,7 @@ class Drifter:
         lam = np.deg2rad(np.asarray(lon_deg, np.float64)) - float(nd.lam0)
         lam = np.mod(lam + np.pi, 2.0 * np.pi) - np.pi  # the kernels' window about the centre
         dtype = particles.x.dtype
+        particles.sphere_trig = None
         particles.sphere = (np.ascontiguousarray(lam, dtype),
                             np.ascontiguousarray(np.deg2rad(np.asarray(lat_deg, np.float64)) - phi0, dtype))
         return particles
@@ -271,6 +288,7 @@ def _centre_lat(nodes) -> float:
 
 
 _NO_WIND = np.zeros((2, 2, 4), np.float64)
+_NO_TRIG = (np.zeros(1, np.float64), np.zeros(1, np.float64))  # the kernel's trig_c, trig_s when nothing is carried
 
 
 def leeway_streams(n: int, leeway, rng: np.random.Generator) -> dict:
