@@ -380,8 +380,9 @@ def advance_fixed(
     or outside the nodes is not taken: the particle stays at its start (beached or outside).
     ``carry`` (compile time, geo only; the float64 runs): each particle's cos and sin of latitude
     are computed once per launch and carried from step to step by :func:`turn` instead of taken at
-    every step (1.14-1.18x in float64, where a sine and a cosine cost a sixth of a step; in float32 they
-    are cheap and the turn costs as much, so those runs keep the per-step functions and their bits).
+    every step (``benchmarks/bench_drift_before_after.py --precision f64``: 1.11-1.19x in one call, 1.20-1.31x
+    in hourly calls on the sphere; in float32 the functions are cheap and the turn costs as much, 0.97-1.03x,
+    so those runs keep the per-step functions and their bits).
     With ``trig_in`` the launch starts from the pair ``trig_c, trig_s`` an earlier launch left there
     (``trig_out``), so a drift on the sphere in one-step launches (the ``drift`` job's hourly outputs)
     takes no trigonometric function per step either.

@@ -13,46 +13,66 @@ import taichi as ti
 
 
 @ti.func
-def rbf(r2, sigma, support):
-    """Compact-support approximation of a normal: exp(-r^2/2s^2) - exp(-S^2/2) for r < S*s.
+def footprint_row(cx0, dx, sigma):
+    """The start of a row of Gaussian factors exp(-cx^2 / 2 sigma^2), cx = cx0 + m dx, m = 0, 1, ...
 
-    Unnormalised; splats divide by the discrete sum over the cells they touch.
+    Returns (e, q, g): e the factor at m = 0, q the ratio of m = 1 to m = 0 and g = exp(-dx^2 / sigma^2),
+    so that ``e *= q; q *= g`` steps along the row (a Gaussian's ratios form a geometric sequence):
+    three exponentials per row instead of one per cell. Over a footprint's dozen cells the product
+    rounds like a dozen multiplications (about 1e-6 relative in float32).
     """
-    q = r2 / (sigma * sigma)
-    val = 0.0
-    if q < support * support:
-        val = ti.exp(-0.5 * q) - ti.exp(-0.5 * support * support)
-    return val
+    k = 0.5 / (sigma * sigma)
+    return ti.exp(-k * cx0 * cx0), ti.exp(-k * dx * (2.0 * cx0 + dx)), ti.exp(-2.0 * k * dx * dx)
 
 
 @ti.func
 def splat_point(cov: ti.template(), r, px, py, w, x0, y0, dx, nx, ny, sigma, support) -> float:
     """Deposit total weight w (exposure x m^2) around (px, py) in realization r's grid.
 
-    The footprint is normalised by its discrete sum over the cells inside the domain, so
-    the grid integral sum(cov) * dx^2 grows by exactly w (eq. 5; the paper's rescaling where the
-    support leaves the domain). Returns the weight deposited (0 if the footprint misses
-    the domain entirely).
+    The footprint is a compact-support approximation of a normal, exp(-r^2/2s^2) - exp(-S^2/2) for
+    r < S s (s = ``sigma``, S = ``support``), unnormalised, evaluated as the separable product
+    exp(-cx^2/2s^2) exp(-cy^2/2s^2) minus its edge value: one exponential per row of the
+    footprint's box and the columns' factors from :func:`footprint_row`, where the direct form
+    takes one per cell and pass (and rounds differently, by ~1e-7 of the footprint in float32).
+
+    The footprint is normalised by its discrete sum over the cells inside the domain, so the grid
+    integral sum(cov) * dx^2 grows by exactly w (eq. 5; the paper's rescaling where the support
+    leaves the domain). Returns the weight deposited (0 if the footprint misses the domain entirely).
     """
     rad = support * sigma
     i0 = ti.max(ti.cast(ti.floor((px - rad - x0) / dx - 0.5), ti.i32), 0)
     i1 = ti.min(ti.cast(ti.ceil((px + rad - x0) / dx - 0.5), ti.i32), nx - 1)
     j0 = ti.max(ti.cast(ti.floor((py - rad - y0) / dx - 0.5), ti.i32), 0)
     j1 = ti.min(ti.cast(ti.ceil((py + rad - y0) / dx - 0.5), ti.i32), ny - 1)
+    k = 0.5 / (sigma * sigma)
+    edge = ti.exp(-0.5 * support * support)
+    r2max = rad * rad
+    cx0 = x0 + (i0 + 0.5) * dx - px
+    e0, q0, g = footprint_row(cx0, dx, sigma)
     norm = 0.0
     for j in range(j0, j1 + 1):
         cy = y0 + (j + 0.5) * dx - py
+        ey = ti.exp(-k * cy * cy)
+        e, q = e0, q0
         for i in range(i0, i1 + 1):
             cx = x0 + (i + 0.5) * dx - px
-            norm += rbf(cx * cx + cy * cy, sigma, support)
+            if cx * cx + cy * cy < r2max:
+                norm += ti.max(e * ey - edge, 0.0)
+            e *= q
+            q *= g
     dep = 0.0
     if norm > 0.0:
         scale = w / (norm * dx * dx)
         for j in range(j0, j1 + 1):
             cy = y0 + (j + 0.5) * dx - py
+            ey = ti.exp(-k * cy * cy)
+            e, q = e0, q0
             for i in range(i0, i1 + 1):
                 cx = x0 + (i + 0.5) * dx - px
-                cov[r, j, i] += scale * rbf(cx * cx + cy * cy, sigma, support)
+                if cx * cx + cy * cy < r2max:
+                    cov[r, j, i] += scale * ti.max(e * ey - edge, 0.0)
+                e *= q
+                q *= g
         dep = w
     return dep
 
