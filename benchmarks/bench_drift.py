@@ -1,7 +1,7 @@
 """Drift throughput: tisearch's RK4 beside a bare Taichi RK4 and a plain numpy RK4, on the synthetic ocean.
 
     python benchmarks/bench_drift.py [--tracers 10000,100000,1000000] [--hours 48] [--backend cpu]
-                                     [--precision f32] [--numpy-max 100000] [--no-wind]
+                                     [--precision f32] [--numpy-max 100000] [--no-wind] [--ceiling]
 
 All three integrate the same particles through the same snapshots over the same period (RK4,
 dt = 1 h, steps shortened to divide each snapshot interval): tisearch (``Drifter``) takes
@@ -22,6 +22,11 @@ bare kernel is not charged for either: its intervals are read beforehand), ``bar
 
 A second line per size gives the cost of the rest of the drift equation: the same drift with
 the embedded synthetic 10 m wind, an aircraft-debris leeway (jibing) and K = 10 m^2/s.
+
+``--ceiling`` adds, per size, the bare RK4 with its velocity loads replaced by arithmetic on the
+bilinear weights (``bare_rk4_noload``: the same cell lookup, weights, time blend and cosines, no
+memory read): what this machine's scalar Taichi code reaches with no data at all, an upper bound
+for any kernel that keeps one particle's RK4 a chain of dependent stages.
 """
 
 import argparse
@@ -119,6 +124,42 @@ def bare_rk4(lon: ti.types.ndarray(ndim=1), lat: ti.types.ndarray(ndim=1), uv: t
         lat[p] = b
 
 
+@ti.func
+def _noload_rate(a, b, w, a0, b0, ia, ib, na, nb, r):
+    """_bare_rate without the 16 loads: the four corners' values made from the weights themselves."""
+    fa = ti.min(ti.max((a - a0) * ia, 0.0), na - 1.0)
+    fb = ti.min(ti.max((b - b0) * ib, 0.0), nb - 1.0)
+    i = ti.max(ti.min(ti.cast(ti.floor(fa), ti.i32), na - 2), 0)
+    j = ti.max(ti.min(ti.cast(ti.floor(fb), ti.i32), nb - 2), 0)
+    ax = fa - i
+    ay = fb - j
+    c = ti.Vector([0.1, 0.05, 0.1, 0.05]) * (ax + ay)  # a smooth field with no memory behind it
+    u = (1.0 - w) * c[0] + w * c[2]
+    v = (1.0 - w) * c[1] + w * c[3]
+    return u / (r * ti.cos(b)), v / r
+
+
+@ti.kernel
+def bare_rk4_noload(lon: ti.types.ndarray(ndim=1), lat: ti.types.ndarray(ndim=1), a0: float, b0: float, ia: float,
+                    ib: float, na: ti.i32, nb: ti.i32, r: float, span: float, t0: float, dt: float, nsteps: ti.i32):
+    """bare_rk4 with _noload_rate: the arithmetic and the dependency chain of the RK4 without its data."""
+    for p in lon:
+        a = lon[p]
+        b = lat[p]
+        t = t0
+        h = 0.5 * dt
+        for _ in range(nsteps):
+            u1, v1 = _noload_rate(a, b, t / span, a0, b0, ia, ib, na, nb, r)
+            u2, v2 = _noload_rate(a + h * u1, b + h * v1, (t + h) / span, a0, b0, ia, ib, na, nb, r)
+            u3, v3 = _noload_rate(a + h * u2, b + h * v2, (t + h) / span, a0, b0, ia, ib, na, nb, r)
+            u4, v4 = _noload_rate(a + dt * u3, b + dt * v3, (t + dt) / span, a0, b0, ia, ib, na, nb, r)
+            a += dt * (u1 + 2.0 * u2 + 2.0 * u3 + u4) / 6.0
+            b += dt * (v1 + 2.0 * v2 + 2.0 * v3 + v4) / 6.0
+            t += dt
+        lon[p] = a
+        lat[p] = b
+
+
 def bare_drift(flow, pieces, lon, lat, dt):
     """The bare kernel over the pre-read intervals ``pieces`` = [(i, a, b, uv)], in place."""
     nd = flow.nodes
@@ -126,6 +167,15 @@ def bare_drift(flow, pieces, lon, lat, dt):
         n = max(1, int(np.ceil((b - a) / dt - 1e-9)))
         bare_rk4(lon, lat, uv, nd.a0, nd.b0, nd.ia, nd.ib, nd.na, nd.nb, nd.radius_m,
                  float(flow.times_s[i + 1] - flow.times_s[i]), a - flow.times_s[i], (b - a) / n, n)
+
+
+def noload_drift(flow, pieces, lon, lat, dt):
+    """bare_rk4_noload over the intervals of ``pieces``, as bare_drift steps them, in place."""
+    nd = flow.nodes
+    for i, a, b, _ in pieces:
+        n = max(1, int(np.ceil((b - a) / dt - 1e-9)))
+        bare_rk4_noload(lon, lat, nd.a0, nd.b0, nd.ia, nd.ib, nd.na, nd.nb, nd.radius_m,
+                        float(flow.times_s[i + 1] - flow.times_s[i]), a - flow.times_s[i], (b - a) / n, n)
 
 
 class _ReadTimer:
@@ -168,6 +218,7 @@ def main():
     ap.add_argument("--numpy-max", type=int, default=100000, help="numpy RK4 on at most this many particles")
     ap.add_argument("--repeats", type=int, default=2, help="timed runs of each (the fastest is reported)")
     ap.add_argument("--no-wind", action="store_true", help="skip the wind + leeway + diffusion line")
+    ap.add_argument("--ceiling", action="store_true", help="also the bare RK4 without its velocity loads")
     args = ap.parse_args()
     info = backend.init(args.backend, args.precision)
     import shapely
@@ -220,6 +271,17 @@ def main():
         mps = [steps / min(v) / 1e6 for v in (t_ti, t_adv, t_bare)]
         print(f"{n:9d} {mps[0]:9.2f} {mps[1]:7.2f} {mps[2]:7.2f} {m * round(args.hours) / t_np / 1e6:7.2f} "
               f"{min(t_bare) / min(t_adv):8.2f} {dmax:10.2e}", flush=True)
+        if args.ceiling:
+            noload_drift(flow, pieces, np.deg2rad(lon0[:1000]).astype(dtype),
+                         np.deg2rad(lat0[:1000]).astype(dtype), 3600.0)  # compile outside the timing
+            t_nl = []
+            for _ in range(args.repeats):
+                lo, la = np.deg2rad(lon0).astype(dtype), np.deg2rad(lat0).astype(dtype)
+                t = time.perf_counter()
+                noload_drift(flow, pieces, lo, la, 3600.0)
+                t_nl.append(time.perf_counter() - t)
+            print(f"{'':9s} {'':9s} {'':7s} {steps / min(t_nl) / 1e6:7.2f}  <- the bare RK4 without its velocity "
+                  f"loads (--ceiling)", flush=True)
         if wind is not None:
             coef, sign = draw_leeway(classes()["aircraft-debris"], n, np.random.default_rng(1))
             dw = Drifter(flow, "rk4", 3600.0, wind=wind, diffusivity_m2s=10.0, jibe_per_hour=0.04)
