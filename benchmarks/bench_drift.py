@@ -24,7 +24,7 @@ A second line per size gives the cost of the rest of the drift equation: the sam
 the embedded synthetic 10 m wind, an aircraft-debris leeway (jibing) and K = 10 m^2/s.
 
 ``--ceiling`` adds, per size, the bare RK4 with its velocity loads replaced by arithmetic on the
-bilinear weights (``bare_rk4_noload``: the same cell lookup, weights, time blend and cosines, no
+bilinear weights (``bare_rk4(..., loads=0)``: the same cell lookup, weights, time blend and cosines, no
 memory read): what this machine's scalar Taichi code reaches with no data at all, an upper bound
 for any kernel that keeps one particle's RK4 a chain of dependent stages.
 """
@@ -82,21 +82,28 @@ def numpy_rk4_lonlat(flow, lon, lat, t0, t1, dt):
 
 # ------------------------------------------------------------------ the bare Taichi RK4 (reference)
 @ti.func
-def _bare_rate(uv: ti.template(), a, b, w, a0, b0, ia, ib, na, nb, r):
-    """Bilinear in lon/lat, linear in time with weight w; (u / (r cos lat), v / r) in rad/s."""
+def _bare_rate(uv: ti.template(), a, b, w, a0, b0, ia, ib, na, nb, r, loads: ti.template()):
+    """Bilinear in lon/lat, linear in time with weight w; (u / (r cos lat), v / r) in rad/s.
+
+    ``loads`` 0 (``--ceiling``): the four corners' values made from the weights themselves instead of
+    read, the same cell lookup, blend and cosine on no data.
+    """
     fa = ti.min(ti.max((a - a0) * ia, 0.0), na - 1.0)
     fb = ti.min(ti.max((b - b0) * ib, 0.0), nb - 1.0)
     i = ti.max(ti.min(ti.cast(ti.floor(fa), ti.i32), na - 2), 0)
     j = ti.max(ti.min(ti.cast(ti.floor(fb), ti.i32), nb - 2), 0)
     ax = fa - i
     ay = fb - j
-    w00 = (1.0 - ax) * (1.0 - ay)
-    w10 = ax * (1.0 - ay)
-    w01 = (1.0 - ax) * ay
-    w11 = ax * ay
     c = ti.Vector([0.0, 0.0, 0.0, 0.0])
-    for q in ti.static(range(4)):
-        c[q] = w00 * uv[j, i, q] + w10 * uv[j, i + 1, q] + w01 * uv[j + 1, i, q] + w11 * uv[j + 1, i + 1, q]
+    if ti.static(loads):
+        w00 = (1.0 - ax) * (1.0 - ay)
+        w10 = ax * (1.0 - ay)
+        w01 = (1.0 - ax) * ay
+        w11 = ax * ay
+        for q in ti.static(range(4)):
+            c[q] = w00 * uv[j, i, q] + w10 * uv[j, i + 1, q] + w01 * uv[j + 1, i, q] + w11 * uv[j + 1, i + 1, q]
+    else:
+        c = ti.Vector([0.1, 0.05, 0.1, 0.05]) * (ax + ay)  # a smooth field with no memory behind it
     u = (1.0 - w) * c[0] + w * c[2]
     v = (1.0 - w) * c[1] + w * c[3]
     return u / (r * ti.cos(b)), v / r
@@ -105,7 +112,7 @@ def _bare_rate(uv: ti.template(), a, b, w, a0, b0, ia, ib, na, nb, r):
 @ti.kernel
 def bare_rk4(lon: ti.types.ndarray(ndim=1), lat: ti.types.ndarray(ndim=1), uv: ti.types.ndarray(ndim=3),
              a0: float, b0: float, ia: float, ib: float, na: ti.i32, nb: ti.i32, r: float, span: float,
-             t0: float, dt: float, nsteps: ti.i32):
+             t0: float, dt: float, nsteps: ti.i32, loads: ti.template()):
     """RK4 of every particle (lon, lat in rad) for nsteps steps of dt from interval time t0."""
     for p in lon:
         a = lon[p]
@@ -113,10 +120,10 @@ def bare_rk4(lon: ti.types.ndarray(ndim=1), lat: ti.types.ndarray(ndim=1), uv: t
         t = t0
         h = 0.5 * dt
         for _ in range(nsteps):
-            u1, v1 = _bare_rate(uv, a, b, t / span, a0, b0, ia, ib, na, nb, r)
-            u2, v2 = _bare_rate(uv, a + h * u1, b + h * v1, (t + h) / span, a0, b0, ia, ib, na, nb, r)
-            u3, v3 = _bare_rate(uv, a + h * u2, b + h * v2, (t + h) / span, a0, b0, ia, ib, na, nb, r)
-            u4, v4 = _bare_rate(uv, a + dt * u3, b + dt * v3, (t + dt) / span, a0, b0, ia, ib, na, nb, r)
+            u1, v1 = _bare_rate(uv, a, b, t / span, a0, b0, ia, ib, na, nb, r, loads)
+            u2, v2 = _bare_rate(uv, a + h * u1, b + h * v1, (t + h) / span, a0, b0, ia, ib, na, nb, r, loads)
+            u3, v3 = _bare_rate(uv, a + h * u2, b + h * v2, (t + h) / span, a0, b0, ia, ib, na, nb, r, loads)
+            u4, v4 = _bare_rate(uv, a + dt * u3, b + dt * v3, (t + dt) / span, a0, b0, ia, ib, na, nb, r, loads)
             a += dt * (u1 + 2.0 * u2 + 2.0 * u3 + u4) / 6.0
             b += dt * (v1 + 2.0 * v2 + 2.0 * v3 + v4) / 6.0
             t += dt
@@ -124,58 +131,13 @@ def bare_rk4(lon: ti.types.ndarray(ndim=1), lat: ti.types.ndarray(ndim=1), uv: t
         lat[p] = b
 
 
-@ti.func
-def _noload_rate(a, b, w, a0, b0, ia, ib, na, nb, r):
-    """_bare_rate without the 16 loads: the four corners' values made from the weights themselves."""
-    fa = ti.min(ti.max((a - a0) * ia, 0.0), na - 1.0)
-    fb = ti.min(ti.max((b - b0) * ib, 0.0), nb - 1.0)
-    i = ti.max(ti.min(ti.cast(ti.floor(fa), ti.i32), na - 2), 0)
-    j = ti.max(ti.min(ti.cast(ti.floor(fb), ti.i32), nb - 2), 0)
-    ax = fa - i
-    ay = fb - j
-    c = ti.Vector([0.1, 0.05, 0.1, 0.05]) * (ax + ay)  # a smooth field with no memory behind it
-    u = (1.0 - w) * c[0] + w * c[2]
-    v = (1.0 - w) * c[1] + w * c[3]
-    return u / (r * ti.cos(b)), v / r
-
-
-@ti.kernel
-def bare_rk4_noload(lon: ti.types.ndarray(ndim=1), lat: ti.types.ndarray(ndim=1), a0: float, b0: float, ia: float,
-                    ib: float, na: ti.i32, nb: ti.i32, r: float, span: float, t0: float, dt: float, nsteps: ti.i32):
-    """bare_rk4 with _noload_rate: the arithmetic and the dependency chain of the RK4 without its data."""
-    for p in lon:
-        a = lon[p]
-        b = lat[p]
-        t = t0
-        h = 0.5 * dt
-        for _ in range(nsteps):
-            u1, v1 = _noload_rate(a, b, t / span, a0, b0, ia, ib, na, nb, r)
-            u2, v2 = _noload_rate(a + h * u1, b + h * v1, (t + h) / span, a0, b0, ia, ib, na, nb, r)
-            u3, v3 = _noload_rate(a + h * u2, b + h * v2, (t + h) / span, a0, b0, ia, ib, na, nb, r)
-            u4, v4 = _noload_rate(a + dt * u3, b + dt * v3, (t + dt) / span, a0, b0, ia, ib, na, nb, r)
-            a += dt * (u1 + 2.0 * u2 + 2.0 * u3 + u4) / 6.0
-            b += dt * (v1 + 2.0 * v2 + 2.0 * v3 + v4) / 6.0
-            t += dt
-        lon[p] = a
-        lat[p] = b
-
-
-def bare_drift(flow, pieces, lon, lat, dt):
-    """The bare kernel over the pre-read intervals ``pieces`` = [(i, a, b, uv)], in place."""
+def bare_drift(flow, pieces, lon, lat, dt, loads=1):
+    """The bare kernel over the pre-read intervals ``pieces`` = [(i, a, b, uv)], in place (``loads`` 0: no data)."""
     nd = flow.nodes
     for i, a, b, uv in pieces:
         n = max(1, int(np.ceil((b - a) / dt - 1e-9)))
         bare_rk4(lon, lat, uv, nd.a0, nd.b0, nd.ia, nd.ib, nd.na, nd.nb, nd.radius_m,
-                 float(flow.times_s[i + 1] - flow.times_s[i]), a - flow.times_s[i], (b - a) / n, n)
-
-
-def noload_drift(flow, pieces, lon, lat, dt):
-    """bare_rk4_noload over the intervals of ``pieces``, as bare_drift steps them, in place."""
-    nd = flow.nodes
-    for i, a, b, _ in pieces:
-        n = max(1, int(np.ceil((b - a) / dt - 1e-9)))
-        bare_rk4_noload(lon, lat, nd.a0, nd.b0, nd.ia, nd.ib, nd.na, nd.nb, nd.radius_m,
-                        float(flow.times_s[i + 1] - flow.times_s[i]), a - flow.times_s[i], (b - a) / n, n)
+                 float(flow.times_s[i + 1] - flow.times_s[i]), a - flow.times_s[i], (b - a) / n, n, loads)
 
 
 class _ReadTimer:
@@ -272,13 +234,13 @@ def main():
         print(f"{n:9d} {mps[0]:9.2f} {mps[1]:7.2f} {mps[2]:7.2f} {m * round(args.hours) / t_np / 1e6:7.2f} "
               f"{min(t_bare) / min(t_adv):8.2f} {dmax:10.2e}", flush=True)
         if args.ceiling:
-            noload_drift(flow, pieces, np.deg2rad(lon0[:1000]).astype(dtype),
-                         np.deg2rad(lat0[:1000]).astype(dtype), 3600.0)  # compile outside the timing
+            bare_drift(flow, pieces[:1], np.deg2rad(lon0[:1000]).astype(dtype),
+                       np.deg2rad(lat0[:1000]).astype(dtype), 3600.0, loads=0)  # compile outside the timing
             t_nl = []
             for _ in range(args.repeats):
                 lo, la = np.deg2rad(lon0).astype(dtype), np.deg2rad(lat0).astype(dtype)
                 t = time.perf_counter()
-                noload_drift(flow, pieces, lo, la, 3600.0)
+                bare_drift(flow, pieces, lo, la, 3600.0, loads=0)
                 t_nl.append(time.perf_counter() - t)
             print(f"{'':9s} {'':9s} {'':7s} {steps / min(t_nl) / 1e6:7.2f}  <- the bare RK4 without its velocity "
                   f"loads (--ceiling)", flush=True)

@@ -16,30 +16,13 @@ have ``on_sphere`` (6867c2b and later).
 """
 
 import argparse
-import importlib.util
-import pathlib
-import subprocess
-import sys
 import tempfile
 import time
 
 import numpy as np
+from _before import load_from_commit
 
 from tisearch import backend
-
-ROOT = pathlib.Path(__file__).resolve().parents[1]
-
-
-def _load(name, commit, path, tmp):
-    src = subprocess.run(["git", "-C", str(ROOT), "show", f"{commit}:{path}"], check=True, capture_output=True,
-                         text=True).stdout
-    f = pathlib.Path(tmp) / f"{name}.py"
-    f.write_text(src)  # Taichi reads a kernel's source from its file: keep it there while it runs
-    spec = importlib.util.spec_from_file_location(name, f)
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[name] = mod
-    spec.loader.exec_module(mod)
-    return mod
 
 
 def main():
@@ -60,8 +43,8 @@ def main():
     from tisearch.search.seeding import uniform_in_polygon
 
     tmp = tempfile.mkdtemp(prefix="tisearch_before_")
-    old_k = _load("drift_kernels_before", a.before, "kernels/drift.py", tmp)
-    old_d = _load("drift_before", a.before, "tisearch/search/drift.py", tmp)
+    old_k = load_from_commit("drift_kernels_before", a.before, "kernels/drift.py", tmp)
+    old_d = load_from_commit("drift_before", a.before, "tisearch/search/drift.py", tmp)
     s = scn.load_scenario("mh370-area-a")
     H = a.hours
     plane, flow, splash, _, _ = prepare_drift(s, np.datetime64(s.splash.time, "ns") + np.timedelta64(H * 3600, "s"))

@@ -13,30 +13,13 @@ cell, and the deposited totals (which must be equal: each footprint is normalise
 """
 
 import argparse
-import importlib.util
-import pathlib
-import subprocess
-import sys
 import tempfile
 import time
 
 import numpy as np
+from _before import load_from_commit
 
 from tisearch import backend
-
-ROOT = pathlib.Path(__file__).resolve().parents[1]
-
-
-def _load(name, commit, path, tmp):
-    src = subprocess.run(["git", "-C", str(ROOT), "show", f"{commit}:{path}"], check=True, capture_output=True,
-                         text=True).stdout
-    f = pathlib.Path(tmp) / f"{name}.py"
-    f.write_text(src)  # Taichi reads a kernel's source from its file: keep it there while it runs
-    spec = importlib.util.spec_from_file_location(name, f)
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[name] = mod
-    spec.loader.exec_module(mod)
-    return mod
 
 
 def main():
@@ -51,7 +34,8 @@ def main():
     from tisearch.kernels import search as new_k
     from tisearch.search.sensor import RBF_SUPPORT
 
-    old_k = _load("search_kernels_before", a.before, "kernels/search.py", tempfile.mkdtemp(prefix="tisearch_before_"))
+    tmp = tempfile.mkdtemp(prefix="tisearch_before_")
+    old_k = load_from_commit("search_kernels_before", a.before, "kernels/search.py", tmp)
     # area A's search grid: 512 cells along its long side (scenarios/mh370-area-a.toml) over the grid
     # tisearch builds for it; its cell size, read from the setup, is what sets a footprint's box
     from tisearch.config.assemble import build_setup
