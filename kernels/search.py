@@ -18,8 +18,9 @@ def footprint_row(cx0, dx, sigma):
 
     Returns (e, q, g): e the factor at m = 0, q the ratio of m = 1 to m = 0 and g = exp(-dx^2 / sigma^2),
     so that ``e *= q; q *= g`` steps along the row (a Gaussian's ratios form a geometric sequence):
-    three exponentials per row instead of one per cell. Over a footprint's dozen cells the product
-    rounds like a dozen multiplications (about 1e-6 relative in float32).
+    three exponentials per footprint instead of one per cell. Over a footprint's dozen cells the
+    product rounds like a dozen multiplications (about 1e-6 relative in float32). q can be as large
+    as exp(3 dx / sigma) at the box's first column, so the callers step only where dx < 4 sigma.
     """
     k = 0.5 / (sigma * sigma)
     return ti.exp(-k * cx0 * cx0), ti.exp(-k * dx * (2.0 * cx0 + dx)), ti.exp(-2.0 * k * dx * dx)
@@ -49,6 +50,9 @@ def splat_point(cov: ti.template(), r, px, py, w, x0, y0, dx, nx, ny, sigma, sup
     r2max = rad * rad
     cx0 = x0 + (i0 + 0.5) * dx - px
     e0, q0, g = footprint_row(cx0, dx, sigma)
+    # coarser cells (a box of three columns or fewer) take each column's exponential: the geometric
+    # steps could leave float32's range there (q up to exp(3 dx / sigma) where e0 underflows)
+    steps = dx < 4.0 * sigma
     norm = 0.0
     for j in range(j0, j1 + 1):
         cy = y0 + (j + 0.5) * dx - py
@@ -56,8 +60,11 @@ def splat_point(cov: ti.template(), r, px, py, w, x0, y0, dx, nx, ny, sigma, sup
         e, q = e0, q0
         for i in range(i0, i1 + 1):
             cx = x0 + (i + 0.5) * dx - px
+            ex = e
+            if not steps:
+                ex = ti.exp(-k * cx * cx)
             if cx * cx + cy * cy < r2max:
-                norm += ti.max(e * ey - edge, 0.0)
+                norm += ti.max(ex * ey - edge, 0.0)
             e *= q
             q *= g
     dep = 0.0
@@ -69,8 +76,11 @@ def splat_point(cov: ti.template(), r, px, py, w, x0, y0, dx, nx, ny, sigma, sup
             e, q = e0, q0
             for i in range(i0, i1 + 1):
                 cx = x0 + (i + 0.5) * dx - px
+                ex = e
+                if not steps:
+                    ex = ti.exp(-k * cx * cx)
                 if cx * cx + cy * cy < r2max:
-                    cov[r, j, i] += scale * ti.max(e * ey - edge, 0.0)
+                    cov[r, j, i] += scale * ti.max(ex * ey - edge, 0.0)
                 e *= q
                 q *= g
         dep = w

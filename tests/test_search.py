@@ -144,19 +144,21 @@ def test_coverage_integral_is_effort_even_at_the_edge():
 def test_footprint_is_the_compact_normal_cell_by_cell():
     """A point-like segment's footprint, evaluated separably (kernels/search.py: footprint_row), equals
     the direct form exp(-r^2 / 2 s^2) - exp(-S^2 / 2) inside r < S s, normalised on the grid's cells,
-    to float64 rounding at every cell, in the middle of the grid and clipped by its edge."""
+    to float64 rounding at every cell, in the middle of the grid and clipped by its edge, and on cells
+    too coarse for the geometric steps (dx = 4.2 sigma: each column's own exponential)."""
     from tisearch.ocean.plane import Grid
     from tisearch.search.sensor import RBF_SUPPORT
 
-    g = Grid(0.0, 0.0, 700.0, 90, 70)
-    for px, py in ((31.3e3, 24.9e3), (1.1e3, 47.2e3)):  # inside; 1.1 km from the west edge
+    for g, px, py, cells in ((Grid(0.0, 0.0, 700.0, 90, 70), 31.3e3, 24.9e3, 150),  # inside
+                             (Grid(0.0, 0.0, 700.0, 90, 70), 1.1e3, 47.2e3, 150),  # 1.1 km from the west edge
+                             (Grid(0.0, 0.0, 4.2 * SIGMA, 40, 30), 100.5e3, 100.6e3, 3)):  # coarse cells
         cov, dep = _splat([(px, py, px, py)], g, 5e6)
         cx = g.x0 + (np.arange(g.nx) + 0.5) * g.dx - px
         cy = g.y0 + (np.arange(g.ny) + 0.5) * g.dx - py
         r2 = cy[:, None] ** 2 + cx[None, :] ** 2
         f = np.where(r2 < (RBF_SUPPORT * SIGMA) ** 2, np.exp(-0.5 * r2 / SIGMA**2) - np.exp(-0.5 * RBF_SUPPORT**2), 0.0)
         ref = 5e6 * f / (f.sum() * g.cell_area)
-        assert (ref > 0).sum() > 150  # the footprint spans many cells
+        assert (ref > 0).sum() >= cells  # the footprint spans many cells (a few on the coarse grid)
         np.testing.assert_allclose(cov, ref, rtol=1e-12, atol=1e-15 * ref.max())
         assert abs(dep - 5e6) < 1e-6
 
