@@ -200,10 +200,10 @@ class Drifter:
         # float64 runs carry each particle's cos and sin of latitude through a launch's steps, and on the
         # sphere from one launch to the next (kernels/drift.py: turn); float32 ones take them every step
         carry = int(bool(geo) and particles.x.dtype == np.float64)
-        trig, trig_in = _NO_TRIG, False
+        trig, left = _NO_TRIG, False  # left: an earlier call on the sphere left the pair
         if carry and on_sphere:
-            trig_in = particles.sphere_trig is not None
-            if not trig_in:
+            left = particles.sphere_trig is not None
+            if not left:
                 particles.sphere_trig = (np.empty(particles.n), np.empty(particles.n))
             trig = particles.sphere_trig
         elif carry and len(launches) > 1:  # from one launch of this call to the next
@@ -223,7 +223,7 @@ class Drifter:
                                   *mapping,
                                   flow.interval(i), flow.node_land, *g, span, c - t_base, dt, nsteps, wuv, *wg,
                                   wspan, tw_off, particles.coef, particles.sign, particles.key, int(particles.steps),
-                                  sigma, jibe_p, has_wind, *trig, int(carried and (trig_in or n > 0)), int(carried),
+                                  sigma, jibe_p, has_wind, *trig, int(carried and (left or n > 0)), int(carried),
                                   1 if self.method == "euler" else 4, geo, carry)
             particles.steps += nsteps
             self.particle_steps += particles.n * nsteps
