@@ -256,6 +256,7 @@ def build_setup(scenario, delay_days: int = 0, strategies=None, realizations=Non
         strategies=strategies, tracers=sc.drift.tracers, targets=sc.targets.count,
         realizations=tuple(range(n_real)) if realizations is None else tuple(realizations),
         seed=sc.ensemble.seed, speed_ms=sc.search.speed_ms, step_s=sc.search.step_s,
+        target_keyframe_s=sc.search.target_keyframe_s,
         radius_m=sc.sensor.radius_m, t_detect_s=sc.sensor.detection_time_s,
         drift_method=sc.drift.method, drift_dt_s=sc.drift.dt_s, drift_tolerance_m=sc.drift.tolerance_m,
         steering=steering, coverage_remap_s=sc.coverage.remap_s, lawnmower_spacing_m=sc.lawnmower.spacing_m,

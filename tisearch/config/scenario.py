@@ -178,6 +178,10 @@ class SearchConfig(_Section):
         "per-aircraft speeds by aircraft index (empty: all fly speed_kmh)",
     )
     step_s: float = setting(10.0, _Float(), _positive, "s", "search time step")
+    target_keyframe_s: float = setting(
+        600.0, _Float(), _non_negative, "s",
+        "targets drift by one RK4 step per this interval in a window, linear in time between (0: every step)",
+    )
     delays_days: tuple[int, ...] = setting(
         (0,), _List(_Int(), "a list of integers"), _delays, "d", "whole-search offsets: one run per delay"
     )

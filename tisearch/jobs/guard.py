@@ -107,14 +107,14 @@ class GuardedSimulation(Simulation):
         self._now = (now.t_s, "drift (coverage)")
         super().remap_coverage(b, now)
 
-    def detect(self, b, name: str, tx0, ty0, now) -> None:
+    def detect(self, b, name: str, move, now) -> None:
         self._now = (now.t_s, f"{name} detection")
         ag = b.strategies[name].agents  # the strategy's step has just moved them
         active = _host(ag.active).astype(bool)
         n = _bad(_host(ag.px)[active]) + _bad(_host(ag.py)[active])
         if n:
             self._fail(now.t_s, f"{name} step (aircraft)", "aircraft positions", n)
-        super().detect(b, name, tx0, ty0, now)
+        super().detect(b, name, move, now)
         if _bad(b.detections[name].exposure):
             self._fail(now.t_s, f"{name} detection", "target exposure", _bad(b.detections[name].exposure))
 

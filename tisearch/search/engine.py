@@ -10,7 +10,8 @@ Timeline (seconds since the splash): drift to a window's start, rebuild coverage
 its drifted samples, spawn each strategy's aircraft; then search steps of at most
 ``step_s`` until the window's end; the night's drift follows. Three populations drift,
 each on its own clock: the tracers (every ``DENSITY_UPDATE_S`` in a window), the targets
-(every search step in a window) and the coverage samples (every ``coverage_remap_s``);
+(from one keyframe to the next in a window, :mod:`tisearch.search.targets`) and the coverage
+samples (every ``coverage_remap_s``);
 :meth:`Simulation._drift` is the one place any of them moves.
 """
 
@@ -35,6 +36,7 @@ from tisearch.search.sensor import sweep_width_detection
 from tisearch.search.setup import SimulationSetup, SteeringSettings, Window
 from tisearch.search.strategies import registry
 from tisearch.search.strategies.base import Context, Density, Step, StepView, Strategy, WindowView
+from tisearch.search.targets import TargetPath, steps_per_keyframe
 
 __all__ = ["Simulation", "SimulationSetup", "SteeringSettings", "Window", "DENSITY_UPDATE_S"]
 
@@ -80,6 +82,7 @@ class _Batch:
         self.rec = Recorder(s.windows, s.strategies, nR, M, s.max_aircraft, tracked=min(tracked, nR),
                             land=sim._search_land())
         self.density: Density | None = None
+        self.path: TargetPath | None = None  # the targets' path in the open window
         self.next_density_s = 0.0
         self.next_remap_s = 0.0
 
@@ -90,6 +93,11 @@ class _Batch:
     @property
     def target_particles(self) -> Particles:
         return self.targets.particles[0]
+
+    @property
+    def targets_now(self) -> Particles:
+        """The targets where they are now: in a window on their path between keyframes."""
+        return self.path.now if self.path is not None else self.target_particles
 
 
 class Simulation:
@@ -111,8 +119,9 @@ class Simulation:
         self.timings: dict[str, float] = {}
         physics = {"wind": setup.wind, "diffusivity_m2s": setup.diffusivity_m2s, "jibe_per_hour": setup.jibe_per_hour}
         self.drifter = Drifter(setup.flow, setup.drift_method, setup.drift_dt_s, setup.drift_tolerance_m, **physics)
-        # targets move inside a window with the search step, so detection sees their path per step
-        self.step_drifter = Drifter(setup.flow, "rk4", setup.step_s, **physics)
+        # targets move inside a window from keyframe to keyframe (one RK4 step each), detection reading
+        # their path linearly in time between (tisearch.search.targets)
+        self.key_drifter = Drifter(setup.flow, "rk4", max(setup.target_keyframe_s, setup.step_s), **physics)
         self.land = self.layout.to_kernel(self._search_land())  # static: uploaded once
 
     # ------------------------------------------------------------------ the time loop
@@ -143,11 +152,11 @@ class Simulation:
                 self.record_frame(b, now)
                 self.update_density(b, now)
                 self.remap_coverage(b, now)
-                tx0, ty0 = self.drift_targets(b, now)
+                move = self.drift_targets(b, now)
                 for name, strategy in b.strategies.items():
                     waiting = self.hold_off_station(strategy.agents, now)
                     strategy.step(now, StepView(b.density, b.tracer_particles))
-                    self.detect(b, name, tx0, ty0, now)
+                    self.detect(b, name, move, now)
                     self.record_track(b, name, now, w)
                     for a, act in waiting:
                         strategy.agents.active[:, a] = act
@@ -195,10 +204,13 @@ class Simulation:
                 b.rec.polygon(key, w.day, geom)
         b.next_density_s = w.start_s + DENSITY_UPDATE_S
         b.next_remap_s = w.start_s + s.coverage_remap_s
+        dt = w.duration_s / w.steps(s.step_s)
+        b.path = TargetPath(b.target_particles, w.start_s, w.end_s, steps_per_keyframe(s.target_keyframe_s, dt) * dt,
+                            lambda t: self._drift(self.key_drifter, t, b.targets))
 
     def record_frame(self, b: _Batch, now: Step) -> None:
         if b.rec.wants_frame(now.t_s):
-            b.rec.frame(now.t_s, b.tracer_particles, b.target_particles, self.setup.grid, b.density.p)
+            b.rec.frame(now.t_s, b.tracer_particles, b.targets_now, self.setup.grid, b.density.p)
 
     def update_density(self, b: _Batch, now: Step) -> None:
         """Every DENSITY_UPDATE_S: the tracers drift on and p is recomputed."""
@@ -219,20 +231,20 @@ class Simulation:
                 c.rebuild()
             b.next_remap_s += self.setup.coverage_remap_s
 
-    def drift_targets(self, b: _Batch, now: Step) -> tuple[np.ndarray, np.ndarray]:
-        """The targets move over the step; returns their start positions (detection is exact on the pair)."""
+    def drift_targets(self, b: _Batch, now: Step) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The targets move over the step along their path; returns (x0, y0, x1, y1), their positions at
+        the step's start and end (m; detection is exact on the pair)."""
         with self.stage("targets"):
-            tg = b.target_particles
-            tx0, ty0 = tg.x.copy(), tg.y.copy()
-            self._drift(self.step_drifter, now.t_s + now.dt_s, b.targets)
-        return tx0, ty0
+            return b.path.move(now.t_s + now.dt_s)
 
-    def detect(self, b: _Batch, name: str, tx0, ty0, now: Step) -> None:
-        """Exposure of every undetected target to the strategy's segments over the step."""
+    def detect(self, b: _Batch, name: str, move, now: Step) -> None:
+        """Exposure of every undetected target to the strategy's segments over the step (``move``: the
+        targets' (x0, y0, x1, y1) from :meth:`drift_targets`)."""
         with self.stage("detection"):
-            s, ag, d, tg = self.setup, b.strategies[name].agents, b.detections[name], b.target_particles
+            s, ag, d = self.setup, b.strategies[name].agents, b.detections[name]
             nR, M = b.R.size, s.targets
-            self.ks.detect(tx0.reshape(nR, M), ty0.reshape(nR, M), tg.x.reshape(nR, M), tg.y.reshape(nR, M),
+            tx0, ty0, tx1, ty1 = move
+            self.ks.detect(tx0.reshape(nR, M), ty0.reshape(nR, M), tx1.reshape(nR, M), ty1.reshape(nR, M),
                            ag.ax, ag.ay, ag.px, ag.py, ag.active, d.exposure, b.thresholds, d.det_rel, now.t_rel_s,
                            now.dt_s, s.radius_m, s.t_detect_s)
 
@@ -263,8 +275,9 @@ class Simulation:
             new = (d.det_rel >= 0) & np.isnan(d.det_abs)
             d.det_abs[new] = w.start_s + d.det_rel[new]
             b.strategies[name].agents.active[:] = 0
-        # the targets reached the last step's end, the window's end up to rounding: the night starts there
+        # the targets reached the last keyframe, the window's end up to rounding: the night starts there
         b.targets.t_s = w.end_s
+        b.path = None
         self._drift(self.drifter, w.end_s, b.tracers, *b.coverage)
 
     # ------------------------------------------------------------------ pieces

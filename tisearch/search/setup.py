@@ -84,6 +84,9 @@ class SimulationSetup:
         Nominal aircraft speed (m/s); coverage rates are per aircraft at this speed.
     step_s : float
         Search step (s), at most.
+    target_keyframe_s : float
+        Targets inside a window: one RK4 step per this many seconds (whole search steps), positions
+        linear in time between (``tisearch.search.targets``); 0: one RK4 step per search step.
     radius_m, t_detect_s : float
         Sensor radius (m) and expected detection time (s).
     drift_method, drift_dt_s, drift_tolerance_m
@@ -154,6 +157,7 @@ class SimulationSetup:
     leeway: Callable | None = field(default=None, compare=False)
     jibe_per_hour: float = 0.0
     aircraft_on_station_s: tuple[tuple[float, float], ...] | None = None
+    target_keyframe_s: float = 600.0
 
     def __post_init__(self):
         # lists and dicts become tuples and read-only mappings: nothing can change a setup in place
