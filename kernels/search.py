@@ -133,6 +133,34 @@ def splat_samples(
                                           x0, y0, dx, nx, ny, sigma, support)
 
 
+@ti.kernel
+def splat_tracks(
+    cov: ti.types.ndarray(ndim=3),
+    vx: ti.types.ndarray(ndim=2),
+    vy: ti.types.ndarray(ndim=2),
+    first: ti.types.ndarray(ndim=2),
+    last: ti.types.ndarray(ndim=2),
+    w: ti.types.ndarray(ndim=2),
+    count: ti.types.ndarray(ndim=1),
+    deposited: ti.types.ndarray(ndim=1),
+    x0: float,
+    y0: float,
+    dx: float,
+    nx: ti.i32,
+    ny: ti.i32,
+    sigma: float,
+    support: float,
+):
+    """:func:`splat_samples` of segments given by their vertices: segment s of realization r runs from
+    vertex first[r, s] to vertex last[r, s] of (vx, vy)[r] (the coverage's shared track vertices)."""
+    for r in range(cov.shape[0]):
+        for s in range(count[r]):
+            a = first[r, s]
+            b = last[r, s]
+            deposited[r] += splat_segment(cov, r, vx[r, a], vy[r, a], vx[r, b], vy[r, b], w[r, s],
+                                          x0, y0, dx, nx, ny, sigma, support)
+
+
 # ----------------------------------------------------------------------------- mismatch
 
 

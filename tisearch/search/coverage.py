@@ -1,7 +1,8 @@
 """Drifting coverage c_sigma (paper eq. 2-5): a grid and the Lagrangian samples it is rebuilt from.
 
 Every search step lays one segment per active aircraft into the grid (the line integral of the
-RBF footprint, eq. 4) and keeps the segment's two ends as particles. The engine drifts those
+RBF footprint, eq. 4) and keeps the segment's two ends as particles (the tracks' vertices, shared by
+consecutive segments). The engine drifts those
 particles with the currents (the flow map T of eq. 2) and, every ``coverage.remap_s``, the grid
 is rebuilt from them: the footprint moves with the water without the blur a grid remap adds,
 and its total, sum(c) dA = N t (eq. 3 and 5), is kept exactly.
@@ -33,7 +34,7 @@ class Coverage:
     n_realizations : int
         Rows of the batch (each its own grid and samples).
     capacity : int
-        Samples kept per realization: at least aircraft x search steps.
+        Segments kept per realization: at least aircraft x search steps.
     layout : ArrayLayout
         Where the grid lives.
 
@@ -43,8 +44,13 @@ class Coverage:
         c_sigma (exposure, dimensionless).
     deposited : (R,) array
         sum(c) dA per realization (m^2): the coverage spent so far (the first term of eq. 8).
-    particles : tuple of Particles
-        Segment starts and ends: what the engine drifts.
+    vertices : Particles
+        The tracks' vertices, R rows of ``2 capacity``: what the engine drifts. Consecutive segments of
+        an aircraft share the vertex between them (the end of one is the start of the next), so each
+        point of a track drifts once; a segment that does not continue its aircraft's last one (the
+        first of a window, after a pause or a jump) adds its start too.
+    first, last : (R, capacity) int32
+        The vertices of each segment (indices into its realization's row), in the order laid.
     t_s : float
         Time (s since the splash) the samples have drifted to (the engine drifts them and sets it).
     """
@@ -60,18 +66,19 @@ class Coverage:
         self.capacity = cap
         self.cov = layout.grid((nR, grid.ny, grid.nx))
         self.deposited = np.zeros(nR, layout.dtype)
-
-        def buf():
-            return Particles(np.zeros(nR * cap), np.zeros(nR * cap), np.full(nR * cap, OUTSIDE, np.int8))
-
-        self.starts, self.ends = buf(), buf()
+        vcap = 2 * cap  # each segment adds at most two vertices
+        self.vertices = Particles(np.zeros(nR * vcap), np.zeros(nR * vcap), np.full(nR * vcap, OUTSIDE, np.int8))
+        self.n_vertices = np.zeros(nR, np.int32)
+        self.first = np.zeros((nR, cap), np.int32)
+        self.last = np.zeros((nR, cap), np.int32)
         self.weights = np.zeros((nR, cap), layout.dtype)
         self.count = np.zeros(nR, np.int32)
+        self._track = None  # (R, A): each aircraft's last vertex (-1: its track is broken) and where it was laid
         self.t_s = 0.0
 
     @property
-    def particles(self) -> tuple[Particles, Particles]:
-        return (self.starts, self.ends)
+    def particles(self) -> tuple[Particles]:
+        return (self.vertices,)
 
     def host(self) -> np.ndarray:
         """c_sigma as a numpy array (R, ny, nx)."""
@@ -92,34 +99,52 @@ class Coverage:
         self._append(ag, w)
 
     def _append(self, ag, w: np.ndarray) -> None:
-        nR, _ = ag.active.shape
-        cap = self.capacity
-        sx, sy = self.starts.x.reshape(nR, cap), self.starts.y.reshape(nR, cap)
-        bx, by = self.ends.x.reshape(nR, cap), self.ends.y.reshape(nR, cap)
-        ss, sb = self.starts.state.reshape(nR, cap), self.ends.state.reshape(nR, cap)
-        if nR == 1 or (np.all(ag.active == ag.active[:1]) and np.all(self.count == self.count[0])):
-            # the usual case: the same aircraft fly in every realization, so all rows append alike
-            rows, acts = [slice(None)], [np.flatnonzero(ag.active[0] != 0)]
-            n0s = [int(self.count[0])]
+        """Keep the step's segments of the active aircraft: a segment whose start is where its aircraft's
+        last one ended (bit for bit, at the step before) reuses that vertex."""
+        nR, A = ag.active.shape
+        vcap = self.vertices.n // nR
+        vx, vy = self.vertices.x.reshape(nR, vcap), self.vertices.y.reshape(nR, vcap)
+        vs = self.vertices.state.reshape(nR, vcap)
+        if self._track is None or self._track[0].shape[1] != A:
+            self._track = (np.full((nR, A), -1, np.int32), np.zeros((nR, A), vx.dtype), np.zeros((nR, A), vx.dtype))
+        last, lx, ly = self._track
+        act = ag.active != 0
+        cont = act & (last >= 0) & (lx == ag.ax) & (ly == ag.ay)
+        if nR == 1 or (np.all(act == act[:1]) and np.all(cont == cont[:1]) and np.all(self.count == self.count[0])
+                       and np.all(self.n_vertices == self.n_vertices[0])):
+            # the usual case: the same aircraft fly on in every realization, so all rows append alike
+            groups = [(slice(None), act[0], cont[0], int(self.count[0]), int(self.n_vertices[0]))]
         else:
-            rows = list(range(nR))
-            acts = [np.flatnonzero(ag.active[i] != 0) for i in rows]
-            n0s = [int(self.count[i]) for i in rows]
-        for i, act, n0 in zip(rows, acts, n0s, strict=True):
-            sl = slice(n0, n0 + act.size)
-            sx[i, sl], sy[i, sl] = ag.ax[i, act], ag.ay[i, act]
-            bx[i, sl], by[i, sl] = ag.px[i, act], ag.py[i, act]
-            ss[i, sl] = ADRIFT
-            sb[i, sl] = ADRIFT
-            self.weights[i, sl] = w[i, act]
-            self.count[i] = n0 + act.size
+            groups = [(i, act[i], cont[i], int(self.count[i]), int(self.n_vertices[i])) for i in range(nR)]
+        for i, a_act, a_cont, n0, v0 in groups:
+            on = np.flatnonzero(a_act)
+            fresh = on[~a_cont[on]]  # segments that start a track: their start is a new vertex
+            k = fresh.size
+            starts = np.arange(v0, v0 + k, dtype=np.int32)
+            ends = np.arange(v0 + k, v0 + k + on.size, dtype=np.int32)
+            vx[i, v0:v0 + k], vy[i, v0:v0 + k] = ag.ax[i, fresh], ag.ay[i, fresh]
+            vx[i, v0 + k:v0 + k + on.size], vy[i, v0 + k:v0 + k + on.size] = ag.px[i, on], ag.py[i, on]
+            vs[i, v0:v0 + k + on.size] = ADRIFT
+            sl = slice(n0, n0 + on.size)
+            seg0 = np.where(a_cont[on], last[i, on], 0).astype(np.int32)
+            seg0[..., ~a_cont[on]] = starts
+            self.first[i, sl], self.last[i, sl] = seg0, ends
+            self.weights[i, sl] = w[i, on]
+            self.count[i] = n0 + on.size
+            self.n_vertices[i] = v0 + k + on.size
+            last[i] = -1  # an aircraft that did not fly this step breaks its track
+            last[i, on] = ends
+            lx[i, on], ly[i, on] = ag.px[i, on], ag.py[i, on]
 
     def rebuild(self) -> None:
-        """The grid again from the (drifted) samples, in the order they were laid."""
+        """The grid again from the (drifted) samples, in the order they were laid. Tracks break here: the
+        next segments start vertices of their own (a window's first, or after the samples moved)."""
         g = self.grid
+        self._track = None
         nR, cap = self.weights.shape
+        vcap = self.vertices.n // nR
         self.cov.fill(0.0)
         self.deposited[:] = 0.0
-        self._ks.splat_samples(self.cov, self.starts.x.reshape(nR, cap), self.starts.y.reshape(nR, cap),
-                         self.ends.x.reshape(nR, cap), self.ends.y.reshape(nR, cap), self.weights,
-                         self.count, self.deposited, *g.params(), self.sigma_m, RBF_SUPPORT)
+        self._ks.splat_tracks(self.cov, self.vertices.x.reshape(nR, vcap), self.vertices.y.reshape(nR, vcap),
+                              self.first, self.last, self.weights, self.count, self.deposited, *g.params(),
+                              self.sigma_m, RBF_SUPPORT)

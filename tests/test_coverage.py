@@ -1,0 +1,105 @@
+"""Drifting coverage kept as track vertices (search.coverage): shared vertices, rebuilt grids."""
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from tisearch import backend
+
+
+@pytest.fixture(autouse=True)
+def f32():
+    backend.init("cpu", "f32")
+
+
+def _fly(cov, steps, nR, A, rng, pause=None, spawn_again=None, jump=None):
+    """Lay ``steps`` steps of A aircraft in nR realizations (aircraft 0 jumps 5 km before step ``jump``);
+    returns the explicit segments laid (ax, ay, bx, by, w) per realization and the number of track starts."""
+    px = rng.uniform(40e3, 160e3, (nR, A)).astype(np.float32)
+    py = rng.uniform(40e3, 60e3, (nR, A)).astype(np.float32)
+    hx = rng.uniform(-1, 1, (nR, A)).astype(np.float32)
+    laid = [[] for _ in range(nR)]
+    starts = np.zeros(nR, int)
+    flying = np.zeros((nR, A), bool)
+    for k in range(steps):
+        active = np.ones((nR, A), np.int32)
+        if pause is not None:
+            active = pause(k, active)
+        if spawn_again is not None and k == spawn_again:
+            px = rng.uniform(40e3, 160e3, (nR, A)).astype(np.float32)
+            cov.rebuild()  # as at a window's opening
+            flying[:] = False
+        jumped = np.zeros((nR, A), bool)
+        if k == jump:
+            px[:, 0] += np.float32(5000.0)
+            jumped[:, 0] = True
+        ax, ay = px.copy(), py.copy()
+        px = (px + 1000.0 * hx).astype(np.float32)
+        py = (py + 300.0).astype(np.float32)
+        ag = SimpleNamespace(ax=ax, ay=ay, px=px, py=py, speed=np.full((nR, A), 100.0, np.float32), active=active)
+        cov.deposit(ag, 10.0)
+        w = np.float32(cov.rate / cov.nominal_speed_ms * 100.0 * 10.0)
+        on = active != 0
+        starts += (on & (~flying | jumped)).sum(axis=1)
+        flying = on
+        for r in range(nR):
+            for a in np.flatnonzero(on[r]):
+                laid[r].append((ax[r, a], ay[r, a], px[r, a], py[r, a], w))
+    return laid, starts
+
+
+@pytest.mark.parametrize("alike", [True, False])
+def test_rebuild_from_shared_vertices_is_the_rebuild_from_every_segments_own_ends(alike):
+    """Consecutive segments share a vertex; a pause, a jump or a new window starts a track. After a drift the
+    grid rebuilt from the vertices is, bit for bit, the one splatted from each segment's own two ends
+    drifted alike, and each track point is kept once (vertices = segments + track starts)."""
+    from tisearch.kernels import search as ks
+    from tisearch.ocean.flow import FlowField
+    from tisearch.ocean.plane import Grid
+    from tisearch.search.arrays import ArrayLayout
+    from tisearch.search.coverage import Coverage
+    from tisearch.search.drift import Drifter, Particles
+    from tisearch.search.sensor import RBF_SUPPORT
+
+    g = Grid(0.0, 0.0, 1000.0, 200, 100)
+    fg = Grid(-1e5, -1e5, 5000.0, 100, 80)
+    flow = FlowField.from_function(fg, [0.0], lambda x, y, t: (0.2 + 1e-6 * y, 0.1 - 2e-6 * x), dtype=np.float32)
+    nR, A, steps = 3, 4, 30
+
+    def pause(k, active):
+        active[:, 1] = 0 if 10 <= k < 14 else 1  # aircraft 1 lands for four steps
+        if not alike:
+            active[2, 3] = k % 3 != 0  # realization 2 differs: rows append one at a time
+        return active
+
+    cov = Coverage(g, rate_m2s=5e5, nominal_speed_ms=100.0, sigma_m=3000.0, n_realizations=nR,
+                   capacity=A * steps + 1, layout=ArrayLayout(device=False, dtype=np.float32))
+    laid, starts = _fly(cov, steps, nR, A, np.random.default_rng(4), pause=pause, spawn_again=20, jump=5)
+    n_seg = np.array([len(s) for s in laid])
+    assert np.array_equal(cov.count, n_seg)
+    assert np.array_equal(cov.n_vertices, n_seg + starts)
+    assert np.all(cov.n_vertices < 1.2 * n_seg)  # the point: about one vertex per segment, not two
+
+    dr = Drifter(flow, "rk4", 3600.0)
+    for p in cov.particles:
+        dr.advance(p, 0.0, 7200.0)
+    cov.rebuild()
+    got = cov.host().copy()
+
+    cap = max(n_seg)
+    seg = np.zeros((4, nR, cap), np.float32)
+    for r in range(nR):
+        seg[:, r, : n_seg[r]] = np.array(laid[r])[:, :4].T
+    a = Particles(seg[0].ravel(), seg[1].ravel())
+    b = Particles(seg[2].ravel(), seg[3].ravel())
+    dr.advance(a, 0.0, 7200.0)
+    dr.advance(b, 0.0, 7200.0)
+    want = np.zeros_like(got)
+    w = np.zeros((nR, cap), np.float32)
+    for r in range(nR):
+        w[r, : n_seg[r]] = [s[4] for s in laid[r]]
+    ks.splat_samples(want, a.x.reshape(nR, cap), a.y.reshape(nR, cap), b.x.reshape(nR, cap), b.y.reshape(nR, cap),
+                     w, n_seg.astype(np.int32), np.zeros(nR, np.float32), *g.params(), 3000.0, RBF_SUPPORT)
+    assert got.max() > 0
+    assert np.array_equal(got, want)
