@@ -38,7 +38,7 @@ def _fly(cov, steps, nR, A, rng, pause=None, spawn_again=None, jump=None):
         px = (px + 1000.0 * hx).astype(np.float32)
         py = (py + 300.0).astype(np.float32)
         ag = SimpleNamespace(ax=ax, ay=ay, px=px, py=py, speed=np.full((nR, A), 100.0, np.float32), active=active)
-        cov.deposit(ag, 10.0)
+        cov.deposit(ag, 10.0 * k, 10.0)
         w = np.float32(cov.rate / cov.nominal_speed_ms * 100.0 * 10.0)
         on = active != 0
         starts += (on & (~flying | jumped)).sum(axis=1)
@@ -103,3 +103,40 @@ def test_rebuild_from_shared_vertices_is_the_rebuild_from_every_segments_own_end
                      w, n_seg.astype(np.int32), np.zeros(nR, np.float32), *g.params(), 3000.0, RBF_SUPPORT)
     assert got.max() > 0
     assert np.array_equal(got, want)
+
+
+def test_samples_laid_between_drifts_drift_from_when_they_were_laid():
+    """In a steady uniform current U every vertex laid at t_lay inside a drift's interval [t0, t1] ends at
+    x_lay + U (t1 - t_lay); the next interval carries them all by U (t2 - t1)."""
+    from tisearch.ocean.flow import FlowField
+    from tisearch.ocean.plane import Grid
+    from tisearch.search.arrays import ArrayLayout
+    from tisearch.search.coverage import Coverage
+    from tisearch.search.drift import Drifter
+
+    g = Grid(0.0, 0.0, 1000.0, 200, 100)
+    fg = Grid(-1e5, -1e5, 5000.0, 100, 80)
+    U, V = 0.3, -0.1
+    flow = FlowField.from_function(fg, [0.0], lambda x, y, t: (0 * x + U, 0 * y + V), dtype=np.float32)
+    cov = Coverage(g, rate_m2s=5e5, nominal_speed_ms=100.0, sigma_m=3000.0, n_realizations=2, capacity=80,
+                   layout=ArrayLayout(device=False, dtype=np.float32))
+    x, y = np.full((2, 1), 50e3, np.float32), np.full((2, 1), 40e3, np.float32)
+    for k in range(60):  # one aircraft on one track through the hour: a 600-m segment every minute
+        ag = SimpleNamespace(ax=x, ay=y, px=x + np.float32(600.0), py=y, speed=np.full((2, 1), 10.0, np.float32),
+                             active=np.ones((2, 1), np.int32))
+        cov.deposit(ag, 60.0 * k, 60.0)
+        x = ag.px
+    n = int(cov.n_vertices[0])
+    assert n == 61  # one track: each segment's start is the last one's end
+    t_lay = cov.laid_s[:, :n]
+    assert np.array_equal(t_lay[0], 60.0 * np.arange(61))
+    want_x = 50e3 + 600.0 * np.arange(61)
+    dr = Drifter(flow, "rk4", 3600.0)
+    cov.advance(dr, 3600.0)
+    vx, vy = cov.vertices.x.reshape(2, -1)[:, :n], cov.vertices.y.reshape(2, -1)[:, :n]
+    assert np.max(np.abs(vx - (want_x + U * (3600.0 - t_lay)))) < 0.02
+    assert np.max(np.abs(vy - (40e3 + V * (3600.0 - t_lay)))) < 0.02
+    assert cov.t_s == 3600.0
+    cov.advance(dr, 7200.0)  # all of them laid before this interval: carried the whole of it
+    vx = cov.vertices.x.reshape(2, -1)[:, :n]
+    assert np.max(np.abs(vx - (want_x + U * (7200.0 - t_lay)))) < 0.03

@@ -78,7 +78,7 @@ def test_coverage_drifts_without_blur_and_conserves_total():
     f32 = lambda *v: np.array([v], np.float32)  # noqa: E731
     # two aircraft, one 1-km segment each in a 1-s step at the nominal speed: 5e5 m^2 each
     cov.deposit(SimpleNamespace(ax=f32(30e3, 31e3), ay=f32(50e3, 50e3), px=f32(31e3, 32e3), py=f32(50e3, 50e3),
-                                speed=f32(100.0, 100.0), active=np.ones((1, 2), np.int32)), 1.0)
+                                speed=f32(100.0, 100.0), active=np.ones((1, 2), np.int32)), 0.0, 1.0)
     fresh = cov.host()[0].astype(np.float64)
     cov.rebuild()
     c0 = cov.host()[0].astype(np.float64)

@@ -51,8 +51,10 @@ class Coverage:
         first of a window, after a pause or a jump) adds its start too.
     first, last : (R, capacity) int32
         The vertices of each segment (indices into its realization's row), in the order laid.
+    laid_s : (R, 2 capacity) float64
+        When each vertex was laid (s since the splash).
     t_s : float
-        Time (s since the splash) the samples have drifted to (the engine drifts them and sets it).
+        Time (s since the splash) the samples have drifted to (:meth:`advance`).
     """
 
     def __init__(self, grid, rate_m2s: float, nominal_speed_ms: float, sigma_m: float, n_realizations: int,
@@ -69,6 +71,8 @@ class Coverage:
         vcap = 2 * cap  # each segment adds at most two vertices
         self.vertices = Particles(np.zeros(nR * vcap), np.zeros(nR * vcap), np.full(nR * vcap, OUTSIDE, np.int8))
         self.n_vertices = np.zeros(nR, np.int32)
+        self.n_drifted = np.zeros(nR, np.int32)  # vertices [0, n_drifted) were laid at or before t_s
+        self.laid_s = np.zeros((nR, vcap))
         self.first = np.zeros((nR, cap), np.int32)
         self.last = np.zeros((nR, cap), np.int32)
         self.weights = np.zeros((nR, cap), layout.dtype)
@@ -84,8 +88,36 @@ class Coverage:
         """c_sigma as a numpy array (R, ny, nx)."""
         return self.layout.host(self.cov)
 
-    def deposit(self, agents, dt_s: float) -> None:
-        """Lay the step's segments (agents' a -> p over ``dt_s`` seconds) and keep them as samples.
+    def advance(self, drifter, t_s: float) -> None:
+        """Drift the samples from ``self.t_s`` to ``t_s`` (s since the splash) with ``drifter``.
+
+        A vertex laid at t_lay after ``self.t_s`` drifts for t_s - t_lay only: it is carried the whole
+        interval from where it was laid and then put back along its displacement D by the fraction
+        of the interval it was not yet laid, x_lay + D (t_s - t_lay) / (t_s - t0). That is exact in
+        a steady uniform current and second order in the interval (an hour in a window) elsewhere; without
+        it every segment of the last hour drifted a whole hour, up to a kilometre at 0.3 m/s.
+        """
+        t0 = self.t_s
+        if t_s <= t0:
+            return
+        V = self.vertices
+        nR = self.n_vertices.size
+        vx, vy = V.x.reshape(nR, -1), V.y.reshape(nR, -1)
+        if np.all(self.n_vertices == self.n_vertices[0]) and np.all(self.n_drifted == self.n_drifted[0]):
+            rows = [(slice(None), slice(int(self.n_drifted[0]), int(self.n_vertices[0])))]
+        else:
+            rows = [(r, slice(int(self.n_drifted[r]), int(self.n_vertices[r]))) for r in range(nR)]
+        laid = [(r, c, vx[r, c].copy(), vy[r, c].copy()) for r, c in rows]
+        drifter.advance(V, t0, t_s)
+        for r, c, x_lay, y_lay in laid:
+            f = np.clip((t_s - self.laid_s[r, c]) / (t_s - t0), 0.0, 1.0).astype(vx.dtype)
+            vx[r, c] = x_lay + f * (vx[r, c] - x_lay)
+            vy[r, c] = y_lay + f * (vy[r, c] - y_lay)
+        self.n_drifted[:] = self.n_vertices
+        self.t_s = t_s
+
+    def deposit(self, agents, t_s: float, dt_s: float) -> None:
+        """Lay the step's segments (agents' a -> p from ``t_s`` over ``dt_s`` seconds) and keep them as samples.
 
         ``agents``: arrays (R, A) ``ax, ay`` (step start), ``px, py`` (step end), ``speed`` (m/s),
         ``active``.
@@ -96,9 +128,9 @@ class Coverage:
         count = np.full(ag.active.shape[0], ag.active.shape[1], np.int32)
         self._ks.splat_samples(self.cov, ag.ax, ag.ay, ag.px, ag.py, w, count, self.deposited, *g.params(),
                          self.sigma_m, RBF_SUPPORT)
-        self._append(ag, w)
+        self._append(ag, w, t_s, dt_s)
 
-    def _append(self, ag, w: np.ndarray) -> None:
+    def _append(self, ag, w: np.ndarray, t_s: float, dt_s: float) -> None:
         """Keep the step's segments of the active aircraft: a segment whose start is where its aircraft's
         last one ended (bit for bit, at the step before) reuses that vertex."""
         nR, A = ag.active.shape
@@ -125,6 +157,8 @@ class Coverage:
             vx[i, v0:v0 + k], vy[i, v0:v0 + k] = ag.ax[i, fresh], ag.ay[i, fresh]
             vx[i, v0 + k:v0 + k + on.size], vy[i, v0 + k:v0 + k + on.size] = ag.px[i, on], ag.py[i, on]
             vs[i, v0:v0 + k + on.size] = ADRIFT
+            self.laid_s[i, v0:v0 + k] = t_s
+            self.laid_s[i, v0 + k:v0 + k + on.size] = t_s + dt_s
             sl = slice(n0, n0 + on.size)
             seg0 = np.where(a_cont[on], last[i, on], 0).astype(np.int32)
             seg0[..., ~a_cont[on]] = starts

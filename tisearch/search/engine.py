@@ -52,6 +52,12 @@ class _Clocked:
     particles: tuple[Particles, ...]
     t_s: float = 0.0
 
+    def advance(self, drifter: Drifter, t_s: float) -> None:
+        """Drift every particle from ``self.t_s`` to ``t_s``."""
+        for p in self.particles:
+            drifter.advance(p, self.t_s, t_s)
+        self.t_s = t_s
+
 
 @dataclass
 class _Detections:
@@ -170,13 +176,12 @@ class Simulation:
     def _drift(self, drifter: Drifter, t_s: float, *groups) -> None:
         """The one place particles drift: every group from the time it reached to ``t_s``.
 
-        A group has ``particles`` (a tuple of Particles) and ``t_s``, the time it has reached:
-        the tracers, the targets (:class:`_Clocked`) and each :class:`Coverage`.
+        A group keeps ``t_s``, the time it has reached, and drifts itself with ``advance(drifter, t_s)``:
+        the tracers, the targets (:class:`_Clocked`) and each :class:`Coverage` (whose samples laid
+        since its last drift drift from the time they were laid).
         """
         for g in groups:
-            for p in g.particles:
-                drifter.advance(p, g.t_s, t_s)
-            g.t_s = t_s
+            g.advance(drifter, t_s)
 
     def night(self, b: _Batch, w: Window) -> None:
         """Between windows: everything drifts to the window's start in FRAME_OUTSIDE_S chunks, with frames."""

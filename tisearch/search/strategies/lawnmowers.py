@@ -131,4 +131,4 @@ class Matched(Planned):
 
     def after_step(self, now: Step) -> None:
         if self.coverage is not None:
-            self.coverage.deposit(self.agents.first(), now.dt_s)
+            self.coverage.deposit(self.agents.first(), now.t_s, now.dt_s)

@@ -69,4 +69,4 @@ class Planner(Planned):
         return [a.xy for a in plan.aircraft], {}
 
     def after_step(self, now: Step) -> None:
-        self.coverage.deposit(self.agents.first(), now.dt_s)
+        self.coverage.deposit(self.agents.first(), now.t_s, now.dt_s)

@@ -111,7 +111,7 @@ class Steered(Strategy):
                 self._ks.steer_agents(self.u_grid, self.ctx.land, ag.px, ag.py, ag.hx, ag.hy, ag.speed, ag.active,
                                       ag.ax, ag.ay, now.dt_s, *g.params(), self.coarsen)
         with timer("splat"):
-            self.coverage.deposit(ag, now.dt_s)
+            self.coverage.deposit(ag, now.t_s, now.dt_s)
 
     fuses_coarsening = False  # True: potential_source (and host_mismatch) write s_coarse without the fine s_grid
     fuses_transform = False  # True: host_mismatch fills one realization's grid (host_coefficients)
