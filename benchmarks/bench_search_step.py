@@ -42,7 +42,7 @@ def bench_grid(n, args, R, A, M, rng):
     from tisearch.ocean.plane import Grid
     from tisearch.search.koopman import KoopmanBalance
     from tisearch.search.potential import PotentialPatches, SobolevPotential, sobolev_weights
-    from tisearch.search.sensor import RBF_SUPPORT
+    from tisearch.search.sensor import RBF_SUPPORT, DetectionBins
     from tisearch.search.strategies.steered import dsmc_mismatch_one, mdsmc_mismatch_host, mdsmc_mismatch_one
 
     f = np.float32
@@ -70,6 +70,7 @@ def bench_grid(n, args, R, A, M, rng):
     expo = np.zeros((R, M), f)
     thr = rng.exponential(1.0, (R, M)).astype(f)
     det = np.full((R, M), -1.0, f)
+    bins = DetectionBins(g, R, A)
     pot = SobolevPotential(sobolev_weights(n, n, g.width, g.height, -0.5, 2000.0, dtype=f))
     t_sort = timeit(lambda: KoopmanBalance(lnp[mask == 1], g.cell_area), 2)
     kb = KoopmanBalance(lnp[mask == 1], g.cell_area)
@@ -89,7 +90,10 @@ def bench_grid(n, args, R, A, M, rng):
         "agents": timeit(lambda: ks.steer_agents(u, land, px, py, hx, hy, speed, active, ax, ay, 10.0,
                                                  *g.params(), 1), args.repeats),
         "detect": timeit(lambda: ks.detect(tx, ty, tx, ty, ax, ay, px, py, active, expo, thr, det, 0.0, 10.0,
-                                           1500.0, 2.0), args.repeats),
+                                           1500.0, 2.0, *bins.args), args.repeats),
+        # the same without the bins: every target visits every aircraft
+        "detect (no bins)": timeit(lambda: ks.detect(tx, ty, tx, ty, ax, ay, px, py, active, expo, thr, det, 0.0,
+                                                     10.0, 1500.0, 2.0, *DetectionBins.off()), args.repeats),
     }
     bare = timeit(lambda: scipy.fft.idctn(scipy.fft.dctn(s, type=2, norm="ortho", axes=(1, 2), workers=2),
                                           type=2, norm="ortho", axes=(1, 2), workers=2), args.repeats)
@@ -135,6 +139,7 @@ def bench_grid(n, args, R, A, M, rng):
 
     dsmc_kernel = timeit(dsmc_kernel_route, args.repeats)
     dsmc_host = timeit(dsmc_host_route, args.repeats)
+    no_bins = res.pop("detect (no bins)")
     total = sum(res.values())
     print(f"{n:4d}x{n:<4d} {res['splat']:7.1f} {res['alpha']:7.2f} {t_sort:7.1f} {res['mismatch']:8.1f} "
           f"{res['dct']:8.1f} {res['agents']:7.2f} {res['detect']:7.1f} {total:7.1f} | {bare:10.1f} "
@@ -145,6 +150,8 @@ def bench_grid(n, args, R, A, M, rng):
           flush=True)
     print(f"{'':9s} DSMC, potential on a {pg.ny} x {pg.nx} grid: host route {dsmc_host:.1f} against the fused kernel, "
           f"batch DCT and fit {dsmc_kernel:.1f}", flush=True)
+    print(f"{'':9s} detection with the aircraft's bins {res['detect']:.2f} against every target visiting every "
+          f"aircraft {no_bins:.2f} ({no_bins / res['detect']:.2f}x)", flush=True)
 
 
 

@@ -464,13 +464,36 @@ def detect(
     dt: float,
     radius: float,
     t_detect: float,
+    bins: ti.types.ndarray(dtype=ti.u32, ndim=3),
+    bin_x0: float,
+    bin_y0: float,
+    bin_size: float,
+    margin: float,
+    use_bins: ti.i32,
 ):
     """Accumulate each undetected target's exposure t_in / T over this step's agent segments.
 
     A target is detected when its exposure reaches its Exp(1) threshold, which gives exactly
     P = 1 - exp(-t_in / T) for the total time t_in spent within ``radius`` of any agent.
     The detection time is where, inside the segment, the threshold was crossed (s).
+
+    With ``use_bins`` (at most 32 agents) each agent first marks, in its realization's coarse ``bins``
+    (bit a of a cell; cells of ``bin_size`` m from (bin_x0, bin_y0), all zero between launches), the
+    cells its cheap-reject box reaches for targets that move at most ``margin`` m in the step; a target
+    then visits only the agents marked in its cell, in index order, and the marks are cleared. Any
+    agent the box test would pass is marked, so the exposures are those of visiting every agent bit for
+    bit; a target that moved farther visits them all.
     """
+    nby = bins.shape[1]
+    nbx = bins.shape[2]
+    if use_bins != 0:
+        for r, a in ti.ndrange(ax.shape[0], ax.shape[1]):
+            if active[r, a] != 0:
+                lim = radius + margin + ti.abs(bx[r, a] - ax[r, a]) + ti.abs(by[r, a] - ay[r, a])
+                i0, i1, j0, j1 = _bin_box(ax[r, a], ay[r, a], lim, bin_x0, bin_y0, bin_size, nbx, nby)
+                for j in range(j0, j1 + 1):
+                    for i in range(i0, i1 + 1):
+                        ti.atomic_or(bins[r, j, i], ti.cast(1, ti.u32) << ti.cast(a, ti.u32))
     for r, m in ti.ndrange(tx0.shape[0], tx0.shape[1]):
         if det_time[r, m] < 0.0:
             # the target's values held in registers over the agents: read once, written once (the
@@ -482,21 +505,49 @@ def detect(
             thr = threshold[r, m]
             e = exposure[r, m]
             det = -1.0
-            reach = radius + ti.abs(x1 - x0) + ti.abs(y1 - y0)  # radius plus the target's own move
-            for a in range(ax.shape[1]):
-                if active[r, a] != 0 and det < 0.0:
-                    # cheap reject: a target farther from both segment ends than radius plus the segment's
-                    # length (plus its own move) cannot come within radius during the step
-                    sx = bx[r, a] - ax[r, a]
-                    sy = by[r, a] - ay[r, a]
-                    lim = reach + ti.abs(sx) + ti.abs(sy)
-                    if ti.abs(x0 - ax[r, a]) <= lim and ti.abs(y0 - ay[r, a]) <= lim:
-                        f_in, f_out = time_inside(x0 - ax[r, a], y0 - ay[r, a], x1 - bx[r, a], y1 - by[r, a], radius)
-                        if f_out > f_in:
-                            gain = (f_out - f_in) * dt / t_detect
-                            if e + gain >= thr:
-                                det = t0 + f_in * dt + (thr - e) * t_detect
-                            e += gain
+            moved = ti.abs(x1 - x0) + ti.abs(y1 - y0)
+            reach = radius + moved  # radius plus the target's own move
+            mask = ti.u32(0xFFFFFFFF)
+            if use_bins != 0 and moved <= margin:
+                i = ti.min(ti.max(ti.cast(ti.floor((x0 - bin_x0) / bin_size), ti.i32), 0), nbx - 1)
+                j = ti.min(ti.max(ti.cast(ti.floor((y0 - bin_y0) / bin_size), ti.i32), 0), nby - 1)
+                mask = bins[r, j, i]
+            if mask != 0:
+                for a in range(ax.shape[1]):
+                    marked = a >= 32 or (mask >> ti.cast(a, ti.u32)) & 1 != 0
+                    if marked and active[r, a] != 0 and det < 0.0:
+                        # cheap reject: a target farther from both segment ends than radius plus the segment's
+                        # length (plus its own move) cannot come within radius during the step
+                        sx = bx[r, a] - ax[r, a]
+                        sy = by[r, a] - ay[r, a]
+                        lim = reach + ti.abs(sx) + ti.abs(sy)
+                        if ti.abs(x0 - ax[r, a]) <= lim and ti.abs(y0 - ay[r, a]) <= lim:
+                            f_in, f_out = time_inside(x0 - ax[r, a], y0 - ay[r, a], x1 - bx[r, a], y1 - by[r, a],
+                                                      radius)
+                            if f_out > f_in:
+                                gain = (f_out - f_in) * dt / t_detect
+                                if e + gain >= thr:
+                                    det = t0 + f_in * dt + (thr - e) * t_detect
+                                e += gain
             exposure[r, m] = e
             if det >= 0.0:
                 det_time[r, m] = det
+    if use_bins != 0:
+        for r, a in ti.ndrange(ax.shape[0], ax.shape[1]):
+            if active[r, a] != 0:
+                lim = radius + margin + ti.abs(bx[r, a] - ax[r, a]) + ti.abs(by[r, a] - ay[r, a])
+                i0, i1, j0, j1 = _bin_box(ax[r, a], ay[r, a], lim, bin_x0, bin_y0, bin_size, nbx, nby)
+                for j in range(j0, j1 + 1):
+                    for i in range(i0, i1 + 1):
+                        bins[r, j, i] = ti.cast(0, ti.u32)
+
+
+@ti.func
+def _bin_box(x, y, lim, bin_x0, bin_y0, bin_size, nbx, nby):
+    """The cells (i0, i1, j0, j1) of the coarse bins that the square of half side ``lim`` around (x, y)
+    touches, clamped to the bins (targets beyond them count in the border cells)."""
+    i0 = ti.min(ti.max(ti.cast(ti.floor((x - lim - bin_x0) / bin_size), ti.i32), 0), nbx - 1)
+    i1 = ti.min(ti.max(ti.cast(ti.floor((x + lim - bin_x0) / bin_size), ti.i32), 0), nbx - 1)
+    j0 = ti.min(ti.max(ti.cast(ti.floor((y - lim - bin_y0) / bin_size), ti.i32), 0), nby - 1)
+    j1 = ti.min(ti.max(ti.cast(ti.floor((y + lim - bin_y0) / bin_size), ti.i32), 0), nby - 1)
+    return i0, i1, j0, j1

@@ -185,6 +185,7 @@ def test_grid_sweep_width_equals_detection_model():
 
 def _detect(targets_xy, seg_a, seg_b, dt, radius=R, T=T, thresholds=None, t_targets_end=None):
     from tisearch.kernels import search as ks
+    from tisearch.search.sensor import DetectionBins
 
     t = np.asarray(targets_xy, float)
     M = t.shape[0]
@@ -196,8 +197,48 @@ def _detect(targets_xy, seg_a, seg_b, dt, radius=R, T=T, thresholds=None, t_targ
     det = np.full((1, M), -1.0)
     ks.detect(t[None, :, 0].copy(), t[None, :, 1].copy(), t1[None, :, 0].copy(), t1[None, :, 1].copy(),
               a[None, :, 0].copy(), a[None, :, 1].copy(), b[None, :, 0].copy(), b[None, :, 1].copy(),
-              np.ones((1, A), np.int32), exposure, thr, det, 0.0, dt, radius, T)
+              np.ones((1, A), np.int32), exposure, thr, det, 0.0, dt, radius, T, *DetectionBins.off())
     return exposure[0], det[0]
+
+
+def test_detection_bins_give_every_aircraft_visits_bit_for_bit():
+    """The aircraft's bins only skip aircraft a target cannot reach: exposures and detection times equal those of
+    visiting every aircraft, bit for bit, for targets near and far, on bin edges, beyond the grid, and moving
+    farther than the bins' margin; with 33 aircraft (no bins) the kernel visits them all."""
+    from tisearch.kernels import search as ks
+    from tisearch.ocean.plane import Grid
+    from tisearch.search.sensor import DetectionBins
+
+    backend.init("cpu", "f32")
+    g = Grid(-100e3, -80e3, 1000.0, 200, 160)
+    rng = np.random.default_rng(11)
+    f = np.float32
+    for A in (10, 33):
+        R, M = 3, 20000
+        ax = rng.uniform(-100e3, 100e3, (R, A)).astype(f)
+        ay = rng.uniform(-80e3, 80e3, (R, A)).astype(f)
+        ax[0, 0] = -100e3 + 8000.0 * 5  # on a bin edge
+        hd = rng.uniform(0, 2 * np.pi, (R, A))
+        bx, by = (ax + 1050.0 * np.cos(hd)).astype(f), (ay + 1050.0 * np.sin(hd)).astype(f)
+        # targets: many within a few km of an aircraft, some anywhere, some beyond the grid
+        near = rng.integers(0, A, (R, M))
+        tx = (np.take_along_axis(ax, near, 1) + rng.normal(0, 2500.0, (R, M))).astype(f)
+        ty = (np.take_along_axis(ay, near, 1) + rng.normal(0, 2500.0, (R, M))).astype(f)
+        tx[:, :2000] = rng.uniform(-130e3, 130e3, (R, 2000))
+        tx1, ty1 = tx + f(5.0), ty - f(3.0)
+        tx1[:, 2000:2100] += f(400.0)  # farther than the margin: they visit every aircraft
+        active = (rng.random((R, A)) > 0.2).astype(np.int32)
+        thr = rng.exponential(0.3, (R, M)).astype(f)
+        out = []
+        for bins in (DetectionBins(g, R, A), None):
+            expo, det = np.zeros((R, M), f), np.full((R, M), -1.0, f)
+            ks.detect(tx, ty, tx1, ty1, ax, ay, bx, by, active, expo, thr, det, 0.0, 10.0, 1500.0, 2.0,
+                      *(bins.args if bins is not None else DetectionBins.off()))
+            if bins is not None:
+                assert bins.on == (A <= 32) and not bins.bins.any()  # the marks are cleared
+            out.append((expo, det))
+        assert (out[1][0] > 0).sum() > 1000 and (out[1][1] >= 0).sum() > 100  # the test means something
+        assert np.array_equal(out[0][0], out[1][0]) and np.array_equal(out[0][1], out[1][1])
 
 
 def test_straight_pass_exposure_closed_form():

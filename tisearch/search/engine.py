@@ -32,7 +32,7 @@ from tisearch.search.drift import OUTSIDE, Drifter, Particles, density, leeway_s
 from tisearch.search.koopman import KoopmanBalance
 from tisearch.search.recorder import DENSITY_SMOOTH_CELLS, FRAME_OUTSIDE_S, Recorder
 from tisearch.search.seeding import halton_in_polygon, realization_rng, uniform_in_polygon
-from tisearch.search.sensor import sweep_width_detection
+from tisearch.search.sensor import DetectionBins, sweep_width_detection
 from tisearch.search.setup import SimulationSetup, SteeringSettings, Window
 from tisearch.search.strategies import registry
 from tisearch.search.strategies.base import Context, Density, Step, StepView, Strategy, WindowView
@@ -83,6 +83,7 @@ class _Batch:
         self.strategies: dict[str, Strategy] = {name: registry.info(name).load()(name, ctx) for name in s.strategies}
         # every strategy's drifting coverage (a Coverage keeps its own clock, t_s)
         self.coverage = [c for st in self.strategies.values() for c in st.coverages]
+        self.bins = DetectionBins(s.grid, nR, s.max_aircraft)  # shared: the strategies detect in turn
         self.detections = {name: _Detections(exposure=lay.zeros((nR, M)), det_rel=np.full((nR, M), -1.0, lay.dtype),
                                              det_abs=np.full((nR, M), np.nan)) for name in s.strategies}
         self.rec = Recorder(s.windows, s.strategies, nR, M, s.max_aircraft, tracked=min(tracked, nR),
@@ -251,7 +252,7 @@ class Simulation:
             tx0, ty0, tx1, ty1 = move
             self.ks.detect(tx0.reshape(nR, M), ty0.reshape(nR, M), tx1.reshape(nR, M), ty1.reshape(nR, M),
                            ag.ax, ag.ay, ag.px, ag.py, ag.active, d.exposure, b.thresholds, d.det_rel, now.t_rel_s,
-                           now.dt_s, s.radius_m, s.t_detect_s)
+                           now.dt_s, s.radius_m, s.t_detect_s, *b.bins.args)
 
     def hold_off_station(self, agents, now: Step) -> list:
         """Per-aircraft times on station (``setup.aircraft_on_station_s``): an aircraft past its end lands;

@@ -100,3 +100,30 @@ def coverage_rate(units: str, radius_m: float, speed_ms: float, t_detect_s: floa
     if units == "calibrated":
         return calibrated_rate(radius_m, speed_ms, t_detect_s, sigma_m)
     raise ValueError(f"coverage units: expected 'calibrated' or 'literal', got {units!r}")
+
+
+class DetectionBins:
+    """Coarse cells over the search grid in which each step's aircraft mark where they can detect
+    (the ``bins`` arguments of the kernel ``detect``): a target then tests only the aircraft marked in
+    its cell, instead of every aircraft of its realization, with the same exposures bit for bit.
+
+    ``grid``: the search grid (plane metres); ``n_realizations``; ``n_agents``: aircraft per
+    realization (bins need at most 32, one bit each; more visit every aircraft). ``size_m``: the cells'
+    side (m), a few sensor radii; ``margin_m``: the largest move (m) of a target in a step that the
+    marks allow for (a target that moved farther visits every aircraft).
+    """
+
+    SIZE_M = 8000.0
+    MARGIN_M = 200.0
+
+    def __init__(self, grid, n_realizations: int, n_agents: int, size_m: float = SIZE_M, margin_m: float = MARGIN_M):
+        self.on = 0 < n_agents <= 32
+        nbx = max(1, int(np.ceil(grid.width / size_m))) if self.on else 1
+        nby = max(1, int(np.ceil(grid.height / size_m))) if self.on else 1
+        self.bins = np.zeros((n_realizations if self.on else 1, nby, nbx), np.uint32)  # all zero between steps
+        self.args = (self.bins, float(grid.x0), float(grid.y0), float(size_m), float(margin_m), int(self.on))
+
+    @staticmethod
+    def off() -> tuple:
+        """The kernel's trailing arguments for a detection without bins (every aircraft visited)."""
+        return (np.zeros((1, 1, 1), np.uint32), 0.0, 0.0, 1.0, 0.0, 0)
