@@ -129,43 +129,6 @@ def test_per_realization_coefficients_are_the_batch_transform_bit_for_bit():
     assert np.count_nonzero(s) > 0 and np.count_nonzero(s == 0) > 0
 
 
-def test_coefficients_of_the_mismatchs_columns_only_are_the_whole_grids_transform():
-    """mDSMC's mismatch is zero outside the columns where ln p exceeds alpha: transformed along y on those columns
-    only (and not at all where there are none) its coefficients are the whole grid's DCT to float rounding."""
-    from tisearch.ocean.plane import Grid
-    from tisearch.search.potential import SobolevPotential, sobolev_weights
-    from tisearch.search.strategies.steered import mdsmc_columns, mdsmc_mismatch_host, mdsmc_mismatch_one
-
-    rng = np.random.default_rng(5)
-    g = Grid(0.0, 0.0, 1000.0, 96, 40)
-    R = 6
-    xx = np.arange(g.nx)[None, :]
-    lnp = (-20.0 - ((xx - 40.0) / 12.0) ** 2 + rng.normal(0.0, 0.3, (g.ny, g.nx))).astype(np.float32)
-    lnp[rng.random((g.ny, g.nx)) < 0.1] = -np.inf  # land
-    alpha = np.array([-21.0, -23.0, -30.0, -100.0, -5.0, -20.5], np.float32)  # narrow, wide, full, none
-    cov = rng.exponential(0.5, (R, g.ny, g.nx)).astype(np.float32)
-    pot = SobolevPotential(sobolev_weights(g.ny, g.nx, g.width, g.height, -0.5, dtype=np.float32), workers=2)
-    s = np.empty_like(cov)
-    mdsmc_mismatch_host(lnp, alpha, cov, s)
-    batch = pot.coefficients(s)
-    col_max = lnp.max(axis=0)
-    widths = []
-
-    def columns(r):
-        c = mdsmc_columns(col_max, alpha[r])
-        widths.append(c.stop - c.start)
-        assert not s[r][:, : c.start].any() and not s[r][:, c.stop:].any()
-        return c
-
-    def fill(r, grid, cols=slice(None)):
-        mdsmc_mismatch_one(lnp[:, cols], alpha[r], cov[r][:, cols], grid)
-
-    pruned = pot.coefficients_of(fill, R, columns=columns)
-    np.testing.assert_allclose(pruned, batch, rtol=0, atol=2e-7 * np.abs(batch).max())
-    assert not pruned[4].any()  # alpha above ln p everywhere: no mismatch, no coefficients
-    assert min(widths) == 0 and max(widths) == g.nx and any(0 < w < 0.5 * g.nx for w in widths)
-
-
 def test_patches_fitted_in_the_fused_route_equal_the_batch_fit():
     """MDSMC's host route fits each realization's patches inside the per-realization pipeline."""
     from tisearch.search.potential import PotentialPatches

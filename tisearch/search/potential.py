@@ -22,10 +22,6 @@ import threading
 import numpy as np
 import scipy.fft
 
-# a mismatch whose nonzero columns span at most this fraction of the grid is transformed along y on those
-# columns only (coefficients_of); above it the saving is smaller than the cost of the separate passes
-PRUNED_COLUMNS_MAX = 0.9
-
 
 def sobolev_weights(ny: int, nx: int, width_m: float, height_m: float, beta: float, length_m: float = 0.0,
                     dtype=np.float64) -> np.ndarray:
@@ -76,8 +72,7 @@ class SobolevPotential:
         coef *= self.weights
         return coef
 
-    def coefficients_of(self, fill, n_realizations: int, out: np.ndarray | None = None, then=None,
-                        columns=None) -> np.ndarray:
+    def coefficients_of(self, fill, n_realizations: int, out: np.ndarray | None = None, then=None) -> np.ndarray:
         """Lambda_k s_k (R, ny, nx) of mismatches written one realization at a time by ``fill(r, grid)``.
 
         Each of ``workers`` threads takes every workers-th realization and runs it whole, the mismatch
@@ -86,45 +81,17 @@ class SobolevPotential:
         the batch route's bit for bit (the same one-grid transforms; tests/test_potential_patches.py).
         ``out`` (R, ny, nx), reused between calls, receives them; ``then(r, coef_r)``, if given, runs in
         the same thread while realization r's coefficients are still in its cache (the patches' fit).
-
-        ``columns(r)``, if given, is a slice of columns outside which realization r's mismatch is zero;
-        ``fill(r, block, cols)`` then writes only those columns, into ``block`` (ny, width). The 2-D DCT
-        is the one along y followed by the one along x, and the transform along y of a zero column is
-        zero: so only the columns of the slice are transformed along y (mDSMC's mismatch, ln p above a
-        threshold, is zero on about a third of area A's columns). The coefficients are ``dctn``'s to
-        float rounding: ``dctn`` scales by the two axes' orthonormal factors at once, the two passes one
-        after the other, which rounds alike on some grids (area A's 432 x 512 among them) and not others.
         """
         ny, nx = self.weights.shape
         out = np.empty((n_realizations, ny, nx), self.weights.dtype) if out is None else out
         scratch = threading.local()
-        dtype = self.weights.dtype
 
         def one(r: int) -> None:
-            cols = columns(r) if columns is not None else None
-            if cols is None or cols.stop - cols.start > PRUNED_COLUMNS_MAX * nx:
-                grid = getattr(scratch, "grid", None)
-                if grid is None:
-                    grid = scratch.grid = np.empty((ny, nx), dtype)
-                if cols is None:
-                    fill(r, grid)
-                else:
-                    fill(r, grid, slice(0, nx))
-                c = scipy.fft.dctn(grid, type=2, norm="ortho", workers=1, overwrite_x=True)
-            elif cols.stop <= cols.start:  # a mismatch of zero: so are its coefficients
-                c = 0.0
-            else:
-                flat = getattr(scratch, "block", None)
-                if flat is None:
-                    flat = scratch.block = np.empty(ny * nx, dtype)
-                    scratch.rows = np.zeros((ny, nx), dtype)
-                block = flat[: ny * (cols.stop - cols.start)].reshape(ny, cols.stop - cols.start)
-                fill(r, block, cols)
-                rows = scratch.rows  # the transform along y, zero outside the slice
-                rows[:, : cols.start] = 0.0
-                rows[:, cols.stop:] = 0.0
-                rows[:, cols] = scipy.fft.dct(block, type=2, norm="ortho", axis=0, workers=1, overwrite_x=True)
-                c = scipy.fft.dct(rows, type=2, norm="ortho", axis=1, workers=1)
+            grid = getattr(scratch, "grid", None)
+            if grid is None:
+                grid = scratch.grid = np.empty((ny, nx), self.weights.dtype)
+            fill(r, grid)
+            c = scipy.fft.dctn(grid, type=2, norm="ortho", workers=1, overwrite_x=True)
             np.multiply(c, self.weights, out=out[r])
             if then is not None:
                 then(r, out[r])

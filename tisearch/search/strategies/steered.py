@@ -148,19 +148,17 @@ class Steered(Strategy):
     def host_coefficients(self, density: Density) -> np.ndarray:
         """Lambda_k s_k (R, ny, nx) on the host, the mismatch, its DCT and the patches' fit run one
         realization per thread while its grid is in that core's cache (``fuses_transform``)."""
-        fill, columns = self.host_mismatch(density)
+        fill = self.host_mismatch(density)
         nR, then = self.ctx.n_realizations, None
         if self._coef is None:
             self._coef = np.empty((nR, *self.potential.weights.shape), self.potential.weights.dtype)
         if self.patches is not None:
             self.patches.prepare(self._coef, self.agents.px, self.agents.py)
             then = self.patches.fit_one
-        return self.potential.coefficients_of(fill, nR, self._coef, then, columns)
+        return self.potential.coefficients_of(fill, nR, self._coef, then)
 
     def host_mismatch(self, density: Density):
-        """(fill, columns) on the host (``fuses_transform``): fill(r, grid) writes realization r's mismatch on the
-        potential's grid; columns, None or columns(r) a slice of the columns outside which that mismatch is
-        zero, and then fill(r, block, cols) writes those columns only (SobolevPotential.coefficients_of)."""
+        """fill(r, grid): realization r's mismatch on the potential's grid, on the host (``fuses_transform``)."""
         raise NotImplementedError
 
     _coef = None  # the host route's coefficients, reused from one update to the next
@@ -193,7 +191,7 @@ class MDSMC(Steered):
     """The paper's mDSMC: eq. 9 with alpha from eq. 8 over the next ``koopman_window_s``."""
 
     fuses_transform = True
-    _sea: tuple = (None, None, None)  # (the density it was made from, its ln p with -inf off the sea, column maxima)
+    _sea: tuple = (None, None)  # (the density it was made from, its ln p with -inf off the sea)
 
     def _alpha(self, density: Density) -> np.ndarray:
         """alpha (R,) of eq. 8 for the coverage laid so far and the fleet now."""
@@ -216,25 +214,19 @@ class MDSMC(Steered):
         mdsmc_mismatch_host(self._lnp_sea(density), alpha, cov.cov, self.s_grid)
 
     def host_mismatch(self, density: Density):
-        """Eq. 9 for one realization at a time (:func:`mdsmc_mismatch_one`), on the columns ``cols`` only."""
+        """Eq. 9 for one realization at a time (:func:`mdsmc_mismatch_one`)."""
         alpha, lnp, cov = self._alpha(density), self._lnp_sea(density), self.coverage.cov
-        col_max = self._sea[2]
 
-        def fill(r: int, grid: np.ndarray, cols: slice = slice(None)) -> None:
-            mdsmc_mismatch_one(lnp[:, cols], alpha[r], cov[r][:, cols], grid)
+        def fill(r: int, grid: np.ndarray) -> None:
+            mdsmc_mismatch_one(lnp, alpha[r], cov[r], grid)
 
-        def columns(r: int) -> slice:
-            return mdsmc_columns(col_max, alpha[r])
-
-        return fill, columns
+        return fill
 
     def _lnp_sea(self, density: Density) -> np.ndarray:
-        """ln p where p > 0 and -inf elsewhere (the host twin's form of ln p and the mask), made once per density,
-        with its largest value in each column."""
+        """ln p where p > 0 and -inf elsewhere (the host twin's form of ln p and the mask), made once per density."""
         if self._sea[0] is not density:
             sea = np.asarray(density.mask) != 0
-            lnp_sea = np.where(sea, density.lnp, -np.inf).astype(self.ctx.layout.dtype)
-            self._sea = (density, lnp_sea, lnp_sea.max(axis=0))
+            self._sea = (density, np.where(sea, density.lnp, -np.inf).astype(self.ctx.layout.dtype))
         return self._sea[1]
 
 
@@ -247,16 +239,6 @@ def mdsmc_mismatch_host(lnp_sea: np.ndarray, alpha: np.ndarray, cov: np.ndarray,
     """
     for r in range(out.shape[0]):
         mdsmc_mismatch_one(lnp_sea, alpha[r], cov[r], out[r])
-
-
-def mdsmc_columns(col_max: np.ndarray, alpha) -> slice:
-    """The columns outside which eq. 9's mismatch is zero: from the first to the last column where ln p
-    exceeds alpha somewhere (``col_max``: ln p's largest value in each column, -inf off the sea).
-    Elsewhere s = max(ln p - (alpha + c), 0) is zero exactly: c >= 0, and rounded addition and
-    subtraction are monotone. An empty slice when ln p is nowhere above alpha.
-    """
-    on = np.flatnonzero(col_max > alpha)
-    return slice(int(on[0]), int(on[-1]) + 1) if on.size else slice(0, 0)
 
 
 def mdsmc_mismatch_one(lnp_sea: np.ndarray, alpha, cov: np.ndarray, out: np.ndarray) -> None:
@@ -304,7 +286,7 @@ class DSMC(Steered):
                 fine = scratch.fine = np.zeros((grid.shape[0] * f, grid.shape[1] * f), grid.dtype)
             dsmc_mismatch_one(p, cov[r], inv[r], f, grid, fine)
 
-        return fill, None
+        return fill
 
 
 def dsmc_mismatch_one(p: np.ndarray, cov: np.ndarray, inv_total, f: int, out: np.ndarray,
