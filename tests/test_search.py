@@ -116,6 +116,24 @@ def test_sweep_widths():
     assert abs(sweep_width_model(q, SIGMA, V) - w) < 1e-3
 
 
+def test_lateral_profile_closed_form_is_the_footprints_line_integral():
+    """The closed-form lateral profile equals the quadrature of the RBF along the track, and its integral
+    across the track is the footprint's unit mass."""
+    from scipy.integrate import quad
+
+    from tisearch.search.sensor import RBF_SUPPORT, lateral_profile, rbf_profile
+
+    d = np.array([0.0, 500.0, 2999.0, 6000.0, 8999.0, 9000.0, 12000.0])
+    want = []
+    for x in d:
+        lim = np.sqrt(max((RBF_SUPPORT * SIGMA) ** 2 - x**2, 0.0))
+        want.append(quad(lambda s, x=x: rbf_profile(np.hypot(s, x), SIGMA), -lim, lim, epsabs=1e-16)[0] if lim else 0.0)
+    got = lateral_profile(d, SIGMA)
+    assert np.allclose(got, want, rtol=1e-9, atol=1e-16) and got[-1] == 0.0 and got[0] > 0
+    dd = np.linspace(-3 * SIGMA, 3 * SIGMA, 20001)
+    assert abs(np.trapezoid(lateral_profile(dd, SIGMA), dd) - 1.0) < 1e-6
+
+
 def _splat(segments, grid, rate_dt, sigma=SIGMA):
     from tisearch.kernels import search as ks
     from tisearch.search.sensor import RBF_SUPPORT

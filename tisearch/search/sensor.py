@@ -18,6 +18,7 @@ import functools
 import numpy as np
 from scipy.integrate import quad
 from scipy.optimize import brentq
+from scipy.special import erf
 
 RBF_SUPPORT = 3.0  # the footprint vanishes beyond 3 sigma
 
@@ -50,17 +51,22 @@ def rbf_profile(r, sigma_m: float, support: float = RBF_SUPPORT):
 
 
 def lateral_profile(offset_m, sigma_m: float, support: float = RBF_SUPPORT):
-    """Integral of the RBF along a straight track at lateral offset d (m^-1)."""
+    """Integral of the RBF along a straight track at lateral offset d (m^-1), in closed form.
+
+    Along the track the footprint exp(-(s^2 + d^2) / 2 sigma^2) - e_S (e_S = exp(-S^2 / 2)) is positive on
+    |s| < L = sqrt((S sigma)^2 - d^2), so the integral is exp(-d^2 / 2 sigma^2) sqrt(2 pi) sigma
+    erf(L / (sqrt 2 sigma)) - 2 L e_S over the footprint's norm (:func:`rbf_profile`). The quadrature it
+    replaces took ~5 s of every run's start (the rate's calibration calls it 11 times on 801 offsets);
+    tests/test_search.py checks the two agree.
+    """
+    d = np.abs(np.asarray(offset_m, dtype=np.float64))
     half = support * sigma_m
-
-    def one(d):
-        if abs(d) >= half:
-            return 0.0
-        lim = np.sqrt(half**2 - d**2)
-        val, _ = quad(lambda s: rbf_profile(np.hypot(s, d), sigma_m, support), -lim, lim)
-        return val
-
-    return np.vectorize(one)(np.asarray(offset_m, dtype=np.float64))
+    e_s = np.exp(-0.5 * support**2)
+    norm = 2.0 * np.pi * sigma_m**2 * (1.0 - e_s) - np.pi * half**2 * e_s
+    lim = np.sqrt(np.clip(half**2 - d**2, 0.0, None))
+    val = np.exp(-0.5 * (d / sigma_m) ** 2) * np.sqrt(2.0 * np.pi) * sigma_m * erf(lim / (np.sqrt(2.0) * sigma_m)) \
+        - 2.0 * lim * e_s
+    return np.where(d < half, val / norm, 0.0)
 
 
 def sweep_width_model(rate_m2s: float, sigma_m: float, speed_ms: float, support: float = RBF_SUPPORT) -> float:
