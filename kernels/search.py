@@ -142,6 +142,10 @@ def splat_tracks(
     last: ti.types.ndarray(ndim=2),
     w: ti.types.ndarray(ndim=2),
     count: ti.types.ndarray(ndim=1),
+    grouped: ti.types.ndarray(ndim=2),
+    point_vertex: ti.types.ndarray(ndim=2),
+    point_weight: ti.types.ndarray(ndim=2),
+    n_points: ti.types.ndarray(ndim=1),
     deposited: ti.types.ndarray(ndim=1),
     x0: float,
     y0: float,
@@ -151,14 +155,20 @@ def splat_tracks(
     sigma: float,
     support: float,
 ):
-    """:func:`splat_samples` of segments given by their vertices: segment s of realization r runs from
-    vertex first[r, s] to vertex last[r, s] of (vx, vy)[r] (the coverage's shared track vertices)."""
+    """The coverage rebuilt from its track vertices (vx, vy)[r]: each group footprint p at vertex
+    point_vertex[r, p] with weight point_weight[r, p], then, in the order laid, every segment s not in a
+    group (grouped[r, s] == 0), from vertex first[r, s] to vertex last[r, s] (:func:`splat_segment`)."""
     for r in range(cov.shape[0]):
+        for p in range(n_points[r]):
+            v = point_vertex[r, p]
+            deposited[r] += splat_point(cov, r, vx[r, v], vy[r, v], point_weight[r, p], x0, y0, dx, nx, ny, sigma,
+                                        support)
         for s in range(count[r]):
-            a = first[r, s]
-            b = last[r, s]
-            deposited[r] += splat_segment(cov, r, vx[r, a], vy[r, a], vx[r, b], vy[r, b], w[r, s],
-                                          x0, y0, dx, nx, ny, sigma, support)
+            if grouped[r, s] == 0:
+                a = first[r, s]
+                b = last[r, s]
+                deposited[r] += splat_segment(cov, r, vx[r, a], vy[r, a], vx[r, b], vy[r, b], w[r, s],
+                                              x0, y0, dx, nx, ny, sigma, support)
 
 
 # ----------------------------------------------------------------------------- mismatch

@@ -74,7 +74,7 @@ def test_rebuild_from_shared_vertices_is_the_rebuild_from_every_segments_own_end
         return active
 
     cov = Coverage(g, rate_m2s=5e5, nominal_speed_ms=100.0, sigma_m=3000.0, n_realizations=nR,
-                   capacity=A * steps + 1, layout=ArrayLayout(device=False, dtype=np.float32))
+                   capacity=A * steps + 1, layout=ArrayLayout(device=False, dtype=np.float32), group=1)
     laid, starts = _fly(cov, steps, nR, A, np.random.default_rng(4), pause=pause, spawn_again=20, jump=5)
     n_seg = np.array([len(s) for s in laid])
     assert np.array_equal(cov.count, n_seg)
@@ -140,3 +140,66 @@ def test_samples_laid_between_drifts_drift_from_when_they_were_laid():
     cov.advance(dr, 7200.0)  # all of them laid before this interval: carried the whole of it
     vx = cov.vertices.x.reshape(2, -1)[:, :n]
     assert np.max(np.abs(vx - (want_x + U * (7200.0 - t_lay)))) < 0.03
+
+
+@pytest.mark.parametrize("alike", [True, False])
+def test_rebuild_of_grouped_segments_is_the_swath_of_every_segment(alike):
+    """Rebuilt from one footprint per four segments of a track (4 km apart, sigma 3 km) the grid is the one
+    from every segment to about 1e-2 of its peak at the ends of short tracks, with the same total; a pause
+    or a new window leaves the segments of an unfinished group as segments."""
+    from tisearch.ocean.plane import Grid
+    from tisearch.search.arrays import ArrayLayout
+    from tisearch.search.coverage import Coverage
+
+    g = Grid(0.0, 0.0, 1000.0, 200, 100)
+    nR, A, steps = 3, 4, 30
+
+    def pause(k, active):
+        active[:, 1] = 0 if 10 <= k < 14 else 1
+        if not alike:
+            active[2, 3] = k % 3 != 0
+        return active
+
+    grids = {}
+    for group in (1, 4):
+        cov = Coverage(g, rate_m2s=5e5, nominal_speed_ms=100.0, sigma_m=3000.0, n_realizations=nR,
+                       capacity=A * steps + 1, layout=ArrayLayout(device=False, dtype=np.float32), group=group)
+        laid, _ = _fly(cov, steps, nR, A, np.random.default_rng(4), pause=pause, spawn_again=20)
+        cov.rebuild()
+        grids[group] = (cov.host().astype(np.float64), cov.deposited.astype(np.float64), cov)
+    (c1, d1, _), (c4, d4, cov) = grids[1], grids[4]
+    # aircraft 0 flies 20 steps unbroken (five groups), then 10 after the new window (two, and two segments)
+    assert cov.n_points[0] >= 5 + 2 and cov.grouped[0].sum() == 4 * cov.n_points[0]
+    assert np.allclose(d4, d1, rtol=1e-6)  # the same exposure laid
+    assert np.allclose(c4.sum(axis=(1, 2)), c1.sum(axis=(1, 2)), rtol=1e-5)
+    err = np.abs(c4 - c1).max() / c1.max()
+    assert 0 < err < 2e-2  # measured 1.2e-2: short tracks, all ends (the long track's test bounds the rest)
+
+
+@pytest.mark.parametrize("dx", [1000.0, 3000.0])
+def test_grouped_footprints_of_a_long_track_follow_the_swath(dx):
+    """A 160-km track, straight and then turning: its swath rebuilt from a footprint per four segments is the
+    one from a footprint per segment to 3e-3 of its peak away from the ends (measured 2.3-2.9e-3) and 5e-3 at
+    them (4.5-4.8e-3)."""
+    from tisearch.ocean.plane import Grid
+    from tisearch.search.arrays import ArrayLayout
+    from tisearch.search.coverage import Coverage
+
+    g = Grid(0.0, 0.0, dx, int(200e3 / dx), int(100e3 / dx))
+    out = {}
+    for group in (1, 4):
+        cov = Coverage(g, 5e5, 105.6, 3000.0, 1, 200, ArrayLayout(device=False, dtype=np.float32), group=group)
+        x, y = np.float32(20e3), np.float32(50e3)
+        for k in range(150):
+            ang = 0.3 + (0.01 * k if k > 75 else 0.0)
+            px, py = np.float32(x + 1056 * np.cos(ang)), np.float32(y + 211 * np.sin(ang))
+            cov.deposit(SimpleNamespace(ax=np.array([[x]]), ay=np.array([[y]]), px=np.array([[px]]),
+                                        py=np.array([[py]]), speed=np.full((1, 1), 105.6, np.float32),
+                                        active=np.ones((1, 1), np.int32)), 10.0 * k, 10.0)
+            x, y = px, py
+        cov.rebuild()
+        out[group] = cov.host()[0].astype(np.float64)
+    assert cov.n_points[0] == 150 // 4
+    d, peak = np.abs(out[4] - out[1]), out[1].max()
+    inner = (g.x > 40e3) & (g.x < 140e3)
+    assert d[:, inner].max() < 3e-3 * peak and d.max() < 5e-3 * peak

@@ -16,6 +16,9 @@ from tisearch.search.arrays import ArrayLayout
 from tisearch.search.drift import ADRIFT, OUTSIDE, Particles
 from tisearch.search.sensor import RBF_SUPPORT
 
+GROUP = 4  # consecutive segments of a track that a rebuild splats as one footprint (Coverage.group)
+GROUP_SPAN_SIGMA = 1.5  # ... when they span at most this many sigma
+
 
 class Coverage:
     """The coverage of one strategy, for a batch of realizations.
@@ -37,6 +40,14 @@ class Coverage:
         Segments kept per realization: at least aircraft x search steps.
     layout : ArrayLayout
         Where the grid lives.
+    group : int
+        Rebuilds splat every ``group`` consecutive segments of a track as one footprint at their middle
+        vertex, when the step's segments are short enough that the group spans at most 1.5 sigma
+        (4 segments of 10 s at 380 km/h: 4.2 km against sigma = 3 km), so that a rebuild splats a
+        quarter of the footprints. The swath of footprints 1.4 sigma apart is the one of a footprint per
+        segment to 2.3-2.9e-3 of its peak along a track, 4.8e-3 at its ends, on cells of 1-3 km
+        (tests/test_coverage.py); the step's own splats stay one per segment. 1: every segment splatted;
+        otherwise an even number (the group's middle is then a vertex).
 
     Attributes
     ----------
@@ -58,7 +69,7 @@ class Coverage:
     """
 
     def __init__(self, grid, rate_m2s: float, nominal_speed_ms: float, sigma_m: float, n_realizations: int,
-                 capacity: int, layout: ArrayLayout):
+                 capacity: int, layout: ArrayLayout, group: int = GROUP):
         self.grid, self.rate, self.nominal_speed_ms, self.sigma_m = grid, rate_m2s, nominal_speed_ms, sigma_m
         self.layout = layout
         from tisearch.kernels import search as ks  # Taichi: imported when a simulation is built, not on import
@@ -77,6 +88,15 @@ class Coverage:
         self.last = np.zeros((nR, cap), np.int32)
         self.weights = np.zeros((nR, cap), layout.dtype)
         self.count = np.zeros(nR, np.int32)
+        if group < 1 or (group > 1 and group % 2):  # even: the group's middle is a vertex
+            raise ValueError(f"coverage group: expected 1 or an even number of segments, got {group}")
+        self.group = int(group)
+        # the rebuild's footprints of whole groups: their vertex and weight, and which segments they stand for
+        self.point_vertex = np.zeros((nR, cap // self.group + 1), np.int32)
+        self.point_weight = np.zeros((nR, cap // self.group + 1), layout.dtype)
+        self.n_points = np.zeros(nR, np.int32)
+        self.grouped = np.zeros((nR, cap), np.uint8)
+        self._open = None  # open groups: count, weight, middle vertex (R, A) and segments (R, A, group)
         self._track = None  # (R, A): each aircraft's last vertex (-1: its track is broken) and where it was laid
         self.t_s = 0.0
 
@@ -169,16 +189,56 @@ class Coverage:
             last[i] = -1  # an aircraft that did not fly this step breaks its track
             last[i, on] = ends
             lx[i, on], ly[i, on] = ag.px[i, on], ag.py[i, on]
+            if self.group > 1:
+                # a group of the step's segments spans at most speed x dt x group (steps are straight)
+                if float(np.max(ag.speed)) * dt_s * self.group <= GROUP_SPAN_SIGMA * self.sigma_m:
+                    self._group(i, on, a_cont[on], np.arange(n0, n0 + on.size, dtype=np.int32), ends, w[i, on], A)
+                elif self._open is not None:
+                    self._open[0][i] = 0  # steps too long to group: the open groups end, their segments stay
+
+    def _group(self, i, on: np.ndarray, cont: np.ndarray, segs: np.ndarray, ends: np.ndarray, w: np.ndarray,
+               A: int) -> None:
+        """Add the step's segments ``segs`` (of aircraft ``on``, ending at vertices ``ends``, weights ``w``) to
+        their aircraft's open groups; a segment that does not continue its track (``cont`` False) opens a
+        new one. A group of ``group`` segments becomes one of the rebuild's footprints."""
+        nR, K = self.weights.shape[0], self.group
+        if self._open is None or self._open[0].shape[1] != A:
+            self._open = (np.zeros((nR, A), np.int32), np.zeros((nR, A)), np.zeros((nR, A), np.int32),
+                          np.zeros((nR, A, K), np.int32))
+        gn, gw, gmid, gsegs = self._open
+        others = np.ones(A, bool)
+        others[on] = False
+        gn[i, others] = 0  # an aircraft that did not fly abandons its group (its segments stay segments)
+        n = np.where(cont, gn[i, on], 0)  # (..., n_on): equal in every row of a slice (the rows append alike)
+        weight = np.where(cont, gw[i, on], 0.0) + w
+        col = n if n.ndim == 1 else n[0]
+        gsegs[i, on, col] = segs
+        n = n + 1
+        half = (n == K // 2) if n.ndim == 1 else (n[0] == K // 2)
+        gmid[i, on[half]] = ends[half]
+        done = (n == K) if n.ndim == 1 else (n[0] == K)
+        if done.any():
+            p0, k = int(self.n_points[i] if n.ndim == 1 else self.n_points[0]), int(done.sum())
+            self.point_vertex[i, p0:p0 + k] = gmid[i, on[done]]
+            self.point_weight[i, p0:p0 + k] = weight[..., done]
+            self.n_points[i] = p0 + k
+            idx = gsegs[i, on[done]] if n.ndim == 1 else gsegs[0, on[done]]
+            self.grouped[i, idx.ravel()] = 1
+            n[..., done] = 0
+            weight[..., done] = 0.0
+        gn[i, on] = n
+        gw[i, on] = weight
 
     def rebuild(self) -> None:
         """The grid again from the (drifted) samples, in the order they were laid. Tracks break here: the
         next segments start vertices of their own (a window's first, or after the samples moved)."""
         g = self.grid
-        self._track = None
+        self._track = self._open = None
         nR, cap = self.weights.shape
         vcap = self.vertices.n // nR
         self.cov.fill(0.0)
         self.deposited[:] = 0.0
         self._ks.splat_tracks(self.cov, self.vertices.x.reshape(nR, vcap), self.vertices.y.reshape(nR, vcap),
-                              self.first, self.last, self.weights, self.count, self.deposited, *g.params(),
-                              self.sigma_m, RBF_SUPPORT)
+                              self.first, self.last, self.weights, self.count, self.grouped, self.point_vertex,
+                              self.point_weight, self.n_points, self.deposited, *g.params(), self.sigma_m,
+                              RBF_SUPPORT)
