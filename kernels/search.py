@@ -124,8 +124,8 @@ def splat_samples(
 ):
     """Splat the first count[r] segments of each realization r, in order, with weights w[r, s].
 
-    Serves both the step's agent segments (count = number of agents; an inactive agent has
-    weight 0) and the rebuild of coverage from drifted Lagrangian samples.
+    Serves the step's agent segments (count = number of agents; an inactive agent has weight 0);
+    the rebuild of the coverage from its drifted track vertices is :func:`splat_tracks`.
     """
     for r in range(cov.shape[0]):
         for s in range(count[r]):

@@ -252,7 +252,7 @@ class Simulation:
             tx0, ty0, tx1, ty1 = move
             self.ks.detect(tx0.reshape(nR, M), ty0.reshape(nR, M), tx1.reshape(nR, M), ty1.reshape(nR, M),
                            ag.ax, ag.ay, ag.px, ag.py, ag.active, d.exposure, b.thresholds, d.det_rel, now.t_rel_s,
-                           now.dt_s, s.radius_m, s.t_detect_s, *b.bins.args)
+                           now.dt_s, s.radius_m, s.t_detect_s, *b.bins.args_for(ag.ax.shape[1]))
 
     def hold_off_station(self, agents, now: Step) -> list:
         """Per-aircraft times on station (``setup.aircraft_on_station_s``): an aircraft past its end lands;

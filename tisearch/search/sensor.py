@@ -129,6 +129,10 @@ class DetectionBins:
         self.bins = np.zeros((n_realizations if self.on else 1, nby, nbx), np.uint32)  # all zero between steps
         self.args = (self.bins, float(grid.x0), float(grid.y0), float(size_m), float(margin_m), int(self.on))
 
+    def args_for(self, n_agents: int) -> tuple:
+        """The kernel's trailing arguments for a step of ``n_agents`` aircraft a realization."""
+        return self.args if self.on and n_agents <= 32 else self.off()
+
     @staticmethod
     def off() -> tuple:
         """The kernel's trailing arguments for a detection without bins (every aircraft visited)."""
