@@ -128,7 +128,7 @@ def test_samples_laid_between_drifts_drift_from_when_they_were_laid():
         x = ag.px
     n = int(cov.n_vertices[0])
     assert n == 61  # one track: each segment's start is the last one's end
-    t_lay = cov.laid_s[:, :n]
+    t_lay = cov.young_laid_s[:, :n].copy()  # all of them laid since the last drift (none yet)
     assert np.array_equal(t_lay[0], 60.0 * np.arange(61))
     want_x = 50e3 + 600.0 * np.arange(61)
     dr = Drifter(flow, "rk4", 3600.0)

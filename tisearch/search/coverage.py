@@ -62,8 +62,10 @@ class Coverage:
         first of a window, after a pause or a jump) adds its start too.
     first, last : (R, capacity) int32
         The vertices of each segment (indices into its realization's row), in the order laid.
-    laid_s : (R, 2 capacity) float64
-        When each vertex was laid (s since the splash).
+    young_laid_s : (R, n) float64
+        When the vertices laid since the last drift were laid (s since the splash): column j is vertex
+        ``n_drifted[r] + j`` of row r. Only they need it (:meth:`advance`), so it holds an hour's
+        vertices, not the whole search's.
     t_s : float
         Time (s since the splash) the samples have drifted to (:meth:`advance`).
     """
@@ -83,7 +85,7 @@ class Coverage:
         self.vertices = Particles(np.zeros(nR * vcap), np.zeros(nR * vcap), np.full(nR * vcap, OUTSIDE, np.int8))
         self.n_vertices = np.zeros(nR, np.int32)
         self.n_drifted = np.zeros(nR, np.int32)  # vertices [0, n_drifted) were laid at or before t_s
-        self.laid_s = np.zeros((nR, vcap))
+        self.young_laid_s = np.zeros((nR, 64))  # grown as an interval's vertices need (_lay_times)
         self.first = np.zeros((nR, cap), np.int32)
         self.last = np.zeros((nR, cap), np.int32)
         self.weights = np.zeros((nR, cap), layout.dtype)
@@ -130,7 +132,8 @@ class Coverage:
         laid = [(r, c, vx[r, c].copy(), vy[r, c].copy()) for r, c in rows]
         drifter.advance(V, t0, t_s)
         for r, c, x_lay, y_lay in laid:
-            f = np.clip((t_s - self.laid_s[r, c]) / (t_s - t0), 0.0, 1.0).astype(vx.dtype)
+            t_lay = self.young_laid_s[r, : c.stop - c.start]
+            f = np.clip((t_s - t_lay) / (t_s - t0), 0.0, 1.0).astype(vx.dtype)
             vx[r, c] = x_lay + f * (vx[r, c] - x_lay)
             vy[r, c] = y_lay + f * (vy[r, c] - y_lay)
         self.n_drifted[:] = self.n_vertices
@@ -177,8 +180,9 @@ class Coverage:
             vx[i, v0:v0 + k], vy[i, v0:v0 + k] = ag.ax[i, fresh], ag.ay[i, fresh]
             vx[i, v0 + k:v0 + k + on.size], vy[i, v0 + k:v0 + k + on.size] = ag.px[i, on], ag.py[i, on]
             vs[i, v0:v0 + k + on.size] = ADRIFT
-            self.laid_s[i, v0:v0 + k] = t_s
-            self.laid_s[i, v0 + k:v0 + k + on.size] = t_s + dt_s
+            laid = self._lay_times(i, v0, k + on.size)
+            laid[..., :k] = t_s
+            laid[..., k:] = t_s + dt_s
             sl = slice(n0, n0 + on.size)
             seg0 = np.where(a_cont[on], last[i, on], 0).astype(np.int32)
             seg0[..., ~a_cont[on]] = starts
@@ -228,6 +232,15 @@ class Coverage:
             weight[..., done] = 0.0
         gn[i, on] = n
         gw[i, on] = weight
+
+    def _lay_times(self, i, v0: int, n: int) -> np.ndarray:
+        """The lay times' slots of row(s) ``i``'s vertices v0 .. v0 + n (all rows alike when ``i`` is a slice)."""
+        o = v0 - int(self.n_drifted[i] if isinstance(i, int) else self.n_drifted[0])
+        if o + n > self.young_laid_s.shape[1]:
+            grown = np.zeros((self.young_laid_s.shape[0], max(2 * self.young_laid_s.shape[1], o + n)))
+            grown[:, : self.young_laid_s.shape[1]] = self.young_laid_s
+            self.young_laid_s = grown
+        return self.young_laid_s[i, o:o + n]
 
     def rebuild(self) -> None:
         """The grid again from the (drifted) samples, in the order they were laid. Tracks break here: the
