@@ -499,8 +499,8 @@ def detect(
     if use_bins != 0:
         for r, a in ti.ndrange(ax.shape[0], ax.shape[1]):
             if active[r, a] != 0:
-                lim = radius + margin + ti.abs(bx[r, a] - ax[r, a]) + ti.abs(by[r, a] - ay[r, a])
-                i0, i1, j0, j1 = _bin_box(ax[r, a], ay[r, a], lim, bin_x0, bin_y0, bin_size, nbx, nby)
+                i0, i1, j0, j1 = _agent_bins(ax[r, a], ay[r, a], bx[r, a], by[r, a], radius + margin, bin_x0, bin_y0,
+                                             bin_size, nbx, nby)
                 for j in range(j0, j1 + 1):
                     for i in range(i0, i1 + 1):
                         ti.atomic_or(bins[r, j, i], ti.cast(1, ti.u32) << ti.cast(a, ti.u32))
@@ -519,9 +519,7 @@ def detect(
             reach = radius + moved  # radius plus the target's own move
             mask = ti.u32(0xFFFFFFFF)
             if use_bins != 0 and moved <= margin:
-                i = ti.min(ti.max(ti.cast(ti.floor((x0 - bin_x0) / bin_size), ti.i32), 0), nbx - 1)
-                j = ti.min(ti.max(ti.cast(ti.floor((y0 - bin_y0) / bin_size), ti.i32), 0), nby - 1)
-                mask = bins[r, j, i]
+                mask = bins[r, _bin_of(y0, bin_y0, bin_size, nby), _bin_of(x0, bin_x0, bin_size, nbx)]
             if mask != 0:
                 for a in range(ax.shape[1]):
                     marked = a >= 32 or (mask >> ti.cast(a, ti.u32)) & 1 != 0
@@ -545,19 +543,24 @@ def detect(
     if use_bins != 0:
         for r, a in ti.ndrange(ax.shape[0], ax.shape[1]):
             if active[r, a] != 0:
-                lim = radius + margin + ti.abs(bx[r, a] - ax[r, a]) + ti.abs(by[r, a] - ay[r, a])
-                i0, i1, j0, j1 = _bin_box(ax[r, a], ay[r, a], lim, bin_x0, bin_y0, bin_size, nbx, nby)
+                i0, i1, j0, j1 = _agent_bins(ax[r, a], ay[r, a], bx[r, a], by[r, a], radius + margin, bin_x0, bin_y0,
+                                             bin_size, nbx, nby)
                 for j in range(j0, j1 + 1):
                     for i in range(i0, i1 + 1):
                         bins[r, j, i] = ti.cast(0, ti.u32)
 
 
 @ti.func
-def _bin_box(x, y, lim, bin_x0, bin_y0, bin_size, nbx, nby):
-    """The cells (i0, i1, j0, j1) of the coarse bins that the square of half side ``lim`` around (x, y)
-    touches, clamped to the bins (targets beyond them count in the border cells)."""
-    i0 = ti.min(ti.max(ti.cast(ti.floor((x - lim - bin_x0) / bin_size), ti.i32), 0), nbx - 1)
-    i1 = ti.min(ti.max(ti.cast(ti.floor((x + lim - bin_x0) / bin_size), ti.i32), 0), nbx - 1)
-    j0 = ti.min(ti.max(ti.cast(ti.floor((y - lim - bin_y0) / bin_size), ti.i32), 0), nby - 1)
-    j1 = ti.min(ti.max(ti.cast(ti.floor((y + lim - bin_y0) / bin_size), ti.i32), 0), nby - 1)
-    return i0, i1, j0, j1
+def _bin_of(v, v0, size, n):
+    """The coarse bin (0 .. n - 1) of coordinate v, bins of ``size`` from v0; beyond them the border ones."""
+    return ti.min(ti.max(ti.cast(ti.floor((v - v0) / size), ti.i32), 0), n - 1)
+
+
+@ti.func
+def _agent_bins(ax, ay, bx, by, reach, bin_x0, bin_y0, bin_size, nbx, nby):
+    """The bins (i0, i1, j0, j1) an agent's segment a -> b can detect in: the square of half side ``reach``
+    (radius plus the targets' margin) plus the segment's L1 length around a, the cheap-reject box of
+    ``detect`` for every target that moves at most the margin."""
+    lim = reach + ti.abs(bx - ax) + ti.abs(by - ay)
+    return (_bin_of(ax - lim, bin_x0, bin_size, nbx), _bin_of(ax + lim, bin_x0, bin_size, nbx),
+            _bin_of(ay - lim, bin_y0, bin_size, nby), _bin_of(ay + lim, bin_y0, bin_size, nby))

@@ -99,6 +99,7 @@ class Coverage:
         self.n_points = np.zeros(nR, np.int32)
         self.grouped = np.zeros((nR, cap), np.uint8)
         self._open = None  # open groups: count, weight, middle vertex (R, A) and segments (R, A, group)
+        self._diverged = False  # the rows have appended differently once (then each appends on its own)
         self._track = None  # (R, A): each aircraft's last vertex (-1: its track is broken) and where it was laid
         self.t_s = 0.0
 
@@ -165,11 +166,12 @@ class Coverage:
         last, lx, ly = self._track
         act = ag.active != 0
         cont = act & (last >= 0) & (lx == ag.ax) & (ly == ag.ay)
-        if nR == 1 or (np.all(act == act[:1]) and np.all(cont == cont[:1]) and np.all(self.count == self.count[0])
-                       and np.all(self.n_vertices == self.n_vertices[0])):
-            # the usual case: the same aircraft fly on in every realization, so all rows append alike
+        if nR == 1 or (not self._diverged and np.all(act == act[:1]) and np.all(cont == cont[:1])):
+            # the usual case: the same aircraft fly on in every realization, so all rows append alike (their
+            # counts, vertices, groups and lay-time slots stay equal)
             groups = [(slice(None), act[0], cont[0], int(self.count[0]), int(self.n_vertices[0]))]
-        else:
+        else:  # from the first step whose rows differ, every row appends on its own
+            self._diverged = True
             groups = [(i, act[i], cont[i], int(self.count[i]), int(self.n_vertices[i])) for i in range(nR)]
         for i, a_act, a_cont, n0, v0 in groups:
             on = np.flatnonzero(a_act)
@@ -213,21 +215,21 @@ class Coverage:
         others = np.ones(A, bool)
         others[on] = False
         gn[i, others] = 0  # an aircraft that did not fly abandons its group (its segments stay segments)
-        n = np.where(cont, gn[i, on], 0)  # (..., n_on): equal in every row of a slice (the rows append alike)
+        n = np.where(cont, gn[i, on], 0)  # (..., n_on)
         weight = np.where(cont, gw[i, on], 0.0) + w
-        col = n if n.ndim == 1 else n[0]
-        gsegs[i, on, col] = segs
+        row = 0 if isinstance(i, slice) else i  # a slice's rows are alike: its first stands for them all
+        gsegs[i, on, n if n.ndim == 1 else n[0]] = segs
         n = n + 1
-        half = (n == K // 2) if n.ndim == 1 else (n[0] == K // 2)
+        n_row = n if n.ndim == 1 else n[0]
+        half = n_row == K // 2
         gmid[i, on[half]] = ends[half]
-        done = (n == K) if n.ndim == 1 else (n[0] == K)
+        done = n_row == K
         if done.any():
-            p0, k = int(self.n_points[i] if n.ndim == 1 else self.n_points[0]), int(done.sum())
+            p0, k = int(self.n_points[row]), int(done.sum())
             self.point_vertex[i, p0:p0 + k] = gmid[i, on[done]]
             self.point_weight[i, p0:p0 + k] = weight[..., done]
             self.n_points[i] = p0 + k
-            idx = gsegs[i, on[done]] if n.ndim == 1 else gsegs[0, on[done]]
-            self.grouped[i, idx.ravel()] = 1
+            self.grouped[i, gsegs[row, on[done]].ravel()] = 1
             n[..., done] = 0
             weight[..., done] = 0.0
         gn[i, on] = n
@@ -235,7 +237,7 @@ class Coverage:
 
     def _lay_times(self, i, v0: int, n: int) -> np.ndarray:
         """The lay times' slots of row(s) ``i``'s vertices v0 .. v0 + n (all rows alike when ``i`` is a slice)."""
-        o = v0 - int(self.n_drifted[i] if isinstance(i, int) else self.n_drifted[0])
+        o = v0 - int(self.n_drifted[0 if isinstance(i, slice) else i])
         if o + n > self.young_laid_s.shape[1]:
             grown = np.zeros((self.young_laid_s.shape[0], max(2 * self.young_laid_s.shape[1], o + n)))
             grown[:, : self.young_laid_s.shape[1]] = self.young_laid_s
