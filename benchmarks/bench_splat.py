@@ -2,8 +2,8 @@
 
     python benchmarks/bench_splat.py [--before HEAD~1] [--realizations 100] [--segments 2000] [--repeats 3]
 
-The kernel lays ``--segments`` aircraft segments per realization (what a coverage rebuild does with
-the drifted samples, and, with one segment per aircraft, what every search step does) onto area A's
+The kernel lays ``--segments`` aircraft segments per realization (with one segment per aircraft, what
+every search step does; a coverage rebuild splats the same footprints through ``splat_tracks``) onto area A's
 search grid (its cell size, sigma = 3 km footprints, support 3 sigma): segments of 2.1 km (an aircraft
 at 380 km/h for 20 s) in random directions from random starts in the middle half of the grid. The
 earlier ``kernels/search.py`` is read with ``git show`` and loaded as a module of its own; both
