@@ -1,0 +1,105 @@
+"""The local refresh of the potential: u(t0) + G (s - s0) on the patches is G summed over the change within the
+halo (its cells and mirror images), and with a box as wide as the grid's even extension it is the full transform."""
+
+import numpy as np
+import pytest
+
+from tisearch import backend
+
+
+@pytest.fixture(autouse=True)
+def f64():
+    backend.init("cpu", "f64")
+
+
+def _grid_and_potential(beta=-0.5):
+    from tisearch.ocean.plane import Grid
+    from tisearch.search.potential import SobolevPotential, sobolev_weights
+
+    g = Grid(-1e5, -2e5, 2000.0, 56, 44)  # 44 rows, 56 columns: the two axes differ
+    return g, SobolevPotential(sobolev_weights(g.ny, g.nx, g.width, g.height, beta))
+
+
+def _gather(s, jj, ii):
+    R = s.shape[0]
+    return s[np.arange(R)[:, None, None, None], jj[..., :, None], ii[..., None, :]]
+
+
+@pytest.mark.parametrize("beta", [-0.5, -1.5])
+def test_a_box_of_the_whole_extension_gives_the_full_transform(beta):
+    """A box 2 n wide holds every cell's images once: u(t0) + the refresh = the full transform of s, for any change."""
+    from tisearch.ocean.plane import Grid
+    from tisearch.search.potential import PotentialPatches, SobolevPotential, sobolev_weights
+    from tisearch.search.potential_refresh import LocalRefresh
+
+    g = Grid(0.0, 0.0, 1000.0, 14, 14)
+    pot = SobolevPotential(sobolev_weights(g.ny, g.nx, g.width, g.height, beta))
+    rng = np.random.default_rng(5)
+    R, A = 2, 4
+    s0 = np.maximum(rng.normal(0.0, 1.0, (R, g.ny, g.nx)), 0.0)
+    s = np.maximum(s0 + rng.normal(0.0, 1.0, s0.shape), 0.0)  # a change everywhere
+    x = rng.uniform(g.x0, g.x0 + g.width, (R, A))
+    y = rng.uniform(g.y0, g.y0 + g.height, (R, A))
+    x[0, 0], y[0, 0] = g.x0 + 1.0, g.y0 + 1.0  # a corner
+    pp = PotentialPatches(g, reach=0)
+    ref = LocalRefresh(pot.weights, pp.size, (2 * g.nx - pp.size) // 2)
+    assert ref.box == 2 * g.nx
+    pp.fit(pot.coefficients(s0), x, y)
+    jj, ii = ref.boxes(pp.oi, pp.oj)
+    got = pp.patch + ref.correct(_gather(s, jj, ii) - _gather(s0, jj, ii))
+    u = pot(s)
+    P = pp.size
+    for r in range(R):
+        for a in range(A):
+            oj, oi = pp.oj[r, a], pp.oi[r, a]
+            assert np.allclose(got[r, a], u[r, oj:oj + P, oi:oi + P], rtol=0, atol=1e-12 * np.abs(u).max())
+
+
+def test_refresh_is_the_green_sum_over_the_sources_within_the_halo():
+    """On a grid larger than the box: du is G summed over the change's cells and images within the box
+    (brute force, every image enumerated), near the walls as in the middle."""
+    from tisearch.search.potential import PotentialPatches
+    from tisearch.search.potential_refresh import LocalRefresh, green_offsets
+
+    g, pot = _grid_and_potential()
+    rng = np.random.default_rng(3)
+    R, A, halo = 1, 4, 5
+    x = np.array([[g.x0 + 1.0, g.x0 + g.width - 1.0, g.x0 + 0.5 * g.width, g.x0 + 0.3 * g.width]])
+    y = np.array([[g.y0 + 1.0, g.y0 + 0.5 * g.height, g.y0 + g.height - 1.0, g.y0 + 0.6 * g.height]])
+    pp = PotentialPatches(g, reach=1)
+    pp.prepare(np.zeros((R, g.ny, g.nx)), x, y)
+    ref = LocalRefresh(pot.weights, pp.size, halo)
+    change = rng.normal(0.0, 1.0, (R, g.ny, g.nx))
+    jj, ii = ref.boxes(pp.oi, pp.oj)
+    du = ref.correct(_gather(change, jj, ii))
+    span = 2 * max(g.nx, g.ny)
+    h = green_offsets(pot.weights, span)
+    P, B = pp.size, ref.box
+    for a in range(A):
+        oj, oi = pp.oj[0, a], pp.oi[0, a]
+        for p, q in [(0, 0), (P - 1, 2), (3, P - 1)]:
+            n_y, n_x = oj + p, oi + q
+            want = 0.0
+            for cj in range(g.ny):
+                for ci in range(g.nx):  # every image of cell (cj, ci) inside the box, in the extended plane
+                    for ey in (cj, -1 - cj, 2 * g.ny - 1 - cj):
+                        for ex in (ci, -1 - ci, 2 * g.nx - 1 - ci):
+                            if oj - halo <= ey < oj - halo + B and oi - halo <= ex < oi - halo + B:
+                                want += change[0, cj, ci] * h[span - 1 + n_y - ey, span - 1 + n_x - ex]
+            assert du[0, a, p, q] == pytest.approx(want, rel=1e-10, abs=1e-12)
+
+
+def test_green_offsets_are_the_transform_of_a_point():
+    """h, summed over a cell and its mirror images, is the potential of a unit mismatch at that cell."""
+    from tisearch.search.potential_refresh import green_offsets
+
+    g, pot = _grid_and_potential()
+    span = 2 * max(g.nx, g.ny)  # every offset between a node and an image: the table is exact for all
+    h = green_offsets(pot.weights, span)
+    for (j0, i0) in [(20, 30), (0, 0), (43, 3), (5, 55)]:
+        s = np.zeros((1, g.ny, g.nx))
+        s[0, j0, i0] = 1.0
+        u = pot(s)[0]
+        for (j, i) in [(j0, i0), (min(j0 + 4, g.ny - 1), max(i0 - 7, 0)), (g.ny - 1 - j0, g.nx - 1 - i0)]:
+            total = sum(h[span - 1 + j - cj, span - 1 + i - ci] for cj in (j0, -1 - j0) for ci in (i0, -1 - i0))
+            assert total == pytest.approx(u[j, i], rel=1e-10, abs=1e-12 * abs(u[j0, i0]))

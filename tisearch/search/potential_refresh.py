@@ -1,0 +1,94 @@
+"""The potential refreshed locally between two full transforms: u(t) = u(t0) + G (s(t) - s(t0)) near each aircraft.
+
+The potential u = sum_k Lambda_k s_k f_k (eq. 12) is linear in the mismatch s, so after a full transform
+at t0 the potential of a later mismatch is u(t0) plus the potential of the change. Between two updates
+the mismatch changes mostly where coverage was just laid, around the aircraft: that is the change the
+steering must see (a stale potential sends an aircraft back over the track it has just flown). A refresh
+adds, to the patch of nodes each aircraft reads (:class:`~tisearch.search.potential.PotentialPatches`),
+the potential of the change of s within ``halo`` cells of that patch:
+
+    du(n) = sum over cells c of the box  (s(t) - s(t0))(c) G(n, c)
+
+with G the exact Green's function of eq. 12 on the grid. It is a sum over the cosine modes, and on the
+grid it is translation-invariant once the walls are unfolded: the cosine modes (Neumann, cell centres)
+are the modes of the grid's even extension, so G(n, c) = sum of h(n - c') over c' = c and its mirror
+images, with h(m) = sum_k Lambda_k (a_kx^2 / 2) (a_ky^2 / 2) cos(pi kx mx / nx) cos(pi ky my / ny). A box
+gathered through the mirror (cell -1 - j stands for cell j) therefore carries the image terms of cells
+near a wall, and one matrix ``(s(t) - s(t0))[box] @ gmat`` gives du on the patch. It is G restricted to
+the sources (cells and their mirror images) within ``halo`` cells of the patch: a box as wide as the
+extension's period (2 n) holds every image of every cell once and gives the full transform to rounding
+(tests/test_potential_refresh.py).
+
+What a refresh leaves out is the change beyond the halo: other aircraft's tracks farther away, the far
+images of the change near the aircraft, and the slow shift of mDSMC's threshold alpha over the rest of the
+density. The next full transform (every
+``potential_full_s``, and whenever the density or the coverage grid is remade) takes them in.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def green_offsets(weights: np.ndarray, span: int) -> np.ndarray:
+    """h(my, mx) of eq. 12's Green's function for |my|, |mx| < span: a (2 span - 1)-square table,
+    h[span - 1 + my, span - 1 + mx].
+
+    ``weights`` is Lambda_k on the (ny, nx) DCT index grid (:func:`~tisearch.search.potential.sobolev_weights`);
+    h has u's units per unit of s. Computed once, as two small matrix products over the modes.
+    """
+    ny, nx = weights.shape
+    m = np.arange(-(span - 1), span, dtype=np.float64)
+
+    def half_basis(n):  # (2 span - 1, n): (a_k^2 / 2) cos(pi k m / n)
+        k = np.arange(n, dtype=np.float64)
+        a2 = np.full(n, 2.0 / n)
+        a2[0] = 1.0 / n
+        return 0.5 * a2[None, :] * np.cos(np.pi * m[:, None] * k[None, :] / n)
+
+    return half_basis(ny) @ weights.astype(np.float64) @ half_basis(nx).T
+
+
+def mirror_index(e: np.ndarray, n: int) -> np.ndarray:
+    """The grid cell (0 .. n - 1) that cell ``e`` of the grid's even extension stands for (period 2 n:
+    cells -1 - j and 2 n - 1 - j are mirrors of cell j)."""
+    m = np.mod(e, 2 * n)
+    return np.where(m >= n, 2 * n - 1 - m, m)
+
+
+class LocalRefresh:
+    """The potential of a mismatch change near each aircraft, added to its patch of ``size`` x ``size`` nodes.
+
+    ``weights``: Lambda_k (ny, nx) of the potential's grid; ``size``: the patches' side (nodes);
+    ``halo``: cells around a patch whose change is taken in. A box is ``size + 2 halo`` cells a side.
+    """
+
+    def __init__(self, weights: np.ndarray, size: int, halo: int, dtype=np.float64):
+        self.ny, self.nx = weights.shape
+        self.size, self.halo = int(size), int(halo)
+        self.box = self.size + 2 * self.halo
+        if self.box > 2 * min(self.nx, self.ny):  # wider, it would hold some cell's image twice
+            raise ValueError(f"potential refresh: a box of {self.box} cells is wider than the {self.ny} x {self.nx}"
+                             " grid's even extension")
+        span = self.size + self.halo
+        h = green_offsets(weights, span)
+        # gmat[(c, d), (p, q)] = h(p + halo - c, q + halo - d): box cell (row c, col d) -> patch node (p, q)
+        p = np.arange(self.size)
+        c = np.arange(self.box)
+        dy = p[None, :] + self.halo - c[:, None] + span - 1  # (box, size): index into h's rows
+        g = h[dy[:, None, :, None], dy[None, :, None, :]]  # (c, d, p, q)
+        self.gmat = np.ascontiguousarray(g.reshape(self.box * self.box, self.size * self.size), dtype)
+
+    def boxes(self, oi: np.ndarray, oj: np.ndarray):
+        """The grid rows and columns (jj, ii), each (R, A, box), of the box around each patch (origins oi, oj),
+        folded into the grid through its walls (:func:`mirror_index`)."""
+        span = np.arange(self.box) - self.halo
+        ii = mirror_index(np.asarray(oi)[..., None] + span, self.nx)
+        jj = mirror_index(np.asarray(oj)[..., None] + span, self.ny)
+        return jj, ii
+
+    def correct(self, change: np.ndarray) -> np.ndarray:
+        """du (R, A, size, size) on the patches from the mismatch change on their boxes (R, A, box, box)."""
+        R, A = change.shape[:2]
+        du = change.reshape(R * A, self.box * self.box) @ self.gmat
+        return du.reshape(R, A, self.size, self.size)
