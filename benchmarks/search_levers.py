@@ -3,12 +3,13 @@
     python benchmarks/search_levers.py mh370-area-a 8 [--only LABEL,...] [--strategies mdsmc,dsmc]
 
 Runs the scenario's steered strategies under each variant of the levers that set a search step's
-cost (the potential's grid ``potential_cells``, its cadence ``potential_update_s``, the search grid
+cost (the potential's grid ``potential_cells``, its cadence ``potential_update_s``, the full
+transforms' cadence ``potential_full_s`` with local refreshes between, the search grid
 ``search.grid_cells``) with the same seed, so every variant meets the same targets and aircraft
 starts (paired realizations). Prints per variant and strategy: first-day and final success (mean
 and standard error over realizations), the paired difference from the first variant (today's
 defaults) with its standard error, and the wall time of the run and of its potential stages
-(mismatch + DCT). Success does not depend on the machine's load; the times do.
+(mismatch, DCT and refreshes). Success does not depend on the machine's load; the times do.
 """
 
 import argparse
@@ -28,6 +29,13 @@ VARIANTS = {
     "up60": {"potential_update_s": 60.0},
     "pc128-up40": {"potential_cells": 128, "potential_update_s": 40.0},
     "pc128-up60": {"potential_cells": 128, "potential_update_s": 60.0},
+    # full transforms every N s, the updates between them local refreshes (potential_full_s)
+    "full60": {"potential_full_s": 60.0},
+    "full120": {"potential_full_s": 120.0},
+    "full240": {"potential_full_s": 240.0},
+    "full60-h8": {"potential_full_s": 60.0, "potential_halo_cells": 8},
+    "full60-h24": {"potential_full_s": 60.0, "potential_halo_cells": 24},
+    "up10-full60": {"potential_update_s": 10.0, "potential_full_s": 60.0},
     "grid384": {"search.grid_cells": 384},
     "grid256": {"search.grid_cells": 256},
 }
@@ -78,7 +86,7 @@ def main():
         t0 = time.perf_counter()
         out = sim.run()
         wall = time.perf_counter() - t0
-        pot = sim.timings.get("mismatch", 0.0) + sim.timings.get("dct", 0.0)
+        pot = sum(sim.timings.get(k, 0.0) for k in ("mismatch", "dct", "mismatch+dct", "refresh"))
         w0 = setup.windows[0]
         for k in strategies:
             det = out["det_abs"][k]

@@ -297,6 +297,14 @@ class SteeringConfig(_Section):
         3600.0, _Float(), _positive, "s", "Delta t of the Koopman balance, eq. 8 (mdsmc only)"
     )
     potential_update_s: float = setting(20.0, _Float(), _positive, "s", "interval between updates of u")
+    potential_full_s: float = setting(
+        0.0, _Float(), _non_negative, "s",
+        "interval between full transforms of u; the updates between refresh u near each aircraft (0 = all full;"
+        " mdsmc on the CPU)"
+    )
+    potential_halo_cells: int = setting(
+        16, _Int(), _int_at_least(1), "cells", "how far around an aircraft a refresh takes the mismatch's change in"
+    )
     potential_cells: int = setting(
         0, _Int(), _non_negative, "-",
         "cells along the long side of the grid the potential is solved on (0 = the search grid)"

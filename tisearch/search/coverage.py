@@ -68,6 +68,8 @@ class Coverage:
         vertices, not the whole search's.
     t_s : float
         Time (s since the splash) the samples have drifted to (:meth:`advance`).
+    rebuilds : int
+        How many times the grid was rebuilt (:meth:`rebuild`): what was derived from it is stale when it changed.
     """
 
     def __init__(self, grid, rate_m2s: float, nominal_speed_ms: float, sigma_m: float, n_realizations: int,
@@ -80,6 +82,7 @@ class Coverage:
         nR, cap = n_realizations, capacity
         self.capacity = cap
         self.cov = layout.grid((nR, grid.ny, grid.nx))
+        self.rebuilds = 0
         self.deposited = np.zeros(nR, layout.dtype)
         vcap = 2 * cap  # each segment adds at most two vertices
         self.vertices = Particles(np.zeros(nR * vcap), np.zeros(nR * vcap), np.full(nR * vcap, OUTSIDE, np.int8))
@@ -248,6 +251,7 @@ class Coverage:
         """The grid again from the (drifted) samples, in the order they were laid. Tracks break here: the
         next segments start vertices of their own (a window's first, or after the samples moved)."""
         g = self.grid
+        self.rebuilds += 1
         self._track = self._open = None
         nR, cap = self.weights.shape
         vcap = self.vertices.n // nR

@@ -48,7 +48,10 @@ class SteeringSettings:
     |k| is measured in (0: integer mode indices); sigma_m: RBF footprint scale (m); coverage_units:
     "calibrated" or "literal"; koopman_window_s: Delta t of eq. 8 (s); potential_update_s: interval
     between potential updates (s); potential_cells: cells along the long side of the grid the
-    potential is solved on, a whole fraction of the search grid (0: the search grid itself).
+    potential is solved on, a whole fraction of the search grid (0: the search grid itself);
+    potential_full_s: interval between full transforms of u, the updates between them refreshing u
+    near each aircraft (0: every update a full transform; :mod:`tisearch.search.potential_refresh`);
+    potential_halo_cells: how far (cells) around an aircraft's patch a refresh takes the change in.
     """
 
     beta: float
@@ -58,6 +61,8 @@ class SteeringSettings:
     koopman_window_s: float
     potential_update_s: float
     potential_cells: int = 0
+    potential_full_s: float = 0.0
+    potential_halo_cells: int = 16
 
 
 @dataclass(frozen=True)

@@ -16,6 +16,7 @@ from tisearch.ocean.plane import Grid
 from tisearch.search.coverage import Coverage
 from tisearch.search.drift import ADRIFT
 from tisearch.search.potential import PotentialPatches, SobolevPotential, sobolev_weights
+from tisearch.search.potential_refresh import LocalRefresh
 from tisearch.search.seeding import realization_rng
 from tisearch.search.sensor import coverage_rate
 from tisearch.search.strategies.base import Context, Density, Step, StepView, Strategy, WindowView
@@ -69,6 +70,15 @@ class Steered(Strategy):
                 self.patches = PotentialPatches(pg, reach, lay.dtype)
         self.u_grid = lay.grid((ctx.n_realizations, pg.ny, pg.nx)) if self.patches is None else None
         self.last_potential_s = -1e300
+        # between full transforms (every potential_full_s) the updates refresh the patches locally: the
+        # potential of the mismatch's change near each aircraft (potential_refresh); host patches only, on
+        # the search grid, for a strategy whose mismatch is local (refreshes)
+        self.refresh = None
+        if (self.refreshes and self.patches is not None and self.host_fused and f == 1
+                and st.potential_full_s > st.potential_update_s + 1e-6):
+            self.refresh = LocalRefresh(weights, self.patches.size, st.potential_halo_cells, lay.dtype)
+            self._s0 = np.empty((ctx.n_realizations, pg.ny, pg.nx), lay.dtype)  # s at the last full transform
+        self._full = (-1e300, None, -1)  # the last full transform: its time, density and coverage rebuild
         from tisearch.kernels import search as ks  # Taichi: imported when a simulation is built
 
         self._ks = ks
@@ -93,13 +103,18 @@ class Steered(Strategy):
             ang = rng.uniform(0.0, 2.0 * np.pi, A)
             ag.hx[i, :], ag.hy[i, :] = np.cos(ang), np.sin(ang)
         ag.ax[:], ag.ay[:] = ag.px, ag.py
+        self._full = (-1e300, None, -1)  # a new window: the first update is a full transform
         return {}
 
     def step(self, now: Step, view: StepView) -> None:
         """Update the potential when due, fly along its gradient, lay the step's coverage."""
         ag, g, timer = self.agents, self.ctx.setup.grid, self.ctx.timer
         if now.t_s - self.last_potential_s >= self.settings.potential_update_s - 1e-6:
-            self.update_potential(view.density)
+            if self._full_due(now.t_s, view.density):
+                self.update_potential(view.density)
+                self._full = (now.t_s, view.density, self.coverage.rebuilds)
+            else:
+                self.refresh_potential(view.density)
             self.last_potential_s = now.t_s
         with timer("agents"):
             if self.patches is not None:
@@ -113,6 +128,29 @@ class Steered(Strategy):
         with timer("splat"):
             self.coverage.deposit(ag, now.t_s, now.dt_s)
 
+    def _full_due(self, t_s: float, density: Density) -> bool:
+        """Whether the update at t_s must be a full transform: no refresh, potential_full_s since the last,
+        or the density or the coverage grid remade since (a refresh takes in only local changes)."""
+        t0, d0, rebuilds = self._full
+        return (self.refresh is None or t_s - t0 >= self.settings.potential_full_s - 1e-6 or density is not d0
+                or self.coverage.rebuilds != rebuilds)
+
+    def refresh_potential(self, density: Density) -> None:
+        """u(t0) on patches at the aircraft's positions now, plus the potential of the mismatch's change
+        since t0 within the halo of each patch (:class:`~tisearch.search.potential_refresh.LocalRefresh`)."""
+        ag, pp = self.agents, self.patches
+        with self.ctx.timer("refresh"):
+            pp.fit(self._coef, ag.px, ag.py, self.potential.workers)
+            jj, ii = self.refresh.boxes(pp.oi, pp.oj)
+            change = self.mismatch_boxes(density, jj, ii)
+            change -= _gather(self._s0, jj, ii)
+            pp.patch += self.refresh.correct(change)
+
+    def mismatch_boxes(self, density: Density, jj: np.ndarray, ii: np.ndarray) -> np.ndarray:
+        """The mismatch now on the refresh's boxes (R, A, B, B), rows jj and columns ii (R, A, B) (``refreshes``)."""
+        raise NotImplementedError
+
+    refreshes = False  # True: the mismatch changes locally between updates (mismatch_boxes), so refreshes may stand
     fuses_coarsening = False  # True: potential_source (and host_mismatch) write s_coarse without the fine s_grid
     fuses_transform = False  # True: host_mismatch fills one realization's grid (host_coefficients)
 
@@ -149,6 +187,13 @@ class Steered(Strategy):
         """Lambda_k s_k (R, ny, nx) on the host, the mismatch, its DCT and the patches' fit run one
         realization per thread while its grid is in that core's cache (``fuses_transform``)."""
         fill = self.host_mismatch(density)
+        if self.refresh is not None:  # keep s: the refreshes until the next full transform take its change
+            mismatch, s0 = fill, self._s0
+
+            def fill(r: int, grid: np.ndarray) -> None:
+                mismatch(r, grid)
+                s0[r] = grid
+
         nR, then = self.ctx.n_realizations, None
         if self._coef is None:
             self._coef = np.empty((nR, *self.potential.weights.shape), self.potential.weights.dtype)
@@ -174,6 +219,12 @@ class Steered(Strategy):
     def mismatch(self, density: Density) -> None:
         """Write the mismatch ``s_grid`` (R, ny, nx) of the current density and coverage."""
         raise NotImplementedError
+
+
+def _gather(grid: np.ndarray, jj: np.ndarray, ii: np.ndarray) -> np.ndarray:
+    """grid[r, jj[r, a, p], ii[r, a, q]] as (R, A, B, B): each realization's boxes of a (R, ny, nx) grid."""
+    r = np.arange(grid.shape[0])[:, None, None, None]
+    return grid[r, jj[..., :, None], ii[..., None, :]]
 
 
 def potential_coarsening(grid: Grid, potential_cells: int) -> int:
@@ -221,6 +272,18 @@ class MDSMC(Steered):
             mdsmc_mismatch_one(lnp, alpha[r], cov[r], grid)
 
         return fill
+
+    refreshes = True
+
+    def mismatch_boxes(self, density: Density, jj: np.ndarray, ii: np.ndarray) -> np.ndarray:
+        """Eq. 9 on the refresh's boxes, grouped as :func:`mdsmc_mismatch_one` (so a box of an unchanged
+        mismatch gives back s0's bits)."""
+        alpha = self._alpha(density)
+        out = _gather(self.coverage.cov, jj, ii)
+        out += alpha[:, None, None, None]
+        np.subtract(self._lnp_sea(density)[jj[..., :, None], ii[..., None, :]], out, out=out)
+        np.maximum(out, 0.0, out=out)
+        return out
 
     def _lnp_sea(self, density: Density) -> np.ndarray:
         """ln p where p > 0 and -inf elsewhere (the host twin's form of ln p and the mask), made once per density."""
