@@ -36,6 +36,9 @@ VARIANTS = {
     "full60-h8": {"potential_full_s": 60.0, "potential_halo_cells": 8},
     "full60-h24": {"potential_full_s": 60.0, "potential_halo_cells": 24},
     "up10-full60": {"potential_update_s": 10.0, "potential_full_s": 60.0},
+    "up10-full120": {"potential_update_s": 10.0, "potential_full_s": 120.0},
+    "full120-h8": {"potential_full_s": 120.0, "potential_halo_cells": 8},
+    "full120-h24": {"potential_full_s": 120.0, "potential_halo_cells": 24},
     "grid384": {"search.grid_cells": 384},
     "grid256": {"search.grid_cells": 256},
 }

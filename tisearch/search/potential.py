@@ -155,7 +155,7 @@ class PotentialPatches:
             raise ValueError(f"potential patch: {self.size} nodes do not fit a {grid.ny} x {grid.nx} grid")
         self.by = cosine_basis(grid.ny, dtype)
         self.bx = cosine_basis(grid.nx, dtype)
-        self.coef = None
+        self.coef = self.u = None
         self.patch = None  # (R, A, P, P): patch[r, a, p, q] = u[r, oj + p, oi + q]
         self.oi = self.oj = None  # (R, A) the patches' first column and row
         self.refits = 0  # aircraft refitted because they left their patch (none when reach holds)
@@ -170,12 +170,14 @@ class PotentialPatches:
         j = np.clip(np.floor(fy).astype(np.int64), 0, g.ny - 2)
         return i, j, fx - i, fy - j
 
-    def prepare(self, coef: np.ndarray, x: np.ndarray, y: np.ndarray) -> None:
+    def prepare(self, coef: np.ndarray | None, x: np.ndarray, y: np.ndarray, u: np.ndarray | None = None) -> None:
         """Place the patches around the aircraft at (x, y) (R, A) for the coefficients ``coef`` (R, ny, nx).
 
-        :meth:`fit_one` then fills realization r's patches; ``coef`` must hold its values by then.
+        :meth:`fit_one` then fills realization r's patches; ``coef`` must hold its values by then. Patches
+        filled otherwise (a potential refresh) give instead ``u``, the grid an aircraft that outruns its patch
+        is refitted from (R, ny, nx).
         """
-        self.coef = coef
+        self.coef, self.u = coef, u
         i, j, _, _ = self.cells(x, y)
         self.oi, self.oj = self._origin(i, self.grid.nx), self._origin(j, self.grid.ny)
         shape = (*self.oi.shape, self.size, self.size)
@@ -216,8 +218,12 @@ class PotentialPatches:
             self.refits += r.size
             ci, cj = self._origin(i[r, a], g.nx), self._origin(j[r, a], g.ny)
             self.oi[r, a], self.oj[r, a] = ci, cj
-            sub = self._patches(self.coef[r], ci[:, None], cj[:, None])
-            self.patch[r, a] = sub[:, 0]
+            if self.coef is not None:
+                self.patch[r, a] = self._patches(self.coef[r], ci[:, None], cj[:, None])[:, 0]
+            else:
+                span = np.arange(P)
+                self.patch[r, a] = self.u[r[:, None, None], (cj[:, None] + span)[:, :, None],
+                                          (ci[:, None] + span)[:, None, :]]
         rr, aa = np.indices(x.shape)
 
         def u(jj, ii):  # u at global node (jj, ii) of each aircraft

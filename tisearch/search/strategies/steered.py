@@ -11,12 +11,13 @@ from __future__ import annotations
 import threading
 
 import numpy as np
+from numpy.lib.stride_tricks import sliding_window_view
 
 from tisearch.ocean.plane import Grid
 from tisearch.search.coverage import Coverage
 from tisearch.search.drift import ADRIFT
 from tisearch.search.potential import PotentialPatches, SobolevPotential, sobolev_weights
-from tisearch.search.potential_refresh import LocalRefresh
+from tisearch.search.potential_refresh import LocalRefresh, mirror_index
 from tisearch.search.seeding import realization_rng
 from tisearch.search.sensor import coverage_rate
 from tisearch.search.strategies.base import Context, Density, Step, StepView, Strategy, WindowView
@@ -62,22 +63,25 @@ class Steered(Strategy):
         self.s_coarse = lay.grid((ctx.n_realizations, pg.ny, pg.nx)) if f > 1 else None
         # its potential u (eq. 12): the whole grid, or on the host (when cheaper) only the patches of
         # nodes around each aircraft that the steering reads until the next update
-        self.patches = None
+        self.patches = self.fresh = self.refresh = None
         if not taichi_dct:
             vmax = float(np.max(s.aircraft_speeds_ms or [s.speed_ms]))
             reach = int(np.ceil(vmax * st.potential_update_s / pg.dx))
-            if (4 + 2 * reach) * s.max_aircraft <= PATCH_COLUMNS_MAX and 4 + 2 * reach <= min(pg.nx, pg.ny):
+            # between full transforms (every potential_full_s) the updates refresh u locally: the potential
+            # of the mismatch's change near each aircraft (potential_refresh), for a strategy whose mismatch
+            # changes locally (refreshes) on the search grid. The full transform then inverts u on the whole
+            # grid (a patch holding every node an aircraft reads until the next full transform costs more
+            # beyond about a minute), and each refresh cuts its small patches from it.
+            if (self.refreshes and self.host_fused and f == 1
+                    and st.potential_full_s > st.potential_update_s + 1e-6 and 4 + 2 * reach <= min(pg.nx, pg.ny)):
+                self.fresh = PotentialPatches(pg, reach, lay.dtype)
+                self.refresh = LocalRefresh(weights, self.fresh.size, st.potential_halo_cells, lay.dtype)
+                self._s0 = np.empty((ctx.n_realizations, pg.ny, pg.nx), lay.dtype)  # s at the last full transform
+            elif (4 + 2 * reach) * s.max_aircraft <= PATCH_COLUMNS_MAX and 4 + 2 * reach <= min(pg.nx, pg.ny):
                 self.patches = PotentialPatches(pg, reach, lay.dtype)
+        self.reading = self.patches  # the patches the steering reads (None: u_grid): the full transform's, a refresh's
         self.u_grid = lay.grid((ctx.n_realizations, pg.ny, pg.nx)) if self.patches is None else None
         self.last_potential_s = -1e300
-        # between full transforms (every potential_full_s) the updates refresh the patches locally: the
-        # potential of the mismatch's change near each aircraft (potential_refresh); host patches only, on
-        # the search grid, for a strategy whose mismatch is local (refreshes)
-        self.refresh = None
-        if (self.refreshes and self.patches is not None and self.host_fused and f == 1
-                and st.potential_full_s > st.potential_update_s + 1e-6):
-            self.refresh = LocalRefresh(weights, self.patches.size, st.potential_halo_cells, lay.dtype)
-            self._s0 = np.empty((ctx.n_realizations, pg.ny, pg.nx), lay.dtype)  # s at the last full transform
         self._full = (-1e300, None, -1)  # the last full transform: its time, density and coverage rebuild
         from tisearch.kernels import search as ks  # Taichi: imported when a simulation is built
 
@@ -113,12 +117,13 @@ class Steered(Strategy):
             if self._full_due(now.t_s, view.density):
                 self.update_potential(view.density)
                 self._full = (now.t_s, view.density, self.coverage.rebuilds)
+                self.reading = self.patches  # with refreshes None: u_grid, inverted on the whole grid
             else:
                 self.refresh_potential(view.density)
             self.last_potential_s = now.t_s
         with timer("agents"):
-            if self.patches is not None:
-                gx, gy = self.patches.gradient(ag.px, ag.py)
+            if self.reading is not None:
+                gx, gy = self.reading.gradient(ag.px, ag.py)
                 dt = ag.px.dtype
                 self._ks.steer_agents_along(gx.astype(dt), gy.astype(dt), self.ctx.land, ag.px, ag.py, ag.hx, ag.hy,
                                             ag.speed, ag.active, ag.ax, ag.ay, now.dt_s, *g.params())
@@ -136,21 +141,22 @@ class Steered(Strategy):
                 or self.coverage.rebuilds != rebuilds)
 
     def refresh_potential(self, density: Density) -> None:
-        """u(t0) on patches at the aircraft's positions now, plus the potential of the mismatch's change
-        since t0 within the halo of each patch (:class:`~tisearch.search.potential_refresh.LocalRefresh`)."""
-        ag, pp = self.agents, self.patches
+        """Small patches at the aircraft's positions now: u(t0), the last full transform's grid, plus the
+        potential of the mismatch's change since t0 within the halo of each patch
+        (:class:`~tisearch.search.potential_refresh.LocalRefresh`)."""
+        ag, fresh = self.agents, self.fresh
         with self.ctx.timer("refresh"):
-            pp.fit(self._coef, ag.px, ag.py, self.potential.workers)
-            jj, ii = self.refresh.boxes(pp.oi, pp.oj)
-            change = self.mismatch_boxes(density, jj, ii)
-            change -= _gather(self._s0, jj, ii)
-            pp.patch += self.refresh.correct(change)
+            fresh.prepare(None, ag.px, ag.py, self.u_grid)
+            du = self.refresh.correct(self.box_change(density, fresh.oi, fresh.oj))
+            np.add(windows(self.u_grid, fresh.oi, fresh.oj, fresh.size), du, out=fresh.patch)
+        self.reading = fresh
 
-    def mismatch_boxes(self, density: Density, jj: np.ndarray, ii: np.ndarray) -> np.ndarray:
-        """The mismatch now on the refresh's boxes (R, A, B, B), rows jj and columns ii (R, A, B) (``refreshes``)."""
+    def box_change(self, density: Density, oi: np.ndarray, oj: np.ndarray) -> np.ndarray:
+        """The mismatch's change since the last full transform on the refresh's boxes around the patches
+        at origins (oi, oj) (R, A): (R, A, B, B) (``refreshes``)."""
         raise NotImplementedError
 
-    refreshes = False  # True: the mismatch changes locally between updates (mismatch_boxes), so refreshes may stand
+    refreshes = False  # True: the mismatch changes locally between updates (box_change), so refreshes may stand
     fuses_coarsening = False  # True: potential_source (and host_mismatch) write s_coarse without the fine s_grid
     fuses_transform = False  # True: host_mismatch fills one realization's grid (host_coefficients)
 
@@ -221,12 +227,6 @@ class Steered(Strategy):
         raise NotImplementedError
 
 
-def _gather(grid: np.ndarray, jj: np.ndarray, ii: np.ndarray) -> np.ndarray:
-    """grid[r, jj[r, a, p], ii[r, a, q]] as (R, A, B, B): each realization's boxes of a (R, ny, nx) grid."""
-    r = np.arange(grid.shape[0])[:, None, None, None]
-    return grid[r, jj[..., :, None], ii[..., None, :]]
-
-
 def potential_coarsening(grid: Grid, potential_cells: int) -> int:
     """The whole factor f by which the potential's grid is coarser than the search grid.
 
@@ -275,15 +275,10 @@ class MDSMC(Steered):
 
     refreshes = True
 
-    def mismatch_boxes(self, density: Density, jj: np.ndarray, ii: np.ndarray) -> np.ndarray:
-        """Eq. 9 on the refresh's boxes, grouped as :func:`mdsmc_mismatch_one` (so a box of an unchanged
-        mismatch gives back s0's bits)."""
-        alpha = self._alpha(density)
-        out = _gather(self.coverage.cov, jj, ii)
-        out += alpha[:, None, None, None]
-        np.subtract(self._lnp_sea(density)[jj[..., :, None], ii[..., None, :]], out, out=out)
-        np.maximum(out, 0.0, out=out)
-        return out
+    def box_change(self, density: Density, oi: np.ndarray, oj: np.ndarray) -> np.ndarray:
+        """Eq. 9 now less s0 on the refresh's boxes (:func:`mdsmc_box_change`)."""
+        return mdsmc_box_change(self._lnp_sea(density), self._alpha(density), self.coverage.cov, self._s0,
+                                oi - self.refresh.halo, oj - self.refresh.halo, self.refresh.box)
 
     def _lnp_sea(self, density: Density) -> np.ndarray:
         """ln p where p > 0 and -inf elsewhere (the host twin's form of ln p and the mask), made once per density."""
@@ -291,6 +286,44 @@ class MDSMC(Steered):
             sea = np.asarray(density.mask) != 0
             self._sea = (density, np.where(sea, density.lnp, -np.inf).astype(self.ctx.layout.dtype))
         return self._sea[1]
+
+
+def mdsmc_box_change(lnp_sea: np.ndarray, alpha: np.ndarray, cov: np.ndarray, s0: np.ndarray, bi: np.ndarray,
+                     bj: np.ndarray, box: int) -> np.ndarray:
+    """The change of eq. 9's mismatch since ``s0`` on a box x box box of cells from (bi, bj) (R, A) per aircraft.
+
+    (R, A, box, box): s - s0 at the cells the boxes cover, s computed as :func:`mdsmc_mismatch_one` does (so
+    a cell whose coverage and alpha did not change gives exactly 0). A box reaching past a wall covers the
+    grid's even extension there (:func:`~tisearch.search.potential_refresh.mirror_index`); the others, most,
+    are cut as windows of the grids (one block copy per box). Dimensionless.
+    """
+    ny, nx = cov.shape[1:]
+    inside = (bi >= 0) & (bj >= 0) & (bi + box <= nx) & (bj + box <= ny)
+    ci, cj = np.clip(bi, 0, nx - box), np.clip(bj, 0, ny - box)
+    out = windows(cov, ci, cj, box)
+    out += alpha.astype(out.dtype)[:, None, None, None]
+    np.subtract(windows(lnp_sea, ci, cj, box), out, out=out)
+    np.maximum(out, 0.0, out=out)
+    out -= windows(s0, ci, cj, box)
+    if not inside.all():
+        r, a = np.nonzero(~inside)
+        span = np.arange(box)
+        jj = mirror_index(bj[r, a][:, None] + span, ny)[:, :, None]
+        ii = mirror_index(bi[r, a][:, None] + span, nx)[:, None, :]
+        rr = r[:, None, None]
+        s = cov[rr, jj, ii] + alpha.astype(out.dtype)[rr]
+        s = np.maximum(lnp_sea[jj, ii] - s, 0.0)
+        out[r, a] = s - s0[rr, jj, ii]
+    return out
+
+
+def windows(grid: np.ndarray, i0: np.ndarray, j0: np.ndarray, size: int) -> np.ndarray:
+    """Blocks of ``size`` x ``size`` cells from (i0, j0) (R, A), columns and rows, wholly inside the grid: (R, A,
+    size, size) from a (R, ny, nx) grid (realization r's from its own) or a (ny, nx) one (shared)."""
+    view = sliding_window_view(grid, (size, size), axis=(-2, -1))
+    if grid.ndim == 2:
+        return view[j0, i0]
+    return view[np.arange(grid.shape[0])[:, None], j0, i0]
 
 
 def mdsmc_mismatch_host(lnp_sea: np.ndarray, alpha: np.ndarray, cov: np.ndarray, out: np.ndarray) -> None:
