@@ -103,3 +103,81 @@ def test_green_offsets_are_the_transform_of_a_point():
         for (j, i) in [(j0, i0), (min(j0 + 4, g.ny - 1), max(i0 - 7, 0)), (g.ny - 1 - j0, g.nx - 1 - i0)]:
             total = sum(h[span - 1 + j - cj, span - 1 + i - ci] for cj in (j0, -1 - j0) for ci in (i0, -1 - i0))
             assert total == pytest.approx(u[j, i], rel=1e-10, abs=1e-12 * abs(u[j0, i0]))
+
+
+def test_box_change_is_eq9_now_less_s0_through_the_walls():
+    """mdsmc_box_change, windows inside the grid and mirrored boxes at its walls, against a cell-by-cell eq. 9."""
+    from tisearch.search.potential_refresh import mirror_index
+    from tisearch.search.strategies.steered import mdsmc_box_change, mdsmc_mismatch_one
+
+    rng = np.random.default_rng(9)
+    R, A, ny, nx, box = 2, 4, 30, 37, 12
+    lnp = rng.normal(0.0, 1.0, (ny, nx))
+    lnp[rng.random((ny, nx)) < 0.2] = -np.inf  # off the sea
+    cov0 = rng.random((R, ny, nx))
+    alpha0 = rng.normal(0.0, 0.3, R)
+    s0 = np.empty((R, ny, nx))
+    for r in range(R):
+        mdsmc_mismatch_one(lnp, alpha0[r], cov0[r], s0[r])
+    bi = np.array([[5, -4, nx - 8, 20], [-11, 10, 0, nx - box]])  # inside, past the west and east walls, corners
+    bj = np.array([[3, 10, -2, ny - 5], [-11, 7, ny - box, 0]])
+    # unchanged coverage and alpha: exactly no change, wherever the box lies
+    assert np.all(mdsmc_box_change(lnp, alpha0, cov0, s0, bi, bj, box) == 0.0)
+    cov = cov0 + 0.5 * rng.random((R, ny, nx))
+    alpha = alpha0 + 0.1
+    got = mdsmc_box_change(lnp, alpha, cov, s0, bi, bj, box)
+    for r in range(R):
+        for a in range(A):
+            jj = mirror_index(bj[r, a] + np.arange(box), ny)
+            ii = mirror_index(bi[r, a] + np.arange(box), nx)
+            for c, j in enumerate(jj):
+                for d, i in enumerate(ii):
+                    want = max(lnp[j, i] - (alpha[r] + cov[r, j, i]), 0.0) - s0[r, j, i]
+                    assert got[r, a, c, d] == pytest.approx(want, abs=1e-12)
+
+
+def _refresh_errors(monkeypatch, **mdsmc):
+    """Run the idealised search with refreshes; at each, the refreshed patches against the full transform of
+    the mismatch then (relative max error per refresh)."""
+    from dataclasses import replace
+
+    from tisearch.config.idealized import MDSMC, static_setup
+    from tisearch.search.engine import Simulation
+    from tisearch.search.strategies.steered import MDSMC as Strategy
+    from tisearch.search.strategies.steered import Steered
+
+    errors = []
+    refresh = Steered.refresh_potential  # the original, whichever wrapper MDSMC holds now
+
+    def checked(self, density):
+        refresh(self, density)
+        fill = self.host_mismatch(density)
+        s = np.empty(self.coverage.cov.shape)
+        for r in range(s.shape[0]):
+            fill(r, s[r])
+        u = self.potential(s)
+        fr, P = self.fresh, self.fresh.size
+        err = 0.0
+        for r in range(s.shape[0]):
+            for a in range(fr.oi.shape[1]):
+                want = u[r, fr.oj[r, a]:fr.oj[r, a] + P, fr.oi[r, a]:fr.oi[r, a] + P]
+                err = max(err, np.abs(fr.patch[r, a] - want).max() / np.abs(u[r]).max())
+        errors.append(err)
+
+    monkeypatch.setattr(Strategy, "refresh_potential", checked)
+    st = static_setup("filaments", strategies=("mdsmc",), realizations=2, aircraft=3, window_h=1.0, grid_cells=32,
+                      targets=50, mdsmc=replace(MDSMC, **mdsmc))
+    Simulation(st).run()
+    return np.array(errors)
+
+
+def test_refreshes_in_a_run_through_the_whole_extension_are_full_transforms(monkeypatch):
+    """In the engine, with a box as wide as the grid's even extension, every refreshed patch is the full
+    transform of the mismatch at that moment (s0 kept, alpha, the coverage laid since, the walls); with a
+    small halo the refreshes leave the farther change out."""
+    # 32 cells of 12.5 km: a 20 s reach of 1 cell, patches of 6 nodes, halo 29: boxes of 64 cells = 2 x 32
+    err = _refresh_errors(monkeypatch, potential_update_s=20.0, potential_full_s=1e6, potential_halo_cells=29)
+    assert err.size > 100  # refreshes between the window's full transforms (one at its start, one per hour)
+    assert err.max() < 1e-10
+    small = _refresh_errors(monkeypatch, potential_update_s=20.0, potential_full_s=1e6, potential_halo_cells=2)
+    assert small.max() > 1e-3

@@ -299,12 +299,15 @@ def mdsmc_box_change(lnp_sea: np.ndarray, alpha: np.ndarray, cov: np.ndarray, s0
     """
     ny, nx = cov.shape[1:]
     inside = (bi >= 0) & (bj >= 0) & (bi + box <= nx) & (bj + box <= ny)
-    ci, cj = np.clip(bi, 0, nx - box), np.clip(bj, 0, ny - box)
-    out = windows(cov, ci, cj, box)
-    out += alpha.astype(out.dtype)[:, None, None, None]
-    np.subtract(windows(lnp_sea, ci, cj, box), out, out=out)
-    np.maximum(out, 0.0, out=out)
-    out -= windows(s0, ci, cj, box)
+    if inside.any():
+        ci, cj = np.clip(bi, 0, nx - box), np.clip(bj, 0, ny - box)
+        out = windows(cov, ci, cj, box)
+        out += alpha.astype(out.dtype)[:, None, None, None]
+        np.subtract(windows(lnp_sea, ci, cj, box), out, out=out)
+        np.maximum(out, 0.0, out=out)
+        out -= windows(s0, ci, cj, box)
+    else:  # no box inside (one wider than the grid, say): all through the mirror below
+        out = np.empty((*bi.shape, box, box), cov.dtype)
     if not inside.all():
         r, a = np.nonzero(~inside)
         span = np.arange(box)
