@@ -41,6 +41,7 @@ VARIANTS = {
     "full480": {"potential_full_s": 480.0},
     "up10-full480": {"potential_update_s": 10.0, "potential_full_s": 480.0},
     "full120-h8": {"potential_full_s": 120.0, "potential_halo_cells": 8},
+    "up10-full120-h8": {"potential_update_s": 10.0, "potential_full_s": 120.0, "potential_halo_cells": 8},
     "full120-h24": {"potential_full_s": 120.0, "potential_halo_cells": 24},
     "grid384": {"search.grid_cells": 384},
     "grid256": {"search.grid_cells": 256},
