@@ -16,7 +16,7 @@ from numpy.lib.stride_tricks import sliding_window_view
 from tisearch.ocean.plane import Grid
 from tisearch.search.coverage import Coverage
 from tisearch.search.drift import ADRIFT
-from tisearch.search.potential import PotentialPatches, SobolevPotential, sobolev_weights
+from tisearch.search.potential import PotentialPatches, SobolevPotential, per_realization, sobolev_weights
 from tisearch.search.potential_refresh import LocalRefresh, mirror_index
 from tisearch.search.seeding import realization_rng
 from tisearch.search.sensor import coverage_rate
@@ -143,17 +143,28 @@ class Steered(Strategy):
     def refresh_potential(self, density: Density) -> None:
         """Small patches at the aircraft's positions now: u(t0), the last full transform's grid, plus the
         potential of the mismatch's change since t0 within the halo of each patch
-        (:class:`~tisearch.search.potential_refresh.LocalRefresh`)."""
-        ag, fresh = self.agents, self.fresh
+        (:class:`~tisearch.search.potential_refresh.LocalRefresh`). The realizations are split between the
+        potential's threads (numpy's copies and BLAS release the GIL)."""
+        ag, fresh, ref = self.agents, self.fresh, self.refresh
         with self.ctx.timer("refresh"):
             fresh.prepare(None, ag.px, ag.py, self.u_grid)
-            du = self.refresh.correct(self.box_change(density, fresh.oi, fresh.oj))
-            np.add(windows(self.u_grid, fresh.oi, fresh.oj, fresh.size), du, out=fresh.patch)
+            change = self.box_change(density)
+            n = max(1, min(self.potential.workers, self.ctx.n_realizations))
+            bounds = np.linspace(0, self.ctx.n_realizations, n + 1).round().astype(int)
+
+            def one(k: int) -> None:
+                rows = slice(bounds[k], bounds[k + 1])
+                oi, oj = fresh.oi[rows], fresh.oj[rows]
+                du = ref.correct(change(rows, oi - ref.halo, oj - ref.halo, ref.box))
+                np.add(windows(self.u_grid[rows], oi, oj, fresh.size), du, out=fresh.patch[rows])
+
+            per_realization(one, n, n)
         self.reading = fresh
 
-    def box_change(self, density: Density, oi: np.ndarray, oj: np.ndarray) -> np.ndarray:
-        """The mismatch's change since the last full transform on the refresh's boxes around the patches
-        at origins (oi, oj) (R, A): (R, A, B, B) (``refreshes``)."""
+    def box_change(self, density: Density):
+        """change(rows, bi, bj, box): the mismatch's change since the last full transform for realizations
+        ``rows`` (a slice), on the box x box boxes of cells from (bi, bj) (len(rows), A): (len(rows), A, box,
+        box) (``refreshes``)."""
         raise NotImplementedError
 
     refreshes = False  # True: the mismatch changes locally between updates (box_change), so refreshes may stand
@@ -275,10 +286,14 @@ class MDSMC(Steered):
 
     refreshes = True
 
-    def box_change(self, density: Density, oi: np.ndarray, oj: np.ndarray) -> np.ndarray:
+    def box_change(self, density: Density):
         """Eq. 9 now less s0 on the refresh's boxes (:func:`mdsmc_box_change`)."""
-        return mdsmc_box_change(self._lnp_sea(density), self._alpha(density), self.coverage.cov, self._s0,
-                                oi - self.refresh.halo, oj - self.refresh.halo, self.refresh.box)
+        lnp, alpha, cov, s0 = self._lnp_sea(density), self._alpha(density), self.coverage.cov, self._s0
+
+        def change(rows, bi, bj, box):
+            return mdsmc_box_change(lnp, alpha[rows], cov[rows], s0[rows], bi, bj, box)
+
+        return change
 
     def _lnp_sea(self, density: Density) -> np.ndarray:
         """ln p where p > 0 and -inf elsewhere (the host twin's form of ln p and the mask), made once per density."""
