@@ -100,6 +100,24 @@ def test_aircraft_that_leave_their_patch_are_refitted():
         assert np.allclose(a, b, rtol=0, atol=1e-8)
 
 
+def test_patches_cut_from_a_grid_refit_from_it():
+    """Patches filled from a grid (a potential refresh's) refit an aircraft that leaves them from that grid."""
+    from tisearch.search.potential import PotentialPatches
+    from tisearch.search.strategies.steered import windows
+
+    g, pot, s, x, y = _case(seed=5)
+    u = pot(s)
+    pp = PotentialPatches(g, reach=1)
+    pp.prepare(None, x, y, u)
+    pp.patch[...] = windows(u, pp.oi, pp.oj, pp.size)
+    x2 = np.clip(x - 4.0 * g.dx, g.x0, g.x0 + g.width - 1e-3)  # four cells west: beyond a reach of one
+    ref = _steer(None, g, x2, y, u=u)
+    got = _steer(pp.gradient(x2, y), g, x2, y)
+    assert pp.refits > 0
+    for a, b in zip(ref, got, strict=True):
+        assert np.allclose(a, b, rtol=0, atol=1e-8)
+
+
 def test_patch_larger_than_the_grid_is_refused():
     from tisearch.ocean.plane import Grid
     from tisearch.search.potential import PotentialPatches
