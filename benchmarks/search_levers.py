@@ -41,6 +41,8 @@ VARIANTS = {
     "up10-full240": {"potential_update_s": 10.0, "potential_full_s": 240.0},
     "full480": {"potential_full_s": 480.0},
     "up10-full480": {"potential_update_s": 10.0, "potential_full_s": 480.0},
+    "up10-full240-h8": {"potential_update_s": 10.0, "potential_full_s": 240.0, "potential_halo_cells": 8},
+    "up10-full240-h12": {"potential_update_s": 10.0, "potential_full_s": 240.0, "potential_halo_cells": 12},
     "full120-h8": {"potential_full_s": 120.0, "potential_halo_cells": 8},
     "up10-full120-h8": {"potential_update_s": 10.0, "potential_full_s": 120.0, "potential_halo_cells": 8},
     "full120-h24": {"potential_full_s": 120.0, "potential_halo_cells": 24},
