@@ -375,6 +375,8 @@ def test_missing_coordinates(tmp_path):
 
 
 # ------------------------------------------------------------------------- interpolation
+@pytest.mark.shared_data
+@needs_data
 def test_cmems_real_box_west_of_australia():
     c = open_currents(CMEMS_2024, box=(85.0, 110.0, -42.0, -18.0))
     assert c.kind == "cmems" and c.variables == ("uo", "vo")
