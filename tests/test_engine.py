@@ -169,11 +169,14 @@ def test_taichi_dct_path_matches_scipy_path():
     from tisearch.config.idealized import static_setup, success
     from tisearch.search.engine import Simulation
 
-    base = static_setup(strategies=("mdsmc",), realizations=3, grid_cells=128)
+    # a quarter-hour window (45 steps): float32 rounding differs between the transforms and steering
+    # amplifies it, so over a 2-h window the paths part (paired means 0.015 apart at 8 realizations,
+    # 0.034 at 3: a comparison of means there is a coin toss); over 45 steps they have not yet
+    base = static_setup(strategies=("mdsmc",), realizations=4, grid_cells=128, window_h=0.25)
     a = success(Simulation(base).run())["mdsmc"]
     b = success(Simulation(dataclasses.replace(base, use_taichi_dct=True)).run())["mdsmc"]
-    # float32 rounding differs between the transforms, and steering amplifies it: compare the means
-    assert abs(a.mean() - b.mean()) < 0.03
+    assert a.mean() > 0.1  # measured 0.146: the aircraft found the density's core
+    assert np.max(np.abs(a - b)) <= 3 / 500  # at most three of the 500 targets apart (measured: one)
 
 
 def test_device_array_layout_gives_the_same_numbers():
