@@ -46,6 +46,21 @@ def test_same_seed_same_numbers_and_batch_invariance(gaussian_runs):
     assert np.array_equal(again["tracks"]["mdsmc"], alone["tracks"]["mdsmc"], equal_nan=True)
 
 
+def test_batch_invariance_with_local_refreshes():
+    """mDSMC refreshing its potential between full transforms (as on areas A, B, P): a realization's
+    numbers do not depend on the batch it runs in (the refresh's products are per realization)."""
+    import dataclasses
+
+    from tisearch.config.idealized import MDSMC
+
+    mdsmc = dataclasses.replace(MDSMC, potential_update_s=20.0, potential_full_s=120.0, potential_halo_cells=8)
+    kw = {"strategies": ("mdsmc",), "mdsmc": mdsmc, "window_h": 1.0}
+    batch, alone = _run(range(7), **kw), _run([5], **kw)
+    a, b = alone["det_abs"]["mdsmc"][0], batch["det_abs"]["mdsmc"][5]
+    assert np.array_equal(a, b, equal_nan=True) and np.isfinite(a).sum() > 50
+    assert np.array_equal(alone["tracks"]["mdsmc"][0], batch["tracks"]["mdsmc"][5], equal_nan=True)
+
+
 def test_success_rises_only_inside_windows():
     out = _run([0, 1], strategies=("mdsmc", "lawnmower-matched"), days=2, window_h=1.0)
     from tisearch.config.idealized import static_setup

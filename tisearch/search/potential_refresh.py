@@ -88,7 +88,15 @@ class LocalRefresh:
         return jj, ii
 
     def correct(self, change: np.ndarray) -> np.ndarray:
-        """du (R, A, size, size) on the patches from the mismatch change on their boxes (R, A, box, box)."""
+        """du (R, A, size, size) on the patches from the mismatch change on their boxes (R, A, box, box).
+
+        One product per realization, of the same shape whatever R: BLAS's blocking (and so its rounding)
+        depends on the matrices' sizes, and a product over all R rows at once gave a realization other
+        bits in a batch of 20 than in one of 40 (the results then depended on ``--batch``).
+        """
         R, A = change.shape[:2]
-        du = change.reshape(R * A, self.box * self.box) @ self.gmat
+        flat = change.reshape(R, A, self.box * self.box)
+        du = np.empty((R, A, self.size * self.size), np.result_type(change.dtype, self.gmat.dtype))
+        for r in range(R):
+            np.matmul(flat[r], self.gmat, out=du[r])
         return du.reshape(R, A, self.size, self.size)
