@@ -25,6 +25,7 @@ VARIANTS = {
     "pc256": {"potential_cells": 256},
     "pc128": {"potential_cells": 128},
     "pc64": {"potential_cells": 64},
+    "full20": {"potential_update_s": 20.0, "potential_full_s": 0.0},  # full transforms only, every 20 s
     "up30": {"potential_update_s": 30.0},
     "up40": {"potential_update_s": 40.0},
     "up60": {"potential_update_s": 60.0},
