@@ -47,6 +47,11 @@ VARIANTS = {
     "full120-h8": {"potential_full_s": 120.0, "potential_halo_cells": 8},
     "up10-full120-h8": {"potential_update_s": 10.0, "potential_full_s": 120.0, "potential_halo_cells": 8},
     "full120-h24": {"potential_full_s": 120.0, "potential_halo_cells": 24},
+    # DSMC's refreshes (halo in cells of its potential grid, 2x coarser than the search grid on A, B, P)
+    "full240-h12": {"potential_full_s": 240.0, "potential_halo_cells": 12},
+    "full240-h24": {"potential_full_s": 240.0, "potential_halo_cells": 24},
+    "full120-h12": {"potential_full_s": 120.0, "potential_halo_cells": 12},
+    "full60-h12": {"potential_full_s": 60.0, "potential_halo_cells": 12},
     "grid384": {"search.grid_cells": 384},
     "grid256": {"search.grid_cells": 256},
 }

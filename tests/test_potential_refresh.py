@@ -136,25 +136,32 @@ def test_box_change_is_eq9_now_less_s0_through_the_walls():
                     assert got[r, a, c, d] == pytest.approx(want, abs=1e-12)
 
 
-def _refresh_errors(monkeypatch, **mdsmc):
+def _refresh_errors(monkeypatch, strategy="mdsmc", grid_cells=32, **settings):
     """Run the idealised search with refreshes; at each, the refreshed patches against the full transform of
-    the mismatch then (relative max error per refresh)."""
+    the mismatch then (relative max error per refresh): eq. 9 for mDSMC, eq. 11 for DSMC (on its potential's
+    grid, ``potential_cells``), each computed as the strategy's full transform without refreshes does."""
     from dataclasses import replace
 
-    from tisearch.config.idealized import MDSMC, static_setup
+    from tisearch.config.idealized import DSMC, MDSMC, static_setup
     from tisearch.search.engine import Simulation
-    from tisearch.search.strategies.steered import MDSMC as Strategy
-    from tisearch.search.strategies.steered import Steered
+    from tisearch.search.strategies import steered
 
     errors = []
-    refresh = Steered.refresh_potential  # the original, whichever wrapper MDSMC holds now
+    cls = steered.MDSMC if strategy == "mdsmc" else steered.DSMC
+    refresh = steered.Steered.refresh_potential  # the original, whichever wrapper the class holds now
 
     def checked(self, density):
         refresh(self, density)
-        fill = self.host_mismatch(density)
-        s = np.empty(self.coverage.cov.shape)
-        for r in range(s.shape[0]):
-            fill(r, s[r])
+        s = np.empty((self.coverage.cov.shape[0], *self.potential.weights.shape))
+        if strategy == "mdsmc":
+            fill = self.host_mismatch(density)
+            for r in range(s.shape[0]):
+                fill(r, s[r])
+        else:
+            inv = self._inv_total()
+            for r in range(s.shape[0]):
+                steered.dsmc_mismatch_one(np.asarray(density.p_kernel), self.coverage.cov[r], inv[r], self.coarsen,
+                                          s[r])
         u = self.potential(s)
         fr, P = self.fresh, self.fresh.size
         err = 0.0
@@ -164,9 +171,10 @@ def _refresh_errors(monkeypatch, **mdsmc):
                 err = max(err, np.abs(fr.patch[r, a] - want).max() / np.abs(u[r]).max())
         errors.append(err)
 
-    monkeypatch.setattr(Strategy, "refresh_potential", checked)
-    st = static_setup("filaments", strategies=("mdsmc",), realizations=2, aircraft=3, window_h=1.0, grid_cells=32,
-                      targets=50, mdsmc=replace(MDSMC, **mdsmc))
+    monkeypatch.setattr(cls, "refresh_potential", checked)
+    kw = {"mdsmc": replace(MDSMC, **settings)} if strategy == "mdsmc" else {"dsmc": replace(DSMC, **settings)}
+    st = static_setup("filaments", strategies=(strategy,), realizations=2, aircraft=3, window_h=1.0,
+                      grid_cells=grid_cells, targets=50, **kw)
     Simulation(st).run()
     return np.array(errors)
 
@@ -181,3 +189,45 @@ def test_refreshes_in_a_run_through_the_whole_extension_are_full_transforms(monk
     assert err.max() < 1e-10
     small = _refresh_errors(monkeypatch, potential_update_s=20.0, potential_full_s=1e6, potential_halo_cells=2)
     assert small.max() > 1e-3
+
+
+@pytest.mark.parametrize("grid_cells", [32, 64])
+def test_dsmc_refreshes_through_the_whole_extension_are_full_transforms(monkeypatch, grid_cells):
+    """DSMC refreshed (G p - inv(t) (G c(t0) + the Green's sum of the coverage laid since)), on the search grid
+    and on a 2x coarser potential grid: with a box as wide as the potential grid's even extension every patch
+    is eq. 11's full transform then; with a small halo the coverage laid farther away is left out."""
+    # the potential on 32 cells of 12.5 km either way: patches of 6 nodes, halo 29, boxes of 64 = 2 x 32
+    kw = dict(potential_update_s=20.0, potential_full_s=1e6, potential_cells=32)
+    err = _refresh_errors(monkeypatch, "dsmc", grid_cells, potential_halo_cells=29, **kw)
+    assert err.size > 100
+    assert err.max() < 1e-10
+    small = _refresh_errors(monkeypatch, "dsmc", grid_cells, potential_halo_cells=2, **kw)
+    assert small.max() > 1e-3
+
+
+def test_gather_boxes_reads_the_coarse_grids_even_extension():
+    """gather_boxes against cell by cell: coarse cell c of box row k is the fine block f c' .. f c' + f - 1 of its
+    mirror c', 0 beyond the fine grid (ny, nx not multiples of f); block_mean of a box equals the block mean of
+    the whole grid there, bit for bit."""
+    from tisearch.search.potential_refresh import block_mean, gather_boxes, mirror_index
+
+    rng = np.random.default_rng(3)
+    R, ny, nx, f, box = 2, 29, 35, 2, 9
+    grid = rng.random((R, ny, nx)).astype(np.float32)
+    pny, pnx = -(-ny // f), -(-nx // f)
+    padded = np.zeros((R, pny * f, pnx * f), np.float32)
+    padded[:, :ny, :nx] = grid
+    coarse = block_mean(padded, f)
+    bi = np.array([[2, -3, pnx - 5], [pnx - box, 0, 4]])
+    bj = np.array([[1, 6, -2], [pny - box, pny - 4, 0]])
+    got = gather_boxes(grid, bi, bj, box, f)
+    means = block_mean(got, f)
+    for r in range(R):
+        for a in range(bi.shape[1]):
+            jj = mirror_index(bj[r, a] + np.arange(box), pny)
+            ii = mirror_index(bi[r, a] + np.arange(box), pnx)
+            for c, j in enumerate(jj):
+                for d, i in enumerate(ii):
+                    want = padded[r, f * j:f * j + f, f * i:f * i + f]
+                    assert np.array_equal(got[r, a, f * c:f * c + f, f * d:f * d + f], want)
+                    assert means[r, a, c, d] == coarse[r, j, i]

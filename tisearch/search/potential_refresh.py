@@ -56,6 +56,66 @@ def mirror_index(e: np.ndarray, n: int) -> np.ndarray:
     return np.where(m >= n, 2 * n - 1 - m, m)
 
 
+def gather_boxes(grid: np.ndarray, bi: np.ndarray, bj: np.ndarray, box: int, f: int = 1) -> np.ndarray:
+    """The cells of box x box boxes of the potential's grid from cells (bi, bj) (R, A), read from ``grid``
+    (R, ny, nx), a grid f times finer (f = 1: the potential's grid itself): (R, A, f box, f box).
+
+    Coarse cell c holds the f x f fine cells f c + 0 .. f - 1; a box reaching past a wall reads the even
+    extension of the coarse grid (ceil(n / f) cells) there, through :func:`mirror_index`, and fine cells
+    beyond the fine grid's edge read 0 (the block average's margin, as in ``dsmc_mismatch_coarse``). Boxes
+    wholly inside, most, are cut as windows (one block copy each); the grid's units.
+    """
+    from numpy.lib.stride_tricks import sliding_window_view
+
+    R, ny, nx = grid.shape
+    bi, bj = np.asarray(bi), np.asarray(bj)
+    side = f * box
+    inside = (bi >= 0) & (bj >= 0) & (f * (bi + box) <= nx) & (f * (bj + box) <= ny)
+    if inside.any():
+        ci, cj = np.clip(f * bi, 0, max(nx - side, 0)), np.clip(f * bj, 0, max(ny - side, 0))
+        if side <= min(nx, ny):
+            view = sliding_window_view(grid, (side, side), axis=(-2, -1))
+            out = view[np.arange(R)[:, None], cj, ci]
+        else:
+            out = np.empty((*bi.shape, side, side), grid.dtype)
+    else:
+        out = np.empty((*bi.shape, side, side), grid.dtype)
+    if not inside.all():
+        r, a = np.nonzero(~inside)
+        sub = np.arange(f)
+
+        def fine(b0, n):  # (k, side) fine indices of each box's cells and whether they lie on the grid
+            cells = mirror_index(b0[:, None] + np.arange(box), -(-n // f))
+            idx = (f * cells[:, :, None] + sub).reshape(len(b0), side)
+            return np.minimum(idx, n - 1), idx < n
+
+        jj, jv = fine(bj[r, a], ny)
+        ii, iv = fine(bi[r, a], nx)
+        vals = grid[r[:, None, None], jj[:, :, None], ii[:, None, :]]
+        out[r, a] = np.where(jv[:, :, None] & iv[:, None, :], vals, 0)
+    return out
+
+
+def block_mean(fine: np.ndarray, f: int, out: np.ndarray | None = None) -> np.ndarray:
+    """The mean over f x f blocks of the last two axes of ``fine`` (each a multiple of f): the blocks summed in
+    one fixed order, so that equal blocks give equal bits wherever they were cut from; f = 1 returns ``fine``."""
+    if f == 1:
+        if out is None:
+            return fine
+        out[...] = fine
+        return out
+    if out is None:
+        out = fine[..., 0::f, 0::f].copy()
+    else:
+        out[...] = fine[..., 0::f, 0::f]
+    for b in range(f):
+        for a in range(f):
+            if a or b:
+                out += fine[..., b::f, a::f]
+    out /= f * f
+    return out
+
+
 class LocalRefresh:
     """The potential of a mismatch change near each aircraft, added to its patch of ``size`` x ``size`` nodes.
 

@@ -17,7 +17,7 @@ from tisearch.ocean.plane import Grid
 from tisearch.search.coverage import Coverage
 from tisearch.search.drift import ADRIFT
 from tisearch.search.potential import PotentialPatches, SobolevPotential, per_realization, sobolev_weights
-from tisearch.search.potential_refresh import LocalRefresh, mirror_index
+from tisearch.search.potential_refresh import LocalRefresh, block_mean, gather_boxes, mirror_index
 from tisearch.search.seeding import realization_rng
 from tisearch.search.sensor import coverage_rate
 from tisearch.search.strategies.base import Context, Density, Step, StepView, Strategy, WindowView
@@ -72,7 +72,7 @@ class Steered(Strategy):
             # changes locally (refreshes) on the search grid. The full transform then inverts u on the whole
             # grid (a patch holding every node an aircraft reads until the next full transform costs more
             # beyond about a minute), and each refresh cuts its small patches from it.
-            if (self.refreshes and self.host_fused and f == 1
+            if (self.refreshes and self.host_fused and (f == 1 or self.refreshes_coarse)
                     and st.potential_full_s > st.potential_update_s + 1e-6 and 4 + 2 * reach <= min(pg.nx, pg.ny)):
                 self.fresh = PotentialPatches(pg, reach, lay.dtype)
                 self.refresh = LocalRefresh(weights, self.fresh.size, st.potential_halo_cells, lay.dtype)
@@ -156,7 +156,7 @@ class Steered(Strategy):
                 rows = slice(bounds[k], bounds[k + 1])
                 oi, oj = fresh.oi[rows], fresh.oj[rows]
                 du = ref.correct(change(rows, oi - ref.halo, oj - ref.halo, ref.box))
-                np.add(windows(self.u_grid[rows], oi, oj, fresh.size), du, out=fresh.patch[rows])
+                np.add(self.refresh_base(rows, oi, oj, fresh.size), du, out=fresh.patch[rows])
 
             per_realization(one, n, n)
         self.reading = fresh
@@ -167,7 +167,13 @@ class Steered(Strategy):
         box) (``refreshes``)."""
         raise NotImplementedError
 
+    def refresh_base(self, rows: slice, oi: np.ndarray, oj: np.ndarray, size: int) -> np.ndarray:
+        """The part of the refreshed patches that needs no Green's sum, (len(rows), A, size, size) from the
+        patches' origins (oi, oj): by default u(t0), the last full transform's grid."""
+        return windows(self.u_grid[rows], oi, oj, size)
+
     refreshes = False  # True: the mismatch changes locally between updates (box_change), so refreshes may stand
+    refreshes_coarse = False  # True: box_change serves a potential grid coarser than the search grid too
     fuses_coarsening = False  # True: potential_source (and host_mismatch) write s_coarse without the fine s_grid
     fuses_transform = False  # True: host_mismatch fills one realization's grid (host_coefficients)
 
@@ -390,7 +396,10 @@ class DSMC(Steered):
         return self.s_coarse
 
     def host_mismatch(self, density: Density):
-        """Eq. 11 for one realization at a time, block-averaged onto the potential grid (dsmc_mismatch_one)."""
+        """Eq. 11 for one realization at a time, block-averaged onto the potential grid (dsmc_mismatch_one);
+        with refreshes, the coverage alone (:meth:`update_potential`)."""
+        if self.refresh is not None:
+            return self._coverage_fill()
         p, cov, inv, f = np.asarray(density.p_kernel), self.coverage.cov, self._inv_total(), self.coarsen
         scratch = threading.local()
 
@@ -401,6 +410,78 @@ class DSMC(Steered):
             dsmc_mismatch_one(p, cov[r], inv[r], f, grid, fine)
 
         return fill
+
+    # With refreshes the potential is kept in two parts. Eq. 11 and 12 are linear, so
+    #     u(t) = G p - inv(t) G c(t),   inv = 1 / (N t),
+    # with G p fixed while the density is (one transform per density, shared by every realization) and
+    # G c(t) = G c(t0) + G (c(t) - c(t0)): a full transform is of the coverage alone, and a refresh adds the
+    # Green's sum of the coverage laid since t0 within the halo. The normalisation's growth, which changes s
+    # everywhere the coverage lies, is then exact in the refreshes; only the coverage laid beyond the halo
+    # since t0 waits for the next full transform. beta = -3/2 reaches far (grad G does not decay within the
+    # search area), which is why the potential is not refreshed as s - s0 within the halo as for mDSMC.
+    refreshes = True
+    refreshes_coarse = True
+    _gp: tuple = (None, None)  # (the density, G p on the potential's grid (pny, pnx))
+    _gc0 = None  # G c(t0) (R, pny, pnx), the last full transform's
+    _u = None  # u(t0) = G p - inv(t0) G c(t0), the grid the steering reads at a full transform
+
+    def _coverage_fill(self):
+        """fill(r, grid): realization r's coverage block-averaged onto the potential's grid (:func:`block_mean`,
+        the margin beyond the search grid 0)."""
+        cov, f = self.coverage.cov, self.coarsen
+        scratch = threading.local()
+
+        def fill(r: int, grid: np.ndarray) -> None:
+            fine = getattr(scratch, "fine", None)
+            if fine is None:
+                fine = scratch.fine = np.zeros((grid.shape[0] * f, grid.shape[1] * f), grid.dtype)
+            fine[: cov.shape[1], : cov.shape[2]] = cov[r]
+            block_mean(fine, f, out=grid)
+
+        return fill
+
+    def update_potential(self, density: Density) -> None:
+        """The full transform; with refreshes, of the coverage alone, and u(t0) = G p - inv(t0) G c(t0)."""
+        super().update_potential(density)
+        if self.refresh is None:
+            return
+        with self.ctx.timer("dct"):
+            self._gc0 = self.u_grid
+            if self._u is None or self._u.shape != self._gc0.shape:
+                self._u = np.empty_like(self._gc0)
+            np.multiply(self._gc0, -self._inv_total()[:, None, None], out=self._u)
+            self._u += self._p_potential(density)
+            self.u_grid = self._u
+
+    def _p_potential(self, density: Density) -> np.ndarray:
+        """G p (pny, pnx) on the potential's grid, p block-averaged as the coverage is; made once per density."""
+        if self._gp[0] is not density:
+            f, (pny, pnx) = self.coarsen, self.potential.weights.shape
+            fine = np.zeros((1, pny * f, pnx * f), self.potential.weights.dtype)
+            p = np.asarray(density.p_kernel)
+            fine[0, : p.shape[0], : p.shape[1]] = p
+            self._gp = (density, self.potential(block_mean(fine, f).copy())[0])
+        return self._gp[1]
+
+    def refresh_base(self, rows: slice, oi: np.ndarray, oj: np.ndarray, size: int) -> np.ndarray:
+        """G p - inv(t) G c(t0) on the patches: the normalisation now."""
+        base = windows(self._gc0[rows], oi, oj, size)
+        base *= -self._inv_total()[rows][:, None, None, None]
+        base += windows(self._gp[1], oi, oj, size)  # the density of the last full transform (a new one forces one)
+        return base
+
+    def box_change(self, density: Density):
+        """-inv(t) (c(t) - c(t0)) on the refresh's boxes of the potential's grid (c block-averaged, c(t0) kept
+        by the full transform in ``_s0``): the source whose Green's sum the refresh adds."""
+        cov, c0, f, inv = self.coverage.cov, self._s0, self.coarsen, self._inv_total()
+
+        def change(rows, bi, bj, box):
+            d = block_mean(gather_boxes(cov[rows], bi, bj, box, f), f)
+            d -= gather_boxes(c0[rows], bi, bj, box)
+            d *= -inv[rows][:, None, None, None]
+            return d
+
+        return change
 
 
 def dsmc_mismatch_one(p: np.ndarray, cov: np.ndarray, inv_total, f: int, out: np.ndarray,
@@ -424,9 +505,4 @@ def dsmc_mismatch_one(p: np.ndarray, cov: np.ndarray, inv_total, f: int, out: np
     d = fine[:ny, :nx]
     np.multiply(cov, inv_total, out=d)
     np.subtract(p, d, out=d)
-    out[...] = fine[0::f, 0::f]
-    for b in range(f):
-        for a in range(f):
-            if a or b:
-                out += fine[b::f, a::f]
-    out /= f * f
+    block_mean(fine, f, out=out)
