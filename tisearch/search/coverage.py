@@ -14,6 +14,7 @@ import numpy as np
 
 from tisearch.search.arrays import ArrayLayout
 from tisearch.search.drift import ADRIFT, OUTSIDE, Particles
+from tisearch.search.launch import bound
 from tisearch.search.sensor import RBF_SUPPORT
 
 GROUP = 4  # consecutive segments of a track that a rebuild splats as one footprint (Coverage.group)
@@ -78,7 +79,7 @@ class Coverage:
         self.layout = layout
         from tisearch.kernels import search as ks  # Taichi: imported when a simulation is built, not on import
 
-        self._ks = ks
+        self._ks = bound(ks)
         nR, cap = n_realizations, capacity
         self.capacity = cap
         self.cov = layout.grid((nR, grid.ny, grid.nx))

@@ -23,6 +23,7 @@ import numpy as np
 
 from tisearch import backend
 from tisearch.ocean.flow import FlowField
+from tisearch.search.launch import bound
 
 METHODS = ("euler", "rk4", "rk45")
 ADRIFT, BEACHED, OUTSIDE = 0, 1, 2
@@ -129,7 +130,7 @@ class Drifter:
         self.wind, self.diffusivity_m2s, self.jibe_per_hour = wind, float(diffusivity_m2s), float(jibe_per_hour)
         from tisearch.kernels import drift as k
 
-        self._k = k
+        self._k = bound(k)
         self.particle_steps = 0  # particle-steps done (for throughput figures)
 
     def advance(self, particles: Particles, t0_s: float, t1_s: float, on_sphere: bool = False) -> Particles:

@@ -30,6 +30,7 @@ from tisearch import backend
 from tisearch.search.arrays import ArrayLayout
 from tisearch.search.drift import OUTSIDE, Drifter, Particles, density, leeway_streams
 from tisearch.search.koopman import KoopmanBalance
+from tisearch.search.launch import bound
 from tisearch.search.recorder import DENSITY_SMOOTH_CELLS, FRAME_OUTSIDE_S, Recorder
 from tisearch.search.seeding import halton_in_polygon, realization_rng, uniform_in_polygon
 from tisearch.search.sensor import DetectionBins, sweep_width_detection
@@ -121,7 +122,7 @@ class Simulation:
         self.layout = ArrayLayout(device=device, dtype=info.dtype)
         from tisearch.kernels import search as ks  # Taichi: imported when a simulation is built
 
-        self.ks = ks
+        self.ks = bound(ks)  # launched on bound arguments (tisearch.search.launch)
         self.sweep_width_m = sweep_width_detection(setup.radius_m, setup.speed_ms, setup.t_detect_s)
         self.timings: dict[str, float] = {}
         physics = {"wind": setup.wind, "diffusivity_m2s": setup.diffusivity_m2s, "jibe_per_hour": setup.jibe_per_hour}

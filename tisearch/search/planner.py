@@ -464,13 +464,14 @@ def _along(poly, s, q):
 
 def _densify(poly: np.ndarray, step: float) -> tuple[np.ndarray, np.ndarray]:
     """Vertices at most ``step`` apart (the originals kept) and their arc lengths."""
-    out = [poly[:1]]
-    for a, b in zip(poly[:-1], poly[1:], strict=True):
-        L = math.hypot(*(b - a))
-        n = max(1, int(math.ceil(L / step)))
-        t = (np.arange(1, n + 1) / n)[:, None]
-        out.append(a + t * (b - a))
-    pts = np.concatenate(out, axis=0)
+    poly = np.asarray(poly, float)
+    a, d = poly[:-1], np.diff(poly, axis=0)
+    # n_i points on segment i at t = 1/n_i .. 1, all segments at once (the path's planner asks for ~10^5)
+    n = np.maximum(1, np.ceil(np.hypot(d[:, 0], d[:, 1]) / step)).astype(np.int64)
+    seg = np.repeat(np.arange(n.size), n)
+    k = np.arange(seg.size) - np.repeat(np.cumsum(n) - n, n) + 1
+    t = (k / n[seg])[:, None]
+    pts = np.concatenate([poly[:1], a[seg] + t * d[seg]], axis=0)
     s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
     return pts, s
 
@@ -1095,7 +1096,6 @@ def expected_pos(density, x, y, planes, radius_m: float, t_detect_s: float, samp
     else:
         px, py, pm, _, _ = _points(density, x, y, _SUPERSAMPLE)
         pxy = np.stack([px, py], axis=1)
-    tree = cKDTree(pxy)
     step = 50.0
     expo = np.zeros(pm.size)
     per = []
@@ -1104,10 +1104,8 @@ def expected_pos(density, x, y, planes, radius_m: float, t_detect_s: float, samp
             per.append(0.0)
             continue
         pts, _ = _densify(np.asarray(a.label_xy, float), step)
-        e = np.zeros(pm.size)
-        for idx in tree.query_ball_point(pts, radius_m):
-            if idx:
-                e[idx] += step / (a.speed_ms * t_detect_s)
+        # each target's samples within r, counted in C: the tree of the path's samples asked at every target
+        e = cKDTree(pts).query_ball_point(pxy, radius_m, return_length=True) * (step / (a.speed_ms * t_detect_s))
         per.append(float(np.sum(pm * (1.0 - np.exp(-e)))))
         expo += e
     return float(np.sum(pm * (1.0 - np.exp(-expo)))), per

@@ -25,6 +25,7 @@ class Planned(Strategy):
         super().__init__(name, ctx)
         self._tracer_ref = (0.0, 0.0)
         self._paths: list = []  # lm.Polyline of each aircraft's plan (None: no plan)
+        self._times, self._table = np.zeros(0), []  # the window's step ends and each plan's positions then
 
     def plan(self, window, view: WindowView) -> tuple[list, dict]:
         """Waypoints (K, 2) per aircraft for ``window``, and polygons to record (key -> geometry)."""
@@ -35,6 +36,7 @@ class Planned(Strategy):
         plans, polygons = self.plan(window, view) if window.aircraft > 0 else ([], {})
         ag.plans = tuple(np.asarray(pl, dtype=np.float64) for pl in plans)
         self._paths = [lm.Polyline(pl) if pl.shape[0] >= 1 else None for pl in ag.plans]  # measured once
+        self._tabulate(window)
         ag.active[:] = 0
         for a, pl in enumerate(ag.plans[: ag.px.shape[1]]):
             if pl.shape[0] >= 1:
@@ -58,16 +60,33 @@ class Planned(Strategy):
     def after_step(self, now: Step) -> None:
         """Hook after the aircraft moved (:class:`Matched` keeps its coverage)."""
 
+    def _tabulate(self, window) -> None:
+        """Each plan's positions at the ends of the window's steps, (steps, 2) per aircraft, measured at once:
+        a step then reads them instead of asking every path (``Polyline.at``'s dozen numpy calls per aircraft
+        and step were most of the planned strategies' flying). The same arithmetic as :meth:`follow`'s own,
+        element by element, so the positions are the same bits."""
+        s, ag = self.ctx.setup, self.agents
+        n = window.steps(s.step_s)
+        dt = window.duration_s / n
+        self._times = np.arange(n) * dt + dt  # t_rel_s + dt_s of step k, as the engine forms it
+        ons = s.aircraft_on_station_s
+        self._table = [None if path is None else
+                       path.at(float(ag.speed[0, a]) * (self._times - ons[a][0] if ons else self._times))
+                       for a, path in enumerate(self._paths[: ag.px.shape[1]])]
+
     def follow(self, t_rel_s: float, offset) -> None:
         """Move each active aircraft to the point of its plan reached ``t_rel_s`` after the start."""
         ag = self.agents
         ag.ax[:], ag.ay[:] = ag.px, ag.py
         ons = self.ctx.setup.aircraft_on_station_s  # an aircraft flies its plan from its own start
+        k = int(round(t_rel_s / self._times[0])) - 1 if len(self._times) else -1
+        if not (0 <= k < len(self._times) and self._times[k] == t_rel_s):
+            k = -1  # not a step end of the window tabulated: ask the paths
         for a, path in enumerate(self._paths[: ag.px.shape[1]]):
             if ag.active[0, a] == 0:
                 continue
             dist = float(ag.speed[0, a]) * (t_rel_s - ons[a][0] if ons else t_rel_s)
-            pos = path.at(dist)[0]
+            pos = self._table[a][k] if k >= 0 else path.at(dist)[0]
             ag.px[:, a] = pos[0] + offset[0]
             ag.py[:, a] = pos[1] + offset[1]
             # lands one step after the end of its plan (so the last leg is flown to its end)

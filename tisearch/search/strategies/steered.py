@@ -16,6 +16,7 @@ from numpy.lib.stride_tricks import sliding_window_view
 from tisearch.ocean.plane import Grid
 from tisearch.search.coverage import Coverage
 from tisearch.search.drift import ADRIFT
+from tisearch.search.launch import bound
 from tisearch.search.potential import PotentialPatches, SobolevPotential, per_realization, sobolev_weights
 from tisearch.search.potential_refresh import LocalRefresh, block_mean, gather_boxes, mirror_index
 from tisearch.search.seeding import realization_rng
@@ -85,7 +86,7 @@ class Steered(Strategy):
         self._full = (-1e300, None, -1)  # the last full transform: its time, density and coverage rebuild
         from tisearch.kernels import search as ks  # Taichi: imported when a simulation is built
 
-        self._ks = ks
+        self._ks = bound(ks)
 
     def spawn(self, window, view: WindowView) -> dict:
         """Aircraft enter at seeded random positions: on adrift tracers ('density') or uniformly."""

@@ -1,0 +1,89 @@
+"""Bound kernel launches (tisearch.search.launch): the same bits as Taichi's own call, whatever changes between
+calls."""
+
+import numpy as np
+import pytest
+
+from tisearch import backend
+
+
+@pytest.fixture(autouse=True)
+def cpu():
+    backend.init("cpu", "f32")
+
+
+def _coarsen_inputs(rng, dtype, R=3, ny=12, nx=10):
+    return rng.random((R, ny, nx)).astype(dtype), np.zeros((R, ny // 2, nx // 2), dtype)
+
+
+def test_bound_launches_give_the_plain_calls_bits():
+    """Scalars changed, arrays swapped for others, a dtype that needs another compiled instance: every bound
+    call writes what the plain call writes, and the bound path is taken after the first call."""
+    from tisearch.kernels import search as ks
+    from tisearch.search.launch import BoundKernel
+
+    rng = np.random.default_rng(4)
+    fast = BoundKernel(ks.steer_agents_along)
+    R, A = 4, 3
+    land = np.zeros((8, 9), np.int32)
+    land[2, 3] = 1
+
+    def inputs(seed, dtype=np.float32):
+        r = np.random.default_rng(seed)
+        px, py = (r.uniform(0, 8e3, (R, A)).astype(dtype) for _ in range(2))
+        hx, hy = (r.normal(size=(R, A)).astype(dtype) for _ in range(2))
+        gx, gy = (r.normal(size=(R, A)).astype(dtype) for _ in range(2))
+        return [gx, gy, land, px, py, hx, hy, np.full((R, A), 100.0, dtype), np.ones((R, A), np.int32),
+                np.zeros((R, A), dtype), np.zeros((R, A), dtype)]
+
+    def call(fn, arrays, dt):
+        fn(*arrays, dt, 0.0, 0.0, 1000.0, 9, 8)
+
+    for seed, dt, dtype in [(1, 10.0, np.float32), (1, 7.5, np.float32), (2, 10.0, np.float32),
+                            (3, 10.0, np.float64), (3, 3.0, np.float64)]:
+        a, b = inputs(seed, dtype), inputs(seed, dtype)
+        call(ks.steer_agents_along, a, dt)
+        call(fast, b, dt)
+        call(fast, b, dt)  # again on the same arrays: the bound path with nothing re-set
+        call(ks.steer_agents_along, a, dt)
+        for x, y in zip(a, b, strict=True):
+            assert np.array_equal(x, y)
+    assert fast.bound_launches >= 6  # all but the first call of each dtype (and the rebinds they cause)
+    # and a kernel of another shape of arguments, ranks 3
+    c = BoundKernel(ks.coarsen_mean)
+    for _ in range(3):
+        src, dst = _coarsen_inputs(rng, np.float32)
+        want = np.zeros_like(dst)
+        ks.coarsen_mean(src, want, 2)
+        c(src, dst, 2)
+        assert np.array_equal(dst, want)
+    assert c.bound_launches == 2
+
+
+def test_a_strided_array_takes_taichis_own_path():
+    """A non-contiguous array is Taichi's to copy (its own call handles it); the bound path must not pass it."""
+    from tisearch.kernels import search as ks
+    from tisearch.search.launch import BoundKernel
+
+    rng = np.random.default_rng(5)
+    c = BoundKernel(ks.coarsen_mean)
+    src, dst = _coarsen_inputs(rng, np.float32)
+    c(src, dst, 2)
+    big = rng.random((3, 12, 20)).astype(np.float32)
+    strided = big[:, :, ::2]  # (3, 12, 10), not contiguous
+    want = np.zeros_like(dst)
+    ks.coarsen_mean(np.ascontiguousarray(strided), want, 2)
+    c(np.asfortranarray(strided), dst, 2)
+    assert np.array_equal(dst, want)
+
+
+def test_an_engine_run_launches_its_step_kernels_bound():
+    """The search's per-step kernels (detection, splats, steering) go through the bound path in a run."""
+    from tisearch.config.idealized import static_setup
+    from tisearch.search.engine import Simulation
+
+    sim = Simulation(static_setup("gaussian", strategies=("mdsmc", "dsmc"), realizations=2, aircraft=2,
+                                  window_h=0.5, grid_cells=32, targets=50))
+    sim.run()
+    steps = sim.setup.windows[0].steps(sim.setup.step_s)
+    assert sim.ks.detect.bound_launches >= 2 * steps - 4  # both strategies, every step but the first few

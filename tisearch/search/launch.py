@@ -1,0 +1,150 @@
+"""Kernel launches with their arguments bound: Taichi's per-call Python work done once, not at every step.
+
+A search step launches a dozen kernels (detection, splats, steering for each strategy) on small arrays;
+Taichi 1.7's call path spends most of a launch in Python: it finds the compiled instance from every
+argument's type (``mapper.lookup``), checks each array argument and sets it into a fresh launch context,
+and looks the compiled kernel up again. Measured on this 2-core CPU (``python benchmarks/bench_launch.py``):
+a kernel of ten (100, 11) float arrays costs about 1.0 ms through ``kernel(...)`` and 0.18 ms launched on a
+kept context, and detection's 22 arguments cost more. At 5,400 steps and six strategies that is minutes
+of area A's run whatever its number of realizations.
+
+:class:`BoundKernel` wraps one kernel: its first call (and any call whose arrays change dtype or rank,
+which would need another compiled instance) goes through Taichi as usual; the later calls reuse that
+call's compiled kernel and launch context, setting only the arguments that changed (scalars always; an
+array when it is another object). What the kernel computes is unchanged: the same compiled code on the
+same arguments (tests/test_launch.py checks the bits against the plain call). The bound path serves the
+CPU backends only, from the thread that bound it; on a GPU, where Taichi moves host arrays to the device
+per launch, and for kernels with template arguments or return values, every call is Taichi's own.
+"""
+
+from __future__ import annotations
+
+import threading
+import types
+
+import numpy as np
+
+_ARRAY, _FLOAT, _INT, _UINT = range(4)
+
+
+class BoundKernel:
+    """A ``@ti.kernel`` whose repeated launches reuse its compiled instance and launch context."""
+
+    def __init__(self, kernel):
+        self.kernel = kernel
+        self.__name__ = getattr(kernel, "__name__", "kernel")
+        self.__doc__ = getattr(kernel, "__doc__", None)
+        self._bound = None  # (program, thread, compiled data, context, kinds, arrays, dtypes, ndims)
+        self.bound_launches = 0  # launches that took the bound path (the tests' witness)
+
+    def __call__(self, *args):
+        b = self._bound
+        if b is None or b[1] != threading.get_ident() or not _same_program(b[0]):
+            return self._call_and_bind(args)
+        prog, _, ckd, ctx, kinds, arrays, dtypes, ndims = b
+        if len(args) != len(kinds):
+            return self._call_and_bind(args)
+        for i, v in enumerate(args):
+            kind = kinds[i]
+            if kind == _ARRAY:
+                if v is arrays[i]:
+                    continue
+                if type(v) is not np.ndarray or v.dtype != dtypes[i] or v.ndim != ndims[i] \
+                        or not v.flags.c_contiguous:
+                    return self._call_and_bind(args)  # another instance (or Taichi's copy of a strided array)
+                ctx.set_arg_external_array_with_shape((i,), int(v.ctypes.data), v.nbytes, v.shape, 0)
+                arrays[i] = v  # kept: its memory stays valid while the context points at it
+            elif kind == _FLOAT:
+                ctx.set_arg_float((i,), float(v))
+            elif kind == _INT:
+                ctx.set_arg_int((i,), int(v))
+            else:
+                ctx.set_arg_uint((i,), int(v))
+        prog.launch_kernel(ckd, ctx)
+        self.bound_launches += 1
+        return None
+
+    def _call_and_bind(self, args):
+        """Taichi's own call, then (where the bound path serves) its compiled instance and context kept."""
+        out = self.kernel(*args)
+        self._bound = None
+        try:
+            self._bound = _bind(self.kernel, args)
+        except Exception:  # noqa: BLE001 - anything unexpected in Taichi's internals: stay on its own path
+            self._bound = None
+        return out
+
+
+def _same_program(prog) -> bool:
+    from taichi.lang import impl
+
+    return impl.get_runtime().prog is prog
+
+
+def _bind(kernel, args):
+    """The bound state for ``kernel`` called with ``args``, or None where the bound path does not serve."""
+    from taichi._lib import core as _ti_core
+    from taichi.lang import impl
+    from taichi.lang.util import cook_dtype
+    from taichi.types import ndarray_type, primitive_types
+    from taichi.types.annotations import template as template_type
+    from taichi.types.utils import is_signed
+
+    runtime = impl.get_runtime()
+    if impl.current_cfg().arch not in (_ti_core.Arch.x64, _ti_core.Arch.arm64):
+        return None
+    kern = getattr(kernel, "_primal", None)
+    if kern is None or kern.return_type is not None or kern.has_print or len(kern.arguments) != len(args):
+        return None
+    kinds, arrays, dtypes, ndims = [], [], [], []
+    for a, v in zip(kern.arguments, args, strict=True):
+        need = a.annotation
+        if isinstance(need, template_type):
+            return None
+        if isinstance(need, ndarray_type.NdarrayType):
+            if type(v) is not np.ndarray or not v.flags.c_contiguous:
+                return None
+            kinds.append(_ARRAY)
+            arrays.append(v)
+            dtypes.append(v.dtype)
+            ndims.append(v.ndim)
+            continue
+        if id(need) in primitive_types.real_type_ids:
+            kinds.append(_FLOAT)
+        elif id(need) in primitive_types.integer_type_ids:
+            kinds.append(_INT if is_signed(cook_dtype(need)) else _UINT)
+        else:
+            return None
+        arrays.append(None)
+        dtypes.append(None)
+        ndims.append(None)
+    key = kern.ensure_compiled(*args)
+    t_kernel = kern.compiled_kernels[key]
+    prog = runtime.prog
+    ckd = prog.compile_kernel(prog.config(), prog.get_device_caps(), t_kernel)
+    ctx = t_kernel.make_launch_context()
+    for i, (kind, v) in enumerate(zip(kinds, args, strict=True)):
+        if kind == _ARRAY:
+            ctx.set_arg_external_array_with_shape((i,), int(v.ctypes.data), v.nbytes, v.shape, 0)
+        elif kind == _FLOAT:
+            ctx.set_arg_float((i,), float(v))
+        elif kind == _INT:
+            ctx.set_arg_int((i,), int(v))
+        else:
+            ctx.set_arg_uint((i,), int(v))
+    return (prog, threading.get_ident(), ckd, ctx, kinds, arrays, dtypes, ndims)
+
+
+_MODULES: dict = {}
+
+
+def bound(module) -> types.SimpleNamespace:
+    """``module`` (a kernels module) with each of its kernels a :class:`BoundKernel`; made once per module."""
+    ns = _MODULES.get(module.__name__)
+    if ns is None:
+        attrs = {}
+        for name in dir(module):
+            v = getattr(module, name)
+            attrs[name] = BoundKernel(v) if hasattr(v, "_primal") else v
+        ns = _MODULES[module.__name__] = types.SimpleNamespace(**attrs)
+    return ns
