@@ -205,6 +205,21 @@ def test_dsmc_refreshes_through_the_whole_extension_are_full_transforms(monkeypa
     assert small.max() > 1e-3
 
 
+def test_dsmc_far_field_takes_in_the_coverage_beyond_the_halo(monkeypatch):
+    """DSMC's refreshes with a small halo: the far field (each aircraft's recent coverage as a point source at its
+    images beyond the box) brings the patches much closer to the full transform than the halo alone."""
+    from tisearch.search.strategies.steered import DSMC
+
+    kw = dict(potential_update_s=20.0, potential_full_s=1e6, potential_cells=32, potential_halo_cells=4)
+    with_far = _refresh_errors(monkeypatch, "dsmc", 64, **kw)
+    monkeypatch.setattr(DSMC, "far_field", False)
+    halo_only = _refresh_errors(monkeypatch, "dsmc", 64, **kw)
+    assert with_far.size == halo_only.size > 100
+    print(np.percentile(halo_only, [50, 90, 100]), np.percentile(with_far, [50, 90, 100]))
+    assert np.median(with_far) < 0.2 * np.median(halo_only)
+    assert with_far.max() < 0.3 * halo_only.max()
+
+
 def test_gather_boxes_reads_the_coarse_grids_even_extension():
     """gather_boxes against cell by cell: coarse cell c of box row k is the fine block f c' .. f c' + f - 1 of its
     mirror c', 0 beyond the fine grid (ny, nx not multiples of f); block_mean of a box equals the block mean of

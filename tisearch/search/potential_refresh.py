@@ -160,3 +160,63 @@ class LocalRefresh:
         for r in range(R):
             np.matmul(flat[r], self.gmat, out=du[r])
         return du.reshape(R, A, self.size, self.size)
+
+
+class FarField:
+    """The potential of point sources beyond the refreshes' boxes: eq. 12's Green's function G summed over each
+    source's mirror images that lie outside a patch's box, on the patch's nodes.
+
+    A refresh takes the mismatch's change exactly within ``halo`` cells of a patch. For beta = -3/2 (DSMC)
+    the Green's function's slope does not decay over the search area, so the coverage other aircraft laid
+    since the last full transform, hundreds of kilometres away, still turns an aircraft: dropping it lost
+    about 2 points of DSMC's first-day success on area A (benchmarks/search_levers.py). Seen from so far, an
+    aircraft's recent coverage is a point source: its exposure at the mass-weighted centre of its track's
+    segments. G between a patch node n and a source at c (cell coordinates, fractional) is
+    sum over c's images c' (c, -1 - c per axis) of h(n - c'), h the periodic Green's function of the even
+    extension (:func:`green_offsets`), interpolated bilinearly; an image inside the patch's box (own
+    recent track, neighbours within the halo) is left to the exact box sum. The far field is smooth over a
+    patch, so it is evaluated at the patch's four corners and filled bilinearly.
+
+    ``weights``: Lambda_k (ny, nx); (x0, y0) the grid's corner and ``dx`` its cell (m).
+    """
+
+    def __init__(self, weights: np.ndarray, x0: float, y0: float, dx: float):
+        self.ny, self.nx = weights.shape
+        self.x0, self.y0, self.dx = float(x0), float(y0), float(dx)
+        self.span = max(self.nx, self.ny) + 2  # offsets wrapped to [-n, n), plus the interpolation's neighbour
+        self.h = green_offsets(weights, self.span)
+
+    def _h(self, dy: np.ndarray, dx: np.ndarray) -> np.ndarray:
+        """h at fractional offsets (cells), wrapped into one period of the extension, bilinearly."""
+        dy = np.mod(dy + self.ny, 2 * self.ny) - self.ny
+        dx = np.mod(dx + self.nx, 2 * self.nx) - self.nx
+        jy, ix = np.floor(dy), np.floor(dx)
+        ty, tx = dy - jy, dx - ix
+        j = jy.astype(np.int64) + self.span - 1
+        i = ix.astype(np.int64) + self.span - 1
+        h = self.h
+        return ((1 - ty) * ((1 - tx) * h[j, i] + tx * h[j, i + 1])
+                + ty * ((1 - tx) * h[j + 1, i] + tx * h[j + 1, i + 1]))
+
+    def __call__(self, strength: np.ndarray, cx: np.ndarray, cy: np.ndarray, oi: np.ndarray, oj: np.ndarray,
+                 size: int, halo: int) -> np.ndarray:
+        """(R, A, size, size): the potential on each patch (first node (oi, oj), (R, A)) of the sources of
+        ``strength`` (R, B) (s per cell) at cell coordinates (cx, cy) (R, B), images inside the patch's box
+        (``halo`` cells around it) left out."""
+        # images of every source: (R, B, 4)
+        ix = np.stack([cx, -1.0 - cx, cx, -1.0 - cx], axis=-1)
+        iy = np.stack([cy, cy, -1.0 - cy, -1.0 - cy], axis=-1)
+        # offsets of each image from each patch's first node, wrapped: (R, A, B, 4)
+        ox = np.mod(ix[:, None] - oi[:, :, None, None] + self.nx, 2 * self.nx) - self.nx
+        oy = np.mod(iy[:, None] - oj[:, :, None, None] + self.ny, 2 * self.ny) - self.ny
+        lo, hi = -halo - 0.5, size + halo - 0.5  # the box's cells, in node coordinates from the patch's first
+        # inside the box modulo the period (a box as wide as the period holds every image)
+        far = ~((np.mod(ox - lo, 2 * self.nx) < hi - lo) & (np.mod(oy - lo, 2 * self.ny) < hi - lo))
+        q = strength[:, None, :, None] * far  # (R, A, B, 4)
+        corners = np.empty((*oi.shape, 2, 2))
+        for b, py in enumerate((0, size - 1)):
+            for a, px in enumerate((0, size - 1)):
+                corners[..., b, a] = np.einsum("rabk,rabk->ra", q, self._h(py - oy, px - ox))
+        t = np.arange(size) / (size - 1)
+        wy = np.stack([1 - t, t])  # (2, size)
+        return np.einsum("yp,rayx,xq->rapq", wy, corners, wy)

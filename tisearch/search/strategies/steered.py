@@ -18,7 +18,7 @@ from tisearch.search.coverage import Coverage
 from tisearch.search.drift import ADRIFT
 from tisearch.search.launch import bound
 from tisearch.search.potential import PotentialPatches, SobolevPotential, per_realization, sobolev_weights
-from tisearch.search.potential_refresh import LocalRefresh, block_mean, gather_boxes, mirror_index
+from tisearch.search.potential_refresh import FarField, LocalRefresh, block_mean, gather_boxes, mirror_index
 from tisearch.search.seeding import realization_rng
 from tisearch.search.sensor import coverage_rate
 from tisearch.search.strategies.base import Context, Density, Step, StepView, Strategy, WindowView
@@ -133,6 +133,10 @@ class Steered(Strategy):
                                       ag.ax, ag.ay, now.dt_s, *g.params(), self.coarsen)
         with timer("splat"):
             self.coverage.deposit(ag, now.t_s, now.dt_s)
+            self.after_deposit(now)
+
+    def after_deposit(self, now: Step) -> None:
+        """Hook after the step's coverage was laid (:class:`DSMC` keeps its far field's sources)."""
 
     def _full_due(self, t_s: float, density: Density) -> bool:
         """Whether the update at t_s must be a full transform: no refresh, potential_full_s since the last,
@@ -441,11 +445,21 @@ class DSMC(Steered):
 
         return fill
 
+    far_field = True  # False: refreshes take the change within their halo only (a test's control)
+    _far = None  # FarField of the potential's grid (with refreshes)
+    _sources = None  # (W, W x, W y) (3, R, A): each aircraft's coverage laid since the last full transform
+
     def update_potential(self, density: Density) -> None:
         """The full transform; with refreshes, of the coverage alone, and u(t0) = G p - inv(t0) G c(t0)."""
         super().update_potential(density)
         if self.refresh is None:
             return
+        if self._far is None and self.far_field:
+            f, g = self.coarsen, self.ctx.setup.grid
+            self._far = FarField(self.potential.weights, g.x0, g.y0, g.dx * f)
+            self._sources = np.zeros((3, *self.agents.px.shape))
+        if self._sources is not None:
+            self._sources[:] = 0.0  # the change is counted from this transform on
         with self.ctx.timer("dct"):
             self._gc0 = self.u_grid
             if self._u is None or self._u.shape != self._gc0.shape:
@@ -465,11 +479,36 @@ class DSMC(Steered):
         return self._gp[1]
 
     def refresh_base(self, rows: slice, oi: np.ndarray, oj: np.ndarray, size: int) -> np.ndarray:
-        """G p - inv(t) G c(t0) on the patches: the normalisation now."""
+        """G p - inv(t) G c(t0) on the patches (the normalisation now), plus the far field of the coverage laid
+        since t0 beyond each patch's box (:func:`far_field`)."""
+        inv = self._inv_total()[rows]
         base = windows(self._gc0[rows], oi, oj, size)
-        base *= -self._inv_total()[rows][:, None, None, None]
+        base *= -inv[:, None, None, None]
         base += windows(self._gp[1], oi, oj, size)  # the density of the last full transform (a new one forces one)
+        if self._far is not None:
+            src = self._sources
+            w = src[0][rows]
+            # the sources' strength in s per cell: -inv W / dx^2 (a footprint adds W / dx^2 to the sum of c's cells)
+            strength = -inv[:, None] * w / self._far.dx ** 2
+            cx = np.divide(src[1][rows], w, out=np.zeros_like(w), where=w > 0)
+            cy = np.divide(src[2][rows], w, out=np.zeros_like(w), where=w > 0)
+            base += self._far(strength, cx, cy, oi, oj, size, self.refresh.halo)
         return base
+
+    def after_deposit(self, now: Step) -> None:
+        """With refreshes: each aircraft's exposure laid since the last full transform, and its first moments in the
+        potential grid's cell coordinates (the far field's monopoles)."""
+        if self._far is None:
+            return
+        ag, cov = self.agents, self.coverage
+        w = np.where(ag.active != 0, cov.rate / cov.nominal_speed_ms * ag.speed * now.dt_s, 0.0)
+        g = self._far
+        mx = (0.5 * (ag.ax + ag.px) - g.x0) / g.dx - 0.5
+        my = (0.5 * (ag.ay + ag.py) - g.y0) / g.dx - 0.5
+        src = self._sources
+        src[0] += w
+        src[1] += w * mx
+        src[2] += w * my
 
     def box_change(self, density: Density):
         """-inv(t) (c(t) - c(t0)) on the refresh's boxes of the potential's grid (c block-averaged, c(t0) kept
