@@ -49,6 +49,8 @@ VARIANTS = {
     "full120-h24": {"potential_full_s": 120.0, "potential_halo_cells": 24},
     # DSMC's refreshes (halo in cells of its potential grid, 2x coarser than the search grid on A, B, P)
     "full240-h12": {"potential_full_s": 240.0, "potential_halo_cells": 12},
+    "full240-h6": {"potential_full_s": 240.0, "potential_halo_cells": 6},
+    "full480-h6": {"potential_full_s": 480.0, "potential_halo_cells": 6},
     "full240-h24": {"potential_full_s": 240.0, "potential_halo_cells": 24},
     "full120-h12": {"potential_full_s": 120.0, "potential_halo_cells": 12},
     "full60-h12": {"potential_full_s": 60.0, "potential_halo_cells": 12},
