@@ -52,14 +52,8 @@ class BoundKernel:
                 if type(v) is not np.ndarray or v.dtype != dtypes[i] or v.ndim != ndims[i] \
                         or not v.flags.c_contiguous:
                     return self._call_and_bind(args)  # another instance (or Taichi's copy of a strided array)
-                ctx.set_arg_external_array_with_shape((i,), int(v.ctypes.data), v.nbytes, v.shape, 0)
                 arrays[i] = v  # kept: its memory stays valid while the context points at it
-            elif kind == _FLOAT:
-                ctx.set_arg_float((i,), float(v))
-            elif kind == _INT:
-                ctx.set_arg_int((i,), int(v))
-            else:
-                ctx.set_arg_uint((i,), int(v))
+            _set_arg(ctx, i, kind, v)
         prog.launch_kernel(ckd, ctx)
         self.bound_launches += 1
         return None
@@ -73,6 +67,18 @@ class BoundKernel:
         except Exception:  # noqa: BLE001 - anything unexpected in Taichi's internals: stay on its own path
             self._bound = None
         return out
+
+
+def _set_arg(ctx, i: int, kind: int, v) -> None:
+    """Argument i of a launch context: an array (C-contiguous numpy: its pointer, size and shape) or a scalar."""
+    if kind == _ARRAY:
+        ctx.set_arg_external_array_with_shape((i,), int(v.ctypes.data), v.nbytes, v.shape, 0)
+    elif kind == _FLOAT:
+        ctx.set_arg_float((i,), float(v))
+    elif kind == _INT:
+        ctx.set_arg_int((i,), int(v))
+    else:
+        ctx.set_arg_uint((i,), int(v))
 
 
 def _same_program(prog) -> bool:
@@ -124,14 +130,7 @@ def _bind(kernel, args):
     ckd = prog.compile_kernel(prog.config(), prog.get_device_caps(), t_kernel)
     ctx = t_kernel.make_launch_context()
     for i, (kind, v) in enumerate(zip(kinds, args, strict=True)):
-        if kind == _ARRAY:
-            ctx.set_arg_external_array_with_shape((i,), int(v.ctypes.data), v.nbytes, v.shape, 0)
-        elif kind == _FLOAT:
-            ctx.set_arg_float((i,), float(v))
-        elif kind == _INT:
-            ctx.set_arg_int((i,), int(v))
-        else:
-            ctx.set_arg_uint((i,), int(v))
+        _set_arg(ctx, i, kind, v)
     return (prog, threading.get_ident(), ckd, ctx, kinds, arrays, dtypes, ndims)
 
 
