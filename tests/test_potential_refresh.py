@@ -246,3 +246,35 @@ def test_gather_boxes_reads_the_coarse_grids_even_extension():
                     want = padded[r, f * j:f * j + f, f * i:f * i + f]
                     assert np.array_equal(got[r, a, f * c:f * c + f, f * d:f * d + f], want)
                     assert means[r, a, c, d] == coarse[r, j, i]
+
+
+def test_far_field_is_the_green_function_of_a_point_at_its_images_beyond_the_box():
+    """FarField of a unit source at a cell centre: at the patch's corners exactly the full transform of that
+    cell's unit mismatch (all four images, through the walls), within 1 % inside the patch for a far source,
+    and nothing where the source (or an image) lies inside the patch's box."""
+    from tisearch.search.potential_refresh import FarField
+
+    g, pot = _grid_and_potential(beta=-1.5)
+    far = FarField(pot.weights, g.x0, g.y0, g.dx)
+    size, halo = 6, 3
+    oi, oj = np.array([[30, 2]]), np.array([[25, 1]])  # one patch inside, one at the south-west corner
+    for cj, ci in [(3, 5), (40, 50), (0, 55)]:  # sources far from the first patch, near walls
+        s = np.zeros((1, g.ny, g.nx))
+        s[0, cj, ci] = 1.0
+        u = pot(s)[0]
+        got = far(np.ones((1, 1)), np.array([[float(ci)]]), np.array([[float(cj)]]), oi[:, :1], oj[:, :1], size, halo)
+        want = u[oj[0, 0]:oj[0, 0] + size, oi[0, 0]:oi[0, 0] + size]
+        for p in (0, size - 1):
+            for q in (0, size - 1):
+                assert got[0, 0, p, q] == pytest.approx(want[p, q], rel=1e-9)
+        assert np.abs(got[0, 0] - want).max() < 0.01 * np.abs(want).max()
+    # a source inside the first patch's box: its direct image is the box's, only its far images remain
+    ci, cj = 31.0, 26.0
+    got = far(np.ones((1, 1)), np.array([[ci]]), np.array([[cj]]), oi[:, :1], oj[:, :1], size, halo)
+    s = np.zeros((1, g.ny, g.nx))
+    s[0, int(cj), int(ci)] = 1.0
+    full = pot(s)[0][oj[0, 0]:oj[0, 0] + size, oi[0, 0]:oi[0, 0] + size]
+    assert np.abs(got).max() < 0.5 * np.abs(full).max()
+    # a box as wide as the extension holds every image: nothing is far
+    wide = far(np.ones((1, 1)), np.array([[5.0]]), np.array([[3.0]]), oi[:, :1], oj[:, :1], size, 60)
+    assert np.all(wide == 0.0)

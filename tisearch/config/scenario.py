@@ -300,7 +300,7 @@ class SteeringConfig(_Section):
     potential_full_s: float = setting(
         0.0, _Float(), _non_negative, "s",
         "interval between full transforms of u; the updates between refresh u near each aircraft (0 = all full;"
-        " mdsmc on the CPU)"
+        " mdsmc and dsmc on the CPU)"
     )
     potential_halo_cells: int = setting(
         16, _Int(), _int_at_least(1), "cells", "how far around an aircraft a refresh takes the mismatch's change in"

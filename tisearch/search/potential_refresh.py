@@ -19,7 +19,11 @@ the sources (cells and their mirror images) within ``halo`` cells of the patch: 
 extension's period (2 n) holds every image of every cell once and gives the full transform to rounding
 (tests/test_potential_refresh.py).
 
-What a refresh leaves out is the change beyond the halo: other aircraft's tracks farther away, the far
+DSMC's potential is refreshed in two parts instead (``DSMC.refresh_base``), and the coverage beyond the halo
+is taken in as a far field of point sources (:class:`FarField`): its Green's function keeps its slope over
+the whole search area.
+
+What an mDSMC refresh leaves out is the change beyond the halo: other aircraft's tracks farther away, the far
 images of the change near the aircraft, and the slow shift of mDSMC's threshold alpha over the rest of the
 density. The next full transform (every
 ``potential_full_s``, and whenever the density or the coverage grid is remade) takes them in.
