@@ -188,7 +188,9 @@ class FarField:
         self.ny, self.nx = weights.shape
         self.x0, self.y0, self.dx = float(x0), float(y0), float(dx)
         self.span = max(self.nx, self.ny) + 2  # offsets wrapped to [-n, n), plus the interpolation's neighbour
-        self.h = green_offsets(weights, self.span)
+        # h is even in each offset (a cosine sum): one quadrant, h[|my|, |mx|], small enough for the cache (the
+        # lookups are scattered; the whole table missed it and took most of the far field's time)
+        self.h = np.ascontiguousarray(green_offsets(weights, self.span)[self.span - 1:, self.span - 1:])
 
     def _h(self, dy: np.ndarray, dx: np.ndarray) -> np.ndarray:
         """h at fractional offsets (cells), wrapped into one period of the extension, bilinearly."""
@@ -196,11 +198,11 @@ class FarField:
         dx = np.mod(dx + self.nx, 2 * self.nx) - self.nx
         jy, ix = np.floor(dy), np.floor(dx)
         ty, tx = dy - jy, dx - ix
-        j = jy.astype(np.int64) + self.span - 1
-        i = ix.astype(np.int64) + self.span - 1
+        j, i = jy.astype(np.int64), ix.astype(np.int64)
+        j0, j1, i0, i1 = np.abs(j), np.abs(j + 1), np.abs(i), np.abs(i + 1)
         h = self.h
-        return ((1 - ty) * ((1 - tx) * h[j, i] + tx * h[j, i + 1])
-                + ty * ((1 - tx) * h[j + 1, i] + tx * h[j + 1, i + 1]))
+        return ((1 - ty) * ((1 - tx) * h[j0, i0] + tx * h[j0, i1])
+                + ty * ((1 - tx) * h[j1, i0] + tx * h[j1, i1]))
 
     def __call__(self, strength: np.ndarray, cx: np.ndarray, cy: np.ndarray, oi: np.ndarray, oj: np.ndarray,
                  size: int, halo: int) -> np.ndarray:
@@ -217,10 +219,10 @@ class FarField:
         # inside the box modulo the period (a box as wide as the period holds every image)
         far = ~((np.mod(ox - lo, 2 * self.nx) < hi - lo) & (np.mod(oy - lo, 2 * self.ny) < hi - lo))
         q = strength[:, None, :, None] * far  # (R, A, B, 4)
-        corners = np.empty((*oi.shape, 2, 2))
-        for b, py in enumerate((0, size - 1)):
-            for a, px in enumerate((0, size - 1)):
-                corners[..., b, a] = np.einsum("rabk,rabk->ra", q, self._h(py - oy, px - ox))
+        # the four corners at once (a last axis): a few large numpy calls rather than many small ones
+        cy, cx = np.array([0.0, 0.0, size - 1.0, size - 1.0]), np.array([0.0, size - 1.0, 0.0, size - 1.0])
+        h = self._h(cy - oy[..., None], cx - ox[..., None])  # (R, A, B, 4, corners)
+        corners = np.matmul(q.reshape(*q.shape[:2], 1, -1), h.reshape(*h.shape[:2], -1, 4))  # (R, A, 1, 4)
         t = np.arange(size) / (size - 1)
-        wy = np.stack([1 - t, t])  # (2, size)
-        return np.einsum("yp,rayx,xq->rapq", wy, corners, wy)
+        wy = np.stack([1 - t, t], axis=1)  # (size, 2): the bilinear weights of the rows (and of the columns)
+        return wy @ corners.reshape(*q.shape[:2], 2, 2) @ wy.T
