@@ -87,3 +87,17 @@ def test_an_engine_run_launches_its_step_kernels_bound():
     sim.run()
     steps = sim.setup.windows[0].steps(sim.setup.step_s)
     assert sim.ks.detect.bound_launches >= 2 * steps - 4  # both strategies, every step but the first few
+
+
+def test_a_finished_run_leaves_no_arrays_bound():
+    """After Simulation.run no bound kernel holds the batch's arrays (they would outlive the run)."""
+    from tisearch.config.idealized import static_setup
+    from tisearch.search.engine import Simulation
+    from tisearch.search.launch import BoundKernel
+
+    sim = Simulation(static_setup("gaussian", strategies=("mdsmc",), realizations=2, aircraft=2, window_h=0.25,
+                                  grid_cells=32, targets=50))
+    sim.run()
+    kernels = [v for v in vars(sim.ks).values() if isinstance(v, BoundKernel)]
+    assert any(k.bound_launches for k in kernels)
+    assert all(k._bound is None for k in kernels)

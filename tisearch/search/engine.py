@@ -30,7 +30,7 @@ from tisearch import backend
 from tisearch.search.arrays import ArrayLayout
 from tisearch.search.drift import OUTSIDE, Drifter, Particles, density, leeway_streams
 from tisearch.search.koopman import KoopmanBalance
-from tisearch.search.launch import bound
+from tisearch.search.launch import bound, forget_all
 from tisearch.search.recorder import DENSITY_SMOOTH_CELLS, FRAME_OUTSIDE_S, Recorder
 from tisearch.search.seeding import halton_in_polygon, realization_rng, uniform_in_polygon
 from tisearch.search.sensor import DetectionBins, sweep_width_detection
@@ -172,7 +172,9 @@ class Simulation:
                     progress(1, w)
             self.close_window(b, w)
         b.rec.frame(s.windows[-1].end_s, b.tracer_particles, b.target_particles, s.grid)  # one after the search
-        return b.rec.finish({name: d.det_abs for name, d in b.detections.items()}, b.tracer_particles)
+        out = b.rec.finish({name: d.det_abs for name, d in b.detections.items()}, b.tracer_particles)
+        forget_all()  # the bound launches' contexts hold this batch's arrays: let them go with it
+        return out
 
     # ------------------------------------------------------------------ the processes
     def _drift(self, drifter: Drifter, t_s: float, *groups) -> None:

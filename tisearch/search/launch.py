@@ -58,6 +58,10 @@ class BoundKernel:
         self.bound_launches += 1
         return None
 
+    def forget(self) -> None:
+        """Drop the bound context and the arrays it holds (the next call binds afresh)."""
+        self._bound = None
+
     def _call_and_bind(self, args):
         """Taichi's own call, then (where the bound path serves) its compiled instance and context kept."""
         out = self.kernel(*args)
@@ -147,3 +151,12 @@ def bound(module) -> types.SimpleNamespace:
             attrs[name] = BoundKernel(v) if hasattr(v, "_primal") else v
         ns = _MODULES[module.__name__] = types.SimpleNamespace(**attrs)
     return ns
+
+
+def forget_all() -> None:
+    """Every bound kernel lets go of its arrays: a finished simulation's grids are not kept alive by the
+    contexts that pointed at them (the engine calls this at the end of a run)."""
+    for ns in _MODULES.values():
+        for v in vars(ns).values():
+            if isinstance(v, BoundKernel):
+                v.forget()
