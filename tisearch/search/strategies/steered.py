@@ -421,9 +421,9 @@ class DSMC(Steered):
     # with G p fixed while the density is (one transform per density, shared by every realization) and
     # G c(t) = G c(t0) + G (c(t) - c(t0)): a full transform is of the coverage alone, and a refresh adds the
     # Green's sum of the coverage laid since t0 within the halo. The normalisation's growth, which changes s
-    # everywhere the coverage lies, is then exact in the refreshes; only the coverage laid beyond the halo
-    # since t0 waits for the next full transform. beta = -3/2 reaches far (grad G does not decay within the
-    # search area), which is why the potential is not refreshed as s - s0 within the halo as for mDSMC.
+    # everywhere the coverage lies, is then exact in the refreshes. beta = -3/2 reaches far (grad G does not
+    # decay within the search area), so the coverage laid since t0 beyond the halo is not left for the next
+    # full transform as mDSMC's is: it enters as a far field of point sources, one per aircraft (FarField).
     refreshes = True
     refreshes_coarse = True
     _gp: tuple = (None, None)  # (the density, G p on the potential's grid (pny, pnx))
@@ -480,7 +480,7 @@ class DSMC(Steered):
 
     def refresh_base(self, rows: slice, oi: np.ndarray, oj: np.ndarray, size: int) -> np.ndarray:
         """G p - inv(t) G c(t0) on the patches (the normalisation now), plus the far field of the coverage laid
-        since t0 beyond each patch's box (:func:`far_field`)."""
+        since t0 beyond each patch's box (:class:`FarField`)."""
         inv = self._inv_total()[rows]
         base = windows(self._gc0[rows], oi, oj, size)
         base *= -inv[:, None, None, None]
