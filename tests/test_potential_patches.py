@@ -103,7 +103,7 @@ def test_aircraft_that_leave_their_patch_are_refitted():
 def test_patches_cut_from_a_grid_refit_from_it():
     """Patches filled from a grid (a potential refresh's) refit an aircraft that leaves them from that grid."""
     from tisearch.search.potential import PotentialPatches
-    from tisearch.search.strategies.steered import windows
+    from tisearch.search.potential_refresh import windows
 
     g, pot, s, x, y = _case(seed=5)
     u = pot(s)

@@ -151,12 +151,15 @@ class Coverage:
         ``active``.
         """
         g, ag = self.grid, agents
-        w = np.where(ag.active != 0, self.rate / self.nominal_speed_ms * ag.speed * dt_s, 0.0)
-        w = w.astype(self.layout.dtype)
+        w = self.segment_weights(ag, dt_s).astype(self.layout.dtype)
         count = np.full(ag.active.shape[0], ag.active.shape[1], np.int32)
         self._ks.splat_samples(self.cov, ag.ax, ag.ay, ag.px, ag.py, w, count, self.deposited, *g.params(),
                          self.sigma_m, RBF_SUPPORT)
         self._append(ag, w, t_s, dt_s)
+
+    def segment_weights(self, agents, dt_s: float) -> np.ndarray:
+        """The exposure (m^2, float64) each aircraft's segment of a ``dt_s`` step lays (R, A); 0 for the inactive."""
+        return np.where(agents.active != 0, self.rate / self.nominal_speed_ms * agents.speed * dt_s, 0.0)
 
     def _append(self, ag, w: np.ndarray, t_s: float, dt_s: float) -> None:
         """Keep the step's segments of the active aircraft: a segment whose start is where its aircraft's

@@ -32,6 +32,7 @@ density. The next full transform (every
 from __future__ import annotations
 
 import numpy as np
+from numpy.lib.stride_tricks import sliding_window_view
 
 
 def green_offsets(weights: np.ndarray, span: int) -> np.ndarray:
@@ -60,28 +61,31 @@ def mirror_index(e: np.ndarray, n: int) -> np.ndarray:
     return np.where(m >= n, 2 * n - 1 - m, m)
 
 
+def windows(grid: np.ndarray, i0: np.ndarray, j0: np.ndarray, size: int) -> np.ndarray:
+    """Blocks of ``size`` x ``size`` cells from (i0, j0) (R, A), columns and rows, wholly inside the grid: (R, A,
+    size, size) from a (R, ny, nx) grid (realization r's from its own) or a (ny, nx) one (shared)."""
+    view = sliding_window_view(grid, (size, size), axis=(-2, -1))
+    if grid.ndim == 2:
+        return view[j0, i0]
+    return view[np.arange(grid.shape[0])[:, None], j0, i0]
+
+
 def gather_boxes(grid: np.ndarray, bi: np.ndarray, bj: np.ndarray, box: int, f: int = 1) -> np.ndarray:
     """The cells of box x box boxes of the potential's grid from cells (bi, bj) (R, A), read from ``grid``
-    (R, ny, nx), a grid f times finer (f = 1: the potential's grid itself): (R, A, f box, f box).
+    ((R, ny, nx), realization r's boxes from its own, or (ny, nx), shared), a grid f times finer (f = 1: the
+    potential's grid itself): (R, A, f box, f box).
 
     Coarse cell c holds the f x f fine cells f c + 0 .. f - 1; a box reaching past a wall reads the even
     extension of the coarse grid (ceil(n / f) cells) there, through :func:`mirror_index`, and fine cells
     beyond the fine grid's edge read 0 (the block average's margin, as in ``dsmc_mismatch_coarse``). Boxes
     wholly inside, most, are cut as windows (one block copy each); the grid's units.
     """
-    from numpy.lib.stride_tricks import sliding_window_view
-
-    R, ny, nx = grid.shape
+    ny, nx = grid.shape[-2:]
     bi, bj = np.asarray(bi), np.asarray(bj)
     side = f * box
     inside = (bi >= 0) & (bj >= 0) & (f * (bi + box) <= nx) & (f * (bj + box) <= ny)
-    if inside.any():
-        ci, cj = np.clip(f * bi, 0, max(nx - side, 0)), np.clip(f * bj, 0, max(ny - side, 0))
-        if side <= min(nx, ny):
-            view = sliding_window_view(grid, (side, side), axis=(-2, -1))
-            out = view[np.arange(R)[:, None], cj, ci]
-        else:
-            out = np.empty((*bi.shape, side, side), grid.dtype)
+    if inside.any():  # then side <= nx, ny; the boxes outside are overwritten below
+        out = windows(grid, np.clip(f * bi, 0, nx - side), np.clip(f * bj, 0, ny - side), side)
     else:
         out = np.empty((*bi.shape, side, side), grid.dtype)
     if not inside.all():
@@ -95,8 +99,9 @@ def gather_boxes(grid: np.ndarray, bi: np.ndarray, bj: np.ndarray, box: int, f: 
 
         jj, jv = fine(bj[r, a], ny)
         ii, iv = fine(bi[r, a], nx)
-        vals = grid[r[:, None, None], jj[:, :, None], ii[:, None, :]]
-        out[r, a] = np.where(jv[:, :, None] & iv[:, None, :], vals, 0)
+        jj, ii = jj[:, :, None], ii[:, None, :]
+        vals = grid[jj, ii] if grid.ndim == 2 else grid[r[:, None, None], jj, ii]
+        out[r, a] = np.where(jv[:, :, None] & iv[:, None, :], vals, 0) if f > 1 else vals
     return out
 
 

@@ -11,14 +11,13 @@ from __future__ import annotations
 import threading
 
 import numpy as np
-from numpy.lib.stride_tricks import sliding_window_view
 
 from tisearch.ocean.plane import Grid
 from tisearch.search.coverage import Coverage
 from tisearch.search.drift import ADRIFT
 from tisearch.search.launch import bound
 from tisearch.search.potential import PotentialPatches, SobolevPotential, per_realization, sobolev_weights
-from tisearch.search.potential_refresh import FarField, LocalRefresh, block_mean, gather_boxes, mirror_index
+from tisearch.search.potential_refresh import FarField, LocalRefresh, block_mean, gather_boxes, windows
 from tisearch.search.seeding import realization_rng
 from tisearch.search.sensor import coverage_rate
 from tisearch.search.strategies.base import Context, Density, Step, StepView, Strategy, WindowView
@@ -320,39 +319,14 @@ def mdsmc_box_change(lnp_sea: np.ndarray, alpha: np.ndarray, cov: np.ndarray, s0
 
     (R, A, box, box): s - s0 at the cells the boxes cover, s computed as :func:`mdsmc_mismatch_one` does (so
     a cell whose coverage and alpha did not change gives exactly 0). A box reaching past a wall covers the
-    grid's even extension there (:func:`~tisearch.search.potential_refresh.mirror_index`); the others, most,
-    are cut as windows of the grids (one block copy per box). Dimensionless.
+    grid's even extension there (:func:`~tisearch.search.potential_refresh.gather_boxes`). Dimensionless.
     """
-    ny, nx = cov.shape[1:]
-    inside = (bi >= 0) & (bj >= 0) & (bi + box <= nx) & (bj + box <= ny)
-    if inside.any():
-        ci, cj = np.clip(bi, 0, nx - box), np.clip(bj, 0, ny - box)
-        out = windows(cov, ci, cj, box)
-        out += alpha.astype(out.dtype)[:, None, None, None]
-        np.subtract(windows(lnp_sea, ci, cj, box), out, out=out)
-        np.maximum(out, 0.0, out=out)
-        out -= windows(s0, ci, cj, box)
-    else:  # no box inside (one wider than the grid, say): all through the mirror below
-        out = np.empty((*bi.shape, box, box), cov.dtype)
-    if not inside.all():
-        r, a = np.nonzero(~inside)
-        span = np.arange(box)
-        jj = mirror_index(bj[r, a][:, None] + span, ny)[:, :, None]
-        ii = mirror_index(bi[r, a][:, None] + span, nx)[:, None, :]
-        rr = r[:, None, None]
-        s = cov[rr, jj, ii] + alpha.astype(out.dtype)[rr]
-        s = np.maximum(lnp_sea[jj, ii] - s, 0.0)
-        out[r, a] = s - s0[rr, jj, ii]
+    out = gather_boxes(cov, bi, bj, box)
+    out += alpha.astype(out.dtype)[:, None, None, None]
+    np.subtract(gather_boxes(lnp_sea, bi, bj, box), out, out=out)
+    np.maximum(out, 0.0, out=out)
+    out -= gather_boxes(s0, bi, bj, box)
     return out
-
-
-def windows(grid: np.ndarray, i0: np.ndarray, j0: np.ndarray, size: int) -> np.ndarray:
-    """Blocks of ``size`` x ``size`` cells from (i0, j0) (R, A), columns and rows, wholly inside the grid: (R, A,
-    size, size) from a (R, ny, nx) grid (realization r's from its own) or a (ny, nx) one (shared)."""
-    view = sliding_window_view(grid, (size, size), axis=(-2, -1))
-    if grid.ndim == 2:
-        return view[j0, i0]
-    return view[np.arange(grid.shape[0])[:, None], j0, i0]
 
 
 def mdsmc_mismatch_host(lnp_sea: np.ndarray, alpha: np.ndarray, cov: np.ndarray, out: np.ndarray) -> None:
@@ -475,7 +449,7 @@ class DSMC(Steered):
             fine = np.zeros((1, pny * f, pnx * f), self.potential.weights.dtype)
             p = np.asarray(density.p_kernel)
             fine[0, : p.shape[0], : p.shape[1]] = p
-            self._gp = (density, self.potential(block_mean(fine, f).copy())[0])
+            self._gp = (density, self.potential(block_mean(fine, f))[0])
         return self._gp[1]
 
     def refresh_base(self, rows: slice, oi: np.ndarray, oj: np.ndarray, size: int) -> np.ndarray:
@@ -500,8 +474,8 @@ class DSMC(Steered):
         potential grid's cell coordinates (the far field's monopoles)."""
         if self._far is None:
             return
-        ag, cov = self.agents, self.coverage
-        w = np.where(ag.active != 0, cov.rate / cov.nominal_speed_ms * ag.speed * now.dt_s, 0.0)
+        ag = self.agents
+        w = self.coverage.segment_weights(ag, now.dt_s)
         g = self._far
         mx = (0.5 * (ag.ax + ag.px) - g.x0) / g.dx - 0.5
         my = (0.5 * (ag.ay + ag.py) - g.y0) / g.dx - 0.5
