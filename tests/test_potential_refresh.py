@@ -278,3 +278,100 @@ def test_far_field_is_the_green_function_of_a_point_at_its_images_beyond_the_box
     # a box as wide as the extension holds every image: nothing is far
     wide = far(np.ones((1, 1)), np.array([[5.0]]), np.array([[3.0]]), oi[:, :1], oj[:, :1], size, 60)
     assert np.all(wide == 0.0)
+
+
+def _boxes(rng, R, A, ny, nx, box):
+    """Box origins inside the grid, past each wall and at the corners (R, A), and two drawn at random."""
+    bi = np.array([[5, -4, nx - 8, 20, -box // 2], [-11, 10, 0, nx - box, 3]])[:R, :A]
+    bj = np.array([[3, 10, -2, ny - 5, ny - 2], [-11, 7, ny - box, 0, -1]])[:R, :A]
+    bi = np.concatenate([bi, rng.integers(-box, nx, (R, 2))], 1)
+    return bi, np.concatenate([bj, rng.integers(-box, ny, (R, 2))], 1)
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_mdsmc_box_change_kernel_is_the_numpy_reference_bit_for_bit(dtype):
+    """The kernel ``mdsmc_box_change`` (the refreshes' route) against its numpy twin, through the walls, the mask
+    as ln p = -inf there: the same bits in float32 and float64."""
+    from tisearch.kernels import refresh as kr
+    from tisearch.search.strategies.steered import mdsmc_box_change
+
+    rng = np.random.default_rng(11)
+    R, A, ny, nx, box = 2, 5, 30, 37, 12
+    lnp = rng.normal(0.0, 1.0, (ny, nx)).astype(dtype)
+    mask = (rng.random((ny, nx)) > 0.2).astype(np.int32)
+    cov = rng.random((R, ny, nx)).astype(dtype)
+    s0 = rng.random((R, ny, nx)).astype(dtype)
+    alpha = rng.normal(0.0, 0.3, R).astype(dtype)
+    bi, bj = _boxes(rng, R, A, ny, nx, box)
+    want = mdsmc_box_change(np.where(mask != 0, lnp, -np.inf).astype(dtype), alpha, cov, s0, bi, bj, box)
+    got = np.full((R, bi.shape[1], box, box), np.nan, dtype)
+    kr.mdsmc_box_change(lnp, mask, alpha, cov, s0, bi, bj, got)
+    assert np.array_equal(got, want)
+
+
+@pytest.mark.parametrize("f", [1, 2, 3])
+def test_dsmc_box_change_kernel_is_the_block_mean_of_the_gathered_boxes(f):
+    """The kernel ``dsmc_box_change`` against gather_boxes + block_mean on a grid whose sides are not multiples
+    of f (the fine margin reads 0), boxes folded through the coarse grid's walls: the same bits."""
+    from tisearch.kernels import refresh as kr
+    from tisearch.search.potential_refresh import block_mean, gather_boxes
+
+    rng = np.random.default_rng(12)
+    R, A, ny, nx, box = 2, 5, 31, 38, 10
+    pny, pnx = -(-ny // f), -(-nx // f)
+    cov = rng.random((R, ny, nx))
+    c0 = rng.random((R, pny, pnx))
+    inv = rng.random(R) + 0.5
+    bi, bj = _boxes(rng, R, A, pny, pnx, box)
+    want = block_mean(gather_boxes(cov, bi, bj, box, f), f).copy()
+    want -= gather_boxes(c0, bi, bj, box)
+    want *= -inv[:, None, None, None]
+    got = np.full(want.shape, np.nan)
+    kr.dsmc_box_change(cov, c0, inv, bi, bj, got, f)
+    assert np.allclose(got, want, rtol=1e-14, atol=0)
+
+
+def test_far_field_kernel_is_the_host_far_field():
+    """The kernel ``far_field_add`` against :class:`FarField` (numpy): sources near the walls, near and inside the
+    patches' boxes and of zero strength, patches at the corners: the same potential to float64 rounding,
+    added to what the patch held."""
+    from tisearch.kernels import refresh as kr
+    from tisearch.search.potential_refresh import FarField
+
+    g, pot = _grid_and_potential(beta=-1.5)
+    far = FarField(pot.weights, g.x0, g.y0, g.dx)
+    rng = np.random.default_rng(13)
+    R, A, B, size, halo = 3, 4, 5, 6, 3
+    oi = rng.integers(0, g.nx - size + 1, (R, A))
+    oj = rng.integers(0, g.ny - size + 1, (R, A))
+    oi[0, 0], oj[0, 0], oi[1, 1], oj[1, 1] = 0, 0, g.nx - size, g.ny - size
+    cx, cy = rng.uniform(-0.5, g.nx - 0.5, (R, B)), rng.uniform(-0.5, g.ny - 0.5, (R, B))
+    cx[0, 0], cy[0, 0] = oi[0, 1] + 2.3, oj[0, 1] + 1.7  # inside a patch's box
+    cx[1, 0], cy[1, 0] = 0.1, g.ny - 1.2  # at a corner
+    strength = rng.normal(0.0, 1.0, (R, B))
+    strength[2, 1] = 0.0
+    want = far(strength, cx, cy, oi, oj, size, halo)
+    held = rng.normal(0.0, 1.0, (R, A, size, size))
+    got = held.copy()
+    kr.far_field_add(strength, cx, cy, oi, oj, far.h, halo, far.nx, far.ny, got)
+    assert np.allclose(got - held, want, rtol=0, atol=1e-12 * np.abs(want).max())
+
+
+def test_patch_kernels_cut_the_grids_windows():
+    """``patch_add`` and ``dsmc_patch_base`` against windows of the grids they read."""
+    from tisearch.kernels import refresh as kr
+    from tisearch.search.potential_refresh import windows
+
+    rng = np.random.default_rng(14)
+    R, A, ny, nx, size = 2, 3, 20, 25, 6
+    u = rng.random((R, ny, nx))
+    gp = rng.random((ny, nx))
+    inv = rng.random(R)
+    oi, oj = rng.integers(0, nx - size + 1, (R, A)), rng.integers(0, ny - size + 1, (R, A))
+    du = rng.random((R, A, size, size))
+    got = np.empty_like(du)
+    kr.patch_add(u, oi, oj, du, got)
+    assert np.array_equal(got, windows(u, oi, oj, size) + du)
+    kr.dsmc_patch_base(gp, u, inv, oi, oj, got)
+    want = windows(u, oi, oj, size) * -inv[:, None, None, None] + windows(gp, oi, oj, size)
+    assert np.allclose(got, want, rtol=1e-15, atol=1e-15)

@@ -159,15 +159,13 @@ class LocalRefresh:
     def correct(self, change: np.ndarray) -> np.ndarray:
         """du (R, A, size, size) on the patches from the mismatch change on their boxes (R, A, box, box).
 
-        One product per realization, of the same shape whatever R: BLAS's blocking (and so its rounding)
-        depends on the matrices' sizes, and a product over all R rows at once gave a realization other
-        bits in a batch of 20 than in one of 40 (the results then depended on ``--batch``).
+        One stacked product: numpy hands BLAS one (A, box^2) x (box^2, size^2) product per realization, of
+        the same shape whatever R, so a realization's bits do not depend on the batch (BLAS's blocking, and
+        so its rounding, depends on the matrices' sizes: one product over all R A rows gave a realization
+        other bits in a batch of 20 than in one of 40; tests/test_potential_refresh.py).
         """
         R, A = change.shape[:2]
-        flat = change.reshape(R, A, self.box * self.box)
-        du = np.empty((R, A, self.size * self.size), np.result_type(change.dtype, self.gmat.dtype))
-        for r in range(R):
-            np.matmul(flat[r], self.gmat, out=du[r])
+        du = np.matmul(change.reshape(R, A, self.box * self.box), self.gmat)
         return du.reshape(R, A, self.size, self.size)
 
 

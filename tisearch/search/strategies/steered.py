@@ -16,8 +16,8 @@ from tisearch.ocean.plane import Grid
 from tisearch.search.coverage import Coverage
 from tisearch.search.drift import ADRIFT
 from tisearch.search.launch import bound
-from tisearch.search.potential import PotentialPatches, SobolevPotential, per_realization, sobolev_weights
-from tisearch.search.potential_refresh import FarField, LocalRefresh, block_mean, gather_boxes, windows
+from tisearch.search.potential import PotentialPatches, SobolevPotential, sobolev_weights
+from tisearch.search.potential_refresh import FarField, LocalRefresh, block_mean, gather_boxes
 from tisearch.search.seeding import realization_rng
 from tisearch.search.sensor import coverage_rate
 from tisearch.search.strategies.base import Context, Density, Step, StepView, Strategy, WindowView
@@ -83,9 +83,10 @@ class Steered(Strategy):
         self.u_grid = lay.grid((ctx.n_realizations, pg.ny, pg.nx)) if self.patches is None else None
         self.last_potential_s = -1e300
         self._full = (-1e300, None, -1)  # the last full transform: its time, density and coverage rebuild
-        from tisearch.kernels import search as ks  # Taichi: imported when a simulation is built
+        from tisearch.kernels import refresh as kr  # Taichi: imported when a simulation is built
+        from tisearch.kernels import search as ks
 
-        self._ks = bound(ks)
+        self._ks, self._kr = bound(ks), bound(kr)
 
     def spawn(self, window, view: WindowView) -> dict:
         """Aircraft enter at seeded random positions: on adrift tracers ('density') or uniformly."""
@@ -147,34 +148,29 @@ class Steered(Strategy):
     def refresh_potential(self, density: Density) -> None:
         """Small patches at the aircraft's positions now: u(t0), the last full transform's grid, plus the
         potential of the mismatch's change since t0 within the halo of each patch
-        (:class:`~tisearch.search.potential_refresh.LocalRefresh`). The realizations are split between the
-        potential's threads (numpy's copies and BLAS release the GIL)."""
+        (:class:`~tisearch.search.potential_refresh.LocalRefresh`): the change gathered by a kernel
+        (:meth:`box_change`), its Green's sums by BLAS, the patches written by a kernel (:meth:`refresh_patches`)."""
         ag, fresh, ref = self.agents, self.fresh, self.refresh
         with self.ctx.timer("refresh"):
             fresh.prepare(None, ag.px, ag.py, self.u_grid)
-            change = self.box_change(density)
-            n = max(1, min(self.potential.workers, self.ctx.n_realizations))
-            bounds = np.linspace(0, self.ctx.n_realizations, n + 1).round().astype(int)
-
-            def one(k: int) -> None:
-                rows = slice(bounds[k], bounds[k + 1])
-                oi, oj = fresh.oi[rows], fresh.oj[rows]
-                du = ref.correct(change(rows, oi - ref.halo, oj - ref.halo, ref.box))
-                np.add(self.refresh_base(rows, oi, oj, fresh.size), du, out=fresh.patch[rows])
-
-            per_realization(one, n, n)
+            shape = (*fresh.oi.shape, ref.box, ref.box)
+            if self._change is None or self._change.shape != shape:
+                self._change = np.empty(shape, self.ctx.layout.dtype)
+            self.box_change(density, fresh.oi - ref.halo, fresh.oj - ref.halo, self._change)
+            self.refresh_patches(fresh.oi, fresh.oj, ref.correct(self._change), fresh.patch)
         self.reading = fresh
 
-    def box_change(self, density: Density):
-        """change(rows, bi, bj, box): the mismatch's change since the last full transform for realizations
-        ``rows`` (a slice), on the box x box boxes of cells from (bi, bj) (len(rows), A): (len(rows), A, box,
-        box) (``refreshes``)."""
+    _change = None  # the refreshes' boxes of the mismatch's change (R, A, box, box), reused
+
+    def box_change(self, density: Density, bi: np.ndarray, bj: np.ndarray, out: np.ndarray) -> None:
+        """Write into ``out`` (R, A, box, box) the mismatch's change since the last full transform on the boxes of
+        cells from (bi, bj) (R, A) of the potential's grid (``refreshes``)."""
         raise NotImplementedError
 
-    def refresh_base(self, rows: slice, oi: np.ndarray, oj: np.ndarray, size: int) -> np.ndarray:
-        """The part of the refreshed patches that needs no Green's sum, (len(rows), A, size, size) from the
-        patches' origins (oi, oj): by default u(t0), the last full transform's grid."""
-        return windows(self.u_grid[rows], oi, oj, size)
+    def refresh_patches(self, oi: np.ndarray, oj: np.ndarray, du: np.ndarray, patch: np.ndarray) -> None:
+        """The refreshed patches (R, A, size, size) from their first nodes (oi, oj) and the Green's sums ``du`` of
+        the change: by default u(t0), the last full transform's grid, plus du."""
+        self._kr.patch_add(self.u_grid, oi, oj, du, patch)
 
     refreshes = False  # True: the mismatch changes locally between updates (box_change), so refreshes may stand
     refreshes_coarse = False  # True: box_change serves a potential grid coarser than the search grid too
@@ -296,14 +292,11 @@ class MDSMC(Steered):
 
     refreshes = True
 
-    def box_change(self, density: Density):
-        """Eq. 9 now less s0 on the refresh's boxes (:func:`mdsmc_box_change`)."""
-        lnp, alpha, cov, s0 = self._lnp_sea(density), self._alpha(density), self.coverage.cov, self._s0
-
-        def change(rows, bi, bj, box):
-            return mdsmc_box_change(lnp, alpha[rows], cov[rows], s0[rows], bi, bj, box)
-
-        return change
+    def box_change(self, density: Density, bi: np.ndarray, bj: np.ndarray, out: np.ndarray) -> None:
+        """Eq. 9 now less s0 on the refresh's boxes (the kernel ``mdsmc_box_change``; its numpy twin
+        :func:`mdsmc_box_change` is the tests' reference)."""
+        lnp, mask = _contiguous(density.lnp), _contiguous(density.mask)
+        self._kr.mdsmc_box_change(lnp, mask, self._alpha(density), self.coverage.cov, self._s0, bi, bj, out)
 
     def _lnp_sea(self, density: Density) -> np.ndarray:
         """ln p where p > 0 and -inf elsewhere (the host twin's form of ln p and the mask), made once per density."""
@@ -327,6 +320,11 @@ def mdsmc_box_change(lnp_sea: np.ndarray, alpha: np.ndarray, cov: np.ndarray, s0
     np.maximum(out, 0.0, out=out)
     out -= gather_boxes(s0, bi, bj, box)
     return out
+
+
+def _contiguous(a) -> np.ndarray:
+    """A numpy array of ``a``, C-contiguous (a kernel's bound launch takes those as they are)."""
+    return np.ascontiguousarray(np.asarray(a))
 
 
 def mdsmc_mismatch_host(lnp_sea: np.ndarray, alpha: np.ndarray, cov: np.ndarray, out: np.ndarray) -> None:
@@ -452,22 +450,20 @@ class DSMC(Steered):
             self._gp = (density, self.potential(block_mean(fine, f))[0])
         return self._gp[1]
 
-    def refresh_base(self, rows: slice, oi: np.ndarray, oj: np.ndarray, size: int) -> np.ndarray:
+    def refresh_patches(self, oi: np.ndarray, oj: np.ndarray, du: np.ndarray, patch: np.ndarray) -> None:
         """G p - inv(t) G c(t0) on the patches (the normalisation now), plus the far field of the coverage laid
-        since t0 beyond each patch's box (:class:`FarField`)."""
-        inv = self._inv_total()[rows]
-        base = windows(self._gc0[rows], oi, oj, size)
-        base *= -inv[:, None, None, None]
-        base += windows(self._gp[1], oi, oj, size)  # the density of the last full transform (a new one forces one)
+        since t0 beyond each patch's box (:class:`FarField`, the kernel ``far_field_add``), plus du."""
+        inv = self._inv_total()
+        self._kr.dsmc_patch_base(self._gp[1], self._gc0, inv, oi, oj, patch)  # the last full transform's density
         if self._far is not None:
-            src = self._sources
-            w = src[0][rows]
+            w, mx, my = self._sources
             # the sources' strength in s per cell: -inv W / dx^2 (a footprint adds W / dx^2 to the sum of c's cells)
             strength = -inv[:, None] * w / self._far.dx ** 2
-            cx = np.divide(src[1][rows], w, out=np.zeros_like(w), where=w > 0)
-            cy = np.divide(src[2][rows], w, out=np.zeros_like(w), where=w > 0)
-            base += self._far(strength, cx, cy, oi, oj, size, self.refresh.halo)
-        return base
+            cx = np.divide(mx, w, out=np.zeros_like(w), where=w > 0)
+            cy = np.divide(my, w, out=np.zeros_like(w), where=w > 0)
+            far = self._far
+            self._kr.far_field_add(strength, cx, cy, oi, oj, far.h, self.refresh.halo, far.nx, far.ny, patch)
+        patch += du
 
     def after_deposit(self, now: Step) -> None:
         """With refreshes: each aircraft's exposure laid since the last full transform, and its first moments in the
@@ -484,18 +480,11 @@ class DSMC(Steered):
         src[1] += w * mx
         src[2] += w * my
 
-    def box_change(self, density: Density):
+    def box_change(self, density: Density, bi: np.ndarray, bj: np.ndarray, out: np.ndarray) -> None:
         """-inv(t) (c(t) - c(t0)) on the refresh's boxes of the potential's grid (c block-averaged, c(t0) kept
-        by the full transform in ``_s0``): the source whose Green's sum the refresh adds."""
-        cov, c0, f, inv = self.coverage.cov, self._s0, self.coarsen, self._inv_total()
-
-        def change(rows, bi, bj, box):
-            d = block_mean(gather_boxes(cov[rows], bi, bj, box, f), f)
-            d -= gather_boxes(c0[rows], bi, bj, box)
-            d *= -inv[rows][:, None, None, None]
-            return d
-
-        return change
+        by the full transform in ``_s0``): the source whose Green's sum the refresh adds (the kernel
+        ``dsmc_box_change``)."""
+        self._kr.dsmc_box_change(self.coverage.cov, self._s0, self._inv_total(), bi, bj, out, self.coarsen)
 
 
 def dsmc_mismatch_one(p: np.ndarray, cov: np.ndarray, inv_total, f: int, out: np.ndarray,
