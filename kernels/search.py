@@ -402,6 +402,87 @@ def steer_agents_along(
             move_agent(gxs[r, a], gys[r, a], land, px, py, hx, hy, speed, r, a, dt, x0, y0, dx, nx, ny)
 
 
+@ti.func
+def patch_node(patch: ti.template(), r, a, jj, ii) -> ti.f64:
+    """u at patch node (jj, ii) of aircraft (r, a), in float64 (the host's gradient arithmetic)."""
+    return ti.cast(patch[r, a, jj, ii], ti.f64)
+
+
+@ti.kernel
+def steer_agents_patches(
+    patch: ti.types.ndarray(ndim=4),
+    oi: ti.types.ndarray(ndim=2),
+    oj: ti.types.ndarray(ndim=2),
+    sel: ti.types.ndarray(ndim=2),
+    lost: ti.types.ndarray(ndim=2),
+    land: ti.types.ndarray(ndim=2),
+    px: ti.types.ndarray(ndim=2),
+    py: ti.types.ndarray(ndim=2),
+    hx: ti.types.ndarray(ndim=2),
+    hy: ti.types.ndarray(ndim=2),
+    speed: ti.types.ndarray(ndim=2),
+    active: ti.types.ndarray(ndim=2),
+    ax: ti.types.ndarray(ndim=2),
+    ay: ti.types.ndarray(ndim=2),
+    dt: float,
+    x0: float,
+    y0: float,
+    dx: float,
+    nx: ti.i32,
+    ny: ti.i32,
+    px0: ti.f64,
+    py0: ti.f64,
+    pdx: ti.f64,
+    pnx: ti.i32,
+    pny: ti.i32,
+):
+    """:func:`steer_agents_along` with grad u read from each aircraft's patch of nodes (the potential's grid:
+    cells ``pdx`` wide from (px0, py0), pnx x pny of them; patch[r, a, p, q] = u[oj + p, oi + q]), for the aircraft
+    with sel != 0. The gradient is ``grad_bilinear``'s, in float64 as ``PotentialPatches.gradient`` computes it.
+
+    An aircraft whose 4 x 4 block of nodes is not wholly in its patch (it outran it) is not moved: lost[r, a] = 1,
+    else 0; the host refits its patch and launches again for those (sel = lost).
+    """
+    for r, a in ti.ndrange(px.shape[0], px.shape[1]):
+        if sel[r, a] != 0:
+            size = patch.shape[2]
+            fx = ti.min(ti.max((ti.cast(px[r, a], ti.f64) - px0) / pdx - 0.5, 0.0), pnx - 1.0)
+            fy = ti.min(ti.max((ti.cast(py[r, a], ti.f64) - py0) / pdx - 0.5, 0.0), pny - 1.0)
+            i = ti.max(ti.min(ti.cast(ti.floor(fx), ti.i32), pnx - 2), 0)
+            j = ti.max(ti.min(ti.cast(ti.floor(fy), ti.i32), pny - 2), 0)
+            ci = ti.cast(oi[r, a], ti.i32)
+            cj = ti.cast(oj[r, a], ti.i32)
+            out = (ti.max(i - 1 - ci, -ci) < 0 or ti.min(i + 2 - ci, pnx - 1 - ci) >= size
+                   or ti.max(j - 1 - cj, -cj) < 0 or ti.min(j + 2 - cj, pny - 1 - cj) >= size)
+            lost[r, a] = 1 if out else 0
+            if not out:
+                wx = fx - i
+                wy = fy - j
+                gsx = ti.Vector([0.0, 0.0, 0.0, 0.0], ti.f64)
+                gsy = ti.Vector([0.0, 0.0, 0.0, 0.0], ti.f64)
+                for k in ti.static(range(4)):  # the cell centres (j, i), (j, i + 1), (j + 1, i), (j + 1, i + 1)
+                    ic = i + ti.static(k % 2)
+                    jc = j + ti.static(k // 2)
+                    il = ti.max(ic - 1, 0)
+                    ir = ti.min(ic + 1, pnx - 1)
+                    jl = ti.max(jc - 1, 0)
+                    jr = ti.min(jc + 1, pny - 1)
+                    gsx[k] = ((patch_node(patch, r, a, jc - cj, ir - ci) - patch_node(patch, r, a, jc - cj, il - ci))
+                              / ((ir - il) * pdx))
+                    gsy[k] = ((patch_node(patch, r, a, jr - cj, ic - ci) - patch_node(patch, r, a, jl - cj, ic - ci))
+                              / ((jr - jl) * pdx))
+                w00 = (1 - wx) * (1 - wy)
+                w10 = wx * (1 - wy)
+                w01 = (1 - wx) * wy
+                w11 = wx * wy
+                gx = ti.cast(w00 * gsx[0] + w10 * gsx[1] + w01 * gsx[2] + w11 * gsx[3], float)
+                gy = ti.cast(w00 * gsy[0] + w10 * gsy[1] + w01 * gsy[2] + w11 * gsy[3], float)
+                ax[r, a] = px[r, a]
+                ay[r, a] = py[r, a]
+                if active[r, a] != 0:
+                    move_agent(gx, gy, land, px, py, hx, hy, speed, r, a, dt, x0, y0, dx, nx, ny)
+
+
 @ti.kernel
 def coarsen_mean(src: ti.types.ndarray(ndim=3), dst: ti.types.ndarray(ndim=3), f: ti.i32):
     """dst[r, j, i] = the mean of src over the f x f block of cells (j f .. j f + f - 1, i f .. i f + f - 1).

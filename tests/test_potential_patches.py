@@ -164,3 +164,46 @@ def test_patches_fitted_in_the_fused_route_equal_the_batch_fit():
     pot.coefficients_of(fill, s.shape[0], coef, b.fit_one)
     np.testing.assert_allclose(b.patch, a.patch, rtol=0, atol=1e-12 * np.abs(a.patch).max())
     np.testing.assert_allclose(b.gradient(x, y), a.gradient(x, y), rtol=1e-10, atol=0)
+
+
+def _steer_patches(pp, grid, x, y):
+    """The kernel route (``steer_agents_patches``, as ``Steered._steer_on_patches`` launches it): the aircraft
+    flagged lost are refitted and stepped in a second launch. Returns the state and the first launch's flags."""
+    from tisearch.kernels import search as ks
+
+    R, A = x.shape
+    px, py = x.copy(), y.copy()
+    hx, hy = np.ones((R, A)), np.zeros((R, A))
+    ax, ay = np.full_like(px, np.nan), np.full_like(py, np.nan)
+    land = np.zeros((grid.ny, grid.nx), np.uint8)
+    sel, lost = np.ones((R, A), np.int32), np.full((R, A), 7, np.int32)
+    args = (land, px, py, hx, hy, np.full((R, A), 105.6), np.ones((R, A), np.int32), ax, ay, 10.0, *grid.params(),
+            *grid.params()[:3], grid.nx, grid.ny)
+    ks.steer_agents_patches(pp.patch, pp.oi, pp.oj, sel, lost, *args)
+    first = lost.copy()
+    if lost.any():
+        pp.refit(lost, px, py)
+        ks.steer_agents_patches(pp.patch, pp.oi, pp.oj, lost.copy(), lost, *args)
+    assert not lost.any() and np.all(ax == x) and np.all(ay == y)
+    return (px, py, hx, hy), first
+
+
+@pytest.mark.parametrize("shift_cells", [0.0, 5.0])
+def test_patch_steering_kernel_steps_as_the_host_gradient_does(shift_cells):
+    """``steer_agents_patches`` against the host gradient and ``steer_agents_along``, walls included; aircraft moved
+    five cells (beyond a reach of one) are flagged lost exactly where the host finds them so, and refitted."""
+    from tisearch.search.potential import PotentialPatches
+
+    g, pot, s, x, y = _case(seed=6)
+    coef = pot.coefficients(s)
+    x2 = np.clip(x + shift_cells * g.dx, g.x0, g.x0 + g.width - 1e-3)
+    host, kern = PotentialPatches(g, reach=1), PotentialPatches(g, reach=1)
+    host.fit(coef, x, y)
+    kern.fit(coef, x, y)
+    ref = _steer(host.gradient(x2, y), g, x2, y)
+    got, first = _steer_patches(kern, g, x2, y)
+    assert first.sum() == host.refits == kern.refits
+    assert (host.refits > 0) == (shift_cells > 0)
+    for a, b in zip(ref, got, strict=True):
+        assert np.allclose(a, b, rtol=0, atol=1e-9)
+    assert np.std(ref[2]) > 0.1

@@ -206,24 +206,36 @@ class PotentialPatches:
         t = t.reshape(R, ny, A, P).transpose(0, 2, 1, 3)  # (R, A, ny, P)
         return np.matmul(self.by[oj[..., None] + span], t)  # (R, A, P, P)
 
+    def refit(self, lost: np.ndarray, x: np.ndarray, y: np.ndarray) -> None:
+        """New patches around the aircraft flagged in ``lost`` (R, A) at their positions (x, y) (R, A): from the
+        coefficients, or from the grid ``u`` of :meth:`prepare` (an aircraft outran its patch: reach too small)."""
+        r, a = np.nonzero(lost)
+        if r.size == 0:
+            return
+        g, P = self.grid, self.size
+        i, j, _, _ = self.cells(x[r, a], y[r, a])
+        self.refits += r.size
+        ci, cj = self._origin(i, g.nx), self._origin(j, g.ny)
+        self.oi[r, a], self.oj[r, a] = ci, cj
+        if self.coef is not None:
+            self.patch[r, a] = self._patches(self.coef[r], ci[:, None], cj[:, None])[:, 0]
+        else:
+            span = np.arange(P)
+            self.patch[r, a] = self.u[r[:, None, None], (cj[:, None] + span)[:, :, None],
+                                      (ci[:, None] + span)[:, None, :]]
+
     def gradient(self, x: np.ndarray, y: np.ndarray):
-        """grad u at (x, y) (R, A), as ``grad_bilinear`` computes it on the full grid (units of u per metre)."""
+        """grad u at (x, y) (R, A), as ``grad_bilinear`` computes it on the full grid (units of u per metre).
+
+        The host's reference for the kernel ``steer_agents_patches``, which reads the patches as the aircraft fly.
+        """
         g, P = self.grid, self.size
         i, j, wx, wy = self.cells(x, y)
         pi, pj = i - 1 - self.oi, j - 1 - self.oj  # the 4 x 4 block's first node, in patch indices
         lost = (np.maximum(pi, -self.oi) < 0) | (np.minimum(pi + 3, g.nx - 1 - self.oi) >= P) \
             | (np.maximum(pj, -self.oj) < 0) | (np.minimum(pj + 3, g.ny - 1 - self.oj) >= P)
-        if lost.any():  # an aircraft outran its patch (reach too small): refit it from the coefficients
-            r, a = np.nonzero(lost)
-            self.refits += r.size
-            ci, cj = self._origin(i[r, a], g.nx), self._origin(j[r, a], g.ny)
-            self.oi[r, a], self.oj[r, a] = ci, cj
-            if self.coef is not None:
-                self.patch[r, a] = self._patches(self.coef[r], ci[:, None], cj[:, None])[:, 0]
-            else:
-                span = np.arange(P)
-                self.patch[r, a] = self.u[r[:, None, None], (cj[:, None] + span)[:, :, None],
-                                          (ci[:, None] + span)[:, None, :]]
+        if lost.any():
+            self.refit(lost, x, y)
         rr, aa = np.indices(x.shape)
 
         def u(jj, ii):  # u at global node (jj, ii) of each aircraft

@@ -124,16 +124,30 @@ class Steered(Strategy):
             self.last_potential_s = now.t_s
         with timer("agents"):
             if self.reading is not None:
-                gx, gy = self.reading.gradient(ag.px, ag.py)
-                dt = ag.px.dtype
-                self._ks.steer_agents_along(gx.astype(dt), gy.astype(dt), self.ctx.land, ag.px, ag.py, ag.hx, ag.hy,
-                                            ag.speed, ag.active, ag.ax, ag.ay, now.dt_s, *g.params())
+                self._steer_on_patches(self.reading, now.dt_s)
             else:
                 self._ks.steer_agents(self.u_grid, self.ctx.land, ag.px, ag.py, ag.hx, ag.hy, ag.speed, ag.active,
                                       ag.ax, ag.ay, now.dt_s, *g.params(), self.coarsen)
         with timer("splat"):
             self.coverage.deposit(ag, now.t_s, now.dt_s)
             self.after_deposit(now)
+
+    _flags = None  # (all ones, lost) (R, A) int32: the patch steering's selection and its lost aircraft
+
+    def _steer_on_patches(self, patches: PotentialPatches, dt_s: float) -> None:
+        """A step of every aircraft along grad u read from its patch (the kernel ``steer_agents_patches``); an
+        aircraft that outran its patch gets a new one (:meth:`PotentialPatches.refit`) and its step then."""
+        ag, g, pg = self.agents, self.ctx.setup.grid, patches.grid
+        if self._flags is None or self._flags[0].shape != ag.px.shape:
+            self._flags = (np.ones(ag.px.shape, np.int32), np.zeros(ag.px.shape, np.int32))
+        sel, lost = self._flags
+        args = (self.ctx.land, ag.px, ag.py, ag.hx, ag.hy, ag.speed, ag.active, ag.ax, ag.ay, dt_s, *g.params(),
+                float(pg.x0), float(pg.y0), float(pg.dx), int(pg.nx), int(pg.ny))
+        self._ks.steer_agents_patches(patches.patch, patches.oi, patches.oj, sel, lost, *args)
+        if lost.any():
+            patches.refit(lost, ag.px, ag.py)
+            again = lost.copy()
+            self._ks.steer_agents_patches(patches.patch, patches.oi, patches.oj, again, lost, *args)
 
     def after_deposit(self, now: Step) -> None:
         """Hook after the step's coverage was laid (:class:`DSMC` keeps its far field's sources)."""
