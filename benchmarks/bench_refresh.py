@@ -1,12 +1,21 @@
-"""The cost of mDSMC's local refresh of the potential against its halo (issue 12).
+"""The cost of a local refresh of the potential (issue 12): the numpy route against the kernels.
 
-    python benchmarks/bench_refresh.py [--halos 16,12,8] [--realizations 50] [--aircraft 10]
+    python benchmarks/bench_refresh.py [--realizations 100] [--aircraft 10] [--halo 12]
 
-Times one refresh's two parts on area A's grid (432 x 512 cells): the mismatch's change on each
-aircraft's box (``mdsmc_box_change``) and its potential on the aircraft's 6 x 6 patch
-(``LocalRefresh.correct``), for each halo, alternated over five repeats (the fastest kept), on random
-grids (the cost does not depend on the values). Prints ms per realization and the ratio to the first
-halo. One thread, as a refresh's share of the realizations runs.
+On area A's grids (mDSMC on the 432 x 512 search grid, DSMC on its 2x coarser potential grid), float32 as
+a run, random values (the cost does not depend on them), halo 12 cells and boxes at random inside the
+grid, times each part of one refresh of all realizations at once, both ways:
+
+- mDSMC's box change: numpy (``mdsmc_box_change``: three gathers and four passes) against the kernel
+  ``kernels.refresh.mdsmc_box_change`` (one pass);
+- DSMC's box change at f = 2: ``gather_boxes`` + ``block_mean`` against ``kernels.refresh.dsmc_box_change``;
+- DSMC's far field: :class:`FarField` (numpy) against ``kernels.refresh.far_field_add``;
+- the Green's sums (``LocalRefresh.correct``, one stacked BLAS product), the same in both routes.
+
+Each timing is the fastest of five rounds of five calls, on two threads both ways (the kernels' own; the
+numpy route's realizations split between two threads, as the refreshes ran it before). Prints ms
+per refresh and the ratio; the routes' outputs are compared (equal bits, or the far field's relative
+difference).
 """
 
 import argparse
@@ -14,36 +23,106 @@ import time
 
 import numpy as np
 
-from tisearch.search.potential import sobolev_weights
-from tisearch.search.potential_refresh import LocalRefresh
-from tisearch.search.strategies.steered import mdsmc_box_change
+from tisearch import backend
+
+
+def best_ms(fn, rounds=5, calls=5):
+    """The fastest of ``rounds`` rounds of ``calls`` calls, ms per call."""
+    fn()
+    best = np.inf
+    for _ in range(rounds):
+        t = time.perf_counter()
+        for _ in range(calls):
+            fn()
+        best = min(best, (time.perf_counter() - t) / calls * 1e3)
+    return best
+
+
+def split(fn, R, workers=2):
+    """fn(rows) over the realizations split between ``workers`` threads, as the numpy route ran a refresh."""
+    from tisearch.search.potential import per_realization
+
+    bounds = np.linspace(0, R, workers + 1).round().astype(int)
+    return lambda: per_realization(lambda k: fn(slice(bounds[k], bounds[k + 1])), workers, workers)
 
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--halos", default="16,12,8")
-    ap.add_argument("--realizations", type=int, default=50)
+    ap.add_argument("--realizations", type=int, default=100)
     ap.add_argument("--aircraft", type=int, default=10)
+    ap.add_argument("--halo", type=int, default=12, help="cells around a patch (the scenarios' potential_halo_cells)")
     args = ap.parse_args()
-    ny, nx, dx, n_r, n_a = 432, 512, 1836.0, args.realizations, args.aircraft
-    weights = sobolev_weights(ny, nx, nx * dx, ny * dx, -0.5).astype(np.float32)
+    backend.init("cpu", "f32")
+    from tisearch.kernels import refresh as kr
+    from tisearch.search.launch import bound
+    from tisearch.search.potential import sobolev_weights
+    from tisearch.search.potential_refresh import FarField, LocalRefresh, block_mean, gather_boxes
+    from tisearch.search.strategies.steered import mdsmc_box_change
+
+    K = bound(kr)
+    f32, R, A, size = np.float32, args.realizations, args.aircraft, 6
+    ny, nx, dx = 432, 512, 1836.0
+    pny, pnx = ny // 2, nx // 2
     rng = np.random.default_rng(0)
-    lnp = rng.standard_normal((ny, nx)).astype(np.float32)
-    cov, s0 = rng.random((n_r, ny, nx), np.float32), rng.random((n_r, ny, nx), np.float32)
-    alpha = rng.random(n_r).astype(np.float32)
-    oi, oj = rng.integers(40, nx - 80, (n_r, n_a)), rng.integers(40, ny - 80, (n_r, n_a))
-    refs = {h: LocalRefresh(weights, 6, h, np.float32) for h in map(int, args.halos.split(","))}
-    best = {h: np.inf for h in refs}
-    for _ in range(5):
-        for h, ref in refs.items():
-            t = time.perf_counter()
-            for _ in range(5):
-                ref.correct(mdsmc_box_change(lnp, alpha, cov, s0, oi - h, oj - h, ref.box))
-            best[h] = min(best[h], (time.perf_counter() - t) / 5 / n_r * 1e3)
-    first = next(iter(best.values()))
-    print(f"{n_r} realizations x {n_a} aircraft, grid {ny} x {nx}: ms per realization (fastest of 5)")
-    for h, ms in best.items():
-        print(f"  halo {h:3d} cells (box {refs[h].box:3d}): {ms:7.4f} ms  {ms / first:5.2f}x")
+    lnp = rng.standard_normal((ny, nx)).astype(f32)
+    mask = (rng.random((ny, nx)) > 0.1).astype(np.int32)
+    lnp_sea = np.where(mask != 0, lnp, -np.inf).astype(f32)
+    cov, s0 = rng.random((R, ny, nx), f32), rng.random((R, ny, nx), f32)
+    alpha = rng.random(R).astype(f32)
+    rows = []
+    halo = args.halo
+    box = size + 2 * halo
+    oi, oj = rng.integers(0, nx - size, (R, A)), rng.integers(0, ny - size, (R, A))
+    bi, bj = oi - halo, oj - halo
+    out = np.empty((R, A, box, box), f32)
+    K.mdsmc_box_change(lnp, mask, alpha, cov, s0, bi, bj, out)
+    same = np.array_equal(out, mdsmc_box_change(lnp_sea, alpha, cov, s0, bi, bj, box))
+    rows.append((f"mDSMC box change (box {box})",
+                 best_ms(split(lambda r: mdsmc_box_change(lnp_sea, alpha[r], cov[r], s0[r], bi[r], bj[r], box), R)),
+                 best_ms(lambda: K.mdsmc_box_change(lnp, mask, alpha, cov, s0, bi, bj, out)),
+                 "equal bits" if same else "BITS DIFFER"))
+    ref = LocalRefresh(sobolev_weights(ny, nx, nx * dx, ny * dx, -0.5).astype(f32), size, halo, f32)
+    t = best_ms(lambda: ref.correct(out))
+    rows.append(("Green's sums (one BLAS product)", t, t, "the same call"))
+    # DSMC on the 2x coarser grid
+    f = 2
+    box = size + 2 * halo
+    c0, inv = rng.random((R, pny, pnx), f32), rng.random(R).astype(f32)
+    oi, oj = rng.integers(0, pnx - size, (R, A)), rng.integers(0, pny - size, (R, A))
+    bi, bj = oi - halo, oj - halo
+    out = np.empty((R, A, box, box), f32)
+
+    def dsmc_numpy(r=slice(None)):
+        d = block_mean(gather_boxes(cov[r], bi[r], bj[r], box, f), f)
+        d -= gather_boxes(c0[r], bi[r], bj[r], box)
+        d *= -inv[r][:, None, None, None]
+        return d
+
+    K.dsmc_box_change(cov, c0, inv, bi, bj, out, f)
+    same = np.array_equal(out, dsmc_numpy())
+    rows.append(("DSMC box change (f 2)", best_ms(split(dsmc_numpy, R)),
+                 best_ms(lambda: K.dsmc_box_change(cov, c0, inv, bi, bj, out, f)),
+                 "equal bits" if same else "BITS DIFFER"))
+    pdx = 2 * dx
+    far = FarField(sobolev_weights(pny, pnx, pnx * pdx, pny * pdx, -1.5).astype(f32), 0.0, 0.0, pdx)
+    strength = rng.standard_normal((R, A)) * 1e-3
+    cx, cy = rng.uniform(0, pnx, (R, A)), rng.uniform(0, pny, (R, A))
+    patch = np.zeros((R, A, size, size), f32)
+
+    def far_kernel():
+        patch[...] = 0.0
+        K.far_field_add(strength, cx, cy, oi, oj, far.h, halo, far.nx, far.ny, patch)
+
+    want = far(strength, cx, cy, oi, oj, size, halo)
+    far_kernel()
+    diff = np.abs(patch - want).max() / np.abs(want).max()
+    far_numpy = split(lambda r: far(strength[r], cx[r], cy[r], oi[r], oj[r], size, halo), R)
+    rows.append(("DSMC far field", best_ms(far_numpy), best_ms(far_kernel),
+                 f"max rel. diff {diff:.1e} (float32 patch)"))
+    print(f"one refresh of {R} realizations x {A} aircraft, patches of {size} nodes: ms (fastest of 5 x 5)")
+    print(f"  {'part':38s} {'numpy':>8s} {'kernel':>8s} {'ratio':>6s}  outputs")
+    for name, a, b, note in rows:
+        print(f"  {name:38s} {a:8.2f} {b:8.2f} {a / b:6.2f}  {note}")
 
 
 if __name__ == "__main__":
