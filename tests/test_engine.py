@@ -228,3 +228,29 @@ def test_band_limited_potential_still_steers_and_f1_is_the_full_one():
     full, same, half = run(0), run(256), run(128)
     np.testing.assert_array_equal(same, full)
     assert half.mean() > 0.9 * full.mean(), (half, full)
+
+
+def test_detection_of_all_strategies_in_one_launch_is_strategy_by_strategy_bit_for_bit(monkeypatch):
+    """The host's ``detect_all`` (targets read once, the strategies' aircraft stacked) against each strategy's
+    own ``detect`` launch: the same detection times; the stacked launch is the one taken."""
+    from tisearch.config.idealized import static_setup
+    from tisearch.search.engine import Simulation
+
+    st = static_setup(strategies=("mdsmc", "dsmc", "lawnmower-matched"), realizations=3, grid_cells=64, days=2,
+                      window_h=0.5)
+    calls = []
+    stacked = Simulation(st)
+    monkeypatch.setattr(Simulation, "detect", lambda *a: calls.append("one"))  # must not be called
+    a = stacked.run()
+    assert not calls and stacked.timings["detection"] > 0.0
+    monkeypatch.undo()
+
+    def each(self, b, move, now):
+        for name in b.strategies:
+            self.detect(b, name, move, now)
+
+    monkeypatch.setattr(Simulation, "detect_all", each)
+    b = Simulation(st).run()
+    for name in ("mdsmc", "dsmc", "lawnmower-matched"):
+        assert np.isfinite(a["det_abs"][name]).sum() > 10
+        assert np.array_equal(a["det_abs"][name], b["det_abs"][name], equal_nan=True)

@@ -84,9 +84,20 @@ class _Batch:
         self.strategies: dict[str, Strategy] = {name: registry.info(name).load()(name, ctx) for name in s.strategies}
         # every strategy's drifting coverage (a Coverage keeps its own clock, t_s)
         self.coverage = [c for st in self.strategies.values() for c in st.coverages]
-        self.bins = DetectionBins(s.grid, nR, s.max_aircraft)  # shared: the strategies detect in turn
-        self.detections = {name: _Detections(exposure=lay.zeros((nR, M)), det_rel=np.full((nR, M), -1.0, lay.dtype),
-                                             det_abs=np.full((nR, M), np.nan)) for name in s.strategies}
+        # on the host every strategy detects in one launch (detect_all): their detection state is stacked (S, R, M),
+        # each strategy's a layer, and the bins have a layer each; on a device each detects in turn on shared bins
+        S = len(self.strategies)
+        self.stacked = not lay.device and S > 1
+        self.bins = DetectionBins(s.grid, nR, s.max_aircraft, layers=S if self.stacked else 1)
+        if self.stacked:
+            exposure, det_rel = lay.zeros((S, nR, M)), np.full((S, nR, M), -1.0, lay.dtype)
+            self.detection_layers = (exposure, det_rel)
+            self.detections = {name: _Detections(exposure=exposure[k], det_rel=det_rel[k],
+                                                 det_abs=np.full((nR, M), np.nan))
+                               for k, name in enumerate(s.strategies)}
+        else:
+            self.detections = {name: _Detections(exposure=lay.zeros((nR, M)), det_rel=np.full((nR, M), -1.0, lay.dtype),
+                                                 det_abs=np.full((nR, M), np.nan)) for name in s.strategies}
         self.rec = Recorder(s.windows, s.strategies, nR, M, s.max_aircraft, tracked=min(tracked, nR),
                             land=sim._search_land())
         self.density: Density | None = None
@@ -161,12 +172,17 @@ class Simulation:
                 self.update_density(b, now)
                 self.remap_coverage(b, now)
                 move = self.drift_targets(b, now)
+                held = {}
                 for name, strategy in b.strategies.items():
-                    waiting = self.hold_off_station(strategy.agents, now)
+                    held[name] = self.hold_off_station(strategy.agents, now)
                     strategy.step(now, StepView(b.density, b.tracer_particles))
-                    self.detect(b, name, move, now)
+                    if not b.stacked:
+                        self.detect(b, name, move, now)
+                if b.stacked:
+                    self.detect_all(b, move, now)
+                for name, strategy in b.strategies.items():
                     self.record_track(b, name, now, w)
-                    for a, act in waiting:
+                    for a, act in held[name]:
                         strategy.agents.active[:, a] = act
                 if progress is not None:
                     progress(1, w)
@@ -250,12 +266,35 @@ class Simulation:
         """Exposure of every undetected target to the strategy's segments over the step (``move``: the
         targets' (x0, y0, x1, y1) from :meth:`drift_targets`)."""
         with self.stage("detection"):
-            s, ag, d = self.setup, b.strategies[name].agents, b.detections[name]
-            nR, M = b.R.size, s.targets
+            self._detect_one(b, name, move, now, b.bins.bins)
+
+    def _detect_one(self, b: _Batch, name: str, move, now: Step, bins) -> None:
+        s, ag, d = self.setup, b.strategies[name].agents, b.detections[name]
+        nR, M = b.R.size, s.targets
+        tx0, ty0, tx1, ty1 = move
+        tail = b.bins.args_for(ag.ax.shape[1])
+        if tail[-1]:
+            tail = (bins, *tail[1:])
+        self.ks.detect(tx0.reshape(nR, M), ty0.reshape(nR, M), tx1.reshape(nR, M), ty1.reshape(nR, M),
+                       ag.ax, ag.ay, ag.px, ag.py, ag.active, d.exposure, b.thresholds, d.det_rel, now.t_rel_s,
+                       now.dt_s, s.radius_m, s.t_detect_s, *tail)
+
+    def detect_all(self, b: _Batch, move, now: Step) -> None:
+        """:meth:`detect` for every strategy in one launch (``detect_all``): the targets read once a step, each
+        strategy's aircraft stacked (S, R, A); the same exposures and times as strategy by strategy."""
+        with self.stage("detection"):
+            s, nR, M = self.setup, b.R.size, self.setup.targets
+            ags = [st.agents for st in b.strategies.values()]
+            if len({ag.ax.shape for ag in ags}) > 1:  # fleets of different sizes: each in turn, on its layer
+                for k, name in enumerate(b.strategies):
+                    self._detect_one(b, name, move, now, b.bins.layers[k])
+                return
+            stack = [np.stack([getattr(ag, k) for ag in ags]) for k in ("ax", "ay", "px", "py", "active")]
+            exposure, det_rel = b.detection_layers
             tx0, ty0, tx1, ty1 = move
-            self.ks.detect(tx0.reshape(nR, M), ty0.reshape(nR, M), tx1.reshape(nR, M), ty1.reshape(nR, M),
-                           ag.ax, ag.ay, ag.px, ag.py, ag.active, d.exposure, b.thresholds, d.det_rel, now.t_rel_s,
-                           now.dt_s, s.radius_m, s.t_detect_s, *b.bins.args_for(ag.ax.shape[1]))
+            self.ks.detect_all(tx0.reshape(nR, M), ty0.reshape(nR, M), tx1.reshape(nR, M), ty1.reshape(nR, M), *stack,
+                               exposure, b.thresholds, det_rel, now.t_rel_s, now.dt_s, s.radius_m, s.t_detect_s,
+                               *b.bins.args_for_all(ags[0].ax.shape[1]))
 
     def hold_off_station(self, agents, now: Step) -> list:
         """Per-aircraft times on station (``setup.aircraft_on_station_s``): an aircraft past its end lands;

@@ -122,16 +122,24 @@ class DetectionBins:
     SIZE_M = 8000.0
     MARGIN_M = 200.0
 
-    def __init__(self, grid, n_realizations: int, n_agents: int, size_m: float = SIZE_M, margin_m: float = MARGIN_M):
+    def __init__(self, grid, n_realizations: int, n_agents: int, size_m: float = SIZE_M, margin_m: float = MARGIN_M,
+                 layers: int = 1):
         self.on = 0 < n_agents <= 32
         nbx = max(1, int(np.ceil(grid.width / size_m))) if self.on else 1
         nby = max(1, int(np.ceil(grid.height / size_m))) if self.on else 1
-        self.bins = np.zeros((n_realizations if self.on else 1, nby, nbx), np.uint32)  # all zero between steps
-        self.args = (self.bins, float(grid.x0), float(grid.y0), float(size_m), float(margin_m), int(self.on))
+        # all zero between steps; one layer per strategy that detects in the same launch (``detect_all``)
+        self.layers = np.zeros((layers, n_realizations if self.on else 1, nby, nbx), np.uint32)
+        self.bins = self.layers[0]
+        tail = (float(grid.x0), float(grid.y0), float(size_m), float(margin_m), int(self.on))
+        self.args, self.args_all = (self.bins, *tail), (self.layers, *tail)
 
     def args_for(self, n_agents: int) -> tuple:
-        """The kernel's trailing arguments for a step of ``n_agents`` aircraft a realization."""
+        """The kernel's trailing arguments for a step of ``n_agents`` aircraft a realization (``detect``)."""
         return self.args if self.on and n_agents <= 32 else self.off()
+
+    def args_for_all(self, n_agents: int) -> tuple:
+        """``detect_all``'s trailing arguments for a step of ``n_agents`` aircraft a realization and strategy."""
+        return self.args_all if self.on and n_agents <= 32 else (np.zeros((1, 1, 1, 1), np.uint32), *self.off()[1:])
 
     @staticmethod
     def off() -> tuple:
