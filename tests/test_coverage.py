@@ -203,3 +203,48 @@ def test_grouped_footprints_of_a_long_track_follow_the_swath(dx):
     d, peak = np.abs(out[4] - out[1]), out[1].max()
     inner = (g.x > 40e3) & (g.x < 140e3)
     assert d[:, inner].max() < 3e-3 * peak and d.max() < 5e-3 * peak
+
+
+@pytest.mark.parametrize("alike", [True, False])
+def test_retired_vertices_leave_the_drift_and_the_rebuild_unchanged(alike):
+    """``retire_grouped`` takes the vertices of grouped segments that are not their group's middle out of the
+    drift (pauses, a new window and uneven rows leave unfinished groups as segments, whose ends stay): the
+    grid rebuilt after a drift is the same bit for bit as with every vertex drifted, and about three in four
+    vertices of the grouped tracks are retired."""
+    from tisearch.ocean.flow import FlowField
+    from tisearch.ocean.plane import Grid
+    from tisearch.search.arrays import ArrayLayout
+    from tisearch.search.coverage import Coverage
+    from tisearch.search.drift import ADRIFT, Drifter
+
+    g = Grid(0.0, 0.0, 1000.0, 200, 100)
+    fg = Grid(-1e5, -1e5, 5000.0, 100, 80)
+    flow = FlowField.from_function(fg, [0.0, 7200.0], lambda x, y, t: (0.2 + 1e-6 * y + 0 * t, -1e-6 * x + 0 * t),
+                                   dtype=np.float32)
+    nR, A, steps = 3, 4, 30
+
+    def pause(k, active):
+        active[:, 1] = 0 if 10 <= k < 14 else 1
+        if not alike:
+            active[2, 3] = k % 3 != 0
+        return active
+
+    out = []
+    for retire in (False, True):
+        cov = Coverage(g, rate_m2s=5e5, nominal_speed_ms=100.0, sigma_m=3000.0, n_realizations=nR,
+                       capacity=A * steps + 1, layout=ArrayLayout(device=False, dtype=np.float32), group=4)
+        _fly(cov, steps, nR, A, np.random.default_rng(5), pause=pause, spawn_again=20)
+        adrift0 = int((cov.vertices.state == ADRIFT).sum())
+        n = cov.retire_grouped() if retire else 0
+        assert (cov.vertices.state == ADRIFT).sum() == adrift0 - n
+        cov.rebuild()
+        before = cov.host().copy()
+        cov.advance(Drifter(flow, "rk4", 1800.0), 7200.0)
+        cov.rebuild()
+        out.append((cov.host().copy(), cov.deposited.copy(), n, cov))
+        assert np.abs(out[-1][0] - before).max() > 0.1 * before.max()  # the drift moved the coverage
+    (c0, d0, _, _), (c1, d1, n, cov) = out
+    assert np.array_equal(c0, c1) and np.array_equal(d0, d1) and c1.max() > 0
+    grouped = int(cov.grouped.sum())
+    assert 0.6 * grouped < n < grouped  # three of a group's four segment ends (a track's last end stays)
+    assert cov.retire_grouped() == 0  # nothing more to retire until more segments are grouped

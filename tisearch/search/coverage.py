@@ -251,6 +251,34 @@ class Coverage:
             self.young_laid_s = grown
         return self.young_laid_s[i, o:o + n]
 
+    def retire_grouped(self) -> int:
+        """Take out of the drift the vertices no rebuild reads again; returns how many were retired.
+
+        A rebuild reads a grouped segment's footprint at its group's middle vertex only, and the two ends of
+        every segment left ungrouped. The other vertices of grouped segments (with groups of 4, three of
+        every four vertices of a steady track) would drift for nothing: they are set OUTSIDE, which the drift
+        kernels skip. Grouping is final (a grouped segment stays grouped, and a middle is always a vertex laid
+        as its group opens), so a retired vertex is never read again and the rebuilt grid is the same bit
+        for bit (tests/test_coverage.py). Called at a window's end, before the night's drift, its largest.
+        """
+        if self.group == 1:
+            return 0
+        nR, cap = self.weights.shape
+        vcap = self.vertices.n // nR
+        seg = np.arange(cap)[None, :] < self.count[:, None]
+        ungrouped = seg & (self.grouped == 0)
+        used = np.zeros((nR, vcap), bool)
+        rows = np.broadcast_to(np.arange(nR)[:, None], (nR, cap))
+        used[rows[ungrouped], self.first[ungrouped]] = True
+        used[rows[ungrouped], self.last[ungrouped]] = True
+        pts = np.arange(self.point_vertex.shape[1])[None, :] < self.n_points[:, None]
+        used[np.broadcast_to(np.arange(nR)[:, None], pts.shape)[pts], self.point_vertex[pts]] = True
+        state = self.vertices.state.reshape(nR, vcap)
+        live = np.arange(vcap)[None, :] < self.n_vertices[:, None]
+        retire = live & ~used & (state == ADRIFT)
+        state[retire] = OUTSIDE
+        return int(retire.sum())
+
     def rebuild(self) -> None:
         """The grid again from the (drifted) samples, in the order they were laid. Tracks break here: the
         next segments start vertices of their own (a window's first, or after the samples moved)."""

@@ -326,6 +326,8 @@ class Simulation:
         # the targets reached the last keyframe, the window's end up to rounding: the night starts there
         b.targets.t_s = w.end_s
         b.path = None
+        for c in b.coverage:  # the vertices no rebuild reads again sit out the night's drift
+            c.retire_grouped()
         self._drift(self.drifter, w.end_s, b.tracers, *b.coverage)
 
     # ------------------------------------------------------------------ pieces
