@@ -67,6 +67,7 @@ def main() -> None:
     lnp = rng.standard_normal((ny, nx)).astype(f32)
     mask = (rng.random((ny, nx)) > 0.1).astype(np.int32)
     lnp_sea = np.where(mask != 0, lnp, -np.inf).astype(f32)
+    lnp_floor = np.where(mask != 0, lnp, kr.LNP_OFF_SEA).astype(f32)
     cov, s0 = rng.random((R, ny, nx), f32), rng.random((R, ny, nx), f32)
     alpha = rng.random(R).astype(f32)
     rows = []
@@ -75,11 +76,11 @@ def main() -> None:
     oi, oj = rng.integers(0, nx - size, (R, A)), rng.integers(0, ny - size, (R, A))
     bi, bj = oi - halo, oj - halo
     out = np.empty((R, A, box, box), f32)
-    K.mdsmc_box_change(lnp, mask, alpha, cov, s0, bi, bj, out)
+    K.mdsmc_box_change(lnp_floor, alpha, cov, s0, bi, bj, out)
     same = np.array_equal(out, mdsmc_box_change(lnp_sea, alpha, cov, s0, bi, bj, box))
     rows.append((f"mDSMC box change (box {box})",
                  best_ms(split(lambda r: mdsmc_box_change(lnp_sea, alpha[r], cov[r], s0[r], bi[r], bj[r], box), R)),
-                 best_ms(lambda: K.mdsmc_box_change(lnp, mask, alpha, cov, s0, bi, bj, out)),
+                 best_ms(lambda: K.mdsmc_box_change(lnp_floor, alpha, cov, s0, bi, bj, out)),
                  "equal bits" if same else "BITS DIFFER"))
     ref = LocalRefresh(sobolev_weights(ny, nx, nx * dx, ny * dx, -0.5).astype(f32), size, halo, f32)
     t = best_ms(lambda: ref.correct(out))

@@ -14,6 +14,8 @@ depend on the number of threads or of realizations.
 
 import taichi as ti
 
+LNP_OFF_SEA = -1e30  # ln p's stand-in off the sea for mdsmc_box_change: below any ln p (> -104 in float32)
+
 
 @ti.func
 def mirror(e, n):
@@ -37,7 +39,6 @@ def wrap(v, n):
 @ti.kernel
 def mdsmc_box_change(
     lnp: ti.types.ndarray(ndim=2),
-    mask: ti.types.ndarray(ndim=2),
     alpha: ti.types.ndarray(ndim=1),
     cov: ti.types.ndarray(ndim=3),
     s0: ti.types.ndarray(ndim=3),
@@ -46,19 +47,27 @@ def mdsmc_box_change(
     out: ti.types.ndarray(ndim=4),
 ):
     """Eq. 9 now less s0 on each aircraft's box: out[r, a, c, d] = s(cell) - s0(cell) at the box's cell (row
-    bj + c, column bi + d), folded into the grid through its walls; s = max(ln p - (alpha + c_sigma), 0)
-    where p > 0, else 0, grouped as ``mdsmc_mismatch`` groups it (a cell whose coverage and alpha did not
-    change gives exactly 0). Dimensionless."""
+    bj + c, column bi + d), folded into the grid through its walls; s = max(ln p - (alpha + c_sigma), 0),
+    grouped as ``mdsmc_mismatch`` groups it (a cell whose coverage and alpha did not change gives exactly 0).
+
+    ``lnp`` is ln p on the sea and a finite floor far below any ln p elsewhere (``LNP_OFF_SEA``), so that the
+    max gives the mask's 0 there without reading the mask (fast-math code may not assume infinities).
+    Dimensionless."""
     ny = cov.shape[1]
     nx = cov.shape[2]
+    box = out.shape[3]
     for r, a, c in ti.ndrange(out.shape[0], out.shape[1], out.shape[2]):
         j = mirror(bj[r, a] + c, ny)
-        for d in range(out.shape[3]):
-            i = mirror(bi[r, a] + d, nx)
-            s = 0.0
-            if mask[j, i] != 0:
-                s = ti.max(lnp[j, i] - (alpha[r] + cov[r, j, i]), 0.0)
-            out[r, a, c, d] = s - s0[r, j, i]
+        i0 = bi[r, a]
+        al = alpha[r]
+        if i0 >= 0 and i0 + box <= nx:  # the row wholly inside: no folding (most boxes)
+            for d in range(box):
+                i = i0 + d
+                out[r, a, c, d] = ti.max(lnp[j, i] - (al + cov[r, j, i]), 0.0) - s0[r, j, i]
+        else:
+            for d in range(box):
+                i = mirror(i0 + d, nx)
+                out[r, a, c, d] = ti.max(lnp[j, i] - (al + cov[r, j, i]), 0.0) - s0[r, j, i]
 
 
 @ti.kernel
@@ -79,10 +88,15 @@ def dsmc_box_change(
     nx = cov.shape[2]
     pny = (ny + f - 1) // f
     pnx = (nx + f - 1) // f
+    box = out.shape[3]
     for r, a, c in ti.ndrange(out.shape[0], out.shape[1], out.shape[2]):
         j = mirror(bj[r, a] + c, pny)
-        for d in range(out.shape[3]):
-            i = mirror(bi[r, a] + d, pnx)
+        i0 = bi[r, a]
+        inside = i0 >= 0 and i0 + box <= pnx
+        for d in range(box):
+            i = i0 + d
+            if not inside:
+                i = mirror(i, pnx)
             acc = 0.0
             for b in range(f):
                 for e in range(f):

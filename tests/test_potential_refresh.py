@@ -290,8 +290,8 @@ def _boxes(rng, R, A, ny, nx, box):
 
 @pytest.mark.parametrize("dtype", [np.float32, np.float64])
 def test_mdsmc_box_change_kernel_is_the_numpy_reference_bit_for_bit(dtype):
-    """The kernel ``mdsmc_box_change`` (the refreshes' route) against its numpy twin, through the walls, the mask
-    as ln p = -inf there: the same bits in float32 and float64."""
+    """The kernel ``mdsmc_box_change`` (the refreshes' route) against its numpy twin, through the walls, off the
+    sea ln p = LNP_OFF_SEA for the kernel and -inf for the twin: the same bits in float32 and float64."""
     from tisearch.kernels import refresh as kr
     from tisearch.search.strategies.steered import mdsmc_box_change
 
@@ -305,7 +305,7 @@ def test_mdsmc_box_change_kernel_is_the_numpy_reference_bit_for_bit(dtype):
     bi, bj = _boxes(rng, R, A, ny, nx, box)
     want = mdsmc_box_change(np.where(mask != 0, lnp, -np.inf).astype(dtype), alpha, cov, s0, bi, bj, box)
     got = np.full((R, bi.shape[1], box, box), np.nan, dtype)
-    kr.mdsmc_box_change(lnp, mask, alpha, cov, s0, bi, bj, got)
+    kr.mdsmc_box_change(np.where(mask != 0, lnp, kr.LNP_OFF_SEA).astype(dtype), alpha, cov, s0, bi, bj, got)
     assert np.array_equal(got, want)
 
 

@@ -274,6 +274,7 @@ class MDSMC(Steered):
 
     fuses_transform = True
     _sea: tuple = (None, None)  # (the density it was made from, its ln p with -inf off the sea)
+    _floor: tuple = (None, None)  # (the density, its ln p with LNP_OFF_SEA off the sea: the refreshes')
 
     def _alpha(self, density: Density) -> np.ndarray:
         """alpha (R,) of eq. 8 for the coverage laid so far and the fleet now."""
@@ -309,8 +310,12 @@ class MDSMC(Steered):
     def box_change(self, density: Density, bi: np.ndarray, bj: np.ndarray, out: np.ndarray) -> None:
         """Eq. 9 now less s0 on the refresh's boxes (the kernel ``mdsmc_box_change``; its numpy twin
         :func:`mdsmc_box_change` is the tests' reference)."""
-        lnp, mask = _contiguous(density.lnp), _contiguous(density.mask)
-        self._kr.mdsmc_box_change(lnp, mask, self._alpha(density), self.coverage.cov, self._s0, bi, bj, out)
+        if self._floor[0] is not density:  # ln p with LNP_OFF_SEA off the sea, made once per density
+            from tisearch.kernels.refresh import LNP_OFF_SEA
+
+            floor = np.where(np.asarray(density.mask) != 0, density.lnp, LNP_OFF_SEA).astype(self.ctx.layout.dtype)
+            self._floor = (density, floor)
+        self._kr.mdsmc_box_change(self._floor[1], self._alpha(density), self.coverage.cov, self._s0, bi, bj, out)
 
     def _lnp_sea(self, density: Density) -> np.ndarray:
         """ln p where p > 0 and -inf elsewhere (the host twin's form of ln p and the mask), made once per density."""
@@ -334,11 +339,6 @@ def mdsmc_box_change(lnp_sea: np.ndarray, alpha: np.ndarray, cov: np.ndarray, s0
     np.maximum(out, 0.0, out=out)
     out -= gather_boxes(s0, bi, bj, box)
     return out
-
-
-def _contiguous(a) -> np.ndarray:
-    """A numpy array of ``a``, C-contiguous (a kernel's bound launch takes those as they are)."""
-    return np.ascontiguousarray(np.asarray(a))
 
 
 def mdsmc_mismatch_host(lnp_sea: np.ndarray, alpha: np.ndarray, cov: np.ndarray, out: np.ndarray) -> None:
