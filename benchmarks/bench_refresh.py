@@ -60,7 +60,8 @@ def main() -> None:
     from tisearch.search.strategies.steered import mdsmc_box_change
 
     K = bound(kr)
-    f32, R, A, size = np.float32, args.realizations, args.aircraft, 6
+    f32, R, A = np.float32, args.realizations, args.aircraft
+    size = 4  # mDSMC's patches: updated every step, the 4 x 4 nodes the gradient reads (patch_reach)
     ny, nx, dx = 432, 512, 1836.0
     pny, pnx = ny // 2, nx // 2
     rng = np.random.default_rng(0)
@@ -84,9 +85,9 @@ def main() -> None:
                  "equal bits" if same else "BITS DIFFER"))
     ref = LocalRefresh(sobolev_weights(ny, nx, nx * dx, ny * dx, -0.5).astype(f32), size, halo, f32)
     t = best_ms(lambda: ref.correct(out))
-    rows.append(("Green's sums (one BLAS product)", t, t, "the same call"))
-    # DSMC on the 2x coarser grid
-    f = 2
+    rows.append(("mDSMC Green's sums (one BLAS product)", t, t, "the same call"))
+    # DSMC on the 2x coarser grid, updated every second step: patches of 6 nodes
+    f, size = 2, 6
     box = size + 2 * halo
     c0, inv = rng.random((R, pny, pnx), f32), rng.random(R).astype(f32)
     oi, oj = rng.integers(0, pnx - size, (R, A)), rng.integers(0, pny - size, (R, A))
@@ -105,7 +106,11 @@ def main() -> None:
                  best_ms(lambda: K.dsmc_box_change(cov, c0, inv, bi, bj, out, f)),
                  "equal bits" if same else "BITS DIFFER"))
     pdx = 2 * dx
-    far = FarField(sobolev_weights(pny, pnx, pnx * pdx, pny * pdx, -1.5).astype(f32), 0.0, 0.0, pdx)
+    dsmc_weights = sobolev_weights(pny, pnx, pnx * pdx, pny * pdx, -1.5).astype(f32)
+    ref = LocalRefresh(dsmc_weights, size, halo, f32)
+    t = best_ms(lambda: ref.correct(out))
+    rows.append(("DSMC Green's sums (one BLAS product)", t, t, "the same call"))
+    far = FarField(dsmc_weights, 0.0, 0.0, pdx)
     strength = rng.standard_normal((R, A)) * 1e-3
     cx, cy = rng.uniform(0, pnx, (R, A)), rng.uniform(0, pny, (R, A))
     patch = np.zeros((R, A, size, size), f32)
@@ -120,7 +125,7 @@ def main() -> None:
     far_numpy = split(lambda r: far(strength[r], cx[r], cy[r], oi[r], oj[r], size, halo), R)
     rows.append(("DSMC far field", best_ms(far_numpy), best_ms(far_kernel),
                  f"max rel. diff {diff:.1e} (float32 patch)"))
-    print(f"one refresh of {R} realizations x {A} aircraft, patches of {size} nodes: ms (fastest of 5 x 5)")
+    print(f"one refresh of {R} realizations x {A} aircraft (patches of 4 nodes, DSMC's 6): ms (fastest of 5 x 5)")
     print(f"  {'part':38s} {'numpy':>8s} {'kernel':>8s} {'ratio':>6s}  outputs")
     for name, a, b, note in rows:
         print(f"  {name:38s} {a:8.2f} {b:8.2f} {a / b:6.2f}  {note}")

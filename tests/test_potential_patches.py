@@ -207,3 +207,24 @@ def test_patch_steering_kernel_steps_as_the_host_gradient_does(shift_cells):
     for a, b in zip(ref, got, strict=True):
         assert np.allclose(a, b, rtol=0, atol=1e-9)
     assert np.std(ref[2]) > 0.1
+
+
+def test_patch_reach_is_the_move_between_an_update_and_its_last_read():
+    """An update every step is read at that step only (reach 0: the 4 x 4 nodes); every second step, one step's
+    move at the top speed; a window whose steps are shorter than step_s (not a whole number of them) updates
+    every second step for an update period of one step_s, and needs that step's move."""
+    from types import SimpleNamespace
+
+    from tisearch.search.setup import Window
+    from tisearch.search.strategies.steered import patch_reach
+
+    def setup(durations, speeds=None):
+        w = [Window(day=k, start_s=1e5 * k, end_s=1e5 * k + d, aircraft=2) for k, d in enumerate(durations)]
+        return SimpleNamespace(windows=tuple(w), step_s=10.0, speed_ms=100.0, aircraft_speeds_ms=speeds)
+
+    assert patch_reach(setup([10800.0]), 10.0, 1800.0) == 0
+    assert patch_reach(setup([10800.0]), 20.0, 1800.0) == 1  # 1 km in the second step: one cell of 1.8 km
+    assert patch_reach(setup([10800.0]), 40.0, 1000.0) == 3
+    assert patch_reach(setup([10800.0], speeds=[100.0, 250.0]), 20.0, 1000.0) == 3  # the fastest aircraft
+    # 10795 s in 1080 steps of 9.995 s: an update every 10 s falls every second step
+    assert patch_reach(setup([10800.0, 10795.0]), 10.0, 1800.0) == 1

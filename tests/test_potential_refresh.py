@@ -164,6 +164,7 @@ def _refresh_errors(monkeypatch, strategy="mdsmc", grid_cells=32, **settings):
                                           s[r])
         u = self.potential(s)
         fr, P = self.fresh, self.fresh.size
+        assert fr.refits == 0  # no aircraft outran its patch (patch_reach) between two updates
         err = 0.0
         for r in range(s.shape[0]):
             for a in range(fr.oi.shape[1]):
@@ -183,10 +184,13 @@ def test_refreshes_in_a_run_through_the_whole_extension_are_full_transforms(monk
     """In the engine, with a box as wide as the grid's even extension, every refreshed patch is the full
     transform of the mismatch at that moment (s0 kept, alpha, the coverage laid since, the walls); with a
     small halo the refreshes leave the farther change out."""
-    # 32 cells of 12.5 km: a 20 s reach of 1 cell, patches of 6 nodes, halo 29: boxes of 64 cells = 2 x 32
-    err = _refresh_errors(monkeypatch, potential_update_s=20.0, potential_full_s=1e6, potential_halo_cells=29)
-    assert err.size > 100  # refreshes between the window's full transforms (one at its start, one per hour)
-    assert err.max() < 1e-10
+    # 32 cells of 12.5 km, steps of 20 s: updated every step, patches of the 4 nodes read (reach 0) and a halo of
+    # 30; every second step, a reach of 1 cell, patches of 6 nodes and a halo of 29: boxes of 64 cells = 2 x 32
+    for update_s, halo in [(20.0, 30), (40.0, 29)]:
+        err = _refresh_errors(monkeypatch, potential_update_s=update_s, potential_full_s=1e6,
+                              potential_halo_cells=halo)
+        assert err.size > 50  # refreshes between the window's full transforms (one at its start, one per hour)
+        assert err.max() < 1e-10
     small = _refresh_errors(monkeypatch, potential_update_s=20.0, potential_full_s=1e6, potential_halo_cells=2)
     assert small.max() > 1e-3
 
@@ -196,10 +200,11 @@ def test_dsmc_refreshes_through_the_whole_extension_are_full_transforms(monkeypa
     """DSMC refreshed (G p - inv(t) (G c(t0) + the Green's sum of the coverage laid since)), on the search grid
     and on a 2x coarser potential grid: with a box as wide as the potential grid's even extension every patch
     is eq. 11's full transform then; with a small halo the coverage laid farther away is left out."""
-    # the potential on 32 cells of 12.5 km either way: patches of 6 nodes, halo 29, boxes of 64 = 2 x 32
-    kw = dict(potential_update_s=20.0, potential_full_s=1e6, potential_cells=32)
+    # the potential on 32 cells of 12.5 km either way, updated every second step: patches of 6 nodes, halo 29,
+    # boxes of 64 = 2 x 32
+    kw = dict(potential_update_s=40.0, potential_full_s=1e6, potential_cells=32)
     err = _refresh_errors(monkeypatch, "dsmc", grid_cells, potential_halo_cells=29, **kw)
-    assert err.size > 100
+    assert err.size > 50
     assert err.max() < 1e-10
     small = _refresh_errors(monkeypatch, "dsmc", grid_cells, potential_halo_cells=2, **kw)
     assert small.max() > 1e-3

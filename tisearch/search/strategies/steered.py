@@ -65,8 +65,7 @@ class Steered(Strategy):
         # nodes around each aircraft that the steering reads until the next update
         self.patches = self.fresh = self.refresh = None
         if not taichi_dct:
-            vmax = float(np.max(s.aircraft_speeds_ms or [s.speed_ms]))
-            reach = int(np.ceil(vmax * st.potential_update_s / pg.dx))
+            reach = patch_reach(s, st.potential_update_s, pg.dx)
             # between full transforms (every potential_full_s) the updates refresh u locally: the potential
             # of the mismatch's change near each aircraft (potential_refresh), for a strategy whose mismatch
             # changes locally (refreshes) on the search grid. The full transform then inverts u on the whole
@@ -256,6 +255,23 @@ class Steered(Strategy):
     def mismatch(self, density: Density) -> None:
         """Write the mismatch ``s_grid`` (R, ny, nx) of the current density and coverage."""
         raise NotImplementedError
+
+
+def patch_reach(setup, update_s: float, dx: float) -> int:
+    """The cells an aircraft moves between a potential update and the last step that reads it: the patches' margin.
+
+    An update at a step serves that step and the next m - 1, m the steps of the window's dt (the window divided
+    into equal steps of at most ``step_s``) in ``update_s``; the gradient is read at the aircraft's position at
+    each, so the patch must hold what it reaches in (m - 1) dt at the fleet's top speed. Updated at every step
+    (m = 1) the patch is the 4 x 4 nodes the gradient reads (reach 0); the largest over the windows.
+    """
+    vmax = float(np.max(setup.aircraft_speeds_ms or [setup.speed_ms]))
+    reach = 0
+    for w in setup.windows:
+        dt = (w.end_s - w.start_s) / max(1, w.steps(setup.step_s))
+        m = max(1, int(np.ceil((update_s - 1e-6) / dt)))
+        reach = max(reach, int(np.ceil(vmax * (m - 1) * dt / dx - 1e-9)))
+    return reach
 
 
 def potential_coarsening(grid: Grid, potential_cells: int) -> int:
