@@ -92,19 +92,30 @@ def dsmc_box_change(
     for r, a, c in ti.ndrange(out.shape[0], out.shape[1], out.shape[2]):
         j = mirror(bj[r, a] + c, pny)
         i0 = bi[r, a]
-        inside = i0 >= 0 and i0 + box <= pnx
-        for d in range(box):
-            i = i0 + d
-            if not inside:
-                i = mirror(i, pnx)
-            acc = 0.0
-            for b in range(f):
-                for e in range(f):
-                    y = j * f + b
-                    x = i * f + e
-                    if y < ny and x < nx:
-                        acc += cov[r, y, x]
-            out[r, a, c, d] = (acc / (f * f) - c0[r, j, i]) * (-inv_total[r])
+        m = -inv_total[r]
+        if f == 2 and i0 >= 0 and 2 * (i0 + box) <= nx and 2 * j + 2 <= ny:
+            # a row whose fine blocks lie wholly inside the grid, at the defaults' f = 2: the block's four
+            # cells summed in the loop's order below, unrolled (1.8x)
+            y = 2 * j
+            for d in range(box):
+                i = i0 + d
+                x = 2 * i
+                acc = 0.0 + cov[r, y, x] + cov[r, y, x + 1] + cov[r, y + 1, x] + cov[r, y + 1, x + 1]
+                out[r, a, c, d] = (acc / 4.0 - c0[r, j, i]) * m
+        else:
+            inside = i0 >= 0 and i0 + box <= pnx
+            for d in range(box):
+                i = i0 + d
+                if not inside:
+                    i = mirror(i, pnx)
+                acc = 0.0
+                for b in range(f):
+                    for e in range(f):
+                        y = j * f + b
+                        x = i * f + e
+                        if y < ny and x < nx:
+                            acc += cov[r, y, x]
+                out[r, a, c, d] = (acc / (f * f) - c0[r, j, i]) * m
 
 
 @ti.kernel
