@@ -60,6 +60,26 @@ def test_bound_launches_give_the_plain_calls_bits():
     assert c.bound_launches == 2
 
 
+def test_template_arguments_bind_by_value():
+    """A kernel with a template argument (a compile-time factor): bound calls with the same value give the plain
+    call's bits on the bound path; another value (another compiled instance) goes through Taichi again and
+    binds to that one."""
+    from tisearch.kernels import search as ks
+    from tisearch.search.launch import BoundKernel
+
+    rng = np.random.default_rng(6)
+    k = BoundKernel(ks.dsmc_mismatch_coarse)
+    R, ny, nx = 3, 13, 10
+    for f, launches in [(2, 0), (2, 1), (2, 2), (3, 2), (3, 3), (2, 3)]:
+        p, cov, inv = rng.random((ny, nx)), rng.random((R, ny, nx)), rng.random(R)
+        want = np.zeros((R, -(-ny // f), -(-nx // f)))
+        got = np.full_like(want, np.nan)
+        ks.dsmc_mismatch_coarse(p, cov, inv, want, f)
+        k(p, cov, inv, got, f)
+        assert np.array_equal(got, want)
+        assert k.bound_launches == launches  # a change of f rebinds (its first call is Taichi's)
+
+
 def test_a_strided_array_takes_taichis_own_path():
     """A non-contiguous array is Taichi's to copy (its own call handles it); the bound path must not pass it."""
     from tisearch.kernels import search as ks
@@ -86,7 +106,9 @@ def test_an_engine_run_launches_its_step_kernels_bound():
                                   window_h=0.5, grid_cells=32, targets=50))
     sim.run()
     steps = sim.setup.windows[0].steps(sim.setup.step_s)
-    assert sim.ks.detect.bound_launches >= 2 * steps - 4  # both strategies, every step but the first few
+    assert sim.ks.detect_all.bound_launches >= steps - 2  # both strategies at once, every step but the first
+    # the drift's kernel (method order and layout flags as template arguments) is bound too
+    assert sim.drifter._k.advance_fixed.bound_launches > 0
 
 
 def test_a_finished_run_leaves_no_arrays_bound():

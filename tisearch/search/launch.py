@@ -9,12 +9,15 @@ kept context, and detection's 22 arguments cost more. At 5,400 steps and six str
 of area A's run whatever its number of realizations.
 
 :class:`BoundKernel` wraps one kernel: its first call (and any call whose arrays change dtype or rank,
-which would need another compiled instance) goes through Taichi as usual; the later calls reuse that
-call's compiled kernel and launch context, setting only the arguments that changed (scalars always; an
-array when it is another object). What the kernel computes is unchanged: the same compiled code on the
-same arguments (tests/test_launch.py checks the bits against the plain call). The bound path serves the
-CPU backends only, from the thread that bound it; on a GPU, where Taichi moves host arrays to the device
-per launch, and for kernels with template arguments or return values, every call is Taichi's own.
+or whose template arguments change value, which would need another compiled instance) goes through
+Taichi as usual; the later calls reuse that call's compiled kernel and launch context, setting only the
+arguments that changed (scalars always; an array when it is another object). What the kernel computes is
+unchanged: the same compiled code on the same arguments (tests/test_launch.py checks the bits against the
+plain call). The bound path serves the CPU backends only, from the thread that bound it; on a GPU, where
+Taichi moves host arrays to the device per launch, and for kernels with return values or with fields or
+functions as template arguments, every call is Taichi's own. Template arguments that are plain numbers
+(the drift's method order and layout flags, the steering's coarsening) are compiled in, take no slot of
+the context, and are compared by value.
 """
 
 from __future__ import annotations
@@ -24,7 +27,7 @@ import types
 
 import numpy as np
 
-_ARRAY, _FLOAT, _INT, _UINT = range(4)
+_ARRAY, _FLOAT, _INT, _UINT, _TEMPLATE = range(5)
 
 
 class BoundKernel:
@@ -34,18 +37,22 @@ class BoundKernel:
         self.kernel = kernel
         self.__name__ = getattr(kernel, "__name__", "kernel")
         self.__doc__ = getattr(kernel, "__doc__", None)
-        self._bound = None  # (program, thread, compiled data, context, kinds, arrays, dtypes, ndims)
+        self._bound = None  # (program, thread, compiled data, context, kinds, arrays, dtypes, ndims, slots)
         self.bound_launches = 0  # launches that took the bound path (the tests' witness)
 
     def __call__(self, *args):
         b = self._bound
         if b is None or b[1] != threading.get_ident() or not _same_program(b[0]):
             return self._call_and_bind(args)
-        prog, _, ckd, ctx, kinds, arrays, dtypes, ndims = b
+        prog, _, ckd, ctx, kinds, arrays, dtypes, ndims, slots = b
         if len(args) != len(kinds):
             return self._call_and_bind(args)
         for i, v in enumerate(args):
             kind = kinds[i]
+            if kind == _TEMPLATE:  # compiled in: the bound instance serves only the value it was compiled for
+                if v is not arrays[i] and not (type(v) is type(arrays[i]) and type(v) in _PLAIN and v == arrays[i]):
+                    return self._call_and_bind(args)
+                continue
             if kind == _ARRAY:
                 if v is arrays[i]:
                     continue
@@ -53,7 +60,7 @@ class BoundKernel:
                         or not v.flags.c_contiguous:
                     return self._call_and_bind(args)  # another instance (or Taichi's copy of a strided array)
                 arrays[i] = v  # kept: its memory stays valid while the context points at it
-            _set_arg(ctx, i, kind, v)
+            _set_arg(ctx, slots[i], kind, v)
         prog.launch_kernel(ckd, ctx)
         self.bound_launches += 1
         return None
@@ -73,8 +80,12 @@ class BoundKernel:
         return out
 
 
+_PLAIN = (int, bool, float)  # template values the bound path compares by value (the kernels' flags and factors)
+
+
 def _set_arg(ctx, i: int, kind: int, v) -> None:
-    """Argument i of a launch context: an array (C-contiguous numpy: its pointer, size and shape) or a scalar."""
+    """Argument slot i of a launch context (template arguments take none): an array (C-contiguous numpy: its
+    pointer, size and shape) or a scalar."""
     if kind == _ARRAY:
         ctx.set_arg_external_array_with_shape((i,), int(v.ctypes.data), v.nbytes, v.shape, 0)
     elif kind == _FLOAT:
@@ -106,11 +117,18 @@ def _bind(kernel, args):
     kern = getattr(kernel, "_primal", None)
     if kern is None or kern.return_type is not None or kern.has_print or len(kern.arguments) != len(args):
         return None
-    kinds, arrays, dtypes, ndims = [], [], [], []
+    kinds, arrays, dtypes, ndims, slots = [], [], [], [], []
     for a, v in zip(kern.arguments, args, strict=True):
         need = a.annotation
+        slots.append(len(slots) - kinds.count(_TEMPLATE))  # Taichi's context skips the template arguments
         if isinstance(need, template_type):
-            return None
+            if type(v) not in _PLAIN:  # a field or a function: Taichi's own call
+                return None
+            kinds.append(_TEMPLATE)
+            arrays.append(v)
+            dtypes.append(None)
+            ndims.append(None)
+            continue
         if isinstance(need, ndarray_type.NdarrayType):
             if type(v) is not np.ndarray or not v.flags.c_contiguous:
                 return None
@@ -133,9 +151,10 @@ def _bind(kernel, args):
     prog = runtime.prog
     ckd = prog.compile_kernel(prog.config(), prog.get_device_caps(), t_kernel)
     ctx = t_kernel.make_launch_context()
-    for i, (kind, v) in enumerate(zip(kinds, args, strict=True)):
-        _set_arg(ctx, i, kind, v)
-    return (prog, threading.get_ident(), ckd, ctx, kinds, arrays, dtypes, ndims)
+    for kind, v, slot in zip(kinds, args, slots, strict=True):
+        if kind != _TEMPLATE:
+            _set_arg(ctx, slot, kind, v)
+    return (prog, threading.get_ident(), ckd, ctx, kinds, arrays, dtypes, ndims, slots)
 
 
 _MODULES: dict = {}
