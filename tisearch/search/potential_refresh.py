@@ -19,9 +19,14 @@ the sources (cells and their mirror images) within ``halo`` cells of the patch: 
 extension's period (2 n) holds every image of every cell once and gives the full transform to rounding
 (tests/test_potential_refresh.py).
 
-DSMC's potential is refreshed in two parts instead (``DSMC.refresh_base``), and the coverage beyond the halo
-is taken in as a far field of point sources (:class:`FarField`): its Green's function keeps its slope over
-the whole search area.
+DSMC's potential is refreshed in two parts instead (``DSMC.refresh_patches``), and the coverage beyond the
+halo is taken in as a far field of point sources (:class:`FarField`): its Green's function keeps its slope
+over the whole search area.
+
+The runs gather the boxes and write the patches with the kernels of ``kernels/refresh.py``; the numpy
+functions here (:func:`gather_boxes`, :func:`block_mean`, :meth:`FarField.__call__`, and mDSMC's
+``mdsmc_box_change`` in strategies/steered.py) are the references the tests hold them to, bit for bit (the
+far field to float64 rounding).
 
 What an mDSMC refresh leaves out is the change beyond the halo: other aircraft's tracks farther away, the far
 images of the change near the aircraft, and the slow shift of mDSMC's threshold alpha over the rest of the
