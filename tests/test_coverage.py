@@ -230,10 +230,16 @@ def test_retired_vertices_leave_the_drift_and_the_rebuild_unchanged(alike):
         return active
 
     out = []
-    for retire in (False, True):
+    for retire in (False, True, "often"):
         cov = Coverage(g, rate_m2s=5e5, nominal_speed_ms=100.0, sigma_m=3000.0, n_realizations=nR,
                        capacity=A * steps + 1, layout=ArrayLayout(device=False, dtype=np.float32), group=4)
-        _fly(cov, steps, nR, A, np.random.default_rng(5), pause=pause, spawn_again=20)
+
+        def hold(k, active, cov=cov, retire=retire):  # "often": retired every 7 steps too, mid-track
+            if retire == "often" and k % 7 == 3:
+                cov.retire_grouped()
+            return pause(k, active)
+
+        _fly(cov, steps, nR, A, np.random.default_rng(5), pause=hold, spawn_again=20)
         adrift0 = int((cov.vertices.state == ADRIFT).sum())
         n = cov.retire_grouped() if retire else 0
         assert (cov.vertices.state == ADRIFT).sum() == adrift0 - n
@@ -243,8 +249,11 @@ def test_retired_vertices_leave_the_drift_and_the_rebuild_unchanged(alike):
         cov.rebuild()
         out.append((cov.host().copy(), cov.deposited.copy(), n, cov))
         assert np.abs(out[-1][0] - before).max() > 0.1 * before.max()  # the drift moved the coverage
-    (c0, d0, _, _), (c1, d1, n, cov) = out
+    (c0, d0, _, _), (c1, d1, n, cov), (c2, d2, _, often) = out
     assert np.array_equal(c0, c1) and np.array_equal(d0, d1) and c1.max() > 0
+    assert np.array_equal(c0, c2) and np.array_equal(d0, d2)  # calls mid-track retire only what they may
+    retired_often = n + int((often.vertices.state != ADRIFT).sum() - (cov.vertices.state != ADRIFT).sum())
+    assert 0.5 * n < retired_often <= n  # a call mid-track keeps the open groups' vertices for good
     grouped = int(cov.grouped.sum())
     assert 0.6 * grouped < n < grouped  # three of a group's four segment ends (a track's last end stays)
     assert cov.retire_grouped() == 0  # nothing more to retire until more segments are grouped

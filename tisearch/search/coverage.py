@@ -260,24 +260,42 @@ class Coverage:
         kernels skip. Grouping is final (a grouped segment stays grouped, and a middle is always a vertex laid
         as its group opens), so a retired vertex is never read again and the rebuilt grid is the same bit
         for bit (tests/test_coverage.py). Called at a window's end, before the night's drift, its largest.
+
+        Each call looks at what was laid since the last: a vertex is read only by the segments laid with it and
+        the one after, so the vertices laid since are read by no older segment (a track continued across a
+        call starts from an older vertex, which that call kept for the then open group's ungrouped segment).
         """
         if self.group == 1:
             return 0
-        nR, cap = self.weights.shape
+        nR = self.weights.shape[0]
         vcap = self.vertices.n // nR
-        seg = np.arange(cap)[None, :] < self.count[:, None]
-        ungrouped = seg & (self.grouped == 0)
+        if self._retired is None:
+            self._retired = (np.zeros(nR, np.int64), np.zeros(nR, np.int64), np.zeros(nR, np.int64))
+        s_done, p_done, v_done = self._retired
+
+        def span(lo, hi):  # the columns lo[r] .. hi[r] of every row: their union's slice and each row's mask
+            a, b = int(lo.min()), max(int(hi.max()), int(lo.min()))
+            c = np.arange(a, b)
+            return slice(a, b), (c[None, :] >= lo[:, None]) & (c[None, :] < hi[:, None])
+
+        rows = np.arange(nR)[:, None]
         used = np.zeros((nR, vcap), bool)
-        rows = np.broadcast_to(np.arange(nR)[:, None], (nR, cap))
-        used[rows[ungrouped], self.first[ungrouped]] = True
-        used[rows[ungrouped], self.last[ungrouped]] = True
-        pts = np.arange(self.point_vertex.shape[1])[None, :] < self.n_points[:, None]
-        used[np.broadcast_to(np.arange(nR)[:, None], pts.shape)[pts], self.point_vertex[pts]] = True
+        cols, new = span(s_done, self.count)
+        ungrouped = new & (self.grouped[:, cols] == 0)
+        r_of = np.broadcast_to(rows, ungrouped.shape)[ungrouped]
+        used[r_of, self.first[:, cols][ungrouped]] = True
+        used[r_of, self.last[:, cols][ungrouped]] = True
+        cols, new = span(p_done, self.n_points)
+        used[np.broadcast_to(rows, new.shape)[new], self.point_vertex[:, cols][new]] = True
+        cols, new = span(v_done, self.n_vertices)
         state = self.vertices.state.reshape(nR, vcap)
-        live = np.arange(vcap)[None, :] < self.n_vertices[:, None]
-        retire = live & ~used & (state == ADRIFT)
-        state[retire] = OUTSIDE
+        sub = state[:, cols]  # a view: the slice of the rows' new vertices
+        retire = new & ~used[:, cols] & (sub == ADRIFT)
+        sub[retire] = OUTSIDE
+        s_done[:], p_done[:], v_done[:] = self.count, self.n_points, self.n_vertices
         return int(retire.sum())
+
+    _retired = None  # (segments, points, vertices) per row that retire_grouped has looked at
 
     def rebuild(self) -> None:
         """The grid again from the (drifted) samples, in the order they were laid. Tracks break here: the
