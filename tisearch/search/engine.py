@@ -266,29 +266,20 @@ class Simulation:
         """Exposure of every undetected target to the strategy's segments over the step (``move``: the
         targets' (x0, y0, x1, y1) from :meth:`drift_targets`)."""
         with self.stage("detection"):
-            self._detect_one(b, name, move, now, b.bins.bins)
-
-    def _detect_one(self, b: _Batch, name: str, move, now: Step, bins) -> None:
-        s, ag, d = self.setup, b.strategies[name].agents, b.detections[name]
-        nR, M = b.R.size, s.targets
-        tx0, ty0, tx1, ty1 = move
-        tail = b.bins.args_for(ag.ax.shape[1])
-        if tail[-1]:
-            tail = (bins, *tail[1:])
-        self.ks.detect(tx0.reshape(nR, M), ty0.reshape(nR, M), tx1.reshape(nR, M), ty1.reshape(nR, M),
-                       ag.ax, ag.ay, ag.px, ag.py, ag.active, d.exposure, b.thresholds, d.det_rel, now.t_rel_s,
-                       now.dt_s, s.radius_m, s.t_detect_s, *tail)
+            s, ag, d = self.setup, b.strategies[name].agents, b.detections[name]
+            nR, M = b.R.size, s.targets
+            tx0, ty0, tx1, ty1 = move
+            self.ks.detect(tx0.reshape(nR, M), ty0.reshape(nR, M), tx1.reshape(nR, M), ty1.reshape(nR, M),
+                           ag.ax, ag.ay, ag.px, ag.py, ag.active, d.exposure, b.thresholds, d.det_rel, now.t_rel_s,
+                           now.dt_s, s.radius_m, s.t_detect_s, *b.bins.args_for(ag.ax.shape[1]))
 
     def detect_all(self, b: _Batch, move, now: Step) -> None:
         """:meth:`detect` for every strategy in one launch (``detect_all``): the targets read once a step, each
-        strategy's aircraft stacked (S, R, A); the same exposures and times as strategy by strategy."""
+        strategy's aircraft stacked (S, R, A: every fleet is ``setup.max_aircraft`` wide, Agents.grounded); the
+        same exposures and times as strategy by strategy."""
         with self.stage("detection"):
             s, nR, M = self.setup, b.R.size, self.setup.targets
             ags = [st.agents for st in b.strategies.values()]
-            if len({ag.ax.shape for ag in ags}) > 1:  # fleets of different sizes: each in turn, on its layer
-                for k, name in enumerate(b.strategies):
-                    self._detect_one(b, name, move, now, b.bins.layers[k])
-                return
             stack = [np.stack([getattr(ag, k) for ag in ags]) for k in ("ax", "ay", "px", "py", "active")]
             exposure, det_rel = b.detection_layers
             tx0, ty0, tx1, ty1 = move
