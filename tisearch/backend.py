@@ -39,11 +39,14 @@ class BackendInfo:
         The Taichi architecture in use (``x64``/``arm64`` for the CPU, ``cuda``, ``vulkan``, ``metal``).
     precision : str
         ``f32`` or ``f64``: the dtype of positions, velocities and grids.
+    threads : int
+        CPU threads of the kernels (Taichi's ``cpu_max_num_threads``) and of the cosine transforms.
     """
 
     requested: str
     arch: str
     precision: str
+    threads: int = 1
 
     @property
     def label(self) -> str:
@@ -105,7 +108,25 @@ def resolve(requested: str | None) -> str:
     return name
 
 
-def init(backend: str | None = None, precision: str = "f32", *, quiet: bool = True) -> BackendInfo:
+def cpu_threads() -> int:
+    """The CPU threads a process may use: ``TISEARCH_THREADS``, else the cores it may run on."""
+    env = os.environ.get("TISEARCH_THREADS", "").strip()
+    if env:
+        try:
+            n = int(env)
+        except ValueError:
+            n = 0
+        if n < 1:
+            raise BackendError(f"TISEARCH_THREADS: expected a whole number >= 1, got {env!r}")
+        return n
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - not Linux
+        return os.cpu_count() or 1
+
+
+def init(backend: str | None = None, precision: str = "f32", *, quiet: bool = True,
+         threads: int | None = None) -> BackendInfo:
     """Start Taichi once for this process and return what was chosen.
 
     Parameters
@@ -117,6 +138,11 @@ def init(backend: str | None = None, precision: str = "f32", *, quiet: bool = Tr
         Default float type of the kernels.
     quiet : bool
         Keep Taichi's banner and warnings off stdout.
+    threads : int, optional
+        CPU threads for the kernels and transforms (default :func:`cpu_threads`). A worker
+        process that shares the machine with others takes its share (:mod:`tisearch.jobs.ensemble`):
+        two single-threaded processes fill two cores better than one process's two threads,
+        whose kernels wait on each other between launches.
 
     Returns
     -------
@@ -131,7 +157,11 @@ def init(backend: str | None = None, precision: str = "f32", *, quiet: bool = Tr
     name = resolve(backend)
     if precision not in PRECISIONS:
         raise BackendError(f"precision: expected one of {', '.join(PRECISIONS)}, got {precision!r}")
-    if _current is not None and _current.requested == name and _current.precision == precision:
+    threads = cpu_threads() if threads is None else int(threads)
+    if threads < 1:
+        raise BackendError(f"threads: expected a whole number >= 1, got {threads}")
+    if (_current is not None and _current.requested == name and _current.precision == precision
+            and _current.threads == threads):
         return _current
 
     arch = ti.cpu
@@ -149,9 +179,10 @@ def init(backend: str | None = None, precision: str = "f32", *, quiet: bool = Tr
         log_level=ti.ERROR if quiet else ti.INFO,
         offline_cache=True,
         random_seed=0,
+        cpu_max_num_threads=threads,
     )
     arch_name = ti.lang.impl.current_cfg().arch.name
-    _current = BackendInfo(requested=name, arch=arch_name, precision=precision)
+    _current = BackendInfo(requested=name, arch=arch_name, precision=precision, threads=threads)
     return _current
 
 

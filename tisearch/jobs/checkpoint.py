@@ -29,6 +29,8 @@ import shutil
 import tempfile
 from pathlib import Path
 
+import numpy as np
+
 from tisearch.errors import InputError
 from tisearch.outputs.atomic import publish
 
@@ -110,14 +112,16 @@ class Checkpoint:
                     p.unlink()
             _durable_write(self.dir / MANIFEST, json.dumps({"settings_hash": self.digest,
                                                             "format": FORMAT}).encode())
-        return len(list(self.dir.glob("d*-b*.pkl")))
+        return len(list(self.dir.glob("d[0-9][0-9]-*.pkl")))
 
     @staticmethod
-    def _name(delay: int, batch: int) -> str:
-        return f"d{int(delay):02d}-b{int(batch):04d}.pkl"
+    def _name(delay: int, task) -> str:
+        """``d00-b0003.pkl`` (batch 3 of every strategy) or ``d05-mdsmc-r0050.pkl`` (a task's key)."""
+        key = f"b{int(task):04d}" if isinstance(task, int | np.integer) else str(task)
+        return f"d{int(delay):02d}-{key}.pkl"
 
-    def load(self, delay: int, batch: int):
-        """The stored output of one batch, or None when it is not done (or unreadable)."""
+    def load(self, delay: int, batch):
+        """The stored output of one batch (a number or a task key), or None when it is not done (or unreadable)."""
         p = self.dir / self._name(delay, batch)
         if not p.is_file():
             return None
@@ -127,7 +131,7 @@ class Checkpoint:
         except Exception:  # a damaged file is a batch to compute again, never a wrong result
             return None
 
-    def save(self, delay: int, batch: int, out: dict) -> None:
+    def save(self, delay: int, batch, out: dict) -> None:
         """Store one finished batch durably."""
         _durable_write(self.dir / self._name(delay, batch), pickle.dumps(out, protocol=pickle.HIGHEST_PROTOCOL))
 

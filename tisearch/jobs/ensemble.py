@@ -16,11 +16,9 @@ from __future__ import annotations
 
 import os
 from collections.abc import Callable
+from dataclasses import dataclass, replace
 
 import numpy as np
-
-#: the setups a worker process has built, by (settings hash, delay): a worker keeps one
-_WORKER_SIMS: dict = {}
 
 
 def plan_batches(n_real: int, batch: int) -> list[np.ndarray]:
@@ -29,9 +27,97 @@ def plan_batches(n_real: int, batch: int) -> list[np.ndarray]:
     return [np.arange(i, min(i + size, n_real)) for i in range(0, n_real, size)]
 
 
+@dataclass(frozen=True)
+class Task:
+    """One unit of an ensemble's work: some strategies over some realizations.
+
+    ``key`` names the task's checkpoint file (``b0003``: batch 3 of every strategy; ``mdsmc-r0050``:
+    mDSMC from realization 50); ``strategies`` None means every strategy of the setup;
+    ``tracked``: how many of its first realizations store target frames (1 in the first task).
+    """
+
+    key: str
+    realizations: np.ndarray
+    strategies: tuple | None = None
+    tracked: int = 0
+
+
+#: the planned strategies' task costs about as much as this many realizations of one steered strategy
+#: (the planner's plans and the lawnmowers' detection against A's 40-realization runs, single-threaded);
+#: only the order the tasks start in depends on it
+PLANNED_TASK_REALIZATIONS = 40
+
+
+def plan_tasks(strategies, n_real: int, batch: int, workers: int = 1, delays: int = 1) -> list[Task]:
+    """The tasks of one delay, in the order they should start.
+
+    In one process (``workers`` 1) a task is a batch of every strategy: the strategies share
+    each step's density and targets. On several workers the strategies are split too, because
+    their costs differ and do not split alike: a steered strategy's cost grows with its
+    realizations (each has its own potential), so each is cut into chunks of realizations (``batch``,
+    or enough chunks that the run's ``delays`` give every worker two tasks); the planned strategies
+    (plans made once per window for all realizations, the planner's taking seconds) stay one task,
+    so their plans are made once. Each task pays the run's fixed costs (the drift to the first
+    window, kernel compilation), so tasks are not cut finer than that. The tasks start largest
+    first (by realizations, the planned task counted as ``PLANNED_TASK_REALIZATIONS``), the
+    usual longest-first rule for filling workers.
+
+    A realization's numbers do not depend on the strategies run beside it or the batch
+    (tests/test_engine.py), so the merged results equal one process's, bit for bit on the CPU.
+    """
+    from tisearch.search.strategies.registry import REGISTRY
+
+    if workers <= 1:
+        return [Task(f"b{i:04d}", r, None, 1 if i == 0 else 0)
+                for i, r in enumerate(plan_batches(n_real, batch))]
+    planned = tuple(s for s in strategies if s not in REGISTRY or REGISTRY[s].family != "steered")
+    steered = [s for s in strategies if s not in planned]
+    chunks = -(-2 * workers // max(1, len(steered) * delays))
+    size = batch or -(-n_real // chunks)
+    tasks = [Task(f"{s}-r{r[0]:04d}", r, (s,)) for s in steered for r in plan_batches(n_real, size)]
+    if planned:
+        tasks += [Task(f"planned-r{r[0]:04d}", r, planned) for r in plan_batches(n_real, batch)]
+    # the first task (realization 0 of the first strategy) carries the target frames
+    tasks[0] = replace(tasks[0], tracked=1)
+
+    def cost(t):
+        return PLANNED_TASK_REALIZATIONS if t.strategies == planned else len(t.realizations)
+
+    return sorted(tasks, key=lambda t: -cost(t))
+
+
+def merge_outputs(done: list, strategies) -> dict:
+    """One engine output for all realizations from the tasks' ``(task, output)`` pairs.
+
+    Each strategy's detections and tracks are stacked in realization order; the frames shared by
+    every strategy (targets, density) come from the task that tracked them; the day polygons
+    from the tasks that made them.
+    """
+    from tisearch.search.recorder import POLYGON_KEYS
+
+    done = sorted(done, key=lambda tr: (-tr[0].tracked, int(tr[0].realizations[0])))
+    merged = dict(done[0][1])
+    merged["det_abs"], merged["tracks"] = {}, {}
+    for key in POLYGON_KEYS:
+        merged[key] = {}
+        for _, out in done:
+            merged[key].update(out.get(key, {}))
+    for name in strategies:
+        parts = sorted(((int(t.realizations[0]), out) for t, out in done if name in out["det_abs"]),
+                       key=lambda x: x[0])
+        merged["det_abs"][name] = np.concatenate([o["det_abs"][name] for _, o in parts], axis=0)
+        merged["tracks"][name] = np.concatenate([o["tracks"][name] for _, o in parts], axis=0)
+    merged.pop("task_s", None)
+    return merged
+
+
+#: a worker's setups and engines, by (settings hash, delay) and (..., strategies): the last two kept
+_WORKER_SETUPS: dict = {}
+
+
 def worker_batch(scenario, delay_days: int, strategies, backend_name: str, precision: str, digest: str,
-                 realizations, tracked: int) -> dict:
-    """Run one batch in a worker process: the setup is built once per process and settings.
+                 realizations, tracked: int, subset=None) -> dict:
+    """Run one task in a worker process: the setup is built once per process, settings and delay.
 
     Parameters
     ----------
@@ -46,10 +132,16 @@ def worker_batch(scenario, delay_days: int, strategies, backend_name: str, preci
     digest : str
         The run's settings hash (keys the cached setup).
     realizations : array of int
-        The batch's realization numbers.
+        The task's realization numbers.
     tracked : int
         How many of its first realizations store target frames.
+    subset : tuple of str, optional
+        The strategies this task runs (default all of the setup's).
+
+    Returns the engine's output with ``task_s``, the seconds the task's simulation took.
     """
+    import time
+
     os.environ.setdefault("TI_SKIP_VERSION_CHECK", "ON")
     from tisearch import backend
     from tisearch.config.assemble import build_setup
@@ -57,19 +149,27 @@ def worker_batch(scenario, delay_days: int, strategies, backend_name: str, preci
 
     backend.init(backend_name, precision)
     key = (digest, int(delay_days))
-    if key not in _WORKER_SIMS:
-        _WORKER_SIMS.clear()
+    if key not in _WORKER_SETUPS:
+        while len(_WORKER_SETUPS) >= 2:  # the setups hold the currents: keep the latest two delays
+            del _WORKER_SETUPS[next(iter(_WORKER_SETUPS))]
         setup, meta = build_setup(scenario, delay_days=delay_days, strategies=strategies,
                                   progress=lambda *a, **k: None)
-        _WORKER_SIMS[key] = GuardedSimulation(setup, t_ref=meta["t_splash"])
-    return _WORKER_SIMS[key].run(np.asarray(realizations), tracked=tracked)
+        _WORKER_SETUPS[key] = (setup, meta, {})
+    setup, meta, sims = _WORKER_SETUPS[key]
+    sub = tuple(s for s in setup.strategies if subset is None or s in subset)
+    if sub not in sims:
+        sims[sub] = GuardedSimulation(replace(setup, strategies=sub), t_ref=meta["t_splash"])
+    t0 = time.perf_counter()
+    out = sims[sub].run(np.asarray(realizations), tracked=tracked)
+    out["task_s"] = time.perf_counter() - t0
+    return out
 
 
 def connect(scheduler: str | None = None, workers: int | None = None, timeout: str = "20s"):
     """A dask.distributed Client: to ``scheduler`` (``tcp://HOST:PORT``), or a local cluster of ``workers``.
 
-    The local cluster's workers are spawned processes with one thread each (Taichi runs one
-    kernel launch at a time per process and uses the cores itself).
+    The local cluster's workers are spawned processes with one task at a time each; each
+    worker's kernels and transforms use its share of the cores (``TISEARCH_THREADS``).
     """
     from tisearch.errors import InputError
 
@@ -84,9 +184,16 @@ def connect(scheduler: str | None = None, workers: int | None = None, timeout: s
         except (OSError, TimeoutError, ValueError) as e:
             raise InputError("--scheduler", "scheduler", "a reachable dask scheduler address such as "
                              "tcp://HOST:8786", got=f"{scheduler} ({type(e).__name__}: {e})") from None
+    from tisearch.backend import cpu_threads
+
+    # each worker takes its share of the cores for Taichi, scipy.fft and BLAS: two one-thread
+    # processes keep two cores busy, where two two-thread ones contend (README, Scale-out)
+    share = str(max(1, cpu_threads() // int(workers)))
+    env = {"TISEARCH_THREADS": share, "OMP_NUM_THREADS": share, "OPENBLAS_NUM_THREADS": share,
+           "MKL_NUM_THREADS": share}
     with dask.config.set({"distributed.worker.multiprocessing-method": "spawn"}):
         cluster = LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=True,
-                               dashboard_address=None, silence_logs=40)
+                               dashboard_address=None, silence_logs=40, env=env)
     return Client(cluster)
 
 
@@ -98,66 +205,80 @@ def close(client) -> None:
         cluster.close()
 
 
-def run_batches(sim_factory: Callable, batches: list, *, delay_days: int, checkpoint=None, client=None,
-                job: dict | None = None, on_batch: Callable | None = None, progress: Callable | None = None,
-                log: Callable = print) -> list[dict]:
-    """Every batch's engine output, in plan order: loaded from the checkpoint, or computed and kept.
+def run_tasks(sim_factory: Callable, tasks: list, *, delay_days: int, strategies, checkpoint=None, client=None,
+              job: dict | None = None, on_task: Callable | None = None, progress: Callable | None = None,
+              log: Callable = print, wait: bool = True):
+    """Every task's engine output, merged into one for all realizations (:func:`merge_outputs`).
 
     Parameters
     ----------
     sim_factory : callable
-        ``sim_factory() -> Simulation`` for running here (called once, only if a batch is left).
-    batches : list of array of int
-        The plan (:func:`plan_batches`).
+        ``sim_factory() -> Simulation`` for running here (called once, only if a task is left).
+    tasks : list of Task
+        The plan (:func:`plan_tasks`).
     delay_days : int
-        The delay these batches belong to (names the checkpoint files).
+        The delay these tasks belong to (names the checkpoint files).
+    strategies : tuple of str
+        The run's strategies, in order.
     checkpoint : tisearch.jobs.checkpoint.Checkpoint, optional
-        Where finished batches are stored as they finish, and read back on a resume.
+        Where finished tasks are stored as they finish, and read back on a resume.
     client : dask.distributed.Client, optional
-        Run the batches left on this cluster (``job`` gives :func:`worker_batch` its arguments).
-    on_batch : callable, optional
-        ``on_batch(batch_index)`` after each batch is done (and stored).
+        Run the tasks left on this cluster (``job`` gives :func:`worker_batch` its arguments).
+    on_task : callable, optional
+        ``on_task(task)`` after each task is done (and stored).
     progress : callable, optional
-        ``progress(n, window)`` per search step, for batches run here.
+        ``progress(n, window)`` per search step, for tasks run here.
+    wait : bool
+        False (with a client): submit the tasks and return a function that waits for them and
+        gives the output, so that the tasks of several delays share the workers.
     """
-    runs: dict[int, dict] = {}
+    done: dict[str, tuple] = {}
     if checkpoint is not None:
-        for bi in range(len(batches)):
-            out = checkpoint.load(delay_days, bi)
+        for t in tasks:
+            out = checkpoint.load(delay_days, t.key)
             if out is not None:
-                runs[bi] = out
-        if runs:
-            log(f"resuming: {len(runs)} of {len(batches)} batches already done (delay {delay_days} d)")
-    todo = [bi for bi in range(len(batches)) if bi not in runs]
+                done[t.key] = (t, out)
+        if done:
+            log(f"resuming: {len(done)} of {len(tasks)} batches already done (delay {delay_days} d)")
+    todo = [t for t in tasks if t.key not in done]
 
-    def keep(bi, out):
+    def keep(t, out):
         if checkpoint is not None:
-            checkpoint.save(delay_days, bi, out)
-        runs[bi] = out
-        if on_batch is not None:
-            on_batch(bi)
+            checkpoint.save(delay_days, t.key, out)
+        done[t.key] = (t, out)
+        if on_task is not None:
+            on_task(t)
+
+    def result() -> dict:
+        return merge_outputs([done[t.key] for t in tasks], strategies)
 
     if todo and client is None:
         sim = sim_factory()
-        for bi in todo:
-            keep(bi, sim.run(batches[bi], progress=progress, tracked=1 if bi == 0 else 0))
+        for t in todo:
+            if t.strategies is not None:
+                raise ValueError("tasks of some strategies run only on workers (plan_tasks with workers > 1)")
+            keep(t, sim.run(t.realizations, progress=progress, tracked=t.tracked))
     elif todo:
         from dask.distributed import as_completed
 
         futures = {}
-        for bi in todo:
+        for t in todo:
             f = client.submit(worker_batch, job["scenario"], delay_days, job["strategies"], job["backend"],
-                              job["precision"], job["digest"], batches[bi], 1 if bi == 0 else 0,
-                              key=f"tisearch-{job['digest'][:12]}-d{delay_days}-b{bi}", pure=False)
-            futures[f] = bi
-        try:
-            for f in as_completed(list(futures)):
-                keep(futures[f], f.result())
-        finally:
-            for f in futures:
-                f.cancel()
-    ordered = [runs[bi] for bi in range(len(batches))]
-    for out in ordered[1:]:  # only the first batch stores target frames
-        out["target_x"] = ordered[0]["target_x"]
-        out["target_y"] = ordered[0]["target_y"]
-    return ordered
+                              job["precision"], job["digest"], t.realizations, t.tracked, t.strategies,
+                              key=f"tisearch-{job['digest'][:12]}-d{delay_days}-{t.key}", pure=False)
+            futures[f] = t
+
+        def collect() -> dict:
+            try:
+                for f in as_completed(list(futures)):
+                    out = f.result()
+                    log(f"  delay {delay_days} d, {futures[f].key}: {out.get('task_s', float('nan')):.1f} s "
+                        f"on a worker")
+                    keep(futures[f], out)
+            finally:
+                for f in futures:
+                    f.cancel()
+            return result()
+
+        return collect() if wait else collect
+    return result() if wait else result

@@ -18,7 +18,7 @@ from tisearch import __version__, backend
 from tisearch.config.assemble import build_setup
 from tisearch.config.checks import check_against_currents
 from tisearch.jobs import checkpoint as ckpt
-from tisearch.jobs.ensemble import close, connect, plan_batches, run_batches
+from tisearch.jobs.ensemble import close, connect, plan_tasks, run_tasks
 from tisearch.jobs.guard import GuardedSimulation, check_results
 from tisearch.outputs.results import build_dataset, write_atomic
 from tisearch.outputs.trajectories import write_run_trajectories
@@ -35,12 +35,24 @@ def _versions() -> dict:
 
 
 def run_one(scenario, out_dir: Path, delay_days: int = 0, strategies=None, log=print, show_progress=True,
-            label: str = "", checkpoint=None, client=None, job=None) -> tuple:
+            label: str = "", checkpoint=None, client=None, job=None, workers: int = 1) -> tuple:
     """Run one scenario (one delay) into ``out_dir``; returns (Dataset, runtime_s).
 
     ``checkpoint`` (a :class:`tisearch.jobs.checkpoint.Checkpoint`) keeps each finished batch and
     gives back those of an interrupted run; ``client`` (a dask.distributed Client) runs the batches
     on a cluster, with ``job`` the arguments its workers need.
+    """
+    return start_one(scenario, out_dir, delay_days, strategies, log, show_progress, label, checkpoint, client,
+                     job, workers)()
+
+
+def start_one(scenario, out_dir: Path, delay_days: int = 0, strategies=None, log=print, show_progress=True,
+              label: str = "", checkpoint=None, client=None, job=None, workers: int = 1, delays: int = 1):
+    """:func:`run_one` in two halves: builds the setup and starts the tasks (on a client, without
+    waiting), and returns ``finish() -> (Dataset, runtime_s)``, which waits and writes the results.
+
+    ``workers``: how many workers share the tasks of the run's ``delays`` delays
+    (:func:`tisearch.jobs.ensemble.plan_tasks`).
     """
     from tisearch.config import scenario as scn
 
@@ -52,13 +64,14 @@ def run_one(scenario, out_dir: Path, delay_days: int = 0, strategies=None, log=p
     if checkpoint is not None:
         checkpoint.start()  # only now: a scenario refused above leaves nothing behind
     n_real = scenario.ensemble.realizations
-    batches = plan_batches(n_real, scenario.ensemble.batch)
+    tasks = plan_tasks(setup.strategies, n_real, scenario.ensemble.batch, workers if client is not None else 1,
+                       delays)
     steps_per_batch = sum(int(np.ceil((w.end_s - w.start_s) / setup.step_s - 1e-9)) for w in setup.windows)
     bar = None
     if show_progress:
         from tqdm import tqdm
 
-        bar = tqdm(total=steps_per_batch * len(batches), unit="step", file=sys.stderr, dynamic_ncols=True,
+        bar = tqdm(total=steps_per_batch * len(tasks), unit="step", file=sys.stderr, dynamic_ncols=True,
                    desc=label or scenario.name, mininterval=0.5)
     sims = []
 
@@ -72,36 +85,48 @@ def run_one(scenario, out_dir: Path, delay_days: int = 0, strategies=None, log=p
             bar.set_postfix_str(f"{','.join(setup.strategies)} | day {w.day + 1}/{len(setup.windows)}",
                                 refresh=False)
 
-    def on_batch(bi):
+    def on_task(t):
         if bar is not None and client is not None:
             bar.update(steps_per_batch)
 
     try:
-        runs = run_batches(make_sim, batches, delay_days=delay_days, checkpoint=checkpoint, client=client,
-                           job=job, on_batch=on_batch, progress=progress, log=log)
-    finally:
+        pending = run_tasks(make_sim, tasks, delay_days=delay_days, strategies=setup.strategies,
+                            checkpoint=checkpoint, client=client, job=job, on_task=on_task, progress=progress,
+                            log=log, wait=False)
+    except BaseException:
         if bar is not None:
             bar.close()
-    runtime = time.perf_counter() - t_start
-    attrs = {"scenario": scenario.name, "scenario_toml": scn.to_toml(scenario),
-             "backend": info.label,
-             "precision": info.precision, "delay_days": int(delay_days), "currents": meta["currents"],
-             "runtime_s": round(runtime, 1), "history": f"{time.strftime('%Y-%m-%dT%H:%M:%SZ', time.gmtime())} "
-             f"tisearch run {scenario.name}", **_versions(),
-             # stored so the report needs no physics (effort per window = sweep width x track flown)
-             "sweep_width_m": sweep_width_detection(setup.radius_m, setup.speed_ms, setup.t_detect_s)}
-    ds = build_dataset(setup, meta, runs, setup.strategies, np.arange(n_real), attrs)
-    ds["effort_bound"] = (("day",), _effort_bounds(ds), {
-        "long_name": "effort bound: probability in the densest area of the window's effort at its start "
-                     "(planner.effort_bound)", "units": "1"})
-    check_results(ds)  # never written with an infinity, or NaN where a number must be
-    out_dir.mkdir(parents=True, exist_ok=True)
-    write_atomic(ds, out_dir / "results.nc")
-    write_run_trajectories(ds, out_dir)  # targets.nc, aircraft.nc: CF trajectories in lon/lat
-    timings = {k: round(v, 2) for k, v in sims[0].timings.items()} if sims else {}
-    where = f" on {len(client.scheduler_info().get('workers', {}))} dask workers" if client is not None else ""
-    log(f"{label or scenario.name}: {n_real} realizations in {runtime:.1f} s{where}; stage seconds {timings}")
-    return ds, runtime
+        raise
+
+    def finish() -> tuple:
+        try:
+            run = pending()
+        finally:
+            if bar is not None:
+                bar.close()
+        runtime = time.perf_counter() - t_start
+        attrs = {"scenario": scenario.name, "scenario_toml": scn.to_toml(scenario),
+                 "backend": info.label,
+                 "precision": info.precision, "delay_days": int(delay_days), "currents": meta["currents"],
+                 "runtime_s": round(runtime, 1), "history": f"{time.strftime('%Y-%m-%dT%H:%M:%SZ', time.gmtime())} "
+                 f"tisearch run {scenario.name}", **_versions(),
+                 # stored so the report needs no physics (effort per window = sweep width x track flown)
+                 "sweep_width_m": sweep_width_detection(setup.radius_m, setup.speed_ms, setup.t_detect_s)}
+        ds = build_dataset(setup, meta, [run], setup.strategies, np.arange(n_real), attrs)
+        ds["effort_bound"] = (("day",), _effort_bounds(ds), {
+            "long_name": "effort bound: probability in the densest area of the window's effort at its start "
+                         "(planner.effort_bound)", "units": "1"})
+        check_results(ds)  # never written with an infinity, or NaN where a number must be
+        out_dir.mkdir(parents=True, exist_ok=True)
+        write_atomic(ds, out_dir / "results.nc")
+        write_run_trajectories(ds, out_dir)  # targets.nc, aircraft.nc: CF trajectories in lon/lat
+        timings = {k: round(v, 2) for k, v in sims[0].timings.items()} if sims else {}
+        where = (f" on {len(client.scheduler_info().get('workers', {}))} dask workers ({len(tasks)} tasks)"
+                 if client is not None else "")
+        log(f"{label or scenario.name}: {n_real} realizations in {runtime:.1f} s{where}; stage seconds {timings}")
+        return ds, runtime
+
+    return finish
 
 
 def _effort_bounds(ds) -> np.ndarray:
@@ -144,19 +169,38 @@ def run_scenario(scenario, out_dir, strategies=None, video=False, log=print, sho
     digest = settings_digest(scenario, strategies)
     checkpoint = ckpt.prepare(out_dir, digest, overwrite=overwrite)
     client = job = None
+    n_workers = 1
     if scheduler or workers:
         client = connect(scheduler, workers)
+        n_workers = max(1, len(client.scheduler_info().get("workers", {}))) if scheduler else int(workers)
         info = backend.current()
         job = {"scenario": scenario, "strategies": tuple(strategies) if strategies else None,
                "backend": info.requested, "precision": info.precision, "digest": digest}
     delays = list(scenario.search.delays_days) or [0]
     results, runtimes = {}, {}
+    t0 = time.perf_counter()
+
+    def where(d):
+        return (out_dir if len(delays) == 1 else out_dir / f"delay-{d:02d}d",
+                scenario.name if len(delays) == 1 else f"{scenario.name} +{d}d")
+
     try:
+        # on workers every delay's tasks are started before any is waited for: the workers take
+        # them in turn, so the delays' runs fill the workers together
+        started = {}
         for d in delays:
-            sub = out_dir if len(delays) == 1 else out_dir / f"delay-{d:02d}d"
-            label = scenario.name if len(delays) == 1 else f"{scenario.name} +{d}d"
-            ds, rt = run_one(scenario, sub, d, strategies, log, show_progress, label, checkpoint=checkpoint,
-                             client=client, job=job)
+            if client is not None or not started:
+                sub, label = where(d)
+                started[d] = start_one(scenario, sub, d, strategies, log, show_progress, label,
+                                       checkpoint=checkpoint, client=client, job=job, workers=n_workers,
+                                       delays=len(delays))
+        for d in delays:
+            sub, label = where(d)
+            if d not in started:
+                started[d] = start_one(scenario, sub, d, strategies, log, show_progress, label,
+                                       checkpoint=checkpoint, client=client, job=job, workers=n_workers,
+                                       delays=len(delays))
+            ds, rt = started.pop(d)()
             results[f"{d} days"] = ds
             runtimes[f"{d} days"] = rt
             figures.make_all(ds, sub)
@@ -174,8 +218,8 @@ def run_scenario(scenario, out_dir, strategies=None, video=False, log=print, sho
         if strategy:
             figures.plot_delayed(results, out_dir / "delayed_search.png", strategy=strategy)
         first = next(iter(results.values()))
-        report.write_report(first, out_dir / "report.md", runtime_s=sum(runtimes.values()), command=command,
+        report.write_report(first, out_dir / "report.md", runtime_s=time.perf_counter() - t0, command=command,
                             delayed=results)
     checkpoint.finish({"scenario": scenario.name, "delays_days": delays, "command": command,
-                       "runtime_s": round(sum(runtimes.values()), 1)})
+                       "runtime_s": round(time.perf_counter() - t0, 1)})
     return results

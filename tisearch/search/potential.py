@@ -45,7 +45,7 @@ class SobolevPotential:
     def __init__(self, weights: np.ndarray, use_taichi: bool = False, batch: int = 1, workers: int | None = None):
         self.weights = np.ascontiguousarray(weights)
         self.use_taichi = use_taichi
-        self.workers = workers if workers is not None else max(1, min(2, _cpu_count()))
+        self.workers = workers if workers is not None else _transform_threads()
         self._ti = None
         if use_taichi:
             import taichi as ti
@@ -293,10 +293,8 @@ def _pool(n: int) -> concurrent.futures.ThreadPoolExecutor:
     return concurrent.futures.ThreadPoolExecutor(n, thread_name_prefix="tisearch-potential")
 
 
-def _cpu_count() -> int:
-    import os
+def _transform_threads() -> int:
+    """scipy.fft's workers: the backend's CPU threads (at most 8: a 512 x 512 batch gains no more)."""
+    from tisearch import backend
 
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # pragma: no cover - not Linux
-        return os.cpu_count() or 1
+    return max(1, min(8, backend.current().threads))
