@@ -518,3 +518,42 @@ def test_f64_drift_on_the_sphere_carrying_cos_and_sin_follows_the_oracle_to_roun
     lat1 = np.radians(dr.lonlat(hourly)[1])
     np.testing.assert_allclose(hourly.sphere_trig[0], np.cos(lat1), rtol=0, atol=1e-14)
     np.testing.assert_allclose(hourly.sphere_trig[1], np.sin(lat1), rtol=0, atol=1e-14)
+
+
+@pytest.mark.parametrize("precision", ["f32", "f64"])
+def test_sets_drifted_together_are_each_drifted_alone_and_read_each_snapshot_once(tmp_path, precision):
+    """advance_many (the engine's tracers and targets from the splash) takes the same launches as
+    advance on each set, so positions and states are bit for bit those of drifting each set alone,
+    and a drift over many snapshot intervals converts each snapshot once, not once per set."""
+    from tisearch.config.assemble import drift_grid_for
+    from tisearch.ocean.currents import open_currents
+    from tisearch.ocean.flow import FlowField
+    from tisearch.ocean.plane import Plane
+    from tisearch.search.drift import Drifter, Particles
+
+    backend.init("cpu", precision)
+    land = np.meshgrid(np.arange(40, 48), np.arange(50, 60), indexing="ij")
+    _cmems_file(tmp_path / "c.nc", (land[0].ravel(), land[1].ravel()))
+    rng = np.random.default_rng(4)
+    sets_ll = [(rng.uniform(-4.0, 10.0, n), rng.uniform(-35.0, -25.0, n)) for n in (300, 7, 150)]
+    t0 = np.datetime64("2021-01-01", "ns")
+    cur = open_currents(tmp_path / "c.nc", box=(-8.0, 18.0, -38.0, -22.0), time_range=(t0, t0 + np.timedelta64(4, "D")))
+    plane = Plane.around(*sets_ll[0])
+    dtype = np.float32 if precision == "f32" else np.float64
+
+    def fresh():
+        flow = FlowField.from_currents(cur, plane, drift_grid_for(cur, plane), t0, dtype=dtype)
+        return flow, Drifter(flow, "rk4", 1800.0), [Particles(*plane.forward(lo, la)) for lo, la in sets_ll]
+
+    flow_a, dr_a, alone = fresh()
+    for p in alone:
+        dr_a.advance(p, 1000.0, 3 * 86400.0 + 500.0)
+    flow_b, dr_b, together = fresh()
+    dr_b.advance_many(together, 1000.0, 3 * 86400.0 + 500.0)
+    for p, q in zip(alone, together, strict=True):
+        np.testing.assert_array_equal(p.x, q.x)
+        np.testing.assert_array_equal(p.y, q.y)
+        np.testing.assert_array_equal(p.state, q.state)
+    assert (together[0].state == 1).sum() > 0  # the land patch beached some
+    n_snap = int(np.searchsorted(flow_a.times_s, 3 * 86400.0 + 500.0)) + 1
+    assert flow_b.snapshots_loaded == n_snap and flow_a.snapshots_loaded > n_snap

@@ -262,3 +262,80 @@ def test_planning_in_the_drifting_frame_keeps_the_bound_in_a_current():
     b = _bound(setup, out)
     assert succ["planner"].mean() >= 0.95 * b
     assert succ["planner"].mean() - succ["planner-fixed"].mean() >= 0.05
+
+
+# --------------------------------------------------------------------------- the fleet's flow map
+
+
+def _plain_flow_map(drifter, t0_s, horizon_s, xy, t, chunk_s=600.0):
+    """The flow map the planner had: every point drifted to the last time asked, in chunks, interpolated."""
+    from tisearch.search.drift import Particles
+
+    t = np.clip(np.asarray(t, float), 0.0, horizon_s)
+    p, out, prev = Particles(xy[:, 0], xy[:, 1]), xy.copy(), xy.copy()
+    for i in range(max(1, math.ceil(t.max() / chunk_s))):
+        a, b = i * chunk_s, min((i + 1) * chunk_s, horizon_s)
+        drifter.advance(p, t0_s + a, t0_s + b)
+        cur = np.stack([p.x, p.y], axis=1).astype(float)
+        m = (t >= a) & (t <= b)
+        out[m] = prev[m] + ((t[m] - a) / (b - a))[:, None] * (cur[m] - prev[m])
+        prev = cur
+    return out
+
+
+def test_fleet_flow_map_matches_each_aircraft_drifted_alone_bit_for_bit():
+    # drift_paths drifts every aircraft's vertices in one call and stops each point at its own
+    # time; a point's drift does not depend on the others, so each path must equal the plain
+    # algorithm's for that aircraft alone (the per-aircraft drift_path with the old flow map)
+    from tisearch import backend
+    from tisearch.config.assemble import build_setup
+    from tisearch.config.scenario import load_scenario
+    from tisearch.search.drift import Drifter
+
+    backend.init("cpu", "f32")
+    setup, _ = build_setup(load_scenario("demo"))
+    w = setup.windows[0]
+    g = setup.grid
+    cx, cy = g.x[g.nx // 2], g.y[g.ny // 2]
+    rng = np.random.default_rng(3)
+    paths = [np.array([[cx, cy], [cx + 40e3, cy + 5e3 * k], [cx + 40e3, cy + 20e3], [cx - 10e3 * k, cy]])
+             + rng.normal(0, 2e3, 2) for k in range(3)]
+    speeds, starts = np.array([V, 0.8 * V, 1.1 * V]), np.array([0.0, 600.0, 1750.0])
+    fmap = pl.flow_map_from_drifter(Drifter(setup.flow, "rk4", 600.0), w.start_s, w.duration_s)
+    fleet = pl.drift_paths(paths, speeds, fmap, starts)
+    for path, v, t0, (xy, t) in zip(paths, speeds, starts, fleet, strict=True):
+        def plain(pts, tt, t0=t0):
+            return _plain_flow_map(Drifter(setup.flow, "rk4", 600.0), w.start_s, w.duration_s, pts, tt + t0)
+
+        ref_xy, ref_t = pl.drift_path(path, v, plain)
+        assert np.array_equal(xy, ref_xy) and np.array_equal(t, ref_t)
+    # and the drift is real: the ground path left the label path by the current's displacement
+    lab = pl._densify(paths[0], pl._DENSIFY_M)[0]
+    assert np.abs(fleet[0][0] - lab).max() > 50.0
+
+
+def test_expected_pos_and_band_mass_match_a_brute_force_count():
+    # the tree is asked only about points in each path's box; the counts must be every point's
+    rng = np.random.default_rng(5)
+    x, y = _grid(half=30e3, n=60)
+    p = rng.random((60, 60)) / (60e3 * 60e3)
+    paths = [np.array([[-20e3, -20e3], [20e3, -15e3], [10e3, 10e3]]), np.array([[-25e3, 20e3], [-5e3, 25e3]])]
+    planes = [pl.AircraftPlan(label_xy=q, xy=q, t_s=np.zeros(len(q)), speed_ms=V, duration_s=3600.0)
+              for q in paths]
+    xy = rng.uniform(-30e3, 30e3, (4000, 2))
+    wt = rng.random(4000) / 4000
+    total, per = pl.expected_pos(p, x, y, planes, 1500.0, 2.0, samples=(xy, wt))
+    expo = []
+    for q in paths:
+        pts, _ = pl._densify(q, 50.0)
+        d = np.hypot(xy[:, None, 0] - pts[None, :, 0], xy[:, None, 1] - pts[None, :, 1])
+        expo.append((d <= 1500.0).sum(axis=1) * 50.0 / (V * 2.0))
+    assert per == pytest.approx([float(np.sum(wt * (1 - np.exp(-e)))) for e in expo], rel=1e-12)
+    assert total == pytest.approx(float(np.sum(wt * (1 - np.exp(-sum(expo))))), rel=1e-12)
+    px, py, pm, _, _ = pl._points(p, x, y, pl._SUPERSAMPLE)
+    pts = np.concatenate([pl._densify(q, W / 8)[0] for q in paths])
+    near = np.zeros(px.size, bool)
+    for k in range(0, px.size, 5000):
+        d = np.hypot(px[k:k + 5000, None] - pts[None, :, 0], py[k:k + 5000, None] - pts[None, :, 1])
+        near[k:k + 5000] = d.min(axis=1) <= 0.5 * W
+    assert pl._band_mass(p, x, y, paths, W) == pytest.approx(float(pm[near].sum()), rel=1e-12)

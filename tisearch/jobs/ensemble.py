@@ -43,9 +43,9 @@ class Task:
 
 
 #: the planned strategies' task costs about as much as this many realizations of one steered strategy
-#: (the planner's plans and the lawnmowers' detection against A's 40-realization runs, single-threaded);
+#: (area A at 100 realizations, one thread: 242 s against 219 s for 50 realizations of mDSMC or DSMC);
 #: only the order the tasks start in depends on it
-PLANNED_TASK_REALIZATIONS = 40
+PLANNED_TASK_REALIZATIONS = 55
 
 
 def plan_tasks(strategies, n_real: int, batch: int, workers: int = 1, delays: int = 1) -> list[Task]:

@@ -152,6 +152,42 @@ class Drifter:
         if t1_s == t0_s or self.dt_s == 0.0 or particles.n == 0:
             return particles
         flow = self.flow
+        geo, g, mapping, shift, intervals = self._plan(t0_s, t1_s)
+        if self.method == "rk45":
+            pa, pb = particles.x, particles.y
+            if geo:
+                pa, pb = np.empty(particles.n), np.empty(particles.n)
+                moved = particles.state.copy()  # adrift now: mapped back at the end
+                self._k.to_lonlat(particles.x, particles.y, particles.state, pa, pb, *mapping)
+            for i, a, b, t_base, span in intervals:
+                self._k.advance_rk45(pa, pb, particles.state, particles.h, flow.interval(i), flow.node_land, *g,
+                                     span, a - t_base, b - t_base, self.dt_s, self.tolerance_m, 100000, geo)
+                self.particle_steps += particles.n
+            if geo:
+                self._k.to_xy(pa, pb, moved, particles.x, particles.y, *mapping)
+            return particles
+        for _ in self._fixed_launches(particles, intervals, on_sphere, g, mapping, shift):
+            pass
+        return particles
+
+    def advance_many(self, sets, t0_s: float, t1_s: float) -> None:
+        """Drift several particle sets from t0_s to t1_s, interval by interval: each set as
+        :meth:`advance` would (the same launches, bit for bit), but every set takes its launch on a
+        snapshot interval before the next interval is read, so a long drift of tracers and targets
+        reads each interval once (the cache keeps only the latest few) instead of once per set."""
+        sets = [p for p in sets if p.n]
+        if (len(sets) < 2 or self.method == "rk45" or t1_s <= t0_s or self.dt_s == 0.0
+                or any(p.sphere is not None for p in sets)):
+            for p in sets:
+                self.advance(p, t0_s, t1_s)
+            return
+        _, g, mapping, shift, intervals = self._plan(t0_s, t1_s)
+        for _ in zip(*[self._fixed_launches(p, intervals, False, g, mapping, shift) for p in sets], strict=True):
+            pass
+
+    def _plan(self, t0_s: float, t1_s: float):
+        """What the launches of a drift from t0_s to t1_s share: (geo, grid args, mapping args, shift, intervals)."""
+        flow = self.flow
         if not flow.covers(t0_s, t1_s):
             raise ValueError(
                 f"the currents cover {flow.start_s:.0f}..{flow.end_s:.0f} s, not {t0_s:.0f}..{t1_s:.0f} s")
@@ -167,19 +203,12 @@ class Drifter:
         intervals = [(i, a, b, a if steady else float(flow.times_s[i]),
                       0.0 if steady else float(flow.times_s[i + 1] - flow.times_s[i]))
                      for i, a, b in flow.intervals(t0_s, t1_s)]
-        if self.method == "rk45":
-            pa, pb = particles.x, particles.y
-            if geo:
-                pa, pb = np.empty(particles.n), np.empty(particles.n)
-                moved = particles.state.copy()  # adrift now: mapped back at the end
-                self._k.to_lonlat(particles.x, particles.y, particles.state, pa, pb, *mapping)
-            for i, a, b, t_base, span in intervals:
-                self._k.advance_rk45(pa, pb, particles.state, particles.h, flow.interval(i), flow.node_land, *g,
-                                     span, a - t_base, b - t_base, self.dt_s, self.tolerance_m, 100000, geo)
-                self.particle_steps += particles.n
-            if geo:
-                self._k.to_xy(pa, pb, moved, particles.x, particles.y, *mapping)
-            return particles
+        return geo, g, mapping, shift, intervals
+
+    def _fixed_launches(self, particles, intervals, on_sphere, g, mapping, shift):
+        """The fixed-step launches of one :meth:`advance`, made one per ``next``."""
+        flow = self.flow
+        geo = int(flow.nodes.geo)
         launches = [(i, t_base, span, piece) for i, a, b, t_base, span in intervals
                     for piece in self._wind_pieces(a, b, t_base)]
         on_sphere = bool(on_sphere and geo)
@@ -228,7 +257,7 @@ class Drifter:
                                   1 if self.method == "euler" else 4, geo, carry)
             particles.steps += nsteps
             self.particle_steps += particles.n * nsteps
-        return particles
+            yield n
 
     def put_on_sphere(self, particles: Particles, lon_deg, lat_deg) -> Particles:
         """Place particles on the sphere at (lon, lat) degrees, for ``advance(..., on_sphere=True)``.

@@ -200,8 +200,20 @@ class Simulation:
         the tracers, the targets (:class:`_Clocked`) and each :class:`Coverage` (whose samples laid
         since its last drift drift from the time they were laid).
         """
+        # the clocked groups (tracers, targets) that start together drift together, interval by interval
+        # (Drifter.advance_many: each interval read once, not once per group; the same bits)
+        together: dict[float, list] = {}
         for g in groups:
-            g.advance(drifter, t_s)
+            if isinstance(g, _Clocked):
+                together.setdefault(g.t_s, []).append(g)
+        for t0, gs in together.items():
+            if t_s != t0:
+                drifter.advance_many([p for g in gs for p in g.particles], t0, t_s)
+            for g in gs:
+                g.t_s = t_s
+        for g in groups:
+            if not isinstance(g, _Clocked):
+                g.advance(drifter, t_s)
 
     def night(self, b: _Batch, w: Window) -> None:
         """Between windows: everything drifts to the window's start in FRAME_OUTSIDE_S chunks, with frames."""

@@ -846,9 +846,17 @@ def _band_mass(density, x, y, pieces, width: float) -> float:
     pts = [_densify(np.asarray(p, float), width / 8)[0] for p in pieces if len(p) > 1]
     if not pts:
         return 0.0
-    tree = cKDTree(np.concatenate(pts))
-    dist, _ = tree.query(np.stack([px, py], axis=1), distance_upper_bound=width)
-    return float(pm[dist <= 0.5 * width].sum())
+    pts = np.concatenate(pts)
+    # only points in the paths' box (grown by W/2) can be within W/2 of them: the tree is asked about those
+    near = _in_box(px, py, pts, 0.5 * width)
+    dist, _ = cKDTree(pts).query(np.stack([px[near], py[near]], axis=1), distance_upper_bound=width)
+    return float(pm[near][dist <= 0.5 * width].sum())
+
+
+def _in_box(px, py, pts, reach: float) -> np.ndarray:
+    """Which points (px, py) lie in the bounding box of ``pts`` (K, 2) grown by ``reach`` (m)."""
+    lo, hi = pts.min(axis=0) - reach, pts.max(axis=0) + reach
+    return (px >= lo[0]) & (px <= hi[0]) & (py >= lo[1]) & (py <= hi[1])
 
 
 def plan_search(density, x, y, speeds_ms, durations_s, sweep_width_m: float, turn_radius: float | None = None,
@@ -968,12 +976,8 @@ def plan_search(density, x, y, speeds_ms, durations_s, sweep_width_m: float, tur
     method = max(swept, key=swept.get)
     planes = []
     starts = np.zeros(speeds.size) if starts_s is None else np.asarray(starts_s, float)
-    for piece, v, dur, t0 in zip(candidates[method], speeds, durs, starts, strict=True):
-        fm = flow_map
-        if t0 and flow_map is not None:
-            def fm(xy, t, t0=t0):
-                return flow_map(xy, np.asarray(t, float) + t0)
-        xy, t = drift_path(piece, v, fm)
+    drifted = drift_paths(candidates[method], speeds, flow_map, starts)
+    for piece, v, dur, t0, (xy, t) in zip(candidates[method], speeds, durs, starts, drifted, strict=True):
         if len(t) and t[-1] > dur:
             # the drifted path came out longer than the flight (stretching water): end it on time;
             # drift_path's vertices are the label path's, densified, so the label path is cut alike
@@ -1027,6 +1031,37 @@ def drift_path(label_xy: np.ndarray, speed_ms: float, flow_map: Callable | None,
     return xy, t
 
 
+def drift_paths(label_paths, speeds_ms, flow_map: Callable | None, starts_s=None, iterations: int = 3) -> list:
+    """`drift_path` for a fleet at once: one flow-map call per round for every aircraft's vertices.
+
+    Aircraft ``k`` comes on station ``starts_s[k]`` seconds after the window start (its path's times
+    count from then; the flow map is asked at those times plus the start). A point's drift does not
+    depend on the others drifted with it, so the result is `drift_path`'s for each aircraft, bit
+    for bit; the flow map's fixed costs (a launch per chunk) are paid once instead of per aircraft.
+
+    Returns
+    -------
+    list of (xy (K, 2), t_s (K,)): ground vertices (m) and seconds since the aircraft came on station.
+    """
+    speeds = np.asarray(speeds_ms, float)
+    starts = np.zeros(speeds.size) if starts_s is None else np.asarray(starts_s, float)
+    dens = [_densify(np.asarray(p, float), _DENSIFY_M) if len(p) else (np.empty((0, 2)), np.empty(0))
+            for p in label_paths]
+    pts = [d[0] for d in dens]
+    ts = [d[1] / v for d, v in zip(dens, speeds, strict=True)]
+    if flow_map is None or not any(len(p) for p in pts):
+        return list(zip(pts, ts, strict=True))
+    cuts = np.cumsum([len(p) for p in pts])[:-1]
+    xys = pts
+    for _ in range(iterations):
+        moved = np.asarray(flow_map(np.concatenate(pts), np.concatenate(
+            [t + t0 for t, t0 in zip(ts, starts, strict=True)])), float)
+        xys = np.split(moved, cuts)
+        ts = [np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T))]) / v
+              for xy, v in zip(xys, speeds, strict=True)]
+    return list(zip(xys, ts, strict=True))
+
+
 def flow_map_from_drifter(drifter, t0_s: float, horizon_s: float, chunk_s: float = 600.0) -> Callable:
     """A flow map ``(xy, t) -> positions`` for `plan_search`, by drifting the points in chunks.
 
@@ -1048,8 +1083,9 @@ def flow_map_from_drifter(drifter, t0_s: float, horizon_s: float, chunk_s: float
         xy = np.asarray(xy, float)
         t = np.clip(np.asarray(t, float), 0.0, horizon_s)
         n = max(1, int(math.ceil(float(t.max(initial=0.0)) / chunk_s)))
-        p = Particles(xy[:, 0], xy[:, 1])
         out = xy.copy()
+        live = np.arange(xy.shape[0])  # the points whose time is still ahead
+        p = Particles(xy[:, 0], xy[:, 1])
         prev = xy.copy()
         for i in range(n):
             a, b = i * chunk_s, min((i + 1) * chunk_s, horizon_s)
@@ -1057,10 +1093,19 @@ def flow_map_from_drifter(drifter, t0_s: float, horizon_s: float, chunk_s: float
                 break
             drifter.advance(p, t0_s + a, t0_s + b)
             cur = np.stack([p.x, p.y], axis=1).astype(float)
-            m = (t >= a) & (t <= b)
-            w = ((t[m] - a) / (b - a))[:, None]
-            out[m] = prev[m] + w * (cur[m] - prev[m])
-            prev = cur
+            tl = t[live]
+            m = (tl >= a) & (tl <= b)
+            w = ((tl[m] - a) / (b - a))[:, None]
+            out[live[m]] = prev[m] + w * (cur[m] - prev[m])
+            # a point drifts on only while its time is ahead (each point drifts alone: the rest are unchanged)
+            ahead = tl > b
+            if not ahead.all():
+                live, prev = live[ahead], cur[ahead]
+                if live.size == 0:
+                    break
+                p = Particles(p.x[ahead], p.y[ahead], state=p.state[ahead], steps=p.steps)
+            else:
+                prev = cur
         return out
 
     return fmap
@@ -1104,8 +1149,12 @@ def expected_pos(density, x, y, planes, radius_m: float, t_detect_s: float, samp
             per.append(0.0)
             continue
         pts, _ = _densify(np.asarray(a.label_xy, float), step)
-        # each target's samples within r, counted in C: the tree of the path's samples asked at every target
-        e = cKDTree(pts).query_ball_point(pxy, radius_m, return_length=True) * (step / (a.speed_ms * t_detect_s))
+        # each target's samples within r, counted in C: the tree of the path's samples asked at the
+        # targets in the path's box grown by r (the others have none)
+        near = np.flatnonzero(_in_box(pxy[:, 0], pxy[:, 1], pts, radius_m))
+        e = np.zeros(pm.size)
+        e[near] = cKDTree(pts).query_ball_point(pxy[near], radius_m, return_length=True) * (
+            step / (a.speed_ms * t_detect_s))
         per.append(float(np.sum(pm * (1.0 - np.exp(-e)))))
         expo += e
     return float(np.sum(pm * (1.0 - np.exp(-expo)))), per
