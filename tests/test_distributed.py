@@ -39,3 +39,41 @@ def test_plan_batches_covers_every_realization_once():
         flat = [int(r) for batch in plan for r in batch]
         assert flat == list(range(n))
         assert all(len(batch) == (b or n) for batch in plan[:-1])
+
+
+def test_plan_tasks_covers_every_strategy_and_realization_once_and_keeps_the_planned_together():
+    strategies = ("mdsmc", "dsmc", "lawnmower-hull", "planner")
+    for n, batch, workers, delays in ((100, 0, 2, 1), (100, 0, 2, 3), (7, 3, 4, 1), (5, 0, 1, 1)):
+        tasks = ensemble.plan_tasks(strategies, n, batch, workers, delays)
+        seen = {}
+        for t in tasks:
+            for s in (t.strategies or strategies):
+                for r in t.realizations:
+                    seen[(s, int(r))] = seen.get((s, int(r)), 0) + 1
+        assert seen == {(s, r): 1 for s in strategies for r in range(n)}
+        assert sum(t.tracked for t in tasks) == 1 and 0 in next(t for t in tasks if t.tracked).realizations
+        assert len({t.key for t in tasks}) == len(tasks)  # the checkpoint names
+        if workers > 1:
+            planned = [t for t in tasks if t.strategies == ("lawnmower-hull", "planner")]
+            assert len(planned) == len(ensemble.plan_batches(n, batch))  # made once per batch, not per chunk
+            assert all(t.strategies is not None for t in tasks)
+            sizes = [len(t.realizations) for t in tasks if t.strategies == ("mdsmc",)]
+            # --batch chunks, or enough chunks that the run's delays give every worker two tasks
+            if batch:
+                assert all(z == batch for z in sizes[:-1])
+            else:
+                assert len(sizes) >= min(n, -(-2 * workers // (2 * delays))) and all(z == sizes[0] for z in sizes[:-1])
+        else:
+            assert all(t.strategies is None for t in tasks)
+
+
+def test_threads_setting_is_checked(monkeypatch):
+    from tisearch import backend
+    from tisearch.errors import BackendError
+
+    monkeypatch.setenv("TISEARCH_THREADS", "3")
+    assert backend.cpu_threads() == 3
+    for bad in ("0", "two"):
+        monkeypatch.setenv("TISEARCH_THREADS", bad)
+        with pytest.raises(BackendError, match="TISEARCH_THREADS"):
+            backend.cpu_threads()
