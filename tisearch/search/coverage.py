@@ -127,6 +127,11 @@ class Coverage:
         t0 = self.t_s
         if t_s <= t0:
             return
+        if not self.n_vertices.any() and not drifter.physics:
+            # nothing laid yet (the drift from the splash): nothing to carry. With wind or diffusion the
+            # drift also counts the vertices' random-stream steps, so it is taken (the same bits)
+            self.t_s = t_s
+            return
         V = self.vertices
         nR = self.n_vertices.size
         vx, vy = V.x.reshape(nR, -1), V.y.reshape(nR, -1)
