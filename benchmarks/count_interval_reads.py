@@ -14,6 +14,8 @@ import argparse
 import collections
 import traceback
 
+from _days import first_days
+
 from tisearch import backend
 
 
@@ -25,15 +27,10 @@ def main() -> None:
     args = ap.parse_args()
     backend.init("cpu", "f32")
     from tisearch.config.assemble import build_setup
-    from tisearch.config.scenario import load_scenario, with_overrides
     from tisearch.jobs.guard import GuardedSimulation
     from tisearch.ocean import flow as fl
 
-    sc = load_scenario(args.scenario)
-    sc = with_overrides(sc, **{"ensemble.realizations": args.realizations, "search.delays_days": [0]})
-    days = sc.search.days[: args.days]
-    sc = with_overrides(sc, **{"search.days": days, "search.aircraft": sc.search.aircraft[: args.days],
-                               "reported_areas": [r for r in sc.reported_areas if r.day in days]})
+    sc = first_days(args.scenario, args.realizations, args.days)
     setup, meta = build_setup(sc)
     interval = fl.FlowField.interval
     built, calls = collections.Counter(), collections.Counter()

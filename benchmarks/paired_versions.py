@@ -18,6 +18,7 @@ import argparse
 import time
 
 import numpy as np
+from _days import first_days
 
 
 def run(args) -> None:
@@ -26,13 +27,8 @@ def run(args) -> None:
     backend.init("cpu", "f32")
     import tisearch.search.engine as eng
     from tisearch.config.assemble import build_setup
-    from tisearch.config.scenario import load_scenario, with_overrides
 
-    sc = load_scenario(args.scenario)
-    sc = with_overrides(sc, **{"ensemble.realizations": args.realizations, "search.delays_days": [0]})
-    days = sc.search.days[: args.days]
-    sc = with_overrides(sc, **{"search.days": days, "search.aircraft": sc.search.aircraft[: args.days],
-                               "reported_areas": [r for r in sc.reported_areas if r.day in days]})
+    sc = first_days(args.scenario, args.realizations, args.days)
     kw = {"strategies": tuple(args.strategies.split(","))} if args.strategies else {}
     setup, _ = build_setup(sc, delay_days=0, **kw)
     sim = eng.Simulation(setup)

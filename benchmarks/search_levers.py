@@ -16,6 +16,7 @@ import argparse
 import time
 
 import numpy as np
+from _days import first_days
 
 from tisearch import backend
 
@@ -80,19 +81,14 @@ def main():
     args = ap.parse_args()
     backend.init("cpu", "f32")
     from tisearch.config.assemble import build_setup
-    from tisearch.config.scenario import load_scenario, with_overrides
+    from tisearch.config.scenario import with_overrides
     from tisearch.search.engine import Simulation
 
     strategies = tuple(args.strategies.split(","))
     labels = [s for s in args.only.split(",") if s] or list(VARIANTS)
     if "today" not in labels:
         labels = ["today"] + labels
-    base = load_scenario(args.scenario)
-    base = with_overrides(base, **{"ensemble.realizations": args.realizations, "search.delays_days": [0]})
-    if args.days:
-        days = base.search.days[: args.days]
-        base = with_overrides(base, **{"search.days": days, "search.aircraft": base.search.aircraft[: args.days],
-                                       "reported_areas": [r for r in base.reported_areas if r.day in days]})
+    base = first_days(args.scenario, args.realizations, args.days)
     ref = {}
     print(f"{args.scenario}: {args.realizations} paired realizations, strategies {','.join(strategies)}", flush=True)
     print("variant      strategy  first day        d(first)          final            d(final)          "

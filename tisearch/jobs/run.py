@@ -35,7 +35,7 @@ def _versions() -> dict:
 
 
 def run_one(scenario, out_dir: Path, delay_days: int = 0, strategies=None, log=print, show_progress=True,
-            label: str = "", checkpoint=None, client=None, job=None, workers: int = 1) -> tuple:
+            label: str = "", checkpoint=None, client=None, job=None) -> tuple:
     """Run one scenario (one delay) into ``out_dir``; returns (Dataset, runtime_s).
 
     ``checkpoint`` (a :class:`tisearch.jobs.checkpoint.Checkpoint`) keeps each finished batch and
@@ -43,7 +43,7 @@ def run_one(scenario, out_dir: Path, delay_days: int = 0, strategies=None, log=p
     on a cluster, with ``job`` the arguments its workers need.
     """
     return start_one(scenario, out_dir, delay_days, strategies, log, show_progress, label, checkpoint, client,
-                     job, workers)()
+                     job)()
 
 
 def start_one(scenario, out_dir: Path, delay_days: int = 0, strategies=None, log=print, show_progress=True,
@@ -177,7 +177,7 @@ def run_scenario(scenario, out_dir, strategies=None, video=False, log=print, sho
         job = {"scenario": scenario, "strategies": tuple(strategies) if strategies else None,
                "backend": info.requested, "precision": info.precision, "digest": digest}
     delays = list(scenario.search.delays_days) or [0]
-    results, runtimes = {}, {}
+    results = {}
     t0 = time.perf_counter()
 
     def where(d):
@@ -185,24 +185,19 @@ def run_scenario(scenario, out_dir, strategies=None, video=False, log=print, sho
                 scenario.name if len(delays) == 1 else f"{scenario.name} +{d}d")
 
     try:
-        # on workers every delay's tasks are started before any is waited for: the workers take
-        # them in turn, so the delays' runs fill the workers together
-        started = {}
-        for d in delays:
-            if client is not None or not started:
-                sub, label = where(d)
-                started[d] = start_one(scenario, sub, d, strategies, log, show_progress, label,
-                                       checkpoint=checkpoint, client=client, job=job, workers=n_workers,
-                                       delays=len(delays))
-        for d in delays:
+        def start(d):
             sub, label = where(d)
-            if d not in started:
-                started[d] = start_one(scenario, sub, d, strategies, log, show_progress, label,
-                                       checkpoint=checkpoint, client=client, job=job, workers=n_workers,
-                                       delays=len(delays))
-            ds, rt = started.pop(d)()
+            return start_one(scenario, sub, d, strategies, log, show_progress, label, checkpoint=checkpoint,
+                             client=client, job=job, workers=n_workers, delays=len(delays))
+
+        # on workers every delay's tasks are started before any is waited for: the workers take
+        # them in turn, so the delays' runs fill the workers together; here each runs in turn
+        started = {d: start(d) for d in delays} if client is not None else {}
+        for d in delays:
+            sub, _ = where(d)
+            finish = started.pop(d) if d in started else start(d)
+            ds, rt = finish()
             results[f"{d} days"] = ds
-            runtimes[f"{d} days"] = rt
             figures.make_all(ds, sub)
             report.write_report(ds, sub / "report.md", runtime_s=rt, command=command)
             if video:

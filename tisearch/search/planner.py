@@ -1017,18 +1017,7 @@ def drift_path(label_xy: np.ndarray, speed_ms: float, flow_map: Callable | None,
     -------
     xy : (K, 2) ground vertices (m); t_s : (K,) seconds since the window start.
     """
-    if len(label_xy) == 0:
-        return np.empty((0, 2)), np.empty(0)
-    pts, s = _densify(np.asarray(label_xy, float), _DENSIFY_M)
-    t = s / speed_ms
-    if flow_map is None:
-        return pts, t
-    xy = pts
-    for _ in range(iterations):
-        xy = np.asarray(flow_map(pts, t), float)
-        sg = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T))])
-        t = sg / speed_ms
-    return xy, t
+    return drift_paths([label_xy], [speed_ms], flow_map, iterations=iterations)[0]
 
 
 def drift_paths(label_paths, speeds_ms, flow_map: Callable | None, starts_s=None, iterations: int = 3) -> list:
