@@ -657,63 +657,83 @@ def detect_all(
     use_bins: ti.i32,
 ):
     """:func:`detect` for S strategies at once: agents (S, R, A), exposures and detection times (S, R, M), bins
-    (S, R, nby, nbx), the targets (R, M) and their thresholds shared (the paired comparison). Each target is
+    (S + 1, R, nby, nbx), the targets (R, M) and their thresholds shared (the paired comparison). Each target is
     read once and its bin found once, then meets each strategy's aircraft as ``detect`` has it meet them, so
-    every strategy's exposures and detection times are ``detect``'s bit for bit."""
+    every strategy's exposures and detection times are ``detect``'s bit for bit.
+
+    Bins layer S is the union of the others: bit s where any aircraft of strategy s marked the cell. Most
+    targets lie in no marked cell, and that one read rejects them for every strategy at once (without it
+    each target read S layers and S detection times a step: most of the kernel's time). The realizations are
+    the parallel loop and each one's targets a serial loop inside it: a flat (r, m) loop divides the index
+    by M at every target (an integer division, tens of cycles)."""
     nby = bins.shape[2]
     nbx = bins.shape[3]
+    S = ax.shape[0]
+    if use_bins != 0:  # a realization's marks in one thread: plain ORs (Taichi's |= on an array is atomic)
+        for r in range(ax.shape[1]):
+            for s in range(S):
+                for a in range(ax.shape[2]):
+                    if active[s, r, a] != 0:
+                        i0, i1, j0, j1 = _agent_bins(ax[s, r, a], ay[s, r, a], bx[s, r, a], by[s, r, a],
+                                                     radius + margin, bin_x0, bin_y0, bin_size, nbx, nby)
+                        bit = ti.cast(1, ti.u32) << ti.cast(a, ti.u32)
+                        sbit = ti.cast(1, ti.u32) << ti.cast(ti.min(s, 31), ti.u32)
+                        for j in range(j0, j1 + 1):
+                            for i in range(i0, i1 + 1):
+                                bins[s, r, j, i] = bins[s, r, j, i] | bit
+                                bins[S, r, j, i] = bins[S, r, j, i] | sbit
+    for r in range(tx0.shape[0]):
+        for m in range(tx0.shape[1]):
+            x0 = tx0[r, m]
+            y0 = ty0[r, m]
+            x1 = tx1[r, m]
+            y1 = ty1[r, m]
+            moved = ti.abs(x1 - x0) + ti.abs(y1 - y0)
+            binned = use_bins != 0 and moved <= margin
+            bj = _bin_of(y0, bin_y0, bin_size, nby)
+            bi = _bin_of(x0, bin_x0, bin_size, nbx)
+            near = ti.u32(0xFFFFFFFF)
+            if binned:
+                near = bins[S, r, bj, bi]
+            if near != 0:
+                thr = threshold[r, m]
+                reach = radius + moved
+                for s in range(S):
+                    if det_time[s, r, m] < 0.0:
+                        mask = ti.u32(0xFFFFFFFF)
+                        if binned:
+                            mask = bins[s, r, bj, bi]
+                        if mask != 0:
+                            e = exposure[s, r, m]
+                            det = -1.0
+                            for a in range(ax.shape[2]):
+                                marked = a >= 32 or (mask >> ti.cast(a, ti.u32)) & 1 != 0
+                                if marked and active[s, r, a] != 0 and det < 0.0:
+                                    sx = bx[s, r, a] - ax[s, r, a]
+                                    sy = by[s, r, a] - ay[s, r, a]
+                                    lim = reach + ti.abs(sx) + ti.abs(sy)
+                                    if ti.abs(x0 - ax[s, r, a]) <= lim and ti.abs(y0 - ay[s, r, a]) <= lim:
+                                        f_in, f_out = time_inside(x0 - ax[s, r, a], y0 - ay[s, r, a],
+                                                                  x1 - bx[s, r, a], y1 - by[s, r, a], radius)
+                                        if f_out > f_in:
+                                            gain = (f_out - f_in) * dt / t_detect
+                                            if e + gain >= thr:
+                                                det = t0 + f_in * dt + (thr - e) * t_detect
+                                            e += gain
+                            exposure[s, r, m] = e
+                            if det >= 0.0:
+                                det_time[s, r, m] = det
     if use_bins != 0:
-        for s, r, a in ti.ndrange(ax.shape[0], ax.shape[1], ax.shape[2]):
-            if active[s, r, a] != 0:
-                i0, i1, j0, j1 = _agent_bins(ax[s, r, a], ay[s, r, a], bx[s, r, a], by[s, r, a], radius + margin,
-                                             bin_x0, bin_y0, bin_size, nbx, nby)
-                for j in range(j0, j1 + 1):
-                    for i in range(i0, i1 + 1):
-                        ti.atomic_or(bins[s, r, j, i], ti.cast(1, ti.u32) << ti.cast(a, ti.u32))
-    for r, m in ti.ndrange(tx0.shape[0], tx0.shape[1]):
-        x0 = tx0[r, m]
-        y0 = ty0[r, m]
-        x1 = tx1[r, m]
-        y1 = ty1[r, m]
-        thr = threshold[r, m]
-        moved = ti.abs(x1 - x0) + ti.abs(y1 - y0)
-        reach = radius + moved
-        binned = use_bins != 0 and moved <= margin
-        bj = _bin_of(y0, bin_y0, bin_size, nby)
-        bi = _bin_of(x0, bin_x0, bin_size, nbx)
-        for s in range(ax.shape[0]):
-            if det_time[s, r, m] < 0.0:
-                mask = ti.u32(0xFFFFFFFF)
-                if binned:
-                    mask = bins[s, r, bj, bi]
-                if mask != 0:
-                    e = exposure[s, r, m]
-                    det = -1.0
-                    for a in range(ax.shape[2]):
-                        marked = a >= 32 or (mask >> ti.cast(a, ti.u32)) & 1 != 0
-                        if marked and active[s, r, a] != 0 and det < 0.0:
-                            sx = bx[s, r, a] - ax[s, r, a]
-                            sy = by[s, r, a] - ay[s, r, a]
-                            lim = reach + ti.abs(sx) + ti.abs(sy)
-                            if ti.abs(x0 - ax[s, r, a]) <= lim and ti.abs(y0 - ay[s, r, a]) <= lim:
-                                f_in, f_out = time_inside(x0 - ax[s, r, a], y0 - ay[s, r, a], x1 - bx[s, r, a],
-                                                          y1 - by[s, r, a], radius)
-                                if f_out > f_in:
-                                    gain = (f_out - f_in) * dt / t_detect
-                                    if e + gain >= thr:
-                                        det = t0 + f_in * dt + (thr - e) * t_detect
-                                    e += gain
-                    exposure[s, r, m] = e
-                    if det >= 0.0:
-                        det_time[s, r, m] = det
-    if use_bins != 0:
-        for s, r, a in ti.ndrange(ax.shape[0], ax.shape[1], ax.shape[2]):
-            if active[s, r, a] != 0:
-                i0, i1, j0, j1 = _agent_bins(ax[s, r, a], ay[s, r, a], bx[s, r, a], by[s, r, a], radius + margin,
-                                             bin_x0, bin_y0, bin_size, nbx, nby)
-                for j in range(j0, j1 + 1):
-                    for i in range(i0, i1 + 1):
-                        bins[s, r, j, i] = ti.cast(0, ti.u32)
+        for r in range(ax.shape[1]):
+            for s in range(S):
+                for a in range(ax.shape[2]):
+                    if active[s, r, a] != 0:
+                        i0, i1, j0, j1 = _agent_bins(ax[s, r, a], ay[s, r, a], bx[s, r, a], by[s, r, a],
+                                                     radius + margin, bin_x0, bin_y0, bin_size, nbx, nby)
+                        for j in range(j0, j1 + 1):
+                            for i in range(i0, i1 + 1):
+                                bins[s, r, j, i] = ti.cast(0, ti.u32)
+                                bins[S, r, j, i] = ti.cast(0, ti.u32)
 
 
 @ti.func

@@ -127,8 +127,9 @@ class DetectionBins:
         self.on = 0 < n_agents <= 32
         nbx = max(1, int(np.ceil(grid.width / size_m))) if self.on else 1
         nby = max(1, int(np.ceil(grid.height / size_m))) if self.on else 1
-        # all zero between steps; one layer per strategy that detects in the same launch (``detect_all``)
-        self.layers = np.zeros((layers, n_realizations if self.on else 1, nby, nbx), np.uint32)
+        # all zero between steps; one layer per strategy that detects in the same launch (``detect_all``), and
+        # there one more, their union (bit s: some aircraft of strategy s marked the cell)
+        self.layers = np.zeros((layers + (layers > 1), n_realizations if self.on else 1, nby, nbx), np.uint32)
         self.bins = self.layers[0]
         tail = (float(grid.x0), float(grid.y0), float(size_m), float(margin_m), int(self.on))
         self.args, self.args_all = (self.bins, *tail), (self.layers, *tail)
