@@ -16,12 +16,15 @@ from tisearch.jobs import ensemble
 pytest.importorskip("dask.distributed")
 
 
-def test_two_local_workers_match_one_process(scenario, reference, tmp_path, capsys):  # noqa: F811
+@pytest.mark.parametrize("split", ["realizations", "strategies"])
+def test_two_local_workers_match_one_process(scenario, reference, tmp_path, capsys, split):  # noqa: F811
     out = tmp_path / "out"
     capsys.readouterr()
-    assert cli.main(["run", str(scenario), "--out", str(out), "--no-progress", "--workers", "2"]) == 0
+    assert cli.main(["run", str(scenario), "--out", str(out), "--no-progress", "--workers", "2", "--split", split]) == 0
     log = capsys.readouterr().out
     assert "on 2 dask workers" in log, log
+    key = "r0000-" if split == "realizations" else "mdsmc-r0000"
+    assert key in log, log  # the tasks were cut as asked
     assert_identical(load(out / "results.nc"), reference)
 
 
@@ -43,28 +46,40 @@ def test_plan_batches_covers_every_realization_once():
 
 def test_plan_tasks_covers_every_strategy_and_realization_once_and_keeps_the_planned_together():
     strategies = ("mdsmc", "dsmc", "lawnmower-hull", "planner")
-    for n, batch, workers, delays in ((100, 0, 2, 1), (100, 0, 2, 3), (7, 3, 4, 1), (5, 0, 1, 1)):
-        tasks = ensemble.plan_tasks(strategies, n, batch, workers, delays)
-        seen = {}
-        for t in tasks:
-            for s in (t.strategies or strategies):
-                for r in t.realizations:
-                    seen[(s, int(r))] = seen.get((s, int(r)), 0) + 1
-        assert seen == {(s, r): 1 for s in strategies for r in range(n)}
-        assert sum(t.tracked for t in tasks) == 1 and 0 in next(t for t in tasks if t.tracked).realizations
-        assert len({t.key for t in tasks}) == len(tasks)  # the checkpoint names
-        if workers > 1:
-            planned = [t for t in tasks if t.strategies == ("lawnmower-hull", "planner")]
-            assert len(planned) == len(ensemble.plan_batches(n, batch))  # made once per batch, not per chunk
-            assert all(t.strategies is not None for t in tasks)
-            sizes = [len(t.realizations) for t in tasks if t.strategies == ("mdsmc",)]
-            # --batch chunks, or enough chunks that the run's delays give every worker two tasks
-            if batch:
-                assert all(z == batch for z in sizes[:-1])
+    for split in ("realizations", "strategies"):
+        for n, batch, workers, delays in ((100, 0, 2, 1), (100, 0, 2, 3), (7, 3, 4, 1), (5, 0, 1, 1), (100, 0, 4, 3)):
+            tasks = ensemble.plan_tasks(strategies, n, batch, workers, delays, split=split)
+            seen = {}
+            for t in tasks:
+                for s in (t.strategies or strategies):
+                    for r in t.realizations:
+                        seen[(s, int(r))] = seen.get((s, int(r)), 0) + 1
+            assert seen == {(s, r): 1 for s in strategies for r in range(n)}
+            assert sum(t.tracked for t in tasks) == 1 and 0 in next(t for t in tasks if t.tracked).realizations
+            assert len({t.key for t in tasks}) == len(tasks)  # the checkpoint names
+            if workers > 1 and split == "strategies":
+                planned = [t for t in tasks if t.strategies == ("lawnmower-hull", "planner")]
+                assert len(planned) == len(ensemble.plan_batches(n, batch))  # made once per batch, not per chunk
+                assert all(t.strategies is not None for t in tasks)
+                sizes = [len(t.realizations) for t in tasks if t.strategies == ("mdsmc",)]
+                # --batch chunks, or enough chunks that the run's delays give every worker two tasks
+                if batch:
+                    assert all(z == batch for z in sizes[:-1])
+                else:
+                    assert len(sizes) >= min(n, -(-2 * workers // (2 * delays))) and all(z == sizes[0] for z in sizes[:-1])
+            elif workers > 1:
+                assert all(t.strategies is None for t in tasks)
+                sizes = [len(t.realizations) for t in tasks]
+                if batch:
+                    assert all(z == batch for z in sizes[:-1])
+                else:  # equal shares, and the delays' tasks fill the workers in whole rounds
+                    assert max(sizes) - min(sizes) <= 1 and (len(tasks) * delays) % workers == 0
+                # a task's key names its realizations: a resume with other workers cannot read another's file
+                assert all(t.key == f"r{t.realizations[0]:04d}-{t.realizations[-1]:04d}" for t in tasks)
             else:
-                assert len(sizes) >= min(n, -(-2 * workers // (2 * delays))) and all(z == sizes[0] for z in sizes[:-1])
-        else:
-            assert all(t.strategies is None for t in tasks)
+                assert all(t.strategies is None for t in tasks)
+    with pytest.raises(ValueError, match="task split"):
+        ensemble.plan_tasks(strategies, 10, 0, 2, split="both")
 
 
 def test_threads_setting_is_checked(monkeypatch):

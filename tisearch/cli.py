@@ -121,6 +121,9 @@ def parser() -> argparse.ArgumentParser:
                    help="comma list of mdsmc,dsmc,lawnmower-reported,lawnmower-hull,lawnmower-matched")
     p.add_argument("--video", action="store_true", help="also render search.mp4")
     _add_ensemble(p, "run", "results/SCENARIO")
+    p.add_argument("--split", choices=("realizations", "strategies"), default="realizations",
+                   help="on workers, cut the tasks by realizations (every strategy in each; the default) or by "
+                        "strategy too")
 
     p = sub.add_parser("drift", help="drift a scenario's splash area, or points from a CSV")
     p.add_argument("scenario", nargs="?")
@@ -240,7 +243,8 @@ def cmd_run(args):
     command = "python -m tisearch " + " ".join(sys.argv[1:]) if sys.argv[1:] else "python -m tisearch run"
     try:
         run_scenario(s, out, video=args.video, log=_log, show_progress=not args.no_progress, command=command,
-                     overwrite=args.overwrite, scheduler=args.scheduler, workers=args.workers)
+                     overwrite=args.overwrite, scheduler=args.scheduler, workers=args.workers,
+                     split=args.split)
     except KeyboardInterrupt:
         print(f"tisearch: interrupted; the finished batches are kept in {out}/.partial: run the same command "
               "again to resume", file=sys.stderr)

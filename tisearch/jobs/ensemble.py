@@ -48,19 +48,30 @@ class Task:
 PLANNED_TASK_REALIZATIONS = 55
 
 
-def plan_tasks(strategies, n_real: int, batch: int, workers: int = 1, delays: int = 1) -> list[Task]:
+def plan_tasks(strategies, n_real: int, batch: int, workers: int = 1, delays: int = 1,
+               split: str = "realizations") -> list[Task]:
     """The tasks of one delay, in the order they should start.
 
     In one process (``workers`` 1) a task is a batch of every strategy: the strategies share
-    each step's density and targets. On several workers the strategies are split too, because
-    their costs differ and do not split alike: a steered strategy's cost grows with its
-    realizations (each has its own potential), so each is cut into chunks of realizations (``batch``,
-    or enough chunks that the run's ``delays`` give every worker two tasks); the planned strategies
-    (plans made once per window for all realizations, the planner's taking seconds) stay one task,
-    so their plans are made once. Each task pays the run's fixed costs (the drift to the first
-    window, kernel compilation), so tasks are not cut finer than that. The tasks start largest
-    first (by realizations, the planned task counted as ``PLANNED_TASK_REALIZATIONS``), the
-    usual longest-first rule for filling workers.
+    each step's density and targets. On several workers, by ``split``:
+
+    - ``"realizations"`` (the default): every task runs every strategy over its share of the
+      realizations (``batch``, or enough equal shares that the run's ``delays`` fill the workers
+      evenly). Each task repeats the work shared by the strategies (the drift from the splash, the
+      targets, the density, the planner's plans, each step's fixed costs) but in parallel, beside the
+      others. Measured on this project's 2-core machine: two one-thread processes of 50 realizations
+      ran area A's first day in 66.7 s against 87.0 s for one two-thread process of 100
+      (``benchmarks/profile_run.py``): one process keeps only ~1.4 cores busy.
+    - ``"strategies"``: each steered strategy in chunks of realizations and the planned strategies
+      (plans made once per window for all realizations) in one task, so that nothing but the drift and
+      density is repeated; the tasks' costs differ, so they start largest first (by realizations, the
+      planned task counted as ``PLANNED_TASK_REALIZATIONS``). On 2 cores this was slower (area A, 100
+      realizations: 702 s against 537 s in one process): the tasks repeat the shared work and more of
+      it runs one after the other.
+
+    Each task pays the run's fixed costs (the drift to the first window, kernel compilation), so tasks
+    are not cut finer than the workers need. Task keys name the checkpoint files and say which
+    realizations they hold (a run resumed with other workers plans other tasks, never reads a wrong one).
 
     A realization's numbers do not depend on the strategies run beside it or the batch
     (tests/test_engine.py), so the merged results equal one process's, bit for bit on the CPU.
@@ -70,6 +81,14 @@ def plan_tasks(strategies, n_real: int, batch: int, workers: int = 1, delays: in
     if workers <= 1:
         return [Task(f"b{i:04d}", r, None, 1 if i == 0 else 0)
                 for i, r in enumerate(plan_batches(n_real, batch))]
+    if split == "realizations":
+        # k tasks a delay with k * delays a multiple of the workers: every round of tasks fills them all
+        k = workers // np.gcd(workers, max(1, delays))
+        size = batch or -(-n_real // k)
+        return [Task(f"r{r[0]:04d}-{r[-1]:04d}", r, None, 1 if i == 0 else 0)
+                for i, r in enumerate(plan_batches(n_real, size))]
+    if split != "strategies":
+        raise ValueError(f"task split: expected 'realizations' or 'strategies', got {split!r}")
     planned = tuple(s for s in strategies if s not in REGISTRY or REGISTRY[s].family != "steered")
     steered = [s for s in strategies if s not in planned]
     chunks = -(-2 * workers // max(1, len(steered) * delays))

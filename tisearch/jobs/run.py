@@ -47,11 +47,12 @@ def run_one(scenario, out_dir: Path, delay_days: int = 0, strategies=None, log=p
 
 
 def start_one(scenario, out_dir: Path, delay_days: int = 0, strategies=None, log=print, show_progress=True,
-              label: str = "", checkpoint=None, client=None, job=None, workers: int = 1, delays: int = 1):
+              label: str = "", checkpoint=None, client=None, job=None, workers: int = 1, delays: int = 1,
+              split: str = "realizations"):
     """:func:`run_one` in two halves: builds the setup and starts the tasks (on a client, without
     waiting), and returns ``finish() -> (Dataset, runtime_s)``, which waits and writes the results.
 
-    ``workers``: how many workers share the tasks of the run's ``delays`` delays
+    ``workers``: how many workers share the tasks of the run's ``delays`` delays, cut by ``split``
     (:func:`tisearch.jobs.ensemble.plan_tasks`).
     """
     from tisearch.config import scenario as scn
@@ -65,7 +66,7 @@ def start_one(scenario, out_dir: Path, delay_days: int = 0, strategies=None, log
         checkpoint.start()  # only now: a scenario refused above leaves nothing behind
     n_real = scenario.ensemble.realizations
     tasks = plan_tasks(setup.strategies, n_real, scenario.ensemble.batch, workers if client is not None else 1,
-                       delays)
+                       delays, split)
     steps_per_batch = sum(int(np.ceil((w.end_s - w.start_s) / setup.step_s - 1e-9)) for w in setup.windows)
     bar = None
     if show_progress:
@@ -149,7 +150,7 @@ def settings_digest(scenario, strategies=None) -> str:
 
 def run_scenario(scenario, out_dir, strategies=None, video=False, log=print, show_progress=True,
                  command: str | None = None, overwrite: bool = False, scheduler: str | None = None,
-                 workers: int | None = None) -> dict:
+                 workers: int | None = None, split: str = "realizations") -> dict:
     """Run every delay of a scenario, write results, figures and report.md (and a video).
 
     Parameters
@@ -162,6 +163,9 @@ def run_scenario(scenario, out_dir, strategies=None, video=False, log=print, sho
         ``tcp://HOST:PORT`` of a dask.distributed scheduler to run the batches on.
     workers : int, optional
         Start a local Dask cluster of this many worker processes for the batches.
+    split : str
+        How tasks on workers are cut: ``"realizations"`` or ``"strategies"``
+        (:func:`tisearch.jobs.ensemble.plan_tasks`).
     """
     from tisearch.outputs import figures, report
 
@@ -188,7 +192,7 @@ def run_scenario(scenario, out_dir, strategies=None, video=False, log=print, sho
         def start(d):
             sub, label = where(d)
             return start_one(scenario, sub, d, strategies, log, show_progress, label, checkpoint=checkpoint,
-                             client=client, job=job, workers=n_workers, delays=len(delays))
+                             client=client, job=job, workers=n_workers, delays=len(delays), split=split)
 
         # on workers every delay's tasks are started before any is waited for: the workers take
         # them in turn, so the delays' runs fill the workers together; here each runs in turn
