@@ -90,7 +90,7 @@ def main() -> None:
                 times[name].append(el / a.steps)
             outs[name] = (ex, det)
     tb, ta = min(times["before"]), min(times["after"])
-    same = all(np.array_equal(x, y) for x, y in zip(outs["before"], outs["after"]))
+    same = all(np.array_equal(x, y) for x, y in zip(outs["before"], outs["after"], strict=True))
     found = int((outs["after"][1] >= 0).sum())
     print(f"{S} strategies x {R} realizations x {A} aircraft, {M} targets, {a.steps} steps ({found} detections); "
           f"before = {a.before}")

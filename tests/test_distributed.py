@@ -66,7 +66,8 @@ def test_plan_tasks_covers_every_strategy_and_realization_once_and_keeps_the_pla
                 if batch:
                     assert all(z == batch for z in sizes[:-1])
                 else:
-                    assert len(sizes) >= min(n, -(-2 * workers // (2 * delays))) and all(z == sizes[0] for z in sizes[:-1])
+                    assert len(sizes) >= min(n, -(-2 * workers // (2 * delays)))
+                    assert all(z == sizes[0] for z in sizes[:-1])
             elif workers > 1:
                 assert all(t.strategies is None for t in tasks)
                 sizes = [len(t.realizations) for t in tasks]
