@@ -93,3 +93,17 @@ def test_threads_setting_is_checked(monkeypatch):
         monkeypatch.setenv("TISEARCH_THREADS", bad)
         with pytest.raises(BackendError, match="TISEARCH_THREADS"):
             backend.cpu_threads()
+
+
+def test_local_workers_keep_glibc_malloc_policy(monkeypatch):
+    """Dask's nanny would set MALLOC_TRIM_THRESHOLD_ in its workers, which maps and unmaps every large
+    temporary array anew (ten times the page faults, a sixth slower on area A): our workers go without it."""
+    import os
+
+    monkeypatch.delenv("MALLOC_TRIM_THRESHOLD_", raising=False)
+    client = ensemble.connect(workers=1)
+    try:
+        seen = client.run(lambda: (os.environ.get("MALLOC_TRIM_THRESHOLD_"), os.environ.get("TISEARCH_THREADS")))
+    finally:
+        ensemble.close(client)
+    assert [v[0] for v in seen.values()] == [None] and all(v[1] is not None for v in seen.values())

@@ -210,7 +210,13 @@ def connect(scheduler: str | None = None, workers: int | None = None, timeout: s
     share = str(max(1, cpu_threads() // int(workers)))
     env = {"TISEARCH_THREADS": share, "OMP_NUM_THREADS": share, "OPENBLAS_NUM_THREADS": share,
            "MKL_NUM_THREADS": share}
-    with dask.config.set({"distributed.worker.multiprocessing-method": "spawn"}):
+    # Dask's nanny sets MALLOC_TRIM_THRESHOLD_=65536 in a worker's environment (to give freed memory back to the
+    # system at once); that also turns off glibc's adaptive mmap threshold, so every temporary array of more than
+    # 128 KiB is mapped and unmapped anew: measured on area A's first day, 50 realizations, one thread
+    # (TISEARCH_THREADS=1), 726k page faults and 80.9 s against 78k and 69.1 s without it. The workers run
+    # with glibc's own policy instead (a None in the config leaves the variable out).
+    with dask.config.set({"distributed.worker.multiprocessing-method": "spawn",
+                          "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}):
         cluster = LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=True,
                                dashboard_address=None, silence_logs=40, env=env)
     return Client(cluster)
