@@ -107,3 +107,16 @@ def test_local_workers_keep_glibc_malloc_policy(monkeypatch):
     finally:
         ensemble.close(client)
     assert [v[0] for v in seen.values()] == [None] and all(v[1] is not None for v in seen.values())
+
+
+def test_auto_workers_start_local_workers_only_where_they_pay():
+    """One worker per core, each with at least AUTO_MIN_REALIZATIONS realizations; one process on a GPU
+    or a single core."""
+    n = ensemble.AUTO_MIN_REALIZATIONS
+    assert ensemble.auto_workers(100, 2, gpu=False) == 2
+    assert ensemble.auto_workers(2 * n - 1, 2, gpu=False) == 1  # too few realizations for two
+    assert ensemble.auto_workers(4, 2, gpu=False) == 1  # the quick start stays in this process
+    assert ensemble.auto_workers(1000, 16, gpu=False) == 16
+    assert ensemble.auto_workers(100, 16, gpu=False) == 100 // n
+    assert ensemble.auto_workers(100, 2, gpu=True) == 1
+    assert ensemble.auto_workers(100, 1, gpu=False) == 1

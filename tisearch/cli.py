@@ -55,7 +55,9 @@ def _add_ensemble(p, what: str, default_out: str) -> None:
                    help=f"replace a finished {what} (or an unfinished one of other settings) in --out")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--scheduler", default=None, help="run the batches on the dask scheduler at tcp://HOST:PORT")
-    g.add_argument("--workers", type=int, default=None, help="run the batches on a local dask cluster of N processes")
+    g.add_argument("--workers", type=int, default=None,
+                   help="run the batches on a local dask cluster of N processes (1: in this process; default for "
+                        "run: one per core on the CPU, at most one per 25 realizations)")
     _add_backend(p)
 
 
@@ -239,11 +241,18 @@ def cmd_run(args):
     if args.scheduler is not None and not re.match(r"^(tcp|tls|inproc|ucx|ws|wss)://\S+$", args.scheduler):
         raise InputError("command line", "--scheduler", "a dask scheduler address like tcp://HOST:8786",
                          got=args.scheduler)
+    workers = args.workers
+    if workers is None and args.scheduler is None:  # local workers when they pay (ensemble.auto_workers)
+        from tisearch import backend
+        from tisearch.jobs.ensemble import auto_workers
+
+        info = backend.current()
+        workers = auto_workers(s.ensemble.realizations, info.threads, info.is_gpu)
     out = _out_path(args.out or Path("results") / s.name)
     command = "python -m tisearch " + " ".join(sys.argv[1:]) if sys.argv[1:] else "python -m tisearch run"
     try:
         run_scenario(s, out, video=args.video, log=_log, show_progress=not args.no_progress, command=command,
-                     overwrite=args.overwrite, scheduler=args.scheduler, workers=args.workers,
+                     overwrite=args.overwrite, scheduler=args.scheduler, workers=workers if workers != 1 else None,
                      split=args.split)
     except KeyboardInterrupt:
         print(f"tisearch: interrupted; the finished batches are kept in {out}/.partial: run the same command "

@@ -20,6 +20,24 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+#: local workers are started only for at least this many realizations a worker (below, one process)
+AUTO_MIN_REALIZATIONS = 25
+
+
+def auto_workers(n_real: int, threads: int, gpu: bool) -> int:
+    """The local workers a run starts when none are asked for: one per CPU thread, at most one per
+    ``AUTO_MIN_REALIZATIONS`` realizations; 1 (this process) on a GPU.
+
+    Why: one process keeps only about 1.4 of two cores busy (its Python between the kernels runs on one),
+    and each worker repeats the run's fixed costs (the drift from the splash, the planner's plans, each
+    step's launches), so a worker needs enough realizations to pay them. Measured on this project's
+    2-core machine, area A at 100 realizations: 368 s on two one-thread workers against 537 s in one
+    two-thread process (README, Scale-out).
+    """
+    if gpu or threads < 2:
+        return 1
+    return max(1, min(int(threads), int(n_real) // AUTO_MIN_REALIZATIONS))
+
 
 def plan_batches(n_real: int, batch: int) -> list[np.ndarray]:
     """Realization numbers of each batch, in order (``batch`` 0 or >= n_real: one batch)."""
