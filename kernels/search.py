@@ -585,42 +585,43 @@ def detect(
                 for j in range(j0, j1 + 1):
                     for i in range(i0, i1 + 1):
                         ti.atomic_or(bins[r, j, i], ti.cast(1, ti.u32) << ti.cast(a, ti.u32))
-    for r, m in ti.ndrange(tx0.shape[0], tx0.shape[1]):
-        if det_time[r, m] < 0.0:
-            # the target's values held in registers over the agents: read once, written once (the
-            # compiler cannot prove the arrays distinct, so it reloaded them per agent)
-            x0 = tx0[r, m]
-            y0 = ty0[r, m]
-            x1 = tx1[r, m]
-            y1 = ty1[r, m]
-            thr = threshold[r, m]
-            e = exposure[r, m]
-            det = -1.0
-            moved = ti.abs(x1 - x0) + ti.abs(y1 - y0)
-            reach = radius + moved  # radius plus the target's own move
-            mask = ti.u32(0xFFFFFFFF)
-            if use_bins != 0 and moved <= margin:
-                mask = bins[r, _bin_of(y0, bin_y0, bin_size, nby), _bin_of(x0, bin_x0, bin_size, nbx)]
-            if mask != 0:
-                for a in range(ax.shape[1]):
-                    marked = a >= 32 or (mask >> ti.cast(a, ti.u32)) & 1 != 0
-                    if marked and active[r, a] != 0 and det < 0.0:
-                        # cheap reject: a target farther from both segment ends than radius plus the segment's
-                        # length (plus its own move) cannot come within radius during the step
-                        sx = bx[r, a] - ax[r, a]
-                        sy = by[r, a] - ay[r, a]
-                        lim = reach + ti.abs(sx) + ti.abs(sy)
-                        if ti.abs(x0 - ax[r, a]) <= lim and ti.abs(y0 - ay[r, a]) <= lim:
-                            f_in, f_out = time_inside(x0 - ax[r, a], y0 - ay[r, a], x1 - bx[r, a], y1 - by[r, a],
-                                                      radius)
-                            if f_out > f_in:
-                                gain = (f_out - f_in) * dt / t_detect
-                                if e + gain >= thr:
-                                    det = t0 + f_in * dt + (thr - e) * t_detect
-                                e += gain
-            exposure[r, m] = e
-            if det >= 0.0:
-                det_time[r, m] = det
+    for r in range(tx0.shape[0]):  # the realizations parallel, their targets a serial loop: no division a target
+        for m in range(tx0.shape[1]):
+            if det_time[r, m] < 0.0:
+                # the target's values held in registers over the agents: read once, written once (the
+                # compiler cannot prove the arrays distinct, so it reloaded them per agent)
+                x0 = tx0[r, m]
+                y0 = ty0[r, m]
+                x1 = tx1[r, m]
+                y1 = ty1[r, m]
+                thr = threshold[r, m]
+                e = exposure[r, m]
+                det = -1.0
+                moved = ti.abs(x1 - x0) + ti.abs(y1 - y0)
+                reach = radius + moved  # radius plus the target's own move
+                mask = ti.u32(0xFFFFFFFF)
+                if use_bins != 0 and moved <= margin:
+                    mask = bins[r, _bin_of(y0, bin_y0, bin_size, nby), _bin_of(x0, bin_x0, bin_size, nbx)]
+                if mask != 0:
+                    for a in range(ax.shape[1]):
+                        marked = a >= 32 or (mask >> ti.cast(a, ti.u32)) & 1 != 0
+                        if marked and active[r, a] != 0 and det < 0.0:
+                            # cheap reject: a target farther from both segment ends than radius plus the segment's
+                            # length (plus its own move) cannot come within radius during the step
+                            sx = bx[r, a] - ax[r, a]
+                            sy = by[r, a] - ay[r, a]
+                            lim = reach + ti.abs(sx) + ti.abs(sy)
+                            if ti.abs(x0 - ax[r, a]) <= lim and ti.abs(y0 - ay[r, a]) <= lim:
+                                f_in, f_out = time_inside(x0 - ax[r, a], y0 - ay[r, a], x1 - bx[r, a], y1 - by[r, a],
+                                                          radius)
+                                if f_out > f_in:
+                                    gain = (f_out - f_in) * dt / t_detect
+                                    if e + gain >= thr:
+                                        det = t0 + f_in * dt + (thr - e) * t_detect
+                                    e += gain
+                exposure[r, m] = e
+                if det >= 0.0:
+                    det_time[r, m] = det
     if use_bins != 0:
         for r, a in ti.ndrange(ax.shape[0], ax.shape[1]):
             if active[r, a] != 0:
