@@ -17,8 +17,9 @@ Why the gap: Taichi 1.7's LLVM code reloads an ndarray's data pointer (and shape
 context at every access, because it gives LLVM no alias information, so a store to the array may have
 changed them; the loop cannot be vectorised, and each store is followed by dependent loads. And
 ``a[i] += v`` on an array is an atomic add (a locked compare-and-swap for floats) unless Taichi can
-prove no other iteration touches a[i]. The engine's kernels are written around these: one thread per
-realization writes plain stores, 2D loops put the realizations outside.
+prove no other iteration touches a[i]. A kernel with more work per iteration than this one need not
+follow the trivial loop's ranking: detection ran slower with the realizations as its parallel loop
+(benchmarks/bench_detect.py, kernels/search.py detect_all).
 """
 
 import argparse

@@ -585,43 +585,42 @@ def detect(
                 for j in range(j0, j1 + 1):
                     for i in range(i0, i1 + 1):
                         ti.atomic_or(bins[r, j, i], ti.cast(1, ti.u32) << ti.cast(a, ti.u32))
-    for r in range(tx0.shape[0]):  # the realizations parallel, their targets a serial loop: no division a target
-        for m in range(tx0.shape[1]):
-            if det_time[r, m] < 0.0:
-                # the target's values held in registers over the agents: read once, written once (the
-                # compiler cannot prove the arrays distinct, so it reloaded them per agent)
-                x0 = tx0[r, m]
-                y0 = ty0[r, m]
-                x1 = tx1[r, m]
-                y1 = ty1[r, m]
-                thr = threshold[r, m]
-                e = exposure[r, m]
-                det = -1.0
-                moved = ti.abs(x1 - x0) + ti.abs(y1 - y0)
-                reach = radius + moved  # radius plus the target's own move
-                mask = ti.u32(0xFFFFFFFF)
-                if use_bins != 0 and moved <= margin:
-                    mask = bins[r, _bin_of(y0, bin_y0, bin_size, nby), _bin_of(x0, bin_x0, bin_size, nbx)]
-                if mask != 0:
-                    for a in range(ax.shape[1]):
-                        marked = a >= 32 or (mask >> ti.cast(a, ti.u32)) & 1 != 0
-                        if marked and active[r, a] != 0 and det < 0.0:
-                            # cheap reject: a target farther from both segment ends than radius plus the segment's
-                            # length (plus its own move) cannot come within radius during the step
-                            sx = bx[r, a] - ax[r, a]
-                            sy = by[r, a] - ay[r, a]
-                            lim = reach + ti.abs(sx) + ti.abs(sy)
-                            if ti.abs(x0 - ax[r, a]) <= lim and ti.abs(y0 - ay[r, a]) <= lim:
-                                f_in, f_out = time_inside(x0 - ax[r, a], y0 - ay[r, a], x1 - bx[r, a], y1 - by[r, a],
-                                                          radius)
-                                if f_out > f_in:
-                                    gain = (f_out - f_in) * dt / t_detect
-                                    if e + gain >= thr:
-                                        det = t0 + f_in * dt + (thr - e) * t_detect
-                                    e += gain
-                exposure[r, m] = e
-                if det >= 0.0:
-                    det_time[r, m] = det
+    for r, m in ti.ndrange(tx0.shape[0], tx0.shape[1]):
+        if det_time[r, m] < 0.0:
+            # the target's values held in registers over the agents: read once, written once (the
+            # compiler cannot prove the arrays distinct, so it reloaded them per agent)
+            x0 = tx0[r, m]
+            y0 = ty0[r, m]
+            x1 = tx1[r, m]
+            y1 = ty1[r, m]
+            thr = threshold[r, m]
+            e = exposure[r, m]
+            det = -1.0
+            moved = ti.abs(x1 - x0) + ti.abs(y1 - y0)
+            reach = radius + moved  # radius plus the target's own move
+            mask = ti.u32(0xFFFFFFFF)
+            if use_bins != 0 and moved <= margin:
+                mask = bins[r, _bin_of(y0, bin_y0, bin_size, nby), _bin_of(x0, bin_x0, bin_size, nbx)]
+            if mask != 0:
+                for a in range(ax.shape[1]):
+                    marked = a >= 32 or (mask >> ti.cast(a, ti.u32)) & 1 != 0
+                    if marked and active[r, a] != 0 and det < 0.0:
+                        # cheap reject: a target farther from both segment ends than radius plus the segment's
+                        # length (plus its own move) cannot come within radius during the step
+                        sx = bx[r, a] - ax[r, a]
+                        sy = by[r, a] - ay[r, a]
+                        lim = reach + ti.abs(sx) + ti.abs(sy)
+                        if ti.abs(x0 - ax[r, a]) <= lim and ti.abs(y0 - ay[r, a]) <= lim:
+                            f_in, f_out = time_inside(x0 - ax[r, a], y0 - ay[r, a], x1 - bx[r, a], y1 - by[r, a],
+                                                      radius)
+                            if f_out > f_in:
+                                gain = (f_out - f_in) * dt / t_detect
+                                if e + gain >= thr:
+                                    det = t0 + f_in * dt + (thr - e) * t_detect
+                                e += gain
+            exposure[r, m] = e
+            if det >= 0.0:
+                det_time[r, m] = det
     if use_bins != 0:
         for r, a in ti.ndrange(ax.shape[0], ax.shape[1]):
             if active[r, a] != 0:
@@ -664,66 +663,61 @@ def detect_all(
 
     Bins layer S is the union of the others: bit s where any aircraft of strategy s marked the cell. Most
     targets lie in no marked cell, and that one read rejects them for every strategy at once (without it
-    each target read S layers and S detection times a step: most of the kernel's time). The realizations are
-    the parallel loop and each one's targets a serial loop inside it: a flat (r, m) loop divides the index
-    by M at every target (an integer division, tens of cycles)."""
+    each target read S layers and S detection times a step). Tried and measured slower here
+    (``benchmarks/bench_detect.py``): the realizations as the parallel loop with their targets and marks
+    serial inside (no atomics, no index division), 0.83x."""
     nby = bins.shape[2]
     nbx = bins.shape[3]
     S = ax.shape[0]
-    if use_bins != 0:  # a realization's marks in one thread: plain ORs (Taichi's |= on an array is atomic)
-        for r in range(ax.shape[1]):
+    if use_bins != 0:
+        for s, r, a in ti.ndrange(ax.shape[0], ax.shape[1], ax.shape[2]):
+            if active[s, r, a] != 0:
+                i0, i1, j0, j1 = _agent_bins(ax[s, r, a], ay[s, r, a], bx[s, r, a], by[s, r, a], radius + margin,
+                                             bin_x0, bin_y0, bin_size, nbx, nby)
+                for j in range(j0, j1 + 1):
+                    for i in range(i0, i1 + 1):
+                        ti.atomic_or(bins[s, r, j, i], ti.cast(1, ti.u32) << ti.cast(a, ti.u32))
+                        ti.atomic_or(bins[S, r, j, i], ti.cast(1, ti.u32) << ti.cast(ti.min(s, 31), ti.u32))
+    for r, m in ti.ndrange(tx0.shape[0], tx0.shape[1]):
+        x0 = tx0[r, m]
+        y0 = ty0[r, m]
+        x1 = tx1[r, m]
+        y1 = ty1[r, m]
+        moved = ti.abs(x1 - x0) + ti.abs(y1 - y0)
+        binned = use_bins != 0 and moved <= margin
+        bj = _bin_of(y0, bin_y0, bin_size, nby)
+        bi = _bin_of(x0, bin_x0, bin_size, nbx)
+        near = ti.u32(0xFFFFFFFF)
+        if binned:
+            near = bins[S, r, bj, bi]
+        if near != 0:
+            thr = threshold[r, m]
+            reach = radius + moved
             for s in range(S):
-                for a in range(ax.shape[2]):
-                    if active[s, r, a] != 0:
-                        i0, i1, j0, j1 = _agent_bins(ax[s, r, a], ay[s, r, a], bx[s, r, a], by[s, r, a],
-                                                     radius + margin, bin_x0, bin_y0, bin_size, nbx, nby)
-                        bit = ti.cast(1, ti.u32) << ti.cast(a, ti.u32)
-                        sbit = ti.cast(1, ti.u32) << ti.cast(ti.min(s, 31), ti.u32)
-                        for j in range(j0, j1 + 1):
-                            for i in range(i0, i1 + 1):
-                                bins[s, r, j, i] = bins[s, r, j, i] | bit
-                                bins[S, r, j, i] = bins[S, r, j, i] | sbit
-    for r in range(tx0.shape[0]):
-        for m in range(tx0.shape[1]):
-            x0 = tx0[r, m]
-            y0 = ty0[r, m]
-            x1 = tx1[r, m]
-            y1 = ty1[r, m]
-            moved = ti.abs(x1 - x0) + ti.abs(y1 - y0)
-            binned = use_bins != 0 and moved <= margin
-            bj = _bin_of(y0, bin_y0, bin_size, nby)
-            bi = _bin_of(x0, bin_x0, bin_size, nbx)
-            near = ti.u32(0xFFFFFFFF)
-            if binned:
-                near = bins[S, r, bj, bi]
-            if near != 0:
-                thr = threshold[r, m]
-                reach = radius + moved
-                for s in range(S):
-                    if det_time[s, r, m] < 0.0:
-                        mask = ti.u32(0xFFFFFFFF)
-                        if binned:
-                            mask = bins[s, r, bj, bi]
-                        if mask != 0:
-                            e = exposure[s, r, m]
-                            det = -1.0
-                            for a in range(ax.shape[2]):
-                                marked = a >= 32 or (mask >> ti.cast(a, ti.u32)) & 1 != 0
-                                if marked and active[s, r, a] != 0 and det < 0.0:
-                                    sx = bx[s, r, a] - ax[s, r, a]
-                                    sy = by[s, r, a] - ay[s, r, a]
-                                    lim = reach + ti.abs(sx) + ti.abs(sy)
-                                    if ti.abs(x0 - ax[s, r, a]) <= lim and ti.abs(y0 - ay[s, r, a]) <= lim:
-                                        f_in, f_out = time_inside(x0 - ax[s, r, a], y0 - ay[s, r, a],
-                                                                  x1 - bx[s, r, a], y1 - by[s, r, a], radius)
-                                        if f_out > f_in:
-                                            gain = (f_out - f_in) * dt / t_detect
-                                            if e + gain >= thr:
-                                                det = t0 + f_in * dt + (thr - e) * t_detect
-                                            e += gain
-                            exposure[s, r, m] = e
-                            if det >= 0.0:
-                                det_time[s, r, m] = det
+                if det_time[s, r, m] < 0.0:
+                    mask = ti.u32(0xFFFFFFFF)
+                    if binned:
+                        mask = bins[s, r, bj, bi]
+                    if mask != 0:
+                        e = exposure[s, r, m]
+                        det = -1.0
+                        for a in range(ax.shape[2]):
+                            marked = a >= 32 or (mask >> ti.cast(a, ti.u32)) & 1 != 0
+                            if marked and active[s, r, a] != 0 and det < 0.0:
+                                sx = bx[s, r, a] - ax[s, r, a]
+                                sy = by[s, r, a] - ay[s, r, a]
+                                lim = reach + ti.abs(sx) + ti.abs(sy)
+                                if ti.abs(x0 - ax[s, r, a]) <= lim and ti.abs(y0 - ay[s, r, a]) <= lim:
+                                    f_in, f_out = time_inside(x0 - ax[s, r, a], y0 - ay[s, r, a],
+                                                              x1 - bx[s, r, a], y1 - by[s, r, a], radius)
+                                    if f_out > f_in:
+                                        gain = (f_out - f_in) * dt / t_detect
+                                        if e + gain >= thr:
+                                            det = t0 + f_in * dt + (thr - e) * t_detect
+                                        e += gain
+                        exposure[s, r, m] = e
+                        if det >= 0.0:
+                            det_time[s, r, m] = det
     if use_bins != 0:
         for r in range(ax.shape[1]):
             for s in range(S):
