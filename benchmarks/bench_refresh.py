@@ -19,23 +19,16 @@ difference).
 """
 
 import argparse
-import time
 
 import numpy as np
+from _timing import best_seconds
 
 from tisearch import backend
 
 
 def best_ms(fn, rounds=5, calls=5):
     """The fastest of ``rounds`` rounds of ``calls`` calls, ms per call."""
-    fn()
-    best = np.inf
-    for _ in range(rounds):
-        t = time.perf_counter()
-        for _ in range(calls):
-            fn()
-        best = min(best, (time.perf_counter() - t) / calls * 1e3)
-    return best
+    return best_seconds(fn, rounds, calls) * 1e3
 
 
 def split(fn, R, workers=2):

@@ -23,22 +23,11 @@ follow the trivial loop's ranking: detection ran slower with the realizations as
 """
 
 import argparse
-import time
 
 import numpy as np
+from _timing import best_seconds
 
 from tisearch import backend
-
-
-def best_us(fn, rounds=5, calls=100):
-    fn()
-    best = np.inf
-    for _ in range(rounds):
-        t = time.perf_counter()
-        for _ in range(calls):
-            fn()
-        best = min(best, (time.perf_counter() - t) / calls * 1e6)
-    return best
 
 
 def main() -> None:
@@ -87,7 +76,7 @@ def main() -> None:
     print(f"{n} float32 elements, +1 each; microseconds a launch (fastest of 5 x 100)")
     ref = None
     for name, fn, arr in cases:
-        us = best_us(lambda fn=fn, arr=arr: fn(arr))
+        us = best_seconds(lambda fn=fn, arr=arr: fn(arr), calls=100) * 1e6
         ref = ref or us
         print(f"  {name:46s} {us:9.1f}  ({us / ref:5.1f}x numpy)")
 
