@@ -55,6 +55,12 @@ VARIANTS = {
     "full240-h24": {"potential_full_s": 240.0, "potential_halo_cells": 24},
     "full120-h12": {"potential_full_s": 120.0, "potential_halo_cells": 12},
     "full60-h12": {"potential_full_s": 60.0, "potential_halo_cells": 12},
+    # full transforms on a fixed clock only: a new density or coverage grid enters through the refreshes
+    "fixed-clock": {"potential_full_on_change": False},
+    "fixed-clock-full300": {"potential_full_on_change": False, "potential_full_s": 300.0},
+    "fixed-clock-full360": {"potential_full_on_change": False, "potential_full_s": 360.0},
+    "fixed-clock-m300": {"mdsmc.potential_full_on_change": False, "dsmc.potential_full_on_change": False,
+                         "mdsmc.potential_full_s": 300.0},
     "grid384": {"search.grid_cells": 384},
     "grid256": {"search.grid_cells": 256},
 }

@@ -136,10 +136,12 @@ def test_box_change_is_eq9_now_less_s0_through_the_walls():
                     assert got[r, a, c, d] == pytest.approx(want, abs=1e-12)
 
 
-def _refresh_errors(monkeypatch, strategy="mdsmc", grid_cells=32, **settings):
+def _refresh_errors(monkeypatch, strategy="mdsmc", grid_cells=32, moving=False, **settings):
     """Run the idealised search with refreshes; at each, the refreshed patches against the full transform of
     the mismatch then (relative max error per refresh): eq. 9 for mDSMC, eq. 11 for DSMC (on its potential's
-    grid, ``potential_cells``), each computed as the strategy's full transform without refreshes does."""
+    grid, ``potential_cells``), each computed as the strategy's full transform without refreshes does.
+    ``moving``: the water turns and streams (so the density and the drifted coverage are remade in the window)
+    instead of standing still; the full transforms made counted in ``_refresh_errors.fulls``."""
     from dataclasses import replace
 
     from tisearch.config.idealized import DSMC, MDSMC, static_setup
@@ -173,10 +175,26 @@ def _refresh_errors(monkeypatch, strategy="mdsmc", grid_cells=32, **settings):
         errors.append(err)
 
     monkeypatch.setattr(cls, "refresh_potential", checked)
+    full = cls.update_potential  # DSMC's keeps its parts, mDSMC's is the base's
+    fulls = []
+
+    def counted(self, density):
+        fulls.append(density)
+        full(self, density)
+
+    monkeypatch.setattr(cls, "update_potential", counted)
     kw = {"mdsmc": replace(MDSMC, **settings)} if strategy == "mdsmc" else {"dsmc": replace(DSMC, **settings)}
     st = static_setup("filaments", strategies=(strategy,), realizations=2, aircraft=3, window_h=1.0,
                       grid_cells=grid_cells, targets=50, **kw)
+    if moving:
+        from tisearch.ocean.flow import FlowField
+
+        fg = st.flow.grid  # a solid-body turn about the centre, 1 / (2 days), plus a stream of 0.3 m/s east
+        om = 2 * np.pi / (2 * 86400.0)
+        st = replace(st, flow=FlowField.from_function(fg, [0.0], lambda x, y, t: (0.3 - om * y, om * x),
+                                                      dtype=st.flow.dtype))
     Simulation(st).run()
+    _refresh_errors.fulls = len(fulls)
     return np.array(errors)
 
 
@@ -193,6 +211,23 @@ def test_refreshes_in_a_run_through_the_whole_extension_are_full_transforms(monk
         assert err.max() < 1e-10
     small = _refresh_errors(monkeypatch, potential_update_s=20.0, potential_full_s=1e6, potential_halo_cells=2)
     assert small.max() > 1e-3
+
+
+@pytest.mark.parametrize("strategy", ["mdsmc", "dsmc"])
+def test_refreshes_take_in_a_new_density_and_coverage_grid(monkeypatch, strategy):
+    """With ``potential_full_on_change`` off, a refresh after the density and the drifted coverage were remade
+    (moving water) is still the full transform of that moment when its box spans the whole extension: the
+    refreshes read the density and coverage of their moment (DSMC's G p of the density now), so the full
+    transforms can keep their own clock."""
+    kw = dict(potential_update_s=40.0, potential_full_s=1e6, potential_halo_cells=29)
+    if strategy == "dsmc":
+        kw["potential_cells"] = 32
+    on = _refresh_errors(monkeypatch, strategy, 32, moving=True, **kw)
+    fulls_on = _refresh_errors.fulls
+    err = _refresh_errors(monkeypatch, strategy, 32, moving=True, potential_full_on_change=False, **kw)
+    assert _refresh_errors.fulls == 1 < fulls_on  # the window's first update only; remade grids forced more
+    assert err.size > on.size > 20
+    assert err.max() < 1e-10
 
 
 @pytest.mark.parametrize("grid_cells", [32, 64])

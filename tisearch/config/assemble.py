@@ -172,7 +172,8 @@ def steering_settings(section) -> SteeringSettings:
     """The engine's steering settings from a scenario's [mdsmc] / [dsmc] section (a SteeringConfig)."""
     c = section
     return SteeringSettings(c.beta, c.wavenumber_length_m, c.sigma_m, c.coverage_units, c.koopman_window_s,
-                            c.potential_update_s, c.potential_cells, c.potential_full_s, c.potential_halo_cells)
+                            c.potential_update_s, c.potential_cells, c.potential_full_s, c.potential_halo_cells,
+                            c.potential_full_on_change)
 
 
 def fleet_settings(scenario, currents=None):

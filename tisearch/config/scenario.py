@@ -305,6 +305,11 @@ class SteeringConfig(_Section):
     potential_halo_cells: int = setting(
         16, _Int(), _int_at_least(1), "cells", "how far around an aircraft a refresh takes the mismatch's change in"
     )
+    potential_full_on_change: bool = setting(
+        True, _Bool(), None, "-",
+        "also a full transform whenever the density or the coverage grid is remade (false: refreshes take the"
+        " change in near each aircraft, the next full transform everywhere)"
+    )
     potential_cells: int = setting(
         0, _Int(), _non_negative, "-",
         "cells along the long side of the grid the potential is solved on (0 = the search grid)"

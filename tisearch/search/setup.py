@@ -51,7 +51,9 @@ class SteeringSettings:
     potential is solved on, a whole fraction of the search grid (0: the search grid itself);
     potential_full_s: interval between full transforms of u, the updates between them refreshing u
     near each aircraft (0: every update a full transform; :mod:`tisearch.search.potential_refresh`);
-    potential_halo_cells: how far (cells) around an aircraft's patch a refresh takes the change in.
+    potential_halo_cells: how far (cells) around an aircraft's patch a refresh takes the change in;
+    potential_full_on_change: whether a new density or coverage grid forces a full transform (False: the
+    refreshes take its change in near each aircraft, the next scheduled full transform everywhere).
     """
 
     beta: float
@@ -63,6 +65,7 @@ class SteeringSettings:
     potential_cells: int = 0
     potential_full_s: float = 0.0
     potential_halo_cells: int = 16
+    potential_full_on_change: bool = True
 
 
 @dataclass(frozen=True)

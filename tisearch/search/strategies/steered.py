@@ -153,10 +153,15 @@ class Steered(Strategy):
 
     def _full_due(self, t_s: float, density: Density) -> bool:
         """Whether the update at t_s must be a full transform: no refresh, potential_full_s since the last,
-        or the density or the coverage grid remade since (a refresh takes in only local changes)."""
+        or (``potential_full_on_change``) the density or the coverage grid remade since.
+
+        A refresh reads the density and the coverage of its moment, so it takes in their change near each
+        aircraft whichever was remade; what it leaves to the next full transform is the change farther away.
+        """
         t0, d0, rebuilds = self._full
-        return (self.refresh is None or t_s - t0 >= self.settings.potential_full_s - 1e-6 or density is not d0
-                or self.coverage.rebuilds != rebuilds)
+        if self.refresh is None or t_s - t0 >= self.settings.potential_full_s - 1e-6:
+            return True
+        return self.settings.potential_full_on_change and (density is not d0 or self.coverage.rebuilds != rebuilds)
 
     def refresh_potential(self, density: Density) -> None:
         """Small patches at the aircraft's positions now: u(t0), the last full transform's grid, plus the
@@ -170,7 +175,7 @@ class Steered(Strategy):
             if self._change is None or self._change.shape != shape:
                 self._change = np.empty(shape, self.ctx.layout.dtype)
             self.box_change(density, fresh.oi - ref.halo, fresh.oj - ref.halo, self._change)
-            self.refresh_patches(fresh.oi, fresh.oj, ref.correct(self._change), fresh.patch)
+            self.refresh_patches(density, fresh.oi, fresh.oj, ref.correct(self._change), fresh.patch)
         self.reading = fresh
 
     _change = None  # the refreshes' boxes of the mismatch's change (R, A, box, box), reused
@@ -180,7 +185,8 @@ class Steered(Strategy):
         cells from (bi, bj) (R, A) of the potential's grid (``refreshes``)."""
         raise NotImplementedError
 
-    def refresh_patches(self, oi: np.ndarray, oj: np.ndarray, du: np.ndarray, patch: np.ndarray) -> None:
+    def refresh_patches(self, density: Density, oi: np.ndarray, oj: np.ndarray, du: np.ndarray,
+                        patch: np.ndarray) -> None:
         """The refreshed patches (R, A, size, size) from their first nodes (oi, oj) and the Green's sums ``du`` of
         the change: by default u(t0), the last full transform's grid, plus du."""
         self._kr.patch_add(self.u_grid, oi, oj, du, patch)
@@ -480,11 +486,15 @@ class DSMC(Steered):
             self._gp = (density, self.potential(block_mean(fine, f))[0])
         return self._gp[1]
 
-    def refresh_patches(self, oi: np.ndarray, oj: np.ndarray, du: np.ndarray, patch: np.ndarray) -> None:
-        """G p - inv(t) G c(t0) on the patches (the normalisation now), plus the far field of the coverage laid
-        since t0 beyond each patch's box (:class:`FarField`, the kernel ``far_field_add``), plus du."""
+    def refresh_patches(self, density: Density, oi: np.ndarray, oj: np.ndarray, du: np.ndarray,
+                        patch: np.ndarray) -> None:
+        """G p - inv(t) G c(t0) on the patches (the density and the normalisation now), plus the far field of the
+        coverage laid since t0 beyond each patch's box (:class:`FarField`, the kernel ``far_field_add``), plus du.
+
+        G p is of the density now (one transform per density, shared by every realization), so a new density
+        enters the refreshes exactly, as the normalisation does."""
         inv = self._inv_total()
-        self._kr.dsmc_patch_base(self._gp[1], self._gc0, inv, oi, oj, patch)  # the last full transform's density
+        self._kr.dsmc_patch_base(self._p_potential(density), self._gc0, inv, oi, oj, patch)
         if self._far is not None:
             w, mx, my = self._sources
             # the sources' strength in s per cell: -inv W / dx^2 (a footprint adds W / dx^2 to the sum of c's cells)
