@@ -197,11 +197,17 @@ def run_scenario(scenario, out_dir, strategies=None, video=False, log=print, sho
         # on workers every delay's tasks are started before any is waited for: the workers take
         # them in turn, so the delays' runs fill the workers together; here each runs in turn
         started = {d: start(d) for d in delays} if client is not None else {}
-        for d in delays:
+        for i, d in enumerate(delays):
             sub, _ = where(d)
             finish = started.pop(d) if d in started else start(d)
             ds, rt = finish()
             results[f"{d} days"] = ds
+            if client is not None and i == len(delays) - 1:
+                # every task is in: the local cluster goes before the last figures. Its scheduler runs in
+                # this process, and left open while the figures held the interpreter, a worker's heartbeat
+                # could fail and print a traceback at the close
+                close(client)
+                client = None
             figures.make_all(ds, sub)
             report.write_report(ds, sub / "report.md", runtime_s=rt, command=command)
             if video:
