@@ -752,13 +752,21 @@ def _pack(items, flights):
 
 
 def _fit_rings(pf, xf, yf, flights, width: float, smooth_m: float, lo: float, hi: float):
-    """Bisect the region's area until its rings just fit the flights: (pieces, area) or None."""
-    best = None
+    """Search the region's area in [lo, hi] (m2) until its rings just fit the flights: (pieces, area) or None.
+
+    The largest area whose route packs into the flights (:func:`_pack`) is bracketed to 1 %, as a bisection
+    would, but each trial is aimed (:func:`_next_area`) where the route's length, a nearly straight
+    function of the area (rings W apart: length ~ area / W, plus the transits), meets the fleet's flight:
+    on area A's five days 136 trials of :func:`_rings` instead of 185 (benchmarks/bench_planner.py).
+    """
+    total = float(np.sum(flights))
+    best, tried = None, []  # tried: (area, the route's length less the flight)
     for _ in range(14):
-        mid = 0.5 * (lo + hi)
+        mid = _next_area(tried, total, lo, hi)
         rings = _rings(pf, xf, yf, mid, width, smooth_m)
-        pieces = _pack(_ring_route(rings, _ring_values(rings, pf, xf, yf), _edge_density(pf, xf, yf, mid), width),
-                       flights)
+        route = _ring_route(rings, _ring_values(rings, pf, xf, yf), _edge_density(pf, xf, yf, mid), width)
+        pieces = _pack(route, flights)
+        tried.append((mid, sum(_length(p) for _, p in route) - total))
         if pieces is not None and any(len(p) for p in pieces):
             lo, best = mid, (pieces, mid)
         else:
@@ -766,6 +774,27 @@ def _fit_rings(pf, xf, yf, flights, width: float, smooth_m: float, lo: float, hi
         if hi / lo < 1.01:  # 1 % of the effort area: well inside the 2 % the transits vary by
             break
     return best
+
+
+def _next_area(tried, flight: float, lo: float, hi: float) -> float:
+    """The next area to try in the bracket (lo, hi): where the route's length meets ``flight``, by a line
+    through the last two trials (one trial: length in proportion to the area), aimed 0.4 % past that
+    estimate on the side the bracket still lacks so that the next trial can close it; the bracket's
+    middle when there is no estimate or it falls outside the bracket's inner 96 %."""
+    if tried:
+        a2, n2 = tried[-1]
+        if len(tried) >= 2:
+            a1, n1 = tried[-2]
+            slope = (n2 - n1) / (a2 - a1) if a2 != a1 else 0.0
+        else:
+            slope = (n2 + flight) / a2
+        if slope > 0:
+            est = a2 - n2 / slope
+            if est > 0:
+                trial = est * (1.004 if abs(np.log(est / lo)) < abs(np.log(hi / est)) else 0.996)
+                if lo + 0.02 * (hi - lo) < trial < hi - 0.02 * (hi - lo):
+                    return float(trial)
+    return 0.5 * (lo + hi)
 
 
 def _edge_density(pf, xf, yf, area_m2: float) -> float:
