@@ -47,6 +47,7 @@ def main():
         return out
 
     sp.Planner.plan = plan
+    sp.Planner.judged = True  # expected POS by the detection model, as the plan command gives it
     sc = load_scenario(name)
     d0 = sc.search.days[0]
     sc = with_overrides(sc, **{"search.days": [d0], "search.aircraft": [sc.search.aircraft[0]],

@@ -224,10 +224,12 @@ def test_planner_in_the_engine_reaches_the_bound_and_its_expected_pos_on_a_still
         return r
 
     sp.Planner.plan = spy
+    sp.Planner.judged = True  # the plans' expected POS by the detection model on the tracers
     try:
         succ, out = _run(setup)
     finally:
         sp.Planner.plan = orig
+        sp.Planner.judged = False
     s = succ["planner"]
     se = s.std(ddof=1) / math.sqrt(s.size)
     assert s.mean() >= 0.95 * _bound(setup, out)

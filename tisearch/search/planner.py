@@ -817,7 +817,8 @@ def _ring_values(rings, pf, xf, yf) -> list[float]:
 
 
 def _plan_rings(density, x, y, flights, width: float, smooth_m: float, select_m: float = 0.0):
-    """Rings over the densest region the fleet can fly: per-aircraft label paths (or None).
+    """Rings over the densest region the fleet can fly: (per-aircraft label paths, the mass they sweep or None
+    where it was not measured here), or None.
 
     First one region for the whole fleet. When that region falls into separate groups (lobes
     farther apart than a few sweep widths), the transits between them cost flight, so each group
@@ -839,7 +840,7 @@ def _plan_rings(density, x, y, flights, width: float, smooth_m: float, select_m:
     total = float(flights.sum())
     whole = _fit_rings(pf, xf, yf, flights, width, smooth_m, 0.7 * total * width, 1.1 * total * width)
     if whole is None or len(flights) < 2:
-        return None if whole is None else whole[0]
+        return None if whole is None else (whole[0], None)
     # the groups of the region the whole fleet sweeps
     dx = abs(float(xf[1] - xf[0]))
     s = _sorted_desc(pf)
@@ -847,7 +848,7 @@ def _plan_rings(density, x, y, flights, width: float, smooth_m: float, select_m:
     grown = ndimage.binary_dilation(mask, iterations=max(1, int(4 * width / dx)))
     lab, n_groups = ndimage.label(grown)
     if n_groups < 2:
-        return whole[0]
+        return whole[0], None
     need = []
     for g in range(1, n_groups + 1):
         pg = np.where(lab == g, pf, 0.0)
@@ -864,9 +865,8 @@ def _plan_rings(density, x, y, flights, width: float, smooth_m: float, select_m:
         sub = _fit_rings(pg, xf, yf, f, width, smooth_m, 0.3 * f.sum() * width, 1.5 * f.sum() * width)
         pieces.extend(sub[0] if sub is not None else [np.empty((0, 2))] * k[g])
         a0 += k[g]
-    if _band_mass(density, x, y, pieces, width) > _band_mass(density, x, y, whole[0], width):
-        return pieces
-    return whole[0]
+    m_groups, m_whole = _band_mass(density, x, y, pieces, width), _band_mass(density, x, y, whole[0], width)
+    return (pieces, m_groups) if m_groups > m_whole else (whole[0], m_whole)
 
 
 def _band_mass(density, x, y, pieces, width: float) -> float:
@@ -987,21 +987,23 @@ def plan_search(density, x, y, speeds_ms, durations_s, sweep_width_m: float, tur
         tracks, _, _, frag_angles = best
         return _cut(_tracks_to_polyline(tracks, radius), flights), max(frag_angles, key=lambda t: t[1])[0]
 
-    candidates, main_angle = {}, float("nan")
+    candidates, main_angle, swept = {}, float("nan"), {}
     if "rings" in methods:
         # the region chosen on p as it is, and on p smoothed at one sweep width (`_plan_rings`): the
         # second wins where p is nearly flat and noisy, the first where p has sharp structure
         for key, select in (("rings", 0.0), ("rings-smoothed", width)):
             ringed = _plan_rings(density, x, y, flights * _FILL, width, max(radius, dx / 2), select_m=select)
             if ringed is not None:
-                candidates[key] = ringed
+                candidates[key] = ringed[0]
+                if ringed[1] is not None:  # measured there already (the same sum)
+                    swept[key] = ringed[1]
     if "strips" in methods or not candidates:
         st = strips()
         if st is not None:
             candidates["strips"], main_angle = st
     if not candidates:
         _fail("durations_s", "a flight long enough for one track and its turn", f"{budget:.6g} m of flight")
-    swept = {k: _band_mass(density, x, y, v, width) for k, v in candidates.items()}
+    swept = {k: swept[k] if k in swept else _band_mass(density, x, y, v, width) for k, v in candidates.items()}
     method = max(swept, key=swept.get)
     planes = []
     starts = np.zeros(speeds.size) if starts_s is None else np.asarray(starts_s, float)

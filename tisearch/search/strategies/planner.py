@@ -29,12 +29,16 @@ FLOW_MAP_DT_S = 600.0
 class Planner(Planned):
     """Plan each window with :func:`tisearch.search.planner.plan_search` on the posterior.
 
-    ``last_plan`` keeps the latest :class:`tisearch.search.planner.Plan` (its bound and expected POS).
+    ``last_plan`` keeps the latest :class:`tisearch.search.planner.Plan` (its bound, and the mass its paths
+    sweep as its expected POS). ``judged``: True also judges each plan on the window-start tracers with
+    the detection model (:func:`tisearch.search.planner.expected_pos`, as the ``plan`` command does), which
+    the simulation itself does not need: it costs an eighth of a plan (benchmarks/bench_planner.py).
     ``drifting_frame``: False flies the label paths as they are, fixed on the ground (a test's
     control: what planning in the drifting frame gains).
     """
 
     drifting_frame: ClassVar[bool] = True
+    judged: ClassVar[bool] = False
 
     def __init__(self, name: str, ctx: Context):
         super().__init__(name, ctx)
@@ -62,9 +66,12 @@ class Planner(Planned):
         starts, ends = np.zeros(n), np.full(n, window.duration_s)
         if s.aircraft_on_station_s:  # transits from the bases: each aircraft's own time on station
             starts, ends = np.asarray(s.aircraft_on_station_s[:n], float).T
+        judge = {}
+        if self.judged:
+            judge = {"radius_m": s.radius_m, "t_detect_s": s.t_detect_s,
+                     "samples": pl.tracer_samples(view.tracers, survival, g)}
         plan = pl.plan_search(dens, g.x, g.y, speeds, ends - starts, self.ctx.sweep_width_m,
-                              flow_map=fmap, radius_m=s.radius_m, t_detect_s=s.t_detect_s,
-                              samples=pl.tracer_samples(view.tracers, survival, g), starts_s=starts)
+                              flow_map=fmap, starts_s=starts, **judge)
         self.plans_made.append(plan)
         return [a.xy for a in plan.aircraft], {}
 
