@@ -31,7 +31,10 @@ far field to float64 rounding).
 What an mDSMC refresh leaves out is the change beyond the halo: other aircraft's tracks farther away, the far
 images of the change near the aircraft, and the slow shift of mDSMC's threshold alpha over the rest of the
 density. The next full transform (every
-``potential_full_s``, and whenever the density or the coverage grid is remade) takes them in.
+``potential_full_s``, and with ``potential_full_on_change`` whenever the density or the coverage grid is
+remade) takes them in. A refresh reads the density and the coverage of its moment, so without that
+setting a new density or drifted coverage enters near each aircraft at once and everywhere at the next
+full transform (DSMC's G p, of the density now, takes a new density in exactly).
 """
 
 from __future__ import annotations
