@@ -44,6 +44,7 @@ def main() -> None:
     ap.add_argument("--realizations", type=int, default=100)
     ap.add_argument("--aircraft", type=int, default=10)
     ap.add_argument("--halo", type=int, default=12, help="cells around a patch (the scenarios' potential_halo_cells)")
+    ap.add_argument("--before", default="", help="also time the box-change kernels of this commit (their 3-D form)")
     args = ap.parse_args()
     backend.init("cpu", "f32")
     from tisearch.kernels import refresh as kr
@@ -70,12 +71,33 @@ def main() -> None:
     oi, oj = rng.integers(0, nx - size, (R, A)), rng.integers(0, ny - size, (R, A))
     bi, bj = oi - halo, oj - halo
     out = np.empty((R, A, box, box), f32)
-    K.mdsmc_box_change(lnp_floor, alpha, cov, s0, bi, bj, out)
+    old = None
+    if args.before:  # the earlier commit's kernels (3-D arrays), bound the same way
+        import tempfile
+
+        from _before import load_from_commit
+
+        tmp = tempfile.mkdtemp()
+        old = bound(load_from_commit("refresh_before", args.before, "kernels/refresh.py", tmp))
+
+    def i32(a):
+        return np.ascontiguousarray(a, np.int32).reshape(-1)
+
+    def mdsmc_kernel():
+        K.mdsmc_box_change(lnp_floor.reshape(-1), alpha, cov.reshape(-1), s0.reshape(-1), i32(bi), i32(bj),
+                           out.reshape(-1), ny, nx, A, box)
+
+    mdsmc_kernel()
     same = np.array_equal(out, mdsmc_box_change(lnp_sea, alpha, cov, s0, bi, bj, box))
     rows.append((f"mDSMC box change (box {box})",
                  best_ms(split(lambda r: mdsmc_box_change(lnp_sea, alpha[r], cov[r], s0[r], bi[r], bj[r], box), R)),
-                 best_ms(lambda: K.mdsmc_box_change(lnp_floor, alpha, cov, s0, bi, bj, out)),
-                 "equal bits" if same else "BITS DIFFER"))
+                 best_ms(mdsmc_kernel), "equal bits" if same else "BITS DIFFER"))
+    if old is not None:
+        got = np.empty_like(out)
+        old.mdsmc_box_change(lnp_floor, alpha, cov, s0, bi, bj, got)
+        rows.append((f"  the same, {args.before}'s kernel", rows[-1][1],
+                     best_ms(lambda: old.mdsmc_box_change(lnp_floor, alpha, cov, s0, bi, bj, got)),
+                     "equal bits" if np.array_equal(got, out) else "BITS DIFFER"))
     ref = LocalRefresh(sobolev_weights(ny, nx, nx * dx, ny * dx, -0.5).astype(f32), size, halo, f32)
     t = best_ms(lambda: ref.correct(out))
     rows.append(("mDSMC Green's sums (one BLAS product)", t, t, "the same call"))
@@ -93,11 +115,19 @@ def main() -> None:
         d *= -inv[r][:, None, None, None]
         return d
 
-    K.dsmc_box_change(cov, c0, inv, bi, bj, out, f)
+    def dsmc_kernel():
+        K.dsmc_box_change(cov.reshape(-1), c0.reshape(-1), inv, i32(bi), i32(bj), out.reshape(-1), ny, nx, A, box, f)
+
+    dsmc_kernel()
     same = np.array_equal(out, dsmc_numpy())
-    rows.append(("DSMC box change (f 2)", best_ms(split(dsmc_numpy, R)),
-                 best_ms(lambda: K.dsmc_box_change(cov, c0, inv, bi, bj, out, f)),
+    rows.append(("DSMC box change (f 2)", best_ms(split(dsmc_numpy, R)), best_ms(dsmc_kernel),
                  "equal bits" if same else "BITS DIFFER"))
+    if old is not None:
+        got = np.empty_like(out)
+        old.dsmc_box_change(cov, c0, inv, bi, bj, got, f)
+        rows.append((f"  the same, {args.before}'s kernel", rows[-1][1],
+                     best_ms(lambda: old.dsmc_box_change(cov, c0, inv, bi, bj, got, f)),
+                     "equal bits" if np.array_equal(got, out) else "BITS DIFFER"))
     pdx = 2 * dx
     dsmc_weights = sobolev_weights(pny, pnx, pnx * pdx, pny * pdx, -1.5).astype(f32)
     ref = LocalRefresh(dsmc_weights, size, halo, f32)

@@ -38,84 +38,99 @@ def wrap(v, n):
 
 @ti.kernel
 def mdsmc_box_change(
-    lnp: ti.types.ndarray(ndim=2),
+    lnp: ti.types.ndarray(ndim=1),
     alpha: ti.types.ndarray(ndim=1),
-    cov: ti.types.ndarray(ndim=3),
-    s0: ti.types.ndarray(ndim=3),
-    bi: ti.types.ndarray(ndim=2),
-    bj: ti.types.ndarray(ndim=2),
-    out: ti.types.ndarray(ndim=4),
+    cov: ti.types.ndarray(ndim=1),
+    s0: ti.types.ndarray(ndim=1),
+    bi: ti.types.ndarray(ndim=1),
+    bj: ti.types.ndarray(ndim=1),
+    out: ti.types.ndarray(ndim=1),
+    ny: ti.i32,
+    nx: ti.i32,
+    aircraft: ti.i32,
+    box: ti.i32,
 ):
     """Eq. 9 now less s0 on each aircraft's box: out[r, a, c, d] = s(cell) - s0(cell) at the box's cell (row
     bj + c, column bi + d), folded into the grid through its walls; s = max(ln p - (alpha + c_sigma), 0),
     grouped as ``mdsmc_mismatch`` groups it (a cell whose coverage and alpha did not change gives exactly 0).
 
+    Every array is passed flat in C order (``ravel`` of lnp (ny, nx), cov and s0 (R, ny, nx), bi and bj (R, A),
+    out (R, A, box, box)), with the sizes as arguments: Taichi 1.7 recomputes a multi-dimensional index from
+    the array's shape at every access, and flat offsets cut the gather's time by about a quarter
+    (benchmarks/bench_refresh.py). One box per thread.
+
     ``lnp`` is ln p on the sea and a finite floor far below any ln p elsewhere (``LNP_OFF_SEA``), so that the
     max gives the mask's 0 there without reading the mask (fast-math code may not assume infinities).
     Dimensionless."""
-    ny = cov.shape[1]
-    nx = cov.shape[2]
-    box = out.shape[3]
-    for r, a, c in ti.ndrange(out.shape[0], out.shape[1], out.shape[2]):
-        j = mirror(bj[r, a] + c, ny)
-        i0 = bi[r, a]
+    for k in range(bi.shape[0]):
+        r = k // aircraft
+        i0 = bi[k]
         al = alpha[r]
-        if i0 >= 0 and i0 + box <= nx:  # the row wholly inside: no folding (most boxes)
-            for d in range(box):
-                i = i0 + d
-                out[r, a, c, d] = ti.max(lnp[j, i] - (al + cov[r, j, i]), 0.0) - s0[r, j, i]
-        else:
-            for d in range(box):
-                i = mirror(i0 + d, nx)
-                out[r, a, c, d] = ti.max(lnp[j, i] - (al + cov[r, j, i]), 0.0) - s0[r, j, i]
+        inside = i0 >= 0 and i0 + box <= nx  # the rows wholly inside: no folding (most boxes)
+        for c in range(box):
+            g = mirror(bj[k] + c, ny) * nx  # the row's first cell in ln p ...
+            b = r * ny * nx + g  # ... and in this realization's grids
+            o = (k * box + c) * box
+            if inside:
+                for d in range(box):
+                    out[o + d] = ti.max(lnp[g + i0 + d] - (al + cov[b + i0 + d]), 0.0) - s0[b + i0 + d]
+            else:
+                for d in range(box):
+                    i = mirror(i0 + d, nx)
+                    out[o + d] = ti.max(lnp[g + i] - (al + cov[b + i]), 0.0) - s0[b + i]
 
 
 @ti.kernel
 def dsmc_box_change(
-    cov: ti.types.ndarray(ndim=3),
-    c0: ti.types.ndarray(ndim=3),
+    cov: ti.types.ndarray(ndim=1),
+    c0: ti.types.ndarray(ndim=1),
     inv_total: ti.types.ndarray(ndim=1),
-    bi: ti.types.ndarray(ndim=2),
-    bj: ti.types.ndarray(ndim=2),
-    out: ti.types.ndarray(ndim=4),
+    bi: ti.types.ndarray(ndim=1),
+    bj: ti.types.ndarray(ndim=1),
+    out: ti.types.ndarray(ndim=1),
+    ny: ti.i32,
+    nx: ti.i32,
+    aircraft: ti.i32,
+    box: ti.i32,
     f: ti.i32,
 ):
     """-inv (c - c0) on each aircraft's box of the potential's grid, f times coarser than the coverage's:
     c the coverage (R, ny, nx) averaged over the f x f fine cells of each coarse cell (0 beyond the fine
     grid's edge, the sums in ``block_mean``'s order), c0 (R, pny, pnx) its average at the last full
-    transform, inv = 1 / (N t) (R,). The box's coarse cells fold through the coarse grid's walls. m^-2."""
-    ny = cov.shape[1]
-    nx = cov.shape[2]
+    transform, inv = 1 / (N t) (R,). The box's coarse cells fold through the coarse grid's walls. Arrays
+    flat in C order as in :func:`mdsmc_box_change` (bi, bj (R, A); out (R, A, box, box)). m^-2."""
     pny = (ny + f - 1) // f
     pnx = (nx + f - 1) // f
-    box = out.shape[3]
-    for r, a, c in ti.ndrange(out.shape[0], out.shape[1], out.shape[2]):
-        j = mirror(bj[r, a] + c, pny)
-        i0 = bi[r, a]
+    for k in range(bi.shape[0]):
+        r = k // aircraft
+        i0 = bi[k]
         m = -inv_total[r]
-        if f == 2 and i0 >= 0 and 2 * (i0 + box) <= nx and 2 * j + 2 <= ny:
-            # a row whose fine blocks lie wholly inside the grid, at the defaults' f = 2: the block's four
-            # cells summed in the loop's order below, unrolled (1.8x)
-            y = 2 * j
-            for d in range(box):
-                i = i0 + d
-                x = 2 * i
-                acc = 0.0 + cov[r, y, x] + cov[r, y, x + 1] + cov[r, y + 1, x] + cov[r, y + 1, x + 1]
-                out[r, a, c, d] = (acc / 4.0 - c0[r, j, i]) * m
-        else:
-            inside = i0 >= 0 and i0 + box <= pnx
-            for d in range(box):
-                i = i0 + d
-                if not inside:
-                    i = mirror(i, pnx)
-                acc = 0.0
-                for b in range(f):
-                    for e in range(f):
-                        y = j * f + b
-                        x = i * f + e
-                        if y < ny and x < nx:
-                            acc += cov[r, y, x]
-                out[r, a, c, d] = (acc / (f * f) - c0[r, j, i]) * m
+        inside = i0 >= 0 and i0 + box <= pnx
+        for c in range(box):
+            j = mirror(bj[k] + c, pny)
+            o = (k * box + c) * box
+            g0 = r * pny * pnx + j * pnx  # the coarse row in c0
+            if f == 2 and i0 >= 0 and 2 * (i0 + box) <= nx and 2 * j + 2 <= ny:
+                # a row whose fine blocks lie wholly inside the grid, at the defaults' f = 2: the block's four
+                # cells summed in the loop's order below, unrolled (1.8x)
+                y = r * ny * nx + 2 * j * nx  # the fine block's first row in cov
+                for d in range(box):
+                    x = y + 2 * (i0 + d)
+                    acc = 0.0 + cov[x] + cov[x + 1] + cov[x + nx] + cov[x + nx + 1]
+                    out[o + d] = (acc / 4.0 - c0[g0 + i0 + d]) * m
+            else:
+                for d in range(box):
+                    i = i0 + d
+                    if not inside:
+                        i = mirror(i, pnx)
+                    acc = 0.0
+                    for b in range(f):
+                        for e in range(f):
+                            y = j * f + b
+                            x = i * f + e
+                            if y < ny and x < nx:
+                                acc += cov[(r * ny + y) * nx + x]
+                    out[o + d] = (acc / (f * f) - c0[g0 + i]) * m
 
 
 @ti.kernel

@@ -345,7 +345,9 @@ def test_mdsmc_box_change_kernel_is_the_numpy_reference_bit_for_bit(dtype):
     bi, bj = _boxes(rng, R, A, ny, nx, box)
     want = mdsmc_box_change(np.where(mask != 0, lnp, -np.inf).astype(dtype), alpha, cov, s0, bi, bj, box)
     got = np.full((R, bi.shape[1], box, box), np.nan, dtype)
-    kr.mdsmc_box_change(np.where(mask != 0, lnp, kr.LNP_OFF_SEA).astype(dtype), alpha, cov, s0, bi, bj, got)
+    floor = np.where(mask != 0, lnp, kr.LNP_OFF_SEA).astype(dtype)
+    kr.mdsmc_box_change(floor.ravel(), alpha, cov.ravel(), s0.ravel(), bi.astype(np.int32).ravel(),
+                        bj.astype(np.int32).ravel(), got.reshape(-1), ny, nx, bi.shape[1], box)
     assert np.array_equal(got, want)
 
 
@@ -367,7 +369,8 @@ def test_dsmc_box_change_kernel_is_the_block_mean_of_the_gathered_boxes(f):
     want -= gather_boxes(c0, bi, bj, box)
     want *= -inv[:, None, None, None]
     got = np.full(want.shape, np.nan)
-    kr.dsmc_box_change(cov, c0, inv, bi, bj, got, f)
+    kr.dsmc_box_change(cov.ravel(), c0.ravel(), inv, bi.astype(np.int32).ravel(), bj.astype(np.int32).ravel(),
+                       got.reshape(-1), ny, nx, bi.shape[1], box, f)
     assert np.allclose(got, want, rtol=1e-14, atol=0)
 
 

@@ -263,6 +263,11 @@ class Steered(Strategy):
         raise NotImplementedError
 
 
+def _flat_int(a: np.ndarray) -> np.ndarray:
+    """``a`` as the flat C-contiguous int32 array the flat kernels take (a view when it already is one)."""
+    return np.ascontiguousarray(a, np.int32).reshape(-1)
+
+
 def patch_reach(setup, update_s: float, dx: float) -> int:
     """The cells an aircraft moves between a potential update and the last step that reads it: the patches' margin.
 
@@ -337,7 +342,10 @@ class MDSMC(Steered):
 
             floor = np.where(np.asarray(density.mask) != 0, density.lnp, LNP_OFF_SEA).astype(self.ctx.layout.dtype)
             self._floor = (density, floor)
-        self._kr.mdsmc_box_change(self._floor[1], self._alpha(density), self.coverage.cov, self._s0, bi, bj, out)
+        cov, A, box = self.coverage.cov, bi.shape[1], out.shape[-1]
+        self._kr.mdsmc_box_change(self._floor[1].reshape(-1), self._alpha(density), cov.reshape(-1),
+                                  self._s0.reshape(-1), _flat_int(bi), _flat_int(bj), out.reshape(-1),
+                                  cov.shape[1], cov.shape[2], A, box)
 
     def _lnp_sea(self, density: Density) -> np.ndarray:
         """ln p where p > 0 and -inf elsewhere (the host twin's form of ln p and the mask), made once per density."""
@@ -524,7 +532,9 @@ class DSMC(Steered):
         """-inv(t) (c(t) - c(t0)) on the refresh's boxes of the potential's grid (c block-averaged, c(t0) kept
         by the full transform in ``_s0``): the source whose Green's sum the refresh adds (the kernel
         ``dsmc_box_change``)."""
-        self._kr.dsmc_box_change(self.coverage.cov, self._s0, self._inv_total(), bi, bj, out, self.coarsen)
+        cov, A, box = self.coverage.cov, bi.shape[1], out.shape[-1]
+        self._kr.dsmc_box_change(cov.reshape(-1), self._s0.reshape(-1), self._inv_total(), _flat_int(bi), _flat_int(bj),
+                                 out.reshape(-1), cov.shape[1], cov.shape[2], A, box, self.coarsen)
 
 
 def dsmc_mismatch_one(p: np.ndarray, cov: np.ndarray, inv_total, f: int, out: np.ndarray,
