@@ -103,6 +103,55 @@ def _transit(items):
     return sum(pl._length(q) for kind, q in items if kind == "jump")
 
 
+def test_next_area_aims_just_past_where_a_straight_length_meets_the_flight():
+    """On a route length that is a straight line in the area (rings W apart), one trial gives the proportional
+    estimate and two give the line's root, aimed 0.4 % past it on the side the bracket lacks; no estimate
+    (no trial, a falling length, or one outside the bracket) gives the bracket's middle."""
+    flight, W, transit = 1.0e6, 3.0e3, 5.0e4  # m; length(a) = a / W + transit
+
+    def need(a):
+        return a / W + transit - flight
+
+    lo, hi = 0.5 * flight * W, 1.5 * flight * W
+    assert pl._next_area([], flight, lo, hi) == 0.5 * (lo + hi)
+    root = (flight - transit) * W
+    a1 = 1.2 * flight * W  # infeasible: the bracket lacks its upper side near the root
+    one = pl._next_area([(a1, need(a1))], flight, lo, a1)
+    assert one == pytest.approx(a1 * flight / (a1 / W + transit) * 0.996)  # proportional, aimed below
+    a2 = one  # the proportional estimate ignores the transit: a2 lies above the root, still too large
+    assert need(a2) > 0
+    two = pl._next_area([(a1, need(a1)), (a2, need(a2))], flight, lo, a2)
+    assert two == pytest.approx(root * 0.996, rel=1e-9)  # the line's root, aimed below the infeasible a2
+    assert pl._next_area([(a1, 1.0), (a2, 2.0)], flight, lo, hi) == 0.5 * (lo + hi)  # length falling: no line
+    assert pl._next_area([(a1, need(a1))], flight, 0.99 * root, 1.001 * root) == 0.5 * (0.99 + 1.001) * root
+
+
+def test_fit_rings_brackets_the_largest_area_that_fits_in_fewer_trials_than_bisection(monkeypatch):
+    """The aimed search ends, as the bisection did, with an area that fits within 1 % of one that does not, on a
+    disk's rings; it traces the rings fewer times than halving the same bracket to 1 % would."""
+    x = (np.arange(200) + 0.5) * 1000.0
+    X, Y = np.meshgrid(x, x)
+    p = np.exp(-((X - 1e5) ** 2 + (Y - 1e5) ** 2) / (2 * 30e3**2))
+    W, flights = 3000.0, np.array([400e3, 400e3])
+    traced = []
+    rings = pl._rings
+
+    def counted(*a, **k):
+        traced.append(a[3])
+        return rings(*a, **k)
+
+    monkeypatch.setattr(pl, "_rings", counted)
+    lo, hi = 0.3 * flights.sum() * W, 1.5 * flights.sum() * W
+    pieces, area = pl._fit_rings(p, x, x, flights, W, 1000.0, lo, hi)
+    assert sum(pl._length(q) for q in pieces) <= flights.sum() * (1 + 1e-9)
+    bigger = [a for a in traced if a > area]
+    assert bigger and min(bigger) / area < 1.01  # a traced area just above did not fit
+    assert pl._pack(pl._ring_route(rings(p, x, x, min(bigger), W, 1000.0),
+                                   pl._ring_values(rings(p, x, x, min(bigger), W, 1000.0), p, x, x),
+                                   pl._edge_density(p, x, x, min(bigger)), W), flights) is None
+    assert len(traced) < math.ceil(math.log2(math.log(hi / lo) / math.log(1.01)))  # 4 here, bisection 8
+
+
 def test_ring_route_of_two_nested_disks_in_any_order_transits_one_sweep_width_per_ring_and_the_gap():
     # two disks 100 km apart (centres), 5 concentric rings W apart each, given in a shuffled order: the
     # route can step inward W per ring and cross once, so its transit is at most 2 x 4 W plus the
