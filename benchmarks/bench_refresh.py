@@ -92,12 +92,15 @@ def main() -> None:
     rows.append((f"mDSMC box change (box {box})",
                  best_ms(split(lambda r: mdsmc_box_change(lnp_sea, alpha[r], cov[r], s0[r], bi[r], bj[r], box), R)),
                  best_ms(mdsmc_kernel), "equal bits" if same else "BITS DIFFER"))
-    if old is not None:
+    def before_row(call):
+        """The earlier commit's kernel on the same boxes, ``call(got)``: its time against the row above's numpy."""
         got = np.empty_like(out)
-        old.mdsmc_box_change(lnp_floor, alpha, cov, s0, bi, bj, got)
-        rows.append((f"  the same, {args.before}'s kernel", rows[-1][1],
-                     best_ms(lambda: old.mdsmc_box_change(lnp_floor, alpha, cov, s0, bi, bj, got)),
+        call(got)
+        rows.append((f"  the same, {args.before}'s kernel", rows[-1][1], best_ms(lambda: call(got)),
                      "equal bits" if np.array_equal(got, out) else "BITS DIFFER"))
+
+    if old is not None:
+        before_row(lambda got: old.mdsmc_box_change(lnp_floor, alpha, cov, s0, bi, bj, got))
     ref = LocalRefresh(sobolev_weights(ny, nx, nx * dx, ny * dx, -0.5).astype(f32), size, halo, f32)
     t = best_ms(lambda: ref.correct(out))
     rows.append(("mDSMC Green's sums (one BLAS product)", t, t, "the same call"))
@@ -123,11 +126,7 @@ def main() -> None:
     rows.append(("DSMC box change (f 2)", best_ms(split(dsmc_numpy, R)), best_ms(dsmc_kernel),
                  "equal bits" if same else "BITS DIFFER"))
     if old is not None:
-        got = np.empty_like(out)
-        old.dsmc_box_change(cov, c0, inv, bi, bj, got, f)
-        rows.append((f"  the same, {args.before}'s kernel", rows[-1][1],
-                     best_ms(lambda: old.dsmc_box_change(cov, c0, inv, bi, bj, got, f)),
-                     "equal bits" if np.array_equal(got, out) else "BITS DIFFER"))
+        before_row(lambda got: old.dsmc_box_change(cov, c0, inv, bi, bj, got, f))
     pdx = 2 * dx
     dsmc_weights = sobolev_weights(pny, pnx, pnx * pdx, pny * pdx, -1.5).astype(f32)
     ref = LocalRefresh(dsmc_weights, size, halo, f32)
