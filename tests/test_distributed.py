@@ -28,6 +28,40 @@ def test_two_local_workers_match_one_process(scenario, reference, tmp_path, caps
     assert_identical(load(out / "results.nc"), reference)
 
 
+def test_a_setup_on_the_clients_grid_is_the_setup_without_the_probe_drift(scenario):  # noqa: F811
+    """Workers build their setup on the client's search grid (``build_setup(grid=...)``): the same setup in every
+    compared field, with no particle drifted to find the domain (the probe's drift is the whole of the
+    setup's drifting)."""
+    import dataclasses
+
+    from tisearch import backend
+    from tisearch.config import scenario as scn
+    from tisearch.config.assemble import build_setup
+    from tisearch.search import drift
+
+    backend.init("cpu", "f32")
+    sc = scn.load_scenario(str(scenario))
+    steps = []
+    advance = drift.Drifter.advance
+
+    def counted(self, p, t0, t1, *a, **k):
+        steps.append(p.n)
+        return advance(self, p, t0, t1, *a, **k)
+
+    drift.Drifter.advance = counted
+    try:
+        own, _ = build_setup(sc)
+        probed = len(steps)
+        given, _ = build_setup(sc, grid=own.grid)
+    finally:
+        drift.Drifter.advance = advance
+    assert probed > 0 and len(steps) == probed  # the client's drifted its probe; the worker's drifted nothing
+    fields = [f.name for f in dataclasses.fields(own) if f.compare and f.name not in ("plane", "flow")]
+    for name in fields:
+        a, b = getattr(own, name), getattr(given, name)
+        assert type(a) is type(b) and (a == b if not hasattr(a, "equals") else a.equals(b)), name
+
+
 def test_scheduler_address_checked(tmp_path, scenario, capsys):  # noqa: F811
     assert cli.main(["run", str(scenario), "--out", str(tmp_path / "o"), "--scheduler", "localhost"]) == 2
     assert "--scheduler" in capsys.readouterr().err

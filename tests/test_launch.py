@@ -123,3 +123,38 @@ def test_a_finished_run_leaves_no_arrays_bound():
     kernels = [v for v in vars(sim.ks).values() if isinstance(v, BoundKernel)]
     assert any(k.bound_launches for k in kernels)
     assert all(k._bound is None for k in kernels)
+
+
+def test_slots_are_set_again_only_when_their_value_or_memory_changes():
+    """The bound path skips a scalar whose value the slot already holds and an array that is another object on
+    the same memory (a reshape); a scalar back to an earlier value, an array on other memory, and one of another
+    shape on the same memory are set again: every call writes the plain call's bits."""
+    from tisearch.kernels import search as ks
+    from tisearch.search.launch import BoundKernel
+
+    rng = np.random.default_rng(7)
+    fast = BoundKernel(ks.steer_agents_along)
+    R, A = 4, 3
+    land = np.zeros((8, 9), np.int32)
+    flat = rng.uniform(0, 8e3, 2 * R * A + 6).astype(np.float32)  # px, py as views into one buffer
+
+    def arrays(px, py):
+        r = np.random.default_rng(1)
+        g = [r.normal(size=px.shape).astype(np.float32) for _ in range(4)]
+        return [g[0], g[1], land, px, py, g[2], g[3], np.full(px.shape, 100.0, np.float32),
+                np.ones(px.shape, np.int32), np.zeros(px.shape, np.float32), np.zeros(px.shape, np.float32)]
+
+    cases = [(0, (R, A), 10.0), (0, (R, A), 10.0), (0, (R, A), 5.0), (0, (R, A), 10.0), (3, (R, A), 10.0),
+             (0, (A, R), 10.0), (0, (R, A), 2.5)]
+    for off, shape, dt in cases:
+        n = R * A
+        px_b, py_b = flat[off:off + n].reshape(shape), flat[off + n:off + 2 * n].reshape(shape)  # new objects
+        want = arrays(px_b.copy(), py_b.copy())
+        got = arrays(px_b.copy(), py_b.copy())
+        ks.steer_agents_along(*want, dt, 0.0, 0.0, 1000.0, 9, 8)
+        # the bound call reads px, py from the shared buffer's views, and writes ax, ay (fresh arrays)
+        fast(*got[:3], px_b, py_b, *got[5:], dt, 0.0, 0.0, 1000.0, 9, 8)
+        assert np.array_equal(got[9], want[9]) and np.array_equal(got[10], want[10])
+        assert np.array_equal(px_b, want[3]) and np.array_equal(py_b, want[4])
+        flat[off:off + 2 * n] = rng.uniform(0, 8e3, 2 * n).astype(np.float32)  # fresh positions, same memory
+    assert fast.bound_launches == len(cases) - 1  # all but the first call (another shape of the same rank binds)

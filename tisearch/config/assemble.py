@@ -196,31 +196,12 @@ def fleet_settings(scenario, currents=None):
     return tuple(s.search_ms for s in sorties), tuple((s.start_s - t0, s.end_s - t0) for s in sorties)
 
 
-def build_setup(scenario, delay_days: int = 0, strategies=None, realizations=None, progress=None,
-                log=None) -> tuple[SimulationSetup, dict]:
-    """Resolve a scenario into the frozen :class:`SimulationSetup` (plane, flow, grid, windows) and metadata.
-
-    The one translation of a scenario's settings into the engine's; the setup is not changed afterwards.
-    """
-    info = backend.current()
-    sc = scenario
-    wins = sc.windows(delay_days)  # with [[aircraft]]: each day's window holds every time on station
-    plane, flow, splash, currents, t_splash = prepare_drift(sc, wins[-1][1], progress=progress)
-    speeds_ms, on_station = fleet_settings(sc, currents)
-    wind, leeway, jibe = scenario_wind(sc, plane, flow, currents, t_splash, wins[-1][1], progress)
-    physics = {"wind": wind, "diffusivity_m2s": sc.drift.diffusivity_m2s, "jibe_per_hour": jibe}
+def _search_grid(sc, splash, flow, leeway, physics, windows, reported, pow2: bool) -> Grid:
+    """The search grid: the box of the drifted density of every window (and the reported areas), plus the
+    scenario's margin, within the currents' grid. The search domain must hold the drifted density of every
+    window: a first, cheap drift of the tracers finds it (the main run repeats it exactly). ``pow2``: a
+    power-of-two grid (the Taichi DCT's)."""
     fgrid = flow.grid
-    windows = tuple(Window(_seconds(a, t_splash), _seconds(b, t_splash), n, i) for i, (a, b, n) in enumerate(wins))
-    if windows[0].start_s < 0:
-        raise InputError(sc.path, "search.days", "search windows after the splash time")
-    reported = {}
-    for i, (a, _, _) in enumerate(wins):
-        day = np.datetime64(a, "D") - np.timedelta64(int(delay_days), "D")
-        polys = sc.reported_on(day)
-        reported[i] = unary_union([plane.polygon_to_plane(p) for p in polys]) if polys else None
-
-    # The search domain must hold the drifted density of every window: a first, cheap drift
-    # of the tracers finds it (the main run repeats it exactly).
     xy = halton_in_polygon(splash, min(sc.drift.tracers, 20000))
     streams = leeway_streams(xy.shape[0], leeway, np.random.default_rng(sc.ensemble.seed))
     probe = Particles(xy[:, 0], xy[:, 1], **streams)
@@ -242,8 +223,36 @@ def build_setup(scenario, delay_days: int = 0, strategies=None, realizations=Non
     bounds = (b[:, 0].min() - margin, b[:, 1].min() - margin, b[:, 2].max() + margin, b[:, 3].max() + margin)
     fb = fgrid.bounds()
     bounds = (max(bounds[0], fb[0]), max(bounds[1], fb[1]), min(bounds[2], fb[2]), min(bounds[3], fb[3]))
-    use_ti_dct = info.is_gpu
-    grid = (Grid.covering_pow2 if use_ti_dct else Grid.covering_fast)(bounds, sc.search.grid_cells)
+    return (Grid.covering_pow2 if pow2 else Grid.covering_fast)(bounds, sc.search.grid_cells)
+
+
+def build_setup(scenario, delay_days: int = 0, strategies=None, realizations=None, progress=None,
+                log=None, grid: Grid | None = None) -> tuple[SimulationSetup, dict]:
+    """Resolve a scenario into the frozen :class:`SimulationSetup` (plane, flow, grid, windows) and metadata.
+
+    The one translation of a scenario's settings into the engine's; the setup is not changed afterwards.
+    ``grid``: the search grid that an earlier call on the same scenario and delay found (its ``setup.grid``):
+    the domain's probe drift is then skipped (a run's workers take the client's; the same setup).
+    """
+    info = backend.current()
+    sc = scenario
+    wins = sc.windows(delay_days)  # with [[aircraft]]: each day's window holds every time on station
+    plane, flow, splash, currents, t_splash = prepare_drift(sc, wins[-1][1], progress=progress)
+    speeds_ms, on_station = fleet_settings(sc, currents)
+    wind, leeway, jibe = scenario_wind(sc, plane, flow, currents, t_splash, wins[-1][1], progress)
+    physics = {"wind": wind, "diffusivity_m2s": sc.drift.diffusivity_m2s, "jibe_per_hour": jibe}
+    windows = tuple(Window(_seconds(a, t_splash), _seconds(b, t_splash), n, i) for i, (a, b, n) in enumerate(wins))
+    if windows[0].start_s < 0:
+        raise InputError(sc.path, "search.days", "search windows after the splash time")
+    reported = {}
+    for i, (a, _, _) in enumerate(wins):
+        day = np.datetime64(a, "D") - np.timedelta64(int(delay_days), "D")
+        polys = sc.reported_on(day)
+        reported[i] = unary_union([plane.polygon_to_plane(p) for p in polys]) if polys else None
+
+    use_ti_dct = info.is_gpu  # the Taichi DCT (on a GPU) takes a power-of-two grid
+    if grid is None:
+        grid = _search_grid(sc, splash, flow, leeway, physics, windows, reported, use_ti_dct)
 
     strategies = tuple(strategies) if strategies else tuple(sc.search.strategies)
     if "lawnmower-reported" in strategies and not sc.reported_areas:

@@ -153,7 +153,7 @@ _WORKER_SETUPS: dict = {}
 
 
 def worker_batch(scenario, delay_days: int, strategies, backend_name: str, precision: str, digest: str,
-                 realizations, tracked: int, subset=None) -> dict:
+                 realizations, tracked: int, subset=None, grid=None) -> dict:
     """Run one task in a worker process: the setup is built once per process, settings and delay.
 
     Parameters
@@ -174,6 +174,9 @@ def worker_batch(scenario, delay_days: int, strategies, backend_name: str, preci
         How many of its first realizations store target frames.
     subset : tuple of str, optional
         The strategies this task runs (default all of the setup's).
+    grid : tisearch.ocean.plane.Grid, optional
+        The search grid the client's setup found for this delay: the worker's setup takes it instead of
+        drifting the domain's probe again (:func:`tisearch.config.assemble.build_setup`).
 
     Returns the engine's output with ``task_s``, the seconds the task's simulation took.
     """
@@ -190,7 +193,7 @@ def worker_batch(scenario, delay_days: int, strategies, backend_name: str, preci
         while len(_WORKER_SETUPS) >= 2:  # the setups hold the currents: keep the latest two delays
             del _WORKER_SETUPS[next(iter(_WORKER_SETUPS))]
         setup, meta = build_setup(scenario, delay_days=delay_days, strategies=strategies,
-                                  progress=lambda *a, **k: None)
+                                  progress=lambda *a, **k: None, grid=grid)
         _WORKER_SETUPS[key] = (setup, meta, {})
     setup, meta, sims = _WORKER_SETUPS[key]
     sub = tuple(s for s in setup.strategies if subset is None or s in subset)
@@ -266,7 +269,8 @@ def run_tasks(sim_factory: Callable, tasks: list, *, delay_days: int, strategies
     checkpoint : tisearch.jobs.checkpoint.Checkpoint, optional
         Where finished tasks are stored as they finish, and read back on a resume.
     client : dask.distributed.Client, optional
-        Run the tasks left on this cluster (``job`` gives :func:`worker_batch` its arguments).
+        Run the tasks left on this cluster (``job`` gives :func:`worker_batch` its arguments; its ``grid``,
+        where given, is this delay's search grid).
     on_task : callable, optional
         ``on_task(task)`` after each task is done (and stored).
     progress : callable, optional
@@ -308,7 +312,7 @@ def run_tasks(sim_factory: Callable, tasks: list, *, delay_days: int, strategies
         for t in todo:
             f = client.submit(worker_batch, job["scenario"], delay_days, job["strategies"], job["backend"],
                               job["precision"], job["digest"], t.realizations, t.tracked, t.strategies,
-                              key=f"tisearch-{job['digest'][:12]}-d{delay_days}-{t.key}", pure=False)
+                              job.get("grid"), key=f"tisearch-{job['digest'][:12]}-d{delay_days}-{t.key}", pure=False)
             futures[f] = t
 
         def collect() -> dict:

@@ -91,8 +91,10 @@ def start_one(scenario, out_dir: Path, delay_days: int = 0, strategies=None, log
             bar.update(steps_per_batch)
 
     try:
+        # the workers take this setup's grid: their setups skip the domain's probe drift (the same setup)
+        job_here = None if job is None else {**job, "grid": setup.grid}
         pending = run_tasks(make_sim, tasks, delay_days=delay_days, strategies=setup.strategies,
-                            checkpoint=checkpoint, client=client, job=job, on_task=on_task, progress=progress,
+                            checkpoint=checkpoint, client=client, job=job_here, on_task=on_task, progress=progress,
                             log=log, wait=False)
     except BaseException:
         if bar is not None:

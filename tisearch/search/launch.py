@@ -22,6 +22,7 @@ the context, and are compared by value.
 
 from __future__ import annotations
 
+import ctypes
 import threading
 import types
 
@@ -37,14 +38,14 @@ class BoundKernel:
         self.kernel = kernel
         self.__name__ = getattr(kernel, "__name__", "kernel")
         self.__doc__ = getattr(kernel, "__doc__", None)
-        self._bound = None  # (program, thread, compiled data, context, kinds, arrays, dtypes, ndims, slots)
+        self._bound = None  # (program, thread, compiled data, context, kinds, arrays, dtypes, ndims, slots, seen)
         self.bound_launches = 0  # launches that took the bound path (the tests' witness)
 
     def __call__(self, *args):
         b = self._bound
         if b is None or b[1] != threading.get_ident() or not _same_program(b[0]):
             return self._call_and_bind(args)
-        prog, _, ckd, ctx, kinds, arrays, dtypes, ndims, slots = b
+        prog, _, ckd, ctx, kinds, arrays, dtypes, ndims, slots, seen = b
         if len(args) != len(kinds):
             return self._call_and_bind(args)
         for i, v in enumerate(args):
@@ -60,7 +61,15 @@ class BoundKernel:
                         or not v.flags.c_contiguous:
                     return self._call_and_bind(args)  # another instance (or Taichi's copy of a strided array)
                 arrays[i] = v  # kept: its memory stays valid while the context points at it
+                key = (_pointer(v), v.shape)
+                if key != seen[i]:  # another object on the same memory (a reshape, a ravel) needs no new slot
+                    ctx.set_arg_external_array_with_shape((slots[i],), key[0], v.nbytes, v.shape, 0)
+                    seen[i] = key
+                continue
+            if type(v) is type(seen[i]) and v == seen[i]:  # the value the slot holds (most scalars repeat)
+                continue
             _set_arg(ctx, slots[i], kind, v)
+            seen[i] = v
         prog.launch_kernel(ckd, ctx)
         self.bound_launches += 1
         return None
@@ -83,11 +92,20 @@ class BoundKernel:
 _PLAIN = (int, bool, float)  # template values the bound path compares by value (the kernels' flags and factors)
 
 
+def _pointer(v: np.ndarray) -> int:
+    """The address of a C-contiguous array's first element: through the buffer protocol (about 1 us, where
+    ``v.ctypes.data`` builds a ctypes object for 3 to 4 us); read-only and empty arrays take ``ctypes``."""
+    try:
+        return ctypes.addressof(ctypes.c_char.from_buffer(v))
+    except (TypeError, ValueError):
+        return int(v.ctypes.data)
+
+
 def _set_arg(ctx, i: int, kind: int, v) -> None:
     """Argument slot i of a launch context (template arguments take none): an array (C-contiguous numpy: its
     pointer, size and shape) or a scalar."""
     if kind == _ARRAY:
-        ctx.set_arg_external_array_with_shape((i,), int(v.ctypes.data), v.nbytes, v.shape, 0)
+        ctx.set_arg_external_array_with_shape((i,), _pointer(v), v.nbytes, v.shape, 0)
     elif kind == _FLOAT:
         ctx.set_arg_float((i,), float(v))
     elif kind == _INT:
@@ -151,10 +169,12 @@ def _bind(kernel, args):
     prog = runtime.prog
     ckd = prog.compile_kernel(prog.config(), prog.get_device_caps(), t_kernel)
     ctx = t_kernel.make_launch_context()
+    seen = []  # what each slot holds: an array's (pointer, shape), a scalar's value
     for kind, v, slot in zip(kinds, args, slots, strict=True):
         if kind != _TEMPLATE:
             _set_arg(ctx, slot, kind, v)
-    return (prog, threading.get_ident(), ckd, ctx, kinds, arrays, dtypes, ndims, slots)
+        seen.append((_pointer(v), v.shape) if kind == _ARRAY else v if kind != _TEMPLATE else None)
+    return (prog, threading.get_ident(), ckd, ctx, kinds, arrays, dtypes, ndims, slots, seen)
 
 
 _MODULES: dict = {}
