@@ -254,3 +254,50 @@ def test_detection_of_all_strategies_in_one_launch_is_strategy_by_strategy_bit_f
     for name in ("mdsmc", "dsmc", "lawnmower-matched"):
         assert np.isfinite(a["det_abs"][name]).sum() > 10
         assert np.array_equal(a["det_abs"][name], b["det_abs"][name], equal_nan=True)
+
+
+def test_coverage_samples_drift_the_night_in_one_advance_of_its_step():
+    """``coverage_night_dt_s``: between two windows the coverage samples drift from the first's end to the
+    second's start in one advance of that fixed step (bit for bit the Drifter's own), not in the tracers' frame
+    chunks at the drift's step; in water that turns and streams their end points stay within metres of those."""
+    from dataclasses import replace
+
+    from tisearch.config.idealized import static_setup
+    from tisearch.ocean.flow import FlowField
+    from tisearch.search.drift import Drifter, Particles
+    from tisearch.search.engine import Simulation
+
+    st = static_setup("gaussian", strategies=("mdsmc",), realizations=1, aircraft=2, days=2, window_h=0.5,
+                      grid_cells=48, targets=20)
+    om = 2 * np.pi / (10 * 86400.0)  # a solid-body turn about the centre, 1 / (10 days: an eddy's), plus 0.3 m/s east
+    st = replace(st, flow=FlowField.from_function(st.flow.grid, [0.0], lambda x, y, t: (0.3 - om * y, om * x),
+                                                  dtype=st.flow.dtype))
+    nights = {}
+
+    def run(night_dt_s):
+        sim = Simulation(replace(st, coverage_night_dt_s=night_dt_s))
+        night = sim.night
+
+        def watched(b, w):
+            v = b.coverage[0].vertices
+            before = (v.x.copy(), v.y.copy(), v.state.copy(), b.coverage[0].t_s)
+            night(b, w)
+            if w.day == 1:
+                nights[night_dt_s] = (before, (v.x.copy(), v.y.copy(), v.state.copy()), w.start_s)
+
+        sim.night = watched
+        sim.run()
+
+    run(0.0)
+    run(10800.0)
+    (x0, y0, s0, t0), (xa, ya, sa), t1 = nights[10800.0]
+    laid = s0 == 0
+    assert laid.sum() > 100 and t1 - t0 > 20 * 3600.0
+    alone = Particles(x0[laid].copy(), y0[laid].copy())
+    d = Drifter(st.flow, st.drift_method, 10800.0)
+    d.advance(alone, t0, t1)
+    assert np.array_equal(alone.x, xa[laid]) and np.array_equal(alone.y, ya[laid])
+    assert d.particle_steps == alone.n * 8  # 23.5 h in 3-hour steps, where the chunks take 24 of an hour
+    _, (xc, yc, _), _ = nights[0.0]
+    gap = np.hypot(xa[laid] - xc[laid], ya[laid] - yc[laid])
+    assert gap.max() < 1.0  # metres, after ~25 km of drift (RK4's error at 3 h goes as (omega dt)^4)

@@ -141,6 +141,11 @@ class Simulation:
         # targets move inside a window from keyframe to keyframe (one RK4 step each), detection reading
         # their path linearly in time between (tisearch.search.targets)
         self.key_drifter = Drifter(setup.flow, "rk4", max(setup.target_keyframe_s, setup.step_s), **physics)
+        # the coverage samples' night: one advance of longer fixed steps (setup.coverage_night_dt_s), or None: with
+        # the tracers, chunk by chunk, at the drift's step
+        self.night_drifter = None
+        if setup.drift_method != "rk45" and setup.coverage_night_dt_s > setup.drift_dt_s:
+            self.night_drifter = Drifter(setup.flow, setup.drift_method, setup.coverage_night_dt_s, **physics)
         self.land = self.layout.to_kernel(self._search_land())  # static: uploaded once
 
     # ------------------------------------------------------------------ the time loop
@@ -216,14 +221,23 @@ class Simulation:
                 g.advance(drifter, t_s)
 
     def night(self, b: _Batch, w: Window) -> None:
-        """Between windows: everything drifts to the window's start in FRAME_OUTSIDE_S chunks, with frames."""
+        """Between windows: everything drifts to the window's start in FRAME_OUTSIDE_S chunks, with frames.
+
+        With a ``night_drifter`` the coverage samples are not in the frames' chunks: they drift the whole night
+        in one advance of its longer steps (what the search reads of them is the rebuilt grid at the window's
+        start; on area A's ocean 3-hour steps put them within 2 m of 15-minute ones after a night,
+        benchmarks/coverage_night.py).
+        """
         with self.stage("drift"):
+            chunked = b.coverage if self.night_drifter is None else ()
             t = b.tracers.t_s
             while t < w.start_s - 1e-6:
                 if b.rec.wants_frame(t):
                     b.rec.frame(t, b.tracer_particles, b.target_particles, self.setup.grid)
                 t = min(w.start_s, t + FRAME_OUTSIDE_S)
-                self._drift(self.drifter, t, b.tracers, b.targets, *b.coverage)
+                self._drift(self.drifter, t, b.tracers, b.targets, *chunked)
+            if self.night_drifter is not None:
+                self._drift(self.night_drifter, w.start_s, *b.coverage)
 
     def open_window(self, b: _Batch, w: Window) -> None:
         """The window's start: density, the day's records, coverage rebuilt, aircraft spawned."""

@@ -103,6 +103,9 @@ class SimulationSetup:
         Strategy name -> :class:`SteeringSettings` ("mdsmc", "dsmc").
     coverage_remap_s : float
         Interval (s) at which drifting coverage is rebuilt from its Lagrangian samples.
+    coverage_night_dt_s : float
+        Fixed-step drift of the coverage samples between windows (s), taken over the whole night in one
+        advance; 0 (or below ``drift_dt_s``): the drift's own step, in the night's frame chunks as the tracers.
     lawnmower_spacing_m : float
         Track spacing (m); 0: the window's flight time covers the polygon.
     lawnmower_move : bool
@@ -166,6 +169,7 @@ class SimulationSetup:
     jibe_per_hour: float = 0.0
     aircraft_on_station_s: tuple[tuple[float, float], ...] | None = None
     target_keyframe_s: float = 600.0
+    coverage_night_dt_s: float = 0.0
 
     def __post_init__(self):
         # lists and dicts become tuples and read-only mappings: nothing can change a setup in place
