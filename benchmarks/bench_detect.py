@@ -57,7 +57,7 @@ def main() -> None:
         """The bins each version reads: S layers before the union layer, S + 1 after."""
         src = inspect.getsource(kernel.detect_all.__wrapped__ if hasattr(kernel.detect_all, "__wrapped__")
                                 else kernel.detect_all)
-        layers = S + 1 if "bins[S, r" in src else S
+        layers = S + 1 if ("bins[S, r" in src or "bins[S * layer" in src) else S
         b = DetectionBins(g, R, A, layers=S)
         return np.zeros((layers, *b.layers.shape[1:]), np.uint32), b.args_all[1:]
 
@@ -65,6 +65,9 @@ def main() -> None:
         """Every step on a fresh state; returns (seconds, exposure, detection times)."""
         launch = BoundKernel(kernel.detect_all)
         bins, tail = bins_for(kernel)
+        src = inspect.getsource(kernel.detect_all.__wrapped__ if hasattr(kernel.detect_all, "__wrapped__")
+                                else kernel.detect_all)
+        flat = "nbx: ti.i32" in src
         exposure = np.zeros((S, R, M), dt)
         det = np.full((S, R, M), -1.0, dt)
         px, py = px0.copy(), py0.copy()
@@ -76,7 +79,12 @@ def main() -> None:
             x1, y1 = x0 + drift_m, y0 + drift_m
             args = [np.ascontiguousarray(v, dt) for v in (px, py, qx, qy)]
             t = time.perf_counter()
-            launch(x0, y0, x1, y1, *args, active, exposure, thr, det, 10.0 * k, 10.0, 1500.0, 2.0, bins, *tail)
+            if flat:  # the flat kernel (this change): every array raveled, the sizes after the bins
+                launch(x0.ravel(), y0.ravel(), x1.ravel(), y1.ravel(), *(v.ravel() for v in args), active.ravel(),
+                       exposure.ravel(), thr.ravel(), det.ravel(), 10.0 * k, 10.0, 1500.0, 2.0, bins.ravel(), *tail,
+                       S, R, A, M, *bins.shape[2:])
+            else:
+                launch(x0, y0, x1, y1, *args, active, exposure, thr, det, 10.0 * k, 10.0, 1500.0, 2.0, bins, *tail)
             el += time.perf_counter() - t
             px, py, x0, y0 = qx, qy, x1, y1
         return el, exposure, det

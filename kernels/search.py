@@ -633,102 +633,119 @@ def detect(
 
 @ti.kernel
 def detect_all(
-    tx0: ti.types.ndarray(ndim=2),
-    ty0: ti.types.ndarray(ndim=2),
-    tx1: ti.types.ndarray(ndim=2),
-    ty1: ti.types.ndarray(ndim=2),
-    ax: ti.types.ndarray(ndim=3),
-    ay: ti.types.ndarray(ndim=3),
-    bx: ti.types.ndarray(ndim=3),
-    by: ti.types.ndarray(ndim=3),
-    active: ti.types.ndarray(ndim=3),
-    exposure: ti.types.ndarray(ndim=3),
-    threshold: ti.types.ndarray(ndim=2),
-    det_time: ti.types.ndarray(ndim=3),
+    tx0: ti.types.ndarray(ndim=1),
+    ty0: ti.types.ndarray(ndim=1),
+    tx1: ti.types.ndarray(ndim=1),
+    ty1: ti.types.ndarray(ndim=1),
+    ax: ti.types.ndarray(ndim=1),
+    ay: ti.types.ndarray(ndim=1),
+    bx: ti.types.ndarray(ndim=1),
+    by: ti.types.ndarray(ndim=1),
+    active: ti.types.ndarray(ndim=1),
+    exposure: ti.types.ndarray(ndim=1),
+    threshold: ti.types.ndarray(ndim=1),
+    det_time: ti.types.ndarray(ndim=1),
     t0: float,
     dt: float,
     radius: float,
     t_detect: float,
-    bins: ti.types.ndarray(dtype=ti.u32, ndim=4),
+    bins: ti.types.ndarray(dtype=ti.u32, ndim=1),
     bin_x0: float,
     bin_y0: float,
     bin_size: float,
     margin: float,
     use_bins: ti.i32,
+    S: ti.i32,
+    R: ti.i32,
+    A: ti.i32,
+    M: ti.i32,
+    nby: ti.i32,
+    nbx: ti.i32,
 ):
     """:func:`detect` for S strategies at once: agents (S, R, A), exposures and detection times (S, R, M), bins
     (S + 1, R, nby, nbx), the targets (R, M) and their thresholds shared (the paired comparison). Each target is
     read once and its bin found once, then meets each strategy's aircraft as ``detect`` has it meet them, so
     every strategy's exposures and detection times are ``detect``'s bit for bit.
 
+    Every array is passed flat in C order, with the sizes as arguments (Taichi 1.7 recomputes a
+    multi-dimensional index from the array's shape at every access: ``benchmarks/bench_detect.py --before 47d23fe``:
+    1.13x on one thread, 1.06x on two, the same bits).
+
     Bins layer S is the union of the others: bit s where any aircraft of strategy s marked the cell. Most
     targets lie in no marked cell, and that one read rejects them for every strategy at once (without it
     each target read S layers and S detection times a step). Tried and measured slower here
     (``benchmarks/bench_detect.py``): the realizations as the parallel loop with their targets and marks
     serial inside (no atomics, no index division), 0.83x."""
-    nby = bins.shape[2]
-    nbx = bins.shape[3]
-    S = ax.shape[0]
+    cells = nby * nbx  # one realization's bins
+    layer = R * cells  # one strategy's
     if use_bins != 0:
-        for s, r, a in ti.ndrange(ax.shape[0], ax.shape[1], ax.shape[2]):
-            if active[s, r, a] != 0:
-                i0, i1, j0, j1 = _agent_bins(ax[s, r, a], ay[s, r, a], bx[s, r, a], by[s, r, a], radius + margin,
-                                             bin_x0, bin_y0, bin_size, nbx, nby)
+        for k in range(S * R * A):
+            if active[k] != 0:
+                s = k // (R * A)
+                r = (k // A) % R
+                a = k % A
+                i0, i1, j0, j1 = _agent_bins(ax[k], ay[k], bx[k], by[k], radius + margin, bin_x0, bin_y0, bin_size,
+                                             nbx, nby)
                 for j in range(j0, j1 + 1):
                     for i in range(i0, i1 + 1):
-                        ti.atomic_or(bins[s, r, j, i], ti.cast(1, ti.u32) << ti.cast(a, ti.u32))
-                        ti.atomic_or(bins[S, r, j, i], ti.cast(1, ti.u32) << ti.cast(ti.min(s, 31), ti.u32))
-    for r, m in ti.ndrange(tx0.shape[0], tx0.shape[1]):
-        x0 = tx0[r, m]
-        y0 = ty0[r, m]
-        x1 = tx1[r, m]
-        y1 = ty1[r, m]
+                        c = r * cells + j * nbx + i
+                        ti.atomic_or(bins[s * layer + c], ti.cast(1, ti.u32) << ti.cast(a, ti.u32))
+                        ti.atomic_or(bins[S * layer + c], ti.cast(1, ti.u32) << ti.cast(ti.min(s, 31), ti.u32))
+    for k in range(R * M):
+        r = k // M
+        x0 = tx0[k]
+        y0 = ty0[k]
+        x1 = tx1[k]
+        y1 = ty1[k]
         moved = ti.abs(x1 - x0) + ti.abs(y1 - y0)
         binned = use_bins != 0 and moved <= margin
-        bj = _bin_of(y0, bin_y0, bin_size, nby)
-        bi = _bin_of(x0, bin_x0, bin_size, nbx)
+        c = r * cells + _bin_of(y0, bin_y0, bin_size, nby) * nbx + _bin_of(x0, bin_x0, bin_size, nbx)
         near = ti.u32(0xFFFFFFFF)
         if binned:
-            near = bins[S, r, bj, bi]
+            near = bins[S * layer + c]
         if near != 0:
-            thr = threshold[r, m]
+            thr = threshold[k]
             reach = radius + moved
             for s in range(S):
-                if det_time[s, r, m] < 0.0:
+                q = s * R * M + k  # this strategy's state of the target
+                if det_time[q] < 0.0:
                     mask = ti.u32(0xFFFFFFFF)
                     if binned:
-                        mask = bins[s, r, bj, bi]
+                        mask = bins[s * layer + c]
                     if mask != 0:
-                        e = exposure[s, r, m]
+                        e = exposure[q]
                         det = -1.0
-                        for a in range(ax.shape[2]):
+                        g0 = (s * R + r) * A  # this strategy's aircraft of the target's realization
+                        for a in range(A):
+                            g = g0 + a
                             marked = a >= 32 or (mask >> ti.cast(a, ti.u32)) & 1 != 0
-                            if marked and active[s, r, a] != 0 and det < 0.0:
-                                sx = bx[s, r, a] - ax[s, r, a]
-                                sy = by[s, r, a] - ay[s, r, a]
+                            if marked and active[g] != 0 and det < 0.0:
+                                sx = bx[g] - ax[g]
+                                sy = by[g] - ay[g]
                                 lim = reach + ti.abs(sx) + ti.abs(sy)
-                                if ti.abs(x0 - ax[s, r, a]) <= lim and ti.abs(y0 - ay[s, r, a]) <= lim:
-                                    f_in, f_out = time_inside(x0 - ax[s, r, a], y0 - ay[s, r, a],
-                                                              x1 - bx[s, r, a], y1 - by[s, r, a], radius)
+                                if ti.abs(x0 - ax[g]) <= lim and ti.abs(y0 - ay[g]) <= lim:
+                                    f_in, f_out = time_inside(x0 - ax[g], y0 - ay[g], x1 - bx[g], y1 - by[g], radius)
                                     if f_out > f_in:
                                         gain = (f_out - f_in) * dt / t_detect
                                         if e + gain >= thr:
                                             det = t0 + f_in * dt + (thr - e) * t_detect
                                         e += gain
-                        exposure[s, r, m] = e
+                        exposure[q] = e
                         if det >= 0.0:
-                            det_time[s, r, m] = det
+                            det_time[q] = det
     if use_bins != 0:
-        for r in range(ax.shape[1]):
+        for r in range(R):
             for s in range(S):
-                for a in range(ax.shape[2]):
-                    if active[s, r, a] != 0:
-                        i0, i1, j0, j1 = _agent_bins(ax[s, r, a], ay[s, r, a], bx[s, r, a], by[s, r, a],
-                                                     radius + margin, bin_x0, bin_y0, bin_size, nbx, nby)
+                for a in range(A):
+                    g = (s * R + r) * A + a
+                    if active[g] != 0:
+                        i0, i1, j0, j1 = _agent_bins(ax[g], ay[g], bx[g], by[g], radius + margin, bin_x0, bin_y0,
+                                                     bin_size, nbx, nby)
                         for j in range(j0, j1 + 1):
                             for i in range(i0, i1 + 1):
-                                bins[s, r, j, i] = ti.cast(0, ti.u32)
-                                bins[S, r, j, i] = ti.cast(0, ti.u32)
+                                c = r * cells + j * nbx + i
+                                bins[s * layer + c] = ti.cast(0, ti.u32)
+                                bins[S * layer + c] = ti.cast(0, ti.u32)
 
 
 @ti.func

@@ -306,12 +306,13 @@ class Simulation:
         with self.stage("detection"):
             s, nR, M = self.setup, b.R.size, self.setup.targets
             ags = [st.agents for st in b.strategies.values()]
-            stack = [np.stack([getattr(ag, k) for ag in ags]) for k in ("ax", "ay", "px", "py", "active")]
+            S, A = len(ags), ags[0].ax.shape[1]
+            # the kernel takes flat arrays (C order) and their sizes: (S, R, A) aircraft, (S, R, M) states
+            stack = [np.stack([getattr(ag, k) for ag in ags]).ravel() for k in ("ax", "ay", "px", "py", "active")]
             exposure, det_rel = b.detection_layers
-            tx0, ty0, tx1, ty1 = move
-            self.ks.detect_all(tx0.reshape(nR, M), ty0.reshape(nR, M), tx1.reshape(nR, M), ty1.reshape(nR, M), *stack,
-                               exposure, b.thresholds, det_rel, now.t_rel_s, now.dt_s, s.radius_m, s.t_detect_s,
-                               *b.bins.args_for_all(ags[0].ax.shape[1]))
+            bins, *tail = b.bins.args_for_all(A)
+            self.ks.detect_all(*move, *stack, exposure.ravel(), b.thresholds.ravel(), det_rel.ravel(), now.t_rel_s,
+                               now.dt_s, s.radius_m, s.t_detect_s, bins.ravel(), *tail, S, nR, A, M, *bins.shape[2:])
 
     def hold_off_station(self, agents, now: Step) -> list:
         """Per-aircraft times on station (``setup.aircraft_on_station_s``): an aircraft past its end lands;
