@@ -81,7 +81,7 @@ def bench_grid(n, args, R, A, M, rng):
     kernel_mismatch = timeit(lambda: ks.mdsmc_mismatch(lnp, mask, alpha, cov, s), args.repeats)
     res = {
         "splat": timeit(lambda: ks.splat_samples(cov, ax, ay, px, py, w, np.full(R, A, np.int32), dep,
-                                                 *g.params(), 3000.0, RBF_SUPPORT), args.repeats),
+                                                 *g.params(), 3000.0, RBF_SUPPORT, 0), args.repeats),
         "alpha": timeit(lambda: kb.alpha(eff), args.repeats),
         # what the engine runs: the numpy twin on the host layout, the kernel on the device one
         "mismatch": (timeit(lambda: mdsmc_mismatch_host(lnp_sea, alpha, cov, s), args.repeats) if host

@@ -13,6 +13,7 @@ cell, and the deposited totals (which must be equal: each footprint is normalise
 """
 
 import argparse
+import inspect
 import tempfile
 import time
 
@@ -59,7 +60,10 @@ def main():
             cov = np.zeros((R, g.ny, g.nx), dt)
             d = np.zeros(R, dt)
             t = time.perf_counter()
-            k.splat_samples(cov, ax, ay, bx, by, w, count, d, *g.params(), 3000.0, RBF_SUPPORT)
+            if "flat: ti.template()" in inspect.getsource(k):  # the host's grids passed flat (after 01c21ec)
+                k.splat_samples(cov.ravel(), ax, ay, bx, by, w, count, d, *g.params(), 3000.0, RBF_SUPPORT, 1)
+            else:
+                k.splat_samples(cov, ax, ay, bx, by, w, count, d, *g.params(), 3000.0, RBF_SUPPORT)
             el = time.perf_counter() - t
             if rep > 0:
                 times.setdefault(name, []).append(el)

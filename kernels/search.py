@@ -27,8 +27,11 @@ def footprint_row(cx0, dx, sigma):
 
 
 @ti.func
-def splat_point(cov: ti.template(), r, px, py, w, x0, y0, dx, nx, ny, sigma, support) -> float:
-    """Deposit total weight w (exposure x m^2) around (px, py) in realization r's grid.
+def splat_point(cov: ti.template(), r, px, py, w, x0, y0, dx, nx, ny, sigma, support, flat: ti.template()) -> float:
+    """Deposit total weight w (exposure x m^2) around (px, py) in realization r's (ny, nx) grid of ``cov``:
+    (R, ny, nx), or with ``flat`` those grids passed flat (``ravel``: on the host, where Taichi 1.7 recomputes a
+    multi-dimensional index from the array's shape at every access: 1.26x on one thread, the same bits,
+    ``benchmarks/bench_splat.py --before 01c21ec --realizations 50 --segments 1000``).
 
     The footprint is a compact-support approximation of a normal, exp(-r^2/2s^2) - exp(-S^2/2) for
     r < S s (s = ``sigma``, S = ``support``), unnormalised, evaluated as the separable product
@@ -80,7 +83,10 @@ def splat_point(cov: ti.template(), r, px, py, w, x0, y0, dx, nx, ny, sigma, sup
                 if not steps:
                     ex = ti.exp(-k * cx * cx)
                 if cx * cx + cy * cy < r2max:
-                    cov[r, j, i] += scale * ti.max(ex * ey - edge, 0.0)
+                    if ti.static(flat):
+                        cov[(r * ny + j) * nx + i] += scale * ti.max(ex * ey - edge, 0.0)
+                    else:
+                        cov[r, j, i] += scale * ti.max(ex * ey - edge, 0.0)
                 e *= q
                 q *= g
         dep = w
@@ -88,7 +94,8 @@ def splat_point(cov: ti.template(), r, px, py, w, x0, y0, dx, nx, ny, sigma, sup
 
 
 @ti.func
-def splat_segment(cov: ti.template(), r, ax, ay, bx, by, w, x0, y0, dx, nx, ny, sigma, support) -> float:
+def splat_segment(cov: ti.template(), r, ax, ay, bx, by, w, x0, y0, dx, nx, ny, sigma, support,
+                  flat: ti.template()) -> float:
     """Line integral of the footprint along the straight segment a -> b: eq. 2 smoothed by eq. 4.
 
     Midpoint quadrature with sub-points at most sigma/2 apart: an aircraft flies
@@ -100,13 +107,13 @@ def splat_segment(cov: ti.template(), r, ax, ay, bx, by, w, x0, y0, dx, nx, ny, 
     for s in range(n):
         f = (s + 0.5) / n
         dep += splat_point(cov, r, ax + f * (bx - ax), ay + f * (by - ay), w / n, x0, y0, dx, nx, ny,
-                           sigma, support)
+                           sigma, support, flat)
     return dep
 
 
 @ti.kernel
 def splat_samples(
-    cov: ti.types.ndarray(ndim=3),
+    cov: ti.types.ndarray(),
     ax: ti.types.ndarray(ndim=2),
     ay: ti.types.ndarray(ndim=2),
     bx: ti.types.ndarray(ndim=2),
@@ -121,21 +128,23 @@ def splat_samples(
     ny: ti.i32,
     sigma: float,
     support: float,
+    flat: ti.template(),
 ):
     """Splat the first count[r] segments of each realization r, in order, with weights w[r, s].
 
-    Serves the step's agent segments (count = number of agents; an inactive agent has weight 0);
-    the rebuild of the coverage from its drifted track vertices is :func:`splat_tracks`.
+    ``cov`` is (R, ny, nx), or flat with ``flat`` (:func:`splat_point`). Serves the step's agent segments
+    (count = number of agents; an inactive agent has weight 0); the rebuild of the coverage from its drifted
+    track vertices is :func:`splat_tracks`.
     """
-    for r in range(cov.shape[0]):
+    for r in range(count.shape[0]):
         for s in range(count[r]):
             deposited[r] += splat_segment(cov, r, ax[r, s], ay[r, s], bx[r, s], by[r, s], w[r, s],
-                                          x0, y0, dx, nx, ny, sigma, support)
+                                          x0, y0, dx, nx, ny, sigma, support, flat)
 
 
 @ti.kernel
 def splat_tracks(
-    cov: ti.types.ndarray(ndim=3),
+    cov: ti.types.ndarray(),
     vx: ti.types.ndarray(ndim=2),
     vy: ti.types.ndarray(ndim=2),
     first: ti.types.ndarray(ndim=2),
@@ -154,21 +163,23 @@ def splat_tracks(
     ny: ti.i32,
     sigma: float,
     support: float,
+    flat: ti.template(),
 ):
     """The coverage rebuilt from its track vertices (vx, vy)[r]: each group footprint p at vertex
     point_vertex[r, p] with weight point_weight[r, p], then, in the order laid, every segment s not in a
-    group (grouped[r, s] == 0), from vertex first[r, s] to vertex last[r, s] (:func:`splat_segment`)."""
-    for r in range(cov.shape[0]):
+    group (grouped[r, s] == 0), from vertex first[r, s] to vertex last[r, s] (:func:`splat_segment`).
+    ``cov``: (R, ny, nx), or flat with ``flat``."""
+    for r in range(count.shape[0]):
         for p in range(n_points[r]):
             v = point_vertex[r, p]
-            deposited[r] += splat_point(cov, r, vx[r, v], vy[r, v], point_weight[r, p], x0, y0, dx, nx, ny, sigma,
-                                        support)
+            deposited[r] += splat_point(cov, r, vx[r, v], vy[r, v], point_weight[r, p], x0, y0, dx, nx, ny,
+                                        sigma, support, flat)
         for s in range(count[r]):
             if grouped[r, s] == 0:
                 a = first[r, s]
                 b = last[r, s]
                 deposited[r] += splat_segment(cov, r, vx[r, a], vy[r, a], vx[r, b], vy[r, b], w[r, s],
-                                              x0, y0, dx, nx, ny, sigma, support)
+                                              x0, y0, dx, nx, ny, sigma, support, flat)
 
 
 # ----------------------------------------------------------------------------- mismatch

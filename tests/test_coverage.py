@@ -100,7 +100,7 @@ def test_rebuild_from_shared_vertices_is_the_rebuild_from_every_segments_own_end
     for r in range(nR):
         w[r, : n_seg[r]] = [s[4] for s in laid[r]]
     ks.splat_samples(want, a.x.reshape(nR, cap), a.y.reshape(nR, cap), b.x.reshape(nR, cap), b.y.reshape(nR, cap),
-                     w, n_seg.astype(np.int32), np.zeros(nR, np.float32), *g.params(), 3000.0, RBF_SUPPORT)
+                     w, n_seg.astype(np.int32), np.zeros(nR, np.float32), *g.params(), 3000.0, RBF_SUPPORT, 0)
     assert got.max() > 0
     assert np.array_equal(got, want)
 

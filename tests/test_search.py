@@ -144,7 +144,7 @@ def _splat(segments, grid, rate_dt, sigma=SIGMA):
     dep = np.zeros(1)
     w = np.full((1, n), rate_dt)
     ks.splat_samples(cov, a[None, :, 0].copy(), a[None, :, 1].copy(), a[None, :, 2].copy(),
-                     a[None, :, 3].copy(), w, np.array([n], np.int32), dep, *grid.params(), sigma, RBF_SUPPORT)
+                     a[None, :, 3].copy(), w, np.array([n], np.int32), dep, *grid.params(), sigma, RBF_SUPPORT, 0)
     return cov[0], dep[0]
 
 

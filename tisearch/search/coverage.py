@@ -83,6 +83,9 @@ class Coverage:
         nR, cap = n_realizations, capacity
         self.capacity = cap
         self.cov = layout.grid((nR, grid.ny, grid.nx))
+        # the splat kernels' grid: on the host flat (a view: flat offsets are 1.26x, benchmarks/bench_splat.py),
+        # and the flag that says so; a device array as it is
+        self._splat_grid = (self.cov.reshape(-1), 1) if isinstance(self.cov, np.ndarray) else (self.cov, 0)
         self.rebuilds = 0
         self.deposited = np.zeros(nR, layout.dtype)
         vcap = 2 * cap  # each segment adds at most two vertices
@@ -158,8 +161,9 @@ class Coverage:
         g, ag = self.grid, agents
         w = self.segment_weights(ag, dt_s).astype(self.layout.dtype)
         count = np.full(ag.active.shape[0], ag.active.shape[1], np.int32)
-        self._ks.splat_samples(self.cov, ag.ax, ag.ay, ag.px, ag.py, w, count, self.deposited, *g.params(),
-                         self.sigma_m, RBF_SUPPORT)
+        grid, flat = self._splat_grid
+        self._ks.splat_samples(grid, ag.ax, ag.ay, ag.px, ag.py, w, count, self.deposited, *g.params(), self.sigma_m,
+                               RBF_SUPPORT, flat)
         self._append(ag, w, t_s, dt_s)
 
     def segment_weights(self, agents, dt_s: float) -> np.ndarray:
@@ -312,7 +316,8 @@ class Coverage:
         vcap = self.vertices.n // nR
         self.cov.fill(0.0)
         self.deposited[:] = 0.0
-        self._ks.splat_tracks(self.cov, self.vertices.x.reshape(nR, vcap), self.vertices.y.reshape(nR, vcap),
+        grid, flat = self._splat_grid
+        self._ks.splat_tracks(grid, self.vertices.x.reshape(nR, vcap), self.vertices.y.reshape(nR, vcap),
                               self.first, self.last, self.weights, self.count, self.grouped, self.point_vertex,
                               self.point_weight, self.n_points, self.deposited, *g.params(), self.sigma_m,
-                              RBF_SUPPORT)
+                              RBF_SUPPORT, flat)
