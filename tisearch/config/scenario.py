@@ -333,8 +333,8 @@ class CoverageConfig(_Section):
     remap_s: float = setting(3600.0, _Float(), _positive, "s", "interval of coverage drift and grid rebuild")
     night_dt_s: float = setting(
         0.0, _Float(), _non_negative, "s",
-        "RK4 step of the coverage samples' drift between windows, over the whole night at once (0: drift.dt_s; "
-        "never below it)")
+        "RK4 step of the coverage samples' drift between windows, over the whole night at once (never below "
+        "drift.dt_s); 0: in the tracers' frame chunks at drift.dt_s")
 
 
 @dataclass(frozen=True)

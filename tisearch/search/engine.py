@@ -144,8 +144,9 @@ class Simulation:
         # the coverage samples' night: one advance of longer fixed steps (setup.coverage_night_dt_s), or None: with
         # the tracers, chunk by chunk, at the drift's step
         self.night_drifter = None
-        if setup.drift_method != "rk45" and setup.coverage_night_dt_s > setup.drift_dt_s:
-            self.night_drifter = Drifter(setup.flow, setup.drift_method, setup.coverage_night_dt_s, **physics)
+        if setup.drift_method != "rk45" and setup.coverage_night_dt_s > 0:
+            self.night_drifter = Drifter(setup.flow, setup.drift_method,
+                                         max(setup.coverage_night_dt_s, setup.drift_dt_s), **physics)
         self.land = self.layout.to_kernel(self._search_land())  # static: uploaded once
 
     # ------------------------------------------------------------------ the time loop

@@ -104,8 +104,8 @@ class SimulationSetup:
     coverage_remap_s : float
         Interval (s) at which drifting coverage is rebuilt from its Lagrangian samples.
     coverage_night_dt_s : float
-        Fixed-step drift of the coverage samples between windows (s), taken over the whole night in one
-        advance; 0 (or below ``drift_dt_s``): the drift's own step, in the night's frame chunks as the tracers.
+        The coverage samples' drift between windows: over the whole night in one advance of fixed steps of this
+        (s; at least ``drift_dt_s``), or with 0 in the night's frame chunks as the tracers, at ``drift_dt_s``.
     lawnmower_spacing_m : float
         Track spacing (m); 0: the window's flight time covers the polygon.
     lawnmower_move : bool
