@@ -61,6 +61,9 @@ VARIANTS = {
     "fixed-clock-full360": {"potential_full_on_change": False, "potential_full_s": 360.0},
     "fixed-clock-m300": {"mdsmc.potential_full_on_change": False, "dsmc.potential_full_on_change": False,
                          "mdsmc.potential_full_s": 300.0},
+    # mDSMC's refreshes every other step (its full transforms every 5 minutes as today), DSMC's every third
+    "m-up20": {"mdsmc.potential_update_s": 20.0},
+    "d-up30": {"dsmc.potential_update_s": 30.0},
     "grid384": {"search.grid_cells": 384},
     "grid256": {"search.grid_cells": 256},
 }

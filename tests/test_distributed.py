@@ -6,6 +6,8 @@ scenario's setup itself from the pickled scenario and runs the batches it is giv
 
 from __future__ import annotations
 
+import os
+
 import pytest
 from test_resume import _cpu, assert_identical, load, reference, reference_run, scenario  # noqa: F401 (fixtures)
 
@@ -154,3 +156,40 @@ def test_auto_workers_start_local_workers_only_where_they_pay():
     assert ensemble.auto_workers(100, 16, gpu=False) == 100 // n
     assert ensemble.auto_workers(100, 2, gpu=True) == 1
     assert ensemble.auto_workers(100, 1, gpu=False) == 1
+
+
+def _affinity_after_pin():
+    from distributed import get_worker
+
+    ensemble._pin_to_cores()
+    import dask
+
+    return get_worker().name, sorted(os.sched_getaffinity(0)), dask.config.get("distributed.worker.profile.enabled")
+
+
+@pytest.mark.skipif(not hasattr(os, "sched_getaffinity") or len(os.sched_getaffinity(0)) < 2,
+                    reason="needs two cores to hold the workers to")
+def test_local_workers_hold_to_their_own_cores_and_run_without_the_profiler():
+    """``connect`` (tuned, run's): the two workers of a local cluster each hold to their own share of the cores
+    and run without Dask's profiler; ``tuned=False`` leaves Dask's defaults (every core, the profiler on)."""
+    cores = sorted(os.sched_getaffinity(0))
+    for tuned in (True, False):
+        client = ensemble.connect(workers=2, tuned=tuned)
+        try:
+            got = {}
+            for _ in range(20):  # until both workers have answered
+                f = client.submit(_affinity_after_pin, pure=False)
+                name, aff, profile = f.result()
+                got[name] = (aff, profile)
+                if len(got) == 2:
+                    break
+        finally:
+            ensemble.close(client)
+        assert len(got) == 2
+        if tuned:
+            share = len(cores) // 2
+            assert sorted(got) == [0, 1]
+            assert got[0][0] == cores[:share] and got[1][0] == cores[share:2 * share]
+            assert not got[0][1] and not got[1][1]
+        else:
+            assert got[0][0] == cores and got[1][0] == cores and got[0][1] and got[1][1]

@@ -183,6 +183,7 @@ def worker_batch(scenario, delay_days: int, strategies, backend_name: str, preci
     import time
 
     os.environ.setdefault("TI_SKIP_VERSION_CHECK", "ON")
+    _pin_to_cores()
     from tisearch import backend
     from tisearch.config.assemble import build_setup
     from tisearch.jobs.guard import GuardedSimulation
@@ -205,11 +206,52 @@ def worker_batch(scenario, delay_days: int, strategies, backend_name: str, preci
     return out
 
 
-def connect(scheduler: str | None = None, workers: int | None = None, timeout: str = "20s"):
+def _pin_to_cores() -> None:
+    """In a worker of the local cluster (``TISEARCH_PIN_CORES``, set by :func:`connect`): hold this process to
+    its own share of the cores (the worker named k takes the k-th share), once. Unpinned, the workers, their
+    nannies and the client's scheduler move between the cores, and a worker that moves finds its caches cold:
+    area A's five-day task of 50 realizations took 288 s on a local worker where the same call took 227 s
+    in a plain process held to one core."""
+    spec = os.environ.pop("TISEARCH_PIN_CORES", "")
+    if not spec or not hasattr(os, "sched_setaffinity"):
+        return
+    try:
+        from distributed import get_worker
+
+        index = int(get_worker().name)
+        share = max(1, int(os.environ.get("TISEARCH_THREADS", "1")))
+        cores = sorted(int(c) for c in spec.split(","))
+        mine = {cores[(index * share + k) % len(cores)] for k in range(share)}
+        # every thread of the process (Linux sets a thread's affinity, not a process's): the task's, the event
+        # loop's, and those started later (Taichi's, at its start in this task) inherit it
+        for tid in os.listdir("/proc/self/task") if os.path.isdir("/proc/self/task") else ["0"]:
+            try:
+                os.sched_setaffinity(int(tid), mine)
+            except OSError:  # a thread that ended meanwhile
+                pass
+    except (ValueError, TypeError, OSError):  # a worker named otherwise, or cores not ours: stay unpinned
+        return
+
+
+#: Dask's housekeeping, slowed in the local cluster's processes: the statistical profiler samples every worker
+#: thread's stack every 10 ms (holding the interpreter's lock while it walks them), the event loop's watchdog
+#: ticks every 20 ms, the system monitor every 500 ms and the nanny reads its worker's memory every 100 ms;
+#: each wake-up takes the search's lock or core. The profiler goes off (the tasks are timed anyway).
+QUIET_DASK = {"distributed.worker.profile.enabled": False, "distributed.admin.tick.interval": "1s",
+              "distributed.admin.system-monitor.interval": "5s", "distributed.worker.memory.monitor-interval": "1s"}
+
+
+def connect(scheduler: str | None = None, workers: int | None = None, timeout: str = "20s", tuned: bool = True):
     """A dask.distributed Client: to ``scheduler`` (``tcp://HOST:PORT``), or a local cluster of ``workers``.
 
     The local cluster's workers are spawned processes with one task at a time each; each
-    worker's kernels and transforms use its share of the cores (``TISEARCH_THREADS``).
+    worker's kernels and transforms use its share of the cores (``TISEARCH_THREADS``). ``tuned`` (the
+    default): each worker holds to its own share of the cores (:func:`_pin_to_cores`) and Dask's
+    housekeeping is slowed (:data:`QUIET_DASK`); False leaves Dask's defaults. ``benchmarks/bench_pinning.py``
+    compares them on area A's first day, 50 realizations a task: 64.5 / 63.4 s a task with Dask's defaults,
+    63.2 / 56.4 s tuned, 51.8 / 51.7 s in plain processes held to one core each (then, in a slower phase of
+    the machine, 82.2 / 77.1, 76.2 / 72.0, 60.5 / 69.3 s): what a task still loses on a worker is the worker's
+    own (its event loop, heartbeats, the nanny beside it).
     """
     from tisearch.errors import InputError
 
@@ -236,8 +278,16 @@ def connect(scheduler: str | None = None, workers: int | None = None, timeout: s
     # 128 KiB is mapped and unmapped anew: measured on area A's first day, 50 realizations, one thread
     # (TISEARCH_THREADS=1), 726k page faults and 80.9 s against 78k and 69.1 s without it. The workers run
     # with glibc's own policy instead (a None in the config leaves the variable out).
-    with dask.config.set({"distributed.worker.multiprocessing-method": "spawn",
-                          "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}):
+    config = {"distributed.worker.multiprocessing-method": "spawn",
+              "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}
+    if tuned:
+        if hasattr(os, "sched_getaffinity") and int(workers) * int(share) <= len(os.sched_getaffinity(0)):
+            # a worker that moves between cores finds its caches cold: each holds to its own share
+            env["TISEARCH_PIN_CORES"] = ",".join(str(c) for c in sorted(os.sched_getaffinity(0)))
+        config.update(QUIET_DASK)  # the nannies and the scheduler (this process) read it here ...
+        for key, value in QUIET_DASK.items():  # ... the spawned workers from their environment
+            env["DASK_" + key.upper().replace(".", "__").replace("-", "_")] = str(value)
+    with dask.config.set(config):
         cluster = LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=True,
                                dashboard_address=None, silence_logs=40, env=env)
     return Client(cluster)
