@@ -53,10 +53,12 @@ def main() -> None:
     active = np.ones((S, R, A), np.int32)
     step_m, drift_m = 1050.0, 5.0
 
-    def bins_for(kernel):
+    def source(kernel):
+        return inspect.getsource(kernel.detect_all.__wrapped__ if hasattr(kernel.detect_all, "__wrapped__")
+                                 else kernel.detect_all)
+
+    def bins_for(src):
         """The bins each version reads: S layers before the union layer, S + 1 after."""
-        src = inspect.getsource(kernel.detect_all.__wrapped__ if hasattr(kernel.detect_all, "__wrapped__")
-                                else kernel.detect_all)
         layers = S + 1 if ("bins[S, r" in src or "bins[S * layer" in src) else S
         b = DetectionBins(g, R, A, layers=S)
         return np.zeros((layers, *b.layers.shape[1:]), np.uint32), b.args_all[1:]
@@ -64,10 +66,9 @@ def main() -> None:
     def run(kernel):
         """Every step on a fresh state; returns (seconds, exposure, detection times)."""
         launch = BoundKernel(kernel.detect_all)
-        bins, tail = bins_for(kernel)
-        src = inspect.getsource(kernel.detect_all.__wrapped__ if hasattr(kernel.detect_all, "__wrapped__")
-                                else kernel.detect_all)
-        flat = "nbx: ti.i32" in src
+        src = source(kernel)
+        bins, tail = bins_for(src)
+        flat = "nbx: ti.i32" in src  # the flat kernel (after 47d23fe)
         exposure = np.zeros((S, R, M), dt)
         det = np.full((S, R, M), -1.0, dt)
         px, py = px0.copy(), py0.copy()

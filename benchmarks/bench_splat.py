@@ -55,12 +55,14 @@ def main():
     print(f"{info.precision}: {R} realizations x {S} segments on a {g.nx} x {g.ny} grid of {g.dx:.0f} m cells, "
           f"sigma 3 km; before = {a.before}")
     times, grids, dep = {}, {}, {}
+    # the kernels that take the host's grids flat (after 01c21ec): read once, outside the timing
+    flat = {k: "flat: ti.template()" in inspect.getsource(k) for k in (old_k, new_k)}
     for rep in range(a.repeats + 1):  # the first round compiles
         for name, k in (("before", old_k), ("after", new_k)):
             cov = np.zeros((R, g.ny, g.nx), dt)
             d = np.zeros(R, dt)
             t = time.perf_counter()
-            if "flat: ti.template()" in inspect.getsource(k):  # the host's grids passed flat (after 01c21ec)
+            if flat[k]:
                 k.splat_samples(cov.ravel(), ax, ay, bx, by, w, count, d, *g.params(), 3000.0, RBF_SUPPORT, 1)
             else:
                 k.splat_samples(cov, ax, ay, bx, by, w, count, d, *g.params(), 3000.0, RBF_SUPPORT)

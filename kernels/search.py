@@ -30,7 +30,7 @@ def footprint_row(cx0, dx, sigma):
 def splat_point(cov: ti.template(), r, px, py, w, x0, y0, dx, nx, ny, sigma, support, flat: ti.template()) -> float:
     """Deposit total weight w (exposure x m^2) around (px, py) in realization r's (ny, nx) grid of ``cov``:
     (R, ny, nx), or with ``flat`` those grids passed flat (``ravel``: on the host, where Taichi 1.7 recomputes a
-    multi-dimensional index from the array's shape at every access: 1.26x on one thread, the same bits,
+    multi-dimensional index from the array's shape at every access: 1.18-1.26x on one thread, the same bits,
     ``benchmarks/bench_splat.py --before 01c21ec --realizations 50 --segments 1000``).
 
     The footprint is a compact-support approximation of a normal, exp(-r^2/2s^2) - exp(-S^2/2) for
@@ -680,7 +680,7 @@ def detect_all(
 
     Every array is passed flat in C order, with the sizes as arguments (Taichi 1.7 recomputes a
     multi-dimensional index from the array's shape at every access: ``benchmarks/bench_detect.py --before 47d23fe``:
-    1.13x on one thread, 1.06x on two, the same bits).
+    1.09-1.13x on one thread, 1.06x on two, the same bits).
 
     Bins layer S is the union of the others: bit s where any aircraft of strategy s marked the cell. Most
     targets lie in no marked cell, and that one read rejects them for every strategy at once (without it
