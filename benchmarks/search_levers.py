@@ -64,6 +64,13 @@ VARIANTS = {
     # mDSMC's refreshes every other step (its full transforms every 5 minutes as today), DSMC's every third
     "m-up20": {"mdsmc.potential_update_s": 20.0},
     "d-up30": {"dsmc.potential_update_s": 30.0},
+    # full transforms more seldom: mDSMC's every 7.5 or 10 minutes (5 today), DSMC's every 8 (4 today)
+    "m-full450": {"mdsmc.potential_full_s": 450.0},
+    "m-full600": {"mdsmc.potential_full_s": 600.0},
+    "d-full480": {"dsmc.potential_full_s": 480.0},
+    "m-full900": {"mdsmc.potential_full_s": 900.0},
+    "m600-d480": {"mdsmc.potential_full_s": 600.0, "dsmc.potential_full_s": 480.0},
+    "m900-d720": {"mdsmc.potential_full_s": 900.0, "dsmc.potential_full_s": 720.0},
     "grid384": {"search.grid_cells": 384},
     "grid256": {"search.grid_cells": 256},
 }

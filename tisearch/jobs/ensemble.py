@@ -145,6 +145,8 @@ def merge_outputs(done: list, strategies) -> dict:
         merged["det_abs"][name] = np.concatenate([o["det_abs"][name] for _, o in parts], axis=0)
         merged["tracks"][name] = np.concatenate([o["tracks"][name] for _, o in parts], axis=0)
     merged.pop("task_s", None)
+    merged.pop("task_cpu_s", None)
+    merged.pop("task_setup_s", None)
     return merged
 
 
@@ -182,6 +184,7 @@ def worker_batch(scenario, delay_days: int, strategies, backend_name: str, preci
     """
     import time
 
+    t_call = time.perf_counter()
     os.environ.setdefault("TI_SKIP_VERSION_CHECK", "ON")
     _pin_to_cores()
     from tisearch import backend
@@ -200,9 +203,13 @@ def worker_batch(scenario, delay_days: int, strategies, backend_name: str, preci
     sub = tuple(s for s in setup.strategies if subset is None or s in subset)
     if sub not in sims:
         sims[sub] = GuardedSimulation(replace(setup, strategies=sub), t_ref=meta["t_splash"])
-    t0 = time.perf_counter()
+    t0, c0, p0 = time.perf_counter(), time.thread_time(), time.process_time()
     out = sims[sub].run(np.asarray(realizations), tracked=tracked)
     out["task_s"] = time.perf_counter() - t0
+    out["task_setup_s"] = t0 - t_call  # the backend, the setup (first task of a delay) and the simulation's
+    # the task's own CPU seconds and its process's (the worker's event loop and threads): a task whose CPU
+    # falls short of its wall time waited for its core
+    out["task_cpu_s"] = (time.thread_time() - c0, time.process_time() - p0)
     return out
 
 
@@ -369,8 +376,10 @@ def run_tasks(sim_factory: Callable, tasks: list, *, delay_days: int, strategies
             try:
                 for f in as_completed(list(futures)):
                     out = f.result()
+                    cpu = out.get("task_cpu_s", (float("nan"),) * 2)
                     log(f"  delay {delay_days} d, {futures[f].key}: {out.get('task_s', float('nan')):.1f} s "
-                        f"on a worker")
+                        f"on a worker after {out.get('task_setup_s', float('nan')):.1f} s of setup (CPU "
+                        f"{cpu[0]:.1f} s its thread, {cpu[1]:.1f} s its process)")
                     keep(futures[f], out)
             finally:
                 for f in futures:
