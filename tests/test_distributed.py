@@ -193,3 +193,29 @@ def test_local_workers_hold_to_their_own_cores_and_run_without_the_profiler():
             assert not got[0][1] and not got[1][1]
         else:
             assert got[0][0] == cores and got[1][0] == cores and got[0][1] and got[1][1]
+
+
+def _worker_started():
+    """In a worker (client.run): whether its backend is started, at which precision, and the kernels loaded."""
+    import sys
+
+    from tisearch import backend
+
+    b = backend._current
+    return (None if b is None else b.precision), "tisearch.kernels.search" in sys.modules
+
+
+def test_warm_workers_start_every_workers_backend_before_its_first_task():
+    """``warm_workers``: each worker of the local cluster starts its backend and loads the kernels' modules at
+    once (the client builds its setup meanwhile); before it, a fresh worker has neither."""
+    client = ensemble.connect(workers=2)
+    try:
+        before = client.run(_worker_started)
+        futures = ensemble.warm_workers(client, "cpu", "f32")
+        seconds = [f.result() for f in futures]
+        after = client.run(_worker_started)
+    finally:
+        ensemble.close(client)
+    assert len(before) == 2 and all(v == (None, False) for v in before.values())
+    assert len(seconds) == 2 and all(s > 0 for s in seconds)
+    assert len(after) == 2 and all(v == ("f32", True) for v in after.values())

@@ -213,6 +213,35 @@ def worker_batch(scenario, delay_days: int, strategies, backend_name: str, preci
     return out
 
 
+def warm_worker(backend_name: str, precision: str) -> float:
+    """A worker's start, done while the client builds its own setup (:func:`warm_workers`): held to its cores,
+    the backend started in the task thread (Taichi compiles in the thread that started it) and the modules
+    the tasks import loaded. Returns the seconds it took."""
+    import importlib
+    import time
+
+    t0 = time.perf_counter()
+    os.environ.setdefault("TI_SKIP_VERSION_CHECK", "ON")
+    _pin_to_cores()
+    from tisearch import backend
+
+    backend.init(backend_name, precision)
+    for name in ("tisearch.config.assemble", "tisearch.jobs.guard", "tisearch.ocean.synth", "tisearch.kernels.search",
+                 "tisearch.kernels.refresh", "tisearch.search.strategies.registry"):
+        importlib.import_module(name)
+    return time.perf_counter() - t0
+
+
+def warm_workers(client, backend_name: str, precision: str) -> list:
+    """Start :func:`warm_worker` on every worker of ``client`` now, without waiting: the futures (a worker takes
+    its first task after it). Area A at 100 realizations: the workers' own part of a task's setup (its backend,
+    imports and setup, before its simulation starts) fell from 4.2-5.7 s to 1.3 s (``run``'s log, "after N s of
+    setup"), the whole run 327.5 -> 292.9 s wall (with the machine's drift between the two runs)."""
+    workers = list(client.scheduler_info().get("workers", {}))
+    return [client.submit(warm_worker, backend_name, precision, workers=[w], allow_other_workers=False, pure=False,
+                          key=f"tisearch-warm-{k}") for k, w in enumerate(workers)]
+
+
 def _pin_to_cores() -> None:
     """In a worker of the local cluster (``TISEARCH_PIN_CORES``, set by :func:`connect`): hold this process to
     its own share of the cores (the worker named k takes the k-th share), once. Unpinned, the workers, their

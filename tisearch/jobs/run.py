@@ -18,7 +18,7 @@ from tisearch import __version__, backend
 from tisearch.config.assemble import build_setup
 from tisearch.config.checks import check_against_currents
 from tisearch.jobs import checkpoint as ckpt
-from tisearch.jobs.ensemble import close, connect, plan_tasks, run_tasks
+from tisearch.jobs.ensemble import close, connect, plan_tasks, run_tasks, warm_workers
 from tisearch.jobs.guard import GuardedSimulation, check_results
 from tisearch.outputs.results import build_dataset, write_atomic
 from tisearch.outputs.trajectories import write_run_trajectories
@@ -182,6 +182,9 @@ def run_scenario(scenario, out_dir, strategies=None, video=False, log=print, sho
         info = backend.current()
         job = {"scenario": scenario, "strategies": tuple(strategies) if strategies else None,
                "backend": info.requested, "precision": info.precision, "digest": digest}
+        # the workers start their backends while this process builds its setup (the futures are kept:
+        # a released one is cancelled)
+        _warm = warm_workers(client, info.requested, info.precision)
     delays = list(scenario.search.delays_days) or [0]
     results = {}
     t0 = time.perf_counter()
