@@ -236,7 +236,7 @@ def warm_workers(client, backend_name: str, precision: str) -> list:
     """Start :func:`warm_worker` on every worker of ``client`` now, without waiting: the futures (a worker takes
     its first task after it). Area A at 100 realizations: the workers' own part of a task's setup (its backend,
     imports and setup, before its simulation starts) fell from 4.2-5.7 s to 1.3 s (``run``'s log, "after N s of
-    setup"), the whole run 327.5 -> 292.9 s wall (with the machine's drift between the two runs)."""
+    setup"), about 4 s of the run's wall time."""
     workers = list(client.scheduler_info().get("workers", {}))
     return [client.submit(warm_worker, backend_name, precision, workers=[w], allow_other_workers=False, pure=False,
                           key=f"tisearch-warm-{k}") for k, w in enumerate(workers)]
