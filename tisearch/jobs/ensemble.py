@@ -206,7 +206,8 @@ def worker_batch(scenario, delay_days: int, strategies, backend_name: str, preci
     t0, c0, p0 = time.perf_counter(), time.thread_time(), time.process_time()
     out = sims[sub].run(np.asarray(realizations), tracked=tracked)
     out["task_s"] = time.perf_counter() - t0
-    out["task_setup_s"] = t0 - t_call  # the backend, the setup (first task of a delay) and the simulation's
+    # the seconds before the simulation: the backend, the setup (a delay's first task) and the simulation's build
+    out["task_setup_s"] = t0 - t_call
     # the task's own CPU seconds and its process's (the worker's event loop and threads): a task whose CPU
     # falls short of its wall time waited for its core
     out["task_cpu_s"] = (time.thread_time() - c0, time.process_time() - p0)
@@ -238,8 +239,9 @@ def warm_workers(client, backend_name: str, precision: str) -> list:
     imports and setup, before its simulation starts) fell from 4.2-5.7 s to 1.3 s (``run``'s log, "after N s of
     setup"), about 4 s of the run's wall time."""
     workers = list(client.scheduler_info().get("workers", {}))
-    return [client.submit(warm_worker, backend_name, precision, workers=[w], allow_other_workers=False, pure=False,
-                          key=f"tisearch-warm-{k}") for k, w in enumerate(workers)]
+    # Dask's own keys (pure=False): a second run on a shared scheduler must not take this run's futures for its own
+    return [client.submit(warm_worker, backend_name, precision, workers=[w], allow_other_workers=False, pure=False)
+            for w in workers]
 
 
 def _pin_to_cores() -> None:
