@@ -185,13 +185,10 @@ def worker_batch(scenario, delay_days: int, strategies, backend_name: str, preci
     import time
 
     t_call = time.perf_counter()
-    os.environ.setdefault("TI_SKIP_VERSION_CHECK", "ON")
-    _pin_to_cores()
-    from tisearch import backend
+    warm_worker(backend_name, precision)  # done already when warm_workers ran first: then only the init's check
     from tisearch.config.assemble import build_setup
     from tisearch.jobs.guard import GuardedSimulation
 
-    backend.init(backend_name, precision)
     key = (digest, int(delay_days))
     if key not in _WORKER_SETUPS:
         while len(_WORKER_SETUPS) >= 2:  # the setups hold the currents: keep the latest two delays
@@ -288,8 +285,8 @@ def connect(scheduler: str | None = None, workers: int | None = None, timeout: s
     housekeeping is slowed (:data:`QUIET_DASK`); False leaves Dask's defaults. ``benchmarks/bench_pinning.py``
     compares them on area A's first day, 50 realizations a task: 64.5 / 63.4 s a task with Dask's defaults,
     63.2 / 56.4 s tuned, 51.8 / 51.7 s in plain processes held to one core each (then, in a slower phase of
-    the machine, 82.2 / 77.1, 76.2 / 72.0, 60.5 / 69.3 s): what a task still loses on a worker is the worker's
-    own (its event loop, heartbeats, the nanny beside it).
+    the machine, 82.2 / 77.1, 76.2 / 72.0, 60.5 / 69.3 s). Larger gaps seen between whole runs and tasks alone were
+    the machine's own drift: the tasks' CPU seconds equal their wall seconds (``run``'s log).
     """
     from tisearch.errors import InputError
 
