@@ -85,6 +85,35 @@ def sample(uv: ti.template(), fa, fb, w, na, nb):
 
 
 @ti.func
+def sample_slot(uv: ti.template(), fa, fb, w, na, nb):
+    """:func:`sample` from a slot (:func:`load_slot`): a 4-vector field whose first (nb, na) nodes hold the interval.
+
+    Taichi compiles a field's address and strides into the kernel, where an ndarray's are reloaded
+    from the launch context at every access (Taichi 1.7 gives LLVM no alias information): 1.08-1.18x
+    (:mod:`tisearch.search.slots`). The same corners, weights and blend as :func:`sample`.
+    """
+    fa = ti.min(ti.max(fa, 0.0), na - 1.0)
+    fb = ti.min(ti.max(fb, 0.0), nb - 1.0)
+    i = ti.max(ti.min(ti.cast(ti.floor(fa), ti.i32), na - 2), 0)
+    j = ti.max(ti.min(ti.cast(ti.floor(fb), ti.i32), nb - 2), 0)
+    ax = fa - i
+    ay = fb - j
+    w00 = (1.0 - ax) * (1.0 - ay)
+    w10 = ax * (1.0 - ay)
+    w01 = (1.0 - ax) * ay
+    w11 = ax * ay
+    c = w00 * uv[j, i] + w10 * uv[j, i + 1] + w01 * uv[j + 1, i] + w11 * uv[j + 1, i + 1]
+    return (1.0 - w) * c[0] + w * c[2], (1.0 - w) * c[1] + w * c[3]
+
+
+@ti.kernel
+def load_slot(slot: ti.template(), uv: ti.types.ndarray(ndim=3)):
+    """Copy an interval's (nb, na, 4) velocities into the first (nb, na) nodes of ``slot`` (its dtype)."""
+    for j, i in ti.ndrange(uv.shape[0], uv.shape[1]):
+        slot[j, i] = ti.Vector([uv[j, i, 0], uv[j, i, 1], uv[j, i, 2], uv[j, i, 3]])
+
+
+@ti.func
 def rate(uv: ti.template(), a, b, bref, t, span, a0, b0, ia, ib, na, nb, R, geo: ti.template()):
     """Eq. 1's right-hand side at (a, b) and interval time t, in float64: (da/dt, db/dt).
 
@@ -224,7 +253,7 @@ def rate_fixed(uv: ti.template(), wuv: ti.template(), a, b, cb, t, span, a0, b0,
     w = 0.0
     if span > 0.0:
         w = ti.min(ti.max(t / span, 0.0), 1.0)
-    u, v = sample(uv, (a - a0) * ia, (b - b0) * ib, w, na, nb)
+    u, v = sample_slot(uv, (a - a0) * ia, (b - b0) * ib, w, na, nb)
     ra = ti.cast(u, float)
     rb = ti.cast(v, float)
     if wind != 0:
@@ -318,7 +347,7 @@ def advance_fixed(
     cp0: ti.f64,
     phi0: ti.f64,
     r64: ti.f64,
-    uv: ti.types.ndarray(ndim=3),
+    uv: ti.template(),
     land: ti.types.ndarray(ndim=2),
     a0: float,
     b0: float,
@@ -363,7 +392,8 @@ def advance_fixed(
     geo layout a call that is the first of a ``Drifter.advance`` (``map_in``) reads the plane
     positions ``px, py`` instead and maps them as :func:`to_lonlat` does, and the last one
     (``map_out``) writes them back as :func:`to_xy` does, for every particle adrift when the advance
-    began (``moved[p] == 0``): a one-interval advance is one launch. The
+    began (``moved[p] == 0``): a one-interval advance is one launch. The currents ``uv`` are the
+    interval's velocity slot (:func:`load_slot`, :mod:`tisearch.search.slots`), the wind an array. The
     arithmetic is the run's precision (``default_fp``): float32 positions, velocities and
     trigonometry in f32 runs. ``order`` 1 is forward Euler, 4 the classical Runge-Kutta (all four
     stages at their proper times, the last one a full step ahead); on the sphere each step takes

@@ -24,6 +24,7 @@ import numpy as np
 from tisearch import backend
 from tisearch.ocean.flow import FlowField
 from tisearch.search.launch import bound
+from tisearch.search.slots import slot_for
 
 METHODS = ("euler", "rk4", "rk45")
 ADRIFT, BEACHED, OUTSIDE = 0, 1, 2
@@ -251,7 +252,8 @@ class Drifter:
             map_out = geo and n == len(launches) - 1 and not on_sphere
             self._k.advance_fixed(particles.x, particles.y, pa, pb, particles.state, moved, int(map_in), int(map_out),
                                   *mapping,
-                                  flow.interval(i), flow.node_land, *g, span, c - t_base, dt, nsteps, wuv, *wg,
+                                  slot_for(flow.interval(i), self._k), flow.node_land, *g, span, c - t_base, dt, nsteps,
+                                  wuv, *wg,
                                   wspan, tw_off, particles.coef, particles.sign, particles.key, int(particles.steps),
                                   sigma, jibe_p, has_wind, *trig, int(carried and (left or n > 0)), int(carried),
                                   1 if self.method == "euler" else 4, geo, carry)

@@ -14,10 +14,12 @@ Taichi as usual; the later calls reuse that call's compiled kernel and launch co
 arguments that changed (scalars always; an array when it is another object). What the kernel computes is
 unchanged: the same compiled code on the same arguments (tests/test_launch.py checks the bits against the
 plain call). The bound path serves the CPU backends only, from the thread that bound it; on a GPU, where
-Taichi moves host arrays to the device per launch, and for kernels with return values or with fields or
-functions as template arguments, every call is Taichi's own. Template arguments that are plain numbers
-(the drift's method order and layout flags, the steering's coarsening) are compiled in, take no slot of
-the context, and are compared by value.
+Taichi moves host arrays to the device per launch, and for kernels with return values or with functions
+as template arguments, every call is Taichi's own. Template arguments that are plain numbers (the drift's
+method order and layout flags, the steering's coarsening) are compiled in, take no slot of the context,
+and are compared by value; fields (the drift's velocity slot, :mod:`tisearch.search.slots`) are compiled
+in and compared by identity (their trees are materialised when made, so a bound launch needs no
+materialisation step).
 """
 
 from __future__ import annotations
@@ -124,6 +126,7 @@ def _bind(kernel, args):
     """The bound state for ``kernel`` called with ``args``, or None where the bound path does not serve."""
     from taichi._lib import core as _ti_core
     from taichi.lang import impl
+    from taichi.lang.field import Field
     from taichi.lang.util import cook_dtype
     from taichi.types import ndarray_type, primitive_types
     from taichi.types.annotations import template as template_type
@@ -140,7 +143,9 @@ def _bind(kernel, args):
         need = a.annotation
         slots.append(len(slots) - kinds.count(_TEMPLATE))  # Taichi's context skips the template arguments
         if isinstance(need, template_type):
-            if type(v) not in _PLAIN:  # a field or a function: Taichi's own call
+            # a field is compiled in (its address and strides) and compared by identity; a function: Taichi's
+            # own call
+            if type(v) not in _PLAIN and not isinstance(v, Field):
                 return None
             kinds.append(_TEMPLATE)
             arrays.append(v)
