@@ -199,6 +199,38 @@ def test_run_to_run_identical():
     assert np.array_equal(out[0][0], out[1][0]) and np.array_equal(out[0][1], out[1][1])
 
 
+def test_flows_sharing_a_velocity_slot_each_drift_as_with_the_slot_to_themselves():
+    """Two flows whose grids round to one velocity slot (100 and 120 nodes: capacity 128), drifted in turn:
+    each reloads it, so each drifts bit for bit as it does with a fresh slot, and a stale slot would show
+    (the two flows move the particles apart)."""
+    from tisearch.ocean.flow import FlowField
+    from tisearch.search import slots
+    from tisearch.search.drift import Drifter, Particles
+
+    assert [slots.capacity(n) for n in (1, 64, 65, 100, 120, 1024, 1025, 1600)] == [64, 64, 128, 128, 128, 1024,
+                                                                                      1536, 2048]
+    fa = FlowField.from_function(_grid(100, 2000.0), [0.0, 86400.0],
+                                 lambda x, y, t: (0.2 * np.sin(y / 3e4), 0.2 * np.cos(x / 2e4)))
+    fb = FlowField.from_function(_grid(120, 2000.0), [0.0, 86400.0],
+                                 lambda x, y, t: (-0.3 * np.cos(y / 2e4), 0.1 * np.sin(x / 3e4) + 0 * t))
+    rng = np.random.default_rng(1)
+    x0, y0 = rng.uniform(-5e4, 5e4, 2000), rng.uniform(-5e4, 5e4, 2000)
+
+    def drift(flow):
+        p = Particles(x0, y0)
+        Drifter(flow, "rk4", 900.0).advance(p, 0.0, 86400.0)
+        return np.concatenate([p.x, p.y])
+
+    slots._SLOTS.clear()
+    b_alone = drift(fb)
+    slots._SLOTS.clear()
+    a_first = drift(fa)
+    b_then, a_again = drift(fb), drift(fa)
+    assert len(slots._SLOTS) == 1  # the two grids shared one slot
+    assert np.array_equal(a_first, a_again) and np.array_equal(b_alone, b_then)
+    assert np.max(np.abs(a_first - b_then)) > 1e4
+
+
 def test_halton_seeding_fills_polygon_evenly():
     import shapely
 
