@@ -453,14 +453,18 @@ def advance_fixed(
                         b[q] = ti.cast(pb[p], float)
                 if state[p] == ADRIFT:
                     act[q] = 1
+                    # each particle's leeway, sign and key only where the drift uses them: a launch of one step
+                    # (the drift job's hourly outputs) spends as much on its particles' reads and writes as on the step
                     if wind != 0:
                         cd[q] = ti.cast(coef[p, 0], float)
                         od[q] = ti.cast(coef[p, 1], float)
                         cc[q] = ti.cast(coef[p, 2], float)
                         ce[q] = ti.cast(coef[p, 3], float)
                         oc[q] = ti.cast(coef[p, 4], float)
-                    sg[q] = ti.cast(sign[p], float)
-                    kp[q] = ti.cast(key[p], ti.i64)
+                    if wind != 0 or jibe_p > 0.0:
+                        sg[q] = ti.cast(sign[p], float)
+                    if sigma_m > 0.0 or jibe_p > 0.0:
+                        kp[q] = ti.cast(key[p], ti.i64)
         started = act
         cb = ti.Vector([1.0] * LANES)
         sb = ti.Vector([0.0] * LANES)
@@ -543,7 +547,8 @@ def advance_fixed(
         for q in ti.static(range(LANES)):
             p = g * LANES + q
             if started[q] == 1:
-                sign[p] = ti.cast(sg[q], ti.i8)
+                if wind != 0 or jibe_p > 0.0:
+                    sign[p] = ti.cast(sg[q], ti.i8)
                 if ti.static(geo and carry):
                     if trig_out != 0:
                         trig_c[p] = cb[q]
