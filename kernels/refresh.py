@@ -48,7 +48,7 @@ def mdsmc_box_change(
     ny: ti.i32,
     nx: ti.i32,
     aircraft: ti.i32,
-    box: ti.i32,
+    box: ti.template(),
 ):
     """Eq. 9 now less s0 on each aircraft's box: out[r, a, c, d] = s(cell) - s0(cell) at the box's cell (row
     bj + c, column bi + d), folded into the grid through its walls; s = max(ln p - (alpha + c_sigma), 0),
@@ -57,7 +57,10 @@ def mdsmc_box_change(
     Every array is passed flat in C order (``ravel`` of lnp (ny, nx), cov and s0 (R, ny, nx), bi and bj (R, A),
     out (R, A, box, box)), with the sizes as arguments: Taichi 1.7 recomputes a multi-dimensional index from
     the array's shape at every access, and flat offsets cut the gather's time by about a quarter
-    (benchmarks/bench_refresh.py). One box per thread.
+    (benchmarks/bench_refresh.py). One box per thread. A box row is computed into registers and then stored:
+    Taichi 1.7 reloads an array's pointer and shape after every store to any array (it gives LLVM no alias
+    information), so a store per cell made every load wait on a reload; a row's loads then a row's stores ran
+    the kernel 1.7-1.9x faster with the same bits (``box``, compiled in, sizes the row).
 
     ``lnp`` is ln p on the sea and a finite floor far below any ln p elsewhere (``LNP_OFF_SEA``), so that the
     max gives the mask's 0 there without reading the mask (fast-math code may not assume infinities).
@@ -71,13 +74,16 @@ def mdsmc_box_change(
             g = mirror(bj[k] + c, ny) * nx  # the row's first cell in ln p ...
             b = r * ny * nx + g  # ... and in this realization's grids
             o = (k * box + c) * box
+            v = ti.Vector([0.0] * box)  # the row, stored after its loads (see the docstring)
             if inside:
-                for d in range(box):
-                    out[o + d] = ti.max(lnp[g + i0 + d] - (al + cov[b + i0 + d]), 0.0) - s0[b + i0 + d]
+                for d in ti.static(range(box)):
+                    v[d] = ti.max(lnp[g + i0 + d] - (al + cov[b + i0 + d]), 0.0) - s0[b + i0 + d]
             else:
-                for d in range(box):
+                for d in ti.static(range(box)):
                     i = mirror(i0 + d, nx)
-                    out[o + d] = ti.max(lnp[g + i] - (al + cov[b + i]), 0.0) - s0[b + i]
+                    v[d] = ti.max(lnp[g + i] - (al + cov[b + i]), 0.0) - s0[b + i]
+            for d in ti.static(range(box)):
+                out[o + d] = v[d]
 
 
 @ti.kernel
@@ -91,7 +97,7 @@ def dsmc_box_change(
     ny: ti.i32,
     nx: ti.i32,
     aircraft: ti.i32,
-    box: ti.i32,
+    box: ti.template(),
     f: ti.i32,
 ):
     """-inv (c - c0) on each aircraft's box of the potential's grid, f times coarser than the coverage's:
@@ -114,10 +120,13 @@ def dsmc_box_change(
                 # a row whose fine blocks lie wholly inside the grid, at the defaults' f = 2: the block's four
                 # cells summed in the loop's order below, unrolled (1.8x)
                 y = r * ny * nx + 2 * j * nx  # the fine block's first row in cov
-                for d in range(box):
+                v = ti.Vector([0.0] * box)  # the row, stored after its loads (as mdsmc_box_change's)
+                for d in ti.static(range(box)):
                     x = y + 2 * (i0 + d)
                     acc = 0.0 + cov[x] + cov[x + 1] + cov[x + nx] + cov[x + nx + 1]
-                    out[o + d] = (acc / 4.0 - c0[g0 + i0 + d]) * m
+                    v[d] = (acc / 4.0 - c0[g0 + i0 + d]) * m
+                for d in ti.static(range(box)):
+                    out[o + d] = v[d]
             else:
                 for d in range(box):
                     i = i0 + d
@@ -230,4 +239,4 @@ def far_field_add(
             ty = ti.cast(p, ti.f64) / (size - 1)
             tx = ti.cast(s, ti.f64) / (size - 1)
             v = (1.0 - ty) * ((1.0 - tx) * c[0] + tx * c[1]) + ty * ((1.0 - tx) * c[2] + tx * c[3])
-            patch[r, a, p, s] += v
+            patch[r, a, p, s] = patch[r, a, p, s] + v  # a plain store: ``+=`` would be an atomic (this (r, a)'s alone)

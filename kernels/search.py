@@ -83,10 +83,14 @@ def splat_point(cov: ti.template(), r, px, py, w, x0, y0, dx, nx, ny, sigma, sup
                 if not steps:
                     ex = ti.exp(-k * cx * cx)
                 if cx * cx + cy * cy < r2max:
+                    # a plain load and store, not ``+=``: Taichi makes a global ``+=`` in a parallel loop an
+                    # atomic add (a compare-and-swap loop for floats), and realization r's grid is only
+                    # this thread's; the same sum, the same bits
                     if ti.static(flat):
-                        cov[(r * ny + j) * nx + i] += scale * ti.max(ex * ey - edge, 0.0)
+                        x = (r * ny + j) * nx + i
+                        cov[x] = cov[x] + scale * ti.max(ex * ey - edge, 0.0)
                     else:
-                        cov[r, j, i] += scale * ti.max(ex * ey - edge, 0.0)
+                        cov[r, j, i] = cov[r, j, i] + scale * ti.max(ex * ey - edge, 0.0)
                 e *= q
                 q *= g
         dep = w
@@ -138,8 +142,8 @@ def splat_samples(
     """
     for r in range(count.shape[0]):
         for s in range(count[r]):
-            deposited[r] += splat_segment(cov, r, ax[r, s], ay[r, s], bx[r, s], by[r, s], w[r, s],
-                                          x0, y0, dx, nx, ny, sigma, support, flat)
+            deposited[r] = deposited[r] + splat_segment(cov, r, ax[r, s], ay[r, s], bx[r, s], by[r, s], w[r, s],
+                                                        x0, y0, dx, nx, ny, sigma, support, flat)
 
 
 @ti.kernel
@@ -172,14 +176,14 @@ def splat_tracks(
     for r in range(count.shape[0]):
         for p in range(n_points[r]):
             v = point_vertex[r, p]
-            deposited[r] += splat_point(cov, r, vx[r, v], vy[r, v], point_weight[r, p], x0, y0, dx, nx, ny,
-                                        sigma, support, flat)
+            deposited[r] = deposited[r] + splat_point(cov, r, vx[r, v], vy[r, v], point_weight[r, p], x0, y0, dx,
+                                                      nx, ny, sigma, support, flat)
         for s in range(count[r]):
             if grouped[r, s] == 0:
                 a = first[r, s]
                 b = last[r, s]
-                deposited[r] += splat_segment(cov, r, vx[r, a], vy[r, a], vx[r, b], vy[r, b], w[r, s],
-                                              x0, y0, dx, nx, ny, sigma, support, flat)
+                deposited[r] = deposited[r] + splat_segment(cov, r, vx[r, a], vy[r, a], vx[r, b], vy[r, b], w[r, s],
+                                                            x0, y0, dx, nx, ny, sigma, support, flat)
 
 
 # ----------------------------------------------------------------------------- mismatch
