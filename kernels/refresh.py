@@ -239,4 +239,6 @@ def far_field_add(
             ty = ti.cast(p, ti.f64) / (size - 1)
             tx = ti.cast(s, ti.f64) / (size - 1)
             v = (1.0 - ty) * ((1.0 - tx) * c[0] + tx * c[1]) + ty * ((1.0 - tx) * c[2] + tx * c[3])
-            patch[r, a, p, s] = patch[r, a, p, s] + v  # a plain store: ``+=`` would be an atomic (this (r, a)'s alone)
+            # a plain store (``+=`` would be an atomic; this (r, a)'s patch is this thread's), v cast first as the
+            # atomic add cast it, so the sum rounds in the patch's precision as before
+            patch[r, a, p, s] = patch[r, a, p, s] + ti.cast(v, float)

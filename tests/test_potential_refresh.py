@@ -400,6 +400,31 @@ def test_far_field_kernel_is_the_host_far_field():
     assert np.allclose(got - held, want, rtol=0, atol=1e-12 * np.abs(want).max())
 
 
+def test_far_field_kernel_adds_its_sum_in_the_patchs_precision():
+    """In a float32 run the kernel casts its float64 sum to float32 and adds it to what the patch held: the held
+    values plus its sum onto zeros, bit for bit, as the atomic add it replaced did (adding in float64 and rounding
+    after moved DSMC's detections on area A)."""
+    from tisearch.kernels import refresh as kr
+    from tisearch.search.potential_refresh import FarField
+
+    backend.init("cpu", "f32")
+    g, pot = _grid_and_potential(beta=-1.5)
+    far = FarField(pot.weights, g.x0, g.y0, g.dx)
+    rng = np.random.default_rng(15)
+    R, A, B, size, halo = 3, 4, 5, 6, 3
+    oi = rng.integers(0, g.nx - size + 1, (R, A))
+    oj = rng.integers(0, g.ny - size + 1, (R, A))
+    cx, cy = rng.uniform(-0.5, g.nx - 0.5, (R, B)), rng.uniform(-0.5, g.ny - 0.5, (R, B))
+    strength = rng.normal(0.0, 1.0, (R, B))
+    alone = np.zeros((R, A, size, size), np.float32)
+    kr.far_field_add(strength, cx, cy, oi, oj, far.h, halo, far.nx, far.ny, alone)
+    held = rng.normal(0.0, 1.0, (R, A, size, size)).astype(np.float32)
+    got = held.copy()
+    kr.far_field_add(strength, cx, cy, oi, oj, far.h, halo, far.nx, far.ny, got)
+    assert np.abs(alone).max() > 0.0
+    assert np.array_equal(got, held + alone)
+
+
 def test_patch_kernels_cut_the_grids_windows():
     """``patch_add`` and ``dsmc_patch_base`` against windows of the grids they read."""
     from tisearch.kernels import refresh as kr
