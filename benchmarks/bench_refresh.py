@@ -15,7 +15,9 @@ grid, times each part of one refresh of all realizations at once, both ways:
 Each timing is the fastest of five rounds of five calls, on two threads both ways (the kernels' own; the
 numpy route's realizations split between two threads, as the refreshes ran it before). Prints ms
 per refresh and the ratio; the routes' outputs are compared (equal bits, or the far field's relative
-difference).
+difference). ``--before COMMIT`` adds, under each box change, that commit's kernel on the same boxes (its
+``kernels/refresh.py`` read with ``git show``; flat arguments, c22e9eb and later): a change's before and after
+side by side in one process.
 """
 
 import argparse
@@ -44,7 +46,8 @@ def main() -> None:
     ap.add_argument("--realizations", type=int, default=100)
     ap.add_argument("--aircraft", type=int, default=10)
     ap.add_argument("--halo", type=int, default=12, help="cells around a patch (the scenarios' potential_halo_cells)")
-    ap.add_argument("--before", default="", help="also time the box-change kernels of this commit (their 3-D form)")
+    ap.add_argument("--before", default="", help="also time the box-change kernels of this commit (their flat form: "
+                    "c22e9eb and later)")
     args = ap.parse_args()
     backend.init("cpu", "f32")
     from tisearch.kernels import refresh as kr
@@ -72,7 +75,7 @@ def main() -> None:
     bi, bj = oi - halo, oj - halo
     out = np.empty((R, A, box, box), f32)
     old = None
-    if args.before:  # the earlier commit's kernels (3-D arrays), bound the same way
+    if args.before:  # the earlier commit's kernels (flat arrays), bound the same way
         import tempfile
 
         from _before import load_from_commit
@@ -100,7 +103,8 @@ def main() -> None:
                      "equal bits" if np.array_equal(got, out) else "BITS DIFFER"))
 
     if old is not None:
-        before_row(lambda got: old.mdsmc_box_change(lnp_floor, alpha, cov, s0, bi, bj, got))
+        before_row(lambda got: old.mdsmc_box_change(lnp_floor.reshape(-1), alpha, cov.reshape(-1), s0.reshape(-1),
+                                                    i32(bi), i32(bj), got.reshape(-1), ny, nx, A, box))
     ref = LocalRefresh(sobolev_weights(ny, nx, nx * dx, ny * dx, -0.5).astype(f32), size, halo, f32)
     t = best_ms(lambda: ref.correct(out))
     rows.append(("mDSMC Green's sums (one BLAS product)", t, t, "the same call"))
@@ -126,7 +130,8 @@ def main() -> None:
     rows.append(("DSMC box change (f 2)", best_ms(split(dsmc_numpy, R)), best_ms(dsmc_kernel),
                  "equal bits" if same else "BITS DIFFER"))
     if old is not None:
-        before_row(lambda got: old.dsmc_box_change(cov, c0, inv, bi, bj, got, f))
+        before_row(lambda got: old.dsmc_box_change(cov.reshape(-1), c0.reshape(-1), inv, i32(bi), i32(bj),
+                                                   got.reshape(-1), ny, nx, A, box, f))
     pdx = 2 * dx
     dsmc_weights = sobolev_weights(pny, pnx, pnx * pdx, pny * pdx, -1.5).astype(f32)
     ref = LocalRefresh(dsmc_weights, size, halo, f32)
