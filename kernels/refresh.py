@@ -60,7 +60,8 @@ def mdsmc_box_change(
     (benchmarks/bench_refresh.py). One box per thread. A box row is computed into registers and then stored:
     Taichi 1.7 reloads an array's pointer and shape after every store to any array (it gives LLVM no alias
     information), so a store per cell made every load wait on a reload; a row's loads then a row's stores ran
-    the kernel 1.7-1.9x faster with the same bits (``box``, compiled in, sizes the row).
+    the kernel 1.5x faster with the same bits (``box``, compiled in, sizes the row; ``python
+    benchmarks/bench_refresh.py --before da01ec2``: 4.70-4.93 -> 3.20-3.21 ms at 100 realizations x 10 aircraft).
 
     ``lnp`` is ln p on the sea and a finite floor far below any ln p elsewhere (``LNP_OFF_SEA``), so that the
     max gives the mask's 0 there without reading the mask (fast-math code may not assume infinities).
