@@ -60,13 +60,9 @@ def on_land(land: ti.template(), fa, fb, na, nb) -> ti.i32:
 
 
 @ti.func
-def sample(uv: ti.template(), fa, fb, w, na, nb):
-    """Bilinear in space at fractional node coordinates (fa, fb), linear in time with weight w.
-
-    ``uv`` is (nb, na, 4): the two components at the interval's start snapshot, then at
-    its end one, interleaved so that each bilinear corner is one cache line; the cell and
-    weights are found once and shared by the four values. Clamped at the edges.
-    """
+def bilinear_cell(fa, fb, na, nb):
+    """The cell (i, j) of fractional node coordinates (fa, fb), clamped to the nodes, and its corners' weights
+    (w00, w10, w01, w11): what :func:`sample` and :func:`sample_slot` share."""
     fa = ti.min(ti.max(fa, 0.0), na - 1.0)
     fb = ti.min(ti.max(fb, 0.0), nb - 1.0)
     i = ti.max(ti.min(ti.cast(ti.floor(fa), ti.i32), na - 2), 0)
@@ -77,6 +73,18 @@ def sample(uv: ti.template(), fa, fb, w, na, nb):
     w10 = ax * (1.0 - ay)
     w01 = (1.0 - ax) * ay
     w11 = ax * ay
+    return i, j, w00, w10, w01, w11
+
+
+@ti.func
+def sample(uv: ti.template(), fa, fb, w, na, nb):
+    """Bilinear in space at fractional node coordinates (fa, fb), linear in time with weight w.
+
+    ``uv`` is (nb, na, 4): the two components at the interval's start snapshot, then at
+    its end one, interleaved so that each bilinear corner is one cache line; the cell and
+    weights are found once and shared by the four values. Clamped at the edges.
+    """
+    i, j, w00, w10, w01, w11 = bilinear_cell(fa, fb, na, nb)
     ua = w00 * uv[j, i, 0] + w10 * uv[j, i + 1, 0] + w01 * uv[j + 1, i, 0] + w11 * uv[j + 1, i + 1, 0]
     va = w00 * uv[j, i, 1] + w10 * uv[j, i + 1, 1] + w01 * uv[j + 1, i, 1] + w11 * uv[j + 1, i + 1, 1]
     ub = w00 * uv[j, i, 2] + w10 * uv[j, i + 1, 2] + w01 * uv[j + 1, i, 2] + w11 * uv[j + 1, i + 1, 2]
@@ -92,16 +100,7 @@ def sample_slot(uv: ti.template(), fa, fb, w, na, nb):
     from the launch context at every access (Taichi 1.7 gives LLVM no alias information): 1.08-1.18x
     (:mod:`tisearch.search.slots`). The same corners, weights and blend as :func:`sample`.
     """
-    fa = ti.min(ti.max(fa, 0.0), na - 1.0)
-    fb = ti.min(ti.max(fb, 0.0), nb - 1.0)
-    i = ti.max(ti.min(ti.cast(ti.floor(fa), ti.i32), na - 2), 0)
-    j = ti.max(ti.min(ti.cast(ti.floor(fb), ti.i32), nb - 2), 0)
-    ax = fa - i
-    ay = fb - j
-    w00 = (1.0 - ax) * (1.0 - ay)
-    w10 = ax * (1.0 - ay)
-    w01 = (1.0 - ax) * ay
-    w11 = ax * ay
+    i, j, w00, w10, w01, w11 = bilinear_cell(fa, fb, na, nb)
     c = w00 * uv[j, i] + w10 * uv[j, i + 1] + w01 * uv[j + 1, i] + w11 * uv[j + 1, i + 1]
     return (1.0 - w) * c[0] + w * c[2], (1.0 - w) * c[1] + w * c[3]
 

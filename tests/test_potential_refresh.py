@@ -374,27 +374,33 @@ def test_dsmc_box_change_kernel_is_the_block_mean_of_the_gathered_boxes(f):
     assert np.allclose(got, want, rtol=1e-14, atol=0)
 
 
+def _far_field_case(seed, R=3, A=4, B=5, size=6, halo=3):
+    """DSMC's far field on the test grid and random patches and sources: (grid, FarField, size, halo,
+    (oi, oj, cx, cy, strength)), patches of ``size`` nodes wholly inside, sources anywhere on the grid."""
+    from tisearch.search.potential_refresh import FarField
+
+    g, pot = _grid_and_potential(beta=-1.5)
+    rng = np.random.default_rng(seed)
+    oi = rng.integers(0, g.nx - size + 1, (R, A))
+    oj = rng.integers(0, g.ny - size + 1, (R, A))
+    cx, cy = rng.uniform(-0.5, g.nx - 0.5, (R, B)), rng.uniform(-0.5, g.ny - 0.5, (R, B))
+    strength = rng.normal(0.0, 1.0, (R, B))
+    return g, FarField(pot.weights, g.x0, g.y0, g.dx), size, halo, (oi, oj, cx, cy, strength)
+
+
 def test_far_field_kernel_is_the_host_far_field():
     """The kernel ``far_field_add`` against :class:`FarField` (numpy): sources near the walls, near and inside the
     patches' boxes and of zero strength, patches at the corners: the same potential to float64 rounding,
     added to what the patch held."""
     from tisearch.kernels import refresh as kr
-    from tisearch.search.potential_refresh import FarField
 
-    g, pot = _grid_and_potential(beta=-1.5)
-    far = FarField(pot.weights, g.x0, g.y0, g.dx)
-    rng = np.random.default_rng(13)
-    R, A, B, size, halo = 3, 4, 5, 6, 3
-    oi = rng.integers(0, g.nx - size + 1, (R, A))
-    oj = rng.integers(0, g.ny - size + 1, (R, A))
+    g, far, size, halo, (oi, oj, cx, cy, strength) = _far_field_case(13)
     oi[0, 0], oj[0, 0], oi[1, 1], oj[1, 1] = 0, 0, g.nx - size, g.ny - size
-    cx, cy = rng.uniform(-0.5, g.nx - 0.5, (R, B)), rng.uniform(-0.5, g.ny - 0.5, (R, B))
     cx[0, 0], cy[0, 0] = oi[0, 1] + 2.3, oj[0, 1] + 1.7  # inside a patch's box
     cx[1, 0], cy[1, 0] = 0.1, g.ny - 1.2  # at a corner
-    strength = rng.normal(0.0, 1.0, (R, B))
     strength[2, 1] = 0.0
     want = far(strength, cx, cy, oi, oj, size, halo)
-    held = rng.normal(0.0, 1.0, (R, A, size, size))
+    held = np.random.default_rng(14).normal(0.0, 1.0, oi.shape + (size, size))
     got = held.copy()
     kr.far_field_add(strength, cx, cy, oi, oj, far.h, halo, far.nx, far.ny, got)
     assert np.allclose(got - held, want, rtol=0, atol=1e-12 * np.abs(want).max())
@@ -405,20 +411,12 @@ def test_far_field_kernel_adds_its_sum_in_the_patchs_precision():
     values plus its sum onto zeros, bit for bit, as the atomic add it replaced did (adding in float64 and rounding
     after moved DSMC's detections on area A)."""
     from tisearch.kernels import refresh as kr
-    from tisearch.search.potential_refresh import FarField
 
     backend.init("cpu", "f32")
-    g, pot = _grid_and_potential(beta=-1.5)
-    far = FarField(pot.weights, g.x0, g.y0, g.dx)
-    rng = np.random.default_rng(15)
-    R, A, B, size, halo = 3, 4, 5, 6, 3
-    oi = rng.integers(0, g.nx - size + 1, (R, A))
-    oj = rng.integers(0, g.ny - size + 1, (R, A))
-    cx, cy = rng.uniform(-0.5, g.nx - 0.5, (R, B)), rng.uniform(-0.5, g.ny - 0.5, (R, B))
-    strength = rng.normal(0.0, 1.0, (R, B))
-    alone = np.zeros((R, A, size, size), np.float32)
+    g, far, size, halo, (oi, oj, cx, cy, strength) = _far_field_case(15)
+    alone = np.zeros(oi.shape + (size, size), np.float32)
     kr.far_field_add(strength, cx, cy, oi, oj, far.h, halo, far.nx, far.ny, alone)
-    held = rng.normal(0.0, 1.0, (R, A, size, size)).astype(np.float32)
+    held = np.random.default_rng(16).normal(0.0, 1.0, alone.shape).astype(np.float32)
     got = held.copy()
     kr.far_field_add(strength, cx, cy, oi, oj, far.h, halo, far.nx, far.ny, got)
     assert np.abs(alone).max() > 0.0
