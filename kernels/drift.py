@@ -380,9 +380,15 @@ def advance_fixed(
     trig_s: ti.types.ndarray(ndim=1),
     trig_in: ti.i32,
     trig_out: ti.i32,
+    rec_a: ti.types.ndarray(ndim=2),
+    rec_b: ti.types.ndarray(ndim=2),
+    rec_s: ti.types.ndarray(ndim=2),
+    rec_at: ti.types.ndarray(ndim=1),
+    nrec: ti.i32,
     order: ti.template(),
     geo: ti.template(),
     carry: ti.template(),
+    record: ti.template(),
 ):
     """Advance every adrift particle ``nsteps`` steps of ``dt`` from ``t_start`` (s, interval time).
 
@@ -415,6 +421,11 @@ def advance_fixed(
     With ``trig_in`` the launch starts from the pair ``trig_c, trig_s`` an earlier launch left there
     (``trig_out``), so a drift on the sphere in one-step launches (the ``drift`` job's hourly outputs)
     takes no trigonometric function per step either.
+    ``record`` (compile time; launches that neither map in nor out): after step ``rec_at[j]`` (counted from
+    1, increasing, ``nrec`` of them) every particle's position and state are written to row j of
+    ``rec_a, rec_b, rec_s``, those it does not move included: one launch serves several output times
+    of the ``drift`` job (``Drifter.advance_recording``), where hourly outputs at dt = 1 h would otherwise
+    pay a launch's reads and writes of every particle at every step.
     ``order`` is a compile-time switch, ``wind`` a runtime one: one compiled kernel for both, so
     that a drift with zero wind and zero K runs the very same arithmetic as the current-only one
     (bit for bit; two compiled variants could differ in rounding under fast-math).
@@ -433,9 +444,14 @@ def advance_fixed(
         sg = ti.Vector([1.0] * LANES)
         kp = ti.Vector([0] * LANES, dt=ti.i64)
         mine = ti.Vector([0] * LANES)  # adrift when the advance began: mapped back by map_out
+        sv = ti.Vector([0] * LANES)  # state, for the records
         for q in ti.static(range(LANES)):
             p = g * LANES + q
             if p < n:
+                if ti.static(record):  # every particle's position and state go into the records
+                    a[q] = ti.cast(pa[p], float)
+                    b[q] = ti.cast(pb[p], float)
+                    sv[q] = ti.cast(state[p], ti.i32)
                 if moved[p] == ADRIFT:
                     mine[q] = 1
                     if ti.static(geo):
@@ -477,6 +493,11 @@ def advance_fixed(
                         cb[q] = ti.cos(b[q] + bref)
                         sb[q] = ti.sin(b[q] + bref)
         t = t_start
+        j = 0  # the next record
+        nxt = -1  # its step
+        if ti.static(record):
+            if nrec > 0:
+                nxt = rec_at[0]
         for k in range(nsteps):
             if act.sum() == 0:
                 break
@@ -535,14 +556,36 @@ def advance_fixed(
                     if jibe_p > 0.0:
                         if uniform(kp[q], m, 2) < jibe_p:
                             sg[q] = -sg[q]
-                    if _settle(state, g * LANES + q, x, y, land, a0, b0, ia, ib, na, nb) != 0:
+                    r = _settle(state, g * LANES + q, x, y, land, a0, b0, ia, ib, na, nb)
+                    if r != 0:
                         act[q] = 0
+                        if ti.static(record):
+                            sv[q] = r
                     else:
                         if ti.static(geo and carry):
                             cb[q], sb[q] = turn(cb[q], sb[q], y - b[q])
                         a[q] = x
                         b[q] = y
             t += dt
+            if ti.static(record):
+                if k + 1 == nxt:
+                    for q in ti.static(range(LANES)):
+                        if g * LANES + q < n:
+                            rec_a[j, g * LANES + q] = a[q]
+                            rec_b[j, g * LANES + q] = b[q]
+                            rec_s[j, g * LANES + q] = ti.cast(sv[q], ti.i8)
+                    j += 1
+                    nxt = -1
+                    if j < nrec:
+                        nxt = rec_at[j]
+        if ti.static(record):  # the records after the last lane stopped (positions and states final)
+            while j < nrec:
+                for q in ti.static(range(LANES)):
+                    if g * LANES + q < n:
+                        rec_a[j, g * LANES + q] = a[q]
+                        rec_b[j, g * LANES + q] = b[q]
+                        rec_s[j, g * LANES + q] = ti.cast(sv[q], ti.i8)
+                j += 1
         for q in ti.static(range(LANES)):
             p = g * LANES + q
             if started[q] == 1:

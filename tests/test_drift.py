@@ -589,3 +589,49 @@ def test_sets_drifted_together_are_each_drifted_alone_and_read_each_snapshot_onc
     assert (together[0].state == 1).sum() > 0  # the land patch beached some
     n_snap = int(np.searchsorted(flow_a.times_s, 3 * 86400.0 + 500.0)) + 1
     assert flow_b.snapshots_loaded == n_snap and flow_a.snapshots_loaded > n_snap
+
+
+@pytest.mark.parametrize("precision,diffusivity", [("f64", 0.0), ("f64", 20.0), ("f32", 0.0)])
+def test_recorded_outputs_are_those_of_one_advance_per_output_time(tmp_path, precision, diffusivity):
+    """advance_recording (the drift job: every output time of a snapshot interval in one launch, the
+    kernel writing the records) yields at each output time the positions and states that one
+    ``advance(..., on_sphere=True)`` per output time reaches: bit for bit in float64 (with a random
+    walk too: the step counter runs alike), to float32 rounding in float32 (the recording kernel is
+    compiled apart), with particles beaching mid-launch (their records frozen at their last wet
+    position) and output times off the snapshots' (parts of unequal steps are launched apart)."""
+    from tisearch.config.assemble import drift_grid_for
+    from tisearch.ocean.currents import open_currents
+    from tisearch.ocean.flow import FlowField
+    from tisearch.ocean.plane import Plane
+    from tisearch.search.drift import Drifter, Particles
+
+    backend.init("cpu", precision)
+    land = np.meshgrid(np.arange(40, 48), np.arange(50, 60), indexing="ij")
+    _cmems_file(tmp_path / "c.nc", (land[0].ravel(), land[1].ravel()))
+    rng = np.random.default_rng(5)
+    lon0, lat0 = rng.uniform(-4.0, 10.0, 500), rng.uniform(-35.0, -25.0, 500)
+    t0 = np.datetime64("2021-01-01", "ns")
+    cur = open_currents(tmp_path / "c.nc", box=(-8.0, 18.0, -38.0, -22.0), time_range=(t0, t0 + np.timedelta64(4, "D")))
+    plane = Plane.around(lon0, lat0)
+    dtype = np.float32 if precision == "f32" else np.float64
+    flow = FlowField.from_currents(cur, plane, drift_grid_for(cur, plane), t0, dtype=dtype)
+    dr = Drifter(flow, "rk4", 1800.0, diffusivity_m2s=diffusivity)
+    times = 1000.0 + 5400.0 * np.arange(49)  # 90 min outputs, 3 steps each, off the daily snapshots
+    calls, rec = (Particles(*plane.forward(lon0, lat0), key=np.arange(500, dtype=np.uint32) * 7) for _ in range(2))
+    for p in (calls, rec):
+        dr.put_on_sphere(p, lon0, lat0)
+    seen = []
+    for k, a, b, state in dr.advance_recording(rec, times, on_sphere=True):
+        dr.advance(calls, times[k - 1], times[k], on_sphere=True)
+        seen.append(k)
+        np.testing.assert_array_equal(state, calls.state)
+        if precision == "f64":
+            np.testing.assert_array_equal(a, calls.sphere[0])
+            np.testing.assert_array_equal(b, calls.sphere[1])
+        else:  # 1e-7 rad: 0.6 m
+            np.testing.assert_allclose(a, calls.sphere[0], rtol=0, atol=1e-7)
+            np.testing.assert_allclose(b, calls.sphere[1], rtol=0, atol=1e-7)
+    assert seen == list(range(1, times.size))
+    assert 0 < (calls.state == 1).sum() < calls.n  # some beached on the patch, most still adrift
+    assert rec.steps == calls.steps == 3 * (times.size - 1) + 3  # three outputs straddle a daily snapshot: a step more
+    np.testing.assert_array_equal(rec.state, calls.state)

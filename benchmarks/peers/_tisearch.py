@@ -140,12 +140,14 @@ def drift_cli(currents, points_csv, start, until, out_nc, dt_s=3600.0, method="r
 
 
 class _Timers:
-    """Wall time spent in Drifter.advance and, inside it, in FlowField.interval (lazy read + regrid)."""
+    """Wall time spent in Drifter.advance (or advance_recording) and, inside it, in FlowField.interval
+    (lazy read + regrid)."""
 
     def __init__(self):
         self.advance = 0.0
         self.interval = 0.0
         self.steps = 0
+        self.inside = False  # in Drifter.advance_recording, whose time is counted already
 
 
 def drift_inprocess(currents, points_csv, start, until, dt_s=3600.0, method="rk4", precision="f64",
@@ -160,7 +162,8 @@ def drift_inprocess(currents, points_csv, start, until, dt_s=3600.0, method="rk4
     -------
     dict
         ``lon``, ``lat``, ``status`` as :func:`drift_cli`; ``t_job`` (the job: open, regrid,
-        drift, write the trajectory file), ``t_advance`` (time inside Drifter.advance),
+        drift, write the trajectory file), ``t_advance`` (time inside Drifter.advance, or
+        inside the steps of Drifter.advance_recording),
         ``t_regrid`` (of which lazy snapshot reading/regridding in FlowField.interval) and
         ``t_advect`` = t_advance - t_regrid (the RK4 kernels and their launches); points
         tisearch refuses (see _OUTSIDE) are left out and get status REFUSED, NaN end points.
@@ -176,11 +179,29 @@ def drift_inprocess(currents, points_csv, start, until, dt_s=3600.0, method="rk4
     orig_adv, orig_int = Drifter.advance, FlowField.interval
 
     def advance(self, particles, t0_s, t1_s, **kw):
+        if timers.inside:
+            return orig_adv(self, particles, t0_s, t1_s, **kw)
         t = time.perf_counter()
         try:
             return orig_adv(self, particles, t0_s, t1_s, **kw)
         finally:
             timers.advance += time.perf_counter() - t
+
+    orig_rec = getattr(Drifter, "advance_recording", None)
+
+    def advance_recording(self, particles, times_s, **kw):  # the time inside each next(), not the caller's
+        steps = orig_rec(self, particles, times_s, **kw)
+        while True:
+            t = time.perf_counter()
+            timers.inside = True
+            try:
+                got = next(steps)
+            except StopIteration:
+                return
+            finally:
+                timers.inside = False
+                timers.advance += time.perf_counter() - t
+            yield got
 
     def interval(self, i):
         t = time.perf_counter()
@@ -192,6 +213,8 @@ def drift_inprocess(currents, points_csv, start, until, dt_s=3600.0, method="rk4
     tmp = pathlib.Path(tempfile.mkdtemp(prefix="tisearch_peers_"))
     quiet = lambda *a, **k: None  # noqa: E731
     Drifter.advance, FlowField.interval = advance, interval
+    if orig_rec is not None:
+        Drifter.advance_recording = advance_recording
     try:
         t0 = np.datetime64(start, "s")
         if warmup:
@@ -223,6 +246,8 @@ def drift_inprocess(currents, points_csv, start, until, dt_s=3600.0, method="rk4
             break
     finally:
         Drifter.advance, FlowField.interval = orig_adv, orig_int
+        if orig_rec is not None:
+            Drifter.advance_recording = orig_rec
     lon = np.full(lon0.size, np.nan)
     lat = np.full(lon0.size, np.nan)
     status = np.full(lon0.size, REFUSED, np.int32)

@@ -283,13 +283,21 @@ def drift_points(currents_path, points_csv, start, until, out_path, dt_s: float 
         sphere = method != "rk45" and flow.nodes.geo
         if sphere:
             dr.put_on_sphere(part, pts[:, 0], pts[:, 1])
-        for k in range(1, times.size):
-            if dt_s > 0:  # dt = 0: nothing moves
+        if dt_s > 0:
+            # every output time of a snapshot interval in one launch (Drifter.advance_recording)
+            steps = dr.advance_recording(part, times, on_sphere=sphere)
+            while True:
                 t = time.perf_counter()
-                dr.advance(part, times[k - 1], times[k], on_sphere=sphere)
+                got = next(steps, None)
                 t_drift += time.perf_counter() - t
-                lon, lat = dr.lonlat(part) if sphere else plane_to_lonlat(plane, part.x, part.y)
-            out.write(lon, lat, part.state)
+                if got is None:
+                    break
+                _, a, b, state = got
+                lon, lat = dr.lonlat_of(a, b) if sphere else plane_to_lonlat(plane, a, b)
+                out.write(lon, lat, state)
+        else:  # dt = 0: nothing moves
+            for _ in range(1, times.size):
+                out.write(lon, lat, part.state)
         lon = np.where(lon > 180, lon - 360, lon)
         out.set("end_lon", lon)
         out.set("end_lat", lat)

@@ -206,16 +206,103 @@ class Drifter:
                      for i, a, b in flow.intervals(t0_s, t1_s)]
         return geo, g, mapping, shift, intervals
 
-    def _fixed_launches(self, particles, intervals, on_sphere, g, mapping, shift):
-        """The fixed-step launches of one :meth:`advance`, made one per ``next``."""
+    def advance_recording(self, particles: Particles, times_s, on_sphere: bool = False):
+        """Drift ``particles`` in place through the output times ``times_s`` (s, increasing), yielding at each.
+
+        Yields ``(k, a, b, state)`` for k = 1 .. len(times_s) - 1, in order: the positions at
+        ``times_s[k]`` in the frame :meth:`advance` leaves them in (the sphere offsets of
+        ``particles.sphere`` with ``on_sphere`` on the currents' own grid, see :meth:`lonlat_of`;
+        plane metres otherwise) and the states. The arrays are the drifter's buffers: read them
+        before the next ``next``. The positions are those of one :meth:`advance` call per output
+        time, but the fixed-step methods take every output time of a snapshot interval in one launch
+        (the kernel writes them, ``record``): at dt = 1 h with hourly outputs a one-step launch per
+        output spends as much on reading and writing every particle as on the step.
+        """
+        times_s = np.asarray(times_s, np.float64)
+        if times_s.ndim != 1 or np.any(np.diff(times_s) <= 1e-6):
+            raise ValueError("times_s must be a 1-d array of strictly increasing times (s)")
+        geo = bool(self.flow.nodes.geo)
+        fused = (self.method != "rk45" and self.dt_s > 0 and particles.n > 0 and times_s.size > 1
+                 and times_s[-1] > times_s[0] and (on_sphere or not geo))
+        if not fused:
+            for k in range(1, times_s.size):
+                self.advance(particles, times_s[k - 1], times_s[k], on_sphere=on_sphere)
+                a, b = particles.sphere if particles.sphere is not None else (particles.x, particles.y)
+                yield k, a, b, particles.state
+            return
+        _, g, mapping, shift, intervals = self._plan(times_s[0], times_s[-1])
+        rec, last = {}, 0
+        for made in self._fixed_launches(particles, intervals, on_sphere, g, mapping, shift, outputs=times_s,
+                                         records=rec):
+            for j, k in enumerate(made):
+                if k != last + 1:  # every output time is the end of a part of some launch
+                    raise AssertionError(f"output {last + 1} not recorded (got {k})")
+                last = k
+                yield k, rec["a"][j], rec["b"][j], rec["s"][j]
+
+    def lonlat_of(self, a, b) -> tuple[np.ndarray, np.ndarray]:
+        """(lon, lat) degrees (float64) of sphere offsets ``a, b`` (rad, see :meth:`lonlat`)."""
+        nd = self.flow.nodes
+        return np.rad2deg(a.astype(np.float64) + float(nd.lam0)), np.rad2deg(b.astype(np.float64) + _centre_lat(nd))
+
+    def _launch_plan(self, launches, outputs=None):
+        """Each launch's (i, t_base, span, piece, c, nsteps, dt, records) from the currents-and-wind pieces.
+
+        Without ``outputs`` a piece [c, d] is one launch of ceil((d - c) / dt_s) even steps, no
+        records. With them (:meth:`advance_recording`) a piece is cut at the output times inside it,
+        every part gets the steps a call of :meth:`advance` over it would take, and the parts whose
+        step lengths agree (to 1e-9) run as one launch that records, after each part ending on an
+        output time k, (its step count from the launch's start, k).
+        """
+        plan = []
+        for i, t_base, span, piece in launches:
+            c, d = piece[5], piece[6]
+            # output times within a microsecond of a cut are on it (times are float seconds)
+            inner = np.empty(0) if outputs is None else outputs[(outputs > c + 1e-6) & (outputs < d - 1e-6)]
+            cuts = np.concatenate(([c], inner, [d]))
+            cur = None  # [start, nsteps, dt, records]
+            for s0, s1 in zip(cuts[:-1], cuts[1:], strict=True):
+                m = max(1, int(np.ceil((s1 - s0) / self.dt_s - 1e-9)))
+                dt = (s1 - s0) / m
+                if cur is None or abs(dt - cur[2]) > 1e-9 * cur[2]:
+                    if cur is not None:
+                        plan.append((i, t_base, span, piece, *cur))
+                    cur = [s0, 0, dt, []]
+                cur[1] += m
+                if outputs is not None:
+                    hit = np.flatnonzero(np.abs(outputs - s1) <= 1e-6)
+                    if hit.size:
+                        cur[3].append((cur[1], int(hit[0])))
+            plan.append((i, t_base, span, piece, *cur))
+        return plan
+
+    def _fixed_launches(self, particles, intervals, on_sphere, g, mapping, shift, outputs=None, records=None):
+        """The fixed-step launches of one :meth:`advance`, made one per ``next``.
+
+        With ``outputs`` (s, increasing; :meth:`advance_recording`, positions on the sphere or the
+        plane, no mapping) each ``next`` yields the output indices the launch recorded, their
+        positions and states in rows of ``records["a"|"b"|"s"]``.
+        """
         flow = self.flow
         geo = int(flow.nodes.geo)
-        launches = [(i, t_base, span, piece) for i, a, b, t_base, span in intervals
-                    for piece in self._wind_pieces(a, b, t_base)]
+        launches = self._launch_plan([(i, t_base, span, piece) for i, a, b, t_base, span in intervals
+                                      for piece in self._wind_pieces(a, b, t_base)], outputs)
+        record = outputs is not None
+        rec_a = rec_b = _NO_REC[0]
+        rec_s, rec_at = _NO_REC[1], _NO_REC[2]
+        if record:
+            width = max(1, max(len(ln[7]) for ln in launches))
+            dtype = particles.x.dtype
+            records.update(a=np.empty((width, particles.n), dtype), b=np.empty((width, particles.n), dtype),
+                           s=np.empty((width, particles.n), np.int8))
+            rec_a, rec_b, rec_s = records["a"], records["b"], records["s"]
+            rec_at = np.zeros(width, np.int32)
         on_sphere = bool(on_sphere and geo)
         was_on_sphere = particles.sphere is not None
         if was_on_sphere and not on_sphere:
             raise ValueError("particles on the sphere: advance them with on_sphere=True or read them with lonlat()")
+        if record and geo and not on_sphere:
+            raise ValueError("records on the currents' own grid need the particles on the sphere (on_sphere=True)")
         if on_sphere:
             if not was_on_sphere:  # every particle mapped once, whatever its state (beached ones keep theirs)
                 pa, pb = np.empty_like(particles.x), np.empty_like(particles.y)
@@ -240,26 +327,27 @@ class Drifter:
         elif carry and len(launches) > 1:  # from one launch of this call to the next
             trig = (np.empty(particles.n), np.empty(particles.n))
         carried = trig is not _NO_TRIG
-        for n, (i, t_base, span, (k, wg, wspan, tw_off, has_wind, c, d)) in enumerate(launches):
+        for n, (i, t_base, span, (k, wg, wspan, tw_off, has_wind, _, _), c, nsteps, dt, recs) in enumerate(launches):
             wuv = self.wind.interval(k) if has_wind else _NO_WIND  # read here, in order: two at a time
-            nsteps = max(1, int(np.ceil((d - c) / self.dt_s - 1e-9)))
-            dt = (d - c) / nsteps
             sigma = float(np.sqrt(2.0 * self.diffusivity_m2s * dt))
             # per-step jibe probability of a Poisson process of rate -ln(1 - p_hour) per hour
             jibe_p = float(-np.expm1(np.log1p(-self.jibe_per_hour) * dt / 3600.0))
             wg = (wg[0] - shift[0], wg[1] - shift[1]) + tuple(wg[2:])
             map_in = geo and n == 0 and not on_sphere
             map_out = geo and n == len(launches) - 1 and not on_sphere
+            for j, (step, _) in enumerate(recs):
+                rec_at[j] = step
             self._k.advance_fixed(particles.x, particles.y, pa, pb, particles.state, moved, int(map_in), int(map_out),
                                   *mapping,
                                   slot_for(flow.interval(i), self._k), flow.node_land, *g, span, c - t_base, dt, nsteps,
                                   wuv, *wg,
                                   wspan, tw_off, particles.coef, particles.sign, particles.key, int(particles.steps),
                                   sigma, jibe_p, has_wind, *trig, int(carried and (left or n > 0)), int(carried),
-                                  1 if self.method == "euler" else 4, geo, carry)
+                                  rec_a, rec_b, rec_s, rec_at, len(recs),
+                                  1 if self.method == "euler" else 4, geo, carry, int(record))
             particles.steps += nsteps
             self.particle_steps += particles.n * nsteps
-            yield n
+            yield [kk for _, kk in recs] if record else n
 
     def put_on_sphere(self, particles: Particles, lon_deg, lat_deg) -> Particles:
         """Place particles on the sphere at (lon, lat) degrees, for ``advance(..., on_sphere=True)``.
@@ -288,10 +376,7 @@ class Drifter:
         """
         if particles.sphere is None:
             raise ValueError("particles are on the plane: lonlat() reads those advanced with on_sphere=True")
-        nd = self.flow.nodes
-        phi0 = _centre_lat(nd)
-        pa, pb = particles.sphere
-        return np.rad2deg(pa.astype(np.float64) + float(nd.lam0)), np.rad2deg(pb.astype(np.float64) + phi0)
+        return self.lonlat_of(*particles.sphere)
 
     def _wind_pieces(self, a, b, t_base):
         """The pieces of currents interval [a, b] between the wind's times, each with its wind arguments.
@@ -321,6 +406,7 @@ def _centre_lat(nodes) -> float:
 
 _NO_WIND = np.zeros((2, 2, 4), np.float64)
 _NO_TRIG = (np.zeros(1, np.float64), np.zeros(1, np.float64))  # the kernel's trig_c, trig_s when nothing is carried
+_NO_REC = (np.zeros((1, 1), np.float64), np.zeros((1, 1), np.int8), np.zeros(1, np.int32))  # rec_* when not recording
 
 
 def leeway_streams(n: int, leeway, rng: np.random.Generator) -> dict:
