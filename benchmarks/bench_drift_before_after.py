@@ -12,7 +12,9 @@ the largest end-point difference (m).
 ``--output-every H`` drifts as the ``drift`` job does: the particles put on the sphere at their
 lon/lat and left there (``on_sphere=True``), one ``advance`` call per H hours (an output time), so
 that at H = 1 every launch is one step; the end points are compared in lon/lat. Both commits must
-have ``on_sphere`` (6867c2b and later).
+have ``on_sphere`` (6867c2b and later). With ``--record`` today's side drifts as today's job does,
+through ``Drifter.advance_recording`` over the same output times (every output time of a snapshot
+interval in one launch), the earlier side as above.
 """
 
 import argparse
@@ -33,6 +35,7 @@ def main():
     ap.add_argument("--hours", type=int, default=48)
     ap.add_argument("--repeats", type=int, default=2)
     ap.add_argument("--output-every", type=int, default=0, help="hours per advance call, on the sphere (0: one call)")
+    ap.add_argument("--record", action="store_true", help="after: Drifter.advance_recording over the output times")
     a = ap.parse_args()
     backend.init("cpu", a.precision)
     import shapely
@@ -51,6 +54,10 @@ def main():
     area = shapely.box(*splash.buffer(100e3).bounds)
     every = a.output_every
     calls = f"one call per {every} h on the sphere" if every else "one call"
+    if a.record and not every:
+        ap.error("--record needs --output-every")
+    if a.record:
+        calls += " (after: advance_recording over those times)"
     print(f"{a.precision}, {H} h of RK4 at dt = 1 h, {calls}; before = {a.before}")
     for n in (int(float(v)) for v in a.tracers.split(",")):
         xy = uniform_in_polygon(area, n, np.random.default_rng(0))
@@ -67,7 +74,11 @@ def main():
                 if every:
                     dr.put_on_sphere(p, *plane.inverse(xy[:, 0], xy[:, 1]))
                 c, t = time.process_time(), time.perf_counter()
-                if every:
+                if every and a.record and name == "after":
+                    times = np.minimum(np.arange(0, H + every, every), H) * 3600.0
+                    for _ in dr.advance_recording(p, np.unique(times), on_sphere=True):
+                        pass
+                elif every:
                     for k in range(0, H, every):
                         dr.advance(p, k * 3600.0, min(k + every, H) * 3600.0, on_sphere=True)
                 else:
