@@ -184,3 +184,36 @@ def test_stream_in_several_chunks_and_an_unfinished_stream(tmp_path):
             for k in range(5):
                 s.write(lon[:, k], lat[:, k], status[:, k])
     assert sorted(p.name for p in tmp_path.iterdir()) == ["s.nc"]
+
+
+@pytest.mark.parametrize("text,fast", [
+    ("lon,lat\n98.25,-30.5\n97,-31.125\n", True),
+    ("lat,name,lon\r\n-30.5,a,98.25\r\n\r\n-31.125,b,97\r\n", True),  # reordered, a text column, CRLF, a blank line
+    ('"lon","lat"\n"98.25","-30.5"\n"97","-31.125"\n', True),  # quoted
+    ("lon,lat\n98.25,-30.5\n,\n97,-31.125\n", False),  # an empty row: the row by row reading skips it
+    ("lon,lat\n 98.25 , -30.5\n97,-31.125\n", None),  # spaces around the numbers: either reading
+])
+def test_points_read_fast_are_the_row_by_row_points(tmp_path, text, fast):
+    """The points CSV read by numpy's parser (every well-formed file) are the points of Python's csv
+    module and ``float`` on the same text, bit for bit; what numpy does not read cleanly goes back to
+    the row by row reading, with the same points."""
+    import csv
+
+    path = tmp_path / "p.csv"
+    path.write_bytes(text.encode())
+    rows = list(csv.reader(open(path, newline="")))
+    head = [h.strip().lower() for h in rows[0]]
+    ilon, ilat = head.index("lon"), head.index("lat")
+    want = np.array([(float(r[ilon]), float(r[ilat])) for r in rows[1:] if r and any(c.strip() for c in r)])
+    got = job.read_points(path)
+    np.testing.assert_array_equal(got, want)
+    if fast is not None:
+        assert (job._points_fast(path, ilon, ilat) is not None) == fast
+
+
+def test_points_out_of_range_are_named_by_line_after_the_fast_reading(tmp_path):
+    """A value out of range in a file numpy reads cleanly still gets the row by row reading's error."""
+    path = tmp_path / "p.csv"
+    path.write_text("lon,lat\n98,-30\n97,-95\n")
+    with pytest.raises(InputError, match="line 3: lat"):
+        job.read_points(path)

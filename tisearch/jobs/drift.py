@@ -91,16 +91,21 @@ def read_points(path) -> np.ndarray:
     if not path.exists():
         raise InputError(path, "file", "an existing CSV file of lon,lat points")
     with open(path, newline="") as f:
-        rows = list(csv.reader(f))
-    if not rows:
+        first = next(csv.reader(f), None)
+    if first is None:
         raise InputError(path, "header", "a header with lon and lat columns", got="an empty file")
-    head = [h.strip().lower() for h in rows[0]]
+    head = [h.strip().lower() for h in first]
     try:
         ilon = next(i for i, h in enumerate(head) if h in ("lon", "longitude", "lon_deg"))
         ilat = next(i for i, h in enumerate(head) if h in ("lat", "latitude", "lat_deg"))
     except StopIteration:
-        raise InputError(path, "header", "columns named lon and lat", got=",".join(rows[0])) from None
-    pts = []
+        raise InputError(path, "header", "columns named lon and lat", got=",".join(first)) from None
+    fast = _points_fast(path, ilon, ilat)
+    if fast is not None:
+        return fast
+    with open(path, newline="") as f:
+        rows = list(csv.reader(f))
+    pts = []  # the row by row reading, which names the first bad line
     for n, row in enumerate(rows[1:], start=2):
         if not row or all(not c.strip() for c in row):
             continue
@@ -116,6 +121,31 @@ def read_points(path) -> np.ndarray:
     if not pts:
         raise InputError(path, "rows", "at least one lon,lat point")
     return np.asarray(pts)
+
+
+def _points_fast(path, ilon: int, ilat: int) -> np.ndarray | None:
+    """The points of a well-formed CSV (every row numeric, in range) by numpy's parser; None otherwise.
+
+    numpy's C parser reads 1e5 rows in a few hundredths of a second where the row by row loop of
+    :func:`read_points` takes about a second; its numbers are Python's ``float`` of the same text
+    (both correctly rounded). Anything it does not read cleanly, or a value out of range, goes back to the
+    loop, which says which line is wrong.
+    """
+    import warnings
+
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")  # "input contained no data" and the like: the loop's business
+            a = np.loadtxt(path, delimiter=",", skiprows=1, usecols=(ilon, ilat), ndmin=2, dtype=np.float64,
+                           quotechar='"', comments=None)
+    except (ValueError, IndexError, UserWarning):
+        return None
+    if a.shape[0] == 0 or a.shape[1] != 2:
+        return None
+    lon, lat = a[:, 0], a[:, 1]
+    if not (np.all((lat >= -90) & (lat <= 90)) and np.all((lon >= -180) & (lon <= 360))):
+        return None
+    return np.ascontiguousarray(a)
 
 
 @contextmanager
