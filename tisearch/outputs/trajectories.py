@@ -14,7 +14,7 @@ one output time at a time (``drift --points``), so a long drift never holds its 
 from __future__ import annotations
 
 import sys
-from contextlib import ExitStack
+from contextlib import ExitStack, nullcontext
 from pathlib import Path
 
 import numpy as np
@@ -127,6 +127,19 @@ STATUS_ATTRS = {"long_name": "particle status", "flag_meanings": "adrift beached
                 "flag_values": np.array([0, 1, 2], np.int8)}
 
 
+def _netcdf_lock():
+    """xarray's lock around its netCDF4 calls (reads of the currents among them), or None where this
+    xarray has none by that name: then :class:`TrajectoryStream` writes in the caller's thread."""
+    try:
+        from xarray.backends.netCDF4_ import NETCDF4_PYTHON_LOCK
+    except ImportError:
+        return None
+    return NETCDF4_PYTHON_LOCK
+
+
+_NO_LOCK = nullcontext()
+
+
 class TrajectoryStream:
     """Write an OpenDrift-layout CF trajectory file (as :func:`trajectory_dataset`) column by column.
 
@@ -136,6 +149,10 @@ class TrajectoryStream:
     positions are noise, and higher levels cost several times the time for a few per cent of size).
     :meth:`write` buffers one time block of columns and writes it whole, so memory is about
     ``3 * n * time_block`` values (flat in the drift's length) and each chunk is compressed once.
+    With ``background`` a full block is compressed and written by a writer thread while the caller
+    drifts on (two blocks of memory): the compression took a quarter of a ``drift`` command's time.
+    Every netCDF call, the writer's and xarray's reads of the currents in the caller's thread, holds
+    xarray's netCDF4 lock (HDF5 is not thread-safe; :func:`_netcdf_lock`).
     Attributes follow :mod:`tisearch.outputs.cf` (Conventions, history, time in ``seconds since``
     the first time, ``standard_name = "time"``, ``axis = "T"``; no ``_FillValue`` on coordinates).
 
@@ -163,10 +180,13 @@ class TrajectoryStream:
         Output times per chunk (and per buffered write).
     trajectory_block : int
         Most trajectories per chunk (the blocks are made equal).
+    background : bool
+        Compress and write full blocks in a writer thread (where xarray's lock is at hand).
     """
 
     def __init__(self, path, n: int, times, title: str, attrs: dict | None = None, history: str | None = None,
-                 per_trajectory: dict | None = None, time_block: int = 24, trajectory_block: int = 16384):
+                 per_trajectory: dict | None = None, time_block: int = 24, trajectory_block: int = 16384,
+                 background: bool = True):
         self.path = Path(path)
         self.n = int(n)
         self.times = np.asarray(times).astype("datetime64[ns]")
@@ -178,6 +198,9 @@ class TrajectoryStream:
         self.nb = max(1, -(-self.n // blocks))
         self.k = 0  # columns written or buffered
         self._done: set[str] = set()
+        self._lock = _netcdf_lock() if background else None
+        self._pool = None  # the writer thread
+        self._pending = None  # its block being written (a Future)
 
     def __enter__(self) -> TrajectoryStream:
         import netCDF4
@@ -199,10 +222,18 @@ class TrajectoryStream:
             raise
         finally:
             netCDF4.set_chunk_cache(*cache)
-        self._buf = {"lon": np.empty((self.tb, self.n), np.float32), "lat": np.empty((self.tb, self.n), np.float32),
-                     "status": np.empty((self.tb, self.n), np.int8)}
+        self._buf = self._block()
+        self._spare = None  # the buffers of the block the writer has (reused once it is done)
         self._k0 = 0
+        if self._lock is not None:
+            from concurrent.futures import ThreadPoolExecutor
+
+            self._pool = ThreadPoolExecutor(1, thread_name_prefix="tisearch-trajectory-writer")
         return self
+
+    def _block(self) -> dict:
+        return {"lon": np.empty((self.tb, self.n), np.float32), "lat": np.empty((self.tb, self.n), np.float32),
+                "status": np.empty((self.tb, self.n), np.int8)}
 
     def _define(self, nc) -> None:
         nc.createDimension("trajectory", self.n)
@@ -246,22 +277,49 @@ class TrajectoryStream:
 
     def _flush(self) -> None:
         m = self.k - self._k0
-        if m:
-            for name, b in self._buf.items():
-                self._nc[name][:, self._k0:self.k] = b[:m].T
+        if m and self._pool is None:
+            self._write_block(self._buf, self._k0, self.k)
+        elif m:
+            self._wait()  # one block at a time: its error is raised here, and its buffers are free again
+            self._pending = self._pool.submit(self._write_block, self._buf, self._k0, self.k)
+            self._buf, self._spare = self._spare or self._block(), self._buf
         self._k0 = self.k
+
+    def _write_block(self, buf: dict, k0: int, k1: int) -> None:
+        with self._lock or _NO_LOCK:
+            for name, b in buf.items():
+                self._nc[name][:, k0:k1] = b[:k1 - k0].T
+
+    def _wait(self) -> None:
+        """Wait for the writer's block; raise its error."""
+        if self._pending is not None:
+            pending, self._pending = self._pending, None
+            pending.result()
+
+    def _stop_writer(self) -> None:
+        """Wait for the writer (quietly: an error is being raised already) and end its thread."""
+        if self._pool is not None:
+            try:
+                self._wait()
+            except Exception:
+                pass
+            self._pool.shutdown(wait=True)
+            self._pool = None
 
     def set(self, name: str, values) -> None:
         """Fill the per-trajectory variable ``name`` (declared in ``per_trajectory``), shape (n,)."""
         if name not in self.per_trajectory:
             raise KeyError(f"{name} is not a per-trajectory variable of this file")
-        self._nc[name][:] = np.asarray(values, np.float32)
+        with self._lock or _NO_LOCK:
+            self._nc[name][:] = np.asarray(values, np.float32)
         self._done.add(name)
 
     def _close_quietly(self) -> None:
+        self._stop_writer()
         try:
             if self._nc is not None and self._nc.isopen():
-                self._nc.close()
+                with self._lock or _NO_LOCK:
+                    self._nc.close()
         except Exception:  # the error being raised already says what went wrong
             pass
 
@@ -272,7 +330,10 @@ class TrajectoryStream:
                 if self.k != self.times.size or missing:
                     raise RuntimeError(f"{self.path}: {self.k} of {self.times.size} output times written"
                                        + (f", {', '.join(missing)} not set" if missing else ""))
-                self._nc.close()  # HDF5 writes its last chunks here: a full disk fails here
+                self._wait()  # the writer's last block: its error (a full disk) is raised here
+                self._stop_writer()
+                with self._lock or _NO_LOCK:
+                    self._nc.close()  # HDF5 writes its last chunks here: a full disk fails here
             except BaseException:
                 self._close_quietly()
                 self._stack.__exit__(*sys.exc_info())
