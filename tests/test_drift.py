@@ -183,6 +183,35 @@ def test_snapshots_streamed_a_few_at_a_time():
     assert abs(p.x[0] - 0.1 * 86400 * np.sin(times[-1] / 86400)) < 100.0
 
 
+def test_prefetched_intervals_are_served_without_reading_until_the_next_prefetch():
+    """FlowField.prefetch reads a span's intervals now (the drift job, before its writer thread takes
+    xarray's lock) and serves them later without reading, however many others were read between; a
+    drift through them reads nothing; the byte bound keeps the span's first intervals."""
+    from tisearch.ocean.flow import INTERVALS_KEPT, FlowField
+    from tisearch.search.drift import Drifter, Particles
+
+    g = _grid(20, 2000.0)
+    times = np.arange(0.0, 3 * 86400.0 + 1, 3 * 3600.0)
+    reads = []
+
+    def fn(x, y, t):
+        reads.append(t)
+        return 0 * x + 0.1 * np.cos(t / 86400), 0 * y
+
+    flow = FlowField.from_function(g, times, fn)
+    assert flow.prefetch(0.0, 12 * 3600.0) == 4  # intervals 0..3
+    kept = {i: flow.interval(i) for i in range(4)}
+    for i in range(10, 10 + 2 * INTERVALS_KEPT):  # the cache of recent intervals turns over
+        flow.interval(i)
+    n = len(reads)
+    p = Particles(np.zeros(5), np.zeros(5))
+    Drifter(flow, "rk4", 3600.0).advance(p, 0.0, 12 * 3600.0)
+    assert len(reads) == n and all(flow.interval(i) is kept[i] for i in range(4))
+    one = kept[0].nbytes
+    assert flow.prefetch(0.0, 12 * 3600.0, most_bytes=2 * one) == 2
+    assert set(flow._pinned) == {0, 1}
+
+
 def test_run_to_run_identical():
     from tisearch.ocean.flow import FlowField
     from tisearch.search.drift import Drifter, Particles

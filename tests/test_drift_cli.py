@@ -158,8 +158,11 @@ def test_interrupted_drift_leaves_no_file(ocean, points, tmp_path, monkeypatch):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["traj.nc"]
 
 
-def test_stream_in_several_chunks_and_an_unfinished_stream(tmp_path):
-    """Columns written one by one come back whole across chunk edges; a stream closed early leaves nothing."""
+@pytest.mark.parametrize("background", [True, False])
+def test_stream_in_several_chunks_and_an_unfinished_stream(tmp_path, background):
+    """Columns written one by one come back whole across chunk edges, by the writer thread (``background``,
+    which calls ``before_block`` with the next column's index as each full block goes to it) or in the
+    caller's; a stream closed early leaves nothing."""
     n, t = 37, 11
     times = np.datetime64("2014-03-08T00:00", "ns") + np.arange(t) * np.timedelta64(3600, "s")
     rng = np.random.default_rng(0)
@@ -168,10 +171,13 @@ def test_stream_in_several_chunks_and_an_unfinished_stream(tmp_path):
     status = rng.integers(0, 3, (n, t)).astype(np.int8)
     path = tmp_path / "s.nc"
     ends = {"end_lon": {"units": "degrees_east", "standard_name": "longitude"}}
-    with TrajectoryStream(path, n, times, "t", per_trajectory=ends, time_block=4, trajectory_block=16) as s:
+    handed = []
+    with TrajectoryStream(path, n, times, "t", per_trajectory=ends, time_block=4, trajectory_block=16,
+                          background=background, before_block=handed.append) as s:
         for k in range(t):
             s.write(lon[:, k], lat[:, k], status[:, k])
         s.set("end_lon", lon[:, -1])
+    assert handed == ([4, 8] if background else [])  # the last block (3 columns) has none after it
     with xr.open_dataset(path) as ds:
         want = np.where(lon > 180, lon - 360, lon).astype(np.float32)
         np.testing.assert_array_equal(ds.lon.values, want)
@@ -180,7 +186,7 @@ def test_stream_in_several_chunks_and_an_unfinished_stream(tmp_path):
         np.testing.assert_array_equal(ds.time.values, times)
         assert ds.lon.values[0, 0] == np.float32(-160.0)
     with pytest.raises(RuntimeError, match="5 of 11 output times"):
-        with TrajectoryStream(tmp_path / "short.nc", n, times, "t") as s:
+        with TrajectoryStream(tmp_path / "short.nc", n, times, "t", background=background) as s:
             for k in range(5):
                 s.write(lon[:, k], lat[:, k], status[:, k])
     assert sorted(p.name for p in tmp_path.iterdir()) == ["s.nc"]

@@ -85,6 +85,9 @@ def drift_scenario(scenario, until, out_dir, grid_cells: int = 400, log=print) -
     return {"density": nc, "png": png, "counts": counts}
 
 
+TIME_BLOCK = 24  # output times per chunk of the trajectory file (and per block its writer thread takes)
+
+
 def read_points(path) -> np.ndarray:
     """lon, lat points (N, 2) from a CSV with a header naming lon/longitude and lat/latitude columns."""
     path = Path(path)
@@ -306,7 +309,14 @@ def drift_points(currents_path, points_csv, start, until, out_path, dt_s: float 
                f"--dt {dt_s:g} --output-every {output_every_s:g} --method {method}")
     t_drift = 0.0
     t_start = time.perf_counter()
-    with TrajectoryStream(out_path, part.n, tt, "tisearch drift of points", attrs, history, ends) as out:
+    def read_ahead(k):  # the next block's currents (and wind), read before the writer takes xarray's lock
+        k1 = min(k + TIME_BLOCK, times.size - 1)
+        for f in (flow, wind):
+            if f is not None:
+                f.prefetch(times[k - 1], times[k1])
+
+    with TrajectoryStream(out_path, part.n, tt, "tisearch drift of points", attrs, history, ends,
+                          time_block=TIME_BLOCK, before_block=read_ahead) as out:
         lon, lat = pts[:, 0], pts[:, 1]
         out.write(lon, lat, part.state)
         # fixed steps on the currents' own grid stay on the sphere between outputs: no projection per output

@@ -135,6 +135,7 @@ class FlowField:
         self.description = description
         self._cache: OrderedDict[int, tuple[np.ndarray, np.ndarray]] = OrderedDict()
         self._pairs: OrderedDict[int, np.ndarray] = OrderedDict()
+        self._pinned: dict[int, np.ndarray] = {}  # intervals read ahead (prefetch), kept until the next one
         self.snapshots_loaded = 0  # how many conversions were done (streaming is tested on it)
 
     # ----------------------------------------------------------------- builders
@@ -246,6 +247,8 @@ class FlowField:
         separate arrays). A steady (one-snapshot) field repeats snapshot 0. The INTERVALS_KEPT
         latest used are kept, so memory stays that of a few snapshots however long the drift.
         """
+        if i in self._pinned:
+            return self._pinned[i]
         if i in self._pairs:
             self._pairs.move_to_end(i)
             return self._pairs[i]
@@ -255,6 +258,25 @@ class FlowField:
         while len(self._pairs) > INTERVALS_KEPT:
             self._pairs.popitem(last=False)
         return pair
+
+    def prefetch(self, t0: float, t1: float, most_bytes: int = 64 << 20) -> int:
+        """Read the intervals of [t0, t1] (s) now and keep them until the next prefetch; return how many.
+
+        The ``drift`` job reads ahead the intervals of its next block of output times while its writer
+        thread compresses the last one: the reads would otherwise wait for the writer (both hold xarray's
+        netCDF4 lock). At most ``most_bytes`` of intervals are kept (the first ones of the span).
+        """
+        keep, total = {}, 0
+        for i, _, _ in self.intervals(t0, t1):
+            pair = self._pinned.get(i)
+            if pair is None:
+                pair = self.interval(i)
+            if keep and total + pair.nbytes > most_bytes:
+                break
+            keep[i] = pair
+            total += pair.nbytes
+        self._pinned = keep
+        return len(keep)
 
     @property
     def start_s(self) -> float:

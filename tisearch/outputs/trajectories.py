@@ -182,11 +182,15 @@ class TrajectoryStream:
         Most trajectories per chunk (the blocks are made equal).
     background : bool
         Compress and write full blocks in a writer thread (where xarray's lock is at hand).
+    before_block : callable, optional
+        ``before_block(k)``, called in the caller's thread as a full block goes to the writer, ``k`` the
+        next output time's index: the ``drift`` job reads its next block's currents there
+        (:meth:`tisearch.ocean.flow.FlowField.prefetch`), so that its reads need not wait for the writer.
     """
 
     def __init__(self, path, n: int, times, title: str, attrs: dict | None = None, history: str | None = None,
                  per_trajectory: dict | None = None, time_block: int = 24, trajectory_block: int = 16384,
-                 background: bool = True):
+                 background: bool = True, before_block=None):
         self.path = Path(path)
         self.n = int(n)
         self.times = np.asarray(times).astype("datetime64[ns]")
@@ -201,6 +205,7 @@ class TrajectoryStream:
         self._lock = _netcdf_lock() if background else None
         self._pool = None  # the writer thread
         self._pending = None  # its block being written (a Future)
+        self._before_block = before_block
 
     def __enter__(self) -> TrajectoryStream:
         import netCDF4
@@ -281,6 +286,8 @@ class TrajectoryStream:
             self._write_block(self._buf, self._k0, self.k)
         elif m:
             self._wait()  # one block at a time: its error is raised here, and its buffers are free again
+            if self._before_block is not None and self.k < self.times.size:
+                self._before_block(self.k)
             self._pending = self._pool.submit(self._write_block, self._buf, self._k0, self.k)
             self._buf, self._spare = self._spare or self._block(), self._buf
         self._k0 = self.k
