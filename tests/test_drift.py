@@ -664,3 +664,35 @@ def test_recorded_outputs_are_those_of_one_advance_per_output_time(tmp_path, pre
     assert 0 < (calls.state == 1).sum() < calls.n  # some beached on the patch, most still adrift
     assert rec.steps == calls.steps == 3 * (times.size - 1) + 3  # three outputs straddle a daily snapshot: a step more
     np.testing.assert_array_equal(rec.state, calls.state)
+
+
+def test_recorded_outputs_on_the_plane_and_in_launches_cut_by_their_buffers(monkeypatch):
+    """On a plane layout (an analytic solid-body flow) the records are plane metres, equal bit for bit
+    to one advance per output time; a recording launch holds at most RECORD_BYTES of rows, so a small
+    bound cuts the launches (more of them) and leaves the records as they were."""
+    from tisearch.search import drift as D
+
+    flow = _solid_body()
+    x0, y0 = np.linspace(-4e4, 4e4, 9), np.linspace(3e4, -3e4, 9)
+    times = np.arange(0.0, 12 * 3600.0 + 1, 3600.0)
+    outs = {}
+    for bound in (D.RECORD_BYTES, 9 * 17 * 2):  # two rows of 9 float64 particles
+        monkeypatch.setattr(D, "RECORD_BYTES", bound)
+        dr = D.Drifter(flow, "rk4", 1800.0)
+        p = D.Particles(x0, y0)
+        calls = D.Particles(x0, y0)
+        launches = []
+        k_ = dr._k.advance_fixed
+        monkeypatch.setattr(dr._k, "advance_fixed", lambda *a: (launches.append(1), k_(*a)))
+        got = [(a.copy(), b.copy()) for _, a, b, _ in dr.advance_recording(p, times)]
+        monkeypatch.setattr(dr._k, "advance_fixed", k_)
+        for k in range(1, times.size):
+            dr.advance(calls, times[k - 1], times[k])
+            np.testing.assert_array_equal(got[k - 1][0], calls.x)
+            np.testing.assert_array_equal(got[k - 1][1], calls.y)
+        outs[bound] = (got, len(launches))
+    (big, n_big), (small, n_small) = outs.values()
+    assert n_big == 1 and n_small == 6  # one steady interval: 12 records, then 2 a launch
+    for (a, b), (c, d) in zip(big, small, strict=True):
+        np.testing.assert_array_equal(a, c)
+        np.testing.assert_array_equal(b, d)

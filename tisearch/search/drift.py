@@ -245,14 +245,15 @@ class Drifter:
         nd = self.flow.nodes
         return np.rad2deg(a.astype(np.float64) + float(nd.lam0)), np.rad2deg(b.astype(np.float64) + _centre_lat(nd))
 
-    def _launch_plan(self, launches, outputs=None):
+    def _launch_plan(self, launches, outputs=None, most_records: int = 1 << 30):
         """Each launch's (i, t_base, span, piece, c, nsteps, dt, records) from the currents-and-wind pieces.
 
         Without ``outputs`` a piece [c, d] is one launch of ceil((d - c) / dt_s) even steps, no
         records. With them (:meth:`advance_recording`) a piece is cut at the output times inside it,
         every part gets the steps a call of :meth:`advance` over it would take, and the parts whose
         step lengths agree (to 1e-9) run as one launch that records, after each part ending on an
-        output time k, (its step count from the launch's start, k).
+        output time k, (its step count from the launch's start, k); at most ``most_records`` records a
+        launch (its buffers' size).
         """
         plan = []
         for i, t_base, span, piece in launches:
@@ -264,7 +265,7 @@ class Drifter:
             for s0, s1 in zip(cuts[:-1], cuts[1:], strict=True):
                 m = max(1, int(np.ceil((s1 - s0) / self.dt_s - 1e-9)))
                 dt = (s1 - s0) / m
-                if cur is None or abs(dt - cur[2]) > 1e-9 * cur[2]:
+                if cur is None or abs(dt - cur[2]) > 1e-9 * cur[2] or len(cur[3]) >= most_records:
                     if cur is not None:
                         plan.append((i, t_base, span, piece, *cur))
                     cur = [s0, 0, dt, []]
@@ -285,8 +286,10 @@ class Drifter:
         """
         flow = self.flow
         geo = int(flow.nodes.geo)
+        # the records of one launch held at once: hourly outputs of daily snapshots at dt = 15 min would be 24 rows
+        most = max(1, RECORD_BYTES // max(1, particles.n * (2 * particles.x.dtype.itemsize + 1)))
         launches = self._launch_plan([(i, t_base, span, piece) for i, a, b, t_base, span in intervals
-                                      for piece in self._wind_pieces(a, b, t_base)], outputs)
+                                      for piece in self._wind_pieces(a, b, t_base)], outputs, most)
         record = outputs is not None
         rec_a = rec_b = _NO_REC[0]
         rec_s, rec_at = _NO_REC[1], _NO_REC[2]
@@ -406,6 +409,7 @@ def _centre_lat(nodes) -> float:
 
 _NO_WIND = np.zeros((2, 2, 4), np.float64)
 _NO_TRIG = (np.zeros(1, np.float64), np.zeros(1, np.float64))  # the kernel's trig_c, trig_s when nothing is carried
+RECORD_BYTES = 64 << 20  # the most a recording launch's rows of positions and states take (bytes)
 _NO_REC = (np.zeros((1, 1), np.float64), np.zeros((1, 1), np.int8), np.zeros(1, np.int32))  # rec_* when not recording
 
 
