@@ -683,7 +683,7 @@ def test_recorded_outputs_on_the_plane_and_in_launches_cut_by_their_buffers(monk
         calls = D.Particles(x0, y0)
         launches = []
         k_ = dr._k.advance_fixed
-        monkeypatch.setattr(dr._k, "advance_fixed", lambda *a: (launches.append(1), k_(*a)))
+        monkeypatch.setattr(dr._k, "advance_fixed", lambda *a, n=launches, f=k_: (n.append(1), f(*a)))
         got = [(a.copy(), b.copy()) for _, a, b, _ in dr.advance_recording(p, times)]
         monkeypatch.setattr(dr._k, "advance_fixed", k_)
         for k in range(1, times.size):
