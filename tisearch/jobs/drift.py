@@ -316,7 +316,7 @@ def drift_points(currents_path, points_csv, start, until, out_path, dt_s: float 
                 f.prefetch(times[k - 1], times[k1])
 
     with TrajectoryStream(out_path, part.n, tt, "tisearch drift of points", attrs, history, ends,
-                          time_block=TIME_BLOCK, before_block=read_ahead) as out:
+                          time_block=TIME_BLOCK, before_block=read_ahead if dt_s > 0 else None) as out:
         lon, lat = pts[:, 0], pts[:, 1]
         out.write(lon, lat, part.state)
         # fixed steps on the currents' own grid stay on the sphere between outputs: no projection per output
