@@ -17,7 +17,8 @@ message). Cases:
 
 Reported per tool (seconds, and particle-steps per second = particles x steps / seconds):
 
-- ``advect``: the time-stepping only. tisearch: in-process, Drifter.advance minus the lazy
+- ``advect``: the time-stepping only. tisearch: in-process, the drift job's time in
+  Drifter.advance_recording (every output time of a snapshot interval in one launch) minus the lazy
   snapshot read/regrid inside it (FlowField.interval), after a warm-up (Taichi compiled),
   for each --precisions; OpenDrift: its 'main loop' timer; Parcels: ParticleSet.execute on
   currents already in memory; OceanTracker: Solver.solve after a warm-up run (numba compiled).
