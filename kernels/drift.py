@@ -288,6 +288,16 @@ def _settle(state: ti.template(), p, an, bn, land: ti.template(), a0, b0, ia, ib
     return res
 
 
+@ti.func
+def _record(rec_a: ti.template(), rec_b: ti.template(), rec_s: ti.template(), j, g, n, a, b, sv):
+    """Row ``j`` of :func:`advance_fixed`'s records: the positions ``a, b`` and states ``sv`` of group ``g``'s lanes."""
+    for q in ti.static(range(LANES)):
+        if g * LANES + q < n:
+            rec_a[j, g * LANES + q] = a[q]
+            rec_b[j, g * LANES + q] = b[q]
+            rec_s[j, g * LANES + q] = ti.cast(sv[q], ti.i8)
+
+
 @ti.kernel
 def to_lonlat(
     px: ti.types.ndarray(ndim=1),
@@ -569,22 +579,14 @@ def advance_fixed(
             t += dt
             if ti.static(record):
                 if k + 1 == nxt:
-                    for q in ti.static(range(LANES)):
-                        if g * LANES + q < n:
-                            rec_a[j, g * LANES + q] = a[q]
-                            rec_b[j, g * LANES + q] = b[q]
-                            rec_s[j, g * LANES + q] = ti.cast(sv[q], ti.i8)
+                    _record(rec_a, rec_b, rec_s, j, g, n, a, b, sv)
                     j += 1
                     nxt = -1
                     if j < nrec:
                         nxt = rec_at[j]
         if ti.static(record):  # the records after the last lane stopped (positions and states final)
             while j < nrec:
-                for q in ti.static(range(LANES)):
-                    if g * LANES + q < n:
-                        rec_a[j, g * LANES + q] = a[q]
-                        rec_b[j, g * LANES + q] = b[q]
-                        rec_s[j, g * LANES + q] = ti.cast(sv[q], ti.i8)
+                _record(rec_a, rec_b, rec_s, j, g, n, a, b, sv)
                 j += 1
         for q in ti.static(range(LANES)):
             p = g * LANES + q

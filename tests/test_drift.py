@@ -494,27 +494,34 @@ def test_f32_drift_on_the_currents_own_grid_follows_the_f64_oracle_to_a_few_metr
     assert np.median(err) > 0.0  # float32 arithmetic did run (the f64 path agrees to millimetres)
 
 
+def _patch_case(tmp_path, precision, seed, n):
+    """The eddying CMEMS-layout file with a land patch, n points drawn around it (seed), its plane and flow
+    in ``precision``: what the on-the-sphere tests share. Returns (lon0, lat0, plane, flow)."""
+    from tisearch.config.assemble import drift_grid_for
+    from tisearch.ocean.currents import open_currents
+    from tisearch.ocean.flow import FlowField
+    from tisearch.ocean.plane import Plane
+
+    backend.init("cpu", precision)
+    land = np.meshgrid(np.arange(40, 48), np.arange(50, 60), indexing="ij")
+    _cmems_file(tmp_path / "c.nc", (land[0].ravel(), land[1].ravel()))
+    rng = np.random.default_rng(seed)
+    lon0, lat0 = rng.uniform(-4.0, 10.0, n), rng.uniform(-35.0, -25.0, n)
+    t0 = np.datetime64("2021-01-01", "ns")
+    cur = open_currents(tmp_path / "c.nc", box=(-8.0, 18.0, -38.0, -22.0), time_range=(t0, t0 + np.timedelta64(4, "D")))
+    plane = Plane.around(lon0, lat0)
+    dtype = np.float32 if precision == "f32" else np.float64
+    return lon0, lat0, plane, FlowField.from_currents(cur, plane, drift_grid_for(cur, plane), t0, dtype=dtype)
+
+
 @pytest.mark.parametrize("precision", ["f64", "f32"])
 def test_drift_left_on_the_sphere_between_calls_is_the_plane_route(tmp_path, precision):
     """advance(..., on_sphere=True) hour by hour and lonlat() give the lon/lat of advancing on the plane and
     projecting back (to the plane's centre rounding in f64, f32 rounding in f32), the same particles beach
     on the land patch and keep their last wet position, and mixing the two routes is refused."""
-    from tisearch.config.assemble import drift_grid_for
-    from tisearch.ocean.currents import open_currents
-    from tisearch.ocean.flow import FlowField
-    from tisearch.ocean.plane import Plane
     from tisearch.search.drift import Drifter, Particles
 
-    backend.init("cpu", precision)
-    land = np.meshgrid(np.arange(40, 48), np.arange(50, 60), indexing="ij")
-    _cmems_file(tmp_path / "c.nc", (land[0].ravel(), land[1].ravel()))
-    rng = np.random.default_rng(3)
-    lon0, lat0 = rng.uniform(-4.0, 10.0, 400), rng.uniform(-35.0, -25.0, 400)
-    t0 = np.datetime64("2021-01-01", "ns")
-    cur = open_currents(tmp_path / "c.nc", box=(-8.0, 18.0, -38.0, -22.0), time_range=(t0, t0 + np.timedelta64(4, "D")))
-    plane = Plane.around(lon0, lat0)
-    dtype = np.float32 if precision == "f32" else np.float64
-    flow = FlowField.from_currents(cur, plane, drift_grid_for(cur, plane), t0, dtype=dtype)
+    lon0, lat0, plane, flow = _patch_case(tmp_path, precision, 3, 400)
     dr = Drifter(flow, "rk4", 1800.0)
     a, b = Particles(*plane.forward(lon0, lat0)), Particles(*plane.forward(lon0, lat0))
     dr.put_on_sphere(b, lon0, lat0)
@@ -628,22 +635,9 @@ def test_recorded_outputs_are_those_of_one_advance_per_output_time(tmp_path, pre
     walk too: the step counter runs alike), to float32 rounding in float32 (the recording kernel is
     compiled apart), with particles beaching mid-launch (their records frozen at their last wet
     position) and output times off the snapshots' (parts of unequal steps are launched apart)."""
-    from tisearch.config.assemble import drift_grid_for
-    from tisearch.ocean.currents import open_currents
-    from tisearch.ocean.flow import FlowField
-    from tisearch.ocean.plane import Plane
     from tisearch.search.drift import Drifter, Particles
 
-    backend.init("cpu", precision)
-    land = np.meshgrid(np.arange(40, 48), np.arange(50, 60), indexing="ij")
-    _cmems_file(tmp_path / "c.nc", (land[0].ravel(), land[1].ravel()))
-    rng = np.random.default_rng(5)
-    lon0, lat0 = rng.uniform(-4.0, 10.0, 500), rng.uniform(-35.0, -25.0, 500)
-    t0 = np.datetime64("2021-01-01", "ns")
-    cur = open_currents(tmp_path / "c.nc", box=(-8.0, 18.0, -38.0, -22.0), time_range=(t0, t0 + np.timedelta64(4, "D")))
-    plane = Plane.around(lon0, lat0)
-    dtype = np.float32 if precision == "f32" else np.float64
-    flow = FlowField.from_currents(cur, plane, drift_grid_for(cur, plane), t0, dtype=dtype)
+    lon0, lat0, plane, flow = _patch_case(tmp_path, precision, 5, 500)
     dr = Drifter(flow, "rk4", 1800.0, diffusivity_m2s=diffusivity)
     times = 1000.0 + 5400.0 * np.arange(49)  # 90 min outputs, 3 steps each, off the daily snapshots
     calls, rec = (Particles(*plane.forward(lon0, lat0), key=np.arange(500, dtype=np.uint32) * 7) for _ in range(2))
