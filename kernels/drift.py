@@ -65,8 +65,12 @@ def bilinear_cell(fa, fb, na, nb):
     (w00, w10, w01, w11): what :func:`sample` and :func:`sample_slot` share."""
     fa = ti.min(ti.max(fa, 0.0), na - 1.0)
     fb = ti.min(ti.max(fb, 0.0), nb - 1.0)
-    i = ti.max(ti.min(ti.cast(ti.floor(fa), ti.i32), na - 2), 0)
-    j = ti.max(ti.min(ti.cast(ti.floor(fb), ti.i32), nb - 2), 0)
+    # fa, fb >= 0 after the clamp, so the cast's truncation is the floor: one rounding less on a stage's
+    # dependency chain (a particle's RK4 stages wait on each other), 1.05-1.06x the whole kernel in float32
+    # (bench_drift_before_after.py --before 99f70cb), the same bits. The integer max stays as the guard of a
+    # NaN coordinate, whose cast is undefined.
+    i = ti.max(ti.min(ti.cast(fa, ti.i32), na - 2), 0)
+    j = ti.max(ti.min(ti.cast(fb, ti.i32), nb - 2), 0)
     ax = fa - i
     ay = fb - j
     w00 = (1.0 - ax) * (1.0 - ay)
