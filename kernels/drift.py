@@ -39,10 +39,17 @@ import taichi as ti
 ADRIFT = 0
 BEACHED = 1
 OUTSIDE = 2
-# Particles one thread advances together. 4 was 1.06-1.18x faster, but LLVM vectorised the lanes
-# unevenly under fast-math: a particle's last bit depended on its index mod 4, so results changed
-# with the batch (tests/test_cli.py::test_run_batch_invariance). 1 keeps every particle's arithmetic alike.
-LANES = 1
+# Particles one thread advances together. A particle's RK4 is one chain of dependent stages (each
+# stage's cell lookup waits on the last stage's velocity), so one particle a thread leaves the core
+# waiting on latencies; two independent chains interleaved fill them: 1.27-1.32x in float32 and
+# 1.09-1.30x in float64 against one (benchmarks/bench_drift_before_after.py --before d112513, 1e4-1e6
+# particles), within 0.11 m (f32) and 2e-9 m (f64) of one lane's end points after 48 h, which LLVM
+# arranges otherwise. Every lane must round alike, or a result would depend on a particle's index and
+# so on the batch: with 2 lanes LLVM treats both the same (tests/test_drift.py: a particle one index
+# later, in the other lane, drifts bit for bit alike in every compiled variant). 4 lanes pass those tests
+# today (at an earlier stop LLVM vectorised them unevenly under fast-math and the batch moved the bits) but
+# run no faster (1.22x and 1.27x at 1e5 and 1e6 in float32) and take 8 times as long to compile.
+LANES = 2
 
 
 @ti.func

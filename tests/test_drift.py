@@ -690,3 +690,73 @@ def test_recorded_outputs_on_the_plane_and_in_launches_cut_by_their_buffers(monk
     for (a, b), (c, d) in zip(big, small, strict=True):
         np.testing.assert_array_equal(a, c)
         np.testing.assert_array_equal(b, d)
+
+
+def _shifted_by_one(p, extra):
+    """The particle arrays of ``p`` (dict of name -> array) behind one more particle ``extra``: every particle
+    one index later, so in the other lane of the kernel's pairs (kernels/drift.py: LANES)."""
+    return {k: np.concatenate([extra[k], v]) for k, v in p.items()}
+
+
+@pytest.mark.parametrize("precision", ["f64", "f32"])
+def test_a_particles_drift_does_not_depend_on_its_index_on_the_sphere(tmp_path, precision):
+    """The fixed-step kernel advances particles in groups of LANES, whose arithmetic LLVM may vectorise: a
+    particle's end point, state and records are bit for bit the same one index later (the other lane),
+    with a random walk and particles beaching on the land patch, by ``advance`` and by
+    ``advance_recording`` (each compiled variant). An odd count leaves the last group's second lane empty."""
+    from tisearch.search.drift import Drifter, Particles
+
+    lon0, lat0, plane, flow = _patch_case(tmp_path, precision, 11, 301)
+    dr = Drifter(flow, "rk4", 1800.0, diffusivity_m2s=15.0)
+    x0, y0 = plane.forward(lon0, lat0)
+    arrays = {"x": x0, "y": y0, "key": np.arange(301, dtype=np.uint32) * 3 + 1}
+    moved = _shifted_by_one(arrays, {"x": x0[:1] + 5e3, "y": y0[:1], "key": np.array([7], np.uint32)})
+    a, b = Particles(**arrays), Particles(**moved)
+    for p in (a, b):
+        dr.advance(p, 0.0, 2.5 * 86400.0)
+    np.testing.assert_array_equal(a.x, b.x[1:])
+    np.testing.assert_array_equal(a.y, b.y[1:])
+    np.testing.assert_array_equal(a.state, b.state[1:])
+    assert 0 < (a.state == 1).sum() < a.n  # some beached on the patch
+    times = 3600.0 * np.arange(0, 49, 3)
+    ra, rb = Particles(**arrays), Particles(**moved)
+    lonb, latb = np.r_[plane.inverse(moved["x"][:1], moved["y"][:1])[0], lon0], np.r_[0.0, lat0]
+    latb[0] = plane.inverse(moved["x"][:1], moved["y"][:1])[1][0]
+    dr.put_on_sphere(ra, lon0, lat0)
+    dr.put_on_sphere(rb, lonb, latb)
+    for (_, a1, b1, s1), (_, a2, b2, s2) in zip(dr.advance_recording(ra, times, on_sphere=True),
+                                                 dr.advance_recording(rb, times, on_sphere=True), strict=True):
+        np.testing.assert_array_equal(a1, a2[1:])
+        np.testing.assert_array_equal(b1, b2[1:])
+        np.testing.assert_array_equal(s1, s2[1:])
+
+
+@pytest.mark.parametrize("precision", ["f64", "f32"])
+def test_a_particles_drift_does_not_depend_on_its_index_with_wind_leeway_and_jibes(precision):
+    """The same on a plane layout with the current, a varying 10 m wind, each particle's leeway, a random walk
+    and jibes: end points and crosswind signs bit for bit one index later."""
+    from tisearch.ocean.flow import FlowField
+    from tisearch.ocean.leeway import classes, draw_leeway
+    from tisearch.search.drift import Drifter, Particles
+
+    backend.init("cpu", precision)
+    g = _grid(100, 2000.0)
+    times = [0.0, 43200.0, 86400.0]
+    flow = FlowField.from_function(g, times, lambda x, y, t: (0.2 * np.sin(y / 3e4) + 1e-6 * t, 0.2 * np.cos(x / 2e4)))
+    wind = FlowField.from_function(g, times, lambda x, y, t: (6.0 + 2.0 * np.cos(y / 4e4) + 0 * t, 3.0 * np.sin(x / 5e4)))
+    rng = np.random.default_rng(4)
+    n = 257
+    coef, sign = draw_leeway(classes()["aircraft-debris"], n + 1, rng)
+    drawn = sign[1:].copy()
+    arrays = {"x": rng.uniform(-5e4, 5e4, n), "y": rng.uniform(-5e4, 5e4, n), "coef": coef[1:], "sign": sign[1:],
+              "key": np.arange(n, dtype=np.uint32) + 100}
+    moved = _shifted_by_one(arrays, {"x": np.zeros(1), "y": np.zeros(1), "coef": coef[:1], "sign": sign[:1],
+                                     "key": np.array([5], np.uint32)})
+    dr = Drifter(flow, "rk4", 900.0, wind=wind, diffusivity_m2s=8.0, jibe_per_hour=0.2)
+    a, b = Particles(**arrays), Particles(**moved)
+    for p in (a, b):
+        dr.advance(p, 0.0, 86400.0)
+    np.testing.assert_array_equal(a.x, b.x[1:])
+    np.testing.assert_array_equal(a.y, b.y[1:])
+    np.testing.assert_array_equal(a.sign, b.sign[1:])
+    assert (a.sign != drawn).any()  # some jibed
