@@ -743,7 +743,8 @@ def test_a_particles_drift_does_not_depend_on_its_index_with_wind_leeway_and_jib
     g = _grid(100, 2000.0)
     times = [0.0, 43200.0, 86400.0]
     flow = FlowField.from_function(g, times, lambda x, y, t: (0.2 * np.sin(y / 3e4) + 1e-6 * t, 0.2 * np.cos(x / 2e4)))
-    wind = FlowField.from_function(g, times, lambda x, y, t: (6.0 + 2.0 * np.cos(y / 4e4) + 0 * t, 3.0 * np.sin(x / 5e4)))
+    wind = FlowField.from_function(g, times,
+                                   lambda x, y, t: (6.0 + 2.0 * np.cos(y / 4e4) + 0 * t, 3.0 * np.sin(x / 5e4)))
     rng = np.random.default_rng(4)
     n = 257
     coef, sign = draw_leeway(classes()["aircraft-debris"], n + 1, rng)

@@ -158,3 +158,27 @@ def test_slots_are_set_again_only_when_their_value_or_memory_changes():
         assert np.array_equal(px_b, want[3]) and np.array_equal(py_b, want[4])
         flat[off:off + 2 * n] = rng.uniform(0, 8e3, 2 * n).astype(np.float32)  # fresh positions, same memory
     assert fast.bound_launches == len(cases) - 1  # all but the first call (another shape of the same rank binds)
+
+
+def test_taichis_error_in_a_kernel_still_names_its_file_and_line(tmp_path, monkeypatch):
+    """With the frontend's short source notes (backend._short_source_positions, in force after init) an error
+    in a kernel still says which file and line: an undefined name on line 8 of a module of its own."""
+    import importlib.util
+
+    import taichi as ti
+
+    from tisearch.backend import _short_source_positions
+
+    assert _short_source_positions()
+    src = tmp_path / "bad_kernel.py"
+    src.write_text("import taichi as ti\n\n\n@ti.kernel\ndef bad(a: ti.types.ndarray(ndim=1)):\n"
+                   "    for i in a:\n        x = a[i]\n        a[i] = x + not_defined_here\n")
+    spec = importlib.util.spec_from_file_location("bad_kernel", src)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    with pytest.raises(ti.TaichiCompilationError) as err:
+        mod.bad(np.zeros(3, np.float32))
+    msg = str(err.value)
+    assert f'File "{src}", line 8, in bad' in msg and "not_defined_here" in msg
+    monkeypatch.setenv("TISEARCH_TAICHI_SOURCE_HINTS", "1")  # kept as Taichi makes them: nothing patched
+    assert not _short_source_positions()

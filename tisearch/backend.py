@@ -27,6 +27,34 @@ BACKENDS = ("cpu", "gpu", "auto")
 PRECISIONS = ("f32", "f64")
 
 
+def _short_source_positions() -> bool:
+    """Have Taichi's frontend note each kernel statement's source position as one line, "File ..., line N".
+
+    Taichi 1.7 turns every kernel statement into IR through its Python frontend in every process (the
+    offline cache keeps the compiled code, not that step), and for every statement it formats a
+    caret-marked copy of the source line with ``textwrap`` for its error messages: half the frontend's
+    time: the drift kernel's first launch in a process with a warm cache 1.48 -> 0.77 s (its two lanes unroll
+    each statement twice), the demo search as a whole process 15.0 -> 14.3 s (``python
+    benchmarks/bench_first_launch.py``). The short note names the same file and line.
+    ``TISEARCH_TAICHI_SOURCE_HINTS=1`` keeps Taichi's own (for debugging a kernel). Returns whether the
+    short notes are in force (False where this Taichi lacks the method).
+    """
+    if os.environ.get("TISEARCH_TAICHI_SOURCE_HINTS", "").strip() not in ("", "0"):
+        return False
+    try:
+        from taichi.lang.ast.ast_transformer_utils import ASTTransformerContext
+    except ImportError:
+        return False
+    if not hasattr(ASTTransformerContext, "get_pos_info"):
+        return False
+
+    def get_pos_info(self, node) -> str:
+        return f'File "{self.file}", line {node.lineno + self.lineno_offset}, in {self.func.func.__name__}\n'
+
+    ASTTransformerContext.get_pos_info = get_pos_info
+    return True
+
+
 @dataclass(frozen=True)
 class BackendInfo:
     """What :func:`init` chose.
@@ -172,6 +200,7 @@ def init(backend: str | None = None, precision: str = "f32", *, quiet: bool = Tr
         if gpu is not None:
             arch = gpu
     fp = ti.f32 if precision == "f32" else ti.f64
+    _short_source_positions()
     ti.init(
         arch=arch,
         default_fp=fp,
