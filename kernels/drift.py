@@ -71,16 +71,16 @@ def bilinear_cell(fa, fb, na, nb):
     """The cell (i, j) of fractional node coordinates (fa, fb), clamped to the nodes, and its corners' weights
     (w00, w10, w01, w11): what :func:`sample` and :func:`sample_slot` share."""
     # clamped by selects: Taichi's fast-math leaves NaNs defined, so ti.min / ti.max compile to IEEE minNum /
-    # maxNum, three instructions more each on x86 than a compare and a blend; a NaN coordinate goes to 0 or
-    # the far node here (the same values otherwise)
+    # maxNum, three instructions more each on x86 than a compare and a blend (1.04-1.07x the kernel in float32,
+    # the same values); a NaN coordinate goes to node 0 here
     fa = ti.select(fa > 0.0, fa, 0.0)
     fa = ti.select(fa < na - 1.0, fa, na - 1.0)
     fb = ti.select(fb > 0.0, fb, 0.0)
     fb = ti.select(fb < nb - 1.0, fb, nb - 1.0)
     # fa, fb >= 0 after the clamp, so the cast's truncation is the floor: one rounding less on a stage's
-    # dependency chain (a particle's RK4 stages wait on each other), 1.05-1.06x the whole kernel in float32
-    # (bench_drift_before_after.py --before 99f70cb), the same bits. The integer max stays as the guard of a
-    # NaN coordinate, whose cast is undefined.
+    # dependency chain (a particle's RK4 stages wait on each other), 1.04x the whole kernel in float32
+    # (bench_drift_before_after.py --before 99f70cb), the same bits. The integer max is a guard that costs
+    # one cycle.
     i = ti.max(ti.min(ti.cast(fa, ti.i32), na - 2), 0)
     j = ti.max(ti.min(ti.cast(fb, ti.i32), nb - 2), 0)
     ax = fa - i
