@@ -720,8 +720,8 @@ def test_a_particles_drift_does_not_depend_on_its_index_on_the_sphere(tmp_path, 
     assert 0 < (a.state == 1).sum() < a.n  # some beached on the patch
     times = 3600.0 * np.arange(0, 49, 3)
     ra, rb = Particles(**arrays), Particles(**moved)
-    lonb, latb = np.r_[plane.inverse(moved["x"][:1], moved["y"][:1])[0], lon0], np.r_[0.0, lat0]
-    latb[0] = plane.inverse(moved["x"][:1], moved["y"][:1])[1][0]
+    lon1, lat1 = plane.inverse(moved["x"][:1], moved["y"][:1])  # the particle put in front
+    lonb, latb = np.r_[lon1, lon0], np.r_[lat1, lat0]
     dr.put_on_sphere(ra, lon0, lat0)
     dr.put_on_sphere(rb, lonb, latb)
     for (_, a1, b1, s1), (_, a2, b2, s2) in zip(dr.advance_recording(ra, times, on_sphere=True),
