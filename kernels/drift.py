@@ -45,11 +45,18 @@ OUTSIDE = 2
 # 1.09-1.30x in float64 against one (benchmarks/bench_drift_before_after.py --before d112513, 1e4-1e6
 # particles), within 0.11 m (f32) and 2e-9 m (f64) of one lane's end points after 48 h, which LLVM
 # arranges otherwise. Every lane must round alike, or a result would depend on a particle's index and
-# so on the batch: with 2 lanes LLVM treats both the same (tests/test_drift.py: a particle one index
-# later, in the other lane, drifts bit for bit alike in every compiled variant). 4 lanes pass those tests
+# so on the batch: with IEEE arithmetic (below) both lanes round alike (tests/test_drift.py: a particle
+# one index later, in the other lane, drifts bit for bit alike in every compiled variant). 4 lanes pass those tests
 # today (at an earlier stop LLVM vectorised them unevenly under fast-math and the batch moved the bits) but
 # run no faster (1.22x and 1.27x at 1e5 and 1e6 in float32) and take 8 times as long to compile.
 LANES = 2
+# These kernels compile without Taichi's fast-math (tisearch.search.launch.ieee_arithmetic; the search
+# kernels keep it): under fast-math LLVM may reassociate, and where it vectorises the lanes only in part
+# it associates each lane's sums its own way. On an AVX-512 machine the float64 kernel on the sphere
+# summed the RK4 stages one way in one lane and another way in the other (one particle in a thousand
+# moved by an ulp at each step), where the earlier stops' machine had kept both alike. With IEEE
+# arithmetic every lane computes what the source writes, whatever the vectoriser chooses.
+IEEE = True
 
 
 @ti.func

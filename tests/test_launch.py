@@ -182,3 +182,34 @@ def test_taichis_error_in_a_kernel_still_names_its_file_and_line(tmp_path, monke
     assert f'File "{src}", line 8, in bad' in msg and "not_defined_here" in msg
     monkeypatch.setenv("TISEARCH_TAICHI_SOURCE_HINTS", "1")  # kept as Taichi makes them: nothing patched
     assert not _short_source_positions()
+
+
+def test_ieee_kernels_compile_without_fast_math_and_the_others_keep_it(tmp_path):
+    """(x + 2^53) - 2^53 is 0 in IEEE float64 for x = 1 (the sum rounds to 2^53, ties to even), and x itself
+    where LLVM may reassociate: a BoundKernel made with ``ieee`` (the drift module's kernels) computes the
+    IEEE answer, the same kernel source outside it the fast-math one, and the process's setting is restored."""
+    import importlib.util
+
+    from taichi.lang import impl
+
+    from tisearch.kernels import drift
+    from tisearch.search.launch import BoundKernel, bound
+
+    backend.init("cpu", "f64")
+    src = tmp_path / "cancel.py"
+    src.write_text("import taichi as ti\n\n\n@ti.kernel\ndef cancel(a: ti.types.ndarray(ndim=1), c: ti.f64):\n"
+                   "    for i in a:\n        a[i] = (a[i] + c) - c\n")
+    mods = []
+    for name in ("cancel_ieee", "cancel_fast"):  # two modules: two kernels, each compiled its own way
+        spec = importlib.util.spec_from_file_location(name, src)
+        mods.append(importlib.util.module_from_spec(spec))
+        spec.loader.exec_module(mods[-1])
+    exact, fast = BoundKernel(mods[0].cancel, ieee=True), BoundKernel(mods[1].cancel)
+    for _ in range(2):  # the first call compiles, the second takes the bound path
+        a, b = np.ones(4), np.ones(4)
+        exact(a, 2.0 ** 53)
+        fast(b, 2.0 ** 53)
+        np.testing.assert_array_equal(a, 0.0)
+        np.testing.assert_array_equal(b, 1.0)  # the witness: fast-math does fold it here
+    assert exact.bound_launches == 1 and impl.current_cfg().fast_math
+    assert drift.IEEE and all(k.ieee for k in vars(bound(drift)).values() if isinstance(k, BoundKernel))

@@ -24,6 +24,7 @@ materialisation step).
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import threading
 import types
@@ -34,10 +35,14 @@ _ARRAY, _FLOAT, _INT, _UINT, _TEMPLATE = range(5)
 
 
 class BoundKernel:
-    """A ``@ti.kernel`` whose repeated launches reuse its compiled instance and launch context."""
+    """A ``@ti.kernel`` whose repeated launches reuse its compiled instance and launch context.
 
-    def __init__(self, kernel):
+    ``ieee``: the kernel is compiled without Taichi's fast-math (see :func:`ieee_arithmetic`).
+    """
+
+    def __init__(self, kernel, ieee: bool = False):
         self.kernel = kernel
+        self.ieee = ieee
         self.__name__ = getattr(kernel, "__name__", "kernel")
         self.__doc__ = getattr(kernel, "__doc__", None)
         self._bound = None  # (program, thread, compiled data, context, kinds, arrays, dtypes, ndims, slots, seen)
@@ -81,14 +86,42 @@ class BoundKernel:
         self._bound = None
 
     def _call_and_bind(self, args):
-        """Taichi's own call, then (where the bound path serves) its compiled instance and context kept."""
-        out = self.kernel(*args)
-        self._bound = None
-        try:
-            self._bound = _bind(self.kernel, args)
-        except Exception:  # noqa: BLE001 - anything unexpected in Taichi's internals: stay on its own path
+        """Taichi's own call, then (where the bound path serves) its compiled instance and context kept.
+
+        Every call that may compile (Taichi's own, and the lookup of the bound instance) runs under the
+        kernel's arithmetic; the bound launches reuse what was compiled."""
+        with ieee_arithmetic() if self.ieee else contextlib.nullcontext():
+            out = self.kernel(*args)
             self._bound = None
+            try:
+                self._bound = _bind(self.kernel, args)
+            except Exception:  # noqa: BLE001 - anything unexpected in Taichi's internals: stay on its own path
+                self._bound = None
         return out
+
+
+@contextlib.contextmanager
+def ieee_arithmetic():
+    """Kernels compiled inside compile without Taichi's fast-math: IEEE arithmetic, as written.
+
+    Taichi's ``fast_math`` (on for the process, ``ti.init``'s default) lets LLVM reassociate floating
+    point sums and products. Where LLVM also vectorises part of a kernel (the drift's two particles a
+    thread, ``kernels/drift.py: LANES``), it regroups the lanes' sums differently, and a particle's
+    bits then depend on its lane: seen on an AVX-512 machine, where the RK4 combination of the float64
+    kernel was associated one way in one lane and another way in the other. Without fast-math each
+    operation is the IEEE operation the source writes, whatever the vectoriser or the CPU chooses. The
+    setting is Taichi's compile configuration, read when a kernel compiles and part of the offline
+    cache's key, so the search kernels compiled outside keep fast-math.
+    """
+    from taichi.lang import impl
+
+    cfg = impl.current_cfg()
+    was = cfg.fast_math
+    cfg.fast_math = False
+    try:
+        yield
+    finally:
+        cfg.fast_math = was
 
 
 _PLAIN = (int, bool, float)  # template values the bound path compares by value (the kernels' flags and factors)
@@ -186,13 +219,16 @@ _MODULES: dict = {}
 
 
 def bound(module) -> types.SimpleNamespace:
-    """``module`` (a kernels module) with each of its kernels a :class:`BoundKernel`; made once per module."""
+    """``module`` (a kernels module) with each of its kernels a :class:`BoundKernel`; made once per module.
+
+    A module whose ``IEEE`` is true has its kernels compiled without fast-math (:func:`ieee_arithmetic`)."""
     ns = _MODULES.get(module.__name__)
     if ns is None:
         attrs = {}
+        ieee = bool(getattr(module, "IEEE", False))
         for name in dir(module):
             v = getattr(module, name)
-            attrs[name] = BoundKernel(v) if hasattr(v, "_primal") else v
+            attrs[name] = BoundKernel(v, ieee) if hasattr(v, "_primal") else v
         ns = _MODULES[module.__name__] = types.SimpleNamespace(**attrs)
     return ns
 
