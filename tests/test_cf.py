@@ -274,8 +274,10 @@ def test_trajan_reads_the_run_trajectories(files):
     # trajan divides by its one timestep (the median), so compare the segments of that length
     regular = np.isclose(dt, np.median(dt))[None, :] & np.isfinite(plane) & np.isfinite(speed[:, :-1])
     assert regular.sum() > 20 and plane[regular].max() > 50.0  # flying segments, not parked aircraft
-    # equal-area plane on a sphere against geodesics on the ellipsoid: lengths agree to a few 0.1 %
-    np.testing.assert_allclose(speed[:, :-1][regular], plane[regular], rtol=0.01)
+    # equal-area plane on a sphere against geodesics on the ellipsoid: lengths agree to a few 0.1 %; a segment
+    # of an aircraft turning on the spot (a few metres) meets the files' rounding instead: float32 lon/lat,
+    # under a metre a position
+    np.testing.assert_allclose(speed[:, :-1][regular], plane[regular], rtol=0.01, atol=2.0 / np.median(dt))
     lon, lat = pyproj.Transformer.from_crs(proj4, "EPSG:4326", always_xy=True).transform(tx, ty)
     np.testing.assert_allclose(tlon[: tx.shape[0]], lon, atol=1e-4)
     np.testing.assert_allclose(tlat[: tx.shape[0]], lat, atol=1e-4)
