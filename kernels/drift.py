@@ -43,7 +43,8 @@ OUTSIDE = 2
 # stage's cell lookup waits on the last stage's velocity), so one particle a thread leaves the core
 # waiting on latencies; two independent chains interleaved fill them: 1.27-1.32x in float32 and
 # 1.09-1.30x in float64 against one (benchmarks/bench_drift_before_after.py --before d112513, 1e4-1e6
-# particles), within 0.11 m (f32) and 2e-9 m (f64) of one lane's end points after 48 h, which LLVM
+# particles; on the later AVX-512 CPU, with the clamps below, 1.60-1.64x and 1.40-1.46x), within 0.11 m (f32)
+# and 2e-9 m (f64) of one lane's end points after 48 h, which LLVM
 # arranges otherwise. Every lane must round alike, or a result would depend on a particle's index and
 # so on the batch: with IEEE arithmetic (below) both lanes round alike (tests/test_drift.py: a particle
 # one index later, in the other lane, drifts bit for bit alike in every compiled variant). 4 lanes pass those tests
