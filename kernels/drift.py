@@ -43,13 +43,13 @@ OUTSIDE = 2
 # stage's cell lookup waits on the last stage's velocity), so one particle a thread leaves the core
 # waiting on latencies; two independent chains interleaved fill them: 1.27-1.32x in float32 and
 # 1.09-1.30x in float64 against one (benchmarks/bench_drift_before_after.py --before d112513, 1e4-1e6
-# particles; on the later AVX-512 CPU, with the clamps below, 1.60-1.64x and 1.40-1.46x), within 0.11 m (f32)
-# and 2e-9 m (f64) of one lane's end points after 48 h, which LLVM
-# arranges otherwise. Every lane must round alike, or a result would depend on a particle's index and
-# so on the batch: with IEEE arithmetic (below) both lanes round alike (tests/test_drift.py: a particle
-# one index later, in the other lane, drifts bit for bit alike in every compiled variant). 4 lanes pass those tests
-# today (at an earlier stop LLVM vectorised them unevenly under fast-math and the batch moved the bits) but
-# run no faster (1.22x and 1.27x at 1e5 and 1e6 in float32) and take 8 times as long to compile.
+# particles; on the later AVX-512 CPU, with the clamps below, 1.60-1.64x and 1.40-1.46x), within 0.11 m
+# (f32) and 2e-9 m (f64) of one lane's end points after 48 h, which LLVM arranges otherwise. Every lane
+# must round alike, or a result would depend on a particle's index and so on the batch: with IEEE
+# arithmetic (below) both lanes round alike (tests/test_drift.py: a particle one index later, in the
+# other lane, drifts bit for bit alike in every compiled variant). 4 lanes passed those tests on the earlier
+# CPU (at a stop before that LLVM vectorised them unevenly under fast-math and the batch moved the bits) but ran
+# no faster (1.22x and 1.27x at 1e5 and 1e6 in float32) and take 8 times as long to compile.
 LANES = 2
 # These kernels compile without Taichi's fast-math (tisearch.search.launch.ieee_arithmetic; the search
 # kernels keep it): under fast-math LLVM may reassociate, and where it vectorises the lanes only in part
@@ -78,9 +78,10 @@ def on_land(land: ti.template(), fa, fb, na, nb) -> ti.i32:
 def bilinear_cell(fa, fb, na, nb):
     """The cell (i, j) of fractional node coordinates (fa, fb), clamped to the nodes, and its corners' weights
     (w00, w10, w01, w11): what :func:`sample` and :func:`sample_slot` share."""
-    # clamped by selects: Taichi's fast-math leaves NaNs defined, so ti.min / ti.max compile to IEEE minNum /
-    # maxNum, three instructions more each on x86 than a compare and a blend (1.04-1.07x the kernel in float32,
-    # the same values); a NaN coordinate goes to node 0 here
+    # clamped by selects: NaNs are defined here (these kernels are IEEE, and Taichi's fast-math keeps NaNs too),
+    # so ti.min / ti.max compile to IEEE minNum / maxNum, three instructions more each on x86 than a compare and
+    # a blend (1.04-1.07x the kernel in float32, measured under fast-math, the same values); a NaN coordinate
+    # goes to node 0 here
     fa = ti.select(fa > 0.0, fa, 0.0)
     fa = ti.select(fa < na - 1.0, fa, na - 1.0)
     fb = ti.select(fb > 0.0, fb, 0.0)
