@@ -19,6 +19,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.ndimage import gaussian_filter
 from scipy.optimize import minimize_scalar
 from scipy.special import erf
 
@@ -189,6 +190,326 @@ def density_shape(p, x, y) -> DensityShape:
     e = float(r[order][min(int(np.searchsorted(cum, 0.5)), r.size - 1)])
     return DensityShape((cx, cy), bearing, float(math.sqrt(max(vals[1], 0.0))), float(math.sqrt(max(vals[0], 0.0))),
                         e)
+
+
+# --- sub-areas: the density split among the aircraft, as a coordinator splits it ------------------------------
+
+CONTAINMENT_MAX = 0.99  # the searched region holds at most this much of the density (more: the tails' noise)
+MODE_SMOOTH_CELLS = 1.0  # the mode is the peak of the density smoothed over this many cells (a Gaussian's sigma)
+LINE_BIN_CELLS = 3.0  # the principal line: the mass-weighted middle of bins this many cells long
+SPACING_MIN = 0.25  # a sub-area smaller than its flight sweeps: the spacing narrows to at most W / 4 (coverage 4)
+
+
+@dataclass(frozen=True)
+class SubArea:
+    """One aircraft's sub-area: a box in a strip of the searched region, in the label frame (m).
+
+    The strips cut the region along its oriented minimum-area box's long axis (bearing ``axis_deg``);
+    ``lo_m`` .. ``hi_m`` is the strip along that axis and ``across_lo_m`` .. ``across_hi_m`` the sub-area's
+    cells across it (coordinates along the unit vectors of ``axis_deg`` and ``axis_deg + 90``). ``mode``: the
+    densest point; ``centroid``: the centre of its mass; ``radius_m``: the radius about the mode holding
+    ``containment`` of its mass; ``line``: the principal line (K, 2), the mass-weighted middle of the
+    cells across the axis along it; ``mass``: its share of the density; ``area_m2``: its cells' area.
+    """
+
+    axis_deg: float
+    lo_m: float
+    hi_m: float
+    across_lo_m: float
+    across_hi_m: float
+    mode: tuple[float, float]
+    centroid: tuple[float, float]
+    radius_m: float
+    line: np.ndarray
+    mass: float
+    area_m2: float
+
+    @property
+    def box_m2(self) -> float:
+        return (self.hi_m - self.lo_m) * (self.across_hi_m - self.across_lo_m)
+
+    def to_xy(self, a, c) -> np.ndarray:
+        """Plane points (m) of coordinates ``a`` along the axis and ``c`` across it."""
+        u, w = bearing_vector(self.axis_deg), bearing_vector(self.axis_deg + 90.0)
+        return np.outer(np.atleast_1d(a), u) + np.outer(np.atleast_1d(c), w)
+
+    def to_ac(self, xy) -> tuple[np.ndarray, np.ndarray]:
+        """Coordinates along and across the axis (m) of plane points ``xy`` (..., 2)."""
+        xy = np.asarray(xy, float)
+        return xy @ bearing_vector(self.axis_deg), xy @ bearing_vector(self.axis_deg + 90.0)
+
+    def inside(self, xy, margin_m: float = 0.0) -> np.ndarray:
+        """Whether plane points ``xy`` lie in the box shrunk by ``margin_m`` (m) on every side."""
+        a, c = self.to_ac(xy)
+        tol = 1e-6
+        return ((a >= self.lo_m + margin_m - tol) & (a <= self.hi_m - margin_m + tol)
+                & (c >= self.across_lo_m + margin_m - tol) & (c <= self.across_hi_m - margin_m + tol))
+
+
+def region_mask(p, cell_m2: float, area_m2: float | None = None, containment: float = CONTAINMENT_MAX):
+    """The densest cells of ``p``: those holding ``containment`` of the mass, and no more than ``area_m2``
+    (m^2) of them when given (at least one cell). Returns a bool mask like ``p``."""
+    p = np.asarray(p, float)
+    flat = p.ravel()
+    order = np.argsort(-flat, kind="stable")
+    cum = np.cumsum(flat[order]) / flat.sum()
+    k = int(np.searchsorted(cum, containment - 1e-12)) + 1
+    if area_m2 is not None:
+        k = min(k, max(1, int(area_m2 // cell_m2)))
+    k = min(k, int(np.count_nonzero(flat > 0)) or 1)
+    mask = np.zeros(flat.size, bool)
+    mask[order[:k]] = True
+    if area_m2 is None or np.count_nonzero(flat >= flat[order[k - 1]]) * cell_m2 <= area_m2:
+        mask |= flat >= flat[order[k - 1]]  # cells as dense as the last one in: a uniform density whole
+    return mask.reshape(p.shape)
+
+
+def _box_bearing(pts: np.ndarray, fallback_deg: float) -> float:
+    """Bearing (deg, [0, 180)) of the long side of the oriented minimum-area box of points (K, 2)."""
+    import shapely
+
+    if len(pts) >= 3:
+        box = shapely.MultiPoint(pts).convex_hull
+        if box.geom_type == "Polygon":
+            ring = np.asarray(shapely.minimum_rotated_rectangle(box).exterior.coords)[:3]
+            e = np.diff(ring, axis=0)
+            k = int(np.argmax(np.hypot(*e.T)))
+            if np.hypot(*e[k]) > 0:
+                return math.degrees(math.atan2(e[k, 0], e[k, 1])) % 180.0
+    return fallback_deg % 180.0
+
+
+def _radius_holding(d: np.ndarray, w: np.ndarray, frac: float) -> float:
+    order = np.argsort(d, kind="stable")
+    cum = np.cumsum(w[order]) / max(w.sum(), 1e-300)
+    return float(d[order][min(int(np.searchsorted(cum, frac - 1e-12)), d.size - 1)])
+
+
+def sub_areas(p, x, y, efforts, area_m2: float | None = None, containment: float = CONTAINMENT_MAX,
+              axis_deg: float | None = None) -> list[SubArea]:
+    """Split the densest region of a density into one sub-area per aircraft, each sized to its effort.
+
+    The region (:func:`region_mask`: ``containment`` of the mass, at most ``area_m2``) is cut across the long
+    axis of its oriented minimum-area box into strips whose cells' areas are in proportion to ``efforts``
+    (aircraft order along the axis); each strip's cells make one :class:`SubArea`.
+
+    Parameters
+    ----------
+    p : (ny, nx) array
+        The density (any positive scale).
+    x, y : (nx,), (ny,) arrays
+        Cell centres (m), evenly spaced.
+    efforts : (n,) sequence
+        Each aircraft's effort (any unit, > 0 for at least one).
+    area_m2 : float, optional
+        The most area the region may have (m^2): the fleet's effort, sweep width times flight.
+    containment : float
+        The most mass the region holds.
+    axis_deg : float, optional
+        The strips' axis (bearing, deg); default the long axis of the region's minimum-area box.
+
+    Raises ValueError for a density with no mass.
+    """
+    p = np.asarray(p, float)
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    m = p.sum()
+    if not (m > 0 and math.isfinite(m)):
+        raise ValueError("sub_areas: a density with positive, finite mass")
+    dx = float(x[1] - x[0]) if x.size > 1 else 1.0
+    dy = float(y[1] - y[0]) if y.size > 1 else dx
+    mask = region_mask(p, abs(dx * dy), area_m2, containment)
+    X, Y = np.meshgrid(x, y)
+    pts = np.column_stack([X[mask], Y[mask]])
+    w = p[mask] / m
+    smooth = gaussian_filter(p, MODE_SMOOTH_CELLS, mode="constant")[mask]
+    bearing = _box_bearing(pts, density_shape(p, x, y).major_bearing_deg) if axis_deg is None else axis_deg
+    u, v = bearing_vector(bearing), bearing_vector(bearing + 90.0)
+    a, c = pts @ u, pts @ v
+    half_a = 0.5 * (abs(dx * u[0]) + abs(dy * u[1]))  # a cell's half-extent along the axis
+    half_c = 0.5 * (abs(dx * v[0]) + abs(dy * v[1]))
+    e = np.maximum(np.asarray(efforts, float), 0.0)
+    if not e.sum() > 0:
+        e = np.ones_like(e)
+    order = np.argsort(a, kind="stable")
+    cum = np.arange(1, a.size + 1) / a.size
+    cuts = [float(a.min() - half_a)]
+    for f in np.cumsum(e)[:-1] / e.sum():
+        k = min(int(np.searchsorted(cum, f - 1e-12)), a.size - 1)
+        nxt = a[order][min(k + 1, a.size - 1)]
+        cuts.append(max(cuts[-1], 0.5 * (a[order][k] + nxt)) if k + 1 < a.size else cuts[-1])
+    cuts.append(float(a.max() + half_a))
+    cell = abs(dx * dy)
+    out = []
+    for i in range(e.size):
+        lo, hi = cuts[i], max(cuts[i + 1], cuts[i])
+        sel = (a >= lo) & (a < hi) if i < e.size - 1 else (a >= lo) & (a <= hi)
+        if not sel.any():  # no cells of its own (ties at a cut): a strip of the nearest cells' width
+            sel = np.abs(a - 0.5 * (lo + hi)) <= np.min(np.abs(a - 0.5 * (lo + hi))) + 1e-9
+        ws, ps_, as_, cs_ = w[sel], pts[sel], a[sel], c[sel]
+        mode = ps_[int(np.argmax(smooth[sel]))]
+        cen = (ws[:, None] * ps_).sum(axis=0) / max(ws.sum(), 1e-300)
+        radius = _radius_holding(np.hypot(*(ps_ - mode).T), ws, containment)
+        nb = max(1, int(math.ceil((hi - lo) / (LINE_BIN_CELLS * 2.0 * half_a))))
+        edges = np.linspace(lo, hi, nb + 1)
+        k = np.clip(np.searchsorted(edges, as_, side="right") - 1, 0, nb - 1)
+        mass_b = np.bincount(k, ws, nb)
+        mid_c = np.bincount(k, ws * cs_, nb) / np.where(mass_b > 0, mass_b, 1.0)
+        centres = 0.5 * (edges[:-1] + edges[1:])
+        has = mass_b > 0
+        line_c = np.interp(centres, centres[has], mid_c[has])
+        line_a = np.concatenate([[lo], centres, [hi]])
+        line_c = np.concatenate([[line_c[0]], line_c, [line_c[-1]]])
+        out.append(SubArea(float(bearing), float(lo), float(hi), float(cs_.min() - half_c), float(cs_.max() + half_c),
+                           (float(mode[0]), float(mode[1])), (float(cen[0]), float(cen[1])), radius,
+                           np.outer(line_a, u) + np.outer(line_c, v), float(ws.sum()), float(sel.sum() * cell)))
+    return out
+
+
+def cut_at_exit(xy, sub: SubArea, margin_m: float = 0.0) -> np.ndarray:
+    """A polyline ended where it first leaves ``sub``'s box shrunk by ``margin_m`` (m), its end interpolated."""
+    xy = np.asarray(xy, float)
+    inside = sub.inside(xy, margin_m)
+    if inside.all() or len(xy) < 2:
+        return xy.copy()
+    k = int(np.argmin(inside))  # the first vertex outside
+    if k == 0:
+        return xy[:1].copy()
+    lo, hi = 0.0, 1.0
+    for _ in range(50):  # bisection on the leaving segment
+        mid = 0.5 * (lo + hi)
+        if sub.inside(xy[k - 1] + mid * (xy[k] - xy[k - 1]), margin_m).all():
+            lo = mid
+        else:
+            hi = mid
+    return np.vstack([xy[:k], xy[k - 1] + lo * (xy[k] - xy[k - 1])])
+
+
+def sub_spacing(sub: SubArea, flight_m: float, sweep_width_m: float, area_m2: float | None = None) -> float:
+    """Track spacing (m) that sweeps ``area_m2`` (default the sub-area's box) with the flight: area / flight,
+    at most the sweep width W (coverage 1) and at least ``SPACING_MIN`` W."""
+    w = _check("sweep_width_m", sweep_width_m, "sub_spacing")
+    area = sub.box_m2 if area_m2 is None else area_m2
+    return float(np.clip(area / max(flight_m, 1e-9), SPACING_MIN * w, w))
+
+
+def _band(centre: float, width: float, lo: float, hi: float) -> float:
+    """The start of a band of ``width`` centred on ``centre`` as far as it stays in [lo, hi]."""
+    if width >= hi - lo:
+        return lo
+    return float(np.clip(centre - 0.5 * width, lo, hi - width))
+
+
+def box_sweep(sub: SubArea, flight_m: float, spacing_m: float, across_legs: bool = False) -> np.ndarray:
+    """Parallel track (PS; ``across_legs``: creeping line, CS) in a sub-area, inside its box shrunk by S/2.
+
+    PS legs run along the box's longer side, CS legs across it; the legs advance S apart, the first S/2
+    inside the box, as many as the flight flies (those the box holds), the band of legs centred on the
+    sub-area's centroid as far as the box allows; legs shorten to the flight when it is shorter than one.
+    """
+    s = _check("spacing_m", spacing_m, "box_sweep")
+    L = _check("flight_m", flight_m, "box_sweep")
+    ca, cc = sub.to_ac(np.asarray(sub.centroid))
+    # the box shrunk by S/2 along the axis: an aircraft of the next strip flies at least S away
+    box = [(sub.lo_m + 0.5 * s, sub.hi_m - 0.5 * s), (sub.across_lo_m, sub.across_hi_m)]
+    box[0] = box[0] if box[0][1] > box[0][0] else (0.5 * (sub.lo_m + sub.hi_m),) * 2
+    along_longer = (box[0][1] - box[0][0]) >= (box[1][1] - box[1][0])
+    leg_dim = 0 if along_longer != across_legs else 1  # 0: legs along the axis
+    adv_dim = 1 - leg_dim
+    centre = (float(ca), float(cc))
+    (l0, l1), (a0, a1) = box[leg_dim], box[adv_dim]
+    leg = min(max(l1 - l0, s), L)
+    fit = max(1, int(math.floor((a1 - a0) / s + 1e-9)))  # legs S apart, S/2 inside each side
+    legs = min(fit, legs_for_length(L, leg, s))
+    start_l = _band(centre[leg_dim], leg, l0, l1)
+    start_a = _band(centre[adv_dim], legs * s, a0, a1) + 0.5 * s
+    pts = []
+    for k in range(legs):
+        ends = (start_l, start_l + leg) if k % 2 == 0 else (start_l + leg, start_l)
+        for e in ends:
+            q = [0.0, 0.0]
+            q[leg_dim], q[adv_dim] = e, start_a + k * s
+            pts.append(q)
+    ac = np.asarray(pts)
+    return cut_at_length(sub.to_xy(ac[:, 0], ac[:, 1]), L)
+
+
+def track_line(sub: SubArea, flight_m: float, spacing_m: float) -> np.ndarray:
+    """Track line (TS) in a sub-area: legs along its principal line, S apart across it, alternately flown.
+
+    The line runs the strip (shrunk by S/2 at each end); the legs lie at offsets 0, +S, -S, +2S, ... about
+    it in snake order across, as many as the flight flies and the box holds; a flight shorter than the line
+    flies the part about the centroid.
+    """
+    s = _check("spacing_m", spacing_m, "track_line")
+    L = _check("flight_m", flight_m, "track_line")
+    la, lc = sub.to_ac(sub.line)
+    lo, hi = sub.lo_m + 0.5 * s, sub.hi_m - 0.5 * s
+    if hi <= lo:
+        lo = hi = 0.5 * (sub.lo_m + sub.hi_m)
+    ca, _ = sub.to_ac(np.asarray(sub.centroid))
+    length = min(max(hi - lo, s), L)
+    a0 = _band(float(ca), length, lo, hi)
+    a = np.unique(np.concatenate([[a0, a0 + length], la[(la > a0) & (la < a0 + length)]]))
+    c = np.interp(a, la, lc)
+    fit_lo, fit_hi = sub.across_lo_m + 0.5 * s - c.min(), sub.across_hi_m - 0.5 * s - c.max()  # offsets allowed
+    n = legs_for_length(L, polyline_length(sub.to_xy(a, c)), s)
+    ring = [0.0] + [k * s for j in range(1, n + 1) for k in (j, -j)]  # nearest the line first
+    offs = sorted(([o for o in ring if fit_lo - 1e-9 <= o <= fit_hi + 1e-9] or [0.0])[:n])
+    pts = []
+    for k, o in enumerate(offs):
+        seg = sub.to_xy(a, c + o)
+        pts.append(seg if k % 2 == 0 else seg[::-1])
+    return cut_at_length(np.vstack(pts), L)
+
+
+def square_about_mode(sub: SubArea, flight_m: float, sweep_width_m: float, bearing_deg: float,
+                      spacing_m: float | None = None) -> np.ndarray:
+    """Expanding square (SS) from the sub-area's mode, inside its box shrunk by S/2.
+
+    The spacing sweeps the square of side 2R (R: the containment radius about the mode) with the flight
+    (:func:`sub_spacing`), narrower where the box cannot hold the square the flight flies; the datum moves
+    in from the box's edges as far as the square needs.
+    """
+    s = spacing_m or sub_spacing(sub, flight_m, sweep_width_m, (2.0 * sub.radius_m) ** 2)
+    room = min(sub.hi_m - sub.lo_m, sub.across_hi_m - sub.across_lo_m) - s  # the square's side the box holds
+    if spacing_m is None and room > 0 and flight_m * s > room * room:
+        s = max(room * room / flight_m, SPACING_MIN * sweep_width_m)
+    half = 0.5 * math.sqrt(flight_m * s) + s
+    ma, mc = sub.to_ac(np.asarray(sub.mode))
+    da = _band(float(ma), 2 * half, sub.lo_m + 0.5 * s, sub.hi_m - 0.5 * s) + half
+    dc = _band(float(mc), 2 * half, sub.across_lo_m, sub.across_hi_m) + half
+    datum = sub.to_xy(da, dc)[0]
+    return cut_at_exit(expanding_square(datum, s, bearing_deg, length_m=flight_m), sub, 0.5 * s)
+
+
+def sector_about_mode(sub: SubArea, flight_m: float, sweep_width_m: float, bearing_deg: float) -> np.ndarray:
+    """Sector search (VS) about the sub-area's mode: R the containment radius about it, at most what two
+    patterns (9 R each) of the flight fly and what the box holds (shrunk by S/2), at least W."""
+    w = _check("sweep_width_m", sweep_width_m, "sector_about_mode")
+    room = 0.5 * min(sub.hi_m - sub.lo_m - w, sub.across_hi_m - sub.across_lo_m)
+    r = max(w, min(sub.radius_m, flight_m / 18.0, room if room > 0 else w))
+    ma, mc = sub.to_ac(np.asarray(sub.mode))
+    da = _band(float(ma), 2 * r, sub.lo_m + 0.5 * w, sub.hi_m - 0.5 * w) + r
+    dc = _band(float(mc), 2 * r, sub.across_lo_m, sub.across_hi_m) + r
+    datum = sub.to_xy(da, dc)[0]
+    return cut_at_exit(sector(datum, r, bearing_deg, length_m=flight_m), sub, 0.5 * w)
+
+
+def suited_pattern(sub: SubArea, flight_m: float, sweep_width_m: float) -> str:
+    """The pattern that suits a sub-area: ``"ts"`` for a long thin one (its box at least ``THIN_ASPECT`` times
+    longer than wide), ``"ss"`` for a small compact one (at most ``COMPACT_ASPECT``, and a box the flight sweeps
+    whole at coverage 1: a datum's neighbourhood), else ``"ps"``."""
+    sides = sorted((sub.hi_m - sub.lo_m, sub.across_hi_m - sub.across_lo_m))
+    aspect = sides[1] / max(sides[0], 1e-9)
+    if aspect >= THIN_ASPECT:
+        return "ts"
+    if aspect <= COMPACT_ASPECT and sub.box_m2 <= flight_m * sweep_width_m:
+        return "ss"
+    return "ps"
+
+
+THIN_ASPECT = 4.0
+COMPACT_ASPECT = 1.5
 
 
 # --- the IAMSAR hand method ---------------------------------------------------------------------------------

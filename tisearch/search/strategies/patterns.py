@@ -38,10 +38,13 @@ from tisearch.search.strategies.registry import StrategyInfo
 
 SOURCE = "--strategies"
 KINDS = {"pattern-ps": "ps", "pattern-cs": "cs", "pattern-ss": "ss", "pattern-vs": "vs", "pattern-ts": "ts",
-         "iamsar-hand": "hand"}
+         "iamsar-hand": "hand", "patterns-mixed": "mixed"}
 LABELS = {"ps": "parallel track (PS)", "cs": "creeping line (CS)", "ss": "expanding square (SS)",
-          "vs": "sector (VS)", "ts": "track line (TS)", "hand": "IAMSAR hand method"}
-COLOURS = {"ps": "#2ca02c", "cs": "#9467bd", "ss": "#d62728", "vs": "#e377c2", "ts": "#bcbd22", "hand": "#17becf"}
+          "vs": "sector (VS)", "ts": "track line (TS)", "hand": "IAMSAR hand method",
+          "mixed": "patterns by sub-area"}
+COLOURS = {"ps": "#2ca02c", "cs": "#9467bd", "ss": "#d62728", "vs": "#e377c2", "ts": "#bcbd22", "hand": "#17becf",
+           "mixed": "#8c564b"}
+IMPLS = {"hand": "Hand", "mixed": "Mixed"}
 _FLOAT_KEYS = ("spacing_m", "orientation_deg", "csp_lon", "csp_lat", "leg_m", "radius_m")
 _INT_KEYS = ("legs", "patterns")
 _KEYS = {"ps": {"spacing_m", "orientation_deg", "csp_lon", "csp_lat", "leg_m", "legs"},
@@ -49,7 +52,11 @@ _KEYS = {"ps": {"spacing_m", "orientation_deg", "csp_lon", "csp_lat", "leg_m", "
          "ts": {"spacing_m", "orientation_deg", "csp_lon", "csp_lat", "leg_m", "legs"},
          "ss": {"spacing_m", "orientation_deg", "csp_lon", "csp_lat", "legs"},
          "vs": {"orientation_deg", "csp_lon", "csp_lat", "radius_m", "patterns"},
-         "hand": {"orientation_deg", "conditions"}}
+         "hand": {"orientation_deg", "conditions"},
+         "mixed": {"spacing_m"}}
+# options that lay the pattern from a given CSP, orientation or size (:func:`layout`); without them each aircraft
+# flies its pattern in its own sub-area of the density (:func:`sub_layout`)
+_GEOMETRY_KEYS = ("orientation_deg", "csp_lon", "leg_m", "legs", "radius_m", "patterns")
 # the label path is built this much longer than the flight: the ground path (drifted) is cut to the flight
 BUILD_MARGIN = 0.05
 ASPECT_MAX = 4.0  # PS/CS areas: the density's axis ratio, at most this (a very thin density: a strip, not a line)
@@ -118,7 +125,7 @@ def entry(name: str) -> StrategyInfo:
     """The registry entry of a pattern strategy's name (options checked here, early)."""
     o = parse(name)
     label = LABELS[o.kind] + (f" [{name.split(':', 1)[1]}]" if ":" in name else "")
-    impl = "Hand" if o.kind == "hand" else "Pattern"
+    impl = IMPLS.get(o.kind, "Pattern")
     return StrategyInfo(name, label, COLOURS[o.kind], f"tisearch.search.strategies.patterns:{impl}", "planned",
                         default=False)
 
@@ -185,6 +192,45 @@ def layout(o: Options, lengths_m, shape: pt.DensityShape, spacing_m: float, csp=
     return paths if o.legs else [pt.cut_at_length(p, L) for p, L in zip(paths, lengths, strict=True)]
 
 
+def explicit(o: Options) -> bool:
+    """Whether the options give the pattern's CSP, orientation or size (laid by :func:`layout`)."""
+    return any(getattr(o, k) is not None for k in _GEOMETRY_KEYS)
+
+
+def in_sub_area(kind: str, sub: pt.SubArea, flight_m: float, sweep_width_m: float,
+                spacing_m: float | None = None) -> np.ndarray:
+    """One aircraft's label-frame pattern ``kind`` in its sub-area (m), built to ``flight_m``: PS and CS over
+    the sub-area's box, TS along its principal line, SS and VS about its mode (:mod:`tisearch.search.patterns`).
+    The spacing is ``spacing_m`` or the one that sweeps the box with the flight (at most W)."""
+    if not flight_m > 0:
+        return np.empty((0, 2))
+    if kind == "ss":
+        return pt.square_about_mode(sub, flight_m, sweep_width_m, sub.axis_deg, spacing_m)
+    if kind == "vs":
+        return pt.sector_about_mode(sub, flight_m, sweep_width_m, sub.axis_deg)
+    s = spacing_m or pt.sub_spacing(sub, flight_m, sweep_width_m)
+    if kind in ("ps", "cs"):
+        return pt.box_sweep(sub, flight_m, s, across_legs=kind == "cs")
+    if kind == "ts":
+        return pt.track_line(sub, flight_m, s)
+    raise ValueError(f"in_sub_area: no pattern {kind!r}")
+
+
+def sub_layout(kinds, p, x, y, flights_m, sweep_width_m: float, spacing_m: float | None = None):
+    """Each aircraft's pattern in its own sub-area of the density ``p`` (ny, nx) on cell centres ``x``, ``y`` (m).
+
+    The densest region the fleet's effort sweeps at coverage 1 (at most ``CONTAINMENT_MAX`` of the mass) is
+    split into one strip per aircraft in proportion to its flight (:func:`tisearch.search.patterns.sub_areas`);
+    ``kinds`` is one pattern name for every aircraft, or a callable ``kinds(i, sub) -> name``. Returns the
+    label paths and the sub-areas.
+    """
+    flights = np.asarray(flights_m, float)
+    subs = pt.sub_areas(p, x, y, np.maximum(flights, 0.0), area_m2=float(np.maximum(flights, 0).sum()) * sweep_width_m)
+    paths = [in_sub_area(kinds(i, sub) if callable(kinds) else kinds, sub, float(L), sweep_width_m, spacing_m)
+             for i, (sub, L) in enumerate(zip(subs, flights, strict=True))]
+    return paths, subs
+
+
 def hand_layout(plan: pt.HandPlan, shape: pt.DensityShape, bearing_deg: float, lengths_m) -> list:
     """The hand method's square of side 2R about the datum, cut across its major axis into one rectangle per
     unit (its area the unit's share), each swept by legs along the axis S apart, the first S/2 inside."""
@@ -217,8 +263,15 @@ def check_fit(name: str, o: Options, paths, flights_m, speeds_ms) -> None:
 def lay_in_flow(label_paths, speeds_ms, flights_m, flow_map, starts_s=None) -> list:
     """Fly label paths through the flow map (each vertex where its water is when the aircraft passes) and end
     each ground path at its aircraft's flight (m). Returns (K, 2) ground paths."""
-    ground = pl.drift_paths(label_paths, speeds_ms, flow_map, starts_s=starts_s)
-    return [pt.cut_at_length(xy, L) for (xy, _), L in zip(ground, flights_m, strict=True)]
+    keep = [i for i, p in enumerate(label_paths) if len(p) >= 2]
+    out = [np.empty((0, 2)) for _ in label_paths]
+    if not keep:
+        return out
+    starts = None if starts_s is None else [starts_s[i] for i in keep]
+    ground = pl.drift_paths([label_paths[i] for i in keep], [speeds_ms[i] for i in keep], flow_map, starts_s=starts)
+    for i, (xy, _) in zip(keep, ground, strict=True):
+        out[i] = pt.cut_at_length(xy, flights_m[i])
+    return out
 
 
 class Pattern(Planned):
@@ -228,6 +281,7 @@ class Pattern(Planned):
         super().__init__(name, ctx)
         self.options = parse(name)
         self.last_labels: list = []
+        self.last_subs: list = []
 
     def fleet(self, window):
         """Speeds (m/s), times on station (start, end; s from the window start) and flights (m) of its aircraft."""
@@ -246,14 +300,24 @@ class Pattern(Planned):
         if o.csp_lon is not None:
             x, y = s.plane.forward(np.array([o.csp_lon]), np.array([o.csp_lat]))
             csp = (float(np.asarray(x)[0]), float(np.asarray(y)[0]))
+        if not explicit(o):
+            g = s.grid
+            paths, self.last_subs = sub_layout(self.kind_of, view.density.p, g.x, g.y, flights * (1.0 + BUILD_MARGIN),
+                                               self.ctx.sweep_width_m, o.spacing_m)
+            return paths
         spacing = o.spacing_m or self.ctx.sweep_width_m
         paths = layout(o, flights * (1.0 + BUILD_MARGIN), shape, spacing, csp)
         check_fit(self.name, o, paths, flights, speeds)
         return paths
 
+    def kind_of(self, i: int, sub: pt.SubArea) -> str:
+        """The pattern aircraft ``i`` flies in its sub-area: the strategy's own."""
+        return self.options.kind
+
     def plan(self, window, view):
         s, g = self.ctx.setup, self.ctx.setup.grid
-        speeds, starts, _, flights = self.fleet(window)
+        self._fleet = self.fleet(window)
+        speeds, starts, _, flights = self._fleet
         try:
             shape = pt.density_shape(view.density.p, g.x, g.y)
         except ValueError:
@@ -273,3 +337,12 @@ class Hand(Pattern):
                                    o.conditions)
         bearing = shape.major_bearing_deg if o.orientation_deg is None else float(o.orientation_deg)
         return hand_layout(self.hand, shape, bearing, flights * (1.0 + BUILD_MARGIN))
+
+
+class Mixed(Pattern):
+    """Patterns by sub-area: each aircraft's strip of the density flown with the pattern that suits its shape
+    (:func:`tisearch.search.patterns.suited_pattern`: a long thin one TS, a compact one SS, else PS)."""
+
+    def kind_of(self, i: int, sub: pt.SubArea) -> str:
+        _, _, _, flights = self._fleet
+        return pt.suited_pattern(sub, float(flights[i]), self.ctx.sweep_width_m)

@@ -61,11 +61,12 @@ REGISTRY: dict[str, StrategyInfo] = {s.name: s for s in (
     StrategyInfo("pattern-vs", "sector (VS)", "#e377c2", f"{_S}.patterns:Pattern", "planned", False),
     StrategyInfo("pattern-ts", "track line (TS)", "#bcbd22", f"{_S}.patterns:Pattern", "planned", False),
     StrategyInfo("iamsar-hand", "IAMSAR hand method", "#17becf", f"{_S}.patterns:Hand", "planned", False),
+    StrategyInfo("patterns-mixed", "patterns by sub-area", "#8c564b", f"{_S}.patterns:Mixed", "planned", False),
 )}
 
 # strategies whose names take ``:key=value`` options, and the module whose ``entry(name)`` parses them
 _OPTIONED = {b: f"{_S}.patterns" for b in ("pattern-ps", "pattern-cs", "pattern-ss", "pattern-vs", "pattern-ts",
-                                           "iamsar-hand")}
+                                           "iamsar-hand", "patterns-mixed")}
 
 # colours for strategies a results file names but this table does not (a toy strategy in a test,
 # a file from a newer version)
