@@ -12,6 +12,7 @@ from dataclasses import MISSING
 import pytest
 
 from tisearch.config import scenario as sc
+from tisearch.config.hypotheses import Transition
 from tisearch.config.settings import _specs, settings_reference
 from tisearch.config.sightings import Find
 
@@ -22,7 +23,8 @@ else:  # pragma: no cover - Python 3.10
 
 KEYS = ["section", "name", "type", "unit", "default", "check", "doc"]
 SECTIONS = {**sc._SECTIONS, "reported_areas": sc.ReportedArea, "aircraft": sc.AircraftGroup,
-            "hypotheses": sc.Hypothesis, "hypotheses.finds": Find, "forcing": sc.ForcingTable}
+            "hypotheses": sc.Hypothesis, "hypotheses.finds": Find, "hypotheses.transitions": Transition,
+            "forcing": sc.ForcingTable}
 
 
 def test_every_row_has_the_keys_as_one_line_strings():

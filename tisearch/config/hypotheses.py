@@ -35,7 +35,7 @@ from tisearch.config.settings import (
     _valid_polygon,
     setting,
 )
-from tisearch.config.sightings import Finds, check_finds
+from tisearch.config.sightings import Finds, _leeway_class, check_finds
 from tisearch.errors import InputError
 from tisearch.search.prior import KINDS
 
@@ -96,6 +96,44 @@ def _objects(v):
     except ValueError as e:
         return str(e)
     return None
+
+
+def _rate(v):
+    """> 0 and at most 100 per hour"""
+    return None if 0.0 < v <= 100.0 else "a rate in (0, 100] per hour"
+
+
+@dataclass(frozen=True)
+class Transition(_Section):
+    """One state change of a hypothesis' object (``[[hypotheses.transitions]]``): a class that becomes others."""
+
+    SECTION: ClassVar[str] = "hypotheses.transitions"
+    from_class: str = setting(MISSING, _Str(), _leeway_class, "-",
+                              "the leeway class that changes (one of the hypothesis' object classes)")
+    to_class: str = setting(MISSING, _Str(), _objects, "-",
+                            "what it becomes: leeway classes:fractions, e.g. 'life-raft-4-14:0.7, person-in-water:0.3'")
+    at: np.datetime64 | None = setting(None, _DateTime(), None, "UTC", "every particle changes at this time")
+    after_h: float | None = setting(None, _Float(), _non_negative, "h",
+                                    "every particle changes this long after the hypothesis' time_start")
+    rate_per_h: float | None = setting(None, _Float(), _rate, "1/h",
+                                       "changes at this rate from time_start (exponential delays)")
+
+
+class Transitions(Finds):
+    """``[[hypotheses.transitions]]``: an array of tables, each a :class:`Transition`."""
+
+    expected = ("an array of tables [[hypotheses.transitions]] with from_class, to_class and one of at, after_h, "
+                "rate_per_h")
+    type_name = "transitions"
+    item = Transition
+
+    def text(self, v):
+        def when(t):
+            if t.at is not None:
+                return f"at {_iso_utc(t.at)}"
+            return f"{t.after_h:g} h after time_start" if t.after_h is not None else f"at {t.rate_per_h:g} per hour"
+
+        return "; ".join(f"{t.from_class} -> {t.to_class} {when(t)}" for t in v)
 
 
 class _Points(_Polygon):
@@ -169,9 +207,12 @@ class Hypothesis(_Section):
         None, Finds(), None, "-", "sightings: the [[hypotheses.finds]] tables (lon_deg, lat_deg, time, error_km)")
     candidates: int | None = setting(
         None, _Int(), _int_at_least(10), "origins", "sightings: candidate origins drawn from the prior; unset: 20000")
+    transitions: tuple | None = setting(
+        None, Transitions(), None, "-",
+        "state changes: [[hypotheses.transitions]] tables (from_class, to_class, at / after_h / rate_per_h)")
 
 
-_COMMON = ("kind", "weight", "label", "time_start", "time_end", "object")
+_COMMON = ("kind", "weight", "label", "time_start", "time_end", "object", "transitions")
 # per kind: the keys it takes, and its required ones (a tuple: one of them, km or nm)
 KIND_KEYS = {
     "datum": (("lon_deg", "lat_deg", "error_km", "error_nm", "error_major_km", "error_major_nm", "error_minor_km",
@@ -241,6 +282,48 @@ def check_alone(h: Hypothesis, i: int, file: str) -> None:
     if h.time_start is not None and h.time_end is not None and h.time_end < h.time_start:
         raise InputError(file, f"{where}.time_end", f"a time at or after time_start ({_iso_utc(h.time_start)})",
                          _iso_utc(h.time_end))
+    if h.transitions:
+        check_transitions(h, i, file)
+
+
+def check_transitions(h: Hypothesis, i: int, file: str) -> None:
+    """Each state change: its bounds, one of at / after_h / rate_per_h, a class of the hypothesis' object
+    that changes once into others (no chains), at or after time_start."""
+    where = f"hypotheses[{i}]"
+    if h.kind == "sightings":
+        raise InputError(file, f"{where}.transitions", "state changes on kinds datum, line, bearing or area",
+                         "kind 'sightings'")
+    if h.object is None:
+        raise InputError(file, f"{where}.object", "the hypothesis' object classes (state changes name one)",
+                         "nothing")
+    names = [n for n, _ in parse_objects(h.object)]
+    sources = [t.from_class for t in h.transitions]
+    from tisearch.ocean import leeway
+
+    for j, t in enumerate(h.transitions):
+        at = f"{where}.transitions[{j}]"
+        for f in _specs(t):
+            v, check = getattr(t, f.name), f.metadata["check"]
+            if v is not None and check is not None and (res := check(v)) is not None:
+                raise InputError(file, f"{at}.{f.name}", res, _fmt_got(v))
+        given = [k for k in ("at", "after_h", "rate_per_h") if getattr(t, k) is not None]
+        if len(given) != 1:
+            raise InputError(file, f"{at}.{given[1] if given else 'after_h'}", "exactly one of at, after_h and "
+                             "rate_per_h", ", ".join(given) or "none")
+        src = leeway.leeway_class(t.from_class).name
+        if src not in names:
+            raise InputError(file, f"{at}.from_class", "one of the hypothesis' object classes: " + ", ".join(names),
+                             _fmt_got(t.from_class))
+        if sum(leeway.leeway_class(s).name == src for s in sources) > 1:
+            raise InputError(file, f"{at}.from_class", "a class that changes once (one transition per class)",
+                             _fmt_got(t.from_class))
+        for to, _ in parse_objects(t.to_class):
+            if to == src or any(leeway.leeway_class(s).name == to for s in sources):
+                raise InputError(file, f"{at}.to_class", "classes other than any from_class (no chains)",
+                                 _fmt_got(t.to_class))
+        if t.at is not None and h.time_start is not None and t.at < h.time_start:
+            raise InputError(file, f"{at}.at", f"a time at or after time_start ({_iso_utc(h.time_start)})",
+                             _iso_utc(t.at))
 
 
 def window(h: Hypothesis, splash_time: np.datetime64) -> tuple[np.datetime64, np.datetime64]:
@@ -299,6 +382,10 @@ def components(hyps, splash_time, plane, default_draw):
         objects = (((default_draw, 1.0),) if h.object is None
                    else tuple((class_draw(n), f) for n, f in parse_objects(h.object)))
         kw = {"kind": h.kind, "weight": h.weight, "t0_s": seconds(t0), "t1_s": seconds(t1), "objects": objects}
+        if h.object is not None:
+            kw["object_names"] = tuple(n for n, _ in parse_objects(h.object))
+        if h.transitions:
+            kw["transitions"] = rules(h, seconds(t0), seconds)
         if h.kind in ("datum", "bearing"):
             kw.update(lon=h.lon_deg, lat=h.lat_deg)
         if h.kind == "datum":
@@ -322,6 +409,21 @@ def components(hyps, splash_time, plane, default_draw):
                       candidates=h.candidates or 20000)
         out.append(Component(**kw))
     return out
+
+
+def rules(h: Hypothesis, origin_s: float, seconds) -> tuple:
+    """The :class:`tisearch.search.transitions.Rule` s of ``h``'s state changes; ``origin_s``: its time_start
+    (s since the common start), ``seconds(t)``: a time in s since the common start."""
+    from tisearch.ocean import leeway
+    from tisearch.search.transitions import Rule
+
+    out = []
+    for t in h.transitions or ():
+        out.append(Rule(source=leeway.leeway_class(t.from_class).name, targets=parse_objects(t.to_class),
+                        at_s=None if t.at is None else seconds(t.at),
+                        after_s=None if t.after_h is None else t.after_h * 3600.0,
+                        rate_per_s=None if t.rate_per_h is None else t.rate_per_h / 3600.0, origin_s=origin_s))
+    return tuple(out)
 
 
 def support_polygon(hyps, splash_time) -> tuple[tuple[float, float], ...]:

@@ -469,6 +469,7 @@ def settings_reference() -> list[dict]:
         ``check`` (the bounds in words, ``""`` for none) and ``doc`` (one line). All values are strings.
     """
     from tisearch.config import scenario as sc
+    from tisearch.config.hypotheses import Transition
     from tisearch.config.sightings import Find
 
     rows = [
@@ -481,6 +482,7 @@ def settings_reference() -> list[dict]:
              for key, doc in sc._TOP_DOCS.items()]
     sections = list(sc._SECTIONS.items()) + [("reported_areas", sc.ReportedArea), ("aircraft", sc.AircraftGroup),
                                              ("hypotheses", sc.Hypothesis), ("hypotheses.finds", Find),
+                                             ("hypotheses.transitions", Transition),
                                              ("forcing", sc.ForcingTable)]
     for section, cls in sections:
         overrides = sc.STEERING_DEFAULTS.get(section, {})

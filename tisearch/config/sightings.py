@@ -69,14 +69,15 @@ class Finds(_Kind):
 
     expected = "an array of tables [[hypotheses.finds]] with lon_deg, lat_deg, time, error_km (and object)"
     type_name = "finds"
+    item = Find  # the table's section class
 
     def coerce(self, v, base_dir=None):
         if not isinstance(v, (list, tuple)) or not v:
             raise _Bad(self.expected)
         out = []
-        specs = {f.name: f for f in _specs(Find)}
+        specs = {f.name: f for f in _specs(self.item)}
         for t in v:
-            if isinstance(t, Find):
+            if isinstance(t, self.item):
                 out.append(t)
                 continue
             if not isinstance(t, dict) or any(k not in specs for k in t):
@@ -87,7 +88,7 @@ class Finds(_Kind):
                     kw[key] = f.metadata["kind"].coerce(t[key], base_dir)
                 elif f.default is MISSING:
                     raise _Bad(self.expected)
-            out.append(Find(**kw))
+            out.append(self.item(**kw))
         return tuple(out)
 
     def toml(self, v):

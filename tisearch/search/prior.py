@@ -99,6 +99,11 @@ class Component:
         Line of bearing: the bearing from the origin, its standard deviation (deg), the range limits (m).
     polygon_plane : shapely Polygon or None
         Area: the polygon on the plane (m).
+    object_names : tuple of str
+        The leeway class name of each entry of ``objects`` ("" where it has none): what
+        ``transitions`` match.
+    transitions : tuple of tisearch.search.transitions.Rule
+        Its state changes (a class that becomes another).
     finds, candidates, pool
         Sightings (:mod:`tisearch.search.sightings`): the finds ((lon, lat, t_s, sigma_m, draw), ...), the
         candidate origins to draw, and their weighted :class:`~tisearch.search.sightings.OriginPool` once
@@ -126,6 +131,8 @@ class Component:
     finds: tuple = field(default=(), compare=False)
     candidates: int = 0
     pool: object = field(default=None, compare=False)
+    object_names: tuple = ()
+    transitions: tuple = ()
 
     def line_legs(self) -> tuple[np.ndarray, np.ndarray]:
         """A line's legs: forward azimuths at each leg's start (deg) and cumulative lengths (m, from 0)."""
@@ -246,13 +253,47 @@ class MixturePrior:
                 signs.append(sign)
         return np.concatenate(coefs), np.concatenate(signs)
 
+    def blocks(self, n: int) -> list[tuple[int, int, tuple, str]]:
+        """The class blocks of ``n`` particles in block order: (first row, rows, the hypothesis' state changes,
+        the class name, "" where it has none), as :meth:`leeway` draws them."""
+        out, start = [], 0
+        for c, m in zip(self.components, self.counts(n), strict=True):
+            names = c.object_names or ("",) * len(c.objects)
+            for name, k in zip(names, apportion([f for _, f in c.objects], int(m)), strict=True):
+                out.append((start, int(k), c.transitions, name))
+                start += int(k)
+        return out
+
+    @property
+    def has_transitions(self) -> bool:
+        """Whether any hypothesis has state changes."""
+        return any(c.transitions for c in self.components)
+
+    def state_changes(self, key: np.ndarray, n: int):
+        """The :class:`tisearch.search.transitions.Schedule` of a set of ``key.size`` particles that is
+        ``key.size // n`` copies of ``n`` particles in block order (one per realization), or None."""
+        from tisearch.ocean import leeway
+        from tisearch.search import transitions
+
+        if not self.has_transitions or n <= 0:
+            return None
+        copies = int(np.asarray(key).size) // int(n)
+        blocks = [(start + r * n, m, rules, name) for r in range(copies) for start, m, rules, name in self.blocks(n)]
+
+        def draw_class(name):
+            cls = leeway.leeway_class(name)
+            return lambda k, rng: leeway.draw_leeway(cls, k, rng)
+
+        return transitions.schedule(key, blocks, draw_class)
+
     @property
     def has_release_window(self) -> bool:
         """Whether any hypothesis' particles go into the water before the common start."""
         return any(min(c.t0_s, c.t1_s) < 0.0 for c in self.components)
 
 
-def release_at_start(xy: np.ndarray, t_s: np.ndarray, streams: dict, drifter, step_s: float) -> np.ndarray:
+def release_at_start(xy: np.ndarray, t_s: np.ndarray, streams: dict, drifter, step_s: float,
+                     changes=None) -> np.ndarray:
     """Positions (n, 2) at the common start (t = 0) of particles that go into the water at ``t_s`` (<= 0).
 
     The drift releases all its particles at once, so each cloud is drifted from its own time to
@@ -271,6 +312,9 @@ def release_at_start(xy: np.ndarray, t_s: np.ndarray, streams: dict, drifter, st
     drifter : tisearch.search.drift.Drifter
     step_s : float
         The release grid (s): the drift's step.
+    changes : tisearch.search.transitions.Schedule, optional
+        The particles' state changes (:meth:`MixturePrior.state_changes` of ``streams["key"]``): a row whose
+        switch time has come drifts with its new class from the next step on (not changed: the caller's).
     """
     from tisearch.search.drift import Particles
 
@@ -278,10 +322,16 @@ def release_at_start(xy: np.ndarray, t_s: np.ndarray, streams: dict, drifter, st
     slot = np.rint(-np.asarray(t_s, float) / step_s).astype(np.int64)  # intervals before the start
     # the walk before the start draws from streams of its own, not the first ones the run draws again
     key = (np.asarray(streams["key"], np.uint32) ^ np.uint32(0x9E3779B9)).astype(np.uint32)
+    coef, sign = streams["coef"], streams["sign"]
+    if changes is not None:
+        coef, sign, done = np.array(coef, copy=True), np.array(sign, copy=True), changes.done.copy()
     steps = 0
     for k in range(int(slot.max(initial=0)), 0, -1):
+        if changes is not None:  # the rows whose time has come by this step's start
+            due = ~done & (changes.at_s <= -k * step_s)
+            coef[due], sign[due], done[due] = changes.coef[due], changes.sign[due], True
         idx = np.flatnonzero(slot >= k)
-        p = Particles(out[idx, 0], out[idx, 1], coef=streams["coef"][idx], sign=streams["sign"][idx],
+        p = Particles(out[idx, 0], out[idx, 1], coef=coef[idx], sign=sign[idx],
                       key=key[idx], steps=steps)
         drifter.advance(p, -k * step_s, -(k - 1) * step_s)
         steps = p.steps
