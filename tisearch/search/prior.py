@@ -365,3 +365,74 @@ def support_lonlat(c: Component, sigmas: float = 3.0, n: int = 48) -> np.ndarray
         lon, lat, _ = c.place(u, np.full(n, ndtr(z)) if c.cross_track_m > 0 else np.full(n, 0.5))
         pts.append(np.stack([lon, lat], axis=1))
     return np.concatenate(pts + [np.asarray(c.points, float)])
+
+
+def tracer_hypothesis(weights, n: int) -> np.ndarray:
+    """The hypothesis of each of ``n`` tracers in block order (:meth:`MixturePrior.tracers`): (n,) int."""
+    return np.repeat(np.arange(len(weights)), apportion(weights, n))
+
+
+def plan_pos_by_hypothesis(hyps, tracers, weight_grid, grid, judge, routes, radius_m: float, t_detect_s: float,
+                           sensors=None) -> list[dict]:
+    """A plan's expected POS by hypothesis, from the tracers' shares at the window start.
+
+    The tracers are the plan's samples (:func:`tisearch.search.planner.tracer_samples`: the adrift ones,
+    each ``1 / n`` times ``weight_grid`` at its cell, the posterior factor of what was searched); those of
+    hypothesis k (block order) are judged alone by Eq. 6 (:func:`tisearch.search.planner.expected_pos`), so
+    the contributions add up to the plan's expected POS.
+
+    Parameters
+    ----------
+    hyps : sequence of tisearch.config.hypotheses.Hypothesis
+        The scenario's ``[[hypotheses]]`` (their ``weight`` split the tracers).
+    tracers : tisearch.search.drift.Particles
+        The tracers at the window start, in seeding order.
+    weight_grid : (ny, nx) array or None
+        The posterior factor of each cell of ``grid`` (1: nothing searched).
+    grid : tisearch.ocean.plane.Grid
+    judge : tuple
+        ``(density, x, y)`` that ``expected_pos`` takes.
+    routes : sequence of tisearch.search.planner.AircraftPlan
+    radius_m, t_detect_s : float
+        The sensor's radius (m) and detection time (s).
+    sensors : sequence of tisearch.search.sensors.Sensor, optional
+
+    Returns
+    -------
+    list of dict
+        Per hypothesis: ``label``, ``weight`` (as given), ``share`` (its probability adrift and not yet found at
+        the window start, 1; the shares sum to less than 1 where tracers beached or were searched), ``pos``
+        (expected POS if it is the true one and still findable, 1) and ``contribution`` (``share`` x ``pos``, its
+        part of the plan's expected POS, 1).
+    """
+    from types import SimpleNamespace
+
+    from tisearch.search import planner as pl
+    from tisearch.search.drift import ADRIFT
+
+    h_of = tracer_hypothesis([h.weight for h in hyps], tracers.n)
+    found, mass = [], []
+    for k in range(len(hyps)):
+        mine = SimpleNamespace(x=tracers.x, y=tracers.y, n=tracers.n,
+                               state=np.where(h_of == k, tracers.state, ADRIFT + 1).astype(np.int8))
+        xy, w = pl.tracer_samples(mine, weight_grid, grid)
+        mass.append(float(w.sum()))
+        found.append(pl.expected_pos(*judge, routes, radius_m, t_detect_s, (xy, w), sensors)[0] if w.size else 0.0)
+    return [{"label": str(h.label or h.kind), "weight": float(h.weight), "share": m, "pos": f / m if m > 0 else 0.0,
+             "contribution": f} for h, m, f in zip(hyps, mass, found, strict=True)]
+
+
+def hypothesis_lines(rows: list[dict]) -> list[str]:
+    """The markdown section of :func:`plan_pos_by_hypothesis`'s rows (none: no lines)."""
+    if not rows:
+        return []
+    out = ["## Expected success by hypothesis", "",
+           "Each hypothesis' share of the probability at the window start (its tracers adrift, after what was "
+           "searched), the plan's expected POS if it is the true one, and its part of the plan's expected POS "
+           "(share x POS; the parts add up to the plan's).", "",
+           "| hypothesis | weight | share | expected POS if true | part of the plan's POS |", "|---|---|---|---|---|"]
+    out += [f"| {r['label']} | {r['weight']:g} | {r['share']:.4f} | {r['pos']:.4f} | {r['contribution']:.4f} |"
+            for r in rows]
+    out += [f"| **all** | | {sum(r['share'] for r in rows):.4f} | | **{sum(r['contribution'] for r in rows):.4f}** |",
+            ""]
+    return out
