@@ -30,12 +30,18 @@ def _cloud(n, seed=3):
     return rng.normal(0.0, 2000.0, n), rng.normal(0.0, 2000.0, n)
 
 
-def test_member_of_is_largest_remainder_in_contiguous_shares():
+def test_member_of_is_largest_remainder_interleaved():
     m = member_of([0.7, 0.2, 0.1], 11)  # 7.7, 2.2, 1.1 -> 7, 2, 1 and the one left to the largest remainder
     assert np.array_equal(np.bincount(m, minlength=3), [8, 2, 1])
-    assert np.all(np.diff(m) >= 0)
     with pytest.raises(ValueError):
         member_of([1.0, 0.0], 10)
+    # every contiguous block (a hypothesis' tracers, an object class) is shared by weight too, within a few
+    w = np.array([2.0, 1.0, 1.0])
+    m = member_of(w, 5000)
+    assert np.array_equal(np.bincount(m), [2500, 1250, 1250])
+    for a, b in [(0, 300), (1234, 1901), (4000, 5000), (17, 4321)]:
+        counts = np.bincount(m[a:b], minlength=3)
+        assert np.all(np.abs(counts - (b - a) * w / w.sum()) <= 3), (a, b, counts)
 
 
 def test_two_uniform_sources_mean_displacement_and_lobes():
@@ -179,15 +185,15 @@ def test_forcing_members_are_the_scenarios_currents_perturbed(tmp_path):
 
 
 def test_one_flow_commands_refuse_forcing(tmp_path, capsys):
-    """A search run, a drift or a mixing map of one flow would leave the other members out unseen."""
+    """A mixing map is of one flow: it would leave the other members out unseen."""
     from conftest import check
 
-    from tisearch.config.assemble import build_setup
+    from tisearch.config.assemble import prepare_drift
     from tisearch.config.scenario import load_scenario
 
     path = _scenario(tmp_path)
     with pytest.raises(InputError) as e:
-        build_setup(load_scenario(str(path)))
+        prepare_drift(load_scenario(str(path)), "2014-03-10T00:00")
     assert e.value.field == "forcing"
-    check(capsys, tmp_path, ["drift", path, "--until", "2014-03-10T00:00", "--out", tmp_path / "out"], "case.toml",
-          "forcing")
+    check(capsys, tmp_path, ["mixing", path, "--from", "2014-03-09T00:00", "--days", "1", "--out", tmp_path / "out"],
+          "case.toml", "forcing")

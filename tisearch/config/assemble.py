@@ -175,18 +175,39 @@ def fetch_request(scenario, service: str, margin_deg: float | None = None):
     return Request(service, tuple(float(v) for v in box), start, end)
 
 
-def prepare_drift(scenario, t_end, progress=None):
+def member_scenario(scenario, k: int):
+    """The scenario with ``[[forcing]]`` member ``k``'s ``source`` and ``wind`` in ``[currents]`` and ``[wind]``,
+    and no ``[[forcing]]``: how that member alone would be drifted (its ``scale`` and ``offset_ms`` not applied)."""
+    from dataclasses import replace
+
+    m = scenario.forcing[k]
+    return replace(scenario, currents=replace(scenario.currents, source=m.source),
+                   wind=replace(scenario.wind, source=m.wind), forcing=())
+
+
+def heaviest_member(scenario) -> int:
+    """The index of the scenario's heaviest ``[[forcing]]`` member (:func:`tisearch.search.forcing.heaviest`)."""
+    from tisearch.search.forcing import heaviest
+
+    return heaviest([m.weight for m in scenario.forcing])
+
+
+def prepare_drift(scenario, t_end, progress=None, ensemble: bool = False):
     """Plane, flow field and splash polygon (plane) of a scenario, for drifting until ``t_end``.
 
     The currents cover the hypotheses' distress windows before the splash time too (the flow's
-    times are seconds since the splash, negative before it). A scenario with ``[[forcing]]`` is an
-    InputError (its members: :func:`forcing_members`).
+    times are seconds since the splash, negative before it). With ``[[forcing]]`` the currents are the
+    heaviest member's (:func:`heaviest_member`, unperturbed): its file sets the plane rectangle every
+    member's flow is put on (:func:`forcing_members`). ``ensemble`` False (a command that drifts one
+    flow): a scenario with ``[[forcing]]`` is an InputError.
     """
     info = backend.current()
     sc = scenario
-    if sc.forcing:  # the search, drift and mixing jobs drift one flow: a member left out would go unseen
-        raise InputError(sc.path, "forcing", "no [[forcing]] here: this command drifts one flow (the members drift "
-                         "with tisearch.search.forcing)", got=f"{len(sc.forcing)} members")
+    if sc.forcing and not ensemble:  # a command that drifts one flow would leave the other members out unseen
+        raise InputError(sc.path, "forcing", "no [[forcing]] here: this command drifts one flow",
+                         got=f"{len(sc.forcing)} members")
+    if sc.forcing:
+        sc = member_scenario(sc, heaviest_member(sc))
     t_splash = np.datetime64(sc.splash.time, "ns")
     t_end = np.datetime64(t_end, "ns")
     if t_end <= t_splash:
@@ -228,14 +249,11 @@ def forcing_members(scenario, plane, flow, t_ref, t_end, progress=None) -> tuple
     :func:`prepare_drift` and :func:`scenario_wind` open the plain one, its current scaled and offset
     (:meth:`FlowField.perturbed`). Empty without ``[[forcing]]``.
     """
-    from dataclasses import replace
-
     from tisearch.search.forcing import Member
 
     members = []
-    for m in scenario.forcing:
-        sc = replace(scenario, currents=replace(scenario.currents, source=m.source),
-                     wind=replace(scenario.wind, source=m.wind), forcing=())
+    for k, m in enumerate(scenario.forcing):
+        sc = member_scenario(scenario, k)
         t0 = first_release(sc)
         currents = open_scenario_currents(sc, t0, t_end, progress=progress)
         f = FlowField.from_currents(currents, plane, flow.grid, t_ref, dtype=flow.dtype)
@@ -246,9 +264,32 @@ def forcing_members(scenario, plane, flow, t_ref, t_end, progress=None) -> tuple
     return tuple(members)
 
 
-def mixture_seeding(sc, plane, flow, wind, draw, jibe):
+def drift_forcing(scenario, plane, flow, currents, t_ref, t_end, progress=None, t_open=None):
+    """What a scenario's particles drift with: (flow, wind, leeway drawer, jibes per hour, members).
+
+    Without ``[[forcing]]``: ``flow`` itself, :func:`scenario_wind`'s wind (read from ``t_open``) and no
+    members, (). With it: the members (:func:`forcing_members`, on ``flow``'s plane rectangle and time base,
+    seconds since ``t_ref``), and the heaviest member's flow and wind (:func:`heaviest_member`) for what
+    needs one flow.
+    """
+    sc = scenario
+    if not sc.forcing:
+        wind, draw, jibe = scenario_wind(sc, plane, flow, currents, t_ref, t_end, progress, t_open=t_open)
+        return flow, wind, draw, jibe, ()
+    draw, jibe = leeway_drawer(sc.targets.leeway_class, sc.targets.windage, where=sc.path)
+    members = forcing_members(sc, plane, flow, t_ref, t_end, progress=progress)
+    k = heaviest_member(sc)
+    return members[k].flow, members[k].wind, draw, jibe, members
+
+
+def mixture_seeding(sc, plane, flow, wind, draw, jibe, members=()):
     """A scenario's ``[[hypotheses]]`` as the engine takes them: (tracers (n, 2) at the splash time, target
-    sampler, leeway drawer, jibes per hour), every cloud drifted from its distress time to the splash time."""
+    sampler, leeway drawer, jibes per hour), every cloud drifted from its distress time to the splash time.
+
+    ``members``: a forcing ensemble's (:func:`drift_forcing`): each particle drifts to the splash time through
+    its member's flow, the members shared as the engine shares them (:func:`tisearch.search.forcing.member_of`
+    on the tracers, and on each realization's targets); the sightings' origins are weighed through ``flow``.
+    """
     from tisearch.config.hypotheses import components
     from tisearch.ocean.leeway import JIBE_PER_HOUR
     from tisearch.search.engine import TRACER_LEEWAY_STREAM
@@ -265,11 +306,25 @@ def mixture_seeding(sc, plane, flow, wind, draw, jibe):
     # sightings: the origins weighted by the finds, before any particle is drawn
     comps = with_pools(comps, plane, drifter, step, realization_rng(sc.ensemble.seed, 0, SIGHTINGS_STREAM))
     prior = MixturePrior(comps, plane)
+    shares = []
+    if members:
+        from tisearch.search.forcing import member_of
+
+        shares = [Drifter(m.flow, sc.drift.method, step, sc.drift.tolerance_m, wind=m.wind,
+                          diffusivity_m2s=sc.drift.diffusivity_m2s, jibe_per_hour=jibe) for m in members]
 
     def released(xy, t, rng):
         if not prior.has_release_window:
             return xy
-        return release_at_start(xy, t, leeway_streams(xy.shape[0], prior.leeway, rng), drifter, step)
+        streams = leeway_streams(xy.shape[0], prior.leeway, rng)
+        if not shares:
+            return release_at_start(xy, t, streams, drifter, step)
+        out = np.empty_like(np.asarray(xy, float))
+        member = member_of([m.weight for m in members], xy.shape[0])
+        for k, dr in enumerate(shares):
+            idx = np.flatnonzero(member == k)
+            out[idx] = release_at_start(xy[idx], t[idx], {key: v[idx] for key, v in streams.items()}, dr, step)
+        return out
 
     xy, t, _ = prior.tracers(sc.drift.tracers)
     # the engine draws the tracers' leeway from this stream again: the same coefficients before and after
@@ -327,28 +382,43 @@ def fleet_detection_for(scenario, n_aircraft: int, dtype=np.float64):
     return sensors.fleet_detection(fleet, sc.path, dtype)
 
 
-def _search_grid(sc, splash, flow, leeway, physics, windows, reported, pow2: bool, tracers=None) -> Grid:
+def _search_grid(sc, splash, flow, leeway, physics, windows, reported, pow2: bool, tracers=None,
+                 members=()) -> Grid:
     """The search grid: the box of the drifted density of every window (and the reported areas), plus the
     scenario's margin, within the currents' grid. The search domain must hold the drifted density of every
     window: a first, cheap drift of the tracers finds it (the main run repeats it exactly). ``pow2``: a
     power-of-two grid (the Taichi DCT's). ``tracers``: the mixture prior's (n, 2), a spread subset of
-    which is the probe (None: Halton points in the splash polygon)."""
+    which is the probe (None: Halton points in the splash polygon). ``members``: a forcing ensemble's, the
+    probe shared among them as the tracers it is taken from."""
     fgrid = flow.grid
     n = min(sc.drift.tracers, 20000)
     if tracers is None:
         xy = halton_in_polygon(splash, n)
         streams = leeway_streams(xy.shape[0], leeway, np.random.default_rng(sc.ensemble.seed))
+        pick = np.arange(xy.shape[0])
+        n_all = xy.shape[0]
     else:
         full = leeway_streams(tracers.shape[0], leeway, np.random.default_rng(sc.ensemble.seed))
         pick = np.unique(np.linspace(0, tracers.shape[0] - 1, n).astype(np.int64))
         xy, streams = tracers[pick], {k: v[pick] for k, v in full.items()}
+        n_all = tracers.shape[0]
     probe = Particles(xy[:, 0], xy[:, 1], **streams)
-    drifter = Drifter(flow, sc.drift.method, sc.drift.dt_s, sc.drift.tolerance_m, **physics)
+    if members:
+        from tisearch.search.forcing import EnsembleDrifter, member_of
+
+        ens = EnsembleDrifter(members, sc.drift.method, sc.drift.dt_s, sc.drift.tolerance_m,
+                              diffusivity_m2s=physics["diffusivity_m2s"], jibe_per_hour=physics["jibe_per_hour"])
+        member = member_of([m.weight for m in members], n_all)[pick]
+
+        def advance(p, t0, t1):
+            ens.advance(p, member, t0, t1)
+    else:
+        advance = Drifter(flow, sc.drift.method, sc.drift.dt_s, sc.drift.tolerance_m, **physics).advance
     t = 0.0
     boxes = [splash.bounds]
     for w in windows:
         for tt in (w.start_s, w.end_s):
-            drifter.advance(probe, t, tt)
+            advance(probe, t, tt)
             t = tt
             keep = probe.state != OUTSIDE
             if keep.any():
@@ -375,13 +445,13 @@ def build_setup(scenario, delay_days: int = 0, strategies=None, realizations=Non
     info = backend.current()
     sc = scenario
     wins = sc.windows(delay_days)  # with [[aircraft]]: each day's window holds every time on station
-    plane, flow, splash, currents, t_splash = prepare_drift(sc, wins[-1][1], progress=progress)
+    plane, flow, splash, currents, t_splash = prepare_drift(sc, wins[-1][1], progress=progress, ensemble=True)
     speeds_ms, on_station = fleet_settings(sc, currents)
-    wind, leeway, jibe = scenario_wind(sc, plane, flow, currents, t_splash, wins[-1][1], progress,
-                                       t_open=first_release(sc))
+    flow, wind, leeway, jibe, members = drift_forcing(sc, plane, flow, currents, t_splash, wins[-1][1], progress,
+                                                      t_open=first_release(sc))
     tracers_xy = target_sampler = None
     if sc.hypotheses:
-        tracers_xy, target_sampler, leeway, jibe = mixture_seeding(sc, plane, flow, wind, leeway, jibe)
+        tracers_xy, target_sampler, leeway, jibe = mixture_seeding(sc, plane, flow, wind, leeway, jibe, members)
     physics = {"wind": wind, "diffusivity_m2s": sc.drift.diffusivity_m2s, "jibe_per_hour": jibe}
     windows = tuple(Window(_seconds(a, t_splash), _seconds(b, t_splash), n, i) for i, (a, b, n) in enumerate(wins))
     if windows[0].start_s < 0:
@@ -394,7 +464,7 @@ def build_setup(scenario, delay_days: int = 0, strategies=None, realizations=Non
 
     use_ti_dct = info.is_gpu  # the Taichi DCT (on a GPU) takes a power-of-two grid
     if grid is None:
-        grid = _search_grid(sc, splash, flow, leeway, physics, windows, reported, use_ti_dct, tracers_xy)
+        grid = _search_grid(sc, splash, flow, leeway, physics, windows, reported, use_ti_dct, tracers_xy, members)
 
     strategies = tuple(strategies) if strategies else tuple(sc.search.strategies)
     if "lawnmower-reported" in strategies and not sc.reported_areas:
@@ -419,6 +489,8 @@ def build_setup(scenario, delay_days: int = 0, strategies=None, realizations=Non
         matched_posterior=sc.lawnmower.matched_posterior, leeway=leeway,
         initial_tracers_xy=tracers_xy, target_sampler=target_sampler,
         detection=fleet_detection_for(sc, max([w.aircraft for w in windows] + [1]), info.dtype),
-        sorties=tuple(sc.fleet()) or None, **physics)
-    meta = {"t_splash": t_splash, "windows": wins, "currents": currents.describe(), "delay_days": int(delay_days)}
+        sorties=tuple(sc.fleet()) or None, forcing=members or None, **physics)
+    described = currents.describe() if not members else "; ".join(
+        f"{m.flow.description} (weight {m.weight:g})" for m in members)
+    meta = {"t_splash": t_splash, "windows": wins, "currents": described, "delay_days": int(delay_days)}
     return setup, meta

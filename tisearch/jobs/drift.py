@@ -36,17 +36,19 @@ def drift_scenario(scenario, until, out_dir, grid_cells: int = 400, log=print) -
     The tracers drift as the search's do: current, plus the scenario's leeway in its [wind] and
     its diffusivity when it has them.
     """
-    from tisearch.config.assemble import prepare_drift, scenario_wind
+    from tisearch.config.assemble import drift_forcing, prepare_drift
     from tisearch.search.drift import leeway_streams
+    from tisearch.search.forcing import drifter_for
     from tisearch.search.seeding import halton_in_polygon  # scipy.stats: seconds of import the points drift skips
 
-    plane, flow, splash, currents, t_splash = prepare_drift(scenario, until)
-    wind, leeway, jibe = scenario_wind(scenario, plane, flow, currents, t_splash, until)
+    plane, flow, splash, currents, t_splash = prepare_drift(scenario, until, ensemble=True)
+    # a forcing ensemble: each member's share of the tracers through its own flow (tisearch.search.forcing)
+    flow, wind, leeway, jibe, members = drift_forcing(scenario, plane, flow, currents, t_splash, until)
     xy = halton_in_polygon(splash, scenario.drift.tracers)
     streams = leeway_streams(xy.shape[0], leeway, np.random.default_rng(scenario.ensemble.seed))
     tr = Particles(xy[:, 0], xy[:, 1], **streams)
-    dr = Drifter(flow, scenario.drift.method, scenario.drift.dt_s, scenario.drift.tolerance_m, wind=wind,
-                 diffusivity_m2s=scenario.drift.diffusivity_m2s, jibe_per_hour=jibe)
+    dr = drifter_for(flow, members, scenario.drift.method, scenario.drift.dt_s, scenario.drift.tolerance_m, wind=wind,
+                     diffusivity_m2s=scenario.drift.diffusivity_m2s, jibe_per_hour=jibe)
     t1 = _seconds(until, t_splash)
     dr.advance(tr, 0.0, t1)
     keep = tr.state != 2

@@ -123,7 +123,7 @@ def plan_window(sc, day=None, strategy: str = "planner", searched=(), log=print,
     flown = _flown(tracks, setup.plane, t_splash, w)
     sim = Simulation(setup)
     tracers = sim.initial_tracers()
-    sim.drifter.advance(tracers, 0.0, w.start_s)
+    sim.drift_tracers(tracers, 0.0, w.start_s)  # a forcing ensemble's members each drift their share
     p_raw = sim._density(tracers).p
     g = setup.grid
     surv = pl.searched_survival(g.x, g.y, flown, w.start_s, setup.radius_m, setup.t_detect_s,

@@ -12,7 +12,10 @@ its drifted samples, spawn each strategy's aircraft; then search steps of at mos
 each on its own clock: the tracers (every ``DENSITY_UPDATE_S`` in a window), the targets
 (from one keyframe to the next in a window, :mod:`tisearch.search.targets`) and the coverage
 samples (every ``coverage_remap_s``);
-:meth:`Simulation._drift` is the one place any of them moves.
+:meth:`Simulation._drift` is the one place any of them moves. With a forcing ensemble
+(``setup.forcing``) the tracers and each realization's targets are shared among its members by weight
+and drift through their own member's flow (:mod:`tisearch.search.forcing`); the coverage samples drift
+through ``setup.flow``, the heaviest member's.
 """
 
 from __future__ import annotations
@@ -48,16 +51,12 @@ LEEWAY_STREAM, TRACER_LEEWAY_STREAM = 3, 4  # the targets' leeway and random wal
 
 @dataclass
 class _Clocked:
-    """Particles and the time (s since the splash) they have drifted to."""
+    """Particles and the time (s since the splash) they have drifted to; with a forcing ensemble, each
+    set's member of every particle (``members``, one (n,) int array a set; () without one)."""
 
     particles: tuple[Particles, ...]
     t_s: float = 0.0
-
-    def advance(self, drifter: Drifter, t_s: float) -> None:
-        """Drift every particle from ``self.t_s`` to ``t_s``."""
-        for p in self.particles:
-            drifter.advance(p, self.t_s, t_s)
-        self.t_s = t_s
+    members: tuple = ()
 
 
 @dataclass
@@ -90,9 +89,10 @@ class _Batch:
         s, lay = sim.setup, sim.layout
         nR, M = R.size, s.targets
         self.R = R
-        self.tracers = _Clocked((sim.initial_tracers(),))
+        tracers = sim.initial_tracers()
+        self.tracers = _Clocked((tracers,), members=sim.members(tracers.n))
         targets, self.thresholds = sim.initial_targets(R)
-        self.targets = _Clocked((targets,))
+        self.targets = _Clocked((targets,), members=sim.members(s.targets, nR))
         ctx = Context(setup=s, realizations=R, layout=lay, land=sim.land, capacity=s.max_aircraft * s.total_steps + 1,
                       sweep_width_m=sim.sweep_width_m, timer=sim.stage)
         self.strategies: dict[str, Strategy] = {name: registry.info(name).load()(name, ctx) for name in s.strategies}
@@ -162,6 +162,15 @@ class Simulation:
         if setup.drift_method != "rk45" and setup.coverage_night_dt_s > 0:
             self.night_drifter = Drifter(setup.flow, setup.drift_method,
                                          max(setup.coverage_night_dt_s, setup.drift_dt_s), **physics)
+        # a forcing ensemble: the tracers and targets that a drifter above moves drift through its ensemble twin
+        self._ensembles: dict = {}
+        if setup.forcing:
+            from tisearch.search.forcing import EnsembleDrifter
+
+            walk = {"diffusivity_m2s": setup.diffusivity_m2s, "jibe_per_hour": setup.jibe_per_hour}
+            self._ensembles[self.drifter] = EnsembleDrifter(setup.forcing, setup.drift_method, setup.drift_dt_s,
+                                                            setup.drift_tolerance_m, **walk)
+            self._ensembles[self.key_drifter] = EnsembleDrifter(setup.forcing, "rk4", self.key_drifter.dt_s, **walk)
         self.land = self.layout.to_kernel(self._search_land())  # static: uploaded once
 
     # ------------------------------------------------------------------ the time loop
@@ -218,9 +227,10 @@ class Simulation:
     def _drift(self, drifter: Drifter, t_s: float, *groups) -> None:
         """The one place particles drift: every group from the time it reached to ``t_s``.
 
-        A group keeps ``t_s``, the time it has reached, and drifts itself with ``advance(drifter, t_s)``:
-        the tracers, the targets (:class:`_Clocked`) and each :class:`Coverage` (whose samples laid
-        since its last drift drift from the time they were laid).
+        A group keeps ``t_s``, the time it has reached: the tracers and the targets (:class:`_Clocked`,
+        drifted here; with a forcing ensemble through the ensemble twin of ``drifter``, each particle in
+        its member's flow) and each :class:`Coverage`, which drifts itself with ``advance(drifter, t_s)``
+        (its samples laid since its last drift drift from the time they were laid).
         """
         # the clocked groups (tracers, targets) that start together drift together, interval by interval
         # (Drifter.advance_many: each interval read once, not once per group; the same bits)
@@ -228,8 +238,13 @@ class Simulation:
         for g in groups:
             if isinstance(g, _Clocked):
                 together.setdefault(g.t_s, []).append(g)
+        ensemble = self._ensembles.get(drifter)
         for t0, gs in together.items():
-            if t_s != t0:
+            if t_s != t0 and ensemble is not None:
+                for g in gs:
+                    for p, member in zip(g.particles, g.members, strict=True):
+                        ensemble.advance(p, member, t0, t_s)
+            elif t_s != t0:
                 drifter.advance_many([p for g in gs for p in g.particles], t0, t_s)
             for g in gs:
                 g.t_s = t_s
@@ -421,6 +436,24 @@ class Simulation:
             yield
         finally:
             self.timings[key] = self.timings.get(key, 0.0) + (_time.perf_counter() - t0)
+
+    def members(self, n: int, sets: int = 1) -> tuple:
+        """With a forcing ensemble, the member of each particle of a population: ``sets`` runs of ``n`` (a
+        batch's realizations of ``n`` targets each, shared alike), as a 1-tuple of one (sets * n,) int array;
+        () without one."""
+        if not self.setup.forcing:
+            return ()
+        from tisearch.search.forcing import member_of
+
+        return (np.tile(member_of([m.weight for m in self.setup.forcing], n), sets),)
+
+    def drift_tracers(self, tracers: Particles, t0_s: float, t1_s: float) -> Particles:
+        """Drift a whole set of tracers (:meth:`initial_tracers`' order) from t0_s to t1_s as the run drifts
+        them: through ``drifter``, or each through its member's flow with a forcing ensemble."""
+        ensemble = self._ensembles.get(self.drifter)
+        if ensemble is None:
+            return self.drifter.advance(tracers, t0_s, t1_s)
+        return ensemble.advance(tracers, self.members(tracers.n)[0], t0_s, t1_s)
 
     def initial_tracers(self) -> Particles:
         s = self.setup

@@ -141,6 +141,11 @@ class SimulationSetup:
         Each aircraft's sensor and the detection kernel's law (:func:`tisearch.search.sensors.fleet_detection`,
         one sensor per aircraft index, at least ``max_aircraft``); None: the paper's exposure law of
         ``radius_m`` and ``t_detect_s`` for every aircraft.
+    forcing : tuple of tisearch.search.forcing.Member or None
+        A forcing ensemble (a scenario's ``[[forcing]]``): the tracers and each realization's targets are shared
+        among the members by weight (:func:`tisearch.search.forcing.member_of`) and drift through their own
+        member's flow and wind; ``flow`` and ``wind`` are then the heaviest member's, for what needs one flow
+        (the coverage samples, flow maps, the land raster). None: every particle drifts through ``flow``.
     """
 
     plane: Plane
@@ -181,6 +186,7 @@ class SimulationSetup:
     coverage_night_dt_s: float = 0.0
     detection: FleetDetection | None = None
     sorties: tuple | None = field(default=None, compare=False)
+    forcing: tuple | None = field(default=None, compare=False)
 
     def __post_init__(self):
         # lists and dicts become tuples and read-only mappings: nothing can change a setup in place
@@ -196,6 +202,8 @@ class SimulationSetup:
             set_(self, "aircraft_on_station_s", tuple((float(a), float(b)) for a, b in self.aircraft_on_station_s))
         if self.sorties is not None:
             set_(self, "sorties", tuple(self.sorties) or None)
+        if self.forcing is not None:
+            set_(self, "forcing", tuple(self.forcing) or None)
         if self.initial_tracers_xy is not None:
             import numpy as np
 
