@@ -21,11 +21,14 @@ from werkzeug.exceptions import HTTPException
 from tisearch.errors import TisearchError
 from tisearch.web import basemap
 from tisearch.web.fleet import FleetError, fleet_block, fleet_json, with_fleet
+from tisearch.web.incident import FETCH_SERVICES, FORCINGS, IncidentError, fetch_command, hypothesis_toml, with_forcing
 from tisearch.web.jobs import JobRunner
 from tisearch.web.store import NAME_RE, CaseStore, StoreError, write_atomic
 
 STATIC = Path(__file__).parent / "static"
 MAX_UPLOAD_BYTES = 5 * 1024 * 1024  # a day's tracks of a fleet are well under this
+MAX_FORCING_BYTES = 500 * 1024 * 1024  # a month of hourly currents over a search area at 1/12 degree
+NETCDF_MAGIC = (b"CDF\x01", b"CDF\x02", b"CDF\x05", b"\x89HDF\r\n\x1a\n")
 TRACK_SUFFIXES = (".gpx", ".geojson", ".json", ".csv")
 DATUM_BASE = "yacht-perth"  # a datum case extends this shipped case: its ocean, wind, days and fleet
 DAY_RE = re.compile(r"^\d{4}-\d{2}-\d{2}$")
@@ -83,7 +86,15 @@ def scenario_text(data: dict) -> tuple[str, str]:
                 f"lon_deg = {lon:.5f}\nlat_deg = {lat:.5f}\nerror_nm = {err:g}\n"
                 'object = "life-raft-4-14"\n')
         return f"datum {lon:.4f}, {lat:.4f} on {DATUM_BASE}", text
-    raise BadRequest(f"source: expected scenario or datum, got {kind!r}")
+    if kind == "hypothesis":
+        try:
+            label, table = hypothesis_toml(data.get("hypothesis"))
+        except IncidentError as e:
+            raise BadRequest(str(e)) from None
+        text = (f"extends = {_toml_str(DATUM_BASE)}\n"
+                f"description = {_toml_str('An incident set on the page: ' + label)}\n\n" + table)
+        return f"{label} on {DATUM_BASE}", text
+    raise BadRequest(f"source: expected scenario, datum or hypothesis, got {kind!r}")
 
 
 def _check_track(path: Path, suffix: str) -> list[dict]:
@@ -114,7 +125,7 @@ def create_app(store_root=None, token: str | None = None, slots: int = 2, runner
         Jobs running at once.
     """
     app = Flask(__name__, static_folder=None)
-    app.config["MAX_CONTENT_LENGTH"] = MAX_UPLOAD_BYTES
+    app.config["MAX_CONTENT_LENGTH"] = MAX_FORCING_BYTES  # tracks: MAX_UPLOAD_BYTES, checked by their route
     app.url_map.merge_slashes = False  # its redirect would answer HTML; a doubled slash is a 404 here
     store = CaseStore(store_root)
     jobs = runner or JobRunner(store, slots)
@@ -124,6 +135,7 @@ def create_app(store_root=None, token: str | None = None, slots: int = 2, runner
     _register_page(app)
     _register_cases(app, store, jobs)
     _register_tracks(app, store)
+    _register_forcing(app, store, jobs)
     _register_jobs(app, store, jobs)
     return app
 
@@ -245,7 +257,7 @@ def _case_json(store: CaseStore, jobs: JobRunner, cid: str) -> dict:
     c.update(scenario=sc.name, description=sc.description, days=[str(d)[:10] for d in sc.search.days],
              splash=[list(p) for p in sc.splash.polygon] if sc.splash.polygon else [], hypotheses=hyp,
              tracks=store.list_tracks(cid), jobs=[_job_json(store, jobs, j) for j in store.list_jobs(cid)],
-             fleet=fleet_json(sc))
+             fleet=fleet_json(sc), forcing=_forcing_json(store, cid, sc))
     return c
 
 
@@ -318,6 +330,8 @@ def _register_tracks(app: Flask, store: CaseStore) -> None:
     @app.post("/api/cases/<cid>/tracks")
     def upload_track(cid):
         tracks_dir = store.tracks_dir(cid)
+        if (request.content_length or 0) > MAX_UPLOAD_BYTES:
+            raise BadRequest(f"file: a track upload is at most {MAX_UPLOAD_BYTES // 2**20} MB", 413)
         f = request.files.get("file")
         if f is None or not f.filename:
             raise BadRequest("file: expected a multipart upload named 'file'")
@@ -342,6 +356,113 @@ def _register_tracks(app: Flask, store: CaseStore) -> None:
         from tisearch.search.trackfile import read_tracks
 
         return jsonify(name=name, tracks=[_track_json(t) for t in read_tracks(store.track_path(cid, name))])
+
+
+def _forcing_json(store: CaseStore, cid: str, sc=None) -> dict:
+    """The case's currents and wind as the page shows them: the source (``synthetic``, a file of the case
+    by its name, another path, or none) and the ``fetch`` commands for each service."""
+    from tisearch.config import scenario as scn
+
+    sc = sc or scn.load_scenario(store.scenario_path(cid))
+    base = store.case_dir(cid).resolve()
+    out = {}
+    for which in FORCINGS:
+        src = getattr(sc, which).source
+        if isinstance(src, str) and src != "synthetic" and Path(src).resolve().is_relative_to(base):
+            src = "case file " + Path(src).resolve().relative_to(base).as_posix()
+        out[which] = {"source": src if isinstance(src, (str, type(None))) else list(src),
+                      "fetch": {sv: fetch_command(which, sv) for sv in FETCH_SERVICES[which]}}
+    return out
+
+
+def _check_netcdf(path: Path, which: str) -> None:
+    """Open an upload as the currents or wind reader opens a source; BadRequest naming what is wrong."""
+    if not path.read_bytes()[:8].startswith(NETCDF_MAGIC):
+        raise BadRequest(f"file: a {which} file must be a NetCDF (classic or NetCDF-4) file")
+    if which == "currents":
+        from tisearch.ocean.currents import open_currents as reader
+    else:
+        from tisearch.ocean.wind import open_wind as reader
+    try:
+        reader(str(path))
+    except TisearchError as e:
+        raise BadRequest(f"file: {which}: " + str(e).replace(str(path), f"{which}.nc")) from None
+    except (OSError, ValueError, KeyError) as e:
+        raise BadRequest(f"file: {which}: not readable as {which} ({type(e).__name__})") from None
+
+
+def _register_forcing(app: Flask, store: CaseStore, jobs: JobRunner) -> None:
+    """A case's currents and wind: a NetCDF upload, the embedded ocean, a finished fetch job's file, or a
+    fetch job (``tisearch.ocean.fetch``, as ``python -m tisearch fetch SERVICE scenario.toml``)."""
+
+    def set_source(cid: str, which: str, source) -> None:
+        from tisearch.config import scenario as scn
+
+        path = store.scenario_path(cid)
+        try:
+            text = with_forcing(path.read_text(), which, source)
+        except IncidentError as e:
+            raise BadRequest(str(e)) from None
+        with tempfile.TemporaryDirectory(dir=store.root) as tmp:
+            p = write_atomic(Path(tmp) / "scenario.toml", text)
+            try:
+                scn.load_scenario(p)
+            except TisearchError as e:
+                raise BadRequest(f"{which}: " + str(e).replace(str(p), "the case's scenario")) from None
+        write_atomic(path, text)
+
+    @app.get("/api/cases/<cid>/forcing")
+    def get_forcing(cid):
+        return jsonify(_forcing_json(store, cid))
+
+    @app.post("/api/cases/<cid>/forcing/<which>")
+    def set_forcing(cid, which):
+        """Multipart ``file`` (a NetCDF), or JSON ``{"source": "synthetic"}``, ``{"source": "default"}`` (the
+        case's scenario's own again) or ``{"job": JOB}`` (a finished fetch job's file)."""
+        if which not in FORCINGS:
+            raise BadRequest(f"which: expected one of {', '.join(FORCINGS)}, got {which!r}", 404)
+        d = store.case_dir(cid)
+        store.get_case(cid)
+        if request.files:
+            f = request.files.get("file")
+            if f is None or not f.filename or Path(f.filename).suffix.lower() not in (".nc", ".nc4"):
+                raise BadRequest("file: expected a multipart upload named 'file' of a .nc file")
+            (d / "forcing").mkdir(exist_ok=True)
+            fd, tmp = tempfile.mkstemp(prefix=".upload-", suffix=".nc", dir=d / "forcing")
+            os.close(fd)
+            try:
+                f.save(tmp)
+                _check_netcdf(Path(tmp), which)
+                final = d / "forcing" / f"{which}.nc"
+                os.replace(tmp, final)
+            finally:
+                Path(tmp).unlink(missing_ok=True)
+            set_source(cid, which, str(final))
+        else:
+            data = _json_body()
+            if "job" in data:
+                j = store.get_job(str(data["job"]))
+                f = store.job_dir(cid, j["id"]) / f"{which}.nc"
+                if j["case_id"] != cid or j["kind"] != "fetch" or j["state"] != "done" or not f.is_file():
+                    raise BadRequest(f"job: expected a finished fetch job of this case's {which}, got {j['id']}")
+                set_source(cid, which, str(f))
+            elif data.get("source") in ("synthetic", "default"):
+                set_source(cid, which, "synthetic" if data["source"] == "synthetic" else None)
+            else:
+                raise BadRequest('the request body: expected a NetCDF upload, {"source": "synthetic"}, '
+                                 '{"source": "default"} or {"job": JOB}')
+        return jsonify(_forcing_json(store, cid))
+
+    @app.post("/api/cases/<cid>/fetch")
+    def start_fetch(cid):
+        data = _json_body()
+        which, service = data.get("which"), data.get("service")
+        if which not in FORCINGS or service not in FETCH_SERVICES[which]:
+            raise BadRequest("which, service: expected currents with one of "
+                             f"{', '.join(FETCH_SERVICES['currents'])}, or wind with one of "
+                             f"{', '.join(FETCH_SERVICES['wind'])}")
+        store.get_case(cid)
+        return jsonify(_job_json(store, jobs, jobs.submit(cid, "fetch", {"which": which, "service": service}))), 202
 
 
 def compare_strategies(store: CaseStore, cid: str, given) -> tuple[list[str], list[str]]:

@@ -27,7 +27,7 @@ import numpy as np
 
 from tisearch.web.store import CaseStore, write_atomic
 
-JOB_KINDS = ("drift", "plan", "compare", "video")
+JOB_KINDS = ("drift", "plan", "compare", "video", "fetch")
 CURVE_POINTS = 200  # samples of each success-over-time curve sent to the page
 MAX_FRAMES = 40  # time slider steps of a drift: enough to play, few enough to load at once
 RASTER_PX = 256  # width and height of each density image (px)
@@ -74,6 +74,8 @@ def run_job(kind: str, scenario_path: str, job_dir: str, params: dict) -> dict:
             compare_case(scenario_path, job_dir, params, report)
         elif kind == "video":
             video_case(job_dir, params, report)
+        elif kind == "fetch":
+            fetch_case(scenario_path, job_dir, params, report)
         else:
             raise ValueError(f"unknown job kind {kind!r}")
         report(1.0, "done")
@@ -334,6 +336,21 @@ def video_case(job_dir: Path, params: dict, report=None) -> dict:
     report = report or (lambda *a, **k: None)
     report(0.05, "rendering the search video")
     return render_video(params["results"], job_dir / "search.mp4", log=lambda m: report(None, m))
+
+
+def fetch_case(scenario_path, job_dir: Path, params: dict, report=None) -> Path:
+    """Download a case's currents or wind (`tisearch.ocean.fetch.fetch`, as ``python -m tisearch fetch SERVICE
+    scenario.toml``: the box and times of `tisearch.config.assemble.fetch_request`) to ``job_dir/WHICH.nc``.
+    ``params``: ``which`` (currents, wind) and ``service``."""
+    from tisearch.config import scenario as scn
+    from tisearch.config.assemble import fetch_request
+    from tisearch.ocean import fetch
+
+    report = report or (lambda *a, **k: None)
+    req = fetch_request(scn.load_scenario(scenario_path), params["service"])
+    report(0.05, f"fetching {params['which']} from {params['service']}: box {req.box}, {req.start} .. {req.end}")
+    fetch.fetch(req, job_dir / f"{params['which']}.nc", log=lambda m: report(None, m))
+    return job_dir / f"{params['which']}.nc"
 
 
 # --------------------------------------------------------------------------------------------
