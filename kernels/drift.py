@@ -74,8 +74,12 @@ WIND = ("a0", "b0", "ia", "ib", "na", "nb", "span", "t_off", "on")
 # The plane's centre (sin, cos of its latitude, the latitude) and radius (m); map in / out (0 or 1):
 SPHERE = ("sp0", "cp0", "phi0", "R", "map_in", "map_out")
 # A fixed-step launch: its start (interval time, s), step (s) and step count, the random streams' counter,
-# the random walk's step (m), the jibe probability a step, the (cos, sin) pair in / out (0 or 1), records:
-STEPS = ("t_start", "dt", "nsteps", "counter", "sigma_m", "jibe_p", "trig_in", "trig_out", "nrec")
+# the random walk's step (m), the jibe probability a step, the (cos, sin) pair in / out (0 or 1), records,
+# the field time (s) of interval time 0 (the particles' ages count from their release times in field time):
+STEPS = ("t_start", "dt", "nsteps", "counter", "sigma_m", "jibe_p", "trig_in", "trig_out", "nrec", "t_field")
+# A diffusivity schedule's rows (kernels' ``sched``, float64, rows ascending in age): the age (s), K there
+# (m^2/s), and the integral of K from age 0 to that age (m^2):
+SCHEDULE = ("age_s", "k_m2s", "integral_m2")
 # An adaptive launch: start and end (interval time, s), the largest step (s), the tolerance (m), most steps:
 ADAPTIVE = ("t_start", "t_end", "h_max", "tol", "max_steps")
 
@@ -424,6 +428,51 @@ def diffuse(x, y, b, cb, sb, key, m, sigma_m, C, geo: ti.template(), carry: ti.t
 
 
 @ti.func
+def schedule_at(sched: ti.template(), age):
+    """The piecewise-linear diffusivity K(age) of schedule ``sched`` (:data:`SCHEDULE` rows) and its segment.
+
+    Returns (K (m^2/s), j, I): j the last row whose age is at most ``age`` (-1 before the first), I the
+    integral of K from age 0 to ``age`` (m^2, ``age`` >= 0). K is linear between rows and constant beyond
+    the first and the last, so each segment's integral is its trapezoid.
+    """
+    m = sched.shape[0]
+    j = -1
+    for i in range(m):
+        if sched[i, 0] <= age:
+            j = i
+    k = sched[0, 1]
+    big_i = sched[0, 1] * age
+    if j >= 0:
+        k = sched[j, 1]
+        if j < m - 1:
+            k = sched[j, 1] + (sched[j + 1, 1] - sched[j, 1]) * ((age - sched[j, 0]) / (sched[j + 1, 0] - sched[j, 0]))
+        big_i = sched[j, 2] + (age - sched[j, 0]) * (0.5 * (sched[j, 1] + k))
+    return k, j, big_i
+
+
+@ti.func
+def walk_sigma(sched: ti.template(), release, t, dt):
+    """The random walk's step (m per axis) of a particle released at field time ``release`` (s), over the step
+    [t, t + dt] (field time, s; dt < 0 backward): sqrt of the variance the diffusivity schedule adds.
+
+    With the age a = t - release (release - t backward; 0 before the release) the variance added per axis
+    over the step is 2 * integral of K(a) da over the step's ages, so over [0, t] a particle's walk adds
+    2 * integral_0^t K(a) da. Within one segment of the schedule that is |dt| (K(a0) + K(a1)) (the
+    trapezoid, exact for a linear K), which for a constant K is 2 K |dt|, bit for bit the scalar walk's
+    sqrt(2 K dt); a step across a row takes the difference of the integrals. In float64.
+    """
+    sgn = ti.select(dt < 0.0, -1.0, 1.0)
+    a0 = sgn * (t - release)
+    a1 = sgn * (t + dt - release)
+    k0, j0, i0 = schedule_at(sched, ti.max(a0, 0.0))
+    k1, j1, i1 = schedule_at(sched, ti.max(a1, 0.0))
+    var = ti.abs(dt) * (k0 + k1)
+    if j0 != j1 or a0 < 0.0:
+        var = 2.0 * ti.abs(i1 - i0)
+    return ti.sqrt(ti.max(var, 0.0))
+
+
+@ti.func
 def jibe(sg, key, m, jibe_p):
     """The crosswind sign after a step: flipped with probability ``jibe_p`` (stream 2 of key, counter m)."""
     if jibe_p > 0.0:
@@ -462,14 +511,18 @@ def record_row(rec_ab: ti.template(), rec_s: ti.template(), j, g, n, a, b, sv):
 
 
 @ti.func
-def end_step(state: ti.template(), land: ti.template(), g, an, bn, a, b, cb, sb, act, sv, sg, kp, m, C, S,
-             geo: ti.template(), carry: ti.template(), record: ti.template()):
+def end_step(state: ti.template(), land: ti.template(), g, an, bn, a, b, cb, sb, act, sv, sg, kp, m, sig, C, S,
+             geo: ti.template(), carry: ti.template(), record: ti.template(), aged: ti.template()):
     """Each adrift lane's step from (a, b) to its end (an, bn): :func:`diffuse`, :func:`jibe`, then
     :func:`settle`; the step is taken (and the carried pair turned) unless the lane beached or left, which
-    stops it (its state into ``sv`` for the records). Returns the lanes' (a, b, cb, sb, act, sv, sg)."""
+    stops it (its state into ``sv`` for the records). The walk's step is the launch's ``S.sigma_m``, or with
+    ``aged`` each lane's own ``sig`` (:func:`walk_sigma`). Returns the lanes' (a, b, cb, sb, act, sv, sg)."""
     for q in ti.static(range(LANES)):
         if act[q] == 1:
-            x, y = diffuse(an[q], bn[q], b[q], cb[q], sb[q], kp[q], m, S.sigma_m, C, geo, carry)
+            s = S.sigma_m
+            if ti.static(aged):
+                s = sig[q]
+            x, y = diffuse(an[q], bn[q], b[q], cb[q], sb[q], kp[q], m, s, C, geo, carry)
             sg[q] = jibe(sg[q], kp[q], m, S.jibe_p)
             r = settle(state, g * LANES + q, x, y, land, C)
             if r != 0:
@@ -524,8 +577,9 @@ def load_lanes(px: ti.template(), py: ti.template(), pa: ti.template(), pb: ti.t
 
 
 @ti.func
-def load_leeway(coef: ti.template(), sign: ti.template(), key: ti.template(), g, act, W, S):
-    """The adrift lanes' leeway coefficients (rows of lc), crosswind signs and random keys.
+def load_leeway(coef: ti.template(), sign: ti.template(), key: ti.template(), g, act, W, S, aged: ti.template()):
+    """The adrift lanes' leeway coefficients (rows of lc), crosswind signs and random keys (``aged``: the walk
+    of a diffusivity schedule, whose keys are always read).
 
     Read only where the drift uses them: a launch of one step (the drift job's hourly outputs)
     spends as much on its particles' reads and writes as on the step.
@@ -541,7 +595,9 @@ def load_leeway(coef: ti.template(), sign: ti.template(), key: ti.template(), g,
                     lc[q, i] = ti.cast(coef[p, i], float)
             if W.on != 0 or S.jibe_p > 0.0:
                 sg[q] = ti.cast(sign[p], float)
-            if S.sigma_m > 0.0 or S.jibe_p > 0.0:
+            if ti.static(aged):
+                kp[q] = ti.cast(key[p], ti.i64)
+            elif S.sigma_m > 0.0 or S.jibe_p > 0.0:
                 kp[q] = ti.cast(key[p], ti.i64)
     return lc, sg, kp
 
@@ -636,8 +692,9 @@ def advance_fixed(px: ti.types.ndarray(ndim=1), py: ti.types.ndarray(ndim=1), pa
                   trig: ti.types.ndarray(ndim=2), uv: ti.template(), land: ti.types.ndarray(ndim=2),
                   wuv: ti.types.ndarray(ndim=3), cur: ti.types.ndarray(ndim=1), wnd: ti.types.ndarray(ndim=1),
                   sph: ti.types.ndarray(ndim=1), stp: ti.types.ndarray(ndim=1), rec_ab: ti.types.ndarray(ndim=3),
-                  rec_s: ti.types.ndarray(ndim=2), rec_at: ti.types.ndarray(ndim=1), order: ti.template(),
-                  geo: ti.template(), carry: ti.template(), record: ti.template()):
+                  rec_s: ti.types.ndarray(ndim=2), rec_at: ti.types.ndarray(ndim=1), rel: ti.types.ndarray(ndim=1),
+                  sched: ti.types.ndarray(ndim=2), order: ti.template(), geo: ti.template(), carry: ti.template(),
+                  record: ti.template(), aged: ti.template()):
     """Advance every adrift particle ``nsteps`` steps of ``dt`` from ``t_start`` (the :data:`STEPS` group ``stp``).
 
     Positions ``pa, pb`` in the kernel's frame (plane m, or sphere offsets in rad, :func:`to_lonlat`);
@@ -655,14 +712,19 @@ def advance_fixed(px: ti.types.ndarray(ndim=1), py: ti.types.ndarray(ndim=1), pa
     from 1, ``nrec`` of them) every particle's position and state go to row j of ``rec_ab`` (2, rows, n)
     and ``rec_s``: one launch serves several output times (``Drifter.advance_recording``). The wind is
     a runtime switch, so a drift with zero wind and zero K is the current-only kernel.
+    ``aged`` (compile time): the random walk's diffusivity depends on each particle's age, the time since
+    its release ``rel[p]`` (field time, s; ``S.t_field`` is the field time of interval time 0), by the
+    schedule ``sched`` (:data:`SCHEDULE` rows): :func:`walk_sigma` each step, in place of ``sigma_m``.
     """
     n = pa.shape[0]
     # the groups are read once a launch: read for every group of lanes they slow the one-step launches of hourly
     # calls (benchmarks/speed/bench_drift_before_after.py --output-every 1)
     C, W, S, M = currents_of(cur, float), wind_of(wnd), steps_of(stp), sphere_of(sph)
+    t0_field = stp[9] + stp[0]  # the launch's start in field time (s, float64), for the particles' ages
+    dt64 = stp[1]
     for g in range(ti.raw_div(n + LANES - 1, LANES)):  # C division: SPIR-V has no integer floor division
         a, b, act, mine, sv = load_lanes(px, py, pa, pb, state, moved, g, n, M, geo, record)
-        lc, sg, kp = load_leeway(coef, sign, key, g, act, W, S)
+        lc, sg, kp = load_leeway(coef, sign, key, g, act, W, S, aged)
         started = act
         cb = ti.Vector([1.0] * LANES)
         sb = ti.Vector([0.0] * LANES)
@@ -680,8 +742,13 @@ def advance_fixed(px: ti.types.ndarray(ndim=1), py: ti.types.ndarray(ndim=1), pa
             if ti.static(geo and not carry):
                 cb, sb = lat_trig(trig, g, ti.Vector([1] * LANES), b, C, S, False)
             an, bn = rk_step(uv, wuv, a, b, cb, sb, t, S.dt, C, W, lc, sg, order, geo)
+            sig = ti.Vector([0.0] * LANES)
+            if ti.static(aged):
+                for q in ti.static(range(LANES)):
+                    if act[q] == 1:
+                        sig[q] = ti.cast(walk_sigma(sched, rel[g * LANES + q], t0_field + k * dt64, dt64), float)
             a, b, cb, sb, act, sv, sg = end_step(state, land, g, an, bn, a, b, cb, sb, act, sv, sg, kp, S.counter + k,
-                                                 C, S, geo, carry, record)
+                                                 sig, C, S, geo, carry, record, aged)
             t += S.dt
             if ti.static(record):
                 if k + 1 == nxt:

@@ -13,6 +13,11 @@ coefficients ``Particles.coef`` and crosswind sign ``Particles.sign``, see
 :mod:`tisearch.ocean.leeway`) and a random walk of diffusivity K; random numbers are
 counter-based on ``Particles.key`` and ``Particles.steps``, so a particle's path depends
 only on its key, never on what else is drifted with it.
+
+The diffusivity is one K (m^2/s) or a :class:`DiffusivitySchedule`, K as a function of each particle's
+age (the time since its own release, ``Particles.release_s``): the gap between a forecast's currents
+and the truth's grows faster than a constant K's random walk spreads, and a schedule fitted by
+``tisearch calibrate`` keeps the containment areas honest at every horizon.
 """
 
 from __future__ import annotations
@@ -30,6 +35,103 @@ METHODS = ("euler", "rk4", "rk45")
 ADRIFT, BEACHED, OUTSIDE = 0, 1, 2
 
 
+@dataclass(frozen=True)
+class DiffusivitySchedule:
+    """A horizontal diffusivity K(a) (m^2/s) that depends on a particle's age a (s since its release).
+
+    K is piecewise linear in age through the points (``ages_s[i]``, ``k_m2s[i]``) and constant before the
+    first and after the last. A particle's random walk adds the variance (m^2, per axis)
+
+        sigma^2(t) = 2 * integral_0^t K(a) da
+
+    over its first t seconds adrift (:meth:`variance_m2`), the Einstein relation sigma^2 = 2 K t of a
+    constant K generalised to a varying one; each step adds its share (``kernels/drift.py``: walk_sigma).
+
+    Parameters
+    ----------
+    ages_s : sequence of float
+        Ages (s), >= 0, strictly increasing.
+    k_m2s : sequence of float
+        K at each age (m^2/s), >= 0.
+    """
+
+    ages_s: tuple
+    k_m2s: tuple
+
+    def __post_init__(self):
+        a = tuple(float(x) for x in np.atleast_1d(np.asarray(self.ages_s, np.float64)))
+        k = tuple(float(x) for x in np.atleast_1d(np.asarray(self.k_m2s, np.float64)))
+        object.__setattr__(self, "ages_s", a)
+        object.__setattr__(self, "k_m2s", k)
+        if not a or len(a) != len(k):
+            raise ValueError("a diffusivity schedule needs one K per age, at least one point")
+        if not all(np.isfinite(a)) or a[0] < 0.0 or any(y <= x for x, y in zip(a[:-1], a[1:], strict=True)):
+            raise ValueError(f"diffusivity schedule: ages must be >= 0 s and strictly increasing, got {list(a)}")
+        if not all(np.isfinite(k)) or min(k) < 0.0:
+            raise ValueError(f"diffusivity schedule: K must be >= 0 m2/s, got {list(k)}")
+
+    @classmethod
+    def from_points(cls, points) -> DiffusivitySchedule:
+        """The schedule through ``points``, a sequence of (age_s, K_m2s) pairs."""
+        pts = np.asarray(points, np.float64)
+        if pts.ndim != 2 or pts.shape[1] != 2:
+            raise ValueError("a diffusivity schedule is a list of [age_s, K_m2s] pairs")
+        return cls(tuple(pts[:, 0]), tuple(pts[:, 1]))
+
+    @property
+    def points(self) -> tuple:
+        """The (age_s, K_m2s) pairs."""
+        return tuple(zip(self.ages_s, self.k_m2s, strict=True))
+
+    def k_at(self, age_s) -> np.ndarray:
+        """K (m^2/s) at ``age_s`` (s)."""
+        return np.interp(np.asarray(age_s, np.float64), self.ages_s, self.k_m2s)
+
+    def variance_m2(self, age_s) -> np.ndarray:
+        """sigma^2 = 2 * integral_0^age K(a) da (m^2 per axis): the variance a walk of this schedule adds
+        over a particle's first ``age_s`` seconds (a trapezoid per segment, exact for a linear K)."""
+        age = np.asarray(age_s, np.float64)
+        a = np.concatenate(([0.0], [x for x in self.ages_s if x > 0.0]))
+        ka = self.k_at(a)
+        cum = np.concatenate(([0.0], np.cumsum(np.diff(a) * 0.5 * (ka[:-1] + ka[1:]))))
+        j = np.clip(np.searchsorted(a, age, side="right") - 1, 0, a.size - 1)
+        return 2.0 * (cum[j] + (age - a[j]) * 0.5 * (ka[j] + self.k_at(age)))
+
+    @property
+    def walks(self) -> bool:
+        """Whether K > 0 anywhere (the particles walk)."""
+        return max(self.k_m2s) > 0.0
+
+    def rows(self) -> np.ndarray:
+        """The kernels' rows (``kernels/drift.py``: SCHEDULE): (age_s, K_m2s, integral of K from age 0), float64.
+
+        Points that do not change the function (K equal to both neighbours', or to the one neighbour at an
+        end) are left out, and a constant schedule is one row at age 0: a step then never crosses a row,
+        and the kernel's walk is bit for bit the scalar K's.
+        """
+        a, k = list(self.ages_s), list(self.k_m2s)
+        keep = [i for i in range(len(a))
+                if not all(k[j] == k[i] for j in (i - 1, i + 1) if 0 <= j < len(a))]
+        if not keep:
+            a, k = [0.0], [k[0]]
+        else:
+            a, k = [a[i] for i in keep], [k[i] for i in keep]
+        out = np.empty((len(a), 3))
+        out[:, 0], out[:, 1] = a, k
+        out[:, 2] = 0.5 * self.variance_m2(out[:, 0])
+        return out
+
+
+def as_diffusivity(value):
+    """``value`` as a Drifter takes it: a float K (m^2/s) or a :class:`DiffusivitySchedule` (a schedule, or a
+    sequence of (age_s, K_m2s) pairs)."""
+    if isinstance(value, DiffusivitySchedule):
+        return value
+    if isinstance(value, (list, tuple, np.ndarray)):
+        return DiffusivitySchedule.from_points(value)
+    return float(value)
+
+
 @dataclass
 class Particles:
     """Positions (plane metres) and states of a set of particles.
@@ -40,7 +142,8 @@ class Particles:
     crosswind slope perturbation (1), crosswind offset (m/s); zero by default (no leeway);
     ``sign``: the sign of the class's crosswind slope (+1 as drawn, -1 after an odd number of
     jibes); ``key``: each particle's random stream (uint32); ``steps``: steps taken (the
-    streams' counter).
+    streams' counter); ``release_s``: each particle's release time (s, the field's time base), from which
+    a :class:`DiffusivitySchedule` counts its age (None: the start of its first advance).
     """
 
     x: np.ndarray
@@ -58,6 +161,7 @@ class Particles:
     # its last launch on the sphere (kernels/drift.py: turn), so that the next launch starts from them; None:
     # take cos and sin
     sphere_trig: np.ndarray | None = None
+    release_s: np.ndarray | None = None
 
     def __post_init__(self):
         dtype = backend.current().dtype
@@ -77,6 +181,8 @@ class Particles:
         self.key = np.arange(n, dtype=np.uint32) if self.key is None else np.ascontiguousarray(self.key, np.uint32)
         if self.coef.shape != (n, 5) or self.sign.shape != (n,) or self.key.shape != (n,):
             raise ValueError("coef must be (n, 5), sign and key (n,)")
+        if self.release_s is not None:
+            self.release_s = np.array(np.broadcast_to(np.asarray(self.release_s, np.float64), (n,)), copy=True)
 
     @property
     def n(self) -> int:
@@ -90,7 +196,8 @@ class Particles:
 
     def copy(self) -> Particles:
         return Particles(self.x.copy(), self.y.copy(), self.state.copy(), self.h.copy(), self.coef.copy(),
-                         self.sign.copy(), self.key.copy(), self.steps)
+                         self.sign.copy(), self.key.copy(), self.steps,
+                         release_s=None if self.release_s is None else self.release_s.copy())
 
 
 class Drifter:
@@ -107,18 +214,27 @@ class Drifter:
     wind : FlowField, optional
         10 m wind (m/s) in the same layout as ``flow`` (east/north on its own lon/lat grid,
         or plane axes) and the same time base; each particle's leeway is ``Particles.coef``.
-    diffusivity_m2s : float
-        Horizontal diffusivity K (m^2/s): a random walk of sqrt(2 K dt) m per axis and step.
+    diffusivity_m2s : float or DiffusivitySchedule
+        Horizontal diffusivity K (m^2/s): a random walk of sqrt(2 K dt) m per axis and step; or K as a
+        function of each particle's age (a :class:`DiffusivitySchedule`, or a sequence of (age_s, K_m2s)
+        pairs), a walk that adds 2 * integral of K(a) da over the step's ages.
     jibe_per_hour : float
         Probability per hour that a particle's crosswind leeway changes side (jibes).
     """
 
     def __init__(self, flow: FlowField, method: str = "rk4", dt_s: float = 3600.0, tolerance_m: float = 1.0,
-                 wind: FlowField | None = None, diffusivity_m2s: float = 0.0, jibe_per_hour: float = 0.0):
+                 wind: FlowField | None = None, diffusivity_m2s: float | DiffusivitySchedule = 0.0,
+                 jibe_per_hour: float = 0.0):
         if method not in METHODS:
             raise ValueError(f"method: expected one of {METHODS}, got {method!r}")
         if dt_s < 0:
             raise ValueError("dt_s must not be negative")
+        diffusivity_m2s = as_diffusivity(diffusivity_m2s)
+        # the schedule's rows, or None: one K, the scalar walk (its own compiled kernel, untouched by schedules)
+        self.schedule = diffusivity_m2s if isinstance(diffusivity_m2s, DiffusivitySchedule) else None
+        self._sched = _NO_SCHED if self.schedule is None else self.schedule.rows()
+        if self.schedule is not None:
+            diffusivity_m2s = max(self.schedule.k_m2s)
         if not diffusivity_m2s >= 0.0:
             raise ValueError(f"diffusivity_m2s must be >= 0, got {diffusivity_m2s!r}")
         if not 0.0 <= jibe_per_hour < 1.0:
@@ -129,7 +245,9 @@ class Drifter:
         if self.physics and method == "rk45":
             raise ValueError("wind, leeway and diffusion need a fixed-step method (euler or rk4), not rk45")
         self.flow, self.method, self.dt_s, self.tolerance_m = flow, method, float(dt_s), float(tolerance_m)
-        self.wind, self.diffusivity_m2s, self.jibe_per_hour = wind, float(diffusivity_m2s), float(jibe_per_hour)
+        self.wind, self.jibe_per_hour = wind, float(jibe_per_hour)
+        # the scalar walk's K (m^2/s); with a schedule its largest K, the walk itself being the schedule's
+        self.diffusivity_m2s = float(diffusivity_m2s)
         from tisearch.kernels import drift as k
 
         self._K = k
@@ -338,6 +456,12 @@ class Drifter:
         pa, pb, moved, carry, trig, left = self._frame(particles, geo, on_sphere, len(launches), mapping)
         carried = trig is not _NO_TRIG
         K = self._K
+        aged = int(self.schedule is not None)
+        rel = _NO_REL
+        if aged:  # ages count from each particle's release; by default the start of its first advance
+            if particles.release_s is None:
+                particles.release_s = np.full(particles.n, float(launches[0][4]) if launches else 0.0)
+            rel = particles.release_s
         for n, (i, t_base, span, (k, wg, has_wind, _, _), c, nsteps, dt, recs) in enumerate(launches):
             wuv = self.wind.interval(k) if has_wind else _NO_WIND  # read here, in order: two at a time
             # per-step jibe probability of a Poisson process of rate -ln(1 - p_hour) per hour
@@ -347,14 +471,16 @@ class Drifter:
             sph = pack(K.SPHERE, **mapping, map_in=int(geo and n == 0 and not on_sphere),
                        map_out=int(geo and n == len(launches) - 1 and not on_sphere))
             stp = pack(K.STEPS, t_start=c - t_base, dt=dt, nsteps=nsteps, counter=int(particles.steps),
-                       sigma_m=float(np.sqrt(2.0 * self.diffusivity_m2s * abs(dt))), jibe_p=jibe_p,
-                       trig_in=int(carried and (left or n > 0)), trig_out=int(carried), nrec=len(recs))
+                       sigma_m=0.0 if aged else float(np.sqrt(2.0 * self.diffusivity_m2s * abs(dt))), jibe_p=jibe_p,
+                       trig_in=int(carried and (left or n > 0)), trig_out=int(carried), nrec=len(recs),
+                       t_field=t_base)
             for j, (step, _) in enumerate(recs):
                 rec_at[j] = step
             self._k.advance_fixed(particles.x, particles.y, pa, pb, particles.state, moved, particles.coef,
                                   particles.sign, particles.key, trig, slot_for(flow.interval(i), self._k),
                                   device_array(flow.node_land), wuv, pack(K.CURRENTS, **g, span=span), wnd, sph, stp,
-                                  rec_ab, rec_s, rec_at, 1 if self.method == "euler" else 4, geo, carry, int(record))
+                                  rec_ab, rec_s, rec_at, rel, self._sched, 1 if self.method == "euler" else 4, geo,
+                                  carry, int(record), aged)
             particles.steps += nsteps
             self.particle_steps += particles.n * nsteps
             yield [kk for _, kk in recs] if record else n
@@ -457,6 +583,8 @@ def _centre_lat(nodes) -> float:
 
 _NO_WIND = np.zeros((2, 2, 4), np.float64)
 _NO_TRIG = np.zeros((2, 1), np.float64)  # the kernel's trig when nothing is carried
+_NO_REL = np.zeros(1, np.float64)  # the kernel's release times and schedule with one K
+_NO_SCHED = np.zeros((1, 3), np.float64)
 RECORD_BYTES = 64 << 20  # the most a recording launch's rows of positions and states take (bytes)
 # the kernel's rec_ab, rec_s, rec_at when not recording
 _NO_REC = (np.zeros((2, 1, 1), np.float64), np.zeros((1, 1), np.int8), np.zeros(1, np.int32))
