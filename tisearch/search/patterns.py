@@ -204,9 +204,11 @@ SPACING_MIN = 0.25  # a sub-area smaller than its flight sweeps: the spacing nar
 class SubArea:
     """One aircraft's sub-area: a box in a strip of the searched region, in the label frame (m).
 
-    The strips cut the region along its oriented minimum-area box's long axis (bearing ``axis_deg``);
-    ``lo_m`` .. ``hi_m`` is the strip along that axis and ``across_lo_m`` .. ``across_hi_m`` the sub-area's
-    cells across it (coordinates along the unit vectors of ``axis_deg`` and ``axis_deg + 90``). ``mode``: the
+    The sub-areas cut the region by straight lines (:func:`sub_areas`); ``cuts`` are the half-planes
+    (normal (2,), offset) whose intersection is this sub-area's convex cell of the plane, ``n . x <= d``.
+    ``axis_deg`` is the long axis of the oriented minimum-area box of its cells; ``lo_m`` .. ``hi_m`` and
+    ``across_lo_m`` .. ``across_hi_m`` that box (coordinates along the unit vectors of ``axis_deg`` and
+    ``axis_deg + 90``). ``mode``: the
     densest point; ``centroid``: the centre of its mass; ``radius_m``: the radius about the mode holding
     ``containment`` of its mass; ``line``: the principal line (K, 2), the mass-weighted middle of the
     cells across the axis along it; ``mass``: its share of the density; ``area_m2``: its cells' area.
@@ -223,6 +225,7 @@ class SubArea:
     line: np.ndarray
     mass: float
     area_m2: float
+    cuts: tuple = ()
 
     @property
     def box_m2(self) -> float:
@@ -239,11 +242,12 @@ class SubArea:
         return xy @ bearing_vector(self.axis_deg), xy @ bearing_vector(self.axis_deg + 90.0)
 
     def inside(self, xy, margin_m: float = 0.0) -> np.ndarray:
-        """Whether plane points ``xy`` lie in the box shrunk by ``margin_m`` (m) on every side."""
-        a, c = self.to_ac(xy)
-        tol = 1e-6
-        return ((a >= self.lo_m + margin_m - tol) & (a <= self.hi_m - margin_m + tol)
-                & (c >= self.across_lo_m + margin_m - tol) & (c <= self.across_hi_m - margin_m + tol))
+        """Whether plane points ``xy`` lie in the sub-area's cell of the plane, ``margin_m`` (m) from its cuts."""
+        xy = np.atleast_2d(np.asarray(xy, float))
+        ok = np.ones(len(xy), bool)
+        for n, d in self.cuts:
+            ok &= xy @ np.asarray(n) <= d - margin_m + 1e-6
+        return ok
 
 
 def region_mask(p, cell_m2: float, area_m2: float | None = None, containment: float = CONTAINMENT_MAX):
@@ -285,13 +289,14 @@ def _radius_holding(d: np.ndarray, w: np.ndarray, frac: float) -> float:
     return float(d[order][min(int(np.searchsorted(cum, frac - 1e-12)), d.size - 1)])
 
 
-def sub_areas(p, x, y, efforts, area_m2: float | None = None, containment: float = CONTAINMENT_MAX,
-              axis_deg: float | None = None) -> list[SubArea]:
+def sub_areas(p, x, y, efforts, area_m2: float | None = None, containment: float = CONTAINMENT_MAX) -> list[SubArea]:
     """Split the densest region of a density into one sub-area per aircraft, each sized to its effort.
 
-    The region (:func:`region_mask`: ``containment`` of the mass, at most ``area_m2``) is cut across the long
-    axis of its oriented minimum-area box into strips whose cells' areas are in proportion to ``efforts``
-    (aircraft order along the axis); each strip's cells make one :class:`SubArea`.
+    The region (:func:`region_mask`: ``containment`` of the mass, at most ``area_m2``) is cut in two across the
+    long axis of its oriented minimum-area box, the cells' areas in proportion to the two halves of the fleet's
+    ``efforts`` (aircraft in order), and each part again, until one part per aircraft: a long arc becomes a
+    chain of boxes along it, each aircraft's own. The cuts are straight, so each sub-area's cell of the plane is
+    convex, and the cells of two aircraft do not overlap.
 
     Parameters
     ----------
@@ -305,8 +310,6 @@ def sub_areas(p, x, y, efforts, area_m2: float | None = None, containment: float
         The most area the region may have (m^2): the fleet's effort, sweep width times flight.
     containment : float
         The most mass the region holds.
-    axis_deg : float, optional
-        The strips' axis (bearing, deg); default the long axis of the region's minimum-area box.
 
     Raises ValueError for a density with no mass.
     """
@@ -322,66 +325,90 @@ def sub_areas(p, x, y, efforts, area_m2: float | None = None, containment: float
     pts = np.column_stack([X[mask], Y[mask]])
     w = p[mask] / m
     smooth = gaussian_filter(p, MODE_SMOOTH_CELLS, mode="constant")[mask]
-    bearing = _box_bearing(pts, density_shape(p, x, y).major_bearing_deg) if axis_deg is None else axis_deg
-    u, v = bearing_vector(bearing), bearing_vector(bearing + 90.0)
-    a, c = pts @ u, pts @ v
-    half_a = 0.5 * (abs(dx * u[0]) + abs(dy * u[1]))  # a cell's half-extent along the axis
-    half_c = 0.5 * (abs(dx * v[0]) + abs(dy * v[1]))
     e = np.maximum(np.asarray(efforts, float), 0.0)
     if not e.sum() > 0:
         e = np.ones_like(e)
-    order = np.argsort(a, kind="stable")
-    cum = np.arange(1, a.size + 1) / a.size
-    cuts = [float(a.min() - half_a)]
-    for f in np.cumsum(e)[:-1] / e.sum():
-        k = min(int(np.searchsorted(cum, f - 1e-12)), a.size - 1)
-        nxt = a[order][min(k + 1, a.size - 1)]
-        cuts.append(max(cuts[-1], 0.5 * (a[order][k] + nxt)) if k + 1 < a.size else cuts[-1])
-    cuts.append(float(a.max() + half_a))
-    cell = abs(dx * dy)
-    out = []
-    for i in range(e.size):
-        lo, hi = cuts[i], max(cuts[i + 1], cuts[i])
-        sel = (a >= lo) & (a < hi) if i < e.size - 1 else (a >= lo) & (a <= hi)
-        if not sel.any():  # no cells of its own (ties at a cut): a strip of the nearest cells' width
-            sel = np.abs(a - 0.5 * (lo + hi)) <= np.min(np.abs(a - 0.5 * (lo + hi))) + 1e-9
-        ws, ps_, as_, cs_ = w[sel], pts[sel], a[sel], c[sel]
-        mode = ps_[int(np.argmax(smooth[sel]))]
+    fallback = density_shape(p, x, y).major_bearing_deg
+    out: list = [None] * e.size
+
+    def half(bearing):
+        u = bearing_vector(bearing)
+        return 0.5 * (abs(dx * u[0]) + abs(dy * u[1]))  # a cell's half-extent along a bearing
+
+    def split(idx, first, last, cuts):
+        bearing = _box_bearing(pts[idx], fallback)
+        if last - first == 1:
+            out[first] = _sub_area(bearing, idx, cuts, half)
+            return
+        k = (first + last) // 2
+        f = e[first:k].sum() / max(e[first:last].sum(), 1e-300)
+        u = bearing_vector(bearing)
+        a = pts[idx] @ u
+        order = idx[np.argsort(a, kind="stable")]
+        j = int(np.clip(round(f * idx.size), 1, idx.size - 1)) if idx.size > 1 else idx.size
+        if idx.size > 1:
+            cut = 0.5 * (pts[order[j - 1]] @ u + pts[order[j]] @ u)
+            left, right = order[:j], order[j:]
+        else:  # one cell for several aircraft: the others get the same cell, on its far side
+            cut, left, right = float(pts[idx[0]] @ u + half(bearing)), idx, idx
+        split(left, first, k, cuts + ((tuple(u), float(cut)),))
+        split(right, k, last, cuts + ((tuple(-u), float(-cut)),))
+
+    def _sub_area(bearing, idx, cuts, half_of):
+        u, v = bearing_vector(bearing), bearing_vector(bearing + 90.0)
+        ps_, ws = pts[idx], w[idx]
+        as_, cs_ = ps_ @ u, ps_ @ v
+        ha, hc = half_of(bearing), half_of(bearing + 90.0)
+        lo, hi = float(as_.min() - ha), float(as_.max() + ha)
+        mode = ps_[int(np.argmax(smooth[idx]))]
         cen = (ws[:, None] * ps_).sum(axis=0) / max(ws.sum(), 1e-300)
         radius = _radius_holding(np.hypot(*(ps_ - mode).T), ws, containment)
-        nb = max(1, int(math.ceil((hi - lo) / (LINE_BIN_CELLS * 2.0 * half_a))))
+        nb = max(1, int(math.ceil((hi - lo) / (LINE_BIN_CELLS * 2.0 * ha))))
         edges = np.linspace(lo, hi, nb + 1)
         k = np.clip(np.searchsorted(edges, as_, side="right") - 1, 0, nb - 1)
         mass_b = np.bincount(k, ws, nb)
         mid_c = np.bincount(k, ws * cs_, nb) / np.where(mass_b > 0, mass_b, 1.0)
         centres = 0.5 * (edges[:-1] + edges[1:])
         has = mass_b > 0
-        line_c = np.interp(centres, centres[has], mid_c[has])
+        line_c = np.interp(centres, centres[has], mid_c[has]) if has.any() else np.full(nb, cs_.mean())
         line_a = np.concatenate([[lo], centres, [hi]])
         line_c = np.concatenate([[line_c[0]], line_c, [line_c[-1]]])
-        out.append(SubArea(float(bearing), float(lo), float(hi), float(cs_.min() - half_c), float(cs_.max() + half_c),
-                           (float(mode[0]), float(mode[1])), (float(cen[0]), float(cen[1])), radius,
-                           np.outer(line_a, u) + np.outer(line_c, v), float(ws.sum()), float(sel.sum() * cell)))
+        return SubArea(float(bearing), lo, hi, float(cs_.min() - hc), float(cs_.max() + hc),
+                       (float(mode[0]), float(mode[1])), (float(cen[0]), float(cen[1])), radius,
+                       np.outer(line_a, u) + np.outer(line_c, v), float(ws.sum()), float(idx.size * abs(dx * dy)),
+                       tuple(cuts))
+
+    split(np.arange(len(pts)), 0, e.size, ())
     return out
 
 
-def cut_at_exit(xy, sub: SubArea, margin_m: float = 0.0) -> np.ndarray:
-    """A polyline ended where it first leaves ``sub``'s box shrunk by ``margin_m`` (m), its end interpolated."""
+def clip_to(xy, sub: SubArea, margin_m: float = 0.0) -> np.ndarray:
+    """The parts of a polyline inside ``sub``'s cell of the plane, ``margin_m`` (m) from its cuts, joined in order.
+
+    The cell is convex, so the straight joins between the parts stay inside it.
+    """
     xy = np.asarray(xy, float)
-    inside = sub.inside(xy, margin_m)
-    if inside.all() or len(xy) < 2:
-        return xy.copy()
-    k = int(np.argmin(inside))  # the first vertex outside
-    if k == 0:
-        return xy[:1].copy()
-    lo, hi = 0.0, 1.0
-    for _ in range(50):  # bisection on the leaving segment
-        mid = 0.5 * (lo + hi)
-        if sub.inside(xy[k - 1] + mid * (xy[k] - xy[k - 1]), margin_m).all():
-            lo = mid
-        else:
-            hi = mid
-    return np.vstack([xy[:k], xy[k - 1] + lo * (xy[k] - xy[k - 1])])
+    if not sub.cuts or len(xy) < 2:
+        return xy[sub.inside(xy, margin_m)] if len(xy) else xy.copy()
+    out = []
+    for a, b in zip(xy[:-1], xy[1:], strict=True):
+        t0, t1 = 0.0, 1.0
+        for n, d in sub.cuts:
+            n = np.asarray(n)
+            fa, fb = a @ n - (d - margin_m), b @ n - (d - margin_m)  # <= 0 inside
+            if fa > 0 and fb > 0:
+                t0, t1 = 1.0, 0.0
+                break
+            if fa > 0:
+                t0 = max(t0, fa / (fa - fb))
+            elif fb > 0:
+                t1 = min(t1, fa / (fa - fb))
+        if t1 > t0:
+            for t in (t0, t1):
+                q = a + t * (b - a)
+                if not out or np.hypot(*(q - out[-1])) > 1e-9:
+                    out.append(q)
+    return np.array(out) if out else np.empty((0, 2))
 
 
 def sub_spacing(sub: SubArea, flight_m: float, sweep_width_m: float, area_m2: float | None = None) -> float:
@@ -400,7 +427,7 @@ def _band(centre: float, width: float, lo: float, hi: float) -> float:
 
 
 def box_sweep(sub: SubArea, flight_m: float, spacing_m: float, across_legs: bool = False) -> np.ndarray:
-    """Parallel track (PS; ``across_legs``: creeping line, CS) in a sub-area, inside its box shrunk by S/2.
+    """Parallel track (PS; ``across_legs``: creeping line, CS) over a sub-area's box.
 
     PS legs run along the box's longer side, CS legs across it; the legs advance S apart, the first S/2
     inside the box, as many as the flight flies (those the box holds), the band of legs centred on the
@@ -409,9 +436,7 @@ def box_sweep(sub: SubArea, flight_m: float, spacing_m: float, across_legs: bool
     s = _check("spacing_m", spacing_m, "box_sweep")
     L = _check("flight_m", flight_m, "box_sweep")
     ca, cc = sub.to_ac(np.asarray(sub.centroid))
-    # the box shrunk by S/2 along the axis: an aircraft of the next strip flies at least S away
-    box = [(sub.lo_m + 0.5 * s, sub.hi_m - 0.5 * s), (sub.across_lo_m, sub.across_hi_m)]
-    box[0] = box[0] if box[0][1] > box[0][0] else (0.5 * (sub.lo_m + sub.hi_m),) * 2
+    box = [(sub.lo_m, sub.hi_m), (sub.across_lo_m, sub.across_hi_m)]
     along_longer = (box[0][1] - box[0][0]) >= (box[1][1] - box[1][0])
     leg_dim = 0 if along_longer != across_legs else 1  # 0: legs along the axis
     adv_dim = 1 - leg_dim
@@ -436,16 +461,14 @@ def box_sweep(sub: SubArea, flight_m: float, spacing_m: float, across_legs: bool
 def track_line(sub: SubArea, flight_m: float, spacing_m: float) -> np.ndarray:
     """Track line (TS) in a sub-area: legs along its principal line, S apart across it, alternately flown.
 
-    The line runs the strip (shrunk by S/2 at each end); the legs lie at offsets 0, +S, -S, +2S, ... about
+    The line runs the box's length; the legs lie at offsets 0, +S, -S, +2S, ... about
     it in snake order across, as many as the flight flies and the box holds; a flight shorter than the line
     flies the part about the centroid.
     """
     s = _check("spacing_m", spacing_m, "track_line")
     L = _check("flight_m", flight_m, "track_line")
     la, lc = sub.to_ac(sub.line)
-    lo, hi = sub.lo_m + 0.5 * s, sub.hi_m - 0.5 * s
-    if hi <= lo:
-        lo = hi = 0.5 * (sub.lo_m + sub.hi_m)
+    lo, hi = sub.lo_m, sub.hi_m
     ca, _ = sub.to_ac(np.asarray(sub.centroid))
     length = min(max(hi - lo, s), L)
     a0 = _band(float(ca), length, lo, hi)
@@ -464,7 +487,7 @@ def track_line(sub: SubArea, flight_m: float, spacing_m: float) -> np.ndarray:
 
 def square_about_mode(sub: SubArea, flight_m: float, sweep_width_m: float, bearing_deg: float,
                       spacing_m: float | None = None) -> np.ndarray:
-    """Expanding square (SS) from the sub-area's mode, inside its box shrunk by S/2.
+    """Expanding square (SS) from the sub-area's mode.
 
     The spacing sweeps the square of side 2R (R: the containment radius about the mode) with the flight
     (:func:`sub_spacing`), narrower where the box cannot hold the square the flight flies; the datum moves
@@ -476,23 +499,23 @@ def square_about_mode(sub: SubArea, flight_m: float, sweep_width_m: float, beari
         s = max(room * room / flight_m, SPACING_MIN * sweep_width_m)
     half = 0.5 * math.sqrt(flight_m * s) + s
     ma, mc = sub.to_ac(np.asarray(sub.mode))
-    da = _band(float(ma), 2 * half, sub.lo_m + 0.5 * s, sub.hi_m - 0.5 * s) + half
+    da = _band(float(ma), 2 * half, sub.lo_m, sub.hi_m) + half
     dc = _band(float(mc), 2 * half, sub.across_lo_m, sub.across_hi_m) + half
     datum = sub.to_xy(da, dc)[0]
-    return cut_at_exit(expanding_square(datum, s, bearing_deg, length_m=flight_m), sub, 0.5 * s)
+    return expanding_square(datum, s, bearing_deg, length_m=flight_m)
 
 
 def sector_about_mode(sub: SubArea, flight_m: float, sweep_width_m: float, bearing_deg: float) -> np.ndarray:
     """Sector search (VS) about the sub-area's mode: R the containment radius about it, at most what two
-    patterns (9 R each) of the flight fly and what the box holds (shrunk by S/2), at least W."""
+    patterns (9 R each) of the flight fly and what the box holds, at least W."""
     w = _check("sweep_width_m", sweep_width_m, "sector_about_mode")
-    room = 0.5 * min(sub.hi_m - sub.lo_m - w, sub.across_hi_m - sub.across_lo_m)
+    room = 0.5 * min(sub.hi_m - sub.lo_m, sub.across_hi_m - sub.across_lo_m)
     r = max(w, min(sub.radius_m, flight_m / 18.0, room if room > 0 else w))
     ma, mc = sub.to_ac(np.asarray(sub.mode))
-    da = _band(float(ma), 2 * r, sub.lo_m + 0.5 * w, sub.hi_m - 0.5 * w) + r
+    da = _band(float(ma), 2 * r, sub.lo_m, sub.hi_m) + r
     dc = _band(float(mc), 2 * r, sub.across_lo_m, sub.across_hi_m) + r
     datum = sub.to_xy(da, dc)[0]
-    return cut_at_exit(sector(datum, r, bearing_deg, length_m=flight_m), sub, 0.5 * w)
+    return sector(datum, r, bearing_deg, length_m=flight_m)
 
 
 def suited_pattern(sub: SubArea, flight_m: float, sweep_width_m: float) -> str:

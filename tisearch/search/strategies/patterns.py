@@ -199,21 +199,39 @@ def explicit(o: Options) -> bool:
 
 def in_sub_area(kind: str, sub: pt.SubArea, flight_m: float, sweep_width_m: float,
                 spacing_m: float | None = None) -> np.ndarray:
-    """One aircraft's label-frame pattern ``kind`` in its sub-area (m), built to ``flight_m``: PS and CS over
-    the sub-area's box, TS along its principal line, SS and VS about its mode (:mod:`tisearch.search.patterns`).
+    """One aircraft's label-frame pattern ``kind`` in its sub-area (m), at most ``flight_m`` long: PS and CS over
+    the sub-area's box, TS along its principal line, SS and VS about its mode (:mod:`tisearch.search.patterns`),
+    clipped to the sub-area's cell of the plane S/2 inside its cuts (so two aircraft fly at least S apart).
     The spacing is ``spacing_m`` or the one that sweeps the box with the flight (at most W)."""
     if not flight_m > 0:
         return np.empty((0, 2))
-    if kind == "ss":
-        return pt.square_about_mode(sub, flight_m, sweep_width_m, sub.axis_deg, spacing_m)
-    if kind == "vs":
-        return pt.sector_about_mode(sub, flight_m, sweep_width_m, sub.axis_deg)
     s = spacing_m or pt.sub_spacing(sub, flight_m, sweep_width_m)
-    if kind in ("ps", "cs"):
-        return pt.box_sweep(sub, flight_m, s, across_legs=kind == "cs")
-    if kind == "ts":
-        return pt.track_line(sub, flight_m, s)
-    raise ValueError(f"in_sub_area: no pattern {kind!r}")
+    if kind == "ss":
+        s = spacing_m or pt.sub_spacing(sub, flight_m, sweep_width_m, (2.0 * sub.radius_m) ** 2)
+
+    def build(length):
+        if kind == "ss":
+            return pt.square_about_mode(sub, length, sweep_width_m, sub.axis_deg, spacing_m)
+        if kind == "vs":
+            return pt.sector_about_mode(sub, length, sweep_width_m, sub.axis_deg)
+        if kind in ("ps", "cs"):
+            return pt.box_sweep(sub, length, s, across_legs=kind == "cs")
+        if kind == "ts":
+            return pt.track_line(sub, length, s)
+        raise ValueError(f"in_sub_area: no pattern {kind!r}")
+
+    margin = 0.5 * (sweep_width_m if kind == "vs" else s)
+    length, path = flight_m, np.empty((0, 2))
+    for _ in range(CLIP_ITERATIONS):  # what the clip takes off is flown as more pattern, as far as the box holds
+        path = pt.clip_to(build(length), sub, margin)
+        got = pt.polyline_length(path)
+        if got >= flight_m * (1.0 - 1e-3) or got <= 0.0:
+            break
+        length *= min(flight_m / got, 4.0)
+    return pt.cut_at_length(path, flight_m)
+
+
+CLIP_ITERATIONS = 4
 
 
 def sub_layout(kinds, p, x, y, flights_m, sweep_width_m: float, spacing_m: float | None = None):
