@@ -1251,6 +1251,7 @@ def _show_hypotheses(s: Scenario) -> list[str]:
              f"{_iso_utc(s.splash.time)})"]
     total = sum(h.weight for h in s.hypotheses)
     share = hypotheses.shares(s.hypotheses, s.drift.tracers, s.targets.count)
+    weighed = hypotheses.sightings_weights(s)  # the sightings' origins, drifted to the finds as a run does
     for i, h in enumerate(s.hypotheses):
         lines.append(f"  #{i}  {h.label or h.kind}")
         for f in _specs(h):
@@ -1266,4 +1267,9 @@ def _show_hypotheses(s: Scenario) -> list[str]:
             _show_line("share", f"{h.weight / total:.4f}", "1", f"(derived) {n_tr} of {s.drift.tracers} tracers, "
                        f"{n_tg} of {s.targets.count} targets per realization", indent="    "),
         ]
+        if i in weighed:
+            wt = weighed[i]
+            lines.append(_show_line("origins", wt["error"] if "error" in wt else (
+                f"ESS {wt['ess']:.1f} of {wt['candidates']}, heaviest {wt['max_weight']:.4f}"), "1",
+                "(derived) the finds' importance weights: effective sample size, heaviest origin", indent="    "))
     return lines
