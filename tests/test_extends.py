@@ -201,10 +201,11 @@ def _written_out(name: str) -> sc.Scenario:
 
 
 def test_the_area_a_variants_extend_area_a():
-    assert set(_variants()) == {"mh370-area-a-leeway", "mh370-area-a-bases", "mh370-area-a-hycom"}
+    assert set(_variants()) == {"mh370-area-a-leeway", "mh370-area-a-bases", "mh370-area-a-hycom", "demo-forcing"}
 
 
-@pytest.mark.parametrize("name", ["mh370-area-a-leeway", "mh370-area-a-bases"])  # hycom: a relative source
+@pytest.mark.parametrize("name", ["mh370-area-a-leeway", "mh370-area-a-bases",  # hycom: a relative source
+                                  "demo-forcing"])
 def test_every_shipped_variant_equals_its_written_out_form(name):
     s = sc.load_scenario(name)
     full = _written_out(name)
@@ -218,6 +219,8 @@ def test_the_variants_differ_from_area_a_only_where_they_say():
     a = sc.load_scenario("mh370-area-a")
     for name in _variants():
         raw = tomllib.loads((SHIPPED_DIR / f"{name}.toml").read_text())
+        if raw["extends"] != "mh370-area-a":
+            continue
         stated = {f"{k}.{kk}" for k, v in raw.items() if isinstance(v, dict) for kk in v}
         stated |= {k for k, v in raw.items() if not isinstance(v, dict)}
         s = sc.load_scenario(name)

@@ -77,7 +77,7 @@ else:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
 SHIPPED = ("demo", "mh370-area-a", "mh370-area-b", "mh370-area-p", "mh370-area-a-leeway", "mh370-area-a-bases",
-           "mh370-area-a-hycom", "yacht-perth")
+           "mh370-area-a-hycom", "yacht-perth", "demo-forcing")
 STRATEGIES = registry.defaults()  # what a scenario naming none runs; validation reads the registry itself
 METHODS = ("euler", "rk4", "rk45")
 AGENT_STARTS = ("density", "uniform")
