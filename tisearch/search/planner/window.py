@@ -7,6 +7,7 @@ detection model (`tisearch.search.planner.detection`).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 
 import numpy as np
@@ -21,6 +22,8 @@ from tisearch.search.planner.rings import plan_rings
 from tisearch.search.planner.strips import plan_strips
 
 FILL = 0.995  # plan up to this fraction of the flight: the drifted paths are slightly longer
+TAIL_ROOM = 1.1  # tails are laid where the density's support is smaller than this times the effort area
+TAIL_WEIGHT = 1e-3  # the tails' peak against the least positive density: they order only the cells p leaves at 0
 
 
 def plan_search(density, x, y, speeds_ms, durations_s, sweep_width_m: float, turn_radius: float | None = None,
@@ -118,6 +121,10 @@ def _candidates(density, x, y, points, methods, flights, area: float, angles, wi
     the mass each layout sweeps."""
     budget = float(flights.sum()) * FILL
     dx = abs(float(np.asarray(x)[1] - np.asarray(x)[0]))
+    judged = density
+    density = with_tails(density, x, y, area, width)
+    if density is not judged:
+        points = cell_points(density, x, y, SUPERSAMPLE)
     candidates, main_angle, swept = {}, float("nan"), {}
     if "rings" in methods:
         # the region chosen on p as it is, and on p smoothed at one sweep width (`plan_rings`): the
@@ -126,16 +133,53 @@ def _candidates(density, x, y, points, methods, flights, area: float, angles, wi
             ringed = plan_rings(density, x, y, flights * FILL, width, max(radius, dx / 2), select_m=select)
             if ringed is not None:
                 candidates[key] = ringed[0]
-                if ringed[1] is not None:  # measured there already (the same sum)
+                if ringed[1] is not None and density is judged:  # measured there already (the same sum)
                     swept[key] = ringed[1]
-    if "strips" in methods or not candidates:
+    # past the support, rings shrink to loops too small to fly at the centre: strips are tried too
+    if "strips" in methods or not candidates or density is not judged:
         st = plan_strips(density, points, area, dx, angles, width, radius, flights, budget)
         if st is not None:
             candidates["strips"], main_angle = st
     if not candidates:
         fail("durations_s", "a flight long enough for one track and its turn", f"{budget:.6g} m of flight")
-    swept = {k: swept[k] if k in swept else band_mass(density, x, y, v, width) for k, v in candidates.items()}
+    swept = {k: swept[k] if k in swept else band_mass(judged, x, y, v, width) for k, v in candidates.items()}
     return candidates, main_angle, swept
+
+
+def with_tails(density, x, y, area_m2: float, width: float):
+    """The density with tails where the effort area exceeds its support, else ``density`` itself.
+
+    A density made of tracers is zero past the outermost ones, while the targets it stands for are
+    not: an effort larger than the support would stop at its edge and leave aircraft idle. The tails
+    are p smoothed by a Gaussian reaching past the support to the effort's area (the support and the
+    effort as discs: sigma half the difference of their radii, at least one sweep width), scaled so
+    that their peak is ``TAIL_WEIGHT`` of the least positive p. They rank the cells p leaves at zero
+    by their nearness to its mass, and barely reorder the others; the plans are judged on p alone.
+
+    Parameters
+    ----------
+    density : array_like (H, W)
+        Probability density (m-2).
+    x, y : array_like (W,), (H,)
+        Cell-centre coordinates (m), uniformly spaced.
+    area_m2 : float
+        Effort area Z (m^2).
+    width : float
+        Sweep width W (m).
+    """
+    from scipy.ndimage import gaussian_filter
+
+    p = np.asarray(density, float)
+    pos = np.isfinite(p) & (p > 0)
+    dx, dy = abs(float(x[1] - x[0])), abs(float(y[1] - y[0]))
+    support = float(pos.sum()) * dx * dy
+    if TAIL_ROOM * area_m2 <= support or not pos.any():
+        return density
+    clean = np.where(pos, p, 0.0)
+    reach = math.sqrt(TAIL_ROOM * area_m2 / math.pi) - math.sqrt(support / math.pi)
+    sigma = max(0.5 * reach, width)
+    tails = gaussian_filter(clean, (sigma / dy, sigma / dx), mode="constant")
+    return np.where(np.isfinite(p), clean + tails * (TAIL_WEIGHT * float(clean[pos].min()) / float(tails.max())), p)
 
 
 def _fly(pieces, speeds, durs, starts, flow_map) -> list[AircraftPlan]:
