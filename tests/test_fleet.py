@@ -226,7 +226,8 @@ def test_report_fraction_of_the_bound_is_success_gain_over_the_saved_bound(fleet
         row = next(ln for ln in text.splitlines() if ln.startswith(f"| {s} |") and "±" in ln and "." in ln
                    and ln.count("|") == 2 + len(bounds))
         got = [float(m) for m in re.findall(r"(\d+\.\d{3}) ±", row)]
-        assert got == pytest.approx((gain / np.asarray(bounds)).mean(axis=0), abs=6e-4)
+        # the report's fraction is of each strategy's own day bound (day_bound), not of the prior's
+        assert got == pytest.approx((gain / ds["day_bound"].sel(strategy=s).values).mean(axis=0), abs=6e-4)
 
 
 # --------------------------------------------------------------------------------------------- the plan

@@ -153,3 +153,82 @@ def test_transition_from_cells_rows():
 def test_bad_law():
     with pytest.raises(ValueError, match="law"):
         op.stone_allocation([1.0], 1.0, 1.0, law="cookie")
+
+
+def _path_value(cells, mass, z):
+    """sum_k m_k min(1, sum_t z_t(c_t(k))): what coverage z finds of the paths under the definite-range law."""
+    T = cells.shape[0]
+    cover = sum(np.where(cells[t] >= 0, z[t][np.maximum(cells[t], 0)], 0.0) for t in range(T))
+    return float(np.sum(mass * np.minimum(cover, 1.0)))
+
+
+def test_path_bound_static_is_the_top_area_of_the_total():
+    """A static target under the definite-range law: the bound is the densest area of the total effort
+    (Stone's allocation with that law, the effort bound), however the effort is cut in steps."""
+    from tisearch.search.planner import effort_bound
+
+    rng = np.random.default_rng(7)
+    n, K = 60, 3000
+    c = rng.choice(n, K, p=_line_density(n, rng))
+    cells = np.stack([c] * 4)
+    mass = np.full(K, 1.0 / K)
+    E = np.array([4.5, 0.0, 7.25, 2.5])
+    hist = np.bincount(c, minlength=n) / K
+    res = op.path_bound(cells, mass, E, 1.0)
+    assert res.pos == pytest.approx(effort_bound(hist, 1.0, E.sum()), abs=1e-9)
+    assert res.pos == pytest.approx(op.stone_allocation(hist, 1.0, E.sum(), law="definite")[1], abs=1e-9)
+    assert res.pos == pytest.approx(_path_value(cells, mass, res.z), abs=1e-9)  # its coverage reaches it
+
+
+def _lattice(n, E, q):
+    """(N, n) every allocation of E cells' worth over n cells in steps of 1/q, none above 1 a cell."""
+    g = np.stack(np.meshgrid(*[np.arange(q + 1)] * n, indexing="ij"), -1).reshape(-1, n)
+    return g[g.sum(axis=1) == int(round(E * q))] / q
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_path_bound_two_steps_is_the_enumerated_optimum(seed):
+    """Two steps: every allocation of a lattice of spacing 1/q finds at most the bound, and the best of them
+    is within the lattice's reach of it (the value moves by at most a cell's mass per unit of coverage
+    moved); the bound's own coverage reaches it. The forward-and-backward allocation under the
+    definite-range law (a feasible search of the cell chain) stays below it."""
+    rng = np.random.default_rng(seed)
+    n, K, q = 4, 400, 12
+    c0 = rng.choice(n, K, p=_line_density(n, rng))
+    move = rng.integers(-1, 2, K)
+    c1 = np.where((c0 + move >= 0) & (c0 + move < n), c0 + move, -1)  # some leave the grid
+    cells, mass = np.stack([c0, c1]), np.full(K, 1.0 / K)
+    E = (1.5, 1.25)
+    res = op.path_bound(cells, mass, E, 1.0)
+    A, B = _lattice(n, E[0], q), _lattice(n, E[1], q)
+    B1 = np.concatenate([B, np.zeros((B.shape[0], 1))], axis=1)  # the off-grid cell -1: never covered
+    pairs, count = np.unique(np.stack([c0, c1], 1), axis=0, return_counts=True)
+    values = sum(k / K * np.minimum(1.0, A[:, i, None] + B1[None, :, j])
+                 for (i, j), k in zip(pairs, count, strict=True))
+    best = float(values.max())
+    assert best <= res.pos + 1e-9
+    reach = max(np.bincount(c0, minlength=n).max(), np.bincount(c1[c1 >= 0], minlength=n).max()) / K
+    assert res.pos - best <= 2 * n / q * reach
+    assert _path_value(cells, mass, res.z) == pytest.approx(res.pos, abs=1e-9)
+    P = op.transition_from_cells(c0, c1, n)
+    fab = op.forward_backward(np.bincount(c0, minlength=n) / K, P, E, 1.0, tol=1e-14, law="definite")
+    assert fab.pos <= res.pos + 1e-9
+
+
+def test_path_bound_by_day_is_cumulative_and_above_the_exponential_optimum():
+    rng = np.random.default_rng(8)
+    n, K, T = 40, 2000, 6
+    c = [rng.choice(n, K, p=_line_density(n, rng))]
+    for _ in range(T - 1):
+        nxt = c[-1] + rng.integers(-1, 2, K)
+        c.append(np.where((c[-1] >= 0) & (nxt >= 0) & (nxt < n), nxt, -1))
+    cells, mass = np.stack(c), np.full(K, 1.0 / K)
+    E, day = np.full(T, 3.0), np.repeat([0, 1, 2], 2)
+    res = op.path_bound(cells, mass, E, 1.0, day=day)
+    assert np.all(np.diff(res.pos_by_day) >= -1e-12) and res.pos == res.pos_by_day[-1]
+    P = [op.transition_from_cells(a, b, n) for a, b in zip(c[:-1], c[1:], strict=True)]
+    phi = op.forward_backward(np.bincount(c[0], minlength=n) / K, P, E, 1.0, tol=1e-12).phi
+    # any allocation, judged on the paths, finds at most the bound: by the definite law, and by the
+    # exponential one (1 - exp(-z) <= min(z, 1))
+    cover = sum(phi[t][np.maximum(c[t], 0)] * (c[t] >= 0) for t in range(T))
+    assert np.sum(mass * -np.expm1(-cover)) <= _path_value(cells, mass, phi) <= res.pos + 1e-9

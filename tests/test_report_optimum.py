@@ -41,7 +41,6 @@ def _ds(det):
          "effort": (("day",), np.array([50e6, 100e6]))},
         coords={"strategy": ["planner"], "time": time, "day": DAYS, "x": np.arange(n) * dx, "y": np.arange(n) * dx},
         attrs={"dx_m": dx, "scenario_toml": TOML})
-    ds["optimal_pos_day"] = (("day",), run.optimal_pos_day(ds))
     hyps = [SimpleNamespace(kind="datum", label="datum", weight=3.0), SimpleNamespace(kind="line", label=None,
                                                                                       weight=1.0)]
     return run._with_hypothesis_targets(ds, SimpleNamespace(hypotheses=hyps))
@@ -76,18 +75,25 @@ def test_hypothesis_accounting_by_bayes():
     assert np.allclose(acc["weights"] @ a["pos"], report.window_success(_ds(DET), "planner").mean(axis=0))
 
 
-def test_optimum_fraction_on_a_uniform_density():
+def test_optimum_fraction_is_the_final_success_over_the_stored_optimum():
     ds = _ds(DET)
-    opt = 1 - np.exp(-np.array([0.5, 1.0]))  # E / A = 50 / 100 and 100 / 100 km2
-    assert np.allclose(ds["optimal_pos_day"].values, opt)
+    assert report.optimum_fractions(ds) is None
+    ds["optimal_pos"] = (("day",), np.array([0.4, 0.8]), {"law": "definite"})
     res = report.optimum_fractions(ds)
-    assert np.allclose(res["day_optimum"], opt)
-    gain = np.diff(np.concatenate([[0.0], report.window_success(ds, "planner").mean(axis=0)]))
-    assert np.allclose(res["rows"][0]["day_mean"], gain / opt)
-    assert res["search_optimum"] is None and res["rows"][0]["search_mean"] is None
-    ds["optimal_pos"] = (("day",), np.array([0.4, 0.8]))
-    whole = report.optimum_fractions(ds)["rows"][0]["search_mean"]
+    assert res["law"] == "definite"
+    whole = res["rows"][0]["search_mean"]
     assert whole == pytest.approx(report.window_success(ds, "planner")[:, -1].mean() / 0.8)
+
+
+def test_day_bound_fraction_is_the_gain_over_the_strategys_bound():
+    ds = _ds(DET)
+    assert report.bound_fractions(ds) is None
+    ds["day_bound"] = (("strategy", "day"), np.array([[0.5, 0.25]]))
+    row = report.bound_fractions(ds)[0]
+    w = report.window_success(ds, "planner")
+    gain = np.diff(np.concatenate([np.zeros((2, 1)), w], axis=1), axis=1)
+    assert np.allclose(row["mean"], (gain / [0.5, 0.25]).mean(axis=0))
+    assert np.allclose(row["sem"], (gain / [0.5, 0.25]).std(axis=0, ddof=1) / np.sqrt(2))
 
 
 def test_report_has_the_sections(tmp_path):
@@ -99,11 +105,13 @@ def test_report_has_the_sections(tmp_path):
 
 
 def test_report_of_a_file_without_the_stored_optima_says_not_recorded(tmp_path):
-    ds = _ds(DET).drop_vars(["optimal_pos_day", "hypothesis_targets", "hypothesis_weight", "hypothesis"])
+    ds = _ds(DET).drop_vars(["hypothesis_targets", "hypothesis_weight", "hypothesis"])
     ds.attrs["scenario"] = "x"
     assert report.optimum_fractions(ds) is None and report.hypothesis_accounting(ds) is None
     text = report.write_report(ds, tmp_path / "report.md").read_text()
     fraction = text.split("## Fraction of the optimum", 1)[1]
     assert fraction.split("##")[0].strip().startswith("Not recorded")
+    bound = text.split("## Fraction of the day's bound", 1)[1]
+    assert bound.split("##")[0].strip().startswith("Not recorded")
     accounting = text.split("## Accounting by hypothesis", 1)[1]
     assert accounting.split("##")[0].strip().startswith("Not recorded")

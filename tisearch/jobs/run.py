@@ -26,7 +26,7 @@ from tisearch.search.sensor import sweep_width_detection
 
 # steps per window of the whole search's optimum (benchmarks/studies/optimum_fraction.py measures its cost
 # against the run's and the strategies' fractions of it)
-OPTIMUM_STEPS_PER_WINDOW = 12
+OPTIMUM_STEPS_PER_WINDOW = 6
 
 
 def _versions() -> dict:
@@ -145,23 +145,35 @@ def _run_attrs(scenario, setup, meta: dict, info, delay_days: int, runtime_s: fl
 
 
 def _add_bounds(ds, setup, optimum: bool, log, name: str) -> None:
-    """Add to ``ds`` what report.md compares the strategies with (each a fraction, per day): the
-    effort bound, each window's optimum alone and, with ``optimum``, the whole search's optimum."""
+    """Add to ``ds`` what report.md compares the strategies with: each strategy's day bound on its own
+    posterior (``day_bound``), the prior's effort bound and, with ``optimum``, the whole search's optimum."""
+    from tisearch.outputs.results import _station_s
+    from tisearch.search.planner.density import relative_area_m2
+
     ds["effort_bound"] = (("day",), _effort_bounds(ds), {
-        "long_name": "effort bound: probability in the densest area of the window's effort at its start "
-                     "(planner.effort_bound)", "units": "1"})
-    # what report.md compares the strategies with, stored here so that the outputs need no physics
-    ds["optimal_pos_day"] = (("day",), optimal_pos_day(ds), {
-        "long_name": "optimal probability of success of the window alone: Stone's allocation of its effort "
-                     "to the density at its start, exponential detection law (search.optimal.stone_allocation)",
-        "units": "1"})
+        "long_name": "effort bound of the prior: probability in the densest area of the window's effort in the "
+                     "smoothed density at its start (planner.effort_bound)", "units": "1"})
+    effort, station = np.asarray(ds["effort"].values, np.float64), _station_s(setup)
+    width = float(ds.attrs.get("sweep_width_m", np.nan))
+    targets = day_targets(setup, ds)
+    drift = np.asarray([t.drift_ms for t in targets], np.float64)
+    relative = np.asarray([relative_area_m2(e, d, width, u) for e, d, u in zip(effort, station, drift, strict=True)])
+    ds["target_drift_speed"] = (("day",), drift, {
+        "long_name": "fastest target's speed over ground in the window", "units": "m s-1"})
+    ds["relative_effort"] = (("day",), relative, {
+        "long_name": "effort area relative to the water: sum over aircraft of (speed + target_drift_speed) x time "
+                     "on station x sweep width", "units": "m2"})
+    ds["day_bound"] = (("strategy", "day"), day_bound(setup, ds, targets, relative), {
+        "long_name": "day bound on the strategy's own posterior: probability of its targets not yet found at the "
+                     "window's start in the densest relative_effort area of their histogram at sweep-width cells, "
+                     "the larger at the window's start and end (search.optimal.day_bounds)", "units": "1"})
     if optimum:
         t_opt = time.perf_counter()
-        ds["optimal_pos"] = (("day",), optimal_pos(setup, ds["effort"].values), {
-            "long_name": "optimal probability of success of the whole search by each window's end: the "
-                         "moving target's forward-and-backward optimum, exponential detection law "
-                         "(search.optimal.forward_backward)", "units": "1",
-            "steps_per_window": OPTIMUM_STEPS_PER_WINDOW})
+        ds["optimal_pos"] = (("day",), optimal_pos(setup, relative), {
+            "long_name": "optimal probability of success of the whole search by each window's end, an upper "
+                         "bound: the tracers' paths' linear programme of relative_effort, definite-range "
+                         "detection law (search.optimal.path_bound)", "units": "1",
+            "steps_per_window": OPTIMUM_STEPS_PER_WINDOW, "law": "definite"})
         log(f"{name}: optimum of the whole search in {time.perf_counter() - t_opt:.1f} s")
 
 
@@ -174,37 +186,55 @@ def _effort_bounds(ds) -> np.ndarray:
                        for d, z in enumerate(ds["effort"].values)], np.float64)
 
 
-def optimal_pos_day(ds) -> np.ndarray:
-    """(day,) Stone's optimum of each window alone: its ``effort`` (m2) on the saved window-start density.
+def day_targets(setup, ds) -> list:
+    """The run's targets at every window's start and end (:func:`tisearch.search.optimal.window_targets`)."""
+    from tisearch.search.optimal import window_targets
 
-    The exponential (random-search) law on ``density_day`` (the prior after day 1, not a strategy's
-    posterior); NaN where the effort is not a number.
+    return window_targets(setup, np.asarray(ds["realization"].values))
+
+
+def detection_seconds(ds) -> dict:
+    """Per strategy, (realization, target) detection times in seconds since the splash (NaN: never found)."""
+    t = np.asarray(ds["detection_time"].values).astype("datetime64[ns]")
+    t0 = np.datetime64(str(ds.attrs["splash_time"]), "ns")
+    sec = np.where(np.isnat(t), np.nan, (t - t0) / np.timedelta64(1, "s"))
+    return {str(n): sec[k] for k, n in enumerate(ds["strategy"].values)}
+
+
+def day_bound(setup, ds, targets, relative_m2) -> np.ndarray:
+    """(strategy, day) each strategy's day bound on its own posterior (:func:`tisearch.search.optimal.day_bounds`).
+
+    ``relative_m2``: each window's effort relative to the water (m2); the histograms' cells are a sweep
+    width (``ds.attrs['sweep_width_m']``) on a side. NaN without a sweep width.
     """
-    from tisearch.search.optimal import stone_allocation
+    from tisearch.search.optimal import day_bounds
 
-    dA = float(ds.attrs["dx_m"]) ** 2
-    return np.asarray([stone_allocation(np.asarray(ds["density_day"].values[d], np.float64) * dA, dA, float(z))[1]
-                       if np.isfinite(z) else np.nan for d, z in enumerate(ds["effort"].values)], np.float64)
+    width = float(ds.attrs.get("sweep_width_m", np.nan))
+    if not np.isfinite(width):
+        return np.full((ds.sizes["strategy"], ds.sizes["day"]), np.nan)
+    rows = day_bounds(targets, detection_seconds(ds), setup.windows, relative_m2, width)
+    return np.stack([rows[str(n)] for n in ds["strategy"].values])
 
 
 def optimal_pos(setup, effort_m2, steps_per_window: int = OPTIMUM_STEPS_PER_WINDOW) -> np.ndarray:
-    """(windows,) the whole search's optimum, cumulative by each window's end.
+    """(windows,) the whole search's optimum under the definite-range law, cumulative by each window's end.
 
-    Brown's forward-and-backward allocation (:func:`tisearch.search.optimal.forward_backward`) of each
-    window's effort, cut in ``steps_per_window`` steps, to the Markov chain of the setup's tracers
-    (:func:`tisearch.search.optimal.search_chain`); exponential law, the effort placed anywhere.
+    The linear programme of the tracers' paths (:func:`tisearch.search.optimal.path_bound`): each
+    window's effort cut in ``steps_per_window`` steps of the setup's tracer chain
+    (:func:`tisearch.search.optimal.search_chain`), placed anywhere, each target found at most with
+    probability min(1, its summed coverage): an upper bound of every search of those efforts.
 
     Parameters
     ----------
     setup : SimulationSetup
     effort_m2 : array_like
-        (windows,) effort area of each window (m2), the results' ``effort``.
+        (windows,) effort area of each window (m2): the results' ``relative_effort``.
     steps_per_window : int
 
     Returns
     -------
     ndarray
-        Probability of success by each window's end; NaN throughout where an effort is not a number.
+        The bound by each window's end; NaN throughout where an effort is not a number.
     """
     from tisearch.search.optimal import search_chain
 
@@ -212,8 +242,8 @@ def optimal_pos(setup, effort_m2, steps_per_window: int = OPTIMUM_STEPS_PER_WIND
     if not np.all(np.isfinite(effort)):
         return np.full(effort.size, np.nan)
     chain = search_chain(setup, effort, steps_per_window)
-    found = chain.by_day(chain.optimum().pos_steps)
-    return np.cumsum(np.pad(found, (0, max(0, effort.size - found.size)))[:effort.size])
+    by_day = chain.path_bound().pos_by_day
+    return np.pad(by_day, (0, max(0, effort.size - by_day.size)), mode="edge")[:effort.size]
 
 
 def _with_hypothesis_targets(ds, scenario):

@@ -192,126 +192,108 @@ def ordering(rows: list[dict]) -> tuple[bool | None, str]:
 
 
 def bound_fractions(ds: xr.Dataset) -> list[dict] | None:
-    """Every strategy's fraction of the effort bound, day by day.
+    """Every strategy's fraction of its day's bound, day by day.
 
-    The bound of a window (``effort_bound``, recorded by ``run``) is the probability held by the
-    densest area of the window's effort in the density at its start (``planner.effort_bound``): no
-    search of that effort can expect to find more that day. A strategy's fraction on day d is the
-    success it gains in window d (success at its end less success at the previous window's end,
-    per realization) over the bound; on later days the bound is that of the prior, not of the
-    strategy's own posterior, so the fraction is a lower one than its planner would quote.
+    The bound of strategy s on day d (``day_bound``, recorded by ``run``) is computed on s's own
+    posterior: the probability held by the targets s has not found by the window's start in the
+    densest area of the window's effort relative to the water, in the drifting frame
+    (:func:`tisearch.search.optimal.day_bounds`). No search of that effort can expect to find more that
+    day. A strategy's fraction on day d is the success it gains in window d (success at its end less
+    success at the previous window's end, per realization) over its bound.
 
     Returns
     -------
     list of dict or None
-        Per strategy: ``strategy``, ``mean`` and ``sem`` (arrays over days; NaN where the bound is 0
-        or not finite, sem NaN with one realization); None when the file has no ``effort_bound``.
+        Per strategy: ``strategy``, ``bound`` (days,), ``mean`` and ``sem`` (arrays over days; NaN where
+        the bound is 0 or not finite, sem NaN with one realization); None when the file has no
+        ``day_bound``.
     """
-    if "effort_bound" not in ds:
+    if "day_bound" not in ds:
         return None
-    bound = np.asarray(ds["effort_bound"].values, np.float64)
-    ok = np.isfinite(bound) & (bound > 0)
+    names = [str(v) for v in ds["strategy"].values]
     rows = []
-    for name in (str(v) for v in ds["strategy"].values):
+    for si, name in enumerate(names):
+        bound = np.asarray(ds["day_bound"].values[si], np.float64)
+        ok = np.isfinite(bound) & (bound > 0)
         w = window_success(ds, name)
         gain = np.diff(np.concatenate([np.zeros((w.shape[0], 1)), w], axis=1), axis=1)
         frac = np.where(ok, gain / np.where(ok, bound, 1.0), np.nan)
         n = frac.shape[0]
         sem = frac.std(axis=0, ddof=1) / math.sqrt(n) if n > 1 else np.full(frac.shape[1], np.nan)
-        rows.append({"strategy": name, "mean": frac.mean(axis=0), "sem": sem})
+        rows.append({"strategy": name, "bound": bound, "mean": frac.mean(axis=0), "sem": sem})
     return rows
 
 
 def _bound_lines(ds: xr.Dataset) -> list[str]:
     rows = bound_fractions(ds)
+    head = "## Fraction of the day's bound"
     if rows is None:
-        return ["## Fraction of the effort bound", "", "Not recorded in this results file (no `effort_bound`).", ""]
+        return [head, "", "Not recorded in this results file (no `day_bound`).", ""]
     days = [np.datetime_as_string(np.datetime64(d, "D")) for d in ds["day"].values]
-    bound = np.asarray(ds["effort_bound"].values, np.float64)
-    out = ["## Fraction of the effort bound, day by day", "",
-           "Bound: the probability in the densest area of the window's effort (sweep width x track length "
-           "on station) in the density at the window's start, the most any search of that effort can expect "
-           "to find that day. Fraction: success gained in the window over the bound, mean ± standard error "
-           "over realizations (after day 1 the bound is the prior's, not the strategy's own posterior).", "",
-           "| strategy | " + " | ".join(days) + " |", "|---|" + "---|" * len(days),
-           "| bound (%) | " + " | ".join(_pct(b) for b in bound) + " |"]
+    out = [head, "",
+           "Bound: for each strategy and day, the probability of the targets it has not found by the window's "
+           "start that lies in the densest area of the window's effort relative to the water (sweep width x "
+           "(speed + the targets' drift speed) x time on station), in the drifting frame: histograms of those "
+           "targets at sweep-width cells at the window's start and end, the larger taken. No search of that "
+           "effort can expect to find more that day. Fraction: success gained in the window over the bound, "
+           "mean ± standard error over realizations; the bound in percent beside it.", "",
+           "| strategy | " + " | ".join(days) + " |", "|---|" + "---|" * len(days)]
     for r in rows:
-        cells = ["–" if not np.isfinite(m) else f"{m:.3f}" + (f" ± {e:.3f}" if np.isfinite(e) else "")
-                 for m, e in zip(r["mean"], r["sem"], strict=True)]
+        cells = [_frac(m, e) + f" ({_pct(b)} %)" for m, e, b in zip(r["mean"], r["sem"], r["bound"], strict=True)]
         out.append(f"| {r['strategy']} | " + " | ".join(cells) + " |")
     return out + [""]
 
 
 def optimum_fractions(ds: xr.Dataset) -> dict | None:
-    """Every strategy's fraction of the optimal search: day by day, and over the whole search.
+    """Every strategy's fraction of the optimal search over the whole search.
 
-    The optima are read from the results, as the run stored them (:mod:`tisearch.jobs.run`). Day d's,
-    ``optimal_pos_day``, is Stone's allocation of the window's effort to the density at its start (the
-    prior: not the strategy's own posterior after day 1), exponential law; a strategy's fraction that
-    day is the success it gains in the window over it. Over the whole search, when the results carry
-    ``optimal_pos`` (the moving target's forward-and-backward optimum, cumulative by each window's end),
-    the fraction is the final success over its last value. The exponential law is the random-search
-    one: parallel tracks of a near definite-range sensor find more, so a fraction can exceed 1 (the
-    effort bound, :func:`bound_fractions`, cannot be exceeded).
+    The optimum is read from the results (``optimal_pos``, cumulative by each window's end, stored by
+    ``run --optimum``): the linear programme of the tracers' paths of each window's effort relative to
+    the water, under the definite-range law b = min(coverage, 1) (:func:`tisearch.search.optimal.path_bound`;
+    ``law`` attribute: files that lack it hold the exponential law's forward-and-backward optimum). A
+    strategy's fraction is its final success over the optimum's last value.
 
     Returns
     -------
     dict or None
-        ``day_optimum`` (days,) or None, ``search_optimum`` (days,) or None, and ``rows``: per strategy
-        ``strategy``, ``day_mean`` and ``day_sem`` (days,), ``search_mean`` and ``search_sem`` (floats or
-        None); None when the file records neither optimum.
+        ``search_optimum`` (days,), ``law``, and ``rows``: per strategy ``strategy``, ``search_mean`` and
+        ``search_sem`` (floats or None); None when the file has no ``optimal_pos``.
     """
-    day_opt = np.asarray(ds["optimal_pos_day"].values, np.float64) if "optimal_pos_day" in ds else None
-    search = np.asarray(ds["optimal_pos"].values, np.float64) if "optimal_pos" in ds else None
-    if day_opt is None and search is None:
+    if "optimal_pos" not in ds:
         return None
-    ok = np.isfinite(day_opt) & (day_opt > 0) if day_opt is not None else np.zeros(ds.sizes["day"], bool)
-    denom = np.where(ok, day_opt, 1.0) if day_opt is not None else np.ones(ok.size)
+    search = np.asarray(ds["optimal_pos"].values, np.float64)
+    law = str(ds["optimal_pos"].attrs.get("law", "exponential"))
     rows = []
     for name in (str(v) for v in ds["strategy"].values):
         w = window_success(ds, name)
-        gain = np.diff(np.concatenate([np.zeros((w.shape[0], 1)), w], axis=1), axis=1)
-        frac = np.where(ok, gain / denom, np.nan)
-        n = frac.shape[0]
-        row = {"strategy": name, "day_mean": frac.mean(axis=0),
-               "day_sem": frac.std(axis=0, ddof=1) / math.sqrt(n) if n > 1 else np.full(frac.shape[1], np.nan),
-               "search_mean": None, "search_sem": None}
-        if search is not None and np.isfinite(search[-1]) and search[-1] > 0:
+        row = {"strategy": name, "search_mean": None, "search_sem": None}
+        if np.isfinite(search[-1]) and search[-1] > 0:
             f = w[:, -1] / search[-1]
-            row["search_mean"], row["search_sem"] = float(f.mean()), _std(f) / math.sqrt(n)
+            row["search_mean"], row["search_sem"] = float(f.mean()), _std(f) / math.sqrt(f.size)
         rows.append(row)
-    return {"day_optimum": day_opt, "search_optimum": search, "rows": rows}
+    return {"search_optimum": search, "law": law, "rows": rows}
 
 
 def _optimum_lines(ds: xr.Dataset) -> list[str]:
     res = optimum_fractions(ds)
     head = ["## Fraction of the optimum", ""]
     if res is None:
-        return head + ["Not recorded in this results file (no `optimal_pos_day` or `optimal_pos`).", ""]
-    days = [np.datetime_as_string(np.datetime64(d, "D")) for d in ds["day"].values]
+        return head + ["Not recorded in this results file (no `optimal_pos`; `tisearch run --optimum` stores "
+                       "it).", ""]
     search = res["search_optimum"]
-    day_cells = (["not recorded"] * len(days) if res["day_optimum"] is None
-                 else [_pct(b) for b in res["day_optimum"]])
+    law = ("definite-range law b = min(coverage, 1), an upper bound of every search of that effort"
+           if res["law"] == "definite" else
+           "random-search law b = 1 - exp(-coverage), which tracks side by side can exceed")
     out = head + [
-        "Optimum: the effort placed anywhere, at any time, with the random-search (exponential) detection law "
-        "b = 1 - exp(-coverage); aircraft kinematics are ignored, so no flown search of that law can expect more "
-        "(docs: explanation, optimal search). Day by day: Stone's allocation of the window's effort to the "
-        "density at its start (after day 1 the prior's, not the strategy's own posterior); fraction: success "
-        "gained in the window over it. Whole search: final success over the moving target's optimum "
-        "(forward-and-backward) by the last window's end. Parallel tracks of a near definite-range sensor "
-        "detect more than the exponential law, so a fraction can exceed 1.", "",
-        "| strategy | " + " | ".join(days) + " | whole search |", "|---|" + "---|" * (len(days) + 1),
-        "| optimum (%) | " + " | ".join(day_cells) + " | "
-        + (_pct(search[-1]) if search is not None else "not recorded") + " |"]
+        "Optimum: the moving target's best search of the windows' efforts (relative to the water) over the "
+        f"whole search, the effort placed anywhere, at any time, {law} (docs: "
+        "explanation, optimal search). Fraction: final success over the optimum by the last window's end, "
+        "mean ± standard error over realizations.", "",
+        "| strategy | fraction of the optimum |", "|---|---|",
+        f"| optimum (%) | {_pct(search[-1])} |"]
     for r in res["rows"]:
-        cells = [_frac(m, e) for m, e in zip(r["day_mean"], r["day_sem"], strict=True)]
         whole = "–" if r["search_mean"] is None else _frac(r["search_mean"], r["search_sem"])
-        out.append(f"| {r['strategy']} | " + " | ".join(cells) + f" | {whole} |")
-    if res["day_optimum"] is None:
-        out += ["", "The windows' optima are not recorded in this results file (no `optimal_pos_day`)."]
-    if search is None:
-        out += ["", "The whole search's optimum is not recorded in this results file (no `optimal_pos`; "
-                "`tisearch run --optimum` stores it)."]
+        out.append(f"| {r['strategy']} | {whole} |")
     return out + [""]
 
 

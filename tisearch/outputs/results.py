@@ -135,6 +135,19 @@ def _effort_m2(setup, sweep_width_m) -> np.ndarray:
     return np.asarray(out, np.float64)
 
 
+def _station_s(setup) -> np.ndarray:
+    """The aircraft's times on station summed over each window's aircraft (s), as :func:`_effort_m2` flies them."""
+    on_station = getattr(setup, "aircraft_on_station_s", None)
+    out = []
+    for win in setup.windows:
+        n = int(win.aircraft)
+        if on_station:
+            out.append(float(np.sum([b - a for a, b in on_station[:n]])))
+        else:
+            out.append(n * float(win.end_s - win.start_s))
+    return np.asarray(out, np.float64)
+
+
 def write_atomic(ds: xr.Dataset, path, history: str | None = None) -> Path:
     """Write a results Dataset to ``path`` as CF-1.8 NetCDF, atomically (see :mod:`tisearch.outputs.cf`)."""
     from tisearch.outputs.cf import write_netcdf

@@ -19,7 +19,9 @@ Detection laws (``law``):
     b(phi) = min(phi, 1): the densest area E covered once, the mass in it found
     (:func:`tisearch.search.planner.effort_bound`). Since a pass of lateral range curve p(d) with
     integral W detects at most min(1, sum of p) where passes overlap, this is an upper bound of any
-    one-day search of effort E whatever its sensor.
+    one-day search of effort E whatever its sensor. For a moving target the forward-and-backward
+    algorithm takes it too (``forward_backward(..., law="definite")``): each step's allocation is then a
+    fractional knapsack, the cells of highest weight filled in turn.
 """
 
 from __future__ import annotations
@@ -147,7 +149,15 @@ class OptimalSearch:
         return np.cumsum(self.pos_steps)
 
 
-def _forward(p0, transitions, phi):
+def survival(phi, law: str = "exponential") -> np.ndarray:
+    """1 - b(phi): the share of a cell's mass a coverage phi misses, by detection law (see the module)."""
+    phi = np.asarray(phi, np.float64)
+    if law == "definite":
+        return np.clip(1.0 - phi, 0.0, 1.0)
+    return np.exp(-phi)
+
+
+def _forward(p0, transitions, phi, law: str = "exponential"):
     """alpha_t (mass not yet detected at step t, before it is searched) and what each step finds."""
     T = phi.shape[0]
     alpha = np.empty_like(phi)
@@ -155,8 +165,8 @@ def _forward(p0, transitions, phi):
     for t in range(T):
         alpha[t] = a
         if t < T - 1:
-            a = transitions[t].T @ (a * np.exp(-phi[t]))
-    found = np.sum(alpha * -np.expm1(-phi), axis=1)
+            a = transitions[t].T @ (a * survival(phi[t], law))
+    found = np.sum(alpha * (-np.expm1(-phi) if law == "exponential" else 1.0 - survival(phi, law)), axis=1)
     return alpha, found
 
 
@@ -169,9 +179,9 @@ def _chain(transitions, T):
 
 
 def forward_backward(p0, transitions, effort_m2, cell_area_m2: float, tol: float = 1e-7,
-                     max_iter: int = 200) -> OptimalSearch:
+                     max_iter: int = 200, law: str = "exponential") -> OptimalSearch:
     """The optimal search for a Markov target (Brown 1980, "Optimal search for a moving target in
-    discrete time and space", Oper. Res. 28; Washburn, Search and Detection), exponential law.
+    discrete time and space", Oper. Res. 28; Washburn, Search and Detection).
 
     Step t searches the target where it is at t with coverage phi_t; then it moves by the chain
     P_t (row i: where the mass of cell i goes). The probability of missing it is
@@ -179,8 +189,12 @@ def forward_backward(p0, transitions, effort_m2, cell_area_m2: float, tol: float
     (not detected before t, at i) and the backward beta_t(i) (not detected after t, from i):
     beta_{T-1} = 1, beta_t = P_t (exp(-phi_{t+1}) beta_{t+1}) + (1 - P_t 1). With the other steps
     fixed, Q is least for Stone's allocation of step t's effort to alpha_t beta_t; the algorithm
-    makes that choice step by step until the POS no longer changes. Q is convex in phi, so the
-    fixed point is the optimum.
+    makes that choice step by step until the POS no longer changes. Under the exponential law Q is
+    convex in phi, so the fixed point is the optimum. Under the definite-range law (``law="definite"``,
+    exp(-phi) read as 1 - min(phi, 1)) Q is linear in each step's b(phi_t), so each step's choice is a
+    fractional knapsack (the cells of highest alpha_t beta_t covered once, the last in part); Q is then
+    multilinear, not convex, and the sweeps (each never worse than the one before) end at an allocation
+    no single step can better (tests/test_optimal.py checks it against enumeration on two steps).
 
     Parameters
     ----------
@@ -194,11 +208,15 @@ def forward_backward(p0, transitions, effort_m2, cell_area_m2: float, tol: float
     tol : float
         Convergence: change of the POS over one sweep.
     max_iter : int
+    law : str
+        ``exponential`` or ``definite`` (see the module).
 
     Returns
     -------
     OptimalSearch
     """
+    if law not in LAWS:
+        raise ValueError(f"law: one of {', '.join(LAWS)}, got {law!r}")
     E = np.atleast_1d(np.asarray(effort_m2, np.float64))
     p0 = np.asarray(p0, np.float64).ravel()
     T, n = E.size, p0.size
@@ -211,26 +229,115 @@ def forward_backward(p0, transitions, effort_m2, cell_area_m2: float, tol: float
         beta = np.empty((T, n))
         beta[T - 1] = 1.0
         for t in range(T - 2, -1, -1):
-            beta[t] = P[t] @ (np.exp(-phi[t + 1]) * beta[t + 1]) + lost[t]
+            beta[t] = P[t] @ (survival(phi[t + 1], law) * beta[t + 1]) + lost[t]
         a = p0
         for t in range(T):
             if t > 0:
-                a = P[t - 1].T @ (a * np.exp(-phi[t - 1]))
-            phi[t] = stone_allocation(a * beta[t], cell_area_m2, E[t])[0] if E[t] > 0 else 0.0
-        _, found = _forward(p0, P, phi)
+                a = P[t - 1].T @ (a * survival(phi[t - 1], law))
+            phi[t] = stone_allocation(a * beta[t], cell_area_m2, E[t], law)[0] if E[t] > 0 else 0.0
+        _, found = _forward(p0, P, phi, law)
         new = float(found.sum())
         if abs(new - pos) <= tol:
             pos, converged = new, True
             break
         pos = new
-    _, found = _forward(p0, P, phi)
+    _, found = _forward(p0, P, phi, law)
     return OptimalSearch(phi=phi, pos=float(found.sum()), pos_steps=found, iterations=it, converged=converged)
 
 
-def allocation_pos(p0, transitions, phi) -> np.ndarray:
-    """(T,) what each step of a given allocation phi (T, n) finds of a Markov target, exponential law."""
+def allocation_pos(p0, transitions, phi, law: str = "exponential") -> np.ndarray:
+    """(T,) what each step of a given allocation phi (T, n) finds of a Markov target under ``law``."""
     phi = np.asarray(phi, np.float64)
-    return _forward(np.asarray(p0, np.float64).ravel(), _chain(transitions, phi.shape[0]), phi)[1]
+    return _forward(np.asarray(p0, np.float64).ravel(), _chain(transitions, phi.shape[0]), phi, law)[1]
+
+
+# --- the definite-range optimum of the tracers' paths: a linear programme ---------------------------
+
+PATH_BOUND_TRACERS = 20000  # tracers whose paths the linear programme takes (a subsample only raises it)
+
+
+@dataclass
+class PathBound:
+    """The definite-range bound of a multi-step search (:func:`path_bound`).
+
+    pos: the bound (a probability); pos_by_day: (days,) the bound of the search up to each day's end,
+    cumulative; z: (T, n) the coverage of the last programme (cells of the grid); status: the solver's.
+    """
+
+    pos: float
+    pos_by_day: np.ndarray
+    z: np.ndarray
+    status: str
+
+
+def _path_lp(cells, mass, effort_m2, cell_area_m2: float):
+    """max sum_k m_k y_k, y_k <= min(1, sum_t z_t(c_t(k))), sum_i z_t(i) a <= E_t, 0 <= z <= 1."""
+    from scipy import sparse
+    from scipy.optimize import linprog
+
+    T, K = cells.shape
+    # tracers on the same cells at every step are one path of their summed mass
+    paths, inv = np.unique(cells.T, axis=0, return_inverse=True)
+    m = np.bincount(inv.ravel(), weights=mass, minlength=paths.shape[0])
+    t_idx, k_idx = np.nonzero(paths.T >= 0)
+    cell = paths.T[t_idx, k_idx]
+    key, zi = np.unique(t_idx * (int(cells.max()) + 1) + cell, return_inverse=True)  # one z per (step, cell) used
+    nz, ny = key.size, paths.shape[0]
+    # rows: y_k - sum_t z_t(c_t(k)) <= 0 (one a path), then sum_i z_t(i) <= E_t / a (one a step)
+    a_paths = sparse.csr_matrix((np.concatenate([np.ones(ny), -np.ones(zi.size)]),
+                                 (np.concatenate([np.arange(ny), k_idx]), np.concatenate([nz + np.arange(ny), zi]))),
+                                shape=(ny, nz + ny))
+    step_of = key // (int(cells.max()) + 1)
+    a_steps = sparse.csr_matrix((np.ones(nz), (step_of, np.arange(nz))), shape=(T, nz + ny))
+    c = np.concatenate([np.zeros(nz), -m])
+    b = np.concatenate([np.zeros(ny), np.asarray(effort_m2, np.float64) / cell_area_m2])
+    res = linprog(c, A_ub=sparse.vstack([a_paths, a_steps]).tocsr(), b_ub=b, bounds=(0.0, 1.0), method="highs")
+    z = np.zeros((T, int(cells.max()) + 1))
+    if res.x is not None:
+        z[step_of, key % (int(cells.max()) + 1)] = res.x[:nz]
+    return (-float(res.fun) if res.x is not None else float("nan")), z, str(res.message)
+
+
+def path_bound(cells, mass, effort_m2, cell_area_m2: float, day=None) -> PathBound:
+    """An upper bound of the probability of success of any multi-step search, definite-range law.
+
+    Each tracer k follows its path of cells c_t(k) (the target's possible paths, as the drift gives
+    them); step t spreads its effort as coverage z_t (cells' worth, at most 1 a cell, sum z_t a = E_t).
+    Under the definite-range law a target is found at most with probability min(1, sum_t z_t(c_t(k))):
+    a pass finds at most what it covers, and passes over the same water add at most their coverage. The
+    largest sum_k m_k min(1, sum_t z_t(c_t(k))) is a linear programme (solved by HiGHS), and no search of
+    the steps' efforts, with any sensor of that sweep width, can expect to find more of a target whose
+    paths the tracers sample. For a static target it is the densest area of the total effort (Stone's
+    definite-range allocation); the forward-and-backward algorithm under that law (:func:`forward_backward`
+    with ``law="definite"``) gives an allocation below it.
+
+    Parameters
+    ----------
+    cells : array of int
+        (T, K) flat cell of each tracer at each step (-1: off the grid, where nothing is found).
+    mass : array_like
+        (K,) each tracer's probability.
+    effort_m2 : array_like
+        (T,) effort area of each step (m2).
+    cell_area_m2 : float
+    day : array of int, optional
+        (T,) the day of each step: ``pos_by_day`` then holds the bound of the search up to each day's end
+        (one programme a day); without it, one day.
+
+    Returns
+    -------
+    PathBound
+    """
+    cells = np.asarray(cells, np.int64)
+    mass = np.asarray(mass, np.float64)
+    E = np.asarray(effort_m2, np.float64)
+    day = np.zeros(cells.shape[0], np.int64) if day is None else np.asarray(day, np.int64)
+    by_day, z, status = [], None, ""
+    for d in range(int(day.max()) + 1):
+        T = int(np.searchsorted(day, d, side="right"))
+        pos, z, status = _path_lp(cells[:T], mass, E[:T], cell_area_m2)
+        by_day.append(pos)
+    return PathBound(pos=by_day[-1], pos_by_day=np.asarray(by_day), z=z, status=status)
 
 
 # --- the target's chain of a setup ---------------------------------------------------------------
@@ -261,9 +368,17 @@ class SearchChain:
     day: np.ndarray
     t_s: np.ndarray
     cell_area_m2: float
+    cells: np.ndarray | None = None  # (T, K) each tracer's flat cell at each step (-1: off the grid)
 
     def optimum(self, **kw) -> OptimalSearch:
         return forward_backward(self.p0, self.transitions, self.effort_m2, self.cell_area_m2, **kw)
+
+    def path_bound(self, max_tracers: int = PATH_BOUND_TRACERS, seed: int = 0) -> PathBound:
+        """:func:`path_bound` of the tracers' paths (at most ``max_tracers`` of them, drawn with ``seed``)."""
+        c = self.cells
+        if c.shape[1] > max_tracers:
+            c = c[:, np.sort(np.random.default_rng(seed).choice(c.shape[1], max_tracers, replace=False))]
+        return path_bound(c, np.full(c.shape[1], 1.0 / c.shape[1]), self.effort_m2, self.cell_area_m2, self.day)
 
     def by_day(self, found: np.ndarray) -> np.ndarray:
         """(days,) what the steps of each window find."""
@@ -313,4 +428,109 @@ def search_chain(setup, effort_m2, steps_per_window: int = 6, tracers=None) -> S
     p0 = density(first, g, tr.n, DENSITY_SMOOTH_CELLS, land=sim._search_land()).ravel() * g.cell_area
     P = [transition_from_cells(a, b, n) for a, b in zip(cells[:-1], cells[1:], strict=True)]
     return SearchChain(p0=p0, transitions=P, effort_m2=np.asarray(efforts), day=np.asarray(days, np.int64),
-                       t_s=np.asarray(times), cell_area_m2=g.cell_area)
+                       t_s=np.asarray(times), cell_area_m2=g.cell_area, cells=np.stack(cells))
+
+
+# --- the day's bound on each strategy's own posterior ----------------------------------------------
+
+
+@dataclass
+class WindowTargets:
+    """A run's targets at one window's start and end: x0, y0, x1, y1 (R * M,) plane m, realization by
+    realization as the engine draws them; drift_ms: the fastest target's speed over ground in the window
+    (m/s, from its moves over steps of about ``target_keyframe_s``)."""
+
+    x0: np.ndarray
+    y0: np.ndarray
+    x1: np.ndarray
+    y1: np.ndarray
+    drift_ms: float
+
+
+def window_targets(setup, realizations) -> list[WindowTargets]:
+    """The run's Monte-Carlo targets carried to every window's start and end.
+
+    The targets are drawn as the engine draws them (:meth:`Simulation.initial_targets`, the same seeds)
+    and drifted by the setup's drift (its method, wind, leeway and diffusion); inside a window in steps
+    of about ``target_keyframe_s``, each step's move giving the targets' speed over ground.
+
+    Parameters
+    ----------
+    setup : SimulationSetup
+    realizations : array of int
+        The realization numbers of the run.
+
+    Returns
+    -------
+    list of WindowTargets
+        One per window.
+    """
+    from tisearch.search.drift import Drifter
+    from tisearch.search.engine import Simulation
+
+    tg, _ = Simulation(setup).initial_targets(np.asarray(realizations))
+    drifter = Drifter(setup.flow, setup.drift_method, setup.drift_dt_s, setup.drift_tolerance_m, wind=setup.wind,
+                      diffusivity_m2s=setup.diffusivity_m2s, jibe_per_hour=setup.jibe_per_hour)
+    t_now, out = 0.0, []
+    for w in setup.windows:
+        drifter.advance(tg, t_now, w.start_s)
+        x0, y0 = np.array(tg.x, np.float64), np.array(tg.y, np.float64)
+        n = int(min(48, max(1, np.ceil(w.duration_s / max(setup.target_keyframe_s, setup.step_s, 1.0) - 1e-9))))
+        speed, t_now = 0.0, w.start_s
+        for k in range(1, n + 1):
+            t = w.start_s + k * w.duration_s / n
+            xa, ya = np.array(tg.x, np.float64), np.array(tg.y, np.float64)
+            drifter.advance(tg, t_now, t)
+            step = np.hypot(np.asarray(tg.x, np.float64) - xa, np.asarray(tg.y, np.float64) - ya)
+            step = step[np.isfinite(step)]
+            speed = max(speed, float(step.max()) / (t - t_now) if step.size else 0.0)
+            t_now = t
+        out.append(WindowTargets(x0, y0, np.array(tg.x, np.float64), np.array(tg.y, np.float64), speed))
+    return out
+
+
+def day_bounds(targets, det_abs_s: dict, windows, area_m2, cell_m: float) -> dict:
+    """Each strategy's day bound on its own posterior: the most day d's effort could find of the targets
+    it has not found by the window's start.
+
+    The targets not yet found by strategy s (detection time after the window's start, or never), each
+    weighing 1 / (R M) as in the POS, are carried to the window's start and end; the bound is the mass
+    of the densest ``area_m2`` of them in the drifting frame
+    (:func:`tisearch.search.planner.density.drifting_bound`, histograms of ``cell_m`` cells). A
+    strategy's success gained in the window, averaged over the realizations, is below it up to its
+    Monte-Carlo error.
+
+    Parameters
+    ----------
+    targets : list of WindowTargets
+        :func:`window_targets` of the run's realizations.
+    det_abs_s : dict of str to ndarray
+        Per strategy, (R, M) detection times (s since the splash; NaN: never found).
+    windows : sequence of Window
+    area_m2 : array_like
+        (windows,) effort area relative to the water (m^2,
+        :func:`tisearch.search.planner.density.relative_area_m2`).
+    cell_m : float
+        Histogram cell side (m): about the sweep width.
+
+    Returns
+    -------
+    dict of str to ndarray
+        Per strategy, (windows,) bounds (probabilities); NaN where the area is not a number.
+    """
+    from tisearch.search.planner.density import drifting_bound
+
+    area = np.asarray(area_m2, np.float64)
+    out = {}
+    for name, det in det_abs_s.items():
+        det = np.asarray(det, np.float64)
+        weight = 1.0 / det.size
+        row = np.full(len(windows), np.nan)
+        for d, (w, tw) in enumerate(zip(windows, targets, strict=True)):
+            if not np.isfinite(area[d]):
+                continue
+            left = ~(det.ravel() <= w.start_s)  # NaN (never found) stays
+            row[d] = drifting_bound((tw.x0[left], tw.y0[left]), (tw.x1[left], tw.y1[left]), weight, area[d],
+                                    float(cell_m))
+        out[name] = row
+    return out

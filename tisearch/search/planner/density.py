@@ -45,6 +45,92 @@ def effort_bound(density, cell_area_m2: float, area_m2: float) -> float:
     return mass * cell_area_m2
 
 
+def relative_area_m2(effort_m2: float, station_s: float, sweep_width_m: float, drift_ms: float) -> float:
+    """The effort's area relative to the water: sum_i (v_i + |u|) D_i W (m^2).
+
+    An aircraft at ground speed v over water drifting at u moves at most v + |u| relative to the
+    targets, so the band it sweeps in the drifting frame is at most ``effort_m2`` (sum_i v_i D_i W)
+    plus W |u| sum_i D_i: the factor (1 + |u| / v) on each aircraft's swept area.
+
+    Parameters
+    ----------
+    effort_m2 : float
+        The flown effort area sum_i v_i D_i W (m^2).
+    station_s : float
+        The aircraft's times on station summed, sum_i D_i (s).
+    sweep_width_m : float
+        W (m).
+    drift_ms : float
+        The fastest target's speed over ground |u| (m/s).
+    """
+    return float(effort_m2) + float(sweep_width_m) * abs(float(drift_ms)) * float(station_s)
+
+
+def top_area_mass(x, y, weights, area_m2: float, cell_m: float) -> float:
+    """Mass of point targets in the densest area ``area_m2`` of their histogram on square cells.
+
+    The histogram has cells ``cell_m`` (m) on a side (about a sweep width: no search can sweep a
+    region narrower than W, and no smoothing spreads the mass); cells are taken in order of
+    decreasing mass, the last in part (:func:`effort_bound` on the histogram).
+
+    Parameters
+    ----------
+    x, y : array_like
+        Target positions (plane m).
+    weights : float or array_like
+        Each target's probability (the same for all, or one each).
+    area_m2 : float
+        Effort area (m^2).
+    cell_m : float
+        Cell side (m).
+
+    Returns
+    -------
+    float
+        Mass (a probability).
+    """
+    x, y = np.asarray(x, np.float64).ravel(), np.asarray(y, np.float64).ravel()
+    w = np.broadcast_to(np.asarray(weights, np.float64), x.shape)
+    ok = np.isfinite(x) & np.isfinite(y) & (w > 0)
+    if not ok.any() or area_m2 <= 0:
+        return 0.0
+    x, y, w = x[ok], y[ok], w[ok]
+    i = np.floor((x - x.min()) / cell_m).astype(np.int64)
+    j = np.floor((y - y.min()) / cell_m).astype(np.int64)
+    _, inv = np.unique(j * (int(i.max()) + 1) + i, return_inverse=True)
+    mass = np.bincount(inv.ravel(), weights=w)
+    a = float(cell_m) ** 2
+    return effort_bound(mass / a, a, area_m2)
+
+
+def drifting_bound(start_xy, end_xy, weights, area_m2: float, cell_m: float) -> float:
+    """The day's bound in the drifting frame: the larger of the targets' top-area masses at the
+    window's start and at its end (:func:`top_area_mass`).
+
+    A search sweeps a set of targets (labels), of area at most ``area_m2`` where it meets them
+    (:func:`relative_area_m2`); the flow carries the set between the window's start and end, and where
+    the targets converge in the window the end's histogram is the denser one, so the larger of the
+    two is taken.
+
+    Parameters
+    ----------
+    start_xy, end_xy : tuple of array_like
+        (x, y) of the same targets (plane m) at the window's start and end.
+    weights : float or array_like
+        Each target's probability (not yet found).
+    area_m2 : float
+        Effort area relative to the water (m^2).
+    cell_m : float
+        Histogram cell side (m), about the sweep width.
+
+    Returns
+    -------
+    float
+        Mass (a probability).
+    """
+    return max(top_area_mass(*start_xy, weights, area_m2, cell_m), top_area_mass(*end_xy, weights, area_m2, cell_m))
+
+
 def cell_points(density, x, y, sub: int):
     """Sub-cell points and their masses (piecewise-constant density): px, py, mass, cell area, cell index."""
     p = np.asarray(density, dtype=np.float64)
