@@ -122,17 +122,75 @@ def test_calibration_recovers_k0(twin):
 
 
 def test_write_calibration_is_toml_with_the_drift_key(tmp_path):
-    """The record parses as TOML and carries the scenario's key, [drift] diffusivity_m2s."""
+    """The record parses as TOML and carries the scenario's key, [drift] diffusivity_schedule, which read_schedule
+    reads back; the one K goes to [calibration]."""
     import tomllib
 
     from tisearch.jobs.calibrate import write_calibration
+    from tisearch.search.containment import read_schedule
 
     res = {"fit": {"k_m2s": 1234.5, "k_by_horizon_m2s": [1000.0, 1500.0], "at_edge": False},
            "cases": [10, 9], "horizons_days": [1.0, 3.0], "levels": list(LEVELS), "before_k_m2s": 10.0,
-           "before": np.full((2, 3), 0.3), "after": np.full((2, 3), 0.6), "truth": "a.nc", "forecast": "b.nc"}
-    doc = tomllib.loads(write_calibration(res, tmp_path / "k.toml").read_text())
-    assert doc["drift"]["diffusivity_m2s"] == pytest.approx(1234.0, abs=1.0)
-    assert doc["calibration"]["after"] == [[0.6] * 3] * 2
+           "before": np.full((2, 3), 0.3), "after": np.full((2, 3), 0.6), "truth": "a.nc", "forecast": "b.nc",
+           "schedule": [[0.0, 1000.0], [DAY, 1000.0], [3 * DAY, 1750.0]], "after_schedule": np.full((2, 3), 0.5)}
+    path = write_calibration(res, tmp_path / "k.toml")
+    doc = tomllib.loads(path.read_text())
+    assert doc["drift"]["diffusivity_schedule"] == [[0, 1000], [86400, 1000], [259200, 1750]]
+    assert "diffusivity_m2s" not in doc["drift"]  # a scenario takes one or the other
+    assert doc["calibration"]["k_m2s"] == pytest.approx(1234.0, abs=1.0)
+    assert doc["calibration"]["after_schedule"] == [[0.5] * 3] * 2
+    assert read_schedule(path).points == ((0.0, 1000.0), (DAY, 1000.0), (3 * DAY, 1750.0))
+
+
+@pytest.mark.parametrize("text,match", [(None, "no readable"), ("[drift\n", "not TOML"),
+                                        ("[drift]\ndiffusivity_m2s = 5\n", "no \\[drift\\] diffusivity_schedule"),
+                                        ("[drift]\ndiffusivity_schedule = [[0, 5], [0, 6]]\n", "increasing")])
+def test_read_schedule_refuses_what_is_no_calibration(tmp_path, text, match):
+    """A missing file, bad TOML, no schedule, a schedule not increasing in age: ValueError saying which."""
+    from tisearch.search.containment import read_schedule
+
+    path = tmp_path / "k.toml"
+    if text is not None:
+        path.write_text(text)
+    with pytest.raises(ValueError, match=match):
+        read_schedule(path)
+
+
+def test_schedule_through_holds_each_horizons_variance():
+    """The schedule through per-horizon K: 2 * integral_0^h K = 2 K_h h at every horizon, flat over the first;
+    a K that would have to be negative is 0 (the variance then stays above the target)."""
+    from tisearch.search.containment import schedule_through
+
+    hz, kh = [DAY, 3 * DAY, 7 * DAY], [1200.0, 2900.0, 4800.0]
+    s = schedule_through(hz, kh)
+    assert s.ages_s == (0.0, DAY, 3 * DAY, 7 * DAY) and s.k_m2s[0] == s.k_m2s[1] == 1200.0
+    np.testing.assert_allclose(s.variance_m2(hz), 2 * np.asarray(kh) * hz, rtol=1e-12)
+    # 30 m2/s to a day, then the mean over 3 days 220 m2/s: K at 3 d must be (660 - 30) * 2 / 2 - 30 = 600
+    assert schedule_through([DAY, 3 * DAY], [30.0, 220.0]).k_m2s[-1] == pytest.approx(600.0)
+    low = schedule_through([DAY, 2 * DAY], [1000.0, 100.0])
+    assert low.k_m2s[-1] == 0.0 and low.variance_m2(2 * DAY) > 2 * 100.0 * 2 * DAY
+
+
+def test_calibrated_schedule_is_honest_where_one_k_is_not(cpu_f64):
+    """The truth walks with a K that grows with its age (30 m2/s over the first day, rising to 600 at day 3):
+    its variance at 1 and 3 days is that of 30 and 220 m2/s. The per-horizon fits find those, the schedule
+    through them is the truth's own, and its drift is nominal at both horizons; the one K of both horizons
+    misses at least one by more than the sampling error."""
+    from tisearch.jobs.calibrate import Twin, calibrate_twin
+    from tisearch.ocean.flow import FlowField
+    from tisearch.ocean.plane import Grid
+    from tisearch.search.drift import DiffusivitySchedule
+
+    g = Grid(-2e6, -2e6, 50e3, 80, 80)
+    flow = FlowField.from_arrays(g, [0.0, 8 * DAY], np.full((2, 80, 80), 0.2), np.full((2, 80, 80), -0.1))
+    xy = np.random.default_rng(0).uniform(-3e5, 3e5, (CASES, 2))
+    truth_k = DiffusivitySchedule((0.0, DAY, 3 * DAY), (30.0, 30.0, 600.0))
+    twin = Twin(flow, flow, xy, (0.0,), (DAY, 3 * DAY), tracers=100, truth_diffusivity_m2s=truth_k, dt_s=3600.0,
+                method="euler", seed=1)
+    out = calibrate_twin(twin, (10.0, 30.0, 100.0, 300.0, 1000.0), before_k_m2s=10.0, log=lambda m: None)
+    np.testing.assert_allclose(out["fit"]["k_by_horizon_m2s"], [30.0, 220.0], rtol=0.25)
+    assert np.all(np.abs(out["after_schedule"] - np.asarray(LEVELS)) < 3.5 * _sd(np.asarray(LEVELS)))
+    assert np.any(np.abs(out["after"] - np.asarray(LEVELS)) > 3.5 * _sd(np.asarray(LEVELS)))
 
 
 def test_cli_bad_box_is_one_line(tmp_path, capsys, cpu_env):

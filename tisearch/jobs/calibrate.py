@@ -5,7 +5,13 @@ tracers from the same start drifted through another source (or a shifted copy) w
 diffusivity K. For each start point and start time the truth is inside the containment area of level q
 (:mod:`tisearch.search.containment`) or not; the fraction of cases inside, after each horizon, is the
 containment rate. An honest forecast has rate q at level q; scanning K and fitting it to the rates gives
-the diffusivity that makes the areas honest, which a scenario takes as ``[drift] diffusivity_m2s``.
+the diffusivity that makes the areas honest.
+
+One K cannot be honest at every horizon when the forecast's error grows faster than a random walk spreads
+(as t, not sqrt(t)), so each horizon is fitted alone too, and the schedule K(age) through those fits
+(:func:`tisearch.search.containment.schedule_through`) is judged by its own drift: those rates, not the
+fits', are the calibration's. A scenario takes the schedule as ``[drift] diffusivity_schedule`` or reads
+the file :func:`write_calibration` writes with ``[drift] diffusivity_from``.
 """
 
 from __future__ import annotations
@@ -16,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from tisearch.errors import InputError
-from tisearch.search.containment import LEVELS, Cloud, fit_diffusivity
+from tisearch.search.containment import LEVELS, Cloud, fit_diffusivity, schedule_through
 from tisearch.search.drift import OUTSIDE, Drifter, Particles
 
 DAY_S = 86400.0
@@ -40,8 +46,8 @@ class Twin:
         Times after the start (s, ascending) at which containment is judged.
     tracers : int
         Forecast tracers per case.
-    truth_diffusivity_m2s : float
-        The truth's own random walk (m^2/s): motion no source of currents resolves.
+    truth_diffusivity_m2s : float or DiffusivitySchedule
+        The truth's own random walk (m^2/s, or K of its age): motion no source of currents resolves.
     dt_s : float
         Drift step (s); ``method`` euler or rk4.
     seed : int
@@ -71,7 +77,8 @@ def _keys(seed: int, offset: int, n: int) -> np.ndarray:
 
 
 def _drift(flow, xy, keys, k_m2s, t0, horizons, twin) -> list:
-    """Positions (x, y, state) at t0 + each horizon of particles started at ``xy``."""
+    """Positions (x, y, state) at t0 + each horizon of particles started at ``xy`` (released at t0), their walk
+    of diffusivity ``k_m2s`` (m^2/s, or a :class:`~tisearch.search.drift.DiffusivitySchedule` of their age)."""
     p = Particles(xy[:, 0], xy[:, 1], key=keys)
     dr = Drifter(flow, twin.method, twin.dt_s, diffusivity_m2s=k_m2s)
     out, t = [], t0
@@ -90,8 +97,10 @@ def truth_positions(twin: Twin) -> list:
             for s, t0 in enumerate(twin.start_times_s)]
 
 
-def containment_hits(twin: Twin, k_m2s: float, truth=None, levels=LEVELS, areas: bool = False) -> dict:
-    """Whether the truth lies inside each level's area, case by case, for a forecast of diffusivity ``k_m2s``.
+def containment_hits(twin: Twin, k_m2s, truth=None, levels=LEVELS, areas: bool = False, only=None) -> dict:
+    """Whether the truth lies inside each level's area, case by case, for a forecast of diffusivity ``k_m2s``
+    (m^2/s, or a :class:`~tisearch.search.drift.DiffusivitySchedule`); ``only``: judge that horizon's index
+    alone (the drift stops there, the other horizons' cases stay invalid).
 
     Returns
     -------
@@ -108,8 +117,10 @@ def containment_hits(twin: Twin, k_m2s: float, truth=None, levels=LEVELS, areas:
     area = np.full((nh, len(levels), twin.cases), np.nan)
     for s, t0 in enumerate(twin.start_times_s):
         # the same streams at every K: the scan's rates differ by K, not by draw
-        cloud = _drift(twin.forecast_flow, xy, _keys(twin.seed, s * p * n, p * n), k_m2s, t0, twin.horizons_s, twin)
-        for h in range(nh):
+        upto = nh if only is None else only + 1
+        cloud = _drift(twin.forecast_flow, xy, _keys(twin.seed, s * p * n, p * n), k_m2s, t0, twin.horizons_s[:upto],
+                       twin)
+        for h in range(nh) if only is None else (only,):
             tx, ty, ts = truth[s][h]
             cx, cy, cs = cloud[h]
             for i in range(p):
@@ -135,15 +146,18 @@ def rates_of(got: dict) -> np.ndarray:
 
 def calibrate_twin(twin: Twin, k_values=K_SCAN_M2S, before_k_m2s: float = 0.0, levels=LEVELS,
                    fit_levels=(0.5, 0.9), log=print) -> dict:
-    """Scan K, fit it, and judge the fitted K once more (its own drift, not the interpolation).
+    """Scan K, fit it over all horizons and per horizon, and judge the fits once more by their own drift:
+    the one K, each horizon at its own K, and the schedule through the per-horizon K (a forecast of K(age)).
 
     Returns
     -------
     dict
         ``levels``, ``horizons_days``, ``k_values_m2s``, ``scan`` (nk, nh, nl rates), ``before`` and
-        ``after`` (nh, nl rates at ``before_k_m2s`` and at the fit), ``before_k_m2s``, ``fit`` (see
-        :func:`tisearch.search.containment.fit_diffusivity`), ``cases`` (valid cases per horizon, after),
-        ``area_km2`` (nh, nl: median area at the fit).
+        ``after`` (nh, nl rates at ``before_k_m2s`` and at the one fitted K), ``after_by_horizon`` (each
+        horizon's row at its own K), ``schedule`` (the (age_s, K_m2s) points) and ``after_schedule`` (its
+        rates), ``before_k_m2s``, ``fit`` (see :func:`tisearch.search.containment.fit_diffusivity`),
+        ``cases`` (valid cases per horizon, after), ``area_km2`` and ``area_schedule_km2`` (nh, nl: median
+        areas at the one K and at the schedule).
     """
     truth = truth_positions(twin)
     scan = []
@@ -158,12 +172,24 @@ def calibrate_twin(twin: Twin, k_values=K_SCAN_M2S, before_k_m2s: float = 0.0, l
     got = containment_hits(twin, fit["k_m2s"], truth, levels, areas=True)
     # one K cannot be honest at every horizon when the error grows faster than a random walk's:
     # each horizon at its own fitted K, judged by its own drift
-    own = np.array([rates_of(containment_hits(twin, k, truth, levels))[h]
+    own = np.array([rates_of(containment_hits(twin, k, truth, levels, only=h))[h]
                     for h, k in enumerate(fit["k_by_horizon_m2s"])])
+    # the per-horizon fits as one forecast: a walk whose K grows with the tracers' age, judged by its own drift
+    schedule = schedule_through(twin.horizons_s, fit["k_by_horizon_m2s"])
+    sched = containment_hits(twin, schedule, truth, levels, areas=True)
+    after_schedule = rates_of(sched)
+    log("schedule " + ", ".join(f"({a:g} s, {k:.4g} m2/s)" for a, k in schedule.points) + ": " + "; ".join(
+        f"{h / DAY_S:g} d " + " ".join(f"{x:.2f}" for x in row)
+        for h, row in zip(twin.horizons_s, after_schedule, strict=True)))
+
+    def median_area(g):
+        return np.nanmedian(np.where(g["valid"][:, None, :], g["area_km2"], np.nan), axis=2)
+
     return {"levels": list(levels), "horizons_days": [h / DAY_S for h in twin.horizons_s],
             "k_values_m2s": list(map(float, k_values)), "scan": scan, "before": before, "before_k_m2s": before_k_m2s,
-            "after": rates_of(got), "after_by_horizon": own, "fit": fit, "cases": got["valid"].sum(axis=1).tolist(),
-            "area_km2": np.nanmedian(np.where(got["valid"][:, None, :], got["area_km2"], np.nan), axis=2)}
+            "after": rates_of(got), "after_by_horizon": own, "schedule": [list(p) for p in schedule.points],
+            "after_schedule": after_schedule, "fit": fit, "cases": got["valid"].sum(axis=1).tolist(),
+            "area_km2": median_area(got), "area_schedule_km2": median_area(sched)}
 
 
 def table(rates, levels, horizons_days) -> str:
@@ -175,15 +201,25 @@ def table(rates, levels, horizons_days) -> str:
     return "\n".join([head, rule, *rows])
 
 
+def schedule_toml(points) -> str:
+    """(age_s, K_m2s) points as the TOML value of ``[drift] diffusivity_schedule``: [[age_s, K_m2s], ...]."""
+    return "[" + ", ".join(f"[{a:.0f}, {k:.4g}]" for a, k in points) + "]"
+
+
 def report(result: dict) -> str:
-    """The calibration in words and tables: rates before, at the fitted K, and at each horizon's own K."""
+    """The calibration in words and tables: rates before, at the one fitted K, at each horizon's own K, and
+    with the schedule K(age) through those (the calibration a scenario takes)."""
     f, lv, hd = result["fit"], result["levels"], result["horizons_days"]
     own = ", ".join(f"{h:g} d {k:.4g}" for h, k in zip(hd, f["k_by_horizon_m2s"], strict=True))
     lines = [f"containment rates (%), before: K = {result['before_k_m2s']:g} m2/s", table(result["before"], lv, hd), "",
-             f"after: K = {f['k_m2s']:.4g} m2/s (all horizons)", table(result["after"], lv, hd), "",
-             f"each horizon at its own K ({own} m2/s)", table(result["after_by_horizon"], lv, hd), "",
-             f"cases per horizon: {result['cases']}",
-             f"[drift] diffusivity_m2s = {f['k_m2s']:.4g}"]
+             f"one K = {f['k_m2s']:.4g} m2/s (all horizons)", table(result["after"], lv, hd), "",
+             f"each horizon at its own K ({own} m2/s)", table(result["after_by_horizon"], lv, hd), ""]
+    if "schedule" in result:
+        lines += ["after: the schedule K(age) through them, drifted", table(result["after_schedule"], lv, hd), "",
+                  f"cases per horizon: {result['cases']}",
+                  f"[drift] diffusivity_schedule = {schedule_toml(result['schedule'])}"]
+    else:
+        lines += [f"cases per horizon: {result['cases']}", f"[drift] diffusivity_m2s = {f['k_m2s']:.4g}"]
     if f["at_edge"]:
         lines.append("the fit is at the edge of the scanned K: widen --k")
     return "\n".join(lines)
@@ -268,12 +304,14 @@ def calibrate_files(truth_path, forecast_path, box, points: int = 100, starts: i
 
 
 def write_calibration(result: dict, path) -> Path:
-    """The fit as TOML: a ``[drift]`` table to paste into a scenario, and the experiment that gave it."""
+    """The fit as TOML: a ``[drift]`` table with the schedule (a scenario's ``[drift] diffusivity_from`` reads
+    it, or it is pasted in), and the experiment that gave it in ``[calibration]``."""
     from tisearch.outputs.atomic import atomic_output
 
     f = result["fit"]
     lines = ["# tisearch calibrate: the diffusivity that makes the containment areas honest", "[drift]",
-             f"diffusivity_m2s = {f['k_m2s']:.4g}", "", "[calibration]",
+             f"diffusivity_schedule = {schedule_toml(result['schedule'])}", "", "[calibration]",
+             f"k_m2s = {f['k_m2s']:.4g}  # the one K of all horizons ([drift] diffusivity_m2s)",
              f"truth = {result.get('truth', '')!r}".replace("'", '"'),
              f"forecast = {result.get('forecast', '')!r}".replace("'", '"'),
              f"forecast_shift_days = {result.get('forecast_shift_days', 0.0):g}",
@@ -284,9 +322,10 @@ def write_calibration(result: dict, path) -> Path:
              f"before_k_m2s = {result['before_k_m2s']:g}",
              "before = [" + ", ".join("[" + ", ".join(f"{x:.3f}" for x in r) + "]" for r in result["before"]) + "]",
              "after = [" + ", ".join("[" + ", ".join(f"{x:.3f}" for x in r) + "]" for r in result["after"]) + "]"]
-    if "after_by_horizon" in result:
-        lines.append("after_by_horizon = [" + ", ".join(
-            "[" + ", ".join(f"{x:.3f}" for x in r) + "]" for r in result["after_by_horizon"]) + "]")
+    for key in ("after_by_horizon", "after_schedule"):
+        if key in result:
+            lines.append(f"{key} = [" + ", ".join(
+                "[" + ", ".join(f"{x:.3f}" for x in r) + "]" for r in result[key]) + "]")
     path = Path(path)
     with atomic_output(path) as tmp:
         Path(tmp).write_text("\n".join(lines) + "\n")

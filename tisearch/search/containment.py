@@ -138,6 +138,69 @@ def hit_rates(hits) -> np.ndarray:
         return hits.sum(axis=-1) / hits.shape[-1] if hits.shape[-1] else np.full(hits.shape[:-1], np.nan)
 
 
+def schedule_through(horizons_s, k_by_horizon_m2s):
+    """The diffusivity schedule K(age) whose walk has, at each horizon, the variance of that horizon's own K.
+
+    A horizon h fitted alone with a constant K_h is honest with the variance 2 K_h h per axis; the schedule
+    is made to add the same, 2 * integral_0^h K(a) da = 2 K_h h at every h. Its points are at age 0 and at
+    the horizons, K flat over the first horizon (K(0) = K(h_1) = K_1) and, segment by segment, the K at
+    h_i that makes the trapezoid of [h_(i-1), h_i] hold K_i h_i - K_(i-1) h_(i-1). Where that would be
+    negative (an integral that should shrink) K is 0 there and the variance stays above the target.
+
+    Parameters
+    ----------
+    horizons_s : sequence of float
+        Horizons (s), positive and ascending.
+    k_by_horizon_m2s : sequence of float
+        Each horizon's own K (m^2/s), >= 0.
+
+    Returns
+    -------
+    tisearch.search.drift.DiffusivitySchedule
+    """
+    from tisearch.search.drift import DiffusivitySchedule
+
+    h = np.asarray(horizons_s, np.float64)
+    kh = np.asarray(k_by_horizon_m2s, np.float64)
+    if h.ndim != 1 or h.size < 1 or h.size != kh.size or np.any(h <= 0) or np.any(np.diff(h) <= 0):
+        raise ValueError("horizons_s: expected positive, ascending horizons, one K each")
+    ages, ks = [0.0, float(h[0])], [float(kh[0]), float(kh[0])]
+    done = kh[0] * h[0]  # integral_0^h K(a) da so far (m^2)
+    for i in range(1, h.size):
+        want = kh[i] * h[i] - done
+        k = max(0.0, 2.0 * want / (h[i] - h[i - 1]) - ks[-1])
+        ages.append(float(h[i]))
+        ks.append(float(k))
+        done += 0.5 * (h[i] - h[i - 1]) * (ks[-2] + k)
+    return DiffusivitySchedule(tuple(ages), tuple(ks))
+
+
+def read_schedule(path):
+    """The diffusivity schedule of a calibration file (``tisearch calibrate --out``): its ``[drift]
+    diffusivity_schedule``, pairs of (age_s, K_m2s).
+
+    Raises
+    ------
+    ValueError
+        The file is missing, is not TOML, or holds no valid schedule (the message says which).
+    """
+    import tomllib
+
+    from tisearch.search.drift import DiffusivitySchedule
+
+    try:
+        with open(path, "rb") as f:
+            doc = tomllib.load(f)
+    except OSError as e:
+        raise ValueError(f"no readable calibration file ({e.strerror})") from None
+    except tomllib.TOMLDecodeError as e:
+        raise ValueError(f"not TOML ({e})") from None
+    pts = doc.get("drift", {}).get("diffusivity_schedule") if isinstance(doc.get("drift"), dict) else None
+    if pts is None:
+        raise ValueError("no [drift] diffusivity_schedule in the calibration file")
+    return DiffusivitySchedule.from_points(pts)
+
+
 def fit_diffusivity(k_values, rates, levels=LEVELS, fit_levels=(0.5, 0.9), points: int = 400) -> dict:
     """The diffusivity whose containment rates are nearest the nominal levels.
 
