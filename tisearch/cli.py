@@ -387,6 +387,10 @@ def cmd_run(args):
                 registry.resolve(name)
     if changes:
         s = scn.with_overrides(s, **changes)
+    if any(":" in name for name in s.search.strategies):  # a pattern's given leg against the fleet, before any file
+        from tisearch.search.strategies import patterns as strategy_patterns
+
+        strategy_patterns.check_scenario(s)
     if args.workers is not None and args.workers < 1:
         raise InputError("command line", "--workers", "a number of worker processes >= 1", got=args.workers)
     if args.scheduler is not None and not re.match(r"^(tcp|tls|inproc|ucx|ws|wss)://\S+$", args.scheduler):
