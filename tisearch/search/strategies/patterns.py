@@ -292,24 +292,73 @@ def lay_in_flow(label_paths, speeds_ms, flights_m, flow_map, starts_s=None) -> l
     return out
 
 
+def fleet_flights(setup, window, speeds_ms) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Times on station (start, end; s from the window's start) and flights on station (m) of the window's
+    aircraft at their search speeds ``speeds_ms`` (m/s): the fleet's sorties, or the whole window."""
+    n = window.aircraft
+    speeds = np.asarray(speeds_ms, float)[:n]
+    starts, ends = np.zeros(n), np.full(n, window.duration_s)
+    if setup.aircraft_on_station_s:
+        starts, ends = (np.minimum(np.asarray(v, float), window.duration_s) for v in
+                        np.asarray(setup.aircraft_on_station_s[:n], float).T)
+    return starts, ends, speeds * np.maximum(ends - starts, 0.0)
+
+
+def check_legs(name: str, o: Options, setup, speeds_ms) -> None:
+    """Refuse a given leg (``leg_m``) longer than an aircraft of any window can fly on station (InputError)."""
+    if o.leg_m is None:
+        return
+    for window in setup.windows:
+        starts, ends, flights = fleet_flights(setup, window, speeds_ms)
+        for i, L in enumerate(flights):
+            if o.leg_m > L * (1.0 + FIT_TOL):
+                v = float(np.asarray(speeds_ms)[i])
+                raise InputError(SOURCE, f"{name}: leg_m", f"a leg aircraft {i} can fly on station on day "
+                                 f"{window.day}: at most {L / 1e3:.1f} km ({(ends[i] - starts[i]) / 3600:.2f} h at "
+                                 f"{v * 3.6:.0f} km/h)", f"{o.leg_m / 1e3:.1f} km")
+
+
+def scenario_flights_m(sc) -> list[tuple[int, float, float]]:
+    """Each aircraft's (index, flight on station (m), search speed (m/s)) of a scenario
+    (:class:`tisearch.config.scenario.Scenario`): its sorties, or the daily window at the fleet's speeds."""
+    if sc.aircraft:
+        return [(f.index, f.search_ms * max(f.on_station_s, 0.0), f.search_ms) for f in sc.fleet()]
+    h0, m0 = map(int, sc.search.window_start_utc.split(":"))
+    h1, m1 = map(int, sc.search.window_end_utc.split(":"))
+    t = 3600.0 * (h1 - h0) + 60.0 * (m1 - m0)
+    n = max(sc.search.aircraft or (1,))
+    speeds = list(sc.search.aircraft_speeds_kmh) or [sc.search.speed_kmh]
+    return [(i, speeds[min(i, len(speeds) - 1)] / 3.6 * t, speeds[min(i, len(speeds) - 1)] / 3.6) for i in range(n)]
+
+
+def check_scenario(sc) -> None:
+    """Refuse, before a run starts, a pattern strategy of ``search.strategies`` whose given leg (``leg_m``) is longer
+    than an aircraft of the scenario can fly on station (InputError naming ``--strategies``, the name and leg_m)."""
+    for name in sc.search.strategies:
+        if not is_pattern(name) or parse(name).leg_m is None:
+            continue
+        leg = parse(name).leg_m
+        for i, flight, v in scenario_flights_m(sc):
+            if leg > flight * (1.0 + FIT_TOL):
+                raise InputError(SOURCE, f"{name}: leg_m", f"a leg aircraft {i} can fly on station: at most "
+                                 f"{flight / 1e3:.1f} km ({flight / v / 3600:.2f} h at {v * 3.6:.0f} km/h)",
+                                 f"{leg / 1e3:.1f} km")
+
+
 class Pattern(Planned):
     """Fly an IAMSAR pattern (the kind and options in the strategy's name) each window, in the drifting frame."""
 
     def __init__(self, name: str, ctx: Context):
         super().__init__(name, ctx)
         self.options = parse(name)
+        check_legs(name, self.options, ctx.setup, self.agents.speed[0])
         self.last_labels: list = []
         self.last_subs: list = []
 
     def fleet(self, window):
         """Speeds (m/s), times on station (start, end; s from the window start) and flights (m) of its aircraft."""
-        s, n = self.ctx.setup, window.aircraft
-        speeds = np.asarray(self.agents.speed[0, :n], dtype=np.float64)
-        starts, ends = np.zeros(n), np.full(n, window.duration_s)
-        if s.aircraft_on_station_s:
-            starts, ends = (np.minimum(np.asarray(v, float), window.duration_s) for v in
-                            np.asarray(s.aircraft_on_station_s[:n], float).T)
-        return speeds, starts, ends, speeds * np.maximum(ends - starts, 0.0)
+        speeds = np.asarray(self.agents.speed[0, :window.aircraft], dtype=np.float64)
+        return (speeds, *fleet_flights(self.ctx.setup, window, speeds))
 
     def labels(self, window, view, shape, speeds, flights):
         o = self.options
