@@ -38,14 +38,58 @@ api("/api/basemap/land.geojson").then((g) => {
 $("online-tiles").addEventListener("change", (e) => {
   if (e.target.checked) tiles.addTo(map).bringToBack(); else map.removeLayer(tiles);
 });
+// A new case's incident drawn on the map: the point of a datum or a bearing, the waypoints of a line,
+// the vertices of an area or of a sightings prior, and the finds.
+const clicks = { point: null, vertices: [], finds: [], layer: L.layerGroup().addTo(map) };
+const KIND_HINTS = { datum: "Click the map to set the datum point.",
+  line: "Click the map to add the route's waypoints, in order.",
+  bearing: "Click the map to set the bearing's origin (the direction finder).",
+  area: "Click the map to add the area's vertices.",
+  sightings: "Click the map to add the prior's vertices, then choose 'a find' and click each find." };
+const kindOf = () => ($("case-source").value.startsWith("kind:") ? $("case-source").value.slice(5) : null);
+function drawClicks() {
+  clicks.layer.clearLayers();
+  const kind = kindOf();
+  if (clicks.point && (kind === "datum" || kind === "bearing")) L.circleMarker(clicks.point, { radius: 6, color: "#000" }).addTo(clicks.layer);
+  const ll = clicks.vertices.map(([lo, la]) => [la, lo]);
+  if (kind === "line" && ll.length) L.polyline(ll, { color: "#000", weight: 2 }).addTo(clicks.layer);
+  if ((kind === "area" || kind === "sightings") && ll.length) L.polygon(ll, { color: "#000", weight: 2, fillOpacity: 0.1 }).addTo(clicks.layer);
+  for (const f of kind === "sightings" ? clicks.finds : []) L.circleMarker([f.lat, f.lon], { radius: 5, color: "#c00" }).addTo(clicks.layer);
+  $("hyp-clicks").textContent = `${clicks.vertices.length} point(s)` + (kind === "sightings" ? `, ${clicks.finds.length} find(s)` : "");
+}
 map.on("click", (e) => {
-  if ($("case-source").value !== "datum") return;
-  const ll = e.latlng.wrap();
-  $("datum-lon").value = ll.lng.toFixed(3);
-  $("datum-lat").value = ll.lat.toFixed(3);
-  if (state.datumMarker) state.datumMarker.setLatLng(ll);
-  else state.datumMarker = L.circleMarker(ll, { radius: 6, color: "#000" }).addTo(map);
+  const kind = kindOf();
+  if (!kind) return;
+  const ll = e.latlng.wrap(), lon = +ll.lng.toFixed(4), lat = +ll.lat.toFixed(4);
+  if (kind === "datum" || kind === "bearing") {
+    clicks.point = ll;
+    $("hyp-lon").value = lon; $("hyp-lat").value = lat;
+  } else if (kind === "sightings" && $("hyp-click").value === "find") {
+    clicks.finds.push({ lon, lat, time: $("hyp-find-time").value, error_km: parseFloat($("hyp-find-error").value) });
+  } else clicks.vertices.push([lon, lat]);
+  drawClicks();
 });
+$("clear-clicks").addEventListener("click", () => { clicks.vertices = []; clicks.finds = []; drawClicks(); });
+function showKindFields() {
+  const kind = kindOf();
+  $("kind-fields").hidden = !kind;
+  if (!kind) { clicks.layer.clearLayers(); return; }
+  $("kind-hint").textContent = KIND_HINTS[kind];
+  for (const el of document.querySelectorAll("#kind-fields [data-kinds]")) el.hidden = !el.dataset.kinds.split(" ").includes(kind);
+  drawClicks();
+}
+function hypothesisBody(kind) {
+  const num = (id) => ($(id).value === "" ? undefined : parseFloat($(id).value));
+  const txt = (id) => $(id).value.trim() || undefined;
+  const h = { kind, time_start: txt("hyp-time-start"), time_end: txt("hyp-time-end"), object: txt("hyp-object") };
+  if (kind === "datum") Object.assign(h, { lon: num("hyp-lon"), lat: num("hyp-lat"), error_nm: num("hyp-error-nm") });
+  if (kind === "line") Object.assign(h, { points: clicks.vertices, cross_track_nm: num("hyp-cross-nm"), speed_kn: num("hyp-speed-kn") });
+  if (kind === "bearing") Object.assign(h, { lon: num("hyp-lon"), lat: num("hyp-lat"), bearing_deg: num("hyp-bearing"),
+    bearing_error_deg: num("hyp-bearing-error"), range_min_nm: num("hyp-range-min"), range_max_nm: num("hyp-range-max") });
+  if (kind === "area") h.polygon = clicks.vertices;
+  if (kind === "sightings") Object.assign(h, { polygon: clicks.vertices, finds: clicks.finds, candidates: num("hyp-candidates") });
+  return h;
+}
 
 // ---- cases ------------------------------------------------------------------------------------
 async function loadScenarios() {
@@ -56,11 +100,14 @@ async function loadScenarios() {
     o.value = "scenario:" + sc.name; o.textContent = sc.name; o.title = sc.description;
     sel.appendChild(o);
   }
-  const o = document.createElement("option");
-  o.value = "datum"; o.textContent = `datum point (click the map), on ${s.datum_base}`;
-  sel.appendChild(o);
+  for (const [k, label] of [["datum", "a datum point"], ["line", "a line or voyage"], ["bearing", "a bearing"],
+                            ["area", "an area"], ["sightings", "sightings and finds"]]) {
+    const o = document.createElement("option");
+    o.value = "kind:" + k; o.textContent = `${label} (click the map), on ${s.datum_base}`;
+    sel.appendChild(o);
+  }
   sel.value = "scenario:demo";
-  sel.addEventListener("change", () => { $("datum-fields").hidden = sel.value !== "datum"; });
+  sel.addEventListener("change", showKindFields);
 }
 async function loadCases(select) {
   const { cases } = await api("/api/cases");
@@ -77,15 +124,14 @@ $("case-select").addEventListener("change", (e) => e.target.value && openCase(e.
 $("create-case").addEventListener("click", async () => {
   const src = $("case-source").value;
   const body = { name: $("case-name").value };
-  if (src === "datum") {
-    body.source = "datum";
-    body.datum = { lon: parseFloat($("datum-lon").value), lat: parseFloat($("datum-lat").value),
-                   error_nm: parseFloat($("datum-error").value) };
-  } else { body.source = "scenario"; body.scenario = src.slice(9); }
+  if (kindOf()) { body.source = "hypothesis"; body.hypothesis = hypothesisBody(kindOf()); }
+  else { body.source = "scenario"; body.scenario = src.slice(9); }
   try {
     const c = await post("/api/cases", body);
     say(`case ${c.name} created`, true);
+    clicks.point = null; clicks.vertices = []; clicks.finds = []; clicks.layer.clearLayers();
     await loadCases(c.id);
+    document.body.dataset.created = c.id;
   } catch (e) { say(e.message); }
 });
 
@@ -102,8 +148,10 @@ async function openCase(id) {
   state.caseId = id;
   const c = state.case = await api(`/api/cases/${id}`);
   $("case-info").textContent = `${c.scenario}: ${c.description}`;
-  for (const b of ["run-drift", "run-plan", "run-compare", "upload-track", "add-group", "set-fleet"]) $(b).disabled = false;
+  for (const b of ["run-drift", "run-plan", "run-compare", "upload-track", "add-group", "set-fleet", "upload-forcing",
+                   "synthetic-forcing", "default-forcing", "run-fetch"]) $(b).disabled = false;
   renderFleet(c.fleet);
+  renderForcing(c.forcing);
   const day = $("plan-day");
   day.innerHTML = "";
   for (const d of c.days) { const o = document.createElement("option"); o.value = o.textContent = d; day.appendChild(o); }
@@ -143,6 +191,7 @@ function watch(job) {
         if (k === "drift") await showDrift(j);
         else if (k === "plan") { await showPlan(j); renderStrategies(); }
         else if (k === "compare") await showCompare(j);
+        else if (k === "fetch") await setForcing(j.params.which, jsonOpts({ job: j.id }));
         renderDownloads();
       }
       document.body.dataset[k] = j.state;
@@ -162,7 +211,7 @@ $("run-plan").addEventListener("click", async () => {
     watch(await post(`/api/cases/${state.caseId}/plan`, { day: $("plan-day").value, searched }));
   } catch (e) { say(e.message); document.body.dataset.plan = "failed"; }
 });
-for (const k of ["drift", "plan", "compare", "video"]) {
+for (const k of ["drift", "plan", "compare", "video", "fetch"]) {
   $(`cancel-${k}`).addEventListener("click", async () => {
     const j = state.case.jobs.filter((x) => x.kind === k).pop();
     const running = (await api(`/api/cases/${state.caseId}`)).jobs.filter((x) => x.kind === k &&
@@ -183,6 +232,42 @@ $("run-video").addEventListener("click", async () => {
   const cmp = state.case.jobs.filter((j) => j.kind === "compare" && j.state === "done").pop();
   try { document.body.dataset.video = "running"; watch(await post(`/api/cases/${state.caseId}/video`, { run: cmp.id })); }
   catch (e) { say(e.message); document.body.dataset.video = "failed"; }
+});
+
+// ---- currents and wind: a file, the embedded ocean, the scenario's own or a fetch ------------
+function renderForcing(f) {
+  for (const w of ["currents", "wind"]) $(`forcing-${w}`).textContent = `${w}: ${f[w].source ?? "none"}`;
+  const sel = $("fetch-service"), was = sel.value;
+  sel.innerHTML = "";
+  for (const w of ["currents", "wind"]) for (const sv of Object.keys(f[w].fetch)) {
+    const o = document.createElement("option"); o.value = `${w}:${sv}`; o.textContent = `${w} from ${sv}`;
+    o.dataset.command = f[w].fetch[sv]; sel.appendChild(o);
+  }
+  if (was) sel.value = was;
+  $("fetch-command").textContent = sel.selectedOptions[0]?.dataset.command || "";
+}
+$("fetch-service").addEventListener("change", (e) => { $("fetch-command").textContent = e.target.selectedOptions[0].dataset.command; });
+async function setForcing(which, opts) {
+  try {
+    const f = await api(`/api/cases/${state.caseId}/forcing/${which}`, opts);
+    state.case.forcing = f; renderForcing(f);
+    say(`${which}: ${f[which].source}`, true);
+    document.body.dataset.forcing = "set";
+  } catch (e) { say(e.message); document.body.dataset.forcing = "refused"; }
+}
+const jsonOpts = (body) => ({ method: "POST", headers: { "Content-Type": "application/json" }, body: JSON.stringify(body) });
+$("upload-forcing").addEventListener("click", () => {
+  const f = $("forcing-file").files[0];
+  if (!f) { say("choose a NetCDF file first"); return; }
+  const fd = new FormData(); fd.append("file", f);
+  setForcing($("forcing-which").value, { method: "POST", body: fd });
+});
+$("synthetic-forcing").addEventListener("click", () => setForcing($("forcing-which").value, jsonOpts({ source: "synthetic" })));
+$("default-forcing").addEventListener("click", () => setForcing($("forcing-which").value, jsonOpts({ source: "default" })));
+$("run-fetch").addEventListener("click", async () => {
+  const [which, service] = $("fetch-service").value.split(":");
+  try { document.body.dataset.fetch = "running"; watch(await post(`/api/cases/${state.caseId}/fetch`, { which, service })); }
+  catch (e) { say(e.message); document.body.dataset.fetch = "failed"; }
 });
 
 // ---- the fleet: [[aircraft]] groups ----------------------------------------------------------
