@@ -174,7 +174,8 @@ def _add_drift(sub) -> None:
     p.add_argument("--diffusivity", type=float, default=0.0, help="horizontal diffusivity K (m2/s)")
     p.add_argument("--seed", type=int, default=0, help="seed of the leeway draws and the random walk")
     p.add_argument("--backward", action="store_true",
-                   help="--points backward in time, from --start back to an earlier --until (where they came from)")
+                   help="backward in time: --points from --start back to an earlier --until; a SCENARIO's "
+                        "sightings and debris finds back to --until (where they came from)")
     _add_backend(p)
 
 
@@ -456,7 +457,8 @@ def cmd_drift(args):
     _start_backend(args)
     from tisearch.jobs import drift as driftjob
 
-    driftjob.drift_scenario(s, _datetime(args.until, "--until"), args.out, log=_log)
+    job = driftjob.drift_scenario_backward if args.backward else driftjob.drift_scenario
+    job(s, _datetime(args.until, "--until"), args.out, log=_log)
     return 0
 
 

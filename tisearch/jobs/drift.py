@@ -51,6 +51,105 @@ def drift_scenario(scenario, until, out_dir, grid_cells: int = 400, log=print) -
                      diffusivity_m2s=scenario.drift.diffusivity_m2s, jibe_per_hour=jibe)
     t1 = _seconds(until, t_splash)
     dr.advance(tr, 0.0, t1)
+    return _write_density(scenario, tr, plane, splash, currents, until, t_splash, out_dir, grid_cells,
+                          f"tisearch drift {scenario.name} --until {until}", log)
+
+
+BACKWARD_STREAM = 60  # realization_rng stream (realization 0, one per find from here) of the finds' clouds
+
+
+def drift_scenario_backward(scenario, until, out_dir, grid_cells: int = 400, log=print) -> dict:
+    """Drift the scenario's sightings and debris finds back to ``until``; write density.nc and density.png.
+
+    Every ``[[hypotheses.finds]]`` of its ``kind = "sightings"`` hypotheses is a cloud of the scenario's
+    tracers (``drift.tracers``, split equally among the finds): a circular normal of the find's ``error_km``
+    about its position (quasi-random, as a datum's), with its object's leeway (the find's ``object``, else
+    its hypothesis', else ``[targets]``'s). The clouds drift backward in time (current and leeway reversed,
+    the random walk spreading as forward, :meth:`tisearch.search.drift.Drifter.advance`), each from its
+    own time: the latest first, the others joining as the drift reaches their times. The outputs are
+    :func:`drift_scenario`'s, the density where the finds may have come from at ``until``; the returned dict
+    has the tracers' ``lonlat`` at ``until`` too.
+    """
+    import shapely
+
+    from tisearch.config.assemble import drift_grid_for, open_scenario_currents, scenario_wind
+    from tisearch.config.hypotheses import components
+    from tisearch.ocean.leeway import JIBE_PER_HOUR
+    from tisearch.search.drift import leeway_streams
+    from tisearch.search.prior import Component, apportion, radical_inverse
+    from tisearch.search.seeding import realization_rng
+
+    sc, t_ref = scenario, np.datetime64(until, "ns")
+    finds = [(i, k, f) for i, h in enumerate(sc.hypotheses) if h.kind == "sightings" for k, f in enumerate(h.finds)]
+    if not finds:
+        raise InputError(sc.path, "hypotheses", "a kind = \"sightings\" hypothesis with [[hypotheses.finds]] "
+                         "(drift SCENARIO --backward drifts the finds back)", got="no finds")
+    if sc.drift.method == "rk45":
+        raise InputError(sc.path, "drift.method", "euler or rk4 with --backward", got="rk45")
+    first = min(f.time for _, _, f in finds)
+    if not t_ref < first:
+        raise InputError("--until", "until", f"a time before the earliest find ({str(np.datetime64(first, 's'))}Z) "
+                         "with --backward", got=str(until))
+    t_last = max(f.time for _, _, f in finds)
+    allp = np.concatenate([np.asarray(p, float) for p in sc.all_polygons_lonlat()])
+    plane = Plane.around(allp[:, 0], allp[:, 1])
+    currents = open_scenario_currents(sc, t_ref, t_last)
+    flow = FlowField.from_currents(currents, plane, drift_grid_for(currents, plane), t_ref,
+                                   dtype=backend.current().dtype)
+    wind, draw, jibe = scenario_wind(sc, plane, flow, currents, t_ref, t_last, t_open=t_ref)
+    if any(h.object is not None for h in sc.hypotheses):
+        jibe = JIBE_PER_HOUR
+    fbox = shapely.box(*flow.grid.bounds())
+    comps = components(sc.hypotheses, sc.splash.time, None, draw)
+    clouds = []
+    for j, ((i, k, f), m) in enumerate(zip(finds, apportion([1.0] * len(finds), sc.drift.tracers), strict=True)):
+        x, y = plane.forward(np.array([f.lon_deg]), np.array([f.lat_deg]))
+        if not fbox.contains(shapely.Point(float(x[0]), float(y[0]))):
+            raise InputError(sc.path, f"hypotheses[{i}].finds[{k}].lon_deg", "a find inside the currents' coverage",
+                             got=f"{f.lon_deg:.3f},{f.lat_deg:.3f} outside " + currents.describe())
+        lon0, lat0, t_s, sigma_m, leeway = comps[i].finds[k]
+        idx = np.arange(1, int(m) + 1)
+        lon, lat, _ = Component("datum", 1.0, lon=lon0, lat=lat0, sigma_major_m=sigma_m,
+                                sigma_minor_m=sigma_m).place(radical_inverse(idx, 2), radical_inverse(idx, 3))
+        cx, cy = plane.forward(lon, lat)
+        streams = leeway_streams(int(m), leeway, realization_rng(sc.ensemble.seed, 0, BACKWARD_STREAM + j))
+        clouds.append((_seconds(f.time, t_ref), np.stack([cx, cy], axis=1), streams))
+    tr = _drift_back(clouds, Drifter(flow, sc.drift.method, sc.drift.dt_s, sc.drift.tolerance_m, wind=wind,
+                                     diffusivity_m2s=sc.drift.diffusivity_m2s, jibe_per_hour=jibe))
+    splash = plane.polygon_to_plane(np.asarray(sc.splash.polygon, float))
+    out = _write_density(sc, tr, plane, splash, currents, until, sc.splash.time, out_dir, grid_cells,
+                         f"tisearch drift {sc.name} --until {until} --backward", log,
+                         extra={"direction": "backward", "finds": len(finds)})
+    out["lonlat"] = plane.inverse(tr.x, tr.y)  # the tracers at ``until``, the finds' clouds in order (deg)
+    return out
+
+
+def _drift_back(clouds, drifter) -> Particles:
+    """The clouds ((t_s, xy (m, 2), streams), t_s > 0 the time of each, s since the end) drifted back to t = 0 as
+    one set of particles in the clouds' order: the latest first, each joining when the drift reaches its time."""
+    order = sorted(range(len(clouds)), key=lambda j: -clouds[j][0])
+    xy = np.concatenate([c[1] for c in clouds])
+    streams = {k: np.concatenate([c[2][k] for c in clouds]) for k in ("coef", "sign", "key")}
+    start = np.cumsum([0] + [c[1].shape[0] for c in clouds])
+    state = np.zeros(xy.shape[0], np.int8)
+    steps = 0
+    times = [clouds[j][0] for j in order] + [0.0]
+    for n in range(len(order)):
+        if times[n] <= times[n + 1]:
+            continue
+        idx = np.concatenate([np.arange(start[jj], start[jj + 1]) for jj in order[: n + 1]])
+        p = Particles(xy[idx, 0], xy[idx, 1], state=state[idx], coef=streams["coef"][idx],
+                      sign=streams["sign"][idx], key=streams["key"][idx], steps=steps)
+        drifter.advance(p, times[n], times[n + 1])
+        steps = p.steps
+        xy[idx, 0], xy[idx, 1], state[idx], streams["sign"][idx] = p.x, p.y, p.state, p.sign
+    return Particles(xy[:, 0], xy[:, 1], state=state, **streams)
+
+
+def _write_density(scenario, tr, plane, splash, currents, until, t_splash, out_dir, grid_cells: int, history: str,
+                   log, extra: dict | None = None) -> dict:
+    """density.nc and density.png in out_dir of the tracers ``tr`` at ``until``, on a grid covering them and
+    ``splash`` (a polygon on ``plane``) with 50 km about; ``extra``: more global attributes."""
     keep = tr.state != 2
     b = (tr.x[keep].min(), tr.y[keep].min(), tr.x[keep].max(), tr.y[keep].max()) if keep.any() else splash.bounds
     b = np.asarray(b)
@@ -76,10 +175,10 @@ def drift_scenario(scenario, until, out_dir, grid_cells: int = 400, log=print) -
                "tracers_outside": counts["outside"], "method": scenario.drift.method,
                "dt_s": scenario.drift.dt_s, "currents": currents.describe(),
                "backend": info.label, "precision": info.precision,
-               "tisearch_version": __version__},
+               "tisearch_version": __version__, **(extra or {})},
     )
     out_dir = Path(out_dir)
-    nc = _atomic_netcdf(ds, out_dir / "density.nc", history=f"tisearch drift {scenario.name} --until {until}")
+    nc = _atomic_netcdf(ds, out_dir / "density.nc", history=history)
     from tisearch.outputs.figures import plot_drift_density
 
     png = plot_drift_density(ds, out_dir / "density.png")
