@@ -422,7 +422,7 @@ def sub_spacing(sub: SubArea, flight_m: float, sweep_width_m: float, area_m2: fl
 def _band(centre: float, width: float, lo: float, hi: float) -> float:
     """The start of a band of ``width`` centred on ``centre`` as far as it stays in [lo, hi]."""
     if width >= hi - lo:
-        return lo
+        return 0.5 * (lo + hi - width)
     return float(np.clip(centre - 0.5 * width, lo, hi - width))
 
 
@@ -430,8 +430,9 @@ def box_sweep(sub: SubArea, flight_m: float, spacing_m: float, across_legs: bool
     """Parallel track (PS; ``across_legs``: creeping line, CS) over a sub-area's box.
 
     PS legs run along the box's longer side, CS legs across it; the legs advance S apart, the first S/2
-    inside the box, as many as the flight flies (those the box holds), the band of legs centred on the
-    sub-area's centroid as far as the box allows; legs shorten to the flight when it is shorter than one.
+    inside the band, as many as the flight flies and the box needs (their swaths cover it, the band past it by
+    less than S), the band of legs centred on the sub-area's centroid as far as the box allows; legs shorten to
+    the flight when it is shorter than one.
     """
     s = _check("spacing_m", spacing_m, "box_sweep")
     L = _check("flight_m", flight_m, "box_sweep")
@@ -443,7 +444,7 @@ def box_sweep(sub: SubArea, flight_m: float, spacing_m: float, across_legs: bool
     centre = (float(ca), float(cc))
     (l0, l1), (a0, a1) = box[leg_dim], box[adv_dim]
     leg = min(max(l1 - l0, s), L)
-    fit = max(1, int(math.floor((a1 - a0) / s + 1e-9)))  # legs S apart, S/2 inside each side
+    fit = max(1, int(math.ceil((a1 - a0) / s - 1e-9)))  # legs S apart whose swaths cover the box
     legs = min(fit, legs_for_length(L, leg, s))
     start_l = _band(centre[leg_dim], leg, l0, l1)
     start_a = _band(centre[adv_dim], legs * s, a0, a1) + 0.5 * s
