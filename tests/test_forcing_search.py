@@ -159,3 +159,32 @@ def test_bad_member_is_one_line_exit_2(change, key, command, tmp_path, tiny_ocea
             "drift": ["drift", path, "--until", "2014-03-10T00:00", "--out", tmp_path / "out"]}[command]
     check(capsys, tmp_path, argv, "case.toml", key)
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.usefixtures("cpu_f64")
+def test_hypotheses_release_each_share_through_its_member(tmp_path):
+    """Before the splash time each cloud drifts from its distress time through its particles' members."""
+    from conftest import currents_ds, write_nc
+
+    from tisearch.config.assemble import build_setup
+    from tisearch.config.scenario import load_scenario
+    from tisearch.search.forcing import member_of
+
+    times = np.arange(np.datetime64("2014-03-07T00", "ns"), np.datetime64("2014-03-12T03", "ns"),
+                      np.timedelta64(3, "h"))
+    nc = write_nc(tmp_path / "ocean.nc", currents_ds(times=times))
+    datum = ('\n[[hypotheses]]\nkind = "datum"\nlon_deg = 98.0\nlat_deg = -30.7\nerror_km = 5.0\n'
+             'time_start = 2014-03-07T12:00:00Z\ntime_end = 2014-03-08T00:00:00Z\n')
+    two = f'\n[[forcing]]\nsource = "{nc}"\n\n[[forcing]]\nsource = "{nc}"\noffset_ms = [0.0, 0.1]\n'
+    plain, ens = (_tiny(tmp_path, nc, datum + extra, name) for extra, name in [("", "plain.toml"),
+                                                                                (two, "two.toml")])
+    a, _ = build_setup(load_scenario(str(plain)))
+    b, _ = build_setup(load_scenario(str(ens)))
+    for xa, xb in [(a.initial_tracers_xy, b.initial_tracers_xy),
+                   (a.target_sampler(np.random.default_rng(5), 400), b.target_sampler(np.random.default_rng(5), 400))]:
+        member = member_of([1.0, 1.0], xa.shape[0])
+        # no random walk: the first member's share drifts exactly as the plain scenario's particles
+        assert np.array_equal(xa[member == 0], xb[member == 0])
+        dy = xb[member == 1, 1] - xa[member == 1, 1]
+        # the second's moved north by its offset over its time in the water before the splash (0.5 to 12.5 h)
+        assert 0.1 * 0.5 * 3600 * 0.5 < dy.mean() < 0.1 * 12.5 * 3600 * 1.2, dy.mean()
