@@ -302,7 +302,7 @@ def mixture_seeding(sc, plane, flow, wind, draw, jibe, members=()):
         jibe = JIBE_PER_HOUR
     step = sc.drift.dt_s
     drifter = Drifter(flow, sc.drift.method, step, sc.drift.tolerance_m, wind=wind,
-                      diffusivity_m2s=sc.drift.diffusivity_m2s, jibe_per_hour=jibe)
+                      diffusivity_m2s=sc.drift.diffusivity, jibe_per_hour=jibe)
     # sightings: the origins weighted by the finds, before any particle is drawn
     comps = with_pools(comps, plane, drifter, step, realization_rng(sc.ensemble.seed, 0, SIGHTINGS_STREAM))
     prior = MixturePrior(comps, plane)
@@ -311,7 +311,7 @@ def mixture_seeding(sc, plane, flow, wind, draw, jibe, members=()):
         from tisearch.search.forcing import member_of
 
         shares = [Drifter(m.flow, sc.drift.method, step, sc.drift.tolerance_m, wind=m.wind,
-                          diffusivity_m2s=sc.drift.diffusivity_m2s, jibe_per_hour=jibe) for m in members]
+                          diffusivity_m2s=sc.drift.diffusivity, jibe_per_hour=jibe) for m in members]
 
     def released(xy, t, rng):
         if not prior.has_release_window:
@@ -452,7 +452,7 @@ def build_setup(scenario, delay_days: int = 0, strategies=None, realizations=Non
     tracers_xy = target_sampler = None
     if sc.hypotheses:
         tracers_xy, target_sampler, leeway, jibe = mixture_seeding(sc, plane, flow, wind, leeway, jibe, members)
-    physics = {"wind": wind, "diffusivity_m2s": sc.drift.diffusivity_m2s, "jibe_per_hour": jibe}
+    physics = {"wind": wind, "diffusivity_m2s": sc.drift.diffusivity, "jibe_per_hour": jibe}
     windows = tuple(Window(_seconds(a, t_splash), _seconds(b, t_splash), n, i) for i, (a, b, n) in enumerate(wins))
     if windows[0].start_s < 0:
         raise InputError(sc.path, "search.days", "search windows after the splash time")

@@ -40,10 +40,12 @@ from tisearch.config.settings import (
     _ascending_days,
     _Bad,
     _Bool,
+    _calibration_file,
     _Choice,
     _Date,
     _DateTime,
     _delays,
+    _diffusivity_schedule,
     _Float,
     _fmt_got,
     _Int,
@@ -165,6 +167,26 @@ class DriftConfig(_Section):
     tolerance_m: float = setting(1.0, _Float(), _positive, "m", "rk45 local error tolerance per step")
     margin_deg: float = setting(5.0, _Float(), _non_negative, "deg", "currents box margin around all areas")
     diffusivity_m2s: float = setting(0.0, _Float(), _non_negative, "m2/s", "horizontal diffusivity K (random walk)")
+    diffusivity_schedule: tuple[tuple[float, float], ...] = setting(
+        (), _List(_List(_Float(), "a pair [age_s, K_m2s]"), "a list of [age_s, K_m2s] pairs"), _diffusivity_schedule,
+        "s, m2/s", "K by particle age (piecewise linear, in place of diffusivity_m2s; empty: none)",
+    )
+    diffusivity_from: str | None = setting(
+        None, _PathStr(), _calibration_file, "file", "tisearch calibrate --out file whose K schedule the drift takes",
+    )
+
+    @property
+    def diffusivity(self):
+        """What the drift takes (``Drifter(diffusivity_m2s=...)``): the schedule of ``diffusivity_schedule`` or
+        ``diffusivity_from`` (a :class:`tisearch.search.drift.DiffusivitySchedule`), else diffusivity_m2s (m2/s)."""
+        from tisearch.search.containment import read_schedule
+        from tisearch.search.drift import DiffusivitySchedule
+
+        if self.diffusivity_schedule:
+            return DiffusivitySchedule.from_points(self.diffusivity_schedule)
+        if self.diffusivity_from is not None:
+            return read_schedule(self.diffusivity_from)
+        return self.diffusivity_m2s
 
 
 @dataclass(frozen=True)
@@ -614,6 +636,7 @@ def validate(s: Scenario) -> None:
         raise InputError(s.path, "currents.synthetic_convergence", "1 unless currents.source is 'synthetic'",
                          _fmt_got(s.currents.synthetic_convergence))
     _validate_hypotheses(s, first_open)
+    _validate_drift(s)
     _validate_targets(s)
     _validate_reported_areas(s)
 
@@ -701,6 +724,18 @@ def _validate_hypotheses(s: Scenario, first_open) -> None:
     from tisearch.config.sightings import check_times
 
     check_times(s.hypotheses, hypotheses.window, sp.time, first_open, file)
+
+
+def _validate_drift(s: Scenario) -> None:
+    """One diffusivity: diffusivity_m2s, diffusivity_schedule or diffusivity_from, and a schedule's walk needs a
+    fixed-step method."""
+    d = s.drift
+    given = [k for k, on in (("diffusivity_m2s", d.diffusivity_m2s > 0), ("diffusivity_schedule",
+             bool(d.diffusivity_schedule)), ("diffusivity_from", d.diffusivity_from is not None)) if on]
+    if len(given) > 1:
+        raise InputError(s.path, f"drift.{given[1]}", f"one diffusivity: drift.{given[0]} is given", "both")
+    if len(given) == 1 and d.method == "rk45" and given[0] != "diffusivity_m2s":
+        raise InputError(s.path, "drift.method", f"euler or rk4 with drift.{given[0]} (a random walk)", "rk45")
 
 
 def _validate_targets(s: Scenario) -> None:

@@ -394,6 +394,27 @@ def _delays(v):
     return None
 
 
+def _diffusivity_schedule(v):
+    """[age_s, K_m2s] pairs, ages >= 0 strictly ascending, K >= 0"""
+    if any(len(p) != 2 for p in v):
+        return "a list of [age_s, K_m2s] pairs"
+    ages, ks = [p[0] for p in v], [p[1] for p in v]
+    if any(a < 0 for a in ages) or any(b <= a for a, b in zip(ages[:-1], ages[1:], strict=True)):
+        return "[age_s, K_m2s] pairs with ages >= 0 s, strictly ascending"
+    return None if all(k >= 0 for k in ks) else "[age_s, K_m2s] pairs with K >= 0 m2/s"
+
+
+def _calibration_file(v):
+    """a file of tisearch calibrate --out with a valid [drift] diffusivity_schedule"""
+    from tisearch.search.containment import read_schedule
+
+    try:
+        read_schedule(v)
+    except ValueError as e:
+        return "a calibration file written by tisearch calibrate --out", f"{v}: {e}"
+    return None
+
+
 def _strategy_list(v):
     """non-empty, each at most once"""
     if not v:
