@@ -24,6 +24,7 @@ from tisearch.search.planner.strips import plan_strips
 FILL = 0.995  # plan up to this fraction of the flight: the drifted paths are slightly longer
 TAIL_ROOM = 1.1  # tails are laid where the density's support is smaller than this times the effort area
 TAIL_WEIGHT = 1e-3  # the tails' peak against the least positive density: they order only the cells p leaves at 0
+STRIPS_ROOM = 0.5  # strips are tried too where the support is under this fraction of the effort area
 
 
 def plan_search(density, x, y, speeds_ms, durations_s, sweep_width_m: float, turn_radius: float | None = None,
@@ -123,8 +124,11 @@ def _candidates(density, x, y, points, methods, flights, area: float, angles, wi
     dx = abs(float(np.asarray(x)[1] - np.asarray(x)[0]))
     judged = density
     density = with_tails(density, x, y, area, width)
+    compact = False
     if density is not judged:
         points = cell_points(density, x, y, SUPERSAMPLE)
+        cell = dx * abs(float(np.asarray(y)[1] - np.asarray(y)[0]))
+        compact = np.count_nonzero(np.asarray(judged) > 0) * cell < STRIPS_ROOM * area
     candidates, main_angle, swept = {}, float("nan"), {}
     if "rings" in methods:
         # the region chosen on p as it is, and on p smoothed at one sweep width (`plan_rings`): the
@@ -135,8 +139,9 @@ def _candidates(density, x, y, points, methods, flights, area: float, angles, wi
                 candidates[key] = ringed[0]
                 if ringed[1] is not None and density is judged:  # measured there already (the same sum)
                     swept[key] = ringed[1]
-    # past the support, rings shrink to loops too small to fly at the centre: strips are tried too
-    if "strips" in methods or not candidates or density is not judged:
+    # a compact density under a far larger effort: rings round its centre are loops too small to fly
+    # there, which strips sweep (where the support is nearly the effort, rings keep their shorter routes)
+    if "strips" in methods or not candidates or compact:
         st = plan_strips(density, points, area, dx, angles, width, radius, flights, budget)
         if st is not None:
             candidates["strips"], main_angle = st
