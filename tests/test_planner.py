@@ -365,6 +365,37 @@ def test_fleet_flow_map_matches_each_aircraft_drifted_alone_bit_for_bit():
     assert np.abs(fleet[0][0] - lab).max() > 50.0
 
 
+def test_flow_map_asked_again_at_other_times_matches_a_fresh_one_bit_for_bit():
+    # the flow map keeps the chunk ends of the points last asked about: asked again about them at
+    # later (and earlier) times it must give what a fresh flow map gives, and a new set of points
+    # must not reuse the old one's drift
+    from tisearch import backend
+    from tisearch.config.assemble import build_setup
+    from tisearch.config.scenario import load_scenario
+    from tisearch.search.drift import Drifter
+
+    backend.init("cpu", "f32")
+    setup, _ = build_setup(load_scenario("demo"))
+    w = setup.windows[0]
+    g = setup.grid
+    rng = np.random.default_rng(4)
+    xy = np.stack([rng.uniform(g.x[g.nx // 4], g.x[3 * g.nx // 4], 300),
+                   rng.uniform(g.y[g.ny // 4], g.y[3 * g.ny // 4], 300)], axis=1)
+    t = rng.uniform(0.0, 0.6 * w.duration_s, 300)
+
+    def fresh():
+        return pl.flow_map_from_drifter(Drifter(setup.flow, "rk4", 600.0), w.start_s, w.duration_s)
+
+    kept = fresh()
+    first = kept(xy, t)
+    for tt in (1.5 * t, 0.5 * t, np.full_like(t, w.duration_s)):
+        assert np.array_equal(kept(xy, tt), fresh()(xy, tt))
+    other = xy + 3e3
+    assert np.array_equal(kept(other, t), fresh()(other, t))
+    assert np.array_equal(kept(xy, t), first)
+    assert np.abs(first - xy).max() > 10.0  # the points did drift
+
+
 def test_expected_pos_and_band_mass_match_a_brute_force_count():
     # the tree is asked only about points in each path's box; the counts must be every point's
     rng = np.random.default_rng(5)

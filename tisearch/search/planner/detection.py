@@ -9,6 +9,7 @@ from tisearch.search.planner.density import SUPERSAMPLE, cell_points
 from tisearch.search.planner.paths import densify, in_box
 
 PATH_STEP_M = 50.0  # the paths' sampling step in the expected POS
+WORKERS = -1  # the trees are asked on every core (each query alone: the counts do not depend on it)
 
 
 def expected_pos(density, x, y, planes, radius_m: float, t_detect_s: float, samples=None, sensors=None):
@@ -69,7 +70,7 @@ def _exposure(pxy, a, radius_m: float, t_detect_s: float) -> np.ndarray:
     # targets in the path's box grown by r (the others have none)
     near = np.flatnonzero(in_box(pxy[:, 0], pxy[:, 1], pts, radius_m))
     e = np.zeros(pxy.shape[0])
-    e[near] = cKDTree(pts).query_ball_point(pxy[near], radius_m, return_length=True) * (
+    e[near] = cKDTree(pts).query_ball_point(pxy[near], radius_m, return_length=True, workers=WORKERS) * (
         step / (a.speed_ms * t_detect_s))
     return e
 
@@ -85,7 +86,7 @@ def _law_exposure(pxy, a, sensor) -> np.ndarray:
     if near.size == 0:
         return e
     if sensor.law == "definite-range":
-        hit = cKDTree(pts).query_ball_point(pxy[near], reach, return_length=True) > 0
+        hit = cKDTree(pts).query_ball_point(pxy[near], reach, return_length=True, workers=WORKERS) > 0
         e[near[hit]] = np.inf
         return e
     d = cKDTree(pxy[near]).sparse_distance_matrix(cKDTree(pts), reach, output_type="coo_matrix")
@@ -117,5 +118,6 @@ def band_mass(density, x, y, pieces, width: float) -> float:
     pts = np.concatenate(pts)
     # only points in the paths' box (grown by W/2) can be within W/2 of them: the tree is asked about those
     near = in_box(px, py, pts, 0.5 * width)
-    dist, _ = cKDTree(pts).query(np.stack([px[near], py[near]], axis=1), distance_upper_bound=width)
+    dist, _ = cKDTree(pts).query(np.stack([px[near], py[near]], axis=1), distance_upper_bound=width,
+                                  workers=WORKERS)
     return float(pm[near][dist <= 0.5 * width].sum())

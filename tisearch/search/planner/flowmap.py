@@ -7,7 +7,6 @@ vertex, planned for time t, at X(t; x), so a track lands on its targets when the
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 
 import numpy as np
@@ -83,38 +82,68 @@ def flow_map_from_drifter(drifter, t0_s: float, horizon_s: float, chunk_s: float
 
 
 class _ChunkedFlowMap:
-    """`flow_map_from_drifter`'s flow map: the points drifted together, chunk by chunk."""
+    """`flow_map_from_drifter`'s flow map: the points drifted together, chunk by chunk.
+
+    `drift_paths` asks about the same points several times (each round of its fixed point, at
+    slightly different times), so the positions at the chunk ends are kept for the points last
+    asked about, and a later call drifts only the points whose time now lies past what is kept.
+    Each point drifts alone, so the kept positions are those a fresh drift would give, bit for bit.
+    """
 
     def __init__(self, drifter, t0_s: float, horizon_s: float, chunk_s: float):
         self.drifter, self.t0_s, self.horizon_s, self.chunk_s = drifter, t0_s, horizon_s, chunk_s
+        self._xy = None
 
-    def __call__(self, xy, t):
+    def _start(self, xy):
+        """Keep nothing but ``xy``: the points now asked about, at the window start."""
+        self._xy = xy.copy()
+        self._ends = [xy.copy()]  # positions at chunk end c (c = 0: the start), NaN where not drifted yet
+        self._reached = np.zeros(xy.shape[0], np.int64)  # the last chunk end each point was drifted to
+        self._state = None
+        self._steps = {0: 0}  # the drift's step counter at each chunk end
+
+    def _chunk(self, c: int):
+        """Chunk ``c``'s span (s after t0_s), (a, b), b <= a past the horizon."""
+        return c * self.chunk_s, min((c + 1) * self.chunk_s, self.horizon_s)
+
+    def _extend(self, need):
+        """Drift every point to chunk end ``need`` (per point) where it is not there yet."""
         from tisearch.search.drift import Particles
 
+        todo = need > self._reached
+        while todo.any():
+            c = int(self._reached[todo].min())
+            a, b = self._chunk(c)
+            sel = np.flatnonzero(todo & (self._reached == c))
+            if len(self._ends) <= c + 1:
+                self._ends.append(np.full_like(self._xy, np.nan))
+            pos = self._ends[c][sel]
+            state = None if self._state is None else self._state[sel]
+            p = Particles(pos[:, 0], pos[:, 1], state=state, steps=self._steps[c])
+            self.drifter.advance(p, self.t0_s + a, self.t0_s + b)
+            self._ends[c + 1][sel] = np.stack([p.x, p.y], axis=1).astype(float)
+            if self._state is None:
+                self._state = np.zeros(self._xy.shape[0], dtype=np.asarray(p.state).dtype)
+            self._state[sel] = p.state
+            self._steps[c + 1] = int(p.steps)
+            self._reached[sel] = c + 1
+            todo = need > self._reached
+
+    def __call__(self, xy, t):
         xy = np.asarray(xy, float)
         t = np.clip(np.asarray(t, float), 0.0, self.horizon_s)
-        n = max(1, int(math.ceil(float(t.max(initial=0.0)) / self.chunk_s)))
+        if self._xy is None or self._xy.shape != xy.shape or not np.array_equal(self._xy, xy):
+            self._start(xy)
+        # the chunk holding each time: the first whose end reaches it (t = 0: the first chunk)
+        c = np.maximum(np.ceil(t / self.chunk_s).astype(np.int64) - 1, 0)
+        self._extend(c + 1)
+        a = c * self.chunk_s
+        b = np.minimum((c + 1) * self.chunk_s, self.horizon_s)
         out = xy.copy()
-        live = np.arange(xy.shape[0])  # the points whose time is still ahead
-        p = Particles(xy[:, 0], xy[:, 1])
-        prev = xy.copy()
-        for i in range(n):
-            a, b = i * self.chunk_s, min((i + 1) * self.chunk_s, self.horizon_s)
-            if b <= a:
-                break
-            self.drifter.advance(p, self.t0_s + a, self.t0_s + b)
-            cur = np.stack([p.x, p.y], axis=1).astype(float)
-            tl = t[live]
-            m = (tl >= a) & (tl <= b)
-            w = ((tl[m] - a) / (b - a))[:, None]
-            out[live[m]] = prev[m] + w * (cur[m] - prev[m])
-            # a point drifts on only while its time is ahead (each point drifts alone: the rest are unchanged)
-            ahead = tl > b
-            if ahead.all():
-                prev = cur
-                continue
-            live, prev = live[ahead], cur[ahead]
-            if live.size == 0:
-                break
-            p = Particles(p.x[ahead], p.y[ahead], state=p.state[ahead], steps=p.steps)
+        live = b > a
+        idx = np.flatnonzero(live)
+        ends = np.stack(self._ends)  # (chunk ends, points, 2)
+        prev, cur = ends[c[idx], idx], ends[c[idx] + 1, idx]
+        w = ((t[idx] - a[idx]) / (b[idx] - a[idx]))[:, None]
+        out[idx] = prev + w * (cur - prev)
         return out

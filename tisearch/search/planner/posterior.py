@@ -5,6 +5,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
+WORKERS = -1  # the tree is asked on every core (each query alone: the counts do not depend on it)
+
 
 def searched_survival(x, y, tracks, t0_s: float, radius_m: float, t_detect_s: float, drifter=None,
                       step_s: float = 0.5, chunk_s: float = 300.0, sub: int = 3) -> np.ndarray:
@@ -95,7 +97,7 @@ def _survival_on_grid(out, x, y, pts, radius_m: float, t_detect_s: float, step_s
     X, Y = np.meshgrid(x[ci], y[cj])
     q = np.stack([(X[..., None, None] + off[None, :] * dx + 0 * off[:, None]).ravel(),
                   (Y[..., None, None] + off[:, None] * dy + 0 * off[None, :]).ravel()], axis=1)
-    n = cKDTree(pts).query_ball_point(q, radius_m, return_length=True)
+    n = cKDTree(pts).query_ball_point(q, radius_m, return_length=True, workers=WORKERS)
     surv = np.exp(-n * step_s / t_detect_s).reshape(cj.size, ci.size, sub * sub).mean(axis=2)
     out[np.ix_(cj, ci)] = surv
     return out
