@@ -1,18 +1,22 @@
-"""Strategies' fraction of the optimal search over the whole search (issue 35).
+"""Strategies' fraction of the optimum over the whole search and of each day's own bound (issue 35).
 
-    python benchmarks/studies/optimum_fraction.py SCENARIO [REALIZATIONS] [STRATEGIES] [STEPS]
-    python benchmarks/studies/optimum_fraction.py demo 4 planner,lawnmower-matched 12
+    python benchmarks/studies/optimum_fraction.py SCENARIO [REALIZATIONS] [STRATEGIES]
+    python benchmarks/studies/optimum_fraction.py demo 4 planner,lawnmower-matched,mdsmc
 
-The engine runs the strategies (paired: the same targets); the optimum is Brown's forward-and-backward
-allocation (`tisearch.search.optimal.forward_backward`) of each window's effort, cut in STEPS equal steps,
-to the Markov chain of the tracers' cell moves, with the random-search law (exponential detection):
-the effort placed anywhere, kinematics ignored. Each strategy's fraction is its final success over the
-optimum's POS; day by day, its success gained in the window over what the optimum's steps find in it,
-and Stone's static optimum of the window-start density and the effort bound beside it.
+The strategies run through `tisearch run` (`jobs.run.run_one`, paired: the same targets) with the optimum
+stored (`--optimum`). The optimum is the definite-range upper bound of the whole search: the linear
+programme of the tracers' paths (`search.optimal.path_bound`) over each window's effort relative to the
+water, placed anywhere. Each strategy's fraction of it is its final success over it; day by day, its
+success gained in the window over its own day bound (`day_bound`: the targets it has not found by the
+window's start, at sweep-width cells, in the drifting frame). A strategy name `tracks:FILE` flies a plan's
+tracks.
 """
 
 import argparse
+import math
+import tempfile
 import time
+from pathlib import Path
 
 import _benchmarks  # noqa: F401
 import numpy as np
@@ -25,61 +29,54 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("scenario", nargs="?", default="demo")
     ap.add_argument("realizations", nargs="?", type=int, default=4)
-    ap.add_argument("strategies", nargs="?", default="planner,lawnmower-matched", help="comma list")
-    ap.add_argument("steps", nargs="?", type=int, default=12, help="steps per window of the optimum")
+    ap.add_argument("strategies", nargs="?", default="planner,lawnmower-matched,mdsmc", help="comma list")
     args = ap.parse_args()
     backend.init("cpu", "f32")
-    from tisearch.config.assemble import build_setup
     from tisearch.config.scenario import load_scenario, with_overrides
-    from tisearch.outputs.results import _effort_m2
-    from tisearch.search import optimal as op
-    from tisearch.search.engine import Simulation
-    from tisearch.search.planner import effort_bound
+    from tisearch.jobs.run import run_one
+    from tisearch.outputs.report import bound_fractions, optimum_fractions, window_success
 
     sc = with_overrides(load_scenario(args.scenario), **{"ensemble.realizations": args.realizations})
     strategies = tuple(args.strategies.split(","))
-    setup, _ = build_setup(sc, strategies=strategies)
-    effort = _effort_m2(setup, setup.sweep_width_m)
     t0 = time.perf_counter()
-    chain = op.search_chain(setup, effort, args.steps)
-    best = chain.optimum()
-    t_opt = time.perf_counter() - t0
-    opt_day = chain.by_day(best.pos_steps)
-    t0 = time.perf_counter()
-    out = Simulation(setup).run()
+    with tempfile.TemporaryDirectory() as tmp:
+        ds, _ = run_one(sc, Path(tmp), 0, strategies, log=lambda *a: None, show_progress=False, optimum=True)
+        ds = ds.load()
     t_run = time.perf_counter() - t0
-    a = setup.grid.cell_area
-    stone = [op.stone_allocation(out["day_density"][w.day].astype(float) * a, a, e)[1]
-             for w, e in zip(setup.windows, effort, strict=True)]
-    bound = [effort_bound(out["day_density"][w.day].astype(float), a, e) for w, e in zip(setup.windows, effort,
-                                                                                         strict=True)]
-    figures = {"optimum_pos": best.pos, "optimum_iterations": best.iterations, "optimum_converged": best.converged,
-               "optimum_s": t_opt, "run_s": t_run, "steps_per_window": args.steps}
-    units = {"optimum_s": "s", "run_s": "s"}
-    for d, (o, s_, b) in enumerate(zip(opt_day, stone, bound, strict=True)):
-        figures[f"day{d}_optimum_found"], figures[f"day{d}_stone_prior"], figures[f"day{d}_effort_bound"] = o, s_, b
-    print(f"{args.scenario}: optimum POS {best.pos:.4f} ({best.iterations} sweeps, {t_opt:.1f} s), by day "
-          f"{np.round(opt_day, 4).tolist()}; Stone on the prior {np.round(stone, 4).tolist()}; effort bound "
-          f"{np.round(bound, 4).tolist()}")
-    n = np.sqrt(args.realizations)
-    for k, det in out["det_abs"].items():
-        found = np.stack([np.mean(det <= w.end_s + 1e-6, axis=1) for w in setup.windows], axis=1)  # (R, days)
-        gain = np.diff(np.concatenate([np.zeros((found.shape[0], 1)), found], axis=1), axis=1)
-        f = found[:, -1] / best.pos
-        key = k.replace("-", "_")
-        figures[f"{key}_success"], figures[f"{key}_success_se"] = found[:, -1].mean(), found[:, -1].std(ddof=1) / n
-        figures[f"{key}_fraction_of_optimum"], figures[f"{key}_fraction_of_optimum_se"] = f.mean(), f.std(ddof=1) / n
-        for d in range(found.shape[1]):
-            figures[f"{key}_day{d}_fraction_of_optimum"] = (gain[:, d] / opt_day[d]).mean()
-        print(f"  {k:20s} success {found[:, -1].mean():.4f} ({found[:, -1].std(ddof=1) / n:.4f}), fraction of the "
-              f"optimum {f.mean():.3f} ({f.std(ddof=1) / n:.3f}), by day "
-              f"{np.round((gain / opt_day).mean(axis=0), 3).tolist()}", flush=True)
+    opt = np.asarray(ds["optimal_pos"].values, np.float64)
+    figures = {"run_with_bounds_s": t_run, "optimum_pos": float(opt[-1]),
+               "steps_per_window": int(ds["optimal_pos"].attrs["steps_per_window"])}
+    units = {"run_with_bounds_s": "s"}
+    for d, v in enumerate(opt):
+        figures[f"day{d}_optimum_cumulative"] = float(v)
+        figures[f"day{d}_prior_effort_bound"] = float(ds["effort_bound"].values[d])
+        figures[f"day{d}_target_drift_ms"] = float(ds["target_drift_speed"].values[d])
+        units[f"day{d}_target_drift_ms"] = "m/s"
+    print(f"{args.scenario}: optimum {opt[-1]:.4f} (by day {np.round(opt, 4).tolist()}), run with bounds "
+          f"{t_run:.0f} s")
+    whole = {r["strategy"]: r for r in optimum_fractions(ds)["rows"]}
+    for r in bound_fractions(ds):
+        k = r["strategy"]
+        key = k.split(":")[0].replace("-", "_")
+        w = window_success(ds, k)[:, -1]
+        figures[f"{key}_success"], figures[f"{key}_success_se"] = float(w.mean()), float(w.std(ddof=1) / math.sqrt(
+            w.size))
+        figures[f"{key}_fraction_of_optimum"] = whole[k]["search_mean"]
+        figures[f"{key}_fraction_of_optimum_se"] = whole[k]["search_sem"]
+        for d, (m, e, b) in enumerate(zip(r["mean"], r["sem"], r["bound"], strict=True)):
+            figures[f"{key}_day{d}_fraction_of_bound"] = float(m)
+            figures[f"{key}_day{d}_fraction_of_bound_se"] = float(e)
+            figures[f"{key}_day{d}_bound"] = float(b)
+        days = ", ".join(f"{m:.3f} ({e:.3f}) of {b:.3f}" for m, e, b in zip(r["mean"], r["sem"], r["bound"],
+                                                                             strict=True))
+        print(f"  {k:20s} success {w.mean():.4f}, fraction of the optimum {whole[k]['search_mean']:.3f} "
+              f"({whole[k]['search_sem']:.3f}); of the day's bound by day: {days}", flush=True)
     write_record("optimum_fraction", "studies", this_command(), figures, units,
-                 notes=f"{args.scenario}, {args.realizations} paired realizations, every search day; optimum: "
-                       f"forward-and-backward on the tracers' chain, {args.steps} steps per window, exponential "
-                       "detection law, effort anywhere (an upper bound only for searches of that law: tracks side "
-                       "by side detect more, so a fraction can exceed 1); dayN_stone_prior: Stone's optimum of "
-                       "window N's effort on its start density; dayN_effort_bound: the definite-range bound")
+                 notes=f"{args.scenario}, {args.realizations} paired realizations, every search day; optimum: the "
+                       "definite-range upper bound of the whole search (linear programme of the tracers' paths, "
+                       "effort relative to the water, placed anywhere); dayN_bound: the strategy's own day bound "
+                       "(its targets not yet found, sweep-width cells, drifting frame); run_with_bounds_s: the "
+                       "whole run_one, bounds and optimum included")
 
 
 if __name__ == "__main__":

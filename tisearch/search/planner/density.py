@@ -69,8 +69,9 @@ def relative_area_m2(effort_m2: float, station_s: float, sweep_width_m: float, d
 def top_area_mass(x, y, weights, area_m2: float, cell_m: float) -> float:
     """Mass of point targets in the densest area ``area_m2`` of their histogram on square cells.
 
-    The histogram has cells ``cell_m`` (m) on a side (about a sweep width: no search can sweep a
-    region narrower than W, and no smoothing spreads the mass); cells are taken in order of
+    The histogram has cells ``cell_m`` (m) on a side, on multiples of it from the plane's origin
+    (about a sweep width: no search can sweep a region narrower than W, and no smoothing spreads the
+    mass); cells are taken in order of
     decreasing mass, the last in part (:func:`effort_bound` on the histogram).
 
     Parameters
@@ -95,8 +96,10 @@ def top_area_mass(x, y, weights, area_m2: float, cell_m: float) -> float:
     if not ok.any() or area_m2 <= 0:
         return 0.0
     x, y, w = x[ok], y[ok], w[ok]
-    i = np.floor((x - x.min()) / cell_m).astype(np.int64)
-    j = np.floor((y - y.min()) / cell_m).astype(np.int64)
+    # cells on multiples of cell_m from the plane's origin: the same cells whatever the targets
+    i = np.floor(x / cell_m).astype(np.int64)
+    j = np.floor(y / cell_m).astype(np.int64)
+    i, j = i - i.min(), j - j.min()
     _, inv = np.unique(j * (int(i.max()) + 1) + i, return_inverse=True)
     mass = np.bincount(inv.ravel(), weights=w)
     a = float(cell_m) ** 2
