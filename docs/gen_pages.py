@@ -371,6 +371,17 @@ def records_tables(purpose: str) -> str:
     return text.strip() or f"*No {purpose} record is stored under `benchmarks/results/{purpose}/` yet.*"
 
 
+def containment_table() -> str:
+    """The calibration how-to's table of containment rates, from the latest containment_calibration record."""
+    path = ROOT / "benchmarks" / "accuracy" / "containment_calibration.py"
+    if not (RECORDS.is_file() and path.is_file()):
+        return "*The table is generated from the containment_calibration record, which this checkout lacks.*"
+    spec = importlib.util.spec_from_file_location("tisearch_containment_calibration", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module.latest_table()
+
+
 def _script_summary(path: Path) -> str:
     text = path.read_text()
     if path.suffix == ".py":
@@ -399,6 +410,7 @@ PLACEHOLDERS = {
     "explanation/performance.md": {"<!-- records: speed -->": lambda: records_tables("speed"),
                                    "<!-- benchmarks -->": benchmark_list},
     "explanation/validation.md": {"<!-- records: accuracy -->": lambda: records_tables("accuracy")},
+    "how-to/calibrate-containment.md": {"<!-- records: containment_calibration -->": containment_table},
 }
 GENERATED = {"reference/cli.md": cli_page, "reference/settings.md": settings_page,
              "reference/outputs.md": outputs_page}
