@@ -49,6 +49,16 @@ def test_relative_area_adds_the_drift_to_each_aircraft_speed():
     assert dn.relative_area_m2(effort, n * D, W_M, 0.0) == effort
 
 
+def test_window_bound_of_a_translated_disc_takes_the_drift_into_the_area():
+    """A disc carried 7.2 km east over a 2 h window (1 m/s): the area grows by W x 1 m/s x time on
+    station, and the histograms at start and end hold the same mass."""
+    x, y, disc = _disc()
+    v, D, n = 100.0, 7200.0, 2
+    effort = n * v * D * W_M
+    got = dn.window_bound((x, y), (x + 7200.0, y), 1.0 / x.size, effort, n * D, W_M, D)
+    assert got == pytest.approx(n * (v + 1.0) * D * W_M / disc, rel=1e-9)
+
+
 def test_converging_targets_take_the_end_of_the_window():
     x, y, disc = _disc()
     xe, ye, _ = _disc(0.5)  # the same targets, the disc shrunk to a quarter of its area

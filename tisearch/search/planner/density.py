@@ -134,6 +134,42 @@ def drifting_bound(start_xy, end_xy, weights, area_m2: float, cell_m: float) -> 
     return max(top_area_mass(*start_xy, weights, area_m2, cell_m), top_area_mass(*end_xy, weights, area_m2, cell_m))
 
 
+def window_bound(start_xy, end_xy, weights, effort_m2: float, station_s: float, sweep_width_m: float,
+                 duration_s: float) -> float:
+    """The day's bound of a window from point samples of the target (a plan's tracers, a run's targets).
+
+    The effort relative to the water (:func:`relative_area_m2`) with the samples' fastest mean speed
+    over the window (their largest move from ``start_xy`` to ``end_xy`` over ``duration_s``), then the
+    drifting frame's bound (:func:`drifting_bound`) at sweep-width cells.
+
+    Parameters
+    ----------
+    start_xy, end_xy : tuple of array_like
+        (x, y) of the same samples (plane m) at the window's start and end.
+    weights : float or array_like
+        Each sample's probability (a posterior's: the prior's times what the searches so far missed).
+    effort_m2 : float
+        sum_i v_i D_i W (m^2).
+    station_s : float
+        sum_i D_i (s).
+    sweep_width_m : float
+        W (m), also the histogram's cell side.
+    duration_s : float
+        The window's length (s).
+
+    Returns
+    -------
+    float
+        Mass (a probability).
+    """
+    move = np.hypot(np.asarray(end_xy[0], float) - np.asarray(start_xy[0], float),
+                    np.asarray(end_xy[1], float) - np.asarray(start_xy[1], float))
+    move = move[np.isfinite(move)]
+    drift = float(move.max()) / float(duration_s) if move.size and duration_s > 0 else 0.0
+    area = relative_area_m2(effort_m2, station_s, sweep_width_m, drift)
+    return drifting_bound(start_xy, end_xy, weights, area, sweep_width_m)
+
+
 def cell_points(density, x, y, sub: int):
     """Sub-cell points and their masses (piecewise-constant density): px, py, mass, cell area, cell index."""
     p = np.asarray(density, dtype=np.float64)
