@@ -191,3 +191,39 @@ def test_bad_transitions_one_line_exit_2_nothing_written(capsys, tmp_path, extra
     p.write_text(BASE + extra)
     check(capsys, tmp_path, ["run", p, "--out", tmp_path / "out", "--no-progress"], "bad.toml", field, expected)
     assert not (tmp_path / "out").exists()
+
+
+ENGINE = BASE.replace('object = "small-boat"', 'object = "small-boat:0.5, person-in-water:0.5"').replace(
+    "[search]", "[drift]\ntracers = 400\ndiffusivity_m2s = 2.0\n[search]") + OK + "at = 2014-03-20T13:30:00Z\n"
+
+
+def test_the_engine_switches_the_from_class_at_its_time_as_a_cut_drift_does(tmp_path):
+    """The run's tracers: the small boats' half takes its new classes at 13:30 (5.5 h after splash.time), on
+    the 1 h step grid at 14:00; the same as drifting a copy without state changes to 14:00, giving it the new
+    coefficients and drifting on (to rounding: the pieces differ); the persons in the water never change."""
+    from tisearch.config.assemble import build_setup
+    from tisearch.config.scenario import load_scenario
+    from tisearch.search.engine import Simulation
+
+    p = tmp_path / "engine.toml"
+    p.write_text(ENGINE)
+    setup, _ = build_setup(load_scenario(p), strategies=("mdsmc",))
+    sim = Simulation(setup)
+    a = sim.initial_tracers()
+    sched = tr.schedule_of(a)
+    assert sched is not None and np.all(sched.at_s[:200] == 5.5 * 3600.0) and np.all(np.isinf(sched.at_s[200:]))
+    b = a.copy()  # no schedule: the independent path
+    assert tr.schedule_of(b) is None
+    before, before_y = a.coef.copy(), a.y.copy()
+    sim.drift_tracers(a, 0.0, 5.0 * 3600.0)
+    assert np.array_equal(a.coef, before)
+    sim.drift_tracers(a, 5.0 * 3600.0, 9.0 * 3600.0)
+    assert np.array_equal(a.coef[:200], sched.coef[:200]) and np.array_equal(a.coef[200:], before[200:])
+    assert not np.array_equal(sched.coef[:200], before[:200])
+    sim.drifter.advance(b, 0.0, 6.0 * 3600.0)
+    b.coef[:200], b.sign[:200] = sched.coef[:200], sched.sign[:200]
+    sim.drifter.advance(b, 6.0 * 3600.0, 9.0 * 3600.0)
+    # the engine's drift stops at 5 h (its caller's) and 6 h (the switch): the same drift up to rounding
+    np.testing.assert_allclose(a.x, b.x, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(a.y, b.y, rtol=0, atol=1e-6)
+    assert np.abs(a.y[:200] - before_y[:200]).max() > 1.0  # and the boats did move

@@ -30,6 +30,7 @@ import shapely
 from shapely.geometry import MultiPoint
 
 from tisearch import backend
+from tisearch.search import transitions
 from tisearch.search.arrays import ArrayLayout
 from tisearch.search.drift import OUTSIDE, Drifter, Particles, density, leeway_streams
 from tisearch.search.koopman import KoopmanBalance
@@ -240,12 +241,14 @@ class Simulation:
                 together.setdefault(g.t_s, []).append(g)
         ensemble = self._ensembles.get(drifter)
         for t0, gs in together.items():
-            if t_s != t0 and ensemble is not None:
-                for g in gs:
-                    for p, member in zip(g.particles, g.members, strict=True):
-                        ensemble.advance(p, member, t0, t_s)
-            elif t_s != t0:
-                drifter.advance_many([p for g in gs for p in g.particles], t0, t_s)
+            # state changes (tisearch.search.transitions) cut the drift at their switch times; else one piece
+            for a, b in transitions.pieces([p for g in gs for p in g.particles], t0, t_s, self.setup.drift_dt_s):
+                if b != a and ensemble is not None:
+                    for g in gs:
+                        for p, member in zip(g.particles, g.members, strict=True):
+                            ensemble.advance(p, member, a, b)
+                elif b != a:
+                    drifter.advance_many([p for g in gs for p in g.particles], a, b)
             for g in gs:
                 g.t_s = t_s
         for g in groups:
@@ -451,15 +454,19 @@ class Simulation:
         """Drift a whole set of tracers (:meth:`initial_tracers`' order) from t0_s to t1_s as the run drifts
         them: through ``drifter``, or each through its member's flow with a forcing ensemble."""
         ensemble = self._ensembles.get(self.drifter)
-        if ensemble is None:
-            return self.drifter.advance(tracers, t0_s, t1_s)
-        return ensemble.advance(tracers, self.members(tracers.n)[0], t0_s, t1_s)
+        for a, b in transitions.pieces([tracers], t0_s, t1_s, self.setup.drift_dt_s):
+            if ensemble is None:
+                self.drifter.advance(tracers, a, b)
+            else:
+                ensemble.advance(tracers, self.members(tracers.n)[0], a, b)
+        return tracers
 
     def initial_tracers(self) -> Particles:
         s = self.setup
         xy = s.initial_tracers_xy if s.initial_tracers_xy is not None else halton_in_polygon(s.splash, s.tracers)
-        return Particles(xy[:, 0], xy[:, 1],
-                         **leeway_streams(xy.shape[0], s.leeway, realization_rng(s.seed, 0, TRACER_LEEWAY_STREAM)))
+        p = Particles(xy[:, 0], xy[:, 1],
+                      **leeway_streams(xy.shape[0], s.leeway, realization_rng(s.seed, 0, TRACER_LEEWAY_STREAM)))
+        return transitions.attach_for(p, s.leeway, xy.shape[0])
 
     def initial_targets(self, realizations) -> tuple[Particles, np.ndarray]:
         s = self.setup
@@ -474,7 +481,7 @@ class Simulation:
             lw.append(leeway_streams(s.targets, s.leeway, realization_rng(s.seed, r, LEEWAY_STREAM)))
         xy = np.concatenate(xs)
         streams = {k: np.concatenate([d[k] for d in lw]) for k in ("coef", "sign", "key")}
-        return (Particles(xy[:, 0], xy[:, 1], **streams),
+        return (transitions.attach_for(Particles(xy[:, 0], xy[:, 1], **streams), s.leeway, s.targets),
                 np.ascontiguousarray(np.stack(thr), dtype=self.layout.dtype))
 
     def _search_land(self) -> np.ndarray:

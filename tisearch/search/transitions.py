@@ -6,10 +6,10 @@ of the rule's ``from`` class gets a switch time from its own random-stream key (
 through a counter-based hash, so it depends on nothing else seeded with it): the same time for all
 (``at``), a fixed delay after the hypothesis' window opens (``after``), or an exponential delay from
 then (``rate``). A second number of the key picks its new class from the ``to`` mixture, whose
-leeway coefficients are drawn then. The drift applies them between steps (:func:`advance`): a drift
-is cut at the switch times rounded up to its step grid (multiples of ``dt_s`` from the common
-start), so a particle takes its new class at the first step boundary at or after its switch time;
-at step resolution, not within a step.
+leeway coefficients are drawn then. The drift applies them between steps (:func:`pieces`,
+:func:`advance`): a drift is cut at the switch times rounded up to its step grid (multiples of
+``dt_s`` from the common start), so a particle takes its new class at the first step boundary at
+or after its switch time; at step resolution, not within a step.
 """
 
 from __future__ import annotations
@@ -169,6 +169,16 @@ def attach(particles, sched: Schedule | None, t_s: float = 0.0):
     return particles
 
 
+def attach_for(particles, leeway, n: int, t_s: float = 0.0):
+    """:func:`attach` the state changes of the mixture prior whose ``leeway`` drawer seeded ``particles``
+    (``SimulationSetup.leeway``: :meth:`tisearch.search.prior.MixturePrior.leeway`), a set of copies of ``n``
+    particles in block order (one per realization); nothing for another drawer or a prior without any.
+    Returns ``particles``."""
+    prior = getattr(leeway, "__self__", None)  # the bound method's prior
+    changes = getattr(prior, "state_changes", None)
+    return attach(particles, changes(particles.key, n) if changes is not None else None, t_s)
+
+
 def schedule_of(particles) -> Schedule | None:
     """The :class:`Schedule` :func:`attach` kept with ``particles`` (None: none)."""
     return getattr(particles, SCHEDULE_ATTR, None)
@@ -190,23 +200,32 @@ def cut_times(sets, t0_s: float, t1_s: float, step_s: float) -> list[float]:
     return sorted(out) + [float(t1_s)]
 
 
-def advance(drifter, sets, t0_s: float, t1_s: float) -> None:
-    """Drift the particle sets ``sets`` from t0_s to t1_s (``Drifter.advance_many``), their state changes applied.
+def pieces(sets, t0_s: float, t1_s: float, step_s: float):
+    """The pieces ``(a, b)`` a forward drift of ``sets`` from t0_s to t1_s is cut into by their state changes.
 
-    Sets without a schedule and a drift with none due take one ``advance_many`` call, bit for bit
-    the drift without state changes. Otherwise the drift stops at each switch time (on the step grid,
-    :func:`cut_times`) and the rows due take their new class before it goes on. Backward drifts do not
-    change state.
+    A generator: the caller drifts every set from ``a`` to ``b``, then asks for the next piece, and the rows
+    due by ``b`` take their new class in between. Sets without a schedule, or a drift with no switch inside,
+    give the one piece (t0_s, t1_s): the caller's drift unchanged, bit for bit. Otherwise the pieces end at
+    the switch times rounded up to the step grid (:func:`cut_times`). A backward drift (t1_s < t0_s) is one
+    piece and changes no state.
     """
     sets = list(sets)
     if t1_s <= t0_s or not any(schedule_of(p) is not None for p in sets):
-        drifter.advance_many(sets, t0_s, t1_s)
+        yield float(t0_s), float(t1_s)
         return
     t = float(t0_s)
-    for stop in cut_times(sets, t0_s, t1_s, drifter.dt_s):
-        drifter.advance_many(sets, t, stop)
+    for stop in cut_times(sets, t0_s, t1_s, step_s):
+        yield t, stop
         for p in sets:
             s = schedule_of(p)
             if s is not None:
                 s.apply(p, stop)
         t = stop
+
+
+def advance(drifter, sets, t0_s: float, t1_s: float) -> None:
+    """Drift the particle sets ``sets`` from t0_s to t1_s with ``drifter.advance_many``, their state changes
+    applied between the :func:`pieces` (at the drifter's step resolution)."""
+    sets = list(sets)
+    for a, b in pieces(sets, t0_s, t1_s, drifter.dt_s):
+        drifter.advance_many(sets, a, b)
