@@ -286,7 +286,8 @@ def _add_calibrate(sub) -> None:
     p.add_argument("--before-k", type=float, default=10.0, help="the diffusivity judged before the fit (m2/s)")
     p.add_argument("--truth-diffusivity", type=float, default=0.0, help="the truth's own random walk (m2/s)")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--out", default=None, help="write the fit as TOML ([drift] diffusivity_m2s) to this file")
+    p.add_argument("--out", default=None, help="write the fit as TOML ([drift] diffusivity_schedule, which a "
+                                                "scenario's [drift] diffusivity_from reads) to this file")
     _add_backend(p)
 
 
