@@ -60,3 +60,17 @@ def test_the_parts_add_up_to_the_plans_expected_pos():
     assert sum(r["share"] for r in rows) == pytest.approx(pl.tracer_samples(tracers, surv, grid)[1].sum())
     lines = hypothesis_lines(rows)
     assert lines[0] == "## Expected success by hypothesis" and f"**{total:.4f}**" in lines[-2]
+
+
+@pytest.mark.usefixtures("cpu_f64")
+def test_plan_md_reports_success_by_hypothesis_adding_up_to_the_routes_pos():
+    from tisearch.config.scenario import load_scenario
+    from tisearch.jobs.plan import _aircraft_dicts, _summary, plan_window
+
+    res = plan_window(load_scenario("yacht-perth"), log=lambda m: None)
+    rows = res.by_hypothesis
+    assert [r["label"] for r in rows] == ["last reported position", "planned route, sailed on"]
+    assert sum(r["contribution"] for r in rows) == pytest.approx(res.route_pos, rel=1e-9)
+    assert sum(r["share"] for r in rows) <= 1.0 + 1e-12
+    text = _summary(res, _aircraft_dicts(res), "plan yacht-perth")
+    assert "## Expected success by hypothesis" in text and f"**{res.route_pos:.4f}** |" in text

@@ -53,6 +53,7 @@ class PlanResult:
     not_needed: list = field(default_factory=list)  # aircraft indices with nothing worth flying
     optimum: float = float("nan")  # Stone's optimum of the window's effort on ``prior`` (exponential law)
     land: np.ndarray | None = None  # land on the search grid (bool, (ny, nx)): the GeoTIFF's nodata
+    by_hypothesis: list = field(default_factory=list)  # tisearch.search.prior.plan_pos_by_hypothesis's rows
 
     @property
     def fraction_of_optimum(self) -> float:
@@ -153,6 +154,11 @@ def plan_window(sc, day=None, strategy: str = "planner", searched=(), log=print,
                      first_airborne_s=first_air, not_needed=not_needed,
                      optimum=stone_allocation(prior * g.cell_area, g.cell_area, plan.effort_area_m2)[1])
     res.land = sim._search_land().astype(bool)
+    if sc1.hypotheses:  # the routes' expected POS by hypothesis, from the tracers' shares
+        from tisearch.search.prior import plan_pos_by_hypothesis
+
+        res.by_hypothesis = plan_pos_by_hypothesis(sc1.hypotheses, tracers, surv, g, judge, routes, setup.radius_m,
+                                                   setup.t_detect_s, plan_sensors(setup, len(routes)))
     res.runtime_s = _time.perf_counter() - t_start
     log(f"{sc.name}: planned {w.aircraft} aircraft for {res.window_start}Z in {res.runtime_s:.1f} s: expected POS "
         f"{plan.expected_pos:.3f}, bound {plan.bound:.3f} ({plan.fraction_of_bound:.2f} of it); routes of at most "
@@ -386,6 +392,7 @@ def _route_lines(res: PlanResult, aircraft: list[dict]) -> list[str]:
 
 def _summary(res: PlanResult, aircraft: list[dict], command: str, transits=()) -> str:
     from tisearch.outputs import products
+    from tisearch.search.prior import hypothesis_lines as prior_lines
 
     plan, w = res.plan, res.window
     W = plan.sweep_width_m
@@ -429,6 +436,7 @@ def _summary(res: PlanResult, aircraft: list[dict], command: str, transits=()) -
               "Coverage factor: area swept (track length x sweep width) over the area searched; per aircraft it is "
               "1 (its own tracks do not overlap), in total it is the fraction of the window's effort that is "
               "flown on station (the rest: transits).", "",
+              *prior_lines(res.by_hypothesis),
               *_transit_table(res, aircraft, list(transits)),
               *_route_lines(res, aircraft),
               *products.file_lines(PLAN_FILES + products.product_names(aircraft)),
