@@ -82,3 +82,24 @@ def test_a_calibration_file_without_a_schedule_is_one_line(tmp_path, capsys, tin
     p.write_text(scenario_text(tiny_ocean_nc, **{"drift.diffusivity_from": '"k.toml"'}))
     msg = check(capsys, tmp_path, ["show", p], "bad.toml", "drift.diffusivity_from", "calibration file")
     assert "diffusivity_schedule" in msg
+
+
+def test_a_run_with_a_constant_schedule_is_the_scalar_run_bit_for_bit(tmp_path, tiny_ocean_nc):
+    """End to end: the search run's targets, densities and success with diffusivity_schedule = [[0, 50], [1 d, 50]]
+    are those of diffusivity_m2s = 50 bit for bit, and a schedule rising to 500 m2/s moves the targets."""
+    import xarray as xr
+
+    from tisearch.cli import main
+
+    out = {}
+    for name, over in (("scalar", {"drift.diffusivity_m2s": "50.0"}),
+                       ("flat", {"drift.diffusivity_schedule": "[[0, 50], [86400, 50]]"}),
+                       ("rising", {"drift.diffusivity_schedule": "[[0, 50], [86400, 500]]"})):
+        p = tmp_path / f"{name}.toml"
+        p.write_text(scenario_text(tiny_ocean_nc, **over))
+        assert main(["run", str(p), "--out", str(tmp_path / name), "--no-progress"]) == 0
+        with xr.open_dataset(tmp_path / name / "results.nc") as ds:
+            out[name] = {v: ds[v].values for v in ("target_x", "target_y", "density", "success")}
+    for v, a in out["scalar"].items():
+        np.testing.assert_array_equal(out["flat"][v], a, err_msg=v)
+    assert not np.array_equal(out["rising"]["target_x"], out["scalar"]["target_x"], equal_nan=True)
