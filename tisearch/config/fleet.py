@@ -24,6 +24,9 @@ import numpy as np
 from tisearch.errors import InputError
 
 DAY_S = 86400.0
+NM_M = 1852.0
+# a group's keys of its search pattern (tisearch.search.strategies.patterns reads them from Sortie.pattern)
+PATTERN_KEYS = ("pattern", "csp_lon_deg", "csp_lat_deg", "spacing_nm", "orientation_deg", "leg_nm")
 _DENSIFY_DEG = 0.02  # polygon edges sampled every ~2 km when looking for the nearest point to a base
 _OPEN_WATER_DEG = 0.25  # a base with no land node within this of it is in open water
 
@@ -79,7 +82,8 @@ class Sortie:
     entry: (lon, lat) of the search region's entry; transit_m: base to entry (m); transit_s: that at
     the cruise speed (s); search_ms, cruise_ms: speeds (m/s); endurance_s (s); start_s, end_s: its
     time on station; own_window: whether the group gave the window; reserve_s: the fuel reserve kept
-    beyond the sortie (s): airborne time, transits included, plus the reserve is at most the endurance.
+    beyond the sortie (s): airborne time, transits included, plus the reserve is at most the endurance;
+    pattern: the group's pattern keys given (``PATTERN_KEYS``), as (key, value) pairs.
     """
 
     group: str
@@ -95,6 +99,7 @@ class Sortie:
     end_s: float
     own_window: bool
     reserve_s: float = 0.0
+    pattern: tuple = ()
 
     @property
     def on_station_s(self) -> float:
@@ -125,9 +130,10 @@ def sorties(groups, splash_polygon, window_start_utc: str) -> list[Sortie]:
         else:
             t0 = _hhmm(window_start_utc)
             t1 = t0 + endurance - reserve - 2.0 * transit
+        keys = tuple((k, getattr(g, k)) for k in PATTERN_KEYS if getattr(g, k, None) is not None)
         for _ in range(g.count):
             out.append(Sortie(g.name, len(out), (g.base_lon_deg, g.base_lat_deg), (elon, elat), dist, transit,
-                              g.search_speed_kmh / 3.6, cruise, endurance, t0, t1, own, reserve))
+                              g.search_speed_kmh / 3.6, cruise, endurance, t0, t1, own, reserve, keys))
     return out
 
 
@@ -171,6 +177,14 @@ def check_fleet(groups, splash_polygon, window_start_utc: str, file: str) -> lis
         elif s.end_s > DAY_S:
             raise InputError(file, f"{key}.endurance_h", f"a time on station ending by 24:00 UTC (from "
                              f"{window_start_utc}, {s.on_station_s / 3600:.2f} h)", f"{g.endurance_h:g} h")
+        if (getattr(g, "csp_lon_deg", None) is None) != (getattr(g, "csp_lat_deg", None) is None):
+            missing = "csp_lat_deg" if g.csp_lat_deg is None else "csp_lon_deg"
+            raise InputError(file, f"{key}.{missing}", "csp_lon_deg and csp_lat_deg together, or neither", "only one")
+        leg = getattr(g, "leg_nm", None)
+        if leg is not None and leg * NM_M > s.search_ms * s.on_station_s * (1.0 + 1e-9):
+            raise InputError(file, f"{key}.leg_nm", f"a leg the aircraft can fly on station: at most "
+                             f"{s.search_ms * s.on_station_s / NM_M:.1f} NM ({s.on_station_s / 3600:.2f} h at "
+                             f"{g.search_speed_kmh:g} km/h)", f"{leg:g} NM")
     return out
 
 

@@ -401,6 +401,11 @@ def _latitude(v):
     return None if -90.0 <= v <= 90.0 else "a latitude in [-90, 90] degrees north"
 
 
+def _bearing(v):
+    """in [0, 360)"""
+    return None if 0.0 <= v < 360.0 else "a bearing in [0, 360) degrees clockwise from north"
+
+
 def _sensor_laws() -> tuple[str, ...]:
     from tisearch.search.sensors import LAWS
 
@@ -471,6 +476,18 @@ class AircraftGroup(_Section):
     weather: str = setting("light", _Choice(_weathers), None, "-",
                            "weather correction of the table's sweep width ('visual-table')")
     fatigue: bool = setting(False, _Bool(), None, "-", "the crew's fatigue correction, 0.9 ('visual-table')")
+    pattern: str | None = setting(None, _Choice(("ps", "cs", "ss", "vs", "ts")), None, "-",
+                                  "the group's pattern in 'patterns-mixed'; unset: the one its sub-area suits")
+    csp_lon_deg: float | None = setting(None, _Float(), _longitude, "deg E",
+                                        "commence search point of the group's patterns (with csp_lat_deg)")
+    csp_lat_deg: float | None = setting(None, _Float(), _latitude, "deg N",
+                                        "commence search point latitude (with csp_lon_deg)")
+    spacing_nm: float | None = setting(None, _Float(), _positive, "NM",
+                                       "track spacing of the group's patterns; unset: from its sub-area and flight")
+    orientation_deg: float | None = setting(None, _Float(), _bearing, "deg",
+                                            "bearing of the group's pattern: PS, TS legs, CS advance, SS, VS first leg")
+    leg_nm: float | None = setting(None, _Float(), _positive, "NM",
+                                   "leg of the group's PS, CS legs and TS track; unset: its sub-area's")
 
 
 def _check_sensors(s) -> None:

@@ -16,7 +16,7 @@ R = f_s E, the square of side 2R split among the units by effort, track spacing 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy.ndimage import gaussian_filter
@@ -241,6 +241,14 @@ class SubArea:
         xy = np.asarray(xy, float)
         return xy @ bearing_vector(self.axis_deg), xy @ bearing_vector(self.axis_deg + 90.0)
 
+    def turned(self, bearing_deg: float) -> SubArea:
+        """The same sub-area with its box the bounding box, on ``bearing_deg``, of this one's box."""
+        corners = self.to_xy([self.lo_m, self.hi_m, self.hi_m, self.lo_m],
+                             [self.across_lo_m, self.across_lo_m, self.across_hi_m, self.across_hi_m])
+        a, c = corners @ bearing_vector(bearing_deg), corners @ bearing_vector(bearing_deg + 90.0)
+        return replace(self, axis_deg=float(bearing_deg), lo_m=float(a.min()), hi_m=float(a.max()),
+                       across_lo_m=float(c.min()), across_hi_m=float(c.max()))
+
     def inside(self, xy, margin_m: float = 0.0) -> np.ndarray:
         """Whether plane points ``xy`` lie in the sub-area's cell of the plane, ``margin_m`` (m) from its cuts."""
         xy = np.atleast_2d(np.asarray(xy, float))
@@ -426,24 +434,26 @@ def _band(centre: float, width: float, lo: float, hi: float) -> float:
     return float(np.clip(centre - 0.5 * width, lo, hi - width))
 
 
-def box_sweep(sub: SubArea, flight_m: float, spacing_m: float, across_legs: bool = False) -> np.ndarray:
+def box_sweep(sub: SubArea, flight_m: float, spacing_m: float, across_legs: bool = False,
+              leg_m: float | None = None, on_axis: bool = False) -> np.ndarray:
     """Parallel track (PS; ``across_legs``: creeping line, CS) over a sub-area's box.
 
     PS legs run along the box's longer side, CS legs across it; the legs advance S apart, the first S/2
     inside the band, as many as the flight flies and the box needs (their swaths cover it, the band past it by
     less than S), the band of legs centred on the sub-area's centroid as far as the box allows; legs shorten to
-    the flight when it is shorter than one.
+    the flight when it is shorter than one. ``leg_m``: the legs' length; ``on_axis``: the box's axis taken as
+    its long side (a given orientation).
     """
     s = _check("spacing_m", spacing_m, "box_sweep")
     L = _check("flight_m", flight_m, "box_sweep")
     ca, cc = sub.to_ac(np.asarray(sub.centroid))
     box = [(sub.lo_m, sub.hi_m), (sub.across_lo_m, sub.across_hi_m)]
-    along_longer = (box[0][1] - box[0][0]) >= (box[1][1] - box[1][0])
+    along_longer = on_axis or (box[0][1] - box[0][0]) >= (box[1][1] - box[1][0])
     leg_dim = 0 if along_longer != across_legs else 1  # 0: legs along the axis
     adv_dim = 1 - leg_dim
     centre = (float(ca), float(cc))
     (l0, l1), (a0, a1) = box[leg_dim], box[adv_dim]
-    leg = min(max(l1 - l0, s), L)
+    leg = min(leg_m or max(l1 - l0, s), L)
     fit = max(1, int(math.ceil((a1 - a0) / s - 1e-9)))  # legs S apart whose swaths cover the box
     legs = min(fit, legs_for_length(L, leg, s))
     start_l = _band(centre[leg_dim], leg, l0, l1)
@@ -459,7 +469,7 @@ def box_sweep(sub: SubArea, flight_m: float, spacing_m: float, across_legs: bool
     return cut_at_length(sub.to_xy(ac[:, 0], ac[:, 1]), L)
 
 
-def track_line(sub: SubArea, flight_m: float, spacing_m: float) -> np.ndarray:
+def track_line(sub: SubArea, flight_m: float, spacing_m: float, leg_m: float | None = None) -> np.ndarray:
     """Track line (TS) in a sub-area: legs along its principal line, S apart across it, alternately flown.
 
     The line runs the box's length; the legs lie at offsets 0, +S, -S, +2S, ... about
@@ -471,7 +481,7 @@ def track_line(sub: SubArea, flight_m: float, spacing_m: float) -> np.ndarray:
     la, lc = sub.to_ac(sub.line)
     lo, hi = sub.lo_m, sub.hi_m
     ca, _ = sub.to_ac(np.asarray(sub.centroid))
-    length = min(max(hi - lo, s), L)
+    length = min(leg_m or max(hi - lo, s), L)
     a0 = _band(float(ca), length, lo, hi)
     a = np.unique(np.concatenate([[a0, a0 + length], la[(la > a0) & (la < a0 + length)]]))
     c = np.interp(a, la, lc)

@@ -198,13 +198,20 @@ def explicit(o: Options) -> bool:
 
 
 def in_sub_area(kind: str, sub: pt.SubArea, flight_m: float, sweep_width_m: float,
-                spacing_m: float | None = None) -> np.ndarray:
+                spacing_m: float | None = None, orientation_deg: float | None = None, leg_m: float | None = None,
+                csp=None) -> np.ndarray:
     """One aircraft's label-frame pattern ``kind`` in its sub-area (m), at most ``flight_m`` long: PS and CS over
     the sub-area's box, TS along its principal line, SS and VS about its mode (:mod:`tisearch.search.patterns`),
     clipped to the sub-area's cell of the plane S/2 inside its cuts (so two aircraft fly at least S apart).
-    The spacing is ``spacing_m`` or the one that sweeps the box with the flight (at most W)."""
+
+    The spacing is ``spacing_m`` or the one that sweeps the box with the flight (at most W). An aircraft's own
+    keys (its group's ``[[aircraft]]``): ``orientation_deg`` turns the box to that bearing, ``leg_m`` sets the
+    PS and CS legs and the TS track, ``csp`` (2,) (m) moves the pattern to start there, unclipped.
+    """
     if not flight_m > 0:
         return np.empty((0, 2))
+    if orientation_deg is not None:
+        sub = sub.turned(orientation_deg)
     s = spacing_m or pt.sub_spacing(sub, flight_m, sweep_width_m)
     if kind == "ss":
         s = spacing_m or pt.sub_spacing(sub, flight_m, sweep_width_m, (2.0 * sub.radius_m) ** 2)
@@ -215,11 +222,15 @@ def in_sub_area(kind: str, sub: pt.SubArea, flight_m: float, sweep_width_m: floa
         if kind == "vs":
             return pt.sector_about_mode(sub, length, sweep_width_m, sub.axis_deg)
         if kind in ("ps", "cs"):
-            return pt.box_sweep(sub, length, s, across_legs=kind == "cs")
+            return pt.box_sweep(sub, length, s, across_legs=kind == "cs", leg_m=leg_m,
+                                on_axis=orientation_deg is not None)
         if kind == "ts":
-            return pt.track_line(sub, length, s)
+            return pt.track_line(sub, length, s, leg_m=leg_m)
         raise ValueError(f"in_sub_area: no pattern {kind!r}")
 
+    if csp is not None:
+        path = build(flight_m)
+        return pt.cut_at_length(path + (np.asarray(csp, float) - path[0]), flight_m)
     margin = 0.5 * (sweep_width_m if kind == "vs" else s)
     length, path = flight_m, np.empty((0, 2))
     for _ in range(CLIP_ITERATIONS):  # what the clip takes off is flown as more pattern, as far as the box holds
@@ -234,19 +245,46 @@ def in_sub_area(kind: str, sub: pt.SubArea, flight_m: float, sweep_width_m: floa
 CLIP_ITERATIONS = 4
 
 
-def sub_layout(kinds, p, x, y, flights_m, sweep_width_m: float, spacing_m: float | None = None):
+def sub_layout(kinds, p, x, y, flights_m, sweep_width_m: float, spacing_m: float | None = None, own=None):
     """Each aircraft's pattern in its own sub-area of the density ``p`` (ny, nx) on cell centres ``x``, ``y`` (m).
 
     The densest region the fleet's effort sweeps at coverage 1 (at most ``CONTAINMENT_MAX`` of the mass) is
-    split into one strip per aircraft in proportion to its flight (:func:`tisearch.search.patterns.sub_areas`);
-    ``kinds`` is one pattern name for every aircraft, or a callable ``kinds(i, sub) -> name``. Returns the
-    label paths and the sub-areas.
+    split into one sub-area per aircraft in proportion to its flight (:func:`tisearch.search.patterns.sub_areas`);
+    ``kinds`` is one pattern name for every aircraft, or a callable ``kinds(i, sub) -> name``; ``own`` gives
+    each aircraft's own keys (``spacing_m``, ``orientation_deg``, ``leg_m``, ``csp``; :func:`in_sub_area`), a
+    dict per aircraft. Returns the label paths and the sub-areas.
     """
     flights = np.asarray(flights_m, float)
     subs = pt.sub_areas(p, x, y, np.maximum(flights, 0.0), area_m2=float(np.maximum(flights, 0).sum()) * sweep_width_m)
-    paths = [in_sub_area(kinds(i, sub) if callable(kinds) else kinds, sub, float(L), sweep_width_m, spacing_m)
-             for i, (sub, L) in enumerate(zip(subs, flights, strict=True))]
+    own = own or [{}] * flights.size
+    paths = []
+    for i, (sub, L) in enumerate(zip(subs, flights, strict=True)):
+        keys = dict(own[i])
+        keys.setdefault("spacing_m", spacing_m)
+        paths.append(in_sub_area(kinds(i, sub) if callable(kinds) else kinds, sub, float(L), sweep_width_m, **keys))
     return paths, subs
+
+
+def own_keys(setup, n: int) -> list[dict]:
+    """The first ``n`` aircraft's own pattern keys from their groups (``setup.sorties``'s ``pattern``: NM and
+    degrees), as :func:`in_sub_area` takes them (m, plane metres); ``{}`` for an aircraft without."""
+    from tisearch.config.fleet import NM_M
+
+    out = []
+    for i in range(n):
+        g = dict(getattr(setup.sorties[i], "pattern", ()) or ()) if setup.sorties and i < len(setup.sorties) else {}
+        k = {}
+        if g.get("spacing_nm") is not None:
+            k["spacing_m"] = g["spacing_nm"] * NM_M
+        if g.get("leg_nm") is not None:
+            k["leg_m"] = g["leg_nm"] * NM_M
+        if g.get("orientation_deg") is not None:
+            k["orientation_deg"] = float(g["orientation_deg"])
+        if g.get("csp_lon_deg") is not None:
+            cx, cy = setup.plane.forward(np.array([g["csp_lon_deg"]]), np.array([g["csp_lat_deg"]]))
+            k["csp"] = (float(np.asarray(cx)[0]), float(np.asarray(cy)[0]))
+        out.append(k)
+    return out
 
 
 def hand_layout(plan: pt.HandPlan, shape: pt.DensityShape, bearing_deg: float, lengths_m) -> list:
@@ -370,7 +408,7 @@ class Pattern(Planned):
         if not explicit(o):
             g = s.grid
             paths, self.last_subs = sub_layout(self.kind_of, view.density.p, g.x, g.y, flights * (1.0 + BUILD_MARGIN),
-                                               self.ctx.sweep_width_m, o.spacing_m)
+                                               self.ctx.sweep_width_m, o.spacing_m, own_keys(s, len(flights)))
             return paths
         spacing = o.spacing_m or self.ctx.sweep_width_m
         paths = layout(o, flights * (1.0 + BUILD_MARGIN), shape, spacing, csp)
@@ -407,9 +445,16 @@ class Hand(Pattern):
 
 
 class Mixed(Pattern):
-    """Patterns by sub-area: each aircraft's strip of the density flown with the pattern that suits its shape
-    (:func:`tisearch.search.patterns.suited_pattern`: a long thin one TS, a compact one SS, else PS)."""
+    """Patterns by sub-area: each aircraft's sub-area of the density flown with the pattern its group names
+    (``[[aircraft]] pattern``) or that suits its shape (:func:`tisearch.search.patterns.suited_pattern`: a long
+    thin one TS, a small compact one SS, else PS)."""
 
     def kind_of(self, i: int, sub: pt.SubArea) -> str:
+        """The group's ``pattern`` when it gives one, else the one the sub-area suits."""
+        s = self.ctx.setup
+        given = dict(getattr(s.sorties[i], "pattern", ()) or ()).get("pattern") if s.sorties and i < len(
+            s.sorties) else None
+        if given:
+            return given
         _, _, _, flights = self._fleet
         return pt.suited_pattern(sub, float(flights[i]), self.ctx.sweep_width_m)
