@@ -159,8 +159,14 @@ class _Points(_Polygon):
 
 
 def _two_points(v):
-    """at least 2 waypoints"""
-    return None if len(v) >= 2 else "at least 2 waypoints"
+    """at least 2 waypoints, lon in [-180, 360], lat in [-90, 90], not all at one place"""
+    if len(v) < 2:
+        return "at least 2 waypoints"
+    if any(not (-90.0 <= lat <= 90.0) or not (-180.0 <= lon <= 360.0) for lon, lat in v):
+        return "waypoints with longitudes in [-180, 360] and latitudes in [-90, 90]"
+    if len(set(v)) < 2:
+        return "waypoints at two places at least (a line of non-zero length)"
+    return None
 
 
 @dataclass(frozen=True)
@@ -246,7 +252,8 @@ def check_alone(h: Hypothesis, i: int, file: str) -> None:
     for f in _specs(h):
         v, check = getattr(h, f.name), f.metadata["check"]
         if v is not None and check is not None and (res := check(v)) is not None:
-            raise InputError(file, f"{where}.{f.name}", res, _fmt_got(v))
+            expected, got = res if isinstance(res, tuple) else (res, _fmt_got(v))  # a check may say what it found
+            raise InputError(file, f"{where}.{f.name}", expected, got)
     allowed, required = KIND_KEYS[h.kind]
     for f in _specs(h):
         if f.name not in _COMMON and f.name not in allowed and getattr(h, f.name) is not None:
@@ -279,6 +286,12 @@ def check_alone(h: Hypothesis, i: int, file: str) -> None:
         if r1 <= r0:
             raise InputError(file, f"{where}.range_max_km", "a farthest range beyond the nearest",
                              f"{r1 / 1e3:g} km <= {r0 / 1e3:g} km")
+        from tisearch.ocean.plane import EARTH_RADIUS_M
+
+        if r1 > np.pi * EARTH_RADIUS_M:  # farther, the line of bearing comes back round the globe
+            key = "range_max_km" if h.range_max_km is not None else "range_max_nm"
+            raise InputError(file, f"{where}.{key}", f"a range within half the globe's circumference "
+                             f"({np.pi * EARTH_RADIUS_M / 1e3:,.0f} km)", f"{r1 / 1e3:g} km")
     if h.time_start is not None and h.time_end is not None and h.time_end < h.time_start:
         raise InputError(file, f"{where}.time_end", f"a time at or after time_start ({_iso_utc(h.time_start)})",
                          _iso_utc(h.time_end))

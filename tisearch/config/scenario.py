@@ -845,8 +845,9 @@ def _read_polygon_csv(path: str, file: str) -> tuple[tuple[float, float], ...]:
 def _coerce_field(f, value, file: str, key: str, base_dir: Path | None):
     try:
         return f.metadata["kind"].coerce(value, base_dir)
-    except _Bad as e:
-        raise InputError(file, key, e.expected, _fmt_got(value)) from None
+    except _Bad as e:  # an array of tables' item names its own key and value (config.sightings.ItemBad)
+        got = e.got if hasattr(e, "got") else _fmt_got(value)
+        raise InputError(file, key + getattr(e, "suffix", ""), e.expected, got) from None
 
 
 def _section(cls, name: str, table, file: str, base_dir: Path | None, defaults: dict | None = None):

@@ -64,6 +64,15 @@ class Find(_Section):
                                  "leeway class of what was found; unset: the hypothesis' object (or [targets]'s)")
 
 
+class ItemBad(_Bad):
+    """A bad value in one table of an array of tables: ``suffix`` (``"[j].key"``) follows the array's key in the
+    message, ``got`` is that value (the text, or the value itself)."""
+
+    def __init__(self, suffix: str, expected: str, got):
+        super().__init__(expected)
+        self.suffix, self.got = suffix, got if isinstance(got, str) else _fmt_got(got)
+
+
 class Finds(_Kind):
     """``[[hypotheses.finds]]``: an array of tables, each a :class:`Find`."""
 
@@ -76,18 +85,24 @@ class Finds(_Kind):
             raise _Bad(self.expected)
         out = []
         specs = {f.name: f for f in _specs(self.item)}
-        for t in v:
+        for j, t in enumerate(v):
             if isinstance(t, self.item):
                 out.append(t)
                 continue
-            if not isinstance(t, dict) or any(k not in specs for k in t):
+            if not isinstance(t, dict):
                 raise _Bad(self.expected)
+            for k in t:
+                if k not in specs:
+                    raise ItemBad(f"[{j}].{k}", "one of the known keys: " + ", ".join(specs), k)
             kw = {}
             for key, f in specs.items():
                 if key in t:
-                    kw[key] = f.metadata["kind"].coerce(t[key], base_dir)
+                    try:
+                        kw[key] = f.metadata["kind"].coerce(t[key], base_dir)
+                    except _Bad as e:
+                        raise ItemBad(f"[{j}].{key}", e.expected, t[key]) from None
                 elif f.default is MISSING:
-                    raise _Bad(self.expected)
+                    raise ItemBad(f"[{j}].{key}", f.metadata["kind"].expected + " (required)", "nothing")
             out.append(self.item(**kw))
         return tuple(out)
 
