@@ -8,15 +8,20 @@ import subprocess
 import sys
 import time
 
+import numpy as np
 import pytest
 
 from tisearch.config import scenario as scn
 from tisearch.jobs import sizes
 
-#: the bounds the estimate keeps to against the measured peak of a real run (not a wild one either way). The
-#: same run's peak measures up to twice as high inside the full test suite as alone (0.52 of the estimate
-#: against 1.45), which LOW allows until the estimator's fixed share is understood
-LOW, HIGH = 0.45, 3.0
+#: the bounds the estimate keeps to against the measured peak of a real job (not a wild one either way)
+LOW, HIGH = 0.8, 3.0
+
+#: the peak a job's own process reached: VmHWM, the high-water mark of this process image's resident memory.
+#: Not ``ru_maxrss``: Linux carries the peak of the process before ``exec`` into it, and a subprocess started
+#: by vfork (Python's subprocess does) then reports the parent's peak, pytest's, when that is the higher
+#: (test_peak_is_the_childs_own_not_the_parents)
+_PEAK = "next(int(l.split()[1]) * 1024 for l in open('/proc/self/status') if l.startswith('VmHWM'))"
 
 
 def _cli(*argv, **env):
@@ -100,7 +105,7 @@ def test_memory_available_reads_the_machine(monkeypatch):
 
 
 _MEASURE = r"""
-import json, resource, sys
+import json, sys
 from tisearch.config import scenario as scn
 from tisearch.jobs import sizes
 ch = json.loads(sys.argv[2])
@@ -111,13 +116,13 @@ from tisearch import backend
 backend.init("cpu", "f32")
 from tisearch.jobs.run import run_scenario
 run_scenario(s, sys.argv[1], log=lambda *a: None, show_progress=False, overwrite=True)
-peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024  # KiB on Linux
+peak = PEAK
 print(json.dumps({"estimate": est.memory_bytes, "measured": peak - base}))
-"""
+""".replace("PEAK", _PEAK)
 
 
 @pytest.mark.slow
-@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc/self/status and ru_maxrss in KiB")
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc/self/status")
 def test_estimate_against_measured_peak(tmp_path):
     """The estimate of a real run (from the moment the CLI checks, before the backend) against the peak resident
     memory the run added, measured in a subprocess; a grid of 256 cells so that the realizations' grids count."""
@@ -184,3 +189,128 @@ def test_new_estimates_pass_the_real_limits(monkeypatch, tmp_path):
     # the render's disk: the video's share of the raw frames, plus the PNGs' with --frames
     assert render.disk_bytes == int(500 * 1280 * 720 * 3 * (sizes.VIDEO_FACTOR + sizes.PNG_FACTOR))
     assert plan.parts["grids"] == len(s.search.days) * sizes.PLAN_GRIDS * s.search.grid_cells ** 2 * 8
+
+
+# ---- measured peaks of plan, render and drift --points ----------------------------------------------------
+#: a CLI command in this process: the resident memory after the CLI's imports (what the guard sees when it
+#: estimates), and the peak the command reached
+_CLI_PEAK = r"""
+import json, sys
+from tisearch import cli
+base = next(int(l.split()[1]) * 1024 for l in open('/proc/self/status') if l.startswith('VmRSS'))
+rc = cli.main(json.loads(sys.argv[1]))
+print(json.dumps({"rc": rc, "measured": PEAK - base}))
+""".replace("PEAK", _PEAK)
+
+
+def _cli_peak(*argv) -> int:
+    env = {**os.environ, "TI_SKIP_VERSION_CHECK": "ON", "TISEARCH_THREADS": "1", "TISEARCH_GUARD": "0"}
+    p = subprocess.run([sys.executable, "-c", _CLI_PEAK, json.dumps([str(a) for a in argv])], capture_output=True,
+                       text=True, timeout=600, env=env)
+    assert p.returncode == 0, p.stderr[-2000:]
+    r = json.loads(p.stdout.strip().splitlines()[-1])
+    assert r["rc"] == 0, p.stderr[-2000:]
+    return r["measured"]
+
+
+def _within(est: sizes.Estimate, measured: int, what: str) -> None:
+    ratio = est.memory_bytes / measured
+    assert LOW <= ratio <= HIGH, (what, sizes.human(est.memory_bytes), sizes.human(measured), ratio)
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc/self/status")
+def test_peak_is_the_childs_own_not_the_parents():
+    """A child of a parent holding 300 MB: ru_maxrss reports the parent's peak, VmHWM the child's own."""
+    code = ("import json, resource; print(json.dumps([resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024, "
+            + _PEAK + "]))")
+    big = bytearray(300 * 2**20)
+    big[::4096] = b"\x01" * len(big[::4096])  # resident, not just reserved
+    maxrss, hwm = json.loads(subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                                            timeout=60).stdout)
+    del big
+    assert hwm < 100 * 2**20  # an interpreter alone
+    assert maxrss > 300 * 2**20 or maxrss == hwm  # the parent's peak, where the kernel carries it over exec
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc/self/status")
+def test_points_estimate_against_measured_peaks(tmp_path):
+    """drift --points of 200 and of 100 000 points on a synthetic ocean: the estimate within the band of each."""
+    from tisearch.ocean.synth import synthesize
+
+    nc = synthesize(tmp_path / "ocean.nc", box=(91.0, 105.0, -37.0, -24.0), start="2014-03-08T00:00",
+                    end="2014-03-10T00:00", step_h=3.0, res_deg=0.25)
+    rng = np.random.default_rng(0)
+    start, until = "2014-03-08T00:00", "2014-03-09T12:00"
+    for i, n in enumerate((200, 200, 100_000)):  # the first fills Taichi's offline cache (a one-off peak)
+        csv = tmp_path / f"p{n}.csv"
+        lon, lat = rng.uniform(95, 100, n), rng.uniform(-32, -28, n)
+        csv.write_text("lon,lat\n" + "".join(f"{a:.4f},{b:.4f}\n" for a, b in zip(lon, lat, strict=True)))
+        measured = _cli_peak("drift", "--currents", nc, "--points", csv, "--start", start, "--until", until,
+                             "--out", tmp_path / f"t{i}.nc")
+        if i:
+            z = sizes.points_sizes(csv, np.datetime64(start), np.datetime64(until), 3600.0, None)
+            _within(sizes.estimate_points(*z), measured, f"drift --points {n}")
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc/self/status")
+def test_plan_estimate_against_measured_peaks(tmp_path):
+    """plan demo as shipped and with a 256-cell grid and 10^6 tracers: the estimate within the band of each."""
+    big = tmp_path / "big.toml"
+    big.write_text('extends = "demo"\n[search]\ngrid_cells = 256\n[drift]\ntracers = 1000000\n')
+    for i, sc in enumerate(("demo", "demo", big)):
+        measured = _cli_peak("plan", sc, "--out", tmp_path / f"plan{i}")
+        if i:
+            _within(sizes.estimate_plan(scn.load_scenario(sc)), measured, f"plan {sc}")
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc/self/status")
+def test_render_estimate_against_measured_peaks(tmp_path):
+    """render of a demo run at 320x180 and at 1280x720: the estimate within the band of each."""
+    run = tmp_path / "run"
+    _cli_peak("run", "demo", "--realizations", "2", "--workers", "1", "--no-progress", "--out", run)
+    for size in ("320x180", "1280x720"):
+        measured = _cli_peak("render", run, "--out", tmp_path / f"{size}.mp4", "--size", size, "--fps", "6")
+        w, h = (int(v) for v in size.split("x"))
+        _within(sizes.estimate_render(sizes.render_frames(run, 6.0, 600.0) or 0, w, h, False), measured,
+                f"render {size}")
+
+
+# ---- the device's memory ----------------------------------------------------------------------------------
+def test_device_estimate_counts_the_fields_per_particle_and_cell():
+    s = scn.load_scenario("demo")
+    a = sizes.estimate_run(scn.with_overrides(s, **{"ensemble.realizations": 10}))
+    b = sizes.estimate_run(scn.with_overrides(s, **{"ensemble.realizations": 20}))
+    more = sizes.estimate_run(scn.with_overrides(s, **{"ensemble.realizations": 10, "drift.tracers": 10005000}))
+    # a batch's state grows with its realizations; the tracers' fields with the tracers
+    assert b.device_bytes - a.device_bytes == a.parts["batch"]
+    assert more.device_bytes - a.device_bytes == 10**7 * sizes.TRACER_BYTES
+    assert 0 < a.device_bytes < a.memory_bytes
+    p = sizes.estimate_plan(s)
+    assert p.device_bytes >= s.drift.tracers * sizes.TRACER_BYTES + s.search.grid_cells ** 2 * 8
+    assert sizes.estimate_points(1000, 10).device_bytes == 1000 * sizes.TRACER_BYTES
+
+
+def test_gpu_run_refused_when_the_device_has_less(monkeypatch, tmp_path):
+    s = scn.with_overrides(scn.load_scenario("demo"), **{"ensemble.realizations": 1000})
+    est = sizes.estimate_run(s)
+    monkeypatch.delenv("TISEARCH_MEMORY_LIMIT_BYTES", raising=False)
+    monkeypatch.delenv("TISEARCH_DISK_LIMIT_BYTES", raising=False)
+    monkeypatch.setenv("TISEARCH_DEVICE_MEMORY_LIMIT_BYTES", str(est.device_bytes - 1))
+    with pytest.raises(sizes.ResourceError, match="of GPU memory .the device has .* free.*--backend cpu"):
+        sizes.check(est, tmp_path, backend="gpu")
+    sizes.check(est, tmp_path, backend="cpu")  # the device's memory is not the CPU backend's concern
+    monkeypatch.setenv("TISEARCH_DEVICE_MEMORY_LIMIT_BYTES", str(est.device_bytes))
+    sizes.check(est, tmp_path, backend="gpu")  # just fits
+
+
+def test_gpu_run_refused_on_the_command_line(tmp_path):
+    out = tmp_path / "out"
+    p, wall = _cli("run", "demo", "--realizations", "100", "--backend", "gpu", "--out", str(out),
+                   TISEARCH_DEVICE_MEMORY_LIMIT_BYTES="1000")
+    line = p.stderr.strip()
+    assert p.returncode == 2 and "\n" not in line and "Traceback" not in line, p.stderr
+    assert line.startswith("tisearch: error: run demo: 100 realizations need about ") and "of GPU memory" in line
+    assert "(the device has 1 kB free)" in line and not out.exists() and wall < 20.0

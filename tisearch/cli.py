@@ -359,7 +359,8 @@ def _guard(args, estimate, out, n_real: int | None = None) -> None:
         from tisearch.jobs.ensemble import auto_workers
 
         workers = auto_workers(n_real, cpu_threads(), args.backend == "gpu")
-    sizes.check(estimate(sizes, workers or 1), out)
+    backend = getattr(args, "backend", None) or os.environ.get("TISEARCH_BACKEND")
+    sizes.check(estimate(sizes, workers or 1), out, backend=backend)  # gpu/auto: the device's memory too
 
 
 def cmd_run(args):

@@ -12,7 +12,11 @@ Environment: ``TISEARCH_GUARD=0`` turns the check off (the CLI's ``--no-guard``)
 the free disk (tests force a refusal with them without allocating anything).
 
 The estimate is an upper bound of the peak resident memory a job adds (``tests/test_guard_sizes.py``
-compares it with the measured peak of real small runs: at least 0.8 and at most 3 times it).
+compares it with the measured peak of real small and medium jobs, run, plan, render and drift --points: at
+least 0.8 and at most 3 times it).
+
+With ``--backend gpu`` (or ``auto``) the fields a job allocates on the device (``Estimate.device_bytes``) are
+compared with the device's free memory too (``nvidia-smi``, or ``TISEARCH_DEVICE_MEMORY_LIMIT_BYTES``).
 """
 
 from __future__ import annotations
@@ -42,6 +46,10 @@ TRACK_COPIES = 5
 STEERED_GRIDS = 4
 #: tisearch.outputs.results.SUCCESS_EVERY_S (its module imports xarray, seconds the guard does not spend)
 SUCCESS_EVERY_S = 300.0
+#: a tracer's fields: x, y (f64), its state (i8), its leeway streams and the integrator's stages (f64)
+TRACER_BYTES = 2 * 8 + 1 + 4 * 8 + 6 * 8
+#: (ny, nx) fields the density of the tracers takes on the device: p, its kernel estimate's work and the mask
+DENSITY_GRIDS = 3
 
 
 class ResourceError(TisearchError):
@@ -66,6 +74,9 @@ class Estimate:
         What to lower, for the refusal's message.
     parts : dict
         The estimate's terms (B), for the curious.
+    device_bytes : int
+        Bytes of the fields the job allocates on the compute device at once (B): with a GPU backend they
+        must fit its memory besides the host's.
     """
 
     job: str
@@ -74,6 +85,7 @@ class Estimate:
     count: str
     advice: str
     parts: dict = field(default_factory=dict)
+    device_bytes: int = 0
 
 
 def human(n: float) -> str:
@@ -148,20 +160,47 @@ def disk_free(path) -> int | None:
         return None
 
 
+def device_memory_available() -> int | None:
+    """Free bytes of the GPU a job would take (B): ``TISEARCH_DEVICE_MEMORY_LIMIT_BYTES``, else the first visible
+    CUDA device's free memory as ``nvidia-smi`` reports it; None without either (no device, or not CUDA)."""
+    import subprocess
+
+    forced = _env_bytes("TISEARCH_DEVICE_MEMORY_LIMIT_BYTES")
+    if forced is not None:
+        return forced
+    nvsmi = shutil.which("nvidia-smi")
+    if nvsmi is None:
+        return None
+    dev = (os.environ.get("CUDA_VISIBLE_DEVICES") or "0").split(",")[0].strip() or "0"
+    try:
+        out = subprocess.run([nvsmi, "--query-gpu=memory.free", "--format=csv,noheader,nounits", "-i", dev],
+                             capture_output=True, text=True, timeout=10)
+        return int(float(out.stdout.strip().splitlines()[0])) * 2**20 if out.returncode == 0 else None
+    except (OSError, ValueError, IndexError, subprocess.SubprocessError):
+        return None
+
+
 def enabled() -> bool:
     """False when ``TISEARCH_GUARD`` is 0/off/false/no (the expert's override)."""
     return os.environ.get("TISEARCH_GUARD", "1").strip().lower() not in ("0", "off", "false", "no")
 
 
-def check(est: Estimate, out_dir) -> None:
+def check(est: Estimate, out_dir, backend: str | None = None) -> None:
     """Raise :class:`ResourceError` if ``est`` needs more memory than is available or more disk than is free
-    at ``out_dir``; nothing when the guard is off (:func:`enabled`) or the machine's figures are unknown."""
+    at ``out_dir``, or, with ``backend`` ``"gpu"`` or ``"auto"``, more device memory than the GPU has free
+    (:func:`device_memory_available`); nothing when the guard is off (:func:`enabled`) or the machine's
+    figures are unknown."""
     if not enabled():
         return
     mem = memory_available()
     if mem is not None and est.memory_bytes > mem:
         raise ResourceError(f"{est.job}: {est.count} need about {human(est.memory_bytes)} of memory (the machine "
                             f"has {human(mem)} available); {est.advice} (or TISEARCH_GUARD=0 to run anyway)")
+    dev = device_memory_available() if backend in ("gpu", "auto") and est.device_bytes else None
+    if dev is not None and est.device_bytes > dev:
+        raise ResourceError(f"{est.job}: {est.count} need about {human(est.device_bytes)} of GPU memory (the "
+                            f"device has {human(dev)} free); {est.advice}, or --backend cpu (or TISEARCH_GUARD=0 "
+                            "to run anyway)")
     disk = disk_free(out_dir)
     if disk is not None and est.disk_bytes > disk:
         raise ResourceError(f"{est.job}: {est.count} need about {human(est.disk_bytes)} of disk in {out_dir} (it has "
@@ -265,19 +304,20 @@ def estimate_run(scenario, workers: int = 1, precision: str = "f32", job: str | 
     disk_one = S * M * 8 + S * K * A * 2 * (4 + 8) + S * T * 4  # results.nc, aircraft.nc (lon/lat)
     disk = z["delays"] * (RUN_FILES_FIXED_BYTES + F * G * 4 + 2 * n * disk_one)  # + the .partial batches
     job = job or f"run {scenario.name}"
+    # on the device: a batch's state (the realizations it holds), the tracers and the density grid
+    device = here * task_one + int(scenario.drift.tracers) * TRACER_BYTES + G * f * DENSITY_GRIDS
     return Estimate(job, int(sum(parts.values())), int(disk), f"{n} realizations",
-                    "lower --realizations, or --batch (realizations a batch), or --workers", parts)
+                    "lower --realizations, or --batch (realizations a batch), or --workers", parts, int(device))
 
 
 def estimate_drift(scenario, grid_cells: int = 400) -> Estimate:
     """The peak memory and files of ``tisearch drift SCENARIO`` (:func:`tisearch.jobs.drift.drift_scenario`):
     the tracers' positions, states, leeway streams and the drift's stages, and the density grid."""
     n = int(scenario.drift.tracers)
-    per_tracer = 2 * 8 + 1 + 4 * 8 + 6 * 8  # x, y, state, leeway streams, RK4 stages
     grid = grid_cells * grid_cells * (4 + 8 * 3)  # density f32, lon, lat and the kernel density's f64 work
-    return Estimate(f"drift {scenario.name}", DRIFT_FIXED_BYTES + n * per_tracer + grid,
+    return Estimate(f"drift {scenario.name}", DRIFT_FIXED_BYTES + n * TRACER_BYTES + grid,
                     RUN_FILES_FIXED_BYTES + grid_cells * grid_cells * 20, f"{n} tracers",
-                    "lower drift.tracers in the scenario")
+                    "lower drift.tracers in the scenario", device_bytes=n * TRACER_BYTES)
 
 
 def estimate_points(n_points: int, n_times: int) -> Estimate:
@@ -287,7 +327,8 @@ def estimate_points(n_points: int, n_times: int) -> Estimate:
 
     per_point = 2 * 8 + 1 + 6 * 8 + 2 * TIME_BLOCK * (4 + 4 + 1)
     return Estimate("drift --points", DRIFT_FIXED_BYTES + n_points * per_point, n_points * n_times * 9,
-                    f"{n_points} points at {n_times} output times", "lower the points or raise --output-every")
+                    f"{n_points} points at {n_times} output times", "lower the points or raise --output-every",
+                    device_bytes=n_points * TRACER_BYTES)
 
 
 def estimate_sweep(scenario, sets: list[str], workers: int = 1, precision: str = "f32") -> Estimate:
@@ -303,6 +344,9 @@ def estimate_sweep(scenario, sets: list[str], workers: int = 1, precision: str =
                     "lower --realizations, or --batch, or the swept values", {"largest cell": big.memory_bytes})
 
 
+#: a plan's process besides its arrays: RUN_FIXED_BYTES' modules and kernels, and the exports' (matplotlib's
+#: briefing sheets and PDF, the GeoTIFF writer); ``tests/test_guard_sizes.py`` measures it
+PLAN_FIXED_BYTES = 420 * 2**20
 #: a plan's fixed files besides those sized here: tracks (GPX, GeoJSON, KML), plan.png, plan.md, sap.md
 PLAN_FILES_FIXED_BYTES = 10 * 2**20
 #: one aircraft's briefing sheet, its PNG and its PDF (a page with a map each)
@@ -315,8 +359,9 @@ PNG_FACTOR = 0.25
 VIDEO_FACTOR = 0.02
 #: raw (h, w, 3) frames the renderer holds at once: the figure's canvas, its RGB copy and the encoder's BGR one
 RENDER_FRAME_COPIES = 4
-#: the render's fixed bytes: matplotlib, the results file's arrays a scene reads, the cached backgrounds
-RENDER_FIXED_BYTES = 250 * 2**20
+#: the render's fixed bytes: matplotlib, the results file's arrays a scene reads, the cached backgrounds;
+#: ``tests/test_guard_sizes.py`` measures it
+RENDER_FIXED_BYTES = 180 * 2**20
 
 
 def estimate_plan(scenario) -> Estimate:
@@ -325,7 +370,7 @@ def estimate_plan(scenario) -> Estimate:
     Returns
     -------
     Estimate
-        ``memory_bytes``: the fixed bytes, the drift's tracers (:func:`estimate_drift`'s per tracer), the
+        ``memory_bytes``: the fixed bytes, the drift's tracers (`TRACER_BYTES` each), the
         planner's grids (``PLAN_GRIDS`` grids of ``search.grid_cells`` squared cells, f64) times the windows,
         the flow map (x, y end points of every cell, f64) and each aircraft's route samples;
         ``disk_bytes``: the exports, probability.tif (f32 cells) and a briefing sheet per aircraft.
@@ -334,13 +379,13 @@ def estimate_plan(scenario) -> Estimate:
     n = int(scenario.drift.tracers)
     G, A = z["cells"], z["aircraft"]
     windows = max(1, len(list(scenario.search.days)))  # an upper bound: plan holds the one window planned
-    per_tracer = 2 * 8 + 1 + 4 * 8 + 6 * 8
-    parts = {"fixed": RUN_FIXED_BYTES, "tracers": n * per_tracer, "grids": windows * PLAN_GRIDS * G * 8,
+    parts = {"fixed": PLAN_FIXED_BYTES, "tracers": n * TRACER_BYTES, "grids": windows * PLAN_GRIDS * G * 8,
              "flow map": G * 2 * 8, "routes": A * z["steps"] * 2 * 8 * 4}
     disk = PLAN_FILES_FIXED_BYTES + G * 4 + A * BRIEFING_BYTES
+    device = n * TRACER_BYTES + G * 8 * DENSITY_GRIDS + parts["flow map"]
     return Estimate(f"plan {scenario.name}", int(sum(parts.values())), int(disk),
                     f"{G} grid cells, {n} tracers and {A} aircraft",
-                    "lower search.grid_cells or drift.tracers in the scenario", parts)
+                    "lower search.grid_cells or drift.tracers in the scenario", parts, int(device))
 
 
 def estimate_render(n_frames: int, width: int, height: int, png_frames: bool) -> Estimate:
