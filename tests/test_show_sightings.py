@@ -67,7 +67,7 @@ def test_the_figures_are_the_run_seedings_pool(tmp_path):
         sc = load_scenario(p)
     got = sightings_weights(sc)[0]
     plane, flow, *_ = prepare_drift(sc, sc.windows(0)[-1][1])
-    dr = Drifter(flow, sc.drift.method, sc.drift.dt_s, sc.drift.tolerance_m, diffusivity_m2s=sc.drift.diffusivity_m2s)
+    dr = Drifter(flow, sc.drift.method, sc.drift.dt_s, sc.drift.tolerance_m, diffusivity_m2s=sc.drift.diffusivity)
     (c,) = with_pools(components(sc.hypotheses, sc.splash.time, plane, None), plane, dr, sc.drift.dt_s,
                       realization_rng(sc.ensemble.seed, 0, SIGHTINGS_STREAM))
     w = c.pool.weights

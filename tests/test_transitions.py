@@ -227,3 +227,23 @@ def test_the_engine_switches_the_from_class_at_its_time_as_a_cut_drift_does(tmp_
     np.testing.assert_allclose(a.x, b.x, rtol=0, atol=1e-6)
     np.testing.assert_allclose(a.y, b.y, rtol=0, atol=1e-6)
     assert np.abs(a.y[:200] - before_y[:200]).max() > 1.0  # and the boats did move
+
+
+def test_the_drift_job_drifts_the_searchs_tracers_with_their_state_changes(tmp_path):
+    """`drift SCENARIO` on a case with hypotheses and a state change: its tracers at --until are the run's."""
+    from tisearch.config.assemble import build_setup
+    from tisearch.config.scenario import load_scenario
+    from tisearch.jobs.drift import drift_scenario
+    from tisearch.search.engine import Simulation
+
+    p = tmp_path / "engine.toml"
+    p.write_text(ENGINE)
+    sc = load_scenario(p)
+    res = drift_scenario(sc, np.datetime64("2014-03-20T17:00:00", "ns"), tmp_path / "out", log=lambda m: None)
+    setup, _ = build_setup(sc, strategies=("mdsmc",))
+    sim = Simulation(setup)
+    a = sim.drift_tracers(sim.initial_tracers(), 0.0, 9 * 3600.0)
+    assert tr.schedule_of(a).done[:200].all()
+    lon, lat = setup.plane.inverse(a.x, a.y)
+    np.testing.assert_allclose(res["lonlat"][0], lon, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(res["lonlat"][1], lat, rtol=0, atol=1e-9)

@@ -497,7 +497,7 @@ def _sightings_weights(sc) -> dict[int, dict]:
         jibe = JIBE_PER_HOUR
     step = sc.drift.dt_s
     drifter = Drifter(flow, sc.drift.method, step, sc.drift.tolerance_m, wind=wind,
-                      diffusivity_m2s=sc.drift.diffusivity_m2s, jibe_per_hour=jibe)
+                      diffusivity_m2s=sc.drift.diffusivity, jibe_per_hour=jibe)
     comps = with_pools(components(sc.hypotheses, sc.splash.time, plane, draw), plane, drifter, step,
                        realization_rng(sc.ensemble.seed, 0, SIGHTINGS_STREAM))
     return {i: {"candidates": int(c.pool.weights.size), "ess": c.pool.ess, "max_weight": float(c.pool.weights.max())}

@@ -31,28 +31,44 @@ def _seconds(t, t_ref) -> float:
 
 
 def drift_scenario(scenario, until, out_dir, grid_cells: int = 400, log=print) -> dict:
-    """Drift the scenario's splash tracers to ``until``; write density.nc and density.png in out_dir.
+    """Drift the scenario's splash tracers to ``until``; write density.nc and density.png in out_dir (the returned
+    dict has the tracers' ``lonlat`` at ``until`` too).
 
     The tracers drift as the search's do: current, plus the scenario's leeway in its [wind] and
-    its diffusivity when it has them.
+    its diffusivity when it has them. With ``[[hypotheses]]`` they are the search's tracers (the
+    mixture prior's, every cloud drifted to the splash time, with the same leeway streams), and
+    their state changes (``[[hypotheses.transitions]]``) apply as the search applies them.
     """
-    from tisearch.config.assemble import drift_forcing, prepare_drift
+    from tisearch.config.assemble import drift_forcing, first_release, prepare_drift
+    from tisearch.search import transitions
     from tisearch.search.drift import leeway_streams
     from tisearch.search.forcing import drifter_for
     from tisearch.search.seeding import halton_in_polygon  # scipy.stats: seconds of import the points drift skips
 
     plane, flow, splash, currents, t_splash = prepare_drift(scenario, until, ensemble=True)
     # a forcing ensemble: each member's share of the tracers through its own flow (tisearch.search.forcing)
-    flow, wind, leeway, jibe, members = drift_forcing(scenario, plane, flow, currents, t_splash, until)
-    xy = halton_in_polygon(splash, scenario.drift.tracers)
-    streams = leeway_streams(xy.shape[0], leeway, np.random.default_rng(scenario.ensemble.seed))
-    tr = Particles(xy[:, 0], xy[:, 1], **streams)
+    flow, wind, leeway, jibe, members = drift_forcing(scenario, plane, flow, currents, t_splash, until,
+                                                      t_open=first_release(scenario))
+    if scenario.hypotheses:
+        from tisearch.config.assemble import mixture_seeding
+        from tisearch.search.engine import TRACER_LEEWAY_STREAM
+        from tisearch.search.seeding import realization_rng
+
+        xy, _, leeway, jibe = mixture_seeding(scenario, plane, flow, wind, leeway, jibe, members)
+        rng = realization_rng(scenario.ensemble.seed, 0, TRACER_LEEWAY_STREAM)  # the engine's tracer streams
+    else:
+        xy, rng = halton_in_polygon(splash, scenario.drift.tracers), np.random.default_rng(scenario.ensemble.seed)
+    streams = leeway_streams(xy.shape[0], leeway, rng)
+    tr = transitions.attach_for(Particles(xy[:, 0], xy[:, 1], **streams), leeway, xy.shape[0])
     dr = drifter_for(flow, members, scenario.drift.method, scenario.drift.dt_s, scenario.drift.tolerance_m, wind=wind,
-                     diffusivity_m2s=scenario.drift.diffusivity_m2s, jibe_per_hour=jibe)
+                     diffusivity_m2s=scenario.drift.diffusivity, jibe_per_hour=jibe)
     t1 = _seconds(until, t_splash)
-    dr.advance(tr, 0.0, t1)
-    return _write_density(scenario, tr, plane, splash, currents, until, t_splash, out_dir, grid_cells,
-                          f"tisearch drift {scenario.name} --until {until}", log)
+    for a, b in transitions.pieces([tr], 0.0, t1, scenario.drift.dt_s):  # one piece without state changes
+        dr.advance(tr, a, b)
+    out = _write_density(scenario, tr, plane, splash, currents, until, t_splash, out_dir, grid_cells,
+                         f"tisearch drift {scenario.name} --until {until}", log)
+    out["lonlat"] = plane.inverse(tr.x, tr.y)  # the tracers at ``until`` (deg)
+    return out
 
 
 BACKWARD_STREAM = 60  # realization_rng stream (realization 0, one per find from here) of the finds' clouds
