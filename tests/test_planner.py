@@ -166,6 +166,27 @@ def test_ring_route_of_two_nested_disks_in_any_order_transits_one_sweep_width_pe
     assert _transit(items) <= 2 * 4 * W * 1.02 + 100e3
 
 
+def test_ring_route_flies_a_ring_beside_another_as_a_detour_from_it():
+    # a 50 km ring, a small ring 3 km outside it and a far ring 100 km away: a closed ring is left where
+    # it is entered, so in the insertion order one ring's place costs a long transit; flown out and back
+    # from the nearest vertex of another ring instead (`_splice`), it costs twice the gap. Every ring is
+    # still flown whole, the route is unbroken and its transit is shorter than the order's own
+    from scipy.spatial import cKDTree
+
+    rr = pl.ring_route
+    rings = [_circle(0.0, 0.0, 50e3), _circle(100e3, 0.0, 5e3), _circle(0.0, 55e3, 2e3)]
+    items = rr.ring_route(rings)
+    loops = [q for kind, q in items if kind == "loop"]
+    assert sum(pl.paths.length(q) for q in loops) == pytest.approx(sum(pl.paths.length(r) for r in rings),
+                                                                    rel=1e-9)
+    for (_, a), (_, b) in zip(items[:-1], items[1:], strict=True):
+        assert np.allclose(a[-1], b[0])
+    closed, trees = [True] * 3, [cKDTree(r) for r in rings]
+    seq = rr._insertion_order(rings, closed, trees, np.array([pl.paths.length(r) for r in rings]))
+    plain = _transit(rr._ring_walk(rings, closed, trees, seq)[0])
+    assert _transit(items) < 0.9 * plain
+
+
 @pytest.mark.parametrize("dense", [False, True])
 def test_ring_route_drops_a_far_ring_that_does_not_pay_for_its_transit(dense):
     # a disk's 5 rings above the region's edge density lam, and a small ring 60 km away (length 2 pi 3 km,

@@ -39,7 +39,60 @@ def ring_route(rings, values=None, lam: float = 0.0, width: float = 0.0):
             break
         seq = [i for i, dr in zip(seq, drop, strict=True) if not dr]
         items, entries = _ring_walk(rings, closed, trees, seq)
+    seq, children = _splice(rings, closed, trees, seq)
+    if children:
+        items, _ = _ring_walk(rings, closed, trees, seq, children)
     return items
+
+
+def _splice(rings, closed, trees, seq):
+    """Closed rings flown as detours from a closed ring near them where that is the shorter transit.
+
+    A closed ring is left where it was entered, so a ring beside another (the inner rings of a thin,
+    winding region) costs, in the sequence, the transits to and from wherever its neighbours in the
+    order lie; flown from the other ring's nearest vertex and back, it costs twice the gap between
+    the two. Smallest first, each closed ring is moved out of the sequence into the closed ring of the
+    sequence nearest it (its own detours with it) when twice the gap is below what its place in the
+    sequence costs. Returns the sequence left and the detours: {ring: [(its vertex, detour ring, the
+    detour ring's vertex)]}.
+    """
+    children: dict = {}
+    if len(seq) < 2:
+        return list(seq), children
+    seq = list(seq)
+    lo = {i: rings[i].min(axis=0) for i in seq}
+    hi = {i: rings[i].max(axis=0) for i in seq}
+    _, entries = _ring_walk(rings, closed, trees, seq)
+    for c in sorted([i for i in seq if closed[i]], key=lambda i: length(rings[i])):
+        k = seq.index(c)
+        e_in, e_out = entries[k]
+        saving = 0.0
+        if k > 0:
+            saving += float(np.hypot(*(entries[k - 1][1] - e_in)))
+        if k + 1 < len(seq):
+            saving += float(np.hypot(*(entries[k + 1][0] - e_out)))
+        if 0 < k < len(seq) - 1:
+            saving -= float(np.hypot(*(entries[k + 1][0] - entries[k - 1][1])))
+        best = (0.5 * saving, None, 0, 0)  # a detour must cost less than the place it leaves
+        pars = [p for p in seq if p != c and closed[p]]
+        # the nearest boxes first: the best gap shrinks soonest, and boxes farther apart than it are skipped
+        box_gap = [float(np.hypot(*np.maximum(np.maximum(lo[p] - hi[c], lo[c] - hi[p]), 0.0))) for p in pars]
+        for g, par in sorted(zip(box_gap, pars, strict=True)):
+            if g >= best[0]:
+                break
+            # only c's vertices in par's box grown by the best gap can be nearer than it
+            near = np.flatnonzero(np.all((rings[c] >= lo[par] - best[0]) & (rings[c] <= hi[par] + best[0]), axis=1))
+            if near.size == 0:
+                continue
+            d, pv = trees[par].query(rings[c][near], distance_upper_bound=best[0])
+            ci = int(np.argmin(d))
+            if d[ci] < best[0]:
+                best = (float(d[ci]), par, int(pv[ci]), int(near[ci]))
+        if best[1] is not None:
+            seq.remove(c)
+            children.setdefault(best[1], []).append((best[2], c, best[3]))
+            _, entries = _ring_walk(rings, closed, trees, seq, children)
+    return seq, children
 
 
 def _insertion_order(rings, closed, trees, lens) -> list[int]:
@@ -99,22 +152,48 @@ def _open_cost(r, pts):
     return float(np.min(np.hypot(*(pts - r[0]).T)))
 
 
-def _ring_walk(rings, closed, trees, seq):
-    """Fly the rings in the order ``seq``: items, and each ring's (entry, exit) points."""
+def _ring_walk(rings, closed, trees, seq, children=None):
+    """Fly the rings in the order ``seq``: items, and each ring's (entry, exit) points. ``children``
+    (`_splice`): the detours flown from a closed ring's vertices, out and back."""
     items, entries, cur = [], [], None
     for i in seq:
         r = rings[i]
+        q = 0
         if closed[i] and cur is not None:
             _, q = trees[i].query(cur)
-            loop = np.concatenate([r[q:], r[1: q + 1]]) if q > 0 else r
-        else:
-            loop = r
+            q = int(q)
+        loop = _rotated(r, q) if closed[i] else r
         if cur is not None:
             items.append(("jump", np.array([cur, loop[0]])))
-        items.append(("loop", loop))
+        if children and i in children:
+            items.extend(_with_detours(rings, children, i, loop, q))
+        else:
+            items.append(("loop", loop))
         entries.append((loop[0], loop[-1]))
         cur = loop[-1]
     return items, entries
+
+
+def _rotated(r, q: int):
+    """Closed ring ``r`` (first vertex repeated last) flown from its vertex ``q``."""
+    return np.concatenate([r[q:], r[1: q + 1]]) if q > 0 else r
+
+
+def _with_detours(rings, children, ring: int, loop, q: int):
+    """The items of closed ring ``ring`` flown from its vertex ``q`` (``loop``: it rotated there) with
+    each of its detours (`_splice`) flown out and back from its vertex, theirs within them."""
+    n = len(loop) - 1
+    out, at = [], 0
+    for v, c, cv in sorted(children[ring], key=lambda t: (t[0] - q) % n):
+        pos = (v - q) % n
+        if pos > at:
+            out.append(("loop", loop[at: pos + 1]))
+            at = pos
+        sub = _rotated(rings[c], cv)
+        inner = _with_detours(rings, children, c, sub, cv) if c in children else [("loop", sub)]
+        out += [("jump", np.array([loop[pos], sub[0]])), *inner, ("jump", np.array([sub[-1], loop[pos]]))]
+    out.append(("loop", loop[at:]))
+    return out
 
 
 class _Packer:
