@@ -94,6 +94,10 @@ def test_day_bound_fraction_is_the_gain_over_the_strategys_bound():
     gain = np.diff(np.concatenate([np.zeros((2, 1)), w], axis=1), axis=1)
     assert np.allclose(row["mean"], (gain / [0.5, 0.25]).mean(axis=0))
     assert np.allclose(row["sem"], (gain / [0.5, 0.25]).std(axis=0, ddof=1) / np.sqrt(2))
+    assert not row["all_left"].any()
+    left = 1.0 - w[:, 0].mean()  # what the strategy had not found by day 1's start
+    ds["day_bound"] = (("strategy", "day"), np.array([[1.0, left]]))
+    assert report.bound_fractions(ds)[0]["all_left"].tolist() == [True, True]
 
 
 def test_report_has_the_sections(tmp_path):

@@ -205,8 +205,9 @@ def bound_fractions(ds: xr.Dataset) -> list[dict] | None:
     -------
     list of dict or None
         Per strategy: ``strategy``, ``bound`` (days,), ``mean`` and ``sem`` (arrays over days; NaN where
-        the bound is 0 or not finite, sem NaN with one realization); None when the file has no
-        ``day_bound``.
+        the bound is 0 or not finite, sem NaN with one realization), ``all_left`` (days,): the bound is
+        every target not yet found (they fit in the effort's area at sweep-width cells, so the sample
+        says no more than that); None when the file has no ``day_bound``.
     """
     if "day_bound" not in ds:
         return None
@@ -220,7 +221,9 @@ def bound_fractions(ds: xr.Dataset) -> list[dict] | None:
         frac = np.where(ok, gain / np.where(ok, bound, 1.0), np.nan)
         n = frac.shape[0]
         sem = frac.std(axis=0, ddof=1) / math.sqrt(n) if n > 1 else np.full(frac.shape[1], np.nan)
-        rows.append({"strategy": name, "bound": bound, "mean": frac.mean(axis=0), "sem": sem})
+        left = 1.0 - np.concatenate([[0.0], w.mean(axis=0)[:-1]])  # not found by each window's start
+        rows.append({"strategy": name, "bound": bound, "mean": frac.mean(axis=0), "sem": sem,
+                     "all_left": np.isfinite(bound) & (bound >= left - 1e-6)})
     return rows
 
 
@@ -239,8 +242,13 @@ def _bound_lines(ds: xr.Dataset) -> list[str]:
            "mean ± standard error over realizations; the bound in percent beside it.", "",
            "| strategy | " + " | ".join(days) + " |", "|---|" + "---|" * len(days)]
     for r in rows:
-        cells = [_frac(m, e) + f" ({_pct(b)} %)" for m, e, b in zip(r["mean"], r["sem"], r["bound"], strict=True)]
+        cells = [_frac(m, e) + f" ({_pct(b)} %{'*' if a else ''})"
+                 for m, e, b, a in zip(r["mean"], r["sem"], r["bound"], r["all_left"], strict=True)]
         out.append(f"| {r['strategy']} | " + " | ".join(cells) + " |")
+    if any(r["all_left"].any() for r in rows):
+        out += ["", "\\* every target the strategy had not yet found fits in the effort's area at sweep-width "
+                "cells: the bound is all that is left, and says no more (more targets a realization, "
+                "`[targets] count`, make it tighter)."]
     return out + [""]
 
 
@@ -294,6 +302,9 @@ def _optimum_lines(ds: xr.Dataset) -> list[str]:
     for r in res["rows"]:
         whole = "–" if r["search_mean"] is None else _frac(r["search_mean"], r["search_sem"])
         out.append(f"| {r['strategy']} | {whole} |")
+    if np.isfinite(search[-1]) and search[-1] >= 1.0 - 1e-6:
+        out += ["", "The efforts could cover every tracer's path: the optimum is certainty, and a fraction of it "
+                "is the success itself."]
     return out + [""]
 
 
