@@ -20,8 +20,9 @@ Detection laws (``law``):
     (:func:`tisearch.search.planner.effort_bound`). Since a pass of lateral range curve p(d) with
     integral W detects at most min(1, sum of p) where passes overlap, this is an upper bound of any
     one-day search of effort E whatever its sensor. For a moving target the forward-and-backward
-    algorithm takes it too (``forward_backward(..., law="definite")``): each step's allocation is then a
-    fractional knapsack, the cells of highest weight filled in turn.
+    algorithm takes it too (``forward_backward(..., law="definite")``: each step's allocation a
+    fractional knapsack), but ends at a local optimum of the cell chain, no bound; the bound of a
+    multi-step search under this law is :func:`path_bound`, a linear programme of the tracers' paths.
 """
 
 from __future__ import annotations
