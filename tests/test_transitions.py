@@ -247,3 +247,24 @@ def test_the_drift_job_drifts_the_searchs_tracers_with_their_state_changes(tmp_p
     lon, lat = setup.plane.inverse(a.x, a.y)
     np.testing.assert_allclose(res["lonlat"][0], lon, rtol=0, atol=1e-9)
     np.testing.assert_allclose(res["lonlat"][1], lat, rtol=0, atol=1e-9)
+
+
+def test_release_before_the_start_drifts_with_the_class_of_each_step():
+    """A particle released 6 h before the start, switching 4 h before it: 2 h of 2 % windage, then 4 h of 4 %
+    (uniform wind W north, still water); a share of the schedule (take) drifts its own rows alike."""
+    from tisearch.search.drift import Drifter
+    from tisearch.search.prior import release_at_start
+
+    W, n = 10.0, 6
+    dr = Drifter(_uniform(0.0, 0.0), "rk4", 3600.0, wind=_uniform(0.0, W))
+    key = np.arange(n, dtype=np.uint32)
+    sched = tr.schedule(key, [(0, n, (Rule("a", (("b", 1.0),), at_s=-4 * 3600.0),), "a")],
+                        lambda name: _windage(0.04))
+    streams = {"coef": _windage(0.02)(n, None)[0], "sign": np.ones(n, np.int8), "key": key}
+    t = np.full(n, -6 * 3600.0)
+    out = release_at_start(np.zeros((n, 2)), t, streams, dr, 3600.0, sched)
+    np.testing.assert_allclose(out[:, 1], W * (0.02 * 2 + 0.04 * 4) * 3600.0, rtol=0, atol=1e-6)
+    assert not sched.done.any() and np.all(streams["coef"][:, 0] == 0.02)  # the caller's are not changed
+    half = release_at_start(np.zeros((3, 2)), t[:3], {k: v[:3] for k, v in streams.items()}, dr, 3600.0,
+                            sched.take(np.arange(3)))
+    np.testing.assert_allclose(half, out[:3], rtol=0, atol=1e-9)

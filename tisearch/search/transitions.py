@@ -103,6 +103,10 @@ class Schedule:
     sign: np.ndarray
     done: np.ndarray
 
+    def take(self, idx) -> Schedule:
+        """The rows ``idx`` (indices or a mask) of this schedule, a copy (a share of the set)."""
+        return Schedule(self.at_s[idx], self.coef[idx], self.sign[idx], self.done[idx])
+
     def next_after(self, t_s: float) -> float:
         """The earliest switch still to come after ``t_s`` (s; inf: none)."""
         pending = self.at_s[~self.done]
