@@ -82,7 +82,8 @@ def drift_scenario_backward(scenario, until, out_dir, grid_cells: int = 400, log
     about its position (quasi-random, as a datum's), with its object's leeway (the find's ``object``, else
     its hypothesis', else ``[targets]``'s). The clouds drift backward in time (current and leeway reversed,
     the random walk spreading as forward, :meth:`tisearch.search.drift.Drifter.advance`), each from its
-    own time: the latest first, the others joining as the drift reaches their times. The outputs are
+    own time: the latest first, the others joining as the drift reaches their times; the random walk is
+    ``drift.diffusivity_m2s``'s (a diffusivity schedule by age is a forward drift's). The outputs are
     :func:`drift_scenario`'s, the density where the finds may have come from at ``until``; the returned dict
     has the tracers' ``lonlat`` at ``until`` too.
     """
