@@ -11,9 +11,10 @@ thread, its jobs in their own processes as `tisearch serve` runs them):
   median over ``--repeat`` fresh pages (absent where Chromium or Playwright is).
 - re-plan: upload the first day's plan.gpx as flown, plan the second day on what it left: wall time from the
   request to the job done (a fresh process: interpreter, Taichi, the drift to the window and the plan),
-  beside a plan of the same day without the upload.
+  beside a plan of the same day without the upload. The server keeps a spare worker started ahead
+  (`tisearch.web.jobs.JobRunner`, ``spare``); ``--no-spare`` times the jobs without it.
 
-    python benchmarks/speed/bench_web.py [--repeat 5] [--no-record]
+    python benchmarks/speed/bench_web.py [--repeat 5] [--no-record] [--no-spare] [--think-s 5]
 """
 
 from __future__ import annotations
@@ -41,13 +42,15 @@ STATIC = ("/", "/static/app.css", "/static/app.js", "/static/vendor/leaflet/leaf
           "/api/strategies")
 
 
-def _serve(root: Path):
+def _serve(root: Path, spare: bool = True):
     from werkzeug.serving import make_server
 
     from tisearch.web.app import create_app, warm_caches
+    from tisearch.web.jobs import JobRunner
+    from tisearch.web.store import CaseStore
 
     logging.getLogger("werkzeug").setLevel(logging.WARNING)  # no line per request
-    app = create_app(root, slots=2)
+    app = create_app(root, runner=JobRunner(CaseStore(root), 2, spare=spare))
     warm_caches()  # as `tisearch serve` does before it listens
     srv = make_server("127.0.0.1", 0, app, threaded=True)
     threading.Thread(target=srv.serve_forever, daemon=True).start()
@@ -131,10 +134,12 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--no-record", action="store_true")
+    ap.add_argument("--no-spare", action="store_true", help="no worker started ahead of the jobs (JobRunner spare)")
+    ap.add_argument("--think-s", type=float, default=5.0, help="seconds between the last plan and the re-plan")
     args = ap.parse_args(argv)
     os.environ.setdefault("TISEARCH_BACKEND", "cpu")
     with tempfile.TemporaryDirectory() as tmp:
-        app, srv, base = _serve(Path(tmp) / "cases")
+        app, srv, base = _serve(Path(tmp) / "cases", spare=not args.no_spare)
         try:
             cid = _post(f"{base}/api/cases", {"name": "bench", "source": "scenario", "scenario": "demo"})["id"]
             drift, t_drift = _run_job(base, cid, "drift")
@@ -149,6 +154,7 @@ def main(argv=None) -> int:
             up = _post(f"{base}/api/cases/{cid}/tracks", data=body, ctype=f"multipart/form-data; boundary={boundary}")
             t_upload = time.perf_counter() - t0
             _, t_free = _run_job(base, cid, "plan", {"day": "2014-03-11"})
+            time.sleep(args.think_s)  # the coordinator looks at the plan: the spare worker has started meanwhile
             _, t_replan = _run_job(base, cid, "plan", {"day": "2014-03-11", "searched": [up["name"]]})
         finally:
             app.extensions["tisearch"]["jobs"].shutdown()
@@ -159,7 +165,8 @@ def main(argv=None) -> int:
                "page_load_max_s": max(pages) if pages else None,
                "page_ready_s": statistics.median(ready) if ready else None,
                "upload_s": t_upload, "replan_after_upload_s": t_replan, "plan_same_day_s": t_free,
-               "first_plan_s": t_plan1, "drift_job_s": t_drift}
+               "first_plan_s": t_plan1, "drift_job_s": t_drift, "spare_worker": not args.no_spare,
+               "think_s": args.think_s}
     for k, v in figures.items():
         print(f"{k:24s} {v:.3f}" if isinstance(v, float) else f"{k:24s} {v}")
     if not args.no_record:

@@ -32,6 +32,9 @@ CURVE_POINTS = 200  # samples of each success-over-time curve sent to the page
 MAX_FRAMES = 40  # time slider steps of a drift: enough to play, few enough to load at once
 RASTER_PX = 256  # width and height of each density image (px)
 CONTAINMENT = (0.5, 0.9)  # the probability the containment contours enclose
+#: what a spare worker imports before its job: the kernels first (Taichi's decorators scan the modules loaded)
+WARM_MODULES = ("tisearch.kernels.drift", "tisearch.kernels.search", "tisearch.config.assemble", "tisearch.jobs.plan",
+                "tisearch.search.engine")
 
 
 # --------------------------------------------------------------------------------------------
@@ -356,6 +359,19 @@ def fetch_case(scenario_path, job_dir: Path, params: dict, report=None) -> Path:
 # --------------------------------------------------------------------------------------------
 # In the server process
 # --------------------------------------------------------------------------------------------
+def warm_worker() -> int:
+    """A spare worker's first task: start the backend and import what every job imports (the kernels first:
+    Taichi's decorators scan the modules loaded before them), so that the job given to it starts at once."""
+    import importlib
+
+    from tisearch import backend
+
+    backend.init(os.environ.get("TISEARCH_BACKEND") or "cpu")
+    for name in WARM_MODULES:  # in this order
+        importlib.import_module(name)
+    return os.getpid()
+
+
 class JobRunner:
     """Runs a case's jobs outside the requests: one spawned process each, ``slots`` at once.
 
@@ -364,15 +380,60 @@ class JobRunner:
     store : CaseStore
     slots : int
         Jobs running at once (more wait, queued); two coordinators planning at once each get one.
+    spare : bool
+        Keep one worker process started ahead (`warm_worker`: the interpreter, Taichi and the jobs' modules),
+        which the next job takes; a new spare starts then. A job's process is still its own: a cancel ends it,
+        and no state of one job reaches the next (benchmarks/speed/bench_web.py times a re-plan with and
+        without).
     """
 
-    def __init__(self, store: CaseStore, slots: int = 2):
+    def __init__(self, store: CaseStore, slots: int = 2, spare: bool = True):
         self.store = store
         self.slots = int(slots)
         self._sem = threading.BoundedSemaphore(self.slots)
         self._running: dict[str, ProcessPoolExecutor] = {}
         self._lock = threading.Lock()
         self._threads: dict[str, threading.Thread] = {}
+        self.spare = bool(spare)
+        self._spare: ProcessPoolExecutor | None = None
+        self._closed = False
+        if self.spare:
+            self._spare = self._executor()
+
+    def _executor(self) -> ProcessPoolExecutor:
+        ex = ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"))
+        if self.spare:
+            ex.submit(warm_worker)  # runs before the job the executor is later given (one worker, in order)
+        return ex
+
+    def _take_executor(self) -> ProcessPoolExecutor:
+        """The spare (a new one then starts beside the job) or, without one, a fresh executor."""
+        with self._lock:
+            ex, self._spare = self._spare, None
+        if ex is None:
+            return self._executor()
+
+        def refill():
+            new = self._executor()
+            with self._lock:
+                if self._spare is None and not self._closed:
+                    self._spare, new = new, None
+            if new is not None:
+                self._kill(new)
+                new.shutdown(wait=False, cancel_futures=True)
+
+        threading.Thread(target=refill, name="job-spare", daemon=True).start()
+        return ex
+
+    @staticmethod
+    def _kill(ex: ProcessPoolExecutor | None) -> None:
+        # the pool's own record of its worker processes: the job's process is known from its start,
+        # before it has written a progress file
+        for pid in list(getattr(ex, "_processes", {}) or {}) if ex is not None else []:
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
 
     def submit(self, case_id: str, kind: str, params: dict) -> dict:
         if kind not in JOB_KINDS:
@@ -388,7 +449,7 @@ class JobRunner:
         with self._sem:
             if not self.store.set_state(jid, "running", only_from=("queued",)):
                 return  # cancelled while it waited
-            ex = ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"))
+            ex = self._take_executor()
             with self._lock:
                 self._running[jid] = ex
             try:
@@ -417,13 +478,7 @@ class JobRunner:
             return False
         with self._lock:
             ex = self._running.get(job_id)
-        # the pool's own record of its worker processes: the job's process is known from its start,
-        # before it has written a progress file
-        for pid in list(getattr(ex, "_processes", {}) or {}) if ex is not None else []:
-            try:
-                os.kill(pid, signal.SIGKILL)
-            except ProcessLookupError:
-                pass
+        self._kill(ex)
         return True
 
     def wait(self, job_id: str, timeout: float | None = None) -> dict:
@@ -437,8 +492,12 @@ class JobRunner:
         """End every running job's process (they are marked interrupted at the next start)."""
         with self._lock:
             jobs = list(self._running)
+            spare, self._spare, self._closed = self._spare, None, True
         for jid in jobs:
             self.cancel(jid)
+        if spare is not None:
+            self._kill(spare)
+            spare.shutdown(wait=False, cancel_futures=True)
 
     def progress(self, case_id: str, job_id: str) -> dict:
         p = self.store.job_dir(case_id, job_id) / "progress.json"
