@@ -417,6 +417,23 @@ def test_flow_map_asked_again_at_other_times_matches_a_fresh_one_bit_for_bit():
     assert np.abs(first - xy).max() > 10.0  # the points did drift
 
 
+def test_sample_counts_match_the_samples_counted_one_by_one():
+    # segment by segment (chunks, roots of the distance) against every sample of densify counted:
+    # a long straight, a repeated vertex (a segment of no length), short turns and a path leaving the targets
+    from scipy.spatial import cKDTree
+
+    rng = np.random.default_rng(8)
+    xy = rng.uniform(-30e3, 30e3, (5000, 2))
+    poly = np.array([[-28e3, -25e3], [25e3, -20e3], [25e3, -20e3], [25.3e3, -19.7e3], [25.4e3, -19.2e3],
+                     [-10e3, 12e3], [-40e3, 40e3]])
+    for step, radius in ((50.0, 1500.0), (300.0, 800.0)):
+        pts, _ = pl.paths.densify(poly, step)
+        brute = (np.hypot(xy[:, None, 0] - pts[None, :, 0], xy[:, None, 1] - pts[None, :, 1]) <= radius).sum(axis=1)
+        got = pl.detection.sample_counts(cKDTree(xy), xy, poly, step, radius)
+        assert np.array_equal(got, brute)
+        assert got.max() > 0
+
+
 def test_expected_pos_and_band_mass_match_a_brute_force_count():
     # the tree is asked only about points in each path's box; the counts must be every point's
     rng = np.random.default_rng(5)

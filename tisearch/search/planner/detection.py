@@ -47,35 +47,78 @@ def expected_pos(density, x, y, planes, radius_m: float, t_detect_s: float, samp
         pxy = np.stack([px, py], axis=1)
     expo = np.zeros(pm.size)
     per = []
+    tree = cKDTree(pxy) if pm.size else None  # the targets' tree, asked about every path's samples
     for i, a in enumerate(planes):
-        if len(a.label_xy) < 2:
+        if len(a.label_xy) < 2 or tree is None:
             per.append(0.0)
             continue
         sensor = None if sensors is None else sensors[i]
         if sensor is None or sensor.law == "paper-exposure":
-            e = _exposure(pxy, a, radius_m if sensor is None else sensor.reach_m,
+            e = _exposure(tree, pxy, a, radius_m if sensor is None else sensor.reach_m,
                           t_detect_s if sensor is None else sensor.scale)
         else:
-            e = _law_exposure(pxy, a, sensor)
+            e = _law_exposure(tree, pxy, a, sensor)
         per.append(float(np.sum(pm * (1.0 - np.exp(-e)))))
         expo += e
     return float(np.sum(pm * (1.0 - np.exp(-expo)))), per
 
 
-def _exposure(pxy, a, radius_m: float, t_detect_s: float) -> np.ndarray:
-    """Each target's exposure c (t / T) to one aircraft's label path."""
+def _exposure(tree, pxy, a, radius_m: float, t_detect_s: float) -> np.ndarray:
+    """Each target's exposure c (t / T) to one aircraft's label path: its samples within r, each
+    standing for PATH_STEP_M / v seconds."""
     step = PATH_STEP_M
-    pts, _ = densify(np.asarray(a.label_xy, float), step)
-    # each target's samples within r, counted in C: the tree of the path's samples asked at the
-    # targets in the path's box grown by r (the others have none)
-    near = np.flatnonzero(in_box(pxy[:, 0], pxy[:, 1], pts, radius_m))
-    e = np.zeros(pxy.shape[0])
-    e[near] = cKDTree(pts).query_ball_point(pxy[near], radius_m, return_length=True, workers=WORKERS) * (
-        step / (a.speed_ms * t_detect_s))
-    return e
+    return sample_counts(tree, pxy, np.asarray(a.label_xy, float), step, radius_m) * (step / (a.speed_ms * t_detect_s))
 
 
-def _law_exposure(pxy, a, sensor) -> np.ndarray:
+def sample_counts(tree, pxy, poly, step: float, radius: float) -> np.ndarray:
+    """How many of the samples ``densify(poly, step)`` lie within ``radius`` (m) of each target ``pxy``.
+
+    Counted segment by segment rather than sample by sample: the samples of a segment from a along d
+    are a + (k / n) d, k = 1..n, and those within the radius of a target z are the whole k between the
+    roots of |a + (k / n) d - z| = radius. The segments are cut into chunks of about the radius, and
+    ``tree`` (a cKDTree of ``pxy``) gives each chunk's targets, those within the radius plus half the
+    chunk's length of its centre; the counts are the tree-of-samples' counts, with a small fraction of
+    the pairs (benchmarks/speed/bench_plan.py: the scoring stage).
+    """
+    poly = np.asarray(poly, float)
+    a, d = poly[:-1], np.diff(poly, axis=0)
+    seg_len = np.hypot(d[:, 0], d[:, 1])
+    n = np.maximum(1, np.ceil(seg_len / step)).astype(np.int64)  # densify's samples per segment
+    spacing = seg_len / n
+    m = np.clip(np.where(spacing > 0, np.floor(radius / np.where(spacing > 0, spacing, 1.0)), n), 1, n)
+    m = m.astype(np.int64)  # samples per chunk
+    nch = -(-n // m)
+    seg = np.repeat(np.arange(n.size), nch)
+    j = np.arange(seg.size) - np.repeat(np.cumsum(nch) - nch, nch)
+    k0, k1 = j * m[seg] + 1, np.minimum((j + 1) * m[seg], n[seg])  # the chunk's samples, k0..k1
+    t0, t1 = k0 / n[seg], k1 / n[seg]
+    centre = a[seg] + 0.5 * (t0 + t1)[:, None] * d[seg]
+    half = 0.5 * (t1 - t0) * seg_len[seg]
+    hits = tree.query_ball_point(centre, radius + half + 1e-6, workers=WORKERS)
+    lens = np.fromiter((len(h) for h in hits), np.int64, len(hits))
+    counts = np.zeros(pxy.shape[0])
+    if lens.sum():
+        tg = np.concatenate([np.asarray(h, np.int64) for h in hits if len(h)])
+        ch = np.repeat(np.arange(len(hits)), lens)
+        s = seg[ch]
+        ax, ay = a[s, 0] - pxy[tg, 0], a[s, 1] - pxy[tg, 1]
+        dd = d[s, 0] ** 2 + d[s, 1] ** 2
+        b = ax * d[s, 0] + ay * d[s, 1]
+        c = ax * ax + ay * ay - radius * radius
+        disc = b * b - dd * c
+        ok = (disc >= 0) & (dd > 0)
+        sq = np.sqrt(np.where(ok, disc, 0.0))
+        scale = n[s] / np.where(dd > 0, dd, 1.0)
+        lo = np.maximum(np.ceil((-b - sq) * scale), k0[ch])
+        hi = np.minimum(np.floor((-b + sq) * scale), k1[ch])
+        cnt = np.where(ok, np.maximum(hi - lo + 1, 0), 0)
+        cnt = np.where(dd > 0, cnt, (c <= 0) * (k1[ch] - k0[ch] + 1))  # a segment of no length: on its start
+        counts += np.bincount(tg, weights=cnt, minlength=pxy.shape[0])
+    counts[np.asarray(tree.query_ball_point(poly[0], radius), np.int64)] += 1  # the path's first vertex
+    return counts
+
+
+def _law_exposure(tree, pxy, a, sensor) -> np.ndarray:
     """Each target's exposure to one aircraft's label path under a definite-range or inverse-cube ``sensor``."""
     # the inverse cube reaches 12 sweep widths: samples a tenth of one apart resolve its 1 / rho^3 where p < 1
     step = PATH_STEP_M if sensor.law == "definite-range" else max(PATH_STEP_M, 0.1 * sensor.sweep_width_m)
@@ -86,8 +129,7 @@ def _law_exposure(pxy, a, sensor) -> np.ndarray:
     if near.size == 0:
         return e
     if sensor.law == "definite-range":
-        hit = cKDTree(pts).query_ball_point(pxy[near], reach, return_length=True, workers=WORKERS) > 0
-        e[near[hit]] = np.inf
+        e[sample_counts(tree, pxy, np.asarray(a.label_xy, float), step, reach) > 0] = np.inf
         return e
     d = cKDTree(pxy[near]).sparse_distance_matrix(cKDTree(pts), reach, output_type="coo_matrix")
     rho = np.maximum(d.data, 1e-3)  # a sample on the target: detected, whatever the cap
