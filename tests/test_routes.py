@@ -38,13 +38,82 @@ def test_the_count_is_capped_and_a_circle_deviates_by_its_sagitta():
     assert max_deviation_m(circle, circle[idx]) < 0.01 * R
 
 
-def test_simplify_plan_keeps_the_times_and_the_label_path_at_the_same_vertices():
+def test_simplify_plan_keeps_the_times_and_flies_the_label_path_it_was_cut_from():
     xy, s = densify(np.array([[0, 0], [50e3, 0], [50e3, 3e3], [0, 3e3]], float), 250.0)
     a = pl.AircraftPlan(label_xy=xy - [100.0, 0.0], xy=xy, t_s=s / 100.0, speed_ms=100.0, duration_s=s[-1] / 100)
     r = pl.simplify_plan(a, 10)
-    assert len(r.xy) == 4
+    np.testing.assert_allclose(r.xy, [[0, 0], [50e3, 0], [50e3, 3e3], [0, 3e3]], atol=1e-6)
     np.testing.assert_allclose(r.t_s, [0.0, 500.0, 530.0, 1030.0])
-    np.testing.assert_allclose(r.label_xy, r.xy - [100.0, 0.0])
+    # the legs are the dense path itself: the label path flown is the dense one, vertex for vertex
+    np.testing.assert_allclose(r.label_xy, xy - [100.0, 0.0], atol=1e-6)
+
+
+def _circle(R=20e3, n=4000, turns=1.0):
+    th = np.linspace(0.0, 2 * np.pi * turns, n)
+    return R * np.stack([np.cos(th), np.sin(th)], 1), th
+
+
+def test_forward_cuts_keep_the_sagitta_of_equal_legs_where_douglas_peucker_keeps_more():
+    R = 20e3
+    circle, _ = _circle(R)
+    for cap in (20, 60):
+        idx = pl.waypoint_indices(circle, cap)
+        assert len(idx) <= cap and idx[0] == 0 and idx[-1] == len(circle) - 1 and np.all(np.diff(idx) > 0)
+        # the fewest legs of a circle within a deviation are equal: cap - 1 of them, the sagitta of each
+        equal = R * (1 - np.cos(np.pi / (cap - 1)))
+        dev = max_deviation_m(circle, circle[idx])
+        assert dev <= 1.15 * equal
+        assert dev < max_deviation_m(circle, circle[pl.simplify_indices(circle, cap)])
+
+
+def test_fitted_waypoints_cross_the_curve_and_reproduce_a_polyline_exactly():
+    from tisearch.search.planner.route import fit_waypoints
+
+    R = 20e3
+    arc, _ = _circle(R, 2000, 0.5)
+    idx = pl.waypoint_indices(arc, 12)
+    V = fit_waypoints(arc, idx)
+    def rms(route):
+        return float(np.sqrt(np.mean(shapely.distance(shapely.points(arc), shapely.LineString(route)) ** 2)))
+
+    # least squares: the chords cross the arc instead of cutting inside it; on a parabolic sagitta profile the
+    # RMS deviation falls from sqrt(8/15) to sqrt(8/15 - 4/9) of the sagitta, 0.41 of the inscribed chords'
+    assert rms(V) < 0.6 * rms(arc[idx])
+    r = np.hypot(*V[1:-1].T)
+    assert np.all(r > R) and np.allclose(V[[0, -1]], arc[[0, -1]])
+    corners = np.array([[0, 0], [10e3, 0], [10e3, 3e3], [0, 3e3]], float)
+    dense, _ = densify(corners, 250.0)
+    np.testing.assert_allclose(fit_waypoints(dense, pl.waypoint_indices(dense, 10)), corners, atol=1e-6)
+
+
+def test_the_flown_label_path_in_a_uniform_current_is_the_ground_path_less_the_drift():
+    from tisearch.search.planner.route import flown_label
+
+    u = np.array([0.3, -0.2])  # m/s: X(t; x) = x + u t, inverted exactly by the first-order correction
+    lab, s = densify(np.array([[0, 0], [30e3, 5e3], [35e3, 20e3]], float), 250.0)
+    t = s / 80.0
+    a = pl.AircraftPlan(label_xy=lab, xy=lab + u * t[:, None], t_s=t, speed_ms=80.0, duration_s=t[-1])
+    idx = np.array([0, len(lab) // 3, len(lab) - 1])
+    V = a.xy[idx] + [[0, 0], [400.0, -300.0], [0, 0]]  # a waypoint moved off the path
+    got = flown_label(a, idx, V)
+    m = np.clip(np.searchsorted(idx, np.arange(len(t)), side="right") - 1, 0, 1)
+    f = ((t - t[idx[m]]) / (t[idx[m + 1]] - t[idx[m]]))[:, None]
+    ground = V[m] + f * (V[m + 1] - V[m])  # straight legs at constant speed between the waypoints' times
+    np.testing.assert_allclose(got, ground - u * t[:, None], atol=1e-6)
+
+
+def test_rings_w_apart_are_cut_at_the_same_bearings():
+    W = 3e3
+    outer, _ = _circle(30e3, 3000)
+    inner, _ = _circle(30e3 - W, 3000)
+    t = np.arange(3000) * 10.0
+    planes = [pl.AircraftPlan(label_xy=p, xy=p, t_s=t, speed_ms=100.0, duration_s=t[-1]) for p in (outer, inner)]
+    routes = pl.simplify_fleet(planes, 30, W)
+    a0 = np.sort(np.arctan2(routes[0].xy[:, 1], routes[0].xy[:, 0]))
+    a1 = np.arctan2(routes[1].xy[:, 1], routes[1].xy[:, 0])
+    # each inner waypoint but the ends lies on the bearing of an outer one, within a tenth of a leg
+    gap = np.abs(np.angle(np.exp(1j * (a1[1:-1, None] - a0[None, :])))).min(axis=1)
+    assert np.all(gap < 0.1 * 2 * np.pi / 29)
 
 
 @pytest.mark.parametrize("lon, lat, text", [(95.11315, -35.20575, "35°12.345'S 095°06.789'E"),

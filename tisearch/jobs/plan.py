@@ -53,6 +53,8 @@ class PlanResult:
     not_needed: list = field(default_factory=list)  # aircraft indices with nothing worth flying
     optimum: float = float("nan")  # Stone's optimum of the window's effort on ``prior`` (exponential law)
     land: np.ndarray | None = None  # land on the search grid (bool, (ny, nx)): the GeoTIFF's nodata
+    samples: tuple | None = None  # the targets the expected POS counts (tisearch.search.planner.tracer_samples)
+    route_s: float = 0.0  # time spent cutting the routes and judging them (s)
     by_hypothesis: list = field(default_factory=list)  # tisearch.search.prior.plan_pos_by_hypothesis's rows
 
     @property
@@ -142,29 +144,46 @@ def plan_window(sc, day=None, strategy: str = "planner", searched=(), log=print,
     plan, first_air = _plan_within_endurance(plan_for, ends - starts, ends, sorties, setup.plane)
     judge = (prior, g.x, g.y)
     not_needed = _drop_not_needed(plan, judge, setup, samples)
-    routes = [pl.simplify_plan(a, max_waypoints) for a in plan.aircraft]
-    route_pos = pl.expected_pos(*judge, routes, setup.radius_m, setup.t_detect_s, samples,
-                                plan_sensors(setup, len(routes)))
-    for r, e in zip(routes, route_pos[1], strict=True):
-        r.expected_pos = e
-    after = prior * _plan_survival(routes, setup, w)
     res = PlanResult(scenario=sc1, setup=setup, window=w, t_splash=t_splash, prior=prior, prior_raw=p_raw,
-                     after=after, plan=plan, searched=[str(f) for f, _ in tracks], routes=routes,
-                     route_pos=route_pos[0], max_waypoints=max_waypoints, sorties=sorties,
-                     first_airborne_s=first_air, not_needed=not_needed,
+                     after=prior, plan=plan, searched=[str(f) for f, _ in tracks], sorties=sorties,
+                     first_airborne_s=first_air, not_needed=not_needed, samples=samples,
                      optimum=stone_allocation(prior * g.cell_area, g.cell_area, plan.effort_area_m2)[1])
+    t_route = _time.perf_counter()
+    res.routes, res.route_pos = plan_routes(res, max_waypoints)
+    res.route_s = _time.perf_counter() - t_route
+    res.max_waypoints = max_waypoints
+    res.after = prior * _plan_survival(res.routes, setup, w)
     res.land = sim._search_land().astype(bool)
     if sc1.hypotheses:  # the routes' expected POS by hypothesis, from the tracers' shares
         from tisearch.search.prior import plan_pos_by_hypothesis
 
-        res.by_hypothesis = plan_pos_by_hypothesis(sc1.hypotheses, tracers, surv, g, judge, routes, setup.radius_m,
-                                                   setup.t_detect_s, plan_sensors(setup, len(routes)))
+        res.by_hypothesis = plan_pos_by_hypothesis(sc1.hypotheses, tracers, surv, g, judge, res.routes,
+                                                   setup.radius_m, setup.t_detect_s,
+                                                   plan_sensors(setup, len(res.routes)))
     res.runtime_s = _time.perf_counter() - t_start
     log(f"{sc.name}: planned {w.aircraft} aircraft for {res.window_start}Z in {res.runtime_s:.1f} s: expected POS "
         f"{plan.expected_pos:.3f}, bound {plan.bound:.3f} ({plan.fraction_of_bound:.2f} of it); routes of at most "
         f"{max_waypoints} waypoints: {res.route_pos:.3f}, {res.fraction_of_optimum:.2f} of the optimum "
         f"{res.optimum:.3f}")
     return res
+
+
+def plan_routes(res: PlanResult, max_waypoints: int = MAX_WAYPOINTS) -> tuple[list, float]:
+    """Each aircraft's flyable route of at most ``max_waypoints`` (`tisearch.search.planner.simplify_fleet`),
+    judged as flown by the detection model on the plan's targets: (routes, their expected POS). Each route's
+    ``expected_pos`` is its own share."""
+    from tisearch.search import planner as pl
+    from tisearch.search.strategies.planner import plan_sensors
+
+    if not (isinstance(max_waypoints, (int, np.integer)) and max_waypoints >= 2):
+        raise InputError("command line", "--max-waypoints", "a whole number of waypoints, at least 2", max_waypoints)
+    setup, g = res.setup, res.setup.grid
+    routes = pl.simplify_fleet(res.plan.aircraft, max_waypoints, res.plan.sweep_width_m)
+    total, per = pl.expected_pos(res.prior, g.x, g.y, routes, setup.radius_m, setup.t_detect_s, res.samples,
+                                 plan_sensors(setup, len(routes)))
+    for r, e in zip(routes, per, strict=True):
+        r.expected_pos = e
+    return routes, total
 
 
 def _plan_within_endurance(plan_for, durations, ends, sorties, plane):

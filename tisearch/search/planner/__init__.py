@@ -23,7 +23,8 @@ fresh band of width W over the densest ground, at the time the targets are there
 - **Posterior** (`posterior`). The caller passes p exp(-c), c the drifted coverage already flown.
 - **Judged** (`detection`) by the detection model's expected probability of success.
 - **Flyable** (`endurance`, `route`). A sortie ends where the flight home still fits the endurance
-  less the reserve; the exported route keeps at most a set number of the path's vertices.
+  less the reserve; the exported route keeps at most a set number of waypoints, chosen on the label
+  path and fitted to the drifted one, and is judged as flown.
 
 The modules: `plan` (the result types), `window` (`plan_search`), `density`, `paths`, `dubins`,
 `strips`, `rings`, `ring_route`, `flowmap`, `detection`, `posterior`, `endurance`, `route`.
@@ -45,7 +46,7 @@ from tisearch.search.planner.endurance import (
 from tisearch.search.planner.flowmap import drift_path, drift_paths, flow_map_from_drifter
 from tisearch.search.planner.plan import AircraftPlan, Plan, PlannerInputError
 from tisearch.search.planner.posterior import searched_survival
-from tisearch.search.planner.route import simplify_indices, simplify_plan
+from tisearch.search.planner.route import simplify_fleet, simplify_indices, simplify_plan, waypoint_indices
 from tisearch.search.planner.window import plan_search
 
 __all__ = [
@@ -73,4 +74,6 @@ __all__ = [
     "transit_fn",
     "simplify_indices",
     "simplify_plan",
+    "simplify_fleet",
+    "waypoint_indices",
 ]

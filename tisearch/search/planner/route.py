@@ -1,16 +1,26 @@
 """Flyable routes: a dense planned path cut to the few waypoints a flight management system takes.
 
-The planner's ground paths have a vertex every few hundred metres. A route keeps at most
-``max_points`` of them, chosen top-down as Douglas-Peucker does (the vertex farthest from the chord
-of its stretch first), so long straight tracks stay two waypoints and the turns between them get
-the rest. A kept vertex keeps its time, so every leg is flown in the time the dense path takes, and
-the label (window-start) path is cut at the same vertices: the detection model judges the route as
-it judges the dense path (`tisearch.search.planner.detection.expected_pos`).
+The planner's paths have a vertex every few hundred metres. A route keeps at most ``max_points``
+waypoints, chosen in three steps:
+
+1. **Where** (`waypoint_indices`): the label (drifting-frame) path, where strips are straight and
+   rings are the density's contours, is cut into the fewest legs whose chords stay within a
+   tolerance of it, each leg as long as the tolerance allows (forward greedy), the tolerance the
+   smallest that fits the budget. The largest deviation is then made nearly uniform along the path,
+   which halves it against top-down Douglas-Peucker splits of the same count on curved tracks.
+2. **Drift-corrected** (`fit_waypoints`): each kept vertex is replaced by the ground waypoint that
+   makes the legs, flown straight on the ground, closest (least squares) to the dense drifted path:
+   the chords cross the curve instead of cutting inside it. Each waypoint keeps the time the dense
+   path passes it, so every leg is flown in the time the planner planned for it.
+3. **Judged as flown** (`flown_label`): the label path of the flown legs is the dense label path moved
+   by the legs' ground deviation at the same instant (the flow map's inverse to first order), and the
+   detection model judges it as it judges the dense path
+   (`tisearch.search.planner.detection.expected_pos`).
+
+The cost in POS against the dense paths is measured by ``benchmarks/accuracy/route_cost.py``.
 """
 
 from __future__ import annotations
-
-import heapq
 
 import numpy as np
 
@@ -19,6 +29,13 @@ from tisearch.search.planner.plan import AircraftPlan, PlannerInputError
 
 MAX_WAYPOINTS = 100  # a route's waypoints: what an FMS flight plan holds comfortably
 TOLERANCE_M = 25.0  # no waypoint for a deviation under this (m): a fraction of a sweep width
+COLLINEAR_M = 1e-3  # a vertex this close to its neighbours' chord is a densified one, not a candidate (m)
+FIT_ITERATIONS = 3  # projection / least-squares rounds of `fit_waypoints`
+TIE = 0.5  # pull of each waypoint toward its dense vertex, in dense vertices' weight: keeps the fit posed
+SEARCH_ROUNDS = 12  # tolerance searches of `waypoint_indices`
+SNAP_BACK = 0.3  # a leg may end this fraction short of its reach to meet a neighbouring track's waypoint
+SNAP_SKIP = 3  # the route's own last waypoints are not its neighbours
+SNAP_REACH = 1.6  # a neighbouring track's waypoint is within this many sweep widths
 
 
 def _farthest(xy: np.ndarray, i: int, j: int) -> tuple[float, int]:
@@ -39,14 +56,14 @@ def _farthest(xy: np.ndarray, i: int, j: int) -> tuple[float, int]:
 
 
 def simplify_indices(xy, max_points: int = MAX_WAYPOINTS, tolerance_m: float = TOLERANCE_M) -> np.ndarray:
-    """Indices of the vertices a route keeps: at most ``max_points``, the ends always, top-down by deviation.
+    """Indices of at most ``max_points`` vertices, the ends always, top-down by deviation (Douglas-Peucker).
 
     Parameters
     ----------
     xy : array_like (K, 2)
         Dense path (plane m).
     max_points : int
-        Most waypoints kept (at least 2).
+        Most vertices kept (at least 2).
     tolerance_m : float
         Stop once every dropped vertex lies within this of its leg (m).
 
@@ -55,8 +72,9 @@ def simplify_indices(xy, max_points: int = MAX_WAYPOINTS, tolerance_m: float = T
     numpy.ndarray of int
         Increasing indices into ``xy``, first 0 and last K - 1 (all of them for K <= 2).
     """
-    if max_points < 2:
-        raise PlannerInputError("simplify_indices", "max_points", "at least 2 waypoints", max_points)
+    import heapq
+
+    _check_budget(max_points)
     xy = np.asarray(xy, float).reshape(-1, 2)
     n = len(xy)
     if n <= 2:
@@ -76,15 +94,254 @@ def simplify_indices(xy, max_points: int = MAX_WAYPOINTS, tolerance_m: float = T
     return np.array(sorted(keep), dtype=int)
 
 
-def simplify_plan(a: AircraftPlan, max_points: int = MAX_WAYPOINTS, tolerance_m: float = TOLERANCE_M
-                  ) -> AircraftPlan:
-    """``a`` as a route of at most ``max_points`` waypoints (its vertices, their times, its label path alike)."""
+def _check_budget(max_points) -> None:
+    if not (isinstance(max_points, (int, np.integer)) and max_points >= 2):
+        raise PlannerInputError("route", "max_points", "a whole number of waypoints, at least 2", max_points)
+
+
+def _corners(xy: np.ndarray) -> np.ndarray:
+    """Indices of the vertices not on the segment between their two neighbours (and the ends)."""
+    a, b, c = xy[:-2], xy[1:-1], xy[2:]
+    ac = c - a
+    cross = np.abs(ac[:, 0] * (b - a)[:, 1] - ac[:, 1] * (b - a)[:, 0])
+    off = cross > COLLINEAR_M * np.maximum(np.hypot(ac[:, 0], ac[:, 1]), 1e-9)
+    off |= np.einsum("ij,ij->i", b - a, c - b) <= 0.0  # a reversal on the line is a corner too
+    return np.concatenate([[0], 1 + np.flatnonzero(off), [len(xy) - 1]])
+
+
+def _reach(p: np.ndarray, i: int, tol2: float, guess: int) -> int:
+    """The farthest vertex e > i of ``p`` whose chord i-e passes within sqrt(tol2) of every vertex between,
+    searched in windows that double while their last chord fits (at least i + 1)."""
+    n = len(p)
+    m = max(4, guess)
+    while True:
+        hi = min(n - 1, i + m)
+        if hi < i + 2:
+            return hi
+        a = p[i]
+        ab = p[i + 2: hi + 1] - a  # chords to e = i + 2 .. hi
+        ap = p[i + 1: hi] - a  # vertices j = i + 1 .. hi - 1
+        L2 = np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-12)
+        dot = ap @ ab.T  # (j, e)
+        s = np.clip(dot / L2, 0.0, 1.0)
+        d2 = np.einsum("ij,ij->i", ap, ap)[:, None] - 2.0 * s * dot + s * s * L2
+        # vertex j counts for chord e only when it lies before e
+        d2 = np.where(np.arange(ap.shape[0])[:, None] < np.arange(ab.shape[0])[None, :] + 1, d2, 0.0)
+        ok = d2.max(axis=0) <= tol2
+        if hi == n - 1 or not ok[-1]:
+            # the last chord within the tolerance (the deviation need not grow monotonically with e)
+            return i + 2 + int(np.flatnonzero(ok)[-1]) if ok.any() else i + 1
+        m *= 2
+
+
+def _greedy(p: np.ndarray, tol: float, guess: int, limit: int, snap=None) -> np.ndarray:
+    """Forward greedy legs of ``p`` within ``tol``: vertex indices (stops early past ``limit`` of them).
+
+    ``snap``: (tree of the waypoints already laid, reach m), see `waypoint_indices`."""
+    n = len(p)
+    keep = [0]
+    i = 0
+    while i < n - 1 and len(keep) <= limit:
+        e = _reach(p, i, tol * tol, guess)
+        guess = 2 * (e - i)
+        if snap is not None and e < n - 1 and e - i >= 4:
+            e = _snapped(p, i, e, keep, *snap)
+        keep.append(e)
+        i = e
+    return np.asarray(keep, dtype=int)
+
+
+def _snapped(p: np.ndarray, i: int, e: int, keep: list, tree, reach_m: float) -> int:
+    """The leg's end moved back (to at most ``SNAP_BACK`` of the leg) to the vertex nearest a waypoint of a
+    neighbouring track: its own earlier ones bar the last few, and those of ``tree``, within ``reach_m``."""
+    s0 = i + max(1, int((1.0 - SNAP_BACK) * (e - i)))
+    cand = p[s0: e + 1]
+    best = np.full(len(cand), np.inf)
+    if tree is not None:
+        best = tree.query(cand, distance_upper_bound=reach_m)[0]
+    own = keep[:-SNAP_SKIP]
+    if own:
+        d = np.sqrt(((cand[:, None, :] - p[own][None, :, :]) ** 2).sum(axis=-1)).min(axis=1)
+        best = np.minimum(best, d)
+    if not np.isfinite(best).any() or best.min() > reach_m:
+        return e
+    return s0 + int(np.argmin(best))
+
+
+def waypoint_indices(xy, max_points: int = MAX_WAYPOINTS, tolerance_m: float = TOLERANCE_M, neighbours=None,
+                     width_m: float = 0.0) -> np.ndarray:
+    """Indices of at most ``max_points`` vertices of ``xy`` whose chords follow it within the smallest tolerance.
+
+    The vertices on the segment between their neighbours (densified ones) are dropped first; the rest are
+    cut into legs by a forward greedy (each leg the longest whose chord stays within the tolerance of the
+    vertices it skips), the tolerance searched (the count goes about as its inverse square root on curved
+    tracks) down to ``tolerance_m``.
+
+    With a sweep width, a leg may end a little short of its reach (``SNAP_BACK``) at the vertex nearest a
+    waypoint of a neighbouring track (within ``SNAP_REACH`` sweep widths: ``neighbours``, and the path's own
+    earlier turns round a ring). Tracks W apart then bend at the same places, and their chords deviate
+    alike: the bands they sweep still touch, where independent cuts open gaps between them.
+
+    Parameters
+    ----------
+    xy : array_like (K, 2)
+        Dense path (plane m).
+    max_points : int
+        Most vertices kept (at least 2).
+    tolerance_m : float
+        The tolerance sought no lower than this (m).
+    neighbours : array_like (M, 2), optional
+        Waypoints of the tracks already cut (same frame as ``xy``, m).
+    width_m : float
+        Sweep width W (m); 0: no snapping.
+
+    Returns
+    -------
+    numpy.ndarray of int
+        Increasing indices into ``xy``, first 0 and last K - 1 (all of them for K <= 2).
+    """
+    from scipy.spatial import cKDTree
+
+    _check_budget(max_points)
+    xy = np.asarray(xy, float).reshape(-1, 2)
+    n = len(xy)
+    if n <= 2:
+        return np.arange(n)
+    cand = _corners(xy)
+    if len(cand) <= max_points:
+        return cand
+    p = xy[cand]
+    snap = None
+    if width_m > 0:
+        nb = np.empty((0, 2)) if neighbours is None else np.asarray(neighbours, float).reshape(-1, 2)
+        snap = (cKDTree(nb) if len(nb) else None, SNAP_REACH * width_m)
+    guess = max(4, 2 * len(p) // max_points)
+    best = np.array([0, len(p) - 1])  # the two ends: always within the budget
+    tol = max(tolerance_m, 1.0)
+    idx = _greedy(p, tol, guess, max_points, snap)
+    if idx[-1] == len(p) - 1 and len(idx) <= max_points:
+        return cand[idx]
+    lo, hi = tol, np.inf  # lo: too many legs; hi: fits
+    for _ in range(SEARCH_ROUNDS):
+        if np.isinf(hi):
+            # legs ~ tol^-1/2 on smooth curves; a pass stopped at the budget counts the rest in proportion
+            k = len(idx) * (len(p) - 1) / max(int(idx[-1]), 1)
+            t = lo * min(max((k / (0.98 * max_points)) ** 2, 1.1), 64.0)
+        else:
+            t = np.sqrt(lo * hi)
+        idx = _greedy(p, t, guess, max_points, snap)
+        if idx[-1] == len(p) - 1 and len(idx) <= max_points:
+            best, hi = idx, t
+            if len(idx) == max_points:
+                break
+        else:
+            lo = t
+    return cand[best]
+
+
+def fit_waypoints(xy, idx, iterations: int = FIT_ITERATIONS, weights=None) -> np.ndarray:
+    """Waypoints (K, 2) whose straight legs lie closest to the dense path ``xy``: least squares, ends fixed.
+
+    Each dense vertex j belongs to the leg of its kept vertices idx[m] <= j < idx[m + 1]; its foot on that
+    leg is V_m + s_j (V_{m+1} - V_m) with s_j its projection. Given the s_j the sum of weighted squared
+    distances is quadratic in the waypoints, with a tridiagonal normal matrix (solved banded); projection
+    and solve alternate ``iterations`` times, starting from the kept vertices. Each waypoint is also tied
+    to its own vertex with the weight ``TIE`` so that a leg with no vertex between its ends stays put.
+
+    Parameters
+    ----------
+    xy : array_like (N, 2)
+        Dense path (plane m).
+    idx : array_like of int (K,)
+        Increasing indices of the kept vertices, first 0 and last N - 1.
+    iterations : int
+        Projection and solve rounds.
+    weights : array_like (N,), optional
+        Weight of each dense vertex (default 1).
+
+    Returns
+    -------
+    numpy.ndarray (K, 2)
+        Waypoints (plane m); the first and last are ``xy``'s ends.
+    """
+    from scipy.linalg import solve_banded
+
+    xy = np.asarray(xy, float).reshape(-1, 2)
+    idx = np.asarray(idx, int)
+    K, n = len(idx), len(xy)
+    V = xy[idx].copy()
+    if K <= 2:
+        return V
+    w = np.ones(n) if weights is None else np.asarray(weights, float)
+    m = np.clip(np.searchsorted(idx, np.arange(n), side="right") - 1, 0, K - 2)
+    for _ in range(iterations):
+        a, d = V[m], V[m + 1] - V[m]
+        L2 = np.einsum("ij,ij->i", d, d)
+        s = np.clip(np.einsum("ij,ij->i", xy - a, d) / np.where(L2 > 0, L2, 1.0), 0.0, 1.0)
+        diag = np.bincount(m, (1 - s) ** 2 * w, K) + np.bincount(m + 1, s * s * w, K) + TIE
+        off = np.bincount(m, s * (1 - s) * w, K - 1)
+        rhs = np.stack([np.bincount(m, (1 - s) * w * xy[:, c], K) + np.bincount(m + 1, s * w * xy[:, c], K)
+                        for c in (0, 1)], axis=1) + TIE * xy[idx]
+        r = rhs[1:-1]
+        r[0] -= off[0] * V[0]
+        r[-1] -= off[-1] * V[-1]
+        band = np.zeros((3, K - 2))
+        band[0, 1:] = off[1:-1]
+        band[1] = diag[1:-1]
+        band[2, :-1] = off[1:-1]
+        V[1:-1] = solve_banded((1, 1), band, r)
+    return V
+
+
+def flown_label(a: AircraftPlan, idx, waypoints) -> np.ndarray:
+    """The label path (N, 2) of the route flown: ``waypoints`` at the times ``a.t_s[idx]``, straight legs.
+
+    At each dense vertex's time t_j the aircraft is at its leg's point c_j (constant speed between the
+    waypoints' times) instead of at the dense ground vertex x_j; the water under it was at the window start
+    at label(x_j) + (c_j - x_j), to first order in the flow map's gradient (the legs deviate from the dense
+    path by tens of metres, the flow's strain over a leg is far smaller).
+    """
+    xy, t = np.asarray(a.xy, float), np.asarray(a.t_s, float)
+    idx = np.asarray(idx, int)
+    V = np.asarray(waypoints, float)
+    lab = aligned_label(a)
+    if len(idx) < 2:
+        return lab
+    m = np.clip(np.searchsorted(idx, np.arange(len(xy)), side="right") - 1, 0, len(idx) - 2)
+    t0, t1 = t[idx[m]], t[idx[m + 1]]
+    f = np.where(t1 > t0, (t - t0) / np.where(t1 > t0, t1 - t0, 1.0), 0.0)[:, None]
+    return lab + (V[m] + f * (V[m + 1] - V[m]) - xy)
+
+
+def simplify_plan(a: AircraftPlan, max_points: int = MAX_WAYPOINTS, tolerance_m: float = TOLERANCE_M,
+                  neighbours=None, width_m: float = 0.0) -> AircraftPlan:
+    """``a`` as a route of at most ``max_points`` drift-corrected waypoints, each at its dense vertex's time.
+
+    The waypoints are chosen on the label path (`waypoint_indices`; ``neighbours``: label waypoints of the
+    tracks already cut, ``width_m`` the sweep width) and fitted on the ground (`fit_waypoints`). The route's
+    ``xy`` and ``t_s`` are its waypoints and their times (s since the window start); its ``label_xy`` is the
+    label path of the legs flown (`flown_label`), what the detection model judges.
+    """
+    _check_budget(max_points)
     if len(a.xy) == 0:
         return a
-    idx = simplify_indices(a.xy, max_points, tolerance_m)
     lab = aligned_label(a)
-    return AircraftPlan(label_xy=lab[idx], xy=np.asarray(a.xy, float)[idx], t_s=np.asarray(a.t_s, float)[idx],
+    idx = waypoint_indices(lab, max_points, tolerance_m, neighbours, width_m)
+    V = fit_waypoints(a.xy, idx)
+    return AircraftPlan(label_xy=flown_label(a, idx, V), xy=V, t_s=np.asarray(a.t_s, float)[idx],
                         speed_ms=a.speed_ms, duration_s=a.duration_s, expected_pos=float("nan"))
+
+
+def simplify_fleet(planes, max_points: int = MAX_WAYPOINTS, width_m: float = 0.0,
+                   tolerance_m: float = TOLERANCE_M) -> list[AircraftPlan]:
+    """Every aircraft's route (`simplify_plan`), in order, each cut to meet the waypoints of those before it."""
+    out, laid = [], []
+    for a in planes:
+        r = simplify_plan(a, max_points, tolerance_m, np.concatenate(laid) if laid else None, width_m)
+        if len(r.xy):  # its waypoints' label points: the flown label path at their times
+            laid.append(r.label_xy[np.searchsorted(np.asarray(a.t_s, float), r.t_s)])
+        out.append(r)
+    return out
 
 
 def max_deviation_m(dense_xy, route_xy) -> float:
