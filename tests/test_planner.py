@@ -434,6 +434,25 @@ def test_sample_counts_match_the_samples_counted_one_by_one():
         assert got.max() > 0
 
 
+def test_searched_survival_counts_match_the_samples_counted_one_by_one():
+    # a still track's samples (every step_s seconds) within r of each grid point: counted per segment
+    # (`_track_counts`) and by the tree of the samples themselves must agree, holds and uneven legs included
+    from scipy.spatial import cKDTree
+
+    from tisearch.search.planner import posterior as po
+
+    rng = np.random.default_rng(9)
+    xy = np.array([[-20e3, -18e3], [15e3, -16e3], [15e3, -16e3], [16e3, -14e3], [-5e3, 10e3], [-25e3, 22e3]])
+    t = np.array([0.0, 331.7, 400.0, 421.3, 700.9, 905.5])
+    q = rng.uniform(-30e3, 30e3, (20000, 2))
+    for step in (0.5, 7.3):
+        pts, _ = po._track_samples([(xy, t)], step)
+        ref = cKDTree(pts).query_ball_point(q, 1500.0, return_length=True)
+        got = po._track_counts([(xy, t)], q, 1500.0, step)
+        assert np.array_equal(got, ref)
+        assert got.max() > 0
+
+
 def test_expected_pos_and_band_mass_match_a_brute_force_count():
     # the tree is asked only about points in each path's box; the counts must be every point's
     rng = np.random.default_rng(5)

@@ -44,8 +44,10 @@ def searched_survival(x, y, tracks, t0_s: float, radius_m: float, t_detect_s: fl
     if samples is None:
         return out
     pts, ts = samples
-    if drifter is not None:
-        pts = _carry(pts, ts, t0_s, drifter, chunk_s)
+    if drifter is None:
+        # on a still ocean the samples stay on the tracks' segments: counted segment by segment
+        return _survival_on_grid(out, x, y, pts, radius_m, t_detect_s, step_s, sub, tracks=tracks)
+    pts = _carry(pts, ts, t0_s, drifter, chunk_s)
     return _survival_on_grid(out, x, y, pts, radius_m, t_detect_s, step_s, sub)
 
 
@@ -85,8 +87,9 @@ def _carry(pts, ts, t0_s: float, drifter, chunk_s: float) -> np.ndarray:
     return np.concatenate([moved, pts[i:]])
 
 
-def _survival_on_grid(out, x, y, pts, radius_m: float, t_detect_s: float, step_s: float, sub: int):
-    """exp(-c) of the samples ``pts`` averaged over sub x sub points per cell, written into ``out``."""
+def _survival_on_grid(out, x, y, pts, radius_m: float, t_detect_s: float, step_s: float, sub: int, tracks=None):
+    """exp(-c) of the samples ``pts`` averaged over sub x sub points per cell, written into ``out``.
+    ``tracks``: the still tracks the samples were taken on (`_track_counts` counts them per segment)."""
     dx, dy = abs(x[1] - x[0]), abs(y[1] - y[0])
     lo, hi = pts.min(axis=0) - radius_m - max(dx, dy), pts.max(axis=0) + radius_m + max(dx, dy)
     ci = np.flatnonzero((x >= lo[0]) & (x <= hi[0]))
@@ -97,7 +100,69 @@ def _survival_on_grid(out, x, y, pts, radius_m: float, t_detect_s: float, step_s
     X, Y = np.meshgrid(x[ci], y[cj])
     q = np.stack([(X[..., None, None] + off[None, :] * dx + 0 * off[:, None]).ravel(),
                   (Y[..., None, None] + off[:, None] * dy + 0 * off[None, :]).ravel()], axis=1)
-    n = cKDTree(pts).query_ball_point(q, radius_m, return_length=True, workers=WORKERS)
+    if tracks is None:
+        n = cKDTree(pts).query_ball_point(q, radius_m, return_length=True, workers=WORKERS)
+    else:
+        n = _track_counts(tracks, q, radius_m, step_s)
     surv = np.exp(-n * step_s / t_detect_s).reshape(cj.size, ci.size, sub * sub).mean(axis=2)
     out[np.ix_(cj, ci)] = surv
     return out
+
+
+def _track_counts(tracks, q, radius_m: float, step_s: float) -> np.ndarray:
+    """How many of `_track_samples`' samples (every ``step_s`` seconds of each track) lie within
+    ``radius_m`` of each point ``q`` (M, 2), counted segment by segment.
+
+    The samples of a track are t_j = t_0 + j step_s, placed on the segment whose times hold them; on
+    a segment from a along d, flown from t_i to t_i+1, the samples within the radius of a point are
+    the whole j whose times lie between the roots of |a + u d - q| = radius (u the segment's time
+    fraction). Segments are cut into chunks of about the radius; a tree of the points gives each chunk
+    the points within the radius plus half its length of its centre. The counts are those of the
+    samples' own tree, with a small fraction of the pairs.
+    """
+    tree = cKDTree(q)
+    counts = np.zeros(q.shape[0])
+    for xy, t in tracks:
+        xy, t = np.asarray(xy, float), np.asarray(t, float)
+        if len(t) < 2:
+            continue
+        nj = len(np.arange(t[0], t[-1], step_s))  # the track's samples, as `_track_samples` takes them
+        j_first = np.ceil((t[:-1] - t[0]) / step_s)  # each segment's first and last sample
+        j_last = np.minimum(np.ceil((t[1:] - t[0]) / step_s) - 1, nj - 1)
+        a, d, dt = xy[:-1], np.diff(xy, axis=0), np.diff(t)
+        live = (dt > 0) & (j_last >= j_first)
+        a, d, dt, t_i, j_first, j_last = a[live], d[live], dt[live], t[:-1][live], j_first[live], j_last[live]
+        seg_len = np.hypot(d[:, 0], d[:, 1])
+        # samples per chunk: about the radius of track
+        per = np.maximum(1, np.floor(radius_m / np.maximum(seg_len / np.maximum(dt / step_s, 1.0), 1e-9)))
+        nch = np.ceil((j_last - j_first + 1) / per).astype(np.int64)
+        seg = np.repeat(np.arange(nch.size), nch)
+        c = np.arange(seg.size) - np.repeat(np.cumsum(nch) - nch, nch)
+        k0 = j_first[seg] + c * per[seg]
+        k1 = np.minimum(k0 + per[seg] - 1, j_last[seg])
+        u0 = (t[0] + k0 * step_s - t_i[seg]) / dt[seg]
+        u1 = (t[0] + k1 * step_s - t_i[seg]) / dt[seg]
+        centre = a[seg] + 0.5 * (u0 + u1)[:, None] * d[seg]
+        half = 0.5 * (u1 - u0) * seg_len[seg]
+        hits = tree.query_ball_point(centre, radius_m + half + 1e-6, workers=WORKERS)
+        lens = np.fromiter((len(h) for h in hits), np.int64, len(hits))
+        if not lens.sum():
+            continue
+        qi = np.concatenate([np.asarray(h, np.int64) for h in hits if len(h)])
+        ch = np.repeat(np.arange(len(hits)), lens)
+        sg = seg[ch]
+        ax, ay = a[sg, 0] - q[qi, 0], a[sg, 1] - q[qi, 1]
+        dd = d[sg, 0] ** 2 + d[sg, 1] ** 2
+        b = ax * d[sg, 0] + ay * d[sg, 1]
+        cc = ax * ax + ay * ay - radius_m * radius_m
+        disc = b * b - dd * cc
+        ok = (disc >= 0) & (dd > 0)
+        sq = np.sqrt(np.where(ok, disc, 0.0))
+        ddd = np.where(dd > 0, dd, 1.0)
+        # the roots as sample indices: t = t_i + u dt = t_0 + j step
+        lo = np.maximum(np.ceil((t_i[sg] + (-b - sq) / ddd * dt[sg] - t[0]) / step_s), k0[ch])
+        hi = np.minimum(np.floor((t_i[sg] + (-b + sq) / ddd * dt[sg] - t[0]) / step_s), k1[ch])
+        cnt = np.where(ok, np.maximum(hi - lo + 1, 0), 0)
+        cnt = np.where(dd > 0, cnt, (cc <= 0) * (k1[ch] - k0[ch] + 1))  # a hold in place: on its start
+        counts += np.bincount(qi, weights=cnt, minlength=q.shape[0])
+    return counts
