@@ -174,11 +174,6 @@ def test_the_suited_pattern_of_a_sub_area_follows_its_shape():
     assert pt.suited_pattern(sub(30e3, 25e3), 1e6, W) == "ss"  # compact and within the flight's sweep
     assert pt.suited_pattern(sub(300e3, 250e3), 1e6, W) == "ps"  # compact but wider than the flight sweeps
     assert pt.suited_pattern(sub(60e3, 25e3), 1e6, W) == "ps"
-    # parallel legs along the whole region's long axis: PS where the sub-area lies along it, CS where across
-    import dataclasses
-
-    assert pt.suited_pattern(dataclasses.replace(sub(60e3, 25e3), region_axis_deg=10.0), 1e6, W) == "ps"
-    assert pt.suited_pattern(dataclasses.replace(sub(60e3, 25e3), region_axis_deg=100.0), 1e6, W) == "cs"
 
 
 def test_spacing_sweeps_the_box_with_the_flight_within_w_and_w_over_4():

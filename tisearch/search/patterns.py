@@ -211,8 +211,7 @@ class SubArea:
     ``axis_deg + 90``). ``mode``: the
     densest point; ``centroid``: the centre of its mass; ``radius_m``: the radius about the mode holding
     ``containment`` of its mass; ``line``: the principal line (K, 2), the mass-weighted middle of the
-    cells across the axis along it; ``mass``: its share of the density; ``area_m2``: its cells' area;
-    ``region_axis_deg``: the long axis of the whole region's box (the density's stretch).
+    cells across the axis along it; ``mass``: its share of the density; ``area_m2``: its cells' area.
     """
 
     axis_deg: float
@@ -227,7 +226,6 @@ class SubArea:
     mass: float
     area_m2: float
     cuts: tuple = ()
-    region_axis_deg: float | None = None
 
     @property
     def box_m2(self) -> float:
@@ -339,7 +337,6 @@ def sub_areas(p, x, y, efforts, area_m2: float | None = None, containment: float
     if not e.sum() > 0:
         e = np.ones_like(e)
     fallback = density_shape(p, x, y).major_bearing_deg
-    region_axis = _box_bearing(pts, fallback)
     out: list = [None] * e.size
 
     def half(bearing):
@@ -387,7 +384,7 @@ def sub_areas(p, x, y, efforts, area_m2: float | None = None, containment: float
         return SubArea(float(bearing), lo, hi, float(cs_.min() - hc), float(cs_.max() + hc),
                        (float(mode[0]), float(mode[1])), (float(cen[0]), float(cen[1])), radius,
                        np.outer(line_a, u) + np.outer(line_c, v), float(ws.sum()), float(idx.size * abs(dx * dy)),
-                       tuple(cuts), region_axis)
+                       tuple(cuts))
 
     split(np.arange(len(pts)), 0, e.size, ())
     return out
@@ -535,20 +532,16 @@ def sector_about_mode(sub: SubArea, flight_m: float, sweep_width_m: float, beari
 def suited_pattern(sub: SubArea, flight_m: float, sweep_width_m: float) -> str:
     """The pattern that suits a sub-area: ``"ts"`` for a long thin one (its box at least ``THIN_ASPECT`` times
     longer than wide), ``"ss"`` for a small compact one (at most ``COMPACT_ASPECT``, and a box the flight sweeps
-    whole at coverage 1: a datum's neighbourhood), else parallel legs along the whole region's long axis (the
-    stretch of the density): ``"ps"`` where the sub-area's long side lies along it, ``"cs"`` where across
-    (benchmarks/studies/pattern_table.py)."""
+    whole at coverage 1: a datum's neighbourhood), else ``"ps"``. Legs along the whole region's long axis
+    instead (CS where a sub-area lies across it) find less on the areas' arcs (benchmarks/studies/pattern_table.py).
+    """
     sides = sorted((sub.hi_m - sub.lo_m, sub.across_hi_m - sub.across_lo_m))
     aspect = sides[1] / max(sides[0], 1e-9)
     if aspect >= THIN_ASPECT:
         return "ts"
     if aspect <= COMPACT_ASPECT and sub.box_m2 <= flight_m * sweep_width_m:
         return "ss"
-    if sub.region_axis_deg is None:
-        return "ps"
-    long_bearing = sub.axis_deg if sub.hi_m - sub.lo_m >= sub.across_hi_m - sub.across_lo_m else sub.axis_deg + 90.0
-    off = abs(((long_bearing - sub.region_axis_deg) + 90.0) % 180.0 - 90.0)  # 0..90 deg between the two axes
-    return "ps" if off <= 45.0 else "cs"
+    return "ps"
 
 
 THIN_ASPECT = 4.0
