@@ -178,7 +178,8 @@ def plan_routes(res: PlanResult, max_waypoints: int = MAX_WAYPOINTS) -> tuple[li
     if not (isinstance(max_waypoints, (int, np.integer)) and max_waypoints >= 2):
         raise InputError("command line", "--max-waypoints", "a whole number of waypoints, at least 2", max_waypoints)
     setup, g = res.setup, res.setup.grid
-    routes = pl.simplify_fleet(res.plan.aircraft, max_waypoints, res.plan.sweep_width_m)
+    routes = pl.simplify_fleet(res.plan.aircraft, max_waypoints, res.plan.sweep_width_m,
+                               density=(res.prior, g.x, g.y))
     total, per = pl.expected_pos(res.prior, g.x, g.y, routes, setup.radius_m, setup.t_detect_s, res.samples,
                                  plan_sensors(setup, len(routes)))
     for r, e in zip(routes, per, strict=True):

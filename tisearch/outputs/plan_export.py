@@ -65,8 +65,13 @@ def _umask() -> int:
     return m
 
 
+def _eta(t) -> np.datetime64:
+    """A time to the nearest second: what every export carries (an ETA a crew reads to the second)."""
+    return (np.datetime64(t, "ms") + np.timedelta64(500, "ms")).astype("datetime64[s]")
+
+
 def _iso(t) -> str:
-    return str(np.datetime64(t, "s")) + "Z"
+    return str(_eta(t)) + "Z"
 
 
 def _dm(value: float, width: int, hemis: str) -> str:
@@ -103,6 +108,8 @@ def write_geojson(path, aircraft: list[dict], properties: dict | None = None, tr
         props = {"aircraft": a["name"], **a.get("properties", {}),
                  "start_time": times[0] if times else None, "end_time": times[-1] if times else None,
                  "times": times}
+        if not a.get("properties", {}).get("transit"):  # a route's waypoints as crews read them out
+            props["positions"] = [degrees_minutes(lo, la) for lo, la in zip(a["lon"], a["lat"], strict=True)]
         # an aircraft not needed has no route: a feature without a location (RFC 7946 3.2)
         geom = {"type": "LineString", "coordinates": coords} if len(coords) >= 2 else None
         feats.append({"type": "Feature", "geometry": geom, "properties": props})
@@ -112,8 +119,9 @@ def write_geojson(path, aircraft: list[dict], properties: dict | None = None, tr
 
 
 def write_kml(path, aircraft: list[dict], colours: list[str] | None = None, transits=()) -> None:
-    """Google Earth: a line and a start placemark per aircraft (simplekml); transit legs as thin grey
-    lines in a folder of their own."""
+    """Google Earth: a line and a start placemark per aircraft (simplekml), and a folder of its waypoints,
+    each a placemark named by its number with its time (``TimeStamp``, the ETA) and its position in degrees
+    and decimal minutes (the description); transit legs as thin grey lines in a folder of their own."""
     import simplekml
 
     kml = simplekml.Kml(name="tisearch plan")
@@ -137,13 +145,20 @@ def write_kml(path, aircraft: list[dict], colours: list[str] | None = None, tran
             ls.style.linestyle.color = simplekml.Color.rgb(int(h[0:2], 16), int(h[2:4], 16), int(h[4:6], 16))
         pt = kml.newpoint(name=f"{a['name']} start {_iso(a['time'][0])}", coords=[(a["lon"][0], a["lat"][0])])
         pt.timestamp.when = _iso(a["time"][0])
+        wps = kml.newfolder(name=f"{a['name']} waypoints")
+        for k, (lo, la, t) in enumerate(zip(a["lon"], a["lat"], a["time"], strict=True)):
+            wp = wps.newpoint(name=f"{k:03d}", coords=[(round(float(lo), COORD_DECIMALS),
+                                                         round(float(la), COORD_DECIMALS))])
+            wp.timestamp.when = _iso(t)
+            wp.description = degrees_minutes(lo, la)
     with atomic_output(path) as tmp:
         kml.save(tmp)
 
 
 def write_gpx(path, aircraft: list[dict], transits=()) -> None:
-    """Flight systems: one route per aircraft, every waypoint with its time (gpxpy); transit legs as
-    further routes of ``<type>transit</type>``."""
+    """Flight systems: one route per aircraft, every waypoint with its time (gpxpy), its number as its name
+    and its position in degrees and decimal minutes as its comment; transit legs as further routes of
+    ``<type>transit</type>``."""
     import datetime as dt
 
     import gpxpy.gpx
@@ -156,10 +171,14 @@ def write_gpx(path, aircraft: list[dict], transits=()) -> None:
         r = gpxpy.gpx.GPXRoute(name=a["name"])
         if a.get("properties", {}).get("transit"):
             r.type = "transit"
-        for lo, la, t in zip(a["lon"], a["lat"], a["time"], strict=True):
-            when = dt.datetime.fromisoformat(str(np.datetime64(t, "ms"))).replace(tzinfo=dt.timezone.utc)
-            r.points.append(gpxpy.gpx.GPXRoutePoint(latitude=round(float(la), COORD_DECIMALS),
-                                                     longitude=round(float(lo), COORD_DECIMALS), time=when))
+        transit = bool(a.get("properties", {}).get("transit"))
+        for k, (lo, la, t) in enumerate(zip(a["lon"], a["lat"], a["time"], strict=True)):
+            when = dt.datetime.fromisoformat(str(_eta(t))).replace(tzinfo=dt.timezone.utc)
+            pt = gpxpy.gpx.GPXRoutePoint(latitude=round(float(la), COORD_DECIMALS),
+                                         longitude=round(float(lo), COORD_DECIMALS), time=when)
+            if not transit:
+                pt.name, pt.comment = f"{k:03d}", degrees_minutes(lo, la)
+            r.points.append(pt)
         g.routes.append(r)
     with atomic_output(path) as tmp:
         Path(tmp).write_text(g.to_xml())

@@ -32,7 +32,11 @@ TOLERANCE_M = 25.0  # no waypoint for a deviation under this (m): a fraction of 
 COLLINEAR_M = 1e-3  # a vertex this close to its neighbours' chord is a densified one, not a candidate (m)
 FIT_ITERATIONS = 3  # projection / least-squares rounds of `fit_waypoints`
 TIE = 0.5  # pull of each waypoint toward its dense vertex, in dense vertices' weight: keeps the fit posed
-SEARCH_ROUNDS = 12  # tolerance searches of `waypoint_indices`
+SEARCH_ROUNDS = 8  # tolerance searches of `waypoint_indices`
+# a deviation costs about the density times its area; its full weight overspends on the core and starves the
+# rim, a fourth power spends a little more of the budget where the mass is (benchmarks/accuracy/route_cost.py)
+DENSITY_POWER = 0.25
+FULL = 0.97  # the search stops at a route of this fraction of the budget
 SNAP_BACK = 0.3  # a leg may end this fraction short of its reach to meet a neighbouring track's waypoint
 SNAP_SKIP = 3  # the route's own last waypoints are not its neighbours
 SNAP_REACH = 1.6  # a neighbouring track's waypoint is within this many sweep widths
@@ -109,7 +113,7 @@ def _corners(xy: np.ndarray) -> np.ndarray:
     return np.concatenate([[0], 1 + np.flatnonzero(off), [len(xy) - 1]])
 
 
-def _reach(p: np.ndarray, i: int, tol2: float, guess: int) -> int:
+def _reach(p: np.ndarray, i: int, tol2: float, guess: int, w2=None) -> int:
     """The farthest vertex e > i of ``p`` whose chord i-e passes within sqrt(tol2) of every vertex between,
     searched in windows that double while their last chord fits (at least i + 1)."""
     n = len(p)
@@ -127,6 +131,8 @@ def _reach(p: np.ndarray, i: int, tol2: float, guess: int) -> int:
         d2 = np.einsum("ij,ij->i", ap, ap)[:, None] - 2.0 * s * dot + s * s * L2
         # vertex j counts for chord e only when it lies before e
         d2 = np.where(np.arange(ap.shape[0])[:, None] < np.arange(ab.shape[0])[None, :] + 1, d2, 0.0)
+        if w2 is not None:
+            d2 = d2 * w2[i + 1: hi, None]
         ok = d2.max(axis=0) <= tol2
         if hi == n - 1 or not ok[-1]:
             # the last chord within the tolerance (the deviation need not grow monotonically with e)
@@ -134,7 +140,7 @@ def _reach(p: np.ndarray, i: int, tol2: float, guess: int) -> int:
         m *= 2
 
 
-def _greedy(p: np.ndarray, tol: float, guess: int, limit: int, snap=None) -> np.ndarray:
+def _greedy(p: np.ndarray, tol: float, guess: int, limit: int, snap=None, w2=None) -> np.ndarray:
     """Forward greedy legs of ``p`` within ``tol``: vertex indices (stops early past ``limit`` of them).
 
     ``snap``: (tree of the waypoints already laid, reach m), see `waypoint_indices`."""
@@ -142,13 +148,18 @@ def _greedy(p: np.ndarray, tol: float, guess: int, limit: int, snap=None) -> np.
     keep = [0]
     i = 0
     while i < n - 1 and len(keep) <= limit:
-        e = _reach(p, i, tol * tol, guess)
+        e = _reach(p, i, tol * tol, guess, w2)
         guess = 2 * (e - i)
         if snap is not None and e < n - 1 and e - i >= 4:
             e = _snapped(p, i, e, keep, *snap)
         keep.append(e)
         i = e
     return np.asarray(keep, dtype=int)
+
+
+def _count(idx: np.ndarray, n: int) -> float:
+    """The legs a pass would cut: those it cut, counted in proportion where it stopped at the budget."""
+    return max(len(idx), 2) * (n - 1) / max(int(idx[-1]), 1)
 
 
 def _snapped(p: np.ndarray, i: int, e: int, keep: list, tree, reach_m: float) -> int:
@@ -169,7 +180,7 @@ def _snapped(p: np.ndarray, i: int, e: int, keep: list, tree, reach_m: float) ->
 
 
 def waypoint_indices(xy, max_points: int = MAX_WAYPOINTS, tolerance_m: float = TOLERANCE_M, neighbours=None,
-                     width_m: float = 0.0) -> np.ndarray:
+                     width_m: float = 0.0, start_m: float = 0.0) -> np.ndarray:
     """Indices of at most ``max_points`` vertices of ``xy`` whose chords follow it within the smallest tolerance.
 
     The vertices on the segment between their neighbours (densified ones) are dropped first; the rest are
@@ -194,49 +205,63 @@ def waypoint_indices(xy, max_points: int = MAX_WAYPOINTS, tolerance_m: float = T
         Waypoints of the tracks already cut (same frame as ``xy``, m).
     width_m : float
         Sweep width W (m); 0: no snapping.
+    start_m : float
+        The tolerance tried first (m): a neighbouring track's (0: one and a half times ``tolerance_m``).
 
     Returns
     -------
     numpy.ndarray of int
         Increasing indices into ``xy``, first 0 and last K - 1 (all of them for K <= 2).
     """
+    return _cut(xy, max_points, tolerance_m, neighbours, width_m, start_m)[0]
+
+
+def _cut(xy, max_points: int, tolerance_m: float, neighbours, width_m: float, start_m: float, weights=None
+         ) -> tuple[np.ndarray, float]:
+    """`waypoint_indices`' indices and the tolerance they keep (m)."""
     from scipy.spatial import cKDTree
 
     _check_budget(max_points)
     xy = np.asarray(xy, float).reshape(-1, 2)
     n = len(xy)
     if n <= 2:
-        return np.arange(n)
+        return np.arange(n), 0.0
     cand = _corners(xy)
     if len(cand) <= max_points:
-        return cand
+        return cand, 0.0
     p = xy[cand]
     snap = None
     if width_m > 0:
         nb = np.empty((0, 2)) if neighbours is None else np.asarray(neighbours, float).reshape(-1, 2)
         snap = (cKDTree(nb) if len(nb) else None, SNAP_REACH * width_m)
     guess = max(4, 2 * len(p) // max_points)
-    best = np.array([0, len(p) - 1])  # the two ends: always within the budget
-    tol = max(tolerance_m, 1.0)
-    idx = _greedy(p, tol, guess, max_points, snap)
-    if idx[-1] == len(p) - 1 and len(idx) <= max_points:
-        return cand[idx]
-    lo, hi = tol, np.inf  # lo: too many legs; hi: fits
+    w2 = None if weights is None else np.asarray(weights, float)[cand] ** 2
+    best, best_tol = np.array([0, len(p) - 1]), np.inf  # the two ends: always within the budget
+    floor = max(tolerance_m, 1.0)
+    # the count goes as tol^-beta (1/2 on smooth curves): secant steps in log-log toward the budget, bracketed
+    t = max(start_m, floor)
+    lo, hi = 0.0, np.inf  # lo: too many legs; hi: fits
+    seen = []
     for _ in range(SEARCH_ROUNDS):
-        if np.isinf(hi):
-            # legs ~ tol^-1/2 on smooth curves; a pass stopped at the budget counts the rest in proportion
-            k = len(idx) * (len(p) - 1) / max(int(idx[-1]), 1)
-            t = lo * min(max((k / (0.98 * max_points)) ** 2, 1.1), 64.0)
-        else:
-            t = np.sqrt(lo * hi)
-        idx = _greedy(p, t, guess, max_points, snap)
+        idx = _greedy(p, t, guess, max_points, snap, w2)
+        k = _count(idx, len(p))
         if idx[-1] == len(p) - 1 and len(idx) <= max_points:
-            best, hi = idx, t
-            if len(idx) == max_points:
+            if t < best_tol:
+                best, best_tol = idx, t
+            hi = min(hi, t)
+            if len(idx) >= FULL * max_points or t <= floor:
                 break
         else:
-            lo = t
-    return cand[best]
+            lo = max(lo, t)
+        seen.append((t, k))
+        beta = 0.5
+        if len(seen) > 1 and seen[-1][0] != seen[-2][0] and seen[-1][1] != seen[-2][1]:
+            (t0, k0), (t1, k1) = seen[-2:]
+            beta = min(max(-np.log(k1 / k0) / np.log(t1 / t0), 0.2), 1.5)
+        t = max(t * (k / (0.995 * max_points)) ** (1.0 / beta), floor)
+        if not lo < t < hi:
+            t = np.sqrt(lo * hi) if lo > 0 and np.isfinite(hi) else (2.0 * lo if lo > 0 else max(0.5 * hi, floor))
+    return cand[best], best_tol
 
 
 def fit_waypoints(xy, idx, iterations: int = FIT_ITERATIONS, weights=None) -> np.ndarray:
@@ -325,23 +350,66 @@ def simplify_plan(a: AircraftPlan, max_points: int = MAX_WAYPOINTS, tolerance_m:
     _check_budget(max_points)
     if len(a.xy) == 0:
         return a
+    return _simplified(a, max_points, tolerance_m, neighbours, width_m)[0]
+
+
+def _simplified(a: AircraftPlan, max_points: int, tolerance_m: float, neighbours, width_m: float,
+                start_m: float = 0.0, density=None) -> tuple[AircraftPlan, float]:
+    """`simplify_plan`'s route and the tolerance its waypoints keep (m)."""
     lab = aligned_label(a)
-    idx = waypoint_indices(lab, max_points, tolerance_m, neighbours, width_m)
+    w = None
+    if density is not None:
+        pd, gx, gy = density
+        w = _density_weights(lab, pd, gx, gy)
+    idx, tol = _cut(lab, max_points, tolerance_m, neighbours, width_m, start_m, w)
     V = fit_waypoints(a.xy, idx)
     return AircraftPlan(label_xy=flown_label(a, idx, V), xy=V, t_s=np.asarray(a.t_s, float)[idx],
-                        speed_ms=a.speed_ms, duration_s=a.duration_s, expected_pos=float("nan"))
+                        speed_ms=a.speed_ms, duration_s=a.duration_s, expected_pos=float("nan")), tol
 
 
 def simplify_fleet(planes, max_points: int = MAX_WAYPOINTS, width_m: float = 0.0,
-                   tolerance_m: float = TOLERANCE_M) -> list[AircraftPlan]:
-    """Every aircraft's route (`simplify_plan`), in order, each cut to meet the waypoints of those before it."""
-    out, laid = [], []
+                   tolerance_m: float = TOLERANCE_M, density=None) -> list[AircraftPlan]:
+    """Every aircraft's route (`simplify_plan`), in order, each cut to meet the waypoints of those before it.
+
+    Parameters
+    ----------
+    planes : list of AircraftPlan
+        The dense paths.
+    max_points : int
+        Most waypoints of each route (at least 2).
+    width_m : float
+        Sweep width W (m): the neighbouring tracks' waypoints within ``SNAP_REACH`` W are met (0: not).
+    tolerance_m : float
+        No waypoint for a deviation under this (m).
+    density : (p (H, W), x (W,), y (H,)), optional
+        The label-frame density (m-2) on its cell centres (m): the tolerance is tighter where it is high
+        (``DENSITY_POWER``).
+    """
+    _check_budget(max_points)
+    out, laid, tol = [], [], 0.0
     for a in planes:
-        r = simplify_plan(a, max_points, tolerance_m, np.concatenate(laid) if laid else None, width_m)
+        if len(a.xy) == 0:
+            out.append(a)
+            continue
+        # the tolerance of the aircraft before starts the search: the fleet's tracks are alike
+        r, tol = _simplified(a, max_points, tolerance_m, np.concatenate(laid) if laid else None, width_m, tol,
+                             density)
         if len(r.xy):  # its waypoints' label points: the flown label path at their times
             laid.append(r.label_xy[np.searchsorted(np.asarray(a.t_s, float), r.t_s)])
         out.append(r)
     return out
+
+
+def _density_weights(lab, p, x, y) -> np.ndarray:
+    """Each label vertex's weight in the tolerance: (p / its mean along the path)^DENSITY_POWER, p the density
+    of its cell (the deviation costs about p times its area)."""
+    p = np.asarray(p, float)
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    i = np.clip(np.round((lab[:, 0] - x[0]) / (x[1] - x[0])).astype(int), 0, len(x) - 1)
+    j = np.clip(np.round((lab[:, 1] - y[0]) / (y[1] - y[0])).astype(int), 0, len(y) - 1)
+    v = np.maximum(p[j, i], 0.0)
+    mean = float(v.mean()) if v.size else 0.0
+    return (v / mean) ** DENSITY_POWER if mean > 0 else np.ones(len(lab))
 
 
 def max_deviation_m(dense_xy, route_xy) -> float:
