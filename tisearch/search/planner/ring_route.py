@@ -60,8 +60,10 @@ def _splice(rings, closed, trees, seq):
     if len(seq) < 2:
         return list(seq), children
     seq = list(seq)
-    lo = {i: rings[i].min(axis=0) for i in seq}
-    hi = {i: rings[i].max(axis=0) for i in seq}
+    lo = np.array([r.min(axis=0) for r in rings])
+    hi = np.array([r.max(axis=0) for r in rings])
+    parent_ok = np.zeros(len(rings), bool)  # closed rings of the sequence: where a detour can start
+    parent_ok[[i for i in seq if closed[i]]] = True
     _, entries = _ring_walk(rings, closed, trees, seq)
     for c in sorted([i for i in seq if closed[i]], key=lambda i: length(rings[i])):
         k = seq.index(c)
@@ -74,11 +76,12 @@ def _splice(rings, closed, trees, seq):
         if 0 < k < len(seq) - 1:
             saving -= float(np.hypot(*(entries[k + 1][0] - entries[k - 1][1])))
         best = (0.5 * saving, None, 0, 0)  # a detour must cost less than the place it leaves
-        pars = [p for p in seq if p != c and closed[p]]
         # the nearest boxes first: the best gap shrinks soonest, and boxes farther apart than it are skipped
-        box_gap = [float(np.hypot(*np.maximum(np.maximum(lo[p] - hi[c], lo[c] - hi[p]), 0.0))) for p in pars]
-        for g, par in sorted(zip(box_gap, pars, strict=True)):
-            if g >= best[0]:
+        box_gap = np.hypot(*np.maximum(np.maximum(lo - hi[c], lo[c] - hi), 0.0).T)
+        box_gap[~parent_ok] = np.inf
+        box_gap[c] = np.inf
+        for par in np.argsort(box_gap, kind="stable"):
+            if box_gap[par] >= best[0]:
                 break
             # only c's vertices in par's box grown by the best gap can be nearer than it
             near = np.flatnonzero(np.all((rings[c] >= lo[par] - best[0]) & (rings[c] <= hi[par] + best[0]), axis=1))
@@ -87,9 +90,10 @@ def _splice(rings, closed, trees, seq):
             d, pv = trees[par].query(rings[c][near], distance_upper_bound=best[0])
             ci = int(np.argmin(d))
             if d[ci] < best[0]:
-                best = (float(d[ci]), par, int(pv[ci]), int(near[ci]))
+                best = (float(d[ci]), int(par), int(pv[ci]), int(near[ci]))
         if best[1] is not None:
             seq.remove(c)
+            parent_ok[c] = False
             children.setdefault(best[1], []).append((best[2], c, best[3]))
             _, entries = _ring_walk(rings, closed, trees, seq, children)
     return seq, children
