@@ -47,8 +47,10 @@ def server(tmp_path):
     port = _free_port()
     env = dict(os.environ, TISEARCH_BACKEND="cpu", TISEARCH_CASES=str(tmp_path / "cases"))
     env.pop("TISEARCH_TOKEN", None)
+    # the server's log to a file: a pipe nobody reads fills up and blocks the server's writes, then its answers
+    log = open(tmp_path / "server.log", "w")  # noqa: SIM115 - closed after the server
     proc = subprocess.Popen([sys.executable, "-m", "tisearch", "serve", "--port", str(port)], env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+                            stdout=log, stderr=subprocess.STDOUT, text=True)
     url = f"http://127.0.0.1:{port}/"
     t0 = time.time()
     while time.time() - t0 < 60:
@@ -57,11 +59,12 @@ def server(tmp_path):
             break
         except OSError:
             if proc.poll() is not None:
-                raise AssertionError(proc.stdout.read()) from None
+                raise AssertionError((tmp_path / "server.log").read_text()[-4000:]) from None
             time.sleep(0.3)
     yield url
     proc.terminate()
     proc.wait(20)
+    log.close()
 
 
 def plan_job(page) -> str:
