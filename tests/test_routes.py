@@ -229,3 +229,19 @@ def test_every_export_carries_the_same_capped_route(demo_plan):
         for row in csv.DictReader(fh):
             lo, la = pe.parse_degrees_minutes(row["position"])
             assert abs(lo - float(row["lon"])) < 1e-4 and abs(la - float(row["lat"])) < 1e-4
+
+
+def test_the_route_score_of_straight_strips_is_their_swept_mass_and_a_cut_ring_sweeps_less():
+    from tisearch.search.planner.detection import band_mass
+    from tisearch.search.planner.route import route_swept_mass
+
+    x = y = np.arange(-40e3, 40e3, 500.0) + 250.0
+    p = np.full((y.size, x.size), 1.0 / (80e3 * 80e3))  # uniform: the swept mass is the swept area's
+    W = 3e3
+    strips = [np.array([[-30e3, v], [30e3, v]]) for v in np.arange(-9e3, 10e3, W)]
+    # straight strips lose nothing to the cut; a ring cut to 6 waypoints (a regular pentagon) sweeps its
+    # shorter perimeter, 5 sin(pi / 5) / pi of the circle's
+    assert route_swept_mass(p, x, y, strips, W, 4) == pytest.approx(band_mass(p, x, y, strips, W), abs=1e-12)
+    ring, _ = _circle(20e3, 2000)
+    ratio = route_swept_mass(p, x, y, [ring], W, 6) / band_mass(p, x, y, [ring], W)
+    assert ratio == pytest.approx(5 * np.sin(np.pi / 5) / np.pi, abs=0.02)

@@ -7,8 +7,8 @@ routes (`tisearch.jobs.plan.plan_routes`: waypoints chosen on the label path, fi
 judged as flown) and, beside them, Douglas-Peucker cuts of the ground path judged on the label path at the
 kept vertices. Figures per scenario and N: the dense paths' expected POS, the routes', the cost in POS
 points, the largest distance (m) of a dense vertex from its route, the most waypoints of an aircraft, the
-route step's time (s, cutting and judging), and the Douglas-Peucker cost. Goal: under 1 point at N = 100 on
-A, B and P.
+route step's time (s, cutting and judging), and the Douglas-Peucker cost and time (the step as it was,
+timed under the same load). Goal: under 1 point at N = 100 on A, B and P.
 """
 
 import argparse
@@ -68,16 +68,19 @@ def main():
             dt = time.perf_counter() - t0
             dev = max((max_deviation_m(a.xy, r.xy) for a, r in zip(res.plan.aircraft, routes, strict=True)
                        if len(a.xy)), default=0.0)
+            t0 = time.perf_counter()
             dp = douglas_peucker_pos(res, n)
+            dp_s = time.perf_counter() - t0
             k = f"{key}_{n}"
             figures.update({f"{k}_route_pos": pos, f"{k}_cost_points": 100.0 * (dense - pos),
                             f"{k}_max_deviation_m": dev, f"{k}_waypoints": max(len(r.xy) for r in routes),
-                            f"{k}_route_s": dt, f"{k}_douglas_peucker_cost_points": 100.0 * (dense - dp)})
+                            f"{k}_route_s": dt, f"{k}_douglas_peucker_cost_points": 100.0 * (dense - dp),
+                            f"{k}_douglas_peucker_s": dp_s})
             units.update({f"{k}_cost_points": "POS points", f"{k}_max_deviation_m": "m", f"{k}_route_s": "s",
-                          f"{k}_douglas_peucker_cost_points": "POS points"})
+                          f"{k}_douglas_peucker_cost_points": "POS points", f"{k}_douglas_peucker_s": "s"})
             print(f"{name}: {n} waypoints: POS {dense:.4f} dense, {pos:.4f} routes ({100 * (dense - pos):.2f} "
                   f"points; Douglas-Peucker {100 * (dense - dp):.2f}), largest deviation {dev:.0f} m, "
-                  f"{dt:.2f} s")
+                  f"{dt:.2f} s (Douglas-Peucker {dp_s:.2f} s)")
     goal = all(figures.get(f"{s.replace('-', '_')}_100_cost_points", np.inf) < 1.0 for s in args.scenarios.split(",")
                if s.startswith("mh370"))
     figures["goal_under_1_point_at_100"] = bool(goal) if 100 in budgets else None

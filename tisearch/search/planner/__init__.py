@@ -46,7 +46,13 @@ from tisearch.search.planner.endurance import (
 from tisearch.search.planner.flowmap import drift_path, drift_paths, flow_map_from_drifter
 from tisearch.search.planner.plan import AircraftPlan, Plan, PlannerInputError
 from tisearch.search.planner.posterior import searched_survival
-from tisearch.search.planner.route import simplify_fleet, simplify_indices, simplify_plan, waypoint_indices
+from tisearch.search.planner.route import (
+    route_swept_mass,
+    simplify_fleet,
+    simplify_indices,
+    simplify_plan,
+    waypoint_indices,
+)
 from tisearch.search.planner.window import plan_search
 
 __all__ = [
@@ -76,4 +82,5 @@ __all__ = [
     "simplify_plan",
     "simplify_fleet",
     "waypoint_indices",
+    "route_swept_mass",
 ]

@@ -400,6 +400,43 @@ def simplify_fleet(planes, max_points: int = MAX_WAYPOINTS, width_m: float = 0.0
     return out
 
 
+def route_swept_mass(density, x, y, pieces, width_m: float, max_points: int = MAX_WAYPOINTS) -> float:
+    """The mass a layout's label pieces sweep once each is cut to at most ``max_points`` waypoints: a layout's
+    score where the routes, not the dense paths, are flown (curved rings lose more to the cut than strips).
+
+    Parameters
+    ----------
+    density : array_like (H, W)
+        Probability density (m-2) at the window start.
+    x, y : array_like (W,), (H,)
+        Cell-centre coordinates (m).
+    pieces : list of array_like (K, 2)
+        Each aircraft's label path (m), as `tisearch.search.planner.window` lays them.
+    width_m : float
+        Sweep width W (m).
+    max_points : int
+        Most waypoints of each route.
+
+    Returns
+    -------
+    float
+        The mass within W/2 of the cut pieces (a probability; `tisearch.search.planner.detection.band_mass`).
+    """
+    from tisearch.search.planner.detection import band_mass
+
+    _check_budget(max_points)
+    cut, laid = [], []
+    for piece in pieces:
+        piece = np.asarray(piece, float).reshape(-1, 2)
+        if len(piece) < 2:
+            continue
+        idx = waypoint_indices(piece, max_points, neighbours=np.concatenate(laid) if laid else None,
+                               width_m=width_m)
+        cut.append(piece[idx])
+        laid.append(piece[idx])
+    return band_mass(density, x, y, cut, width_m)
+
+
 def _density_weights(lab, p, x, y) -> np.ndarray:
     """Each label vertex's weight in the tolerance: (p / its mean along the path)^DENSITY_POWER, p the density
     of its cell (the deviation costs about p times its area)."""
