@@ -180,8 +180,8 @@ def test_hypotheses_release_each_share_through_its_member(tmp_path):
                                                                                 (two, "two.toml")])
     a, _ = build_setup(load_scenario(str(plain)))
     b, _ = build_setup(load_scenario(str(ens)))
-    for xa, xb in [(a.initial_tracers_xy, b.initial_tracers_xy),
-                   (a.target_sampler(np.random.default_rng(5), 400), b.target_sampler(np.random.default_rng(5), 400))]:
+    ta, tb = (s.target_sampler(np.random.default_rng(5), 400)[0] for s in (a, b))
+    for xa, xb in [(a.initial_tracers_xy, b.initial_tracers_xy), (ta, tb)]:
         member = member_of([1.0, 1.0], xa.shape[0])
         # no random walk: the first member's share drifts exactly as the plain scenario's particles
         assert np.array_equal(xa[member == 0], xb[member == 0])

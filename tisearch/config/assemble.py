@@ -283,8 +283,9 @@ def drift_forcing(scenario, plane, flow, currents, t_ref, t_end, progress=None, 
 
 
 def mixture_seeding(sc, plane, flow, wind, draw, jibe, members=()):
-    """A scenario's ``[[hypotheses]]`` as the engine takes them: (tracers (n, 2) at the splash time, target
-    sampler, leeway drawer, jibes per hour), every cloud drifted from its distress time to the splash time.
+    """A scenario's ``[[hypotheses]]`` as the engine takes them: (tracers (n, 2) at the splash time, their
+    release times (n,) (s, <= 0), target sampler (``sampler(rng, n) -> (xy, release_s)``), leeway drawer,
+    jibes per hour), every cloud drifted from its distress time to the splash time.
 
     ``members``: a forcing ensemble's (:func:`drift_forcing`): each particle drifts to the splash time through
     its member's flow, the members shared as the engine shares them (:func:`tisearch.search.forcing.member_of`
@@ -314,27 +315,32 @@ def mixture_seeding(sc, plane, flow, wind, draw, jibe, members=()):
                           diffusivity_m2s=sc.drift.diffusivity, jibe_per_hour=jibe) for m in members]
 
     def released(xy, t, rng):
+        """(positions at the common start, release times): each cloud drifted from its own release (rounded to
+        the step grid, as release_at_start does), so a diffusivity schedule counts its age from there."""
+        rel = -np.maximum(np.rint(-np.asarray(t, float) / step), 0.0) * step
         if not prior.has_release_window:
-            return xy
+            return xy, rel
         streams = leeway_streams(xy.shape[0], prior.leeway, rng)
+        changes = prior.state_changes(streams["key"], xy.shape[0])
         if not shares:
-            return release_at_start(xy, t, streams, drifter, step)
+            return release_at_start(xy, t, streams, drifter, step, changes), rel
         out = np.empty_like(np.asarray(xy, float))
         member = member_of([m.weight for m in members], xy.shape[0])
         for k, dr in enumerate(shares):
             idx = np.flatnonzero(member == k)
-            out[idx] = release_at_start(xy[idx], t[idx], {key: v[idx] for key, v in streams.items()}, dr, step)
-        return out
+            out[idx] = release_at_start(xy[idx], t[idx], {key: v[idx] for key, v in streams.items()}, dr, step,
+                                        None if changes is None else changes.take(idx))
+        return out, rel
 
     xy, t, _ = prior.tracers(sc.drift.tracers)
     # the engine draws the tracers' leeway from this stream again: the same coefficients before and after
-    tracers = released(xy, t, realization_rng(sc.ensemble.seed, 0, TRACER_LEEWAY_STREAM))
+    tracers, tracers_release = released(xy, t, realization_rng(sc.ensemble.seed, 0, TRACER_LEEWAY_STREAM))
 
     def targets(rng, n):
         xy, t, _ = prior.targets(n, rng)
         return released(xy, t, rng)
 
-    return tracers, targets, prior.leeway, jibe
+    return tracers, tracers_release, targets, prior.leeway, jibe
 
 
 def steering_settings(section) -> SteeringSettings:
@@ -449,9 +455,10 @@ def build_setup(scenario, delay_days: int = 0, strategies=None, realizations=Non
     speeds_ms, on_station = fleet_settings(sc, currents)
     flow, wind, leeway, jibe, members = drift_forcing(sc, plane, flow, currents, t_splash, wins[-1][1], progress,
                                                       t_open=first_release(sc))
-    tracers_xy = target_sampler = None
+    tracers_xy = tracers_release = target_sampler = None
     if sc.hypotheses:
-        tracers_xy, target_sampler, leeway, jibe = mixture_seeding(sc, plane, flow, wind, leeway, jibe, members)
+        tracers_xy, tracers_release, target_sampler, leeway, jibe = mixture_seeding(sc, plane, flow, wind, leeway,
+                                                                                   jibe, members)
     physics = {"wind": wind, "diffusivity_m2s": sc.drift.diffusivity, "jibe_per_hour": jibe}
     windows = tuple(Window(_seconds(a, t_splash), _seconds(b, t_splash), n, i) for i, (a, b, n) in enumerate(wins))
     if windows[0].start_s < 0:
@@ -487,7 +494,7 @@ def build_setup(scenario, delay_days: int = 0, strategies=None, realizations=Non
         use_taichi_dct=use_ti_dct,
         aircraft_speeds_ms=speeds_ms, aircraft_on_station_s=on_station,
         matched_posterior=sc.lawnmower.matched_posterior, leeway=leeway,
-        initial_tracers_xy=tracers_xy, target_sampler=target_sampler,
+        initial_tracers_xy=tracers_xy, initial_tracers_release_s=tracers_release, target_sampler=target_sampler,
         detection=fleet_detection_for(sc, max([w.aircraft for w in windows] + [1]), info.dtype),
         sorties=tuple(sc.fleet()) or None, forcing=members or None, **physics)
     described = currents.describe() if not members else "; ".join(

@@ -54,12 +54,13 @@ def drift_scenario(scenario, until, out_dir, grid_cells: int = 400, log=print) -
         from tisearch.search.engine import TRACER_LEEWAY_STREAM
         from tisearch.search.seeding import realization_rng
 
-        xy, _, leeway, jibe = mixture_seeding(scenario, plane, flow, wind, leeway, jibe, members)
+        xy, release, _, leeway, jibe = mixture_seeding(scenario, plane, flow, wind, leeway, jibe, members)
         rng = realization_rng(scenario.ensemble.seed, 0, TRACER_LEEWAY_STREAM)  # the engine's tracer streams
     else:
         xy, rng = halton_in_polygon(splash, scenario.drift.tracers), np.random.default_rng(scenario.ensemble.seed)
+        release = None
     streams = leeway_streams(xy.shape[0], leeway, rng)
-    tr = transitions.attach_for(Particles(xy[:, 0], xy[:, 1], **streams), leeway, xy.shape[0])
+    tr = transitions.attach_for(Particles(xy[:, 0], xy[:, 1], release_s=release, **streams), leeway, xy.shape[0])
     dr = drifter_for(flow, members, scenario.drift.method, scenario.drift.dt_s, scenario.drift.tolerance_m, wind=wind,
                      diffusivity_m2s=scenario.drift.diffusivity, jibe_per_hour=jibe)
     t1 = _seconds(until, t_splash)
@@ -132,7 +133,7 @@ def drift_scenario_backward(scenario, until, out_dir, grid_cells: int = 400, log
         streams = leeway_streams(int(m), leeway, realization_rng(sc.ensemble.seed, 0, BACKWARD_STREAM + j))
         clouds.append((_seconds(f.time, t_ref), np.stack([cx, cy], axis=1), streams))
     tr = _drift_back(clouds, Drifter(flow, sc.drift.method, sc.drift.dt_s, sc.drift.tolerance_m, wind=wind,
-                                     diffusivity_m2s=sc.drift.diffusivity_m2s, jibe_per_hour=jibe))
+                                     diffusivity_m2s=sc.drift.diffusivity, jibe_per_hour=jibe))
     splash = plane.polygon_to_plane(np.asarray(sc.splash.polygon, float))
     out = _write_density(sc, tr, plane, splash, currents, until, sc.splash.time, out_dir, grid_cells,
                          f"tisearch drift {sc.name} --until {until} --backward", log,

@@ -464,24 +464,30 @@ class Simulation:
     def initial_tracers(self) -> Particles:
         s = self.setup
         xy = s.initial_tracers_xy if s.initial_tracers_xy is not None else halton_in_polygon(s.splash, s.tracers)
-        p = Particles(xy[:, 0], xy[:, 1],
+        p = Particles(xy[:, 0], xy[:, 1], release_s=s.initial_tracers_release_s,
                       **leeway_streams(xy.shape[0], s.leeway, realization_rng(s.seed, 0, TRACER_LEEWAY_STREAM)))
         return transitions.attach_for(p, s.leeway, xy.shape[0])
 
     def initial_targets(self, realizations) -> tuple[Particles, np.ndarray]:
         s = self.setup
-        xs, thr, lw = [], [], []
+        xs, rel, thr, lw = [], [], [], []
         for r in realizations:
             rng = realization_rng(s.seed, r, TARGET_STREAM)
-            if s.target_sampler is not None:
-                xs.append(np.asarray(s.target_sampler(rng, s.targets)))
+            drawn = s.target_sampler(rng, s.targets) if s.target_sampler is not None else None
+            if isinstance(drawn, tuple):  # (positions, release times)
+                xs.append(np.asarray(drawn[0]))
+                rel.append(np.asarray(drawn[1], float))
+            elif drawn is not None:
+                xs.append(np.asarray(drawn))
             else:
                 xs.append(uniform_in_polygon(s.splash, s.targets, rng))
             thr.append(realization_rng(s.seed, r, THRESHOLD_STREAM).exponential(1.0, s.targets))
             lw.append(leeway_streams(s.targets, s.leeway, realization_rng(s.seed, r, LEEWAY_STREAM)))
         xy = np.concatenate(xs)
         streams = {k: np.concatenate([d[k] for d in lw]) for k in ("coef", "sign", "key")}
-        return (transitions.attach_for(Particles(xy[:, 0], xy[:, 1], **streams), s.leeway, s.targets),
+        release = np.concatenate(rel) if len(rel) == len(xs) and rel else None
+        return (transitions.attach_for(Particles(xy[:, 0], xy[:, 1], release_s=release, **streams), s.leeway,
+                                       s.targets),
                 np.ascontiguousarray(np.stack(thr), dtype=self.layout.dtype))
 
     def _search_land(self) -> np.ndarray:

@@ -71,7 +71,8 @@ class Member:
 
 
 def _take(p: Particles, idx: np.ndarray) -> Particles:
-    return Particles(p.x[idx], p.y[idx], p.state[idx], p.h[idx], p.coef[idx], p.sign[idx], p.key[idx], p.steps)
+    return Particles(p.x[idx], p.y[idx], p.state[idx], p.h[idx], p.coef[idx], p.sign[idx], p.key[idx], p.steps,
+                     release_s=None if p.release_s is None else p.release_s[idx])
 
 
 class EnsembleDrifter:
@@ -117,6 +118,8 @@ class EnsembleDrifter:
         if particles.sphere is not None:
             raise ValueError("an ensemble drift takes particles on the plane (sphere is None)")
         steps = particles.steps
+        if particles.release_s is None and any(d.schedule is not None for d in self.drifters):
+            particles.release_s = np.full(particles.n, float(t0_s))  # as Drifter.advance: ages from here on
         for k, dr in enumerate(self.drifters):
             idx = np.flatnonzero(member == k)
             if idx.size == 0:

@@ -332,7 +332,7 @@ def release_at_start(xy: np.ndarray, t_s: np.ndarray, streams: dict, drifter, st
             coef[due], sign[due], done[due] = changes.coef[due], changes.sign[due], True
         idx = np.flatnonzero(slot >= k)
         p = Particles(out[idx, 0], out[idx, 1], coef=coef[idx], sign=sign[idx],
-                      key=key[idx], steps=steps)
+                      key=key[idx], steps=steps, release_s=-slot[idx] * float(step_s))
         drifter.advance(p, -k * step_s, -(k - 1) * step_s)
         steps = p.steps
         out[idx, 0], out[idx, 1] = p.x, p.y

@@ -117,8 +117,11 @@ class SimulationSetup:
         The potential's transforms in Taichi (the GPU path) rather than scipy.
     initial_tracers_xy : array (N, 2) or None
         Idealised experiments: the tracers (m); None: Halton points in the splash polygon.
+    initial_tracers_release_s : array (N,) or None
+        The tracers' release times (s since the splash, <= 0), from which a diffusivity schedule counts their
+        age; None: the splash.
     target_sampler : callable or None
-        Idealised experiments: ``sampler(rng, n) -> (n, 2)``; None: uniform in the splash.
+        ``sampler(rng, n) -> (n, 2)`` or ``-> ((n, 2), (n,) release times)``; None: uniform in the splash.
     aircraft_speeds_ms : tuple or None
         Per-aircraft speeds (m/s) by aircraft index; None: every aircraft flies ``speed_ms``.
     matched_posterior : bool
@@ -173,6 +176,7 @@ class SimulationSetup:
     agent_start: str
     use_taichi_dct: bool = False
     initial_tracers_xy: object = field(default=None, compare=False)
+    initial_tracers_release_s: object = field(default=None, compare=False)
     target_sampler: Callable | None = field(default=None, compare=False)
     aircraft_speeds_ms: tuple[float, ...] | None = None
     matched_posterior: bool = True

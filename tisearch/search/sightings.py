@@ -79,7 +79,7 @@ def drift_to(drifter, xy: np.ndarray, t_s: np.ndarray, t_end_s: float, streams: 
     for k in range(int(slot.max(initial=0)), 0, -1):
         idx = np.flatnonzero(slot >= k)
         p = Particles(out[idx, 0], out[idx, 1], coef=streams["coef"][idx], sign=streams["sign"][idx],
-                      key=streams["key"][idx], steps=steps)
+                      key=streams["key"][idx], steps=steps, release_s=t_end_s - slot[idx] * float(step_s))
         drifter.advance(p, t_end_s - k * step_s, t_end_s - (k - 1) * step_s)
         steps = p.steps
         out[idx, 0], out[idx, 1] = p.x, p.y
