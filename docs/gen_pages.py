@@ -146,7 +146,8 @@ def cli_page() -> str:
 # ---------------------------------------------------------------------------------------------
 # Scenario settings
 # ---------------------------------------------------------------------------------------------
-ARRAY_SECTIONS = ("reported_areas", "aircraft")  # arrays of tables: [[aircraft]]
+ARRAY_SECTIONS = ("reported_areas", "aircraft", "forcing", "hypotheses", "hypotheses.finds",
+                  "hypotheses.transitions")  # arrays of tables: [[aircraft]]
 
 
 def settings_page() -> str:
