@@ -217,6 +217,8 @@ def test_every_export_carries_the_same_capped_route(demo_plan):
         if len(r.xy):
             block = kml.split(f"<name>{name}</name>", 1)[1].split("</coordinates>", 1)[0]
             assert len(block.split("<coordinates>", 1)[1].split()) == len(r.xy)
+            folder = kml.split(f"<name>{name} waypoints</name>", 1)[1].split("</Folder>", 1)[0]
+            assert folder.count("<when>") == len(r.xy)  # a timed placemark per waypoint
     md = (out / "plan.md").read_text(encoding="utf-8")
     assert f"**{res.route_pos:.4f}**" in md and f"{res.plan.expected_pos:.4f}" in md
     # the routes cost little against the dense paths, judged by the planner's own expected POS
