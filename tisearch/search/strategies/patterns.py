@@ -1,23 +1,33 @@
-"""IAMSAR standard patterns (PS, CS, SS, VS, TS) and the IAMSAR hand method as planned strategies.
+"""IAMSAR standard patterns (PS, CS, SS, VS, TS), the IAMSAR hand method and patterns by sub-area as planned
+strategies.
 
-Names: ``pattern-ps``, ``pattern-cs``, ``pattern-ss``, ``pattern-vs``, ``pattern-ts`` and ``iamsar-hand``,
-each optionally followed by ``:key=value`` options, ``:``-separated (``pattern-ss:spacing_m=2000:orientation_deg=45``):
+Names: ``pattern-ps``, ``pattern-cs``, ``pattern-ss``, ``pattern-vs``, ``pattern-ts``, ``iamsar-hand`` and
+``patterns-mixed``, each optionally followed by ``:key=value`` options, ``:``-separated
+(``pattern-ss:spacing_m=2000:orientation_deg=45``).
 
-- ``spacing_m``: track spacing S (m); default the detection model's sweep width W (coverage 1).
-- ``orientation_deg``: bearing (deg clockwise from north) of the first leg (SS, VS) or the major axis (PS legs
-  along it, CS legs across it, TS the track); default the density's major axis.
-- ``csp_lon``, ``csp_lat``: the commence search point (deg); default the datum (SS, VS start there; PS, CS, TS
-  start at the corner that centres their area on it).
-- ``leg_m``: leg length (PS, CS, TS; m); default the area the fleet's effort sweeps at S, shaped as the density
-  (PS, CS), or four standard deviations of the density along its major axis (TS).
+By default each aircraft flies its pattern in its own sub-area of the density (:func:`sub_layout`): the densest
+region the fleet's effort sweeps, cut into one convex cell per aircraft sized to its flight, the pattern clipped
+S/2 inside its cell, so no two aircraft fly within one track spacing of each other. There:
+
+- ``spacing_m``: track spacing S (m); default the sub-area's box over the flight, at most the sweep width W.
+- ``orientation_deg``: bearing (deg clockwise from north) of the PS and TS legs, the CS advance, the SS and VS
+  first leg (the sub-area's box turned to it); default the long axis of the sub-area's minimum-area box.
+- ``leg_m``: leg length (PS, CS; the TS track; m); default the sub-area's box.
+
+A group's ``[[aircraft]]`` keys (``spacing_nm``, ``orientation_deg``, ``leg_nm``, the CSP; ``pattern`` for
+``patterns-mixed``) set these for its aircraft (:func:`own_keys`). The options below instead lay the pattern
+from a given CSP or count (:func:`layout`; several aircraft then share the CSP):
+
+- ``csp_lon``, ``csp_lat``: the commence search point (deg); SS, VS start there; PS, CS, TS start at the corner
+  that centres their area on it.
 - ``legs`` (SS, PS, CS, TS) or ``patterns`` (VS): how many; default as many as the time on station allows.
 - ``radius_m``: the sector search's radius R (m); default the flight / 18: two patterns (9 R each) fill it.
 - ``conditions``: ``ideal`` or ``normal`` (``iamsar-hand`` only, the POD law of the optimal search factor).
 
 Each aircraft's pattern is laid at the window's start in the label (drifting) frame and flown through the
 currents' flow map (:mod:`tisearch.search.planner.flowmap`), so it stays on its water; the ground path is ended
-where the aircraft's time on station at its search speed ends, never later. A pattern whose given legs do not fit
-that time is refused (InputError naming the option).
+where the aircraft's time on station at its search speed ends, never later. A pattern whose given legs or leg do
+not fit that time is refused (InputError naming the option).
 """
 
 from __future__ import annotations
@@ -54,9 +64,9 @@ _KEYS = {"ps": {"spacing_m", "orientation_deg", "csp_lon", "csp_lat", "leg_m", "
          "vs": {"orientation_deg", "csp_lon", "csp_lat", "radius_m", "patterns"},
          "hand": {"orientation_deg", "conditions"},
          "mixed": {"spacing_m"}}
-# options that lay the pattern from a given CSP, orientation or size (:func:`layout`); without them each aircraft
-# flies its pattern in its own sub-area of the density (:func:`sub_layout`)
-_GEOMETRY_KEYS = ("orientation_deg", "csp_lon", "leg_m", "legs", "radius_m", "patterns")
+# options that lay the pattern from a given CSP or count (:func:`layout`); without them each aircraft flies its
+# pattern in its own sub-area of the density (:func:`sub_layout`), on a given orientation and leg if any
+_GEOMETRY_KEYS = ("csp_lon", "legs", "radius_m", "patterns")
 # the label path is built this much longer than the flight: the ground path (drifted) is cut to the flight
 BUILD_MARGIN = 0.05
 ASPECT_MAX = 4.0  # PS/CS areas: the density's axis ratio, at most this (a very thin density: a strip, not a line)
@@ -408,12 +418,22 @@ class Pattern(Planned):
         if not explicit(o):
             g = s.grid
             paths, self.last_subs = sub_layout(self.kind_of, view.density.p, g.x, g.y, flights * (1.0 + BUILD_MARGIN),
-                                               self.ctx.sweep_width_m, o.spacing_m, own_keys(s, len(flights)))
+                                               self.ctx.sweep_width_m, o.spacing_m, self.own(len(flights)))
             return paths
         spacing = o.spacing_m or self.ctx.sweep_width_m
         paths = layout(o, flights * (1.0 + BUILD_MARGIN), shape, spacing, csp)
         check_fit(self.name, o, paths, flights, speeds)
         return paths
+
+    def own(self, n: int) -> list[dict]:
+        """Each aircraft's keys in its sub-area: its group's (:func:`own_keys`), else the name's orientation and leg."""
+        out = own_keys(self.ctx.setup, n)
+        for k in out:
+            if self.options.orientation_deg is not None:
+                k.setdefault("orientation_deg", float(self.options.orientation_deg))
+            if self.options.leg_m is not None:
+                k.setdefault("leg_m", float(self.options.leg_m))
+        return out
 
     def kind_of(self, i: int, sub: pt.SubArea) -> str:
         """The pattern aircraft ``i`` flies in its sub-area: the strategy's own."""
