@@ -45,6 +45,9 @@ def ring_route(rings, values=None, lam: float = 0.0, width: float = 0.0):
     return items
 
 
+SPLICE_PARENTS = 8  # the rings a detour may start from: those whose boxes lie nearest
+
+
 def _splice(rings, closed, trees, seq):
     """Closed rings flown as detours from a closed ring near them where that is the shorter transit.
 
@@ -52,9 +55,9 @@ def _splice(rings, closed, trees, seq):
     winding region) costs, in the sequence, the transits to and from wherever its neighbours in the
     order lie; flown from the other ring's nearest vertex and back, it costs twice the gap between
     the two. Smallest first, each closed ring is moved out of the sequence into the closed ring of the
-    sequence nearest it (its own detours with it) when twice the gap is below what its place in the
-    sequence costs. Returns the sequence left and the detours: {ring: [(its vertex, detour ring, the
-    detour ring's vertex)]}.
+    sequence nearest it (of the ``SPLICE_PARENTS`` nearest by box; its own detours with it) when twice
+    the gap is below what its place in the sequence costs. Returns the sequence left and the detours:
+    {ring: [(its vertex, detour ring, the detour ring's vertex)]}.
     """
     children: dict = {}
     if len(seq) < 2:
@@ -75,12 +78,14 @@ def _splice(rings, closed, trees, seq):
             saving += float(np.hypot(*(entries[k + 1][0] - e_out)))
         if 0 < k < len(seq) - 1:
             saving -= float(np.hypot(*(entries[k + 1][0] - entries[k - 1][1])))
+        if saving <= 0.0:
+            continue
         best = (0.5 * saving, None, 0, 0)  # a detour must cost less than the place it leaves
         # the nearest boxes first: the best gap shrinks soonest, and boxes farther apart than it are skipped
         box_gap = np.hypot(*np.maximum(np.maximum(lo - hi[c], lo[c] - hi), 0.0).T)
         box_gap[~parent_ok] = np.inf
         box_gap[c] = np.inf
-        for par in np.argsort(box_gap, kind="stable"):
+        for par in np.argsort(box_gap, kind="stable")[:SPLICE_PARENTS]:
             if box_gap[par] >= best[0]:
                 break
             # only c's vertices in par's box grown by the best gap can be nearer than it
