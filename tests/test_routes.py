@@ -95,9 +95,10 @@ def test_the_flown_label_path_in_a_uniform_current_is_the_ground_path_less_the_d
     a = pl.AircraftPlan(label_xy=lab, xy=lab + u * t[:, None], t_s=t, speed_ms=80.0, duration_s=t[-1])
     idx = np.array([0, len(lab) // 3, len(lab) - 1])
     V = a.xy[idx] + [[0, 0], [400.0, -300.0], [0, 0]]  # a waypoint moved off the path
-    got = flown_label(a, idx, V)
-    m = np.clip(np.searchsorted(idx, np.arange(len(t)), side="right") - 1, 0, 1)
-    f = ((t - t[idx[m]]) / (t[idx[m + 1]] - t[idx[m]]))[:, None]
+    tw = t[idx] + [0.0, 30.0, 0.0]  # and its time
+    got = flown_label(a, V, tw)
+    m = np.clip(np.searchsorted(tw, t, side="right") - 1, 0, 1)
+    f = ((t - tw[m]) / (tw[m + 1] - tw[m]))[:, None]
     ground = V[m] + f * (V[m + 1] - V[m])  # straight legs at constant speed between the waypoints' times
     np.testing.assert_allclose(got, ground - u * t[:, None], atol=1e-6)
 
@@ -247,3 +248,21 @@ def test_the_route_score_of_straight_strips_is_their_swept_mass_and_a_cut_ring_s
     ring, _ = _circle(20e3, 2000)
     ratio = route_swept_mass(p, x, y, [ring], W, 6) / band_mass(p, x, y, [ring], W)
     assert ratio == pytest.approx(5 * np.sin(np.pi / 5) / np.pi, abs=0.02)
+
+
+def test_the_route_is_flown_at_one_speed_no_faster_than_the_search_speed_in_the_dense_time():
+
+    # hairpins and right angles: a least-squares corner lies outside the path and lengthens its legs
+    corners = np.array([[0, 0], [20e3, 0], [20e3, 1e3], [0, 1e3], [0, 2e3], [20e3, 2e3], [20e3, 12e3]], float)
+    xy, s = densify(corners, 250.0)
+    rng = np.random.default_rng(1)
+    xy = xy + rng.normal(0.0, 30.0, xy.shape)  # a wobbly drifted path
+    s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T))])
+    a = pl.AircraftPlan(label_xy=xy, xy=xy, t_s=s / 100.0, speed_ms=100.0, duration_s=s[-1] / 100.0)
+    for cap in (5, 8, 12, 30):
+        r = pl.simplify_plan(a, cap)
+        legs = np.hypot(*np.diff(r.xy, axis=0).T)
+        speed = legs / np.diff(r.t_s)
+        assert np.all(speed <= 100.0 + 1e-6) and np.ptp(speed) < 1e-6  # one speed, at most the search speed
+        np.testing.assert_allclose(r.xy[[0, -1]], xy[[0, -1]])
+        np.testing.assert_allclose(r.t_s[[0, -1]], a.t_s[[0, -1]])  # on station as long as planned

@@ -396,10 +396,10 @@ def _route_lines(res: PlanResult, aircraft: list[dict]) -> list[str]:
     dense = sum(len(a.xy) for a in res.plan.aircraft)
     n = [len(r.xy) for r in res.routes]
     lines = [f"Routes: at most {res.max_waypoints} waypoints per aircraft ({sum(n)} in all, {max(n, default=0)} "
-             f"at most; the dense paths have {dense} vertices), each waypoint at its planned time (ETA), the legs "
-             f"straight on the ground and drift-corrected. Expected POS of the routes as flown "
-             f"**{res.route_pos:.4f}**, of the dense paths {res.plan.expected_pos:.4f} (cost "
-             f"{100 * (res.plan.expected_pos - res.route_pos):.2f} points).", ""]
+             f"at most; the dense paths have {dense} vertices), the legs straight on the ground and "
+             f"drift-corrected, flown at one speed in the dense paths' time (each waypoint with its ETA). Expected "
+             f"POS of the routes as flown **{res.route_pos:.4f}**, of the dense paths "
+             f"{res.plan.expected_pos:.4f} (cost {100 * (res.plan.expected_pos - res.route_pos):.2f} points).", ""]
     for d in aircraft:
         if len(d["lon"]) == 0:
             lines += [f"{d['name']}: not needed.", ""]

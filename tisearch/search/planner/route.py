@@ -10,8 +10,9 @@ waypoints, chosen in three steps:
    which halves it against top-down Douglas-Peucker splits of the same count on curved tracks.
 2. **Drift-corrected** (`fit_waypoints`): each kept vertex is replaced by the ground waypoint that
    makes the legs, flown straight on the ground, closest (least squares) to the dense drifted path:
-   the chords cross the curve instead of cutting inside it. Each waypoint keeps the time the dense
-   path passes it, so every leg is flown in the time the planner planned for it.
+   the chords cross the curve instead of cutting inside it. The route is flown at one speed, no faster
+   than the search speed, from the dense path's first time to its last (`timed_waypoints`): each
+   waypoint's time (its ETA) follows from the distance flown to it.
 3. **Judged as flown** (`flown_label`): the label path of the flown legs is the dense label path moved
    by the legs' ground deviation at the same instant (the flow map's inverse to first order), and the
    detection model judges it as it judges the dense path
@@ -31,6 +32,7 @@ MAX_WAYPOINTS = 100  # a route's waypoints: what an FMS flight plan holds comfor
 TOLERANCE_M = 25.0  # no waypoint for a deviation under this (m): a fraction of a sweep width
 COLLINEAR_M = 1e-3  # a vertex this close to its neighbours' chord is a densified one, not a candidate (m)
 FIT_ITERATIONS = 3  # projection / least-squares rounds of `fit_waypoints`
+SHRINK_ROUNDS = 20  # bisections of the fraction of the fitted moves kept where the route is too long
 TIE = 0.5  # pull of each waypoint toward its dense vertex, in dense vertices' weight: keeps the fit posed
 SEARCH_ROUNDS = 8  # tolerance searches of `waypoint_indices`
 # a deviation costs about the density times its area; its full weight overspends on the core and starves the
@@ -318,29 +320,58 @@ def fit_waypoints(xy, idx, iterations: int = FIT_ITERATIONS, weights=None) -> np
     return V
 
 
-def flown_label(a: AircraftPlan, idx, waypoints) -> np.ndarray:
-    """The label path (N, 2) of the route flown: ``waypoints`` at the times ``a.t_s[idx]``, straight legs.
+def timed_waypoints(V, kept, t0_s: float, t1_s: float, speed_ms: float) -> tuple[np.ndarray, np.ndarray]:
+    """Waypoints flown at one constant speed from ``t0_s`` to ``t1_s``, no faster than ``speed_ms``: (V, t_s).
 
-    At each dense vertex's time t_j the aircraft is at its leg's point c_j (constant speed between the
-    waypoints' times) instead of at the dense ground vertex x_j; the water under it was at the window start
-    at label(x_j) + (c_j - x_j), to first order in the flow map's gradient (the legs deviate from the dense
-    path by tens of metres, the flow's strain over a leg is far smaller).
+    The fitted legs cross the curve, so on a curve they are a fraction of a percent longer than the path
+    between their dense vertices, and shorter past a corner; each leg keeping its dense vertices' times
+    would ask some legs to be flown faster than the search speed. Instead the route is flown at one speed in
+    the dense path's time, each waypoint's time in proportion to the distance flown; where the fitted
+    route is longer than the search speed flies in that time, every waypoint is drawn back toward its dense
+    vertex ``kept`` by the same fraction (bisected: the chords between dense vertices are never longer than
+    the path).
+    """
+    V, kept = np.asarray(V, float), np.asarray(kept, float)
+    budget = speed_ms * (t1_s - t0_s) + 1e-6
+
+    def length(alpha):
+        d = np.diff(kept + alpha * (V - kept), axis=0)
+        return float(np.hypot(d[:, 0], d[:, 1]).sum())
+
+    alpha = 1.0
+    if length(1.0) > budget:
+        lo, hi = 0.0, 1.0
+        for _ in range(SHRINK_ROUNDS):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if length(mid) <= budget else (lo, mid)
+        alpha = lo
+    W = kept + alpha * (V - kept)
+    s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(W, axis=0).T))])
+    if len(W) < 2 or s[-1] <= 0.0:
+        return W, np.linspace(t0_s, t1_s, len(W))
+    return W, t0_s + (t1_s - t0_s) * s / s[-1]
+
+
+def flown_label(a: AircraftPlan, waypoints, times_s) -> np.ndarray:
+    """The label path (N, 2) of the route flown: straight legs between ``waypoints`` at ``times_s``.
+
+    At each dense vertex's time t_j the aircraft is at its route's point c_j (constant speed along each leg)
+    instead of at the dense ground vertex x_j; the water under it was at the window start at
+    label(x_j) + (c_j - x_j), to first order in the flow map's gradient (the legs deviate from the dense
+    path by hundreds of metres, over which the drift since the window start varies far less).
     """
     xy, t = np.asarray(a.xy, float), np.asarray(a.t_s, float)
-    idx = np.asarray(idx, int)
-    V = np.asarray(waypoints, float)
+    V, tw = np.asarray(waypoints, float).reshape(-1, 2), np.asarray(times_s, float)
     lab = aligned_label(a)
-    if len(idx) < 2:
+    if len(V) < 2:
         return lab
-    m = np.clip(np.searchsorted(idx, np.arange(len(xy)), side="right") - 1, 0, len(idx) - 2)
-    t0, t1 = t[idx[m]], t[idx[m + 1]]
-    f = np.where(t1 > t0, (t - t0) / np.where(t1 > t0, t1 - t0, 1.0), 0.0)[:, None]
-    return lab + (V[m] + f * (V[m + 1] - V[m]) - xy)
+    c = np.stack([np.interp(t, tw, V[:, 0]), np.interp(t, tw, V[:, 1])], axis=1)
+    return lab + (c - xy)
 
 
 def simplify_plan(a: AircraftPlan, max_points: int = MAX_WAYPOINTS, tolerance_m: float = TOLERANCE_M,
                   neighbours=None, width_m: float = 0.0) -> AircraftPlan:
-    """``a`` as a route of at most ``max_points`` drift-corrected waypoints, each at its dense vertex's time.
+    """``a`` as a route of at most ``max_points`` drift-corrected waypoints with their times (ETAs).
 
     The waypoints are chosen on the label path (`waypoint_indices`; ``neighbours``: label waypoints of the
     tracks already cut, ``width_m`` the sweep width) and fitted on the ground (`fit_waypoints`). The route's
@@ -362,9 +393,11 @@ def _simplified(a: AircraftPlan, max_points: int, tolerance_m: float, neighbours
         pd, gx, gy = density
         w = _density_weights(lab, pd, gx, gy)
     idx, tol = _cut(lab, max_points, tolerance_m, neighbours, width_m, start_m, w)
-    V = fit_waypoints(a.xy, idx)
-    return AircraftPlan(label_xy=flown_label(a, idx, V), xy=V, t_s=np.asarray(a.t_s, float)[idx],
-                        speed_ms=a.speed_ms, duration_s=a.duration_s, expected_pos=float("nan")), tol
+    t = np.asarray(a.t_s, float)
+    V, tw = timed_waypoints(fit_waypoints(a.xy, idx), np.asarray(a.xy, float)[idx], t[idx[0]], t[idx[-1]],
+                            a.speed_ms)
+    return AircraftPlan(label_xy=flown_label(a, V, tw), xy=V, t_s=tw, speed_ms=a.speed_ms,
+                        duration_s=a.duration_s, expected_pos=float("nan")), tol
 
 
 def simplify_fleet(planes, max_points: int = MAX_WAYPOINTS, width_m: float = 0.0,
@@ -395,7 +428,8 @@ def simplify_fleet(planes, max_points: int = MAX_WAYPOINTS, width_m: float = 0.0
         r, tol = _simplified(a, max_points, tolerance_m, np.concatenate(laid) if laid else None, width_m, tol,
                              density)
         if len(r.xy):  # its waypoints' label points: the flown label path at their times
-            laid.append(r.label_xy[np.searchsorted(np.asarray(a.t_s, float), r.t_s)])
+            t = np.asarray(a.t_s, float)
+            laid.append(r.label_xy[np.clip(np.searchsorted(t, r.t_s), 0, len(t) - 1)])
         out.append(r)
     return out
 
