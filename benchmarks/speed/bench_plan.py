@@ -11,7 +11,8 @@ times of the functions doing them, wrapped in that process:
 - ``candidates``: the planner's layouts (rings, strips) and the mass each sweeps (``window._candidates``);
 - ``flow_map``: the chosen layout flown through the flow map (``window._fly``);
 - ``scoring``: the detection model's expected POS (``planner.expected_pos``, each time ``plan_window`` asks);
-- ``routes``: the flyable routes of at most 100 waypoints (``planner.simplify_plan``);
+- ``routes``: the flyable routes of at most 100 waypoints (``planner.simplify_fleet``, or per aircraft
+  ``planner.simplify_plan``, whichever the plan job calls);
 - ``posterior``: what the routes leave unfound (``planner.searched_survival``);
 - ``density``: the rest of ``plan_window`` (the tracers drifted to the window start, their density, the
   endurance checks, the optimum);
@@ -92,6 +93,7 @@ def worker(root: pathlib.Path, scenario: str, exports: bool) -> dict:
     _wrap(times, win, "_fly", "flow_map")
     _wrap(times, pl, "expected_pos", "scoring")
     _wrap(times, pl, "simplify_plan", "routes")
+    _wrap(times, pl, "simplify_fleet", "routes")
     _wrap(times, pl, "searched_survival", "posterior")
     sc = load_scenario(scenario)
     t1 = time.perf_counter()
