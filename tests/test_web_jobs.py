@@ -196,3 +196,21 @@ def test_video_of_a_compare_run(served, compared):
     mp4 = c.get(f"/api/cases/{cid}/files/jobs/{j['id']}/search.mp4?download=1")
     assert mp4.status_code == 200 and mp4.data[4:8] == b"ftyp"  # an MP4 container
     assert _listed_and_downloadable(app, c, cid, j) == {"search.mp4"}
+
+
+def test_every_job_had_a_process_of_its_own_and_a_spare_waits(served):
+    """The spare worker (JobRunner.spare) is taken by one job only: the jobs' processes all differ, and a new
+    spare, none of them, waits for the next job."""
+    app, _, _, _, _ = served
+    runner, store = app.extensions["tisearch"]["jobs"], app.extensions["tisearch"]["store"]
+    pids = []
+    for cid in [c["id"] for c in store.list_cases()]:
+        for j in store.list_jobs(cid):
+            if j["state"] == "done":
+                pids.append(json.loads((store.job_dir(cid, j["id"]) / "progress.json").read_text())["pid"])
+    assert len(pids) >= 4 and len(set(pids)) == len(pids)
+    t0 = time.time()
+    while time.time() - t0 < 120 and not (runner._spare is not None and runner._spare._processes):
+        time.sleep(0.5)
+    spare = set(runner._spare._processes)
+    assert len(spare) == 1 and not spare & set(pids)

@@ -10,9 +10,10 @@ thread, its jobs in their own processes as `tisearch serve` runs them):
 - page: headless Chromium (Playwright) from ``goto`` to the drift's image and the plan's routes drawn, the
   median over ``--repeat`` fresh pages (absent where Chromium or Playwright is).
 - re-plan: upload the first day's plan.gpx as flown, plan the second day on what it left: wall time from the
-  request to the job done (a fresh process: interpreter, Taichi, the drift to the window and the plan),
-  beside a plan of the same day without the upload. The server keeps a spare worker started ahead
-  (`tisearch.web.jobs.JobRunner`, ``spare``); ``--no-spare`` times the jobs without it.
+  request to the job done (its own process: interpreter, Taichi, the drift to the window and the plan),
+  beside a plan of the same day without the upload, and from the request to the job's first own step
+  (``replan_start_s``: its process up, Taichi and the modules loaded). The server keeps a spare worker
+  started ahead (`tisearch.web.jobs.JobRunner`, ``spare``); ``--no-spare`` times the jobs without it.
 
     python benchmarks/speed/bench_web.py [--repeat 5] [--no-record] [--no-spare] [--think-s 5]
 """
@@ -69,22 +70,31 @@ def _post(url: str, body: dict | None = None, data: bytes | None = None, ctype="
         return json.loads(r.read())
 
 
-def _wait(base: str, cid: str, jid: str, timeout=600) -> dict:
-    t0 = time.time()
-    while time.time() - t0 < timeout:
+#: a job's progress past its process's start (the backend up, the job's own first step)
+STARTED = ("waiting for a worker", "starting", "starting the compute backend")
+
+
+def _wait(base: str, cid: str, jid: str, t0: float, timeout=600) -> tuple[dict, float | None]:
+    """The ended job, and the seconds from ``t0`` to its first own step (None if never seen)."""
+    t_start = None
+    while time.perf_counter() - t0 < timeout:
         j = json.loads(_get(f"{base}/api/cases/{cid}/jobs/{jid}"))
+        if t_start is None and j["progress"].get("message") not in STARTED:
+            t_start = time.perf_counter() - t0
         if j["state"] not in ("queued", "running"):
-            return j
+            return j, t_start
         time.sleep(0.05)
     raise RuntimeError(f"job {jid} still running after {timeout} s")
 
 
-def _run_job(base, cid, kind, body=None) -> tuple[dict, float]:
+def _run_job(base, cid, kind, body=None, starts=None) -> tuple[dict, float]:
     t0 = time.perf_counter()
     j = _post(f"{base}/api/cases/{cid}/{kind}", body)
-    j = _wait(base, cid, j["id"])
+    j, t_start = _wait(base, cid, j["id"], t0)
     if j["state"] != "done":
         raise RuntimeError(f"{kind}: {j['state']}: {j['error']}")
+    if starts is not None:
+        starts.append(t_start)
     return j, time.perf_counter() - t0
 
 
@@ -155,7 +165,8 @@ def main(argv=None) -> int:
             t_upload = time.perf_counter() - t0
             _, t_free = _run_job(base, cid, "plan", {"day": "2014-03-11"})
             time.sleep(args.think_s)  # the coordinator looks at the plan: the spare worker has started meanwhile
-            _, t_replan = _run_job(base, cid, "plan", {"day": "2014-03-11", "searched": [up["name"]]})
+            starts = []
+            _, t_replan = _run_job(base, cid, "plan", {"day": "2014-03-11", "searched": [up["name"]]}, starts)
         finally:
             app.extensions["tisearch"]["jobs"].shutdown()
             srv.shutdown()
@@ -164,7 +175,8 @@ def main(argv=None) -> int:
                "page_load_s": statistics.median(pages) if pages else None,
                "page_load_max_s": max(pages) if pages else None,
                "page_ready_s": statistics.median(ready) if ready else None,
-               "upload_s": t_upload, "replan_after_upload_s": t_replan, "plan_same_day_s": t_free,
+               "upload_s": t_upload, "replan_after_upload_s": t_replan, "replan_start_s": starts[0],
+               "plan_same_day_s": t_free,
                "first_plan_s": t_plan1, "drift_job_s": t_drift, "spare_worker": not args.no_spare,
                "think_s": args.think_s}
     for k, v in figures.items():

@@ -34,7 +34,8 @@ RASTER_PX = 256  # width and height of each density image (px)
 CONTAINMENT = (0.5, 0.9)  # the probability the containment contours enclose
 #: what a spare worker imports before its job: the kernels first (Taichi's decorators scan the modules loaded)
 WARM_MODULES = ("tisearch.kernels.drift", "tisearch.kernels.search", "tisearch.config.assemble", "tisearch.jobs.plan",
-                "tisearch.search.engine")
+                "tisearch.search.engine", "tisearch.jobs.run", "tisearch.outputs.plan_export",
+                "tisearch.outputs.products", "tisearch.outputs.briefing", "matplotlib.pyplot", "cv2", "contourpy")
 
 
 # --------------------------------------------------------------------------------------------
@@ -382,9 +383,9 @@ class JobRunner:
         Jobs running at once (more wait, queued); two coordinators planning at once each get one.
     spare : bool
         Keep one worker process started ahead (`warm_worker`: the interpreter, Taichi and the jobs' modules),
-        which the next job takes; a new spare starts then. A job's process is still its own: a cancel ends it,
-        and no state of one job reaches the next (benchmarks/speed/bench_web.py times a re-plan with and
-        without).
+        which the next job takes; a new spare starts when a job ends. A job's process is still its own: a
+        cancel ends it, and no state of one job reaches the next (benchmarks/speed/bench_web.py times a
+        re-plan with and without).
     """
 
     def __init__(self, store: CaseStore, slots: int = 2, spare: bool = True):
@@ -407,23 +408,20 @@ class JobRunner:
         return ex
 
     def _take_executor(self) -> ProcessPoolExecutor:
-        """The spare (a new one then starts beside the job) or, without one, a fresh executor."""
+        """The spare, or a fresh executor without one."""
         with self._lock:
             ex, self._spare = self._spare, None
-        if ex is None:
-            return self._executor()
+        return ex if ex is not None else self._executor()
 
-        def refill():
-            new = self._executor()
-            with self._lock:
-                if self._spare is None and not self._closed:
-                    self._spare, new = new, None
-            if new is not None:
-                self._kill(new)
-                new.shutdown(wait=False, cancel_futures=True)
-
-        threading.Thread(target=refill, name="job-spare", daemon=True).start()
-        return ex
+    def _refill(self) -> None:
+        """Start a new spare once a job has ended: started beside a running job, its warm-up would take the
+        job's CPU on a small machine."""
+        if not self.spare:
+            return
+        with self._lock:
+            if self._spare is not None or self._closed:
+                return
+            self._spare = self._executor()
 
     @staticmethod
     def _kill(ex: ProcessPoolExecutor | None) -> None:
@@ -469,6 +467,7 @@ class JobRunner:
                 with self._lock:
                     self._running.pop(jid, None)
                 ex.shutdown(wait=False, cancel_futures=True)
+        self._refill()  # after the slot is free: a queued job starts first
 
     def cancel(self, job_id: str) -> bool:
         """Cancel a queued or running job; False when it had already ended."""

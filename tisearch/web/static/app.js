@@ -5,7 +5,7 @@ const TOKEN = new URLSearchParams(location.search).get("token") || "";
 const COLOURS = ["#d62728", "#1f77b4", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2", "#17becf"];
 const $ = (id) => document.getElementById(id);
 const state = { caseId: null, case: null, frames: null, frameJob: null, overlay: null, contours: null,
-                planLayer: null, tracksLayer: null, datumMarker: null, playing: null, polls: {} };
+                planLayer: null, tracksLayer: null, playing: null, polls: {} };
 
 async function api(path, opts = {}) {
   opts.headers = Object.assign({}, opts.headers || {}, TOKEN ? { "X-Tisearch-Token": TOKEN } : {});
