@@ -117,10 +117,11 @@ def test_every_exported_sortie_of_the_bases_scenario_fits_its_endurance(bases_pl
         w0 = res.t_splash + np.timedelta64(int(round(res.window.start_s)), "s")
         assert t[0] >= w0 - np.timedelta64(1, "s")
         assert t[-1] <= w0 + np.timedelta64(int(round(res.window.duration_s)) + 1, "s")
-        # every leg flyable at the search speed in its time
+        # every leg flyable at the search speed in its time (the ETAs are to the second: each leg's time is
+        # known within one)
         legs = GEOD.inv(c[:-1, 0], c[:-1, 1], c[1:, 0], c[1:, 1])[2]
         dt = np.diff(t).astype(float)
-        assert np.all(legs <= so.search_ms * dt * 1.01 + 50.0)
+        assert np.all(legs <= so.search_ms * (dt + 1.0) * 1.01 + 50.0)
     assert flown >= 1
     # the first plan overran (what this guards against): the limits were needed
     assert min(so.airborne_max_s - a for so, a in zip(res.sorties, res.first_airborne_s, strict=True)) < 0

@@ -266,3 +266,19 @@ def test_the_route_is_flown_at_one_speed_no_faster_than_the_search_speed_in_the_
         assert np.all(speed <= 100.0 + 1e-6) and np.ptp(speed) < 1e-6  # one speed, at most the search speed
         np.testing.assert_allclose(r.xy[[0, -1]], xy[[0, -1]])
         np.testing.assert_allclose(r.t_s[[0, -1]], a.t_s[[0, -1]])  # on station as long as planned
+
+
+def test_a_route_too_long_for_its_time_is_drawn_back_to_the_search_speed():
+    from tisearch.search.planner.route import timed_waypoints
+
+    # a route a little too long for its time is drawn back until the search speed flies it exactly
+    kept = np.array([[0.0, 0.0], [10e3, 0.0], [20e3, 0.0]])
+    V = kept + [[0.0, 0.0], [0.0, 2e3], [0.0, 0.0]]
+    W, t = timed_waypoints(V, kept, 100.0, 100.0 + 20e3 / 100.0 * 1.01, 100.0)
+    legs = np.hypot(*np.diff(W, axis=0).T)
+    assert legs.sum() == pytest.approx(100.0 * (t[-1] - t[0]), rel=1e-6)
+    assert 0.0 < W[1, 1] < 2e3 and t[0] == 100.0
+    # one that fits keeps its waypoints and is flown at one speed
+    W, t = timed_waypoints(V, kept, 0.0, 300.0, 100.0)
+    np.testing.assert_allclose(W, V)
+    np.testing.assert_allclose(np.hypot(*np.diff(W, axis=0).T) / np.diff(t), np.hypot(10e3, 2e3) / 150.0)
