@@ -6,8 +6,10 @@ waypoints, chosen in three steps:
 1. **Where** (`waypoint_indices`): the label (drifting-frame) path, where strips are straight and
    rings are the density's contours, is cut into the fewest legs whose chords stay within a
    tolerance of it, each leg as long as the tolerance allows (forward greedy), the tolerance the
-   smallest that fits the budget. The largest deviation is then made nearly uniform along the path,
-   which halves it against top-down Douglas-Peucker splits of the same count on curved tracks.
+   smallest that fits the budget, tighter where the density is high. The largest deviation is then
+   nearly uniform along the path, smaller than that of top-down Douglas-Peucker splits of the same
+   count on curved tracks. A leg may end a little short, where a neighbouring track (W away) has a
+   waypoint, so that tracks side by side bend at the same places and their bands still touch.
 2. **Drift-corrected** (`fit_waypoints`): each kept vertex is replaced by the ground waypoint that
    makes the legs, flown straight on the ground, closest (least squares) to the dense drifted path:
    the chords cross the curve instead of cutting inside it. The route is flown at one speed, no faster
