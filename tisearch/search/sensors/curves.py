@@ -19,9 +19,6 @@ from __future__ import annotations
 import functools
 
 import numpy as np
-from scipy.integrate import quad
-from scipy.optimize import brentq
-from scipy.special import erf
 
 LAWS = ("paper-exposure", "definite-range", "inverse-cube", "visual-table")
 # the inverse cube's cutoff (sweep widths): the parallel sweep of the rescaled truncated curve is within
@@ -64,6 +61,9 @@ def inverse_cube_scale(sweep_width_m: float, reach_sweeps: float = INVERSE_CUBE_
     R = ``reach_sweeps`` W; a is the one whose truncated curve has sweep width W exactly (for R -> infinity
     a -> W^2 / 4 pi: the truncation loses the tail's 2 a / R of sweep width, which a larger a gives back).
     """
+    from scipy.integrate import quad  # scipy's import costs seconds: only a law that needs the quadrature
+    from scipy.optimize import brentq
+
     W = float(sweep_width_m)
     R = reach_sweeps * W
 
@@ -88,6 +88,8 @@ def parallel_sweep_pod(law: str, coverage):
     if law == "definite-range":
         return np.minimum(c, 1.0)
     if law == "inverse-cube":
+        from scipy.special import erf
+
         return erf(0.5 * np.sqrt(np.pi) * c)
     raise ValueError(f"parallel sweep POD: no closed form for {law!r}")
 
