@@ -193,6 +193,42 @@ def test_the_coordinators_day_in_a_browser(server, tmp_path):
     _keep(shots)
 
 
+@pytest.mark.xfail(strict=True, raises=AssertionError,
+                   reason="plan from bases: tisearch.outputs.sap.search_areas refuses the routes' area as not "
+                          "a rectangle")
+def test_a_plan_from_bases_tables_the_endurance_left(server, tmp_path):
+    """The demo flown from a base (a fleet group set on the page): each aircraft's route with its time on
+    station, expected POS and endurance left after the transits and the reserve."""
+    from playwright.sync_api import sync_playwright
+
+    shots = tmp_path / "screenshots"
+    shots.mkdir()
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
+        page = browser.new_page(viewport={"width": 1280, "height": 800})
+        page.goto(server)
+        page.wait_for_selector("#case-source option[value='scenario:demo']", state="attached")
+        page.fill("#case-name", "from-perth")
+        page.select_option("#case-source", "scenario:demo")
+        page.click("#create-case")
+        page.wait_for_selector("#plan-day option[value='2014-03-10']", state="attached")
+        page.click("#add-group")
+        page.fill("#fleet-per-day", "3, 3")
+        page.click("#set-fleet")
+        page.wait_for_selector("body[data-fleet='set']", state="attached")
+        page.select_option("#plan-day", "2014-03-10")
+        page.click("#run-plan")
+        page.wait_for_selector("body[data-plan='done'], body[data-plan='failed']", state="attached", timeout=300_000)
+        state = page.evaluate("document.body.dataset.plan")
+        assert state == "done", page.inner_text("#plan-status")
+        left = [r.split("\t")[-1] for r in page.inner_text("#aircraft-table tbody").splitlines()]
+        assert len(left) == 3 and all(0.0 <= float(v) < 10.0 for v in left), left
+        page.locator("#aircraft-table").scroll_into_view_if_needed()
+        page.screenshot(path=str(shots / "8-fleet-plan.png"))
+        browser.close()
+    _keep(shots)
+
+
 def _keep(shots: Path) -> None:
     """Copy the screenshots to ``TISEARCH_WEB_SCREENSHOTS`` as ``web-NAME.png`` (less the step's number)."""
     dest = os.environ.get("TISEARCH_WEB_SCREENSHOTS")
