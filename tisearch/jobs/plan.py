@@ -213,21 +213,23 @@ def _plan_within_endurance(plan_for, durations, ends, sorties, plane):
 
 
 def _drop_not_needed(plan, judge, setup, samples) -> list[int]:
-    """Ground the aircraft whose route expects less than ``NOT_NEEDED_POS`` alone; judge the plan again.
-    Returns their indices."""
+    """Ground the aircraft whose route expects less than ``NOT_NEEDED_POS`` alone; the plan's expected POS is
+    then that of the others' exposures. Returns their indices."""
     from tisearch.search import planner as pl
     from tisearch.search.planner.plan import AircraftPlan
     from tisearch.search.strategies.planner import plan_sensors
 
     sensors = plan_sensors(setup, len(plan.aircraft))
-    total, per = pl.expected_pos(*judge, plan.aircraft, setup.radius_m, setup.t_detect_s, samples, sensors)
+    # the exposures are counted once: grounding an aircraft takes its exposure out of the sum
+    weight, exposures = pl.fleet_exposures(*judge, plan.aircraft, setup.radius_m, setup.t_detect_s, samples, sensors)
+    _, per = pl.fleet_pos(weight, exposures)
     idle = [i for i, (a, e) in enumerate(zip(plan.aircraft, per, strict=True)) if len(a.xy) == 0 or e < NOT_NEEDED_POS]
     for i in idle:
         a = plan.aircraft[i]
         plan.aircraft[i] = AircraftPlan(label_xy=np.empty((0, 2)), xy=np.empty((0, 2)), t_s=np.empty(0),
                                         speed_ms=a.speed_ms, duration_s=0.0, expected_pos=0.0)
-    if idle:
-        total, per = pl.expected_pos(*judge, plan.aircraft, setup.radius_m, setup.t_detect_s, samples, sensors)
+        exposures[i] = None
+    total, per = pl.fleet_pos(weight, exposures)
     plan.expected_pos = total
     for a, e in zip(plan.aircraft, per, strict=True):
         a.expected_pos = e

@@ -33,7 +33,7 @@ The modules: `plan` (the result types), `window` (`plan_search`), `density`, `pa
 from __future__ import annotations
 
 from tisearch.search.planner.density import effort_area_m2, effort_bound
-from tisearch.search.planner.detection import band_mass, expected_pos, tracer_samples
+from tisearch.search.planner.detection import band_mass, expected_pos, fleet_exposures, fleet_pos, tracer_samples
 from tisearch.search.planner.dubins import dubins_length, dubins_path, turn_radius_m
 from tisearch.search.planner.endurance import (
                                               airborne_s,
@@ -69,6 +69,8 @@ __all__ = [
     "drift_paths",
     "flow_map_from_drifter",
     "expected_pos",
+    "fleet_exposures",
+    "fleet_pos",
     "tracer_samples",
     "band_mass",
     "searched_survival",

@@ -40,27 +40,53 @@ def expected_pos(density, x, y, planes, radius_m: float, t_detect_s: float, samp
         Each aircraft's share: the mass it would find alone (sums to more than the total where
         paths overlap).
     """
+    pm, exposures = fleet_exposures(density, x, y, planes, radius_m, t_detect_s, samples, sensors)
+    return fleet_pos(pm, exposures)
+
+
+def fleet_exposures(density, x, y, planes, radius_m: float, t_detect_s: float, samples=None, sensors=None):
+    """Each target's exposure c to each plane's path, as `expected_pos` counts it (same arguments).
+
+    Returns
+    -------
+    weight : numpy.ndarray (N,)
+        The targets' probabilities.
+    exposures : list
+        Per plane, the (N,) exposure c (dimensionless) of every target, or None for a path of fewer
+        than two points: what `fleet_pos` turns into the expected POS, with any plane left out.
+    """
     if samples is not None:
         pxy, pm = np.asarray(samples[0], float), np.asarray(samples[1], float)
     else:
         px, py, pm, _, _ = cell_points(density, x, y, SUPERSAMPLE)
         pxy = np.stack([px, py], axis=1)
-    expo = np.zeros(pm.size)
-    per = []
+    out = []
     tree = cKDTree(pxy) if pm.size else None  # the targets' tree, asked about every path's samples
     for i, a in enumerate(planes):
         if len(a.label_xy) < 2 or tree is None:
-            per.append(0.0)
+            out.append(None)
             continue
         sensor = None if sensors is None else sensors[i]
         if sensor is None or sensor.law == "paper-exposure":
-            e = _exposure(tree, pxy, a, radius_m if sensor is None else sensor.reach_m,
-                          t_detect_s if sensor is None else sensor.scale)
+            out.append(_exposure(tree, pxy, a, radius_m if sensor is None else sensor.reach_m,
+                                 t_detect_s if sensor is None else sensor.scale))
         else:
-            e = _law_exposure(tree, pxy, a, sensor)
-        per.append(float(np.sum(pm * (1.0 - np.exp(-e)))))
+            out.append(_law_exposure(tree, pxy, a, sensor))
+    return pm, out
+
+
+def fleet_pos(weight, exposures) -> tuple[float, list]:
+    """Eq. 6 on `fleet_exposures`' exposures: (expected POS of the fleet, each plane's share alone); a
+    plane whose exposure is None (no path, or grounded) adds nothing and its share is 0."""
+    expo = np.zeros(weight.size)
+    per = []
+    for e in exposures:
+        if e is None:
+            per.append(0.0)
+            continue
+        per.append(float(np.sum(weight * (1.0 - np.exp(-e)))))
         expo += e
-    return float(np.sum(pm * (1.0 - np.exp(-expo)))), per
+    return float(np.sum(weight * (1.0 - np.exp(-expo)))), per
 
 
 def _exposure(tree, pxy, a, radius_m: float, t_detect_s: float) -> np.ndarray:
