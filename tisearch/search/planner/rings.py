@@ -2,6 +2,8 @@
 
 The region's area is searched until its rings' route just fits the fleet's flight; a region that
 falls into separate groups is also planned group by group, a whole number of aircraft to each.
+The rings have straight sides (the region's outline as a polygon of few vertices, and its inward
+offsets), so that an aircraft's route of a hundred waypoints flies them exactly.
 """
 
 from __future__ import annotations
@@ -12,8 +14,16 @@ from tisearch.search.planner.density import sorted_desc
 from tisearch.search.planner.detection import band_mass
 from tisearch.search.planner.paths import length
 from tisearch.search.planner.ring_route import pack, ring_route
+from tisearch.search.planner.route import MAX_WAYPOINTS, _corners, route_swept_mass
 
 FINE = 2  # the rings are traced on a grid this many times finer than the density's
+# the outline's tolerances tried (sweep widths), smallest first, until every aircraft's rings have at most its
+# route's waypoints: a deviation of the outline costs the low density at the region's edge, where a cut of
+# curved rings to that many waypoints costs the density of every ring (benchmarks/accuracy/route_cost.py)
+SIDE_TOLERANCES = (0.5, 1.0, 2.0, 4.0)
+# an inner ring simplified within this fraction of the outline's tolerance: a small ring needs fewer sides, and the
+# aircraft flying the inner rings would otherwise have the most corners (benchmarks/accuracy/route_cost.py)
+SIDE_INNER = 0.5
 
 
 def fine_density(p, x, y, f: int):
@@ -27,7 +37,8 @@ def fine_density(p, x, y, f: int):
     return pf, xf, yf
 
 
-def trace_rings(pf, xf, yf, area_m2: float, width: float, smooth_m: float) -> list[np.ndarray]:
+def trace_rings(pf, xf, yf, area_m2: float, width: float, smooth_m: float, side_m: float = 0.0
+                ) -> list[np.ndarray]:
     """Closed tracks W apart inside the densest region of area ``area_m2``: its inward offsets.
 
     The level sets d = W/2, 3W/2, ... of the distance d to the region's edge (a Euclidean distance
@@ -36,6 +47,29 @@ def trace_rings(pf, xf, yf, area_m2: float, width: float, smooth_m: float) -> li
     the density rather than across it, and no reversal turns. The region is smoothed at
     ``smooth_m`` first (a Gaussian of the mask, thresholded at one half: corners of radius about
     smooth_m, so rings can be flown at that turn radius).
+
+    With ``side_m`` > 0 (m) the rings have straight sides (`polygon_rings`): the first level set
+    simplified to a polygon within ``side_m`` of it, and that polygon's inward offsets.
+
+    Parameters
+    ----------
+    pf : array_like (H, W)
+        Density (m-2) on the fine grid.
+    xf, yf : array_like (W,), (H,)
+        The fine grid's cell centres (m).
+    area_m2 : float
+        The region's area (m^2).
+    width : float
+        Sweep width W (m): the rings' spacing.
+    smooth_m : float
+        Smoothing of the region's outline (m).
+    side_m : float
+        Tolerance of the straight-sided outline (m); 0: the rings are the level sets themselves.
+
+    Returns
+    -------
+    list of numpy.ndarray (K, 2)
+        The rings (m), closed ones with their first vertex repeated last.
     """
     import contourpy
 
@@ -44,6 +78,8 @@ def trace_rings(pf, xf, yf, area_m2: float, width: float, smooth_m: float) -> li
         return []
     d, xf, yf = region
     gen = contourpy.contour_generator(xf, yf, d)
+    if side_m > 0:
+        return polygon_rings(gen.lines(0.5 * width), width, side_m)
     out = []
     lev = 0.5 * width
     while lev <= float(d.max()):
@@ -53,6 +89,55 @@ def trace_rings(pf, xf, yf, area_m2: float, width: float, smooth_m: float) -> li
                 out.append(line)
         lev += width
     return out
+
+
+def polygon_rings(lines, width: float, side_m: float) -> list[np.ndarray]:
+    """Rings with straight sides W apart inside the closed curves ``lines`` (the outermost ring's track).
+
+    The curves bound a region (a curve inside another bounds a hole); its outline is simplified to a
+    polygon within ``side_m`` of it (Douglas-Peucker, topology kept) and the rings are that polygon
+    and its inward offsets by W, 2 W, ... (mitred: each side moves parallel to itself, so a ring has
+    no more sides than the outline and the bands W wide still touch), each simplified again within
+    ``SIDE_INNER`` of the tolerance (a small ring needs fewer sides). A ring is a few straight legs,
+    which a route of few waypoints flies without cutting them.
+
+    Parameters
+    ----------
+    lines : sequence of array_like (K, 2)
+        Closed curves (m).
+    width : float
+        Sweep width W (m).
+    side_m : float
+        The outline's tolerance (m).
+
+    Returns
+    -------
+    list of numpy.ndarray (K, 2)
+        Closed rings (m), first vertex repeated last, outermost first.
+    """
+    import shapely
+
+    # a zero buffer mends a curve that touches itself (a pinched region)
+    polys = [shapely.buffer(shapely.Polygon(np.asarray(c, float)), 0.0) for c in lines if len(c) >= 4]
+    polys = [q for q in polys if q.area > 0]
+    if not polys:
+        return []
+    region = polys[0]
+    for q in polys[1:]:  # nested curves: a hole
+        region = shapely.symmetric_difference(region, q)
+    region = shapely.simplify(region, side_m, preserve_topology=True)
+    out, k = [], 0
+    while True:
+        g = region if k == 0 else shapely.buffer(region, -k * width, join_style="mitre")
+        if g.is_empty:
+            return out
+        g = shapely.simplify(g, SIDE_INNER * side_m)
+        for poly in getattr(g, "geoms", [g]):
+            for ring in (poly.exterior, *poly.interiors):
+                c = np.asarray(ring.coords, float)
+                if len(c) >= 4 and length(c) > 2.0 * width:
+                    out.append(c)
+        k += 1
 
 
 def _region_distance(pf, xf, yf, area_m2: float, smooth_m: float):
@@ -77,7 +162,7 @@ def _region_distance(pf, xf, yf, area_m2: float, smooth_m: float):
     return ndimage.distance_transform_edt(mask) * dx, xf, yf
 
 
-def fit_rings(pf, xf, yf, flights, width: float, smooth_m: float, lo: float, hi: float):
+def fit_rings(pf, xf, yf, flights, width: float, smooth_m: float, lo: float, hi: float, side_m: float = 0.0):
     """Search the region's area in [lo, hi] (m2) until its rings just fit the flights: (pieces, area) or None.
 
     The largest area whose route packs into the flights (`pack`) is bracketed to 1 %, as a bisection
@@ -89,7 +174,7 @@ def fit_rings(pf, xf, yf, flights, width: float, smooth_m: float, lo: float, hi:
     best, tried = None, []  # tried: (area, the route's length less the flight)
     for _ in range(14):
         mid = next_area(tried, total, lo, hi)
-        rings = trace_rings(pf, xf, yf, mid, width, smooth_m)
+        rings = trace_rings(pf, xf, yf, mid, width, smooth_m, side_m)
         route = ring_route(rings, ring_values(rings, pf, xf, yf), edge_density(pf, xf, yf, mid), width)
         pieces = pack(route, flights)
         tried.append((mid, sum(length(p) for _, p in route) - total))
@@ -142,7 +227,8 @@ def ring_values(rings, pf, xf, yf) -> list[float]:
     return out
 
 
-def plan_rings(density, x, y, flights, width: float, smooth_m: float, select_m: float = 0.0):
+def plan_rings(density, x, y, flights, width: float, smooth_m: float, select_m: float = 0.0,
+               max_points: int = MAX_WAYPOINTS):
     """Rings over the densest region the fleet can fly: (per-aircraft label paths, the mass they sweep or None
     where it was not measured here), or None.
 
@@ -151,6 +237,28 @@ def plan_rings(density, x, y, flights, width: float, smooth_m: float, select_m: 
     is also planned on its own with a whole number of aircraft (in proportion to the flight its
     rings need, largest remainders), every aircraft staying in its group; the better of the two
     plans (by the mass it sweeps) is kept.
+
+    The rings have straight sides (`polygon_rings`). The outline's tolerances ``SIDE_TOLERANCES``
+    (sweep widths) are tried from the finest until every aircraft's path has at most ``max_points``
+    corners (its route, `tisearch.search.planner.route`, then flies it as planned); of those tried,
+    the plan sweeping most mass once cut to ``max_points`` waypoints (`route_swept_mass`) is kept.
+
+    Parameters
+    ----------
+    density : array_like (H, W)
+        Probability density (m-2).
+    x, y : array_like (W,), (H,)
+        Cell-centre coordinates (m), uniformly spaced.
+    flights : array_like (A,)
+        Each aircraft's flight on station (m).
+    width : float
+        Sweep width W (m).
+    smooth_m : float
+        Smoothing of the region's outline (m): about the turn radius.
+    select_m : float
+        The region chosen on the density smoothed at this (m); 0: on the density itself.
+    max_points : int
+        Most waypoints of an aircraft's route.
     """
     x, y = np.asarray(x, float), np.asarray(y, float)
     pf, xf, yf = fine_density(np.asarray(density, float), x, y, FINE)
@@ -161,14 +269,30 @@ def plan_rings(density, x, y, flights, width: float, smooth_m: float, select_m: 
 
         pf = gaussian_filter(pf, select_m / abs(float(xf[1] - xf[0])), mode="constant")
     flights = np.asarray(flights, float)
+    best, best_mass = None, -1.0
+    for tol in SIDE_TOLERANCES:
+        out = _plan_rings_at(density, x, y, pf, xf, yf, flights, width, smooth_m, tol * width)
+        if out is None:
+            continue
+        corners = max((len(_corners(np.asarray(p, float))) for p in out[0] if len(p) > 2), default=0)
+        mass = route_swept_mass(density, x, y, out[0], width, max_points)
+        if mass > best_mass:
+            best, best_mass = out, mass
+        if corners <= max_points:  # flown as planned: a coarser outline only loses mass
+            break
+    return best
+
+
+def _plan_rings_at(density, x, y, pf, xf, yf, flights, width: float, smooth_m: float, side_m: float):
+    """`plan_rings` with the outline's tolerance ``side_m`` (m)."""
     total = float(flights.sum())
-    whole = fit_rings(pf, xf, yf, flights, width, smooth_m, 0.7 * total * width, 1.1 * total * width)
+    whole = fit_rings(pf, xf, yf, flights, width, smooth_m, 0.7 * total * width, 1.1 * total * width, side_m)
     if whole is None or len(flights) < 2:
         return None if whole is None else (whole[0], None)
     groups = _groups(pf, xf, whole[1], width)
     if groups is None:
         return whole[0], None
-    pieces = _plan_groups(pf, xf, yf, flights, width, smooth_m, *groups)
+    pieces = _plan_groups(pf, xf, yf, flights, width, smooth_m, *groups, side_m=side_m)
     m_groups, m_whole = band_mass(density, x, y, pieces, width), band_mass(density, x, y, whole[0], width)
     return (pieces, m_groups) if m_groups > m_whole else (whole[0], m_whole)
 
@@ -186,14 +310,16 @@ def _groups(pf, xf, area_m2: float, width: float):
     return None if n_groups < 2 else (mask, lab, n_groups)
 
 
-def _plan_groups(pf, xf, yf, flights, width: float, smooth_m: float, mask, lab, n_groups: int) -> list:
+def _plan_groups(pf, xf, yf, flights, width: float, smooth_m: float, mask, lab, n_groups: int,
+                 side_m: float = 0.0) -> list:
     """Each group's rings flown by its own aircraft: per-aircraft label paths, the aircraft shared
     among the groups in proportion to the flight their rings need (largest remainders)."""
     dx = abs(float(xf[1] - xf[0]))
     need = []
     for g in range(1, n_groups + 1):
         pg = np.where(lab == g, pf, 0.0)
-        items = ring_route(trace_rings(pg, xf, yf, float((mask & (lab == g)).sum()) * dx**2, width, smooth_m))
+        items = ring_route(trace_rings(pg, xf, yf, float((mask & (lab == g)).sum()) * dx**2, width, smooth_m,
+                                       side_m))
         need.append(sum(length(p) for _, p in items))
     share = np.asarray(need) / np.sum(need) * len(flights)
     k = np.floor(share).astype(int)
@@ -203,7 +329,7 @@ def _plan_groups(pf, xf, yf, flights, width: float, smooth_m: float, mask, lab, 
     for g in np.flatnonzero(k > 0):
         f = flights[a0: a0 + k[g]]
         pg = np.where(lab == g + 1, pf, 0.0)
-        sub = fit_rings(pg, xf, yf, f, width, smooth_m, 0.3 * f.sum() * width, 1.5 * f.sum() * width)
+        sub = fit_rings(pg, xf, yf, f, width, smooth_m, 0.3 * f.sum() * width, 1.5 * f.sum() * width, side_m)
         pieces.extend(sub[0] if sub is not None else [np.empty((0, 2))] * k[g])
         a0 += k[g]
     return pieces
