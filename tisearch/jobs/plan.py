@@ -28,6 +28,10 @@ PLAN_FILES = ("plan.geojson", "plan.kml", "plan.gpx", "waypoints.csv", "probabil
 MAX_WAYPOINTS = 100  # each aircraft's exported route at most (tisearch.search.planner.route)
 NOT_NEEDED_POS = 5e-4  # an aircraft whose route alone expects less is not needed (stays on the ground)
 REPLAN_MARGIN = 1.25  # the second plan shortens a sortie by this times its first overrun (the ends move too)
+ENDURANCE_ESTIMATE = True  # the first plan's times on station allow for the overrun where the mass lies
+# a first plan overrunning by at most this fraction of a time on station is ended in time, not planned again: the
+# second plan costs as much as the first (benchmarks/speed/bench_plan.py, area A with bases)
+REPLAN_TOLERANCE = 0.06
 MIN_ON_STATION_S = 600.0  # the shortest time on station planned (s)
 
 
@@ -141,7 +145,8 @@ def plan_window(sc, day=None, strategy: str = "planner", searched=(), log=print,
         return pl.plan_search(prior, g.x, g.y, speeds, durations, sim.sweep_width_m, flow_map=fmap, starts_s=starts)
 
     sorties = sc1.fleet()[: w.aircraft]
-    plan, first_air = _plan_within_endurance(plan_for, ends - starts, ends, sorties, setup.plane)
+    plan, first_air = _plan_within_endurance(plan_for, ends - starts, ends, sorties, setup.plane,
+                                             (prior, g.x, g.y) if ENDURANCE_ESTIMATE else None)
     judge = (prior, g.x, g.y)
     not_needed = _drop_not_needed(plan, judge, setup, samples)
     res = PlanResult(scenario=sc1, setup=setup, window=w, t_splash=t_splash, prior=prior, prior_raw=p_raw,
@@ -187,25 +192,32 @@ def plan_routes(res: PlanResult, max_waypoints: int = MAX_WAYPOINTS) -> tuple[li
     return routes, total
 
 
-def _plan_within_endurance(plan_for, durations, ends, sorties, plane):
+def _plan_within_endurance(plan_for, durations, ends, sorties, plane, density=None):
     """The plan, each aircraft within its endurance less its reserve: (plan, the first plan's airborne s).
 
     The time on station of a sortie assumes the transit to the splash area's nearest point; the plan's
-    first and last vertices lie farther in. So the window is planned again with each aircraft's time on
-    station shortened by what its first plan overran (the planner then shares the effort among the rest),
-    and what still overruns is ended where the flight home fits (`tisearch.search.planner.fit_endurance`).
-    Without ``[[aircraft]]`` (no bases) the plan is the first one.
+    first and last vertices lie farther in. So the first plan shortens each time on station by the
+    overrun expected from where the mass lies (`tisearch.search.planner.overrun_estimate_s` on
+    ``density``: (p (H, W), x (W,), y (H,)); None: not shortened); where it still overruns by more than
+    ``REPLAN_TOLERANCE`` of a time on station, the window is planned again with each time on station
+    shortened by that overrun too (the planner then shares the effort among the rest), and what still
+    overruns is ended where the flight home fits (`tisearch.search.planner.fit_endurance`). Without
+    ``[[aircraft]]`` (no bases) the plan is the first one.
     """
     from tisearch.search import planner as pl
 
-    plan = plan_for(durations)
     if not sorties:
-        return plan, []
+        return plan_for(durations), []
     transits = [pl.transit_fn(plane, so) for so in sorties]
     limits = [so.airborne_max_s for so in sorties]
+    if density is not None:
+        expect = np.array([pl.overrun_estimate_s(*density, f, so.transit_s) for f, so in
+                           zip(transits, sorties, strict=True)])
+        durations = np.maximum(durations - expect, MIN_ON_STATION_S)
+    plan = plan_for(durations)
     first = [pl.airborne_s(a, f) for a, f in zip(plan.aircraft, transits, strict=True)]
     over = pl.overrun_s(plan.aircraft, transits, limits)
-    if over.max() > 0.0:
+    if np.any(over > REPLAN_TOLERANCE * durations):
         plan = plan_for(np.maximum(durations - REPLAN_MARGIN * over, MIN_ON_STATION_S))
     plan.aircraft = [pl.fit_endurance(a, f, lim, end) for a, f, lim, end in
                      zip(plan.aircraft, transits, limits, ends, strict=True)]
