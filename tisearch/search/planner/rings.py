@@ -48,8 +48,8 @@ def trace_rings(pf, xf, yf, area_m2: float, width: float, smooth_m: float, side_
     ``smooth_m`` first (a Gaussian of the mask, thresholded at one half: corners of radius about
     smooth_m, so rings can be flown at that turn radius).
 
-    With ``side_m`` > 0 (m) the rings have straight sides (`polygon_rings`): the first level set
-    simplified to a polygon within ``side_m`` of it, and that polygon's inward offsets.
+    With ``side_m`` > 0 (m) the rings have straight sides (`polygon_rings`): the region inside the
+    first level set simplified to a polygon within ``side_m`` of it, and that polygon's inward offsets.
 
     Parameters
     ----------
@@ -77,9 +77,9 @@ def trace_rings(pf, xf, yf, area_m2: float, width: float, smooth_m: float, side_
     if region is None:
         return []
     d, xf, yf = region
-    gen = contourpy.contour_generator(xf, yf, d)
     if side_m > 0:
-        return polygon_rings(gen.lines(0.5 * width), width, side_m)
+        return polygon_rings(_filled_region(xf, yf, d, 0.5 * width), width, side_m)
+    gen = contourpy.contour_generator(xf, yf, d)
     out = []
     lev = 0.5 * width
     while lev <= float(d.max()):
@@ -91,20 +91,36 @@ def trace_rings(pf, xf, yf, area_m2: float, width: float, smooth_m: float, side_
     return out
 
 
-def polygon_rings(lines, width: float, side_m: float) -> list[np.ndarray]:
-    """Rings with straight sides W apart inside the closed curves ``lines`` (the outermost ring's track).
+def _filled_region(xf, yf, d, level: float):
+    """Where ``d`` >= ``level``: its separate parts as an array of shapely polygons, holes included (filled
+    contours)."""
+    import contourpy
+    import shapely
 
-    The curves bound a region (a curve inside another bounds a hole); its outline is simplified to a
-    polygon within ``side_m`` of it (Douglas-Peucker, topology kept) and the rings are that polygon
-    and its inward offsets by W, 2 W, ... (mitred: each side moves parallel to itself, so a ring has
-    no more sides than the outline and the bands W wide still touch), each simplified again within
-    ``SIDE_INNER`` of the tolerance (a small ring needs fewer sides). A ring is a few straight legs,
-    which a route of few waypoints flies without cutting them.
+    gen = contourpy.contour_generator(xf, yf, d, fill_type="OuterOffset")
+    polys = []
+    for pts, offs in zip(*gen.filled(level, np.inf), strict=True):
+        rings = [pts[i:j] for i, j in zip(offs[:-1], offs[1:], strict=True) if j - i >= 4]
+        if rings:
+            polys.append(shapely.Polygon(rings[0], rings[1:]))
+    # a zero buffer mends a boundary that touches itself (a pinched region)
+    return shapely.get_parts(shapely.buffer(np.asarray(polys, dtype=object), 0.0))
+
+
+def polygon_rings(region, width: float, side_m: float) -> list[np.ndarray]:
+    """Rings with straight sides W apart inside ``region`` (shapely polygons: the outermost ring's track).
+
+    The region's outline is simplified to a polygon within ``side_m`` of it (Douglas-Peucker,
+    topology kept) and the rings are that polygon and its inward offsets by W, 2 W, ... (mitred:
+    each side moves parallel to itself, so a ring has no more sides than the outline and the bands
+    W wide still touch), each simplified again within ``SIDE_INNER`` of the tolerance (a small ring
+    needs fewer sides). A ring is a few straight legs, which a route of few waypoints flies without
+    cutting them.
 
     Parameters
     ----------
-    lines : sequence of array_like (K, 2)
-        Closed curves (m).
+    region : array_like of shapely.Polygon
+        The region inside the outermost ring, part by part (m).
     width : float
         Sweep width W (m).
     side_m : float
@@ -117,27 +133,20 @@ def polygon_rings(lines, width: float, side_m: float) -> list[np.ndarray]:
     """
     import shapely
 
-    # a zero buffer mends a curve that touches itself (a pinched region)
-    polys = [shapely.buffer(shapely.Polygon(np.asarray(c, float)), 0.0) for c in lines if len(c) >= 4]
-    polys = [q for q in polys if q.area > 0]
-    if not polys:
-        return []
-    region = polys[0]
-    for q in polys[1:]:  # nested curves: a hole
-        region = shapely.symmetric_difference(region, q)
-    region = shapely.simplify(region, side_m, preserve_topology=True)
+    parts = shapely.get_parts(shapely.simplify(np.asarray(region, dtype=object), side_m, preserve_topology=True))
     out, k = [], 0
-    while True:
-        g = region if k == 0 else shapely.buffer(region, -k * width, join_style="mitre")
-        if g.is_empty:
-            return out
-        g = shapely.simplify(g, SIDE_INNER * side_m)
-        for poly in getattr(g, "geoms", [g]):
+    # the parts one at a time: disjoint parts have disjoint inward offsets, and GEOS offsets each part faster alone
+    while len(parts):
+        g = parts if k == 0 else shapely.buffer(parts, -k * width, join_style="mitre")
+        alive = ~shapely.is_empty(g)
+        parts = parts[alive]
+        for poly in shapely.get_parts(shapely.simplify(g[alive], SIDE_INNER * side_m)):
             for ring in (poly.exterior, *poly.interiors):
                 c = np.asarray(ring.coords, float)
                 if len(c) >= 4 and length(c) > 2.0 * width:
                     out.append(c)
         k += 1
+    return out
 
 
 def _region_distance(pf, xf, yf, area_m2: float, smooth_m: float):
@@ -238,10 +247,11 @@ def plan_rings(density, x, y, flights, width: float, smooth_m: float, select_m: 
     rings need, largest remainders), every aircraft staying in its group; the better of the two
     plans (by the mass it sweeps) is kept.
 
-    The rings have straight sides (`polygon_rings`). The outline's tolerances ``SIDE_TOLERANCES``
-    (sweep widths) are tried from the finest until every aircraft's path has at most ``max_points``
-    corners (its route, `tisearch.search.planner.route`, then flies it as planned); of those tried,
-    the plan sweeping most mass once cut to ``max_points`` waypoints (`route_swept_mass`) is kept.
+    The rings are the level sets themselves, or have straight sides (`polygon_rings`): the outline's
+    tolerances ``SIDE_TOLERANCES`` (sweep widths) are tried from the finest until every aircraft's
+    path has at most ``max_points`` corners (its route, `tisearch.search.planner.route`, then flies it
+    as planned). Of the plans tried, the one sweeping most mass once cut to ``max_points`` waypoints
+    (`route_swept_mass`) is kept.
 
     Parameters
     ----------
@@ -270,16 +280,20 @@ def plan_rings(density, x, y, flights, width: float, smooth_m: float, select_m: 
         pf = gaussian_filter(pf, select_m / abs(float(xf[1] - xf[0])), mode="constant")
     flights = np.asarray(flights, float)
     best, best_mass = None, -1.0
-    for tol in SIDE_TOLERANCES:
+    tol, sides = 0.0, iter(SIDE_TOLERANCES)
+    while tol is not None:
         out = _plan_rings_at(density, x, y, pf, xf, yf, flights, width, smooth_m, tol * width)
-        if out is None:
-            continue
-        corners = max((len(_corners(np.asarray(p, float))) for p in out[0] if len(p) > 2), default=0)
-        mass = route_swept_mass(density, x, y, out[0], width, max_points)
-        if mass > best_mass:
-            best, best_mass = out, mass
-        if corners <= max_points:  # flown as planned: a coarser outline only loses mass
+        corners = 0
+        if out is not None:
+            corners = max((len(_corners(np.asarray(p, float))) for p in out[0] if len(p) > 2), default=0)
+            mass = route_swept_mass(density, x, y, out[0], width, max_points)
+            if mass > best_mass:
+                best, best_mass = out, mass
+        if tol > 0 and out is not None and corners <= max_points:  # flown as planned: a coarser outline only loses mass
             break
+        # the corners go about as the tolerance's inverse square root: skip the tolerances too fine to fit
+        need = tol * (corners / max_points) ** 2 if tol > 0 else 0.0
+        tol = next((t for t in sides if t >= need), None)
     return best
 
 
