@@ -282,3 +282,22 @@ def test_a_route_too_long_for_its_time_is_drawn_back_to_the_search_speed():
     W, t = timed_waypoints(V, kept, 0.0, 300.0, 100.0)
     np.testing.assert_allclose(W, V)
     np.testing.assert_allclose(np.hypot(*np.diff(W, axis=0).T) / np.diff(t), np.hypot(10e3, 2e3) / 150.0)
+
+
+def test_a_path_over_empty_water_keeps_its_shape():
+    """Density weights of zero (a track laid over the tails, where the density is nil) must not let one chord
+    skip the whole path: the cut of a lawnmower over empty water stays within a fraction of its spacing."""
+    from tisearch.search.planner.route import _cut, _density_weights, waypoint_indices
+
+    legs = [[0.0, 3e3 * k] if k % 4 in (0, 3) else [40e3, 3e3 * k] for k in range(40)]
+    dense, _ = densify(np.asarray(legs, float), 200.0)
+    x = y = np.linspace(-10e3, 150e3, 81)
+    p = np.zeros((81, 81))
+    p[-1, -1] = 1.0  # all the mass far from the path
+    w = _density_weights(dense, p, x, y)
+    idx, _ = _cut(dense, 100, 25.0, None, 0.0, 0.0, w)
+    assert len(idx) > 20  # the path's 40 corners and more, not its two ends
+    assert max_deviation_m(dense, dense[idx]) < 0.5 * 3e3
+    # no tolerance fits a budget smaller than the corners: the farthest-point cut, within the budget
+    idx = waypoint_indices(dense, 12)
+    assert 2 < len(idx) <= 12

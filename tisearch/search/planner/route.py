@@ -40,6 +40,7 @@ SEARCH_ROUNDS = 8  # tolerance searches of `waypoint_indices`
 # a deviation costs about the density times its area; its full weight overspends on the core and starves the
 # rim, a fourth power spends a little more of the budget where the mass is (benchmarks/accuracy/route_cost.py)
 DENSITY_POWER = 0.25
+WEIGHT_FLOOR = 0.5  # the tolerance at most doubles on empty water: a zero weight would let a chord skip it all
 FULL = 0.97  # the search stops at a route of this fraction of the budget
 SNAP_BACK = 0.3  # a leg may end this fraction short of its reach to meet a neighbouring track's waypoint
 SNAP_SKIP = 3  # the route's own last waypoints are not its neighbours
@@ -265,6 +266,8 @@ def _cut(xy, max_points: int, tolerance_m: float, neighbours, width_m: float, st
         t = max(t * (k / (0.995 * max_points)) ** (1.0 / beta), floor)
         if not lo < t < hi:
             t = np.sqrt(lo * hi) if lo > 0 and np.isfinite(hi) else (2.0 * lo if lo > 0 else max(0.5 * hi, floor))
+    if not np.isfinite(best_tol):  # no tolerance searched fits: the farthest-point cut always does
+        return simplify_indices(xy, max_points, tolerance_m), np.inf
     return cand[best], best_tol
 
 
@@ -482,7 +485,7 @@ def _density_weights(lab, p, x, y) -> np.ndarray:
     j = np.clip(np.round((lab[:, 1] - y[0]) / (y[1] - y[0])).astype(int), 0, len(y) - 1)
     v = np.maximum(p[j, i], 0.0)
     mean = float(v.mean()) if v.size else 0.0
-    return (v / mean) ** DENSITY_POWER if mean > 0 else np.ones(len(lab))
+    return np.maximum((v / mean) ** DENSITY_POWER, WEIGHT_FLOOR) if mean > 0 else np.ones(len(lab))
 
 
 def max_deviation_m(dense_xy, route_xy) -> float:
