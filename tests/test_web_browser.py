@@ -193,9 +193,6 @@ def test_the_coordinators_day_in_a_browser(server, tmp_path):
     _keep(shots)
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError,
-                   reason="plan from bases: tisearch.outputs.sap.search_areas refuses the routes' area as not "
-                          "a rectangle")
 def test_a_plan_from_bases_tables_the_endurance_left(server, tmp_path):
     """The demo flown from a base (a fleet group set on the page): each aircraft's route with its time on
     station, expected POS and endurance left after the transits and the reserve."""
