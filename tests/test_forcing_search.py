@@ -188,3 +188,15 @@ def test_hypotheses_release_each_share_through_its_member(tmp_path):
         dy = xb[member == 1, 1] - xa[member == 1, 1]
         # the second's moved north by its offset over its time in the water before the splash (0.5 to 12.5 h)
         assert 0.1 * 0.5 * 3600 * 0.5 < dy.mean() < 0.1 * 12.5 * 3600 * 1.2, dy.mean()
+
+
+def test_report_names_every_member_of_the_ensemble():
+    """report.md's currents line of a forcing scenario lists each member's source and weight, not one source."""
+    import xarray as xr
+
+    from tisearch.outputs.report import _currents_source
+
+    toml = ('[currents]\nsource = "synthetic"\n\n[[forcing]]\nsource = "a.nc"\nweight = 2.0\n\n'
+            '[[forcing]]\nsource = "b.nc"\nweight = 0.5\n')
+    assert _currents_source(xr.Dataset(attrs={"scenario_toml": toml})) == "a.nc (weight 2); b.nc (weight 0.5)"
+    assert _currents_source(xr.Dataset(attrs={"scenario_toml": '[currents]\nsource = "x.nc"\n'})) == "x.nc"

@@ -701,10 +701,13 @@ def _currents_source(ds: xr.Dataset) -> str | None:
     if not text:
         return None
     try:
-        cur = tomllib.loads(str(text)).get("currents", {})
+        doc = tomllib.loads(str(text))
     except tomllib.TOMLDecodeError:
         return None
-    src = cur.get("source")
+    if doc.get("forcing"):  # a forcing ensemble: every member's source with its weight
+        return "; ".join(f"{m.get('source', 'synthetic')} (weight {float(m.get('weight', 1.0)):g})"
+                         for m in doc["forcing"])
+    src = doc.get("currents", {}).get("source")
     if src is None:
         return None
     return src if isinstance(src, str) else ", ".join(str(s) for s in src)

@@ -453,13 +453,21 @@ class Simulation:
     def drift_tracers(self, tracers: Particles, t0_s: float, t1_s: float) -> Particles:
         """Drift a whole set of tracers (:meth:`initial_tracers`' order) from t0_s to t1_s as the run drifts
         them: through ``drifter``, or each through its member's flow with a forcing ensemble."""
+        return self._drift_alone(tracers, t0_s, t1_s, 1)
+
+    def drift_realizations(self, targets: Particles, t0_s: float, t1_s: float) -> Particles:
+        """Drift the targets of whole realizations (:meth:`initial_targets`' order) from t0_s to t1_s as the
+        run drifts them (each realization's targets shared among a forcing ensemble's members alike)."""
+        return self._drift_alone(targets, t0_s, t1_s, max(1, targets.n // max(1, self.setup.targets)))
+
+    def _drift_alone(self, particles: Particles, t0_s: float, t1_s: float, sets: int) -> Particles:
         ensemble = self._ensembles.get(self.drifter)
-        for a, b in transitions.pieces([tracers], t0_s, t1_s, self.setup.drift_dt_s):
+        for a, b in transitions.pieces([particles], t0_s, t1_s, self.setup.drift_dt_s):
             if ensemble is None:
-                self.drifter.advance(tracers, a, b)
+                self.drifter.advance(particles, a, b)
             else:
-                ensemble.advance(tracers, self.members(tracers.n)[0], a, b)
-        return tracers
+                ensemble.advance(particles, self.members(particles.n // sets, sets)[0], a, b)
+        return particles
 
     def initial_tracers(self) -> Particles:
         s = self.setup

@@ -402,21 +402,19 @@ def search_chain(setup, effort_m2, steps_per_window: int = 6, tracers=None) -> S
     tracers : Particles, optional
         The tracers at the splash (default: the setup's, as the engine seeds them); drifted in place.
     """
-    from tisearch.search.drift import Drifter, Particles, density
+    from tisearch.search.drift import Particles, density
     from tisearch.search.engine import Simulation
     from tisearch.search.recorder import DENSITY_SMOOTH_CELLS
 
     sim = Simulation(setup)
     tr = sim.initial_tracers() if tracers is None else tracers
-    drifter = Drifter(setup.flow, setup.drift_method, setup.drift_dt_s, setup.drift_tolerance_m, wind=setup.wind,
-                      diffusivity_m2s=setup.diffusivity_m2s, jibe_per_hour=setup.jibe_per_hour)
     g, n = setup.grid, setup.grid.nx * setup.grid.ny
     t_now, cells, times, days, efforts = 0.0, [], [], [], []
     for w, e in zip(setup.windows, np.asarray(effort_m2, np.float64), strict=True):
         dt = w.duration_s / steps_per_window
         for k in range(steps_per_window):
             t = w.start_s + (k + 0.5) * dt
-            drifter.advance(tr, t_now, t)
+            sim.drift_tracers(tr, t_now, t)  # as the run drifts them (a forcing ensemble's members, state changes)
             t_now = t
             cells.append(cells_of(tr, g))
             if len(cells) == 1:
@@ -466,22 +464,20 @@ def window_targets(setup, realizations) -> list[WindowTargets]:
     list of WindowTargets
         One per window.
     """
-    from tisearch.search.drift import Drifter
     from tisearch.search.engine import Simulation
 
-    tg, _ = Simulation(setup).initial_targets(np.asarray(realizations))
-    drifter = Drifter(setup.flow, setup.drift_method, setup.drift_dt_s, setup.drift_tolerance_m, wind=setup.wind,
-                      diffusivity_m2s=setup.diffusivity_m2s, jibe_per_hour=setup.jibe_per_hour)
+    sim = Simulation(setup)
+    tg, _ = sim.initial_targets(np.asarray(realizations))
     t_now, out = 0.0, []
     for w in setup.windows:
-        drifter.advance(tg, t_now, w.start_s)
+        sim.drift_realizations(tg, t_now, w.start_s)
         x0, y0 = np.array(tg.x, np.float64), np.array(tg.y, np.float64)
         n = int(min(48, max(1, np.ceil(w.duration_s / max(setup.target_keyframe_s, setup.step_s, 1.0) - 1e-9))))
         speed, t_now = 0.0, w.start_s
         for k in range(1, n + 1):
             t = w.start_s + k * w.duration_s / n
             xa, ya = np.array(tg.x, np.float64), np.array(tg.y, np.float64)
-            drifter.advance(tg, t_now, t)
+            sim.drift_realizations(tg, t_now, t)
             step = np.hypot(np.asarray(tg.x, np.float64) - xa, np.asarray(tg.y, np.float64) - ya)
             step = step[np.isfinite(step)]
             speed = max(speed, float(step.max()) / (t - t_now) if step.size else 0.0)

@@ -175,7 +175,7 @@ def drift_frames(scenario_path, job_dir: Path, report=None) -> dict:
     frames = []
     for k, t in enumerate(times):
         if k:
-            sim.drifter.advance(tracers, float(times[k - 1]), float(t))
+            sim.drift_tracers(tracers, float(times[k - 1]), float(t))  # a forcing ensemble's members too
         p = sim._density(tracers).p
         f = RegularGridInterpolator((g.y, g.x), np.asarray(p, float), bounds_error=False, fill_value=0.0)
         r = f(np.stack([Y.ravel(), X.ravel()], axis=1)).reshape(X.shape)
