@@ -21,6 +21,7 @@ from tisearch.search.setup import SimulationSetup, SteeringSettings, Window
 STEERING_SECTIONS = ("mdsmc", "dsmc")  # scenario sections holding SteeringSettings, by strategy name
 
 MAX_DRIFT_CELLS = 1500
+PROBE_TRACERS = 20000  # the search grid's probe drift: at most this many of the tracers
 
 
 def _seconds(t, t_ref) -> float:
@@ -388,6 +389,15 @@ def fleet_detection_for(scenario, n_aircraft: int, dtype=np.float64):
     return sensors.fleet_detection(fleet, sc.path, dtype)
 
 
+def probe_indices(n_tracers: int, mixture: bool) -> np.ndarray:
+    """Which of the ``n_tracers`` tracers the search grid's probe drift stands for (:func:`_search_grid`): the
+    first ``PROBE_TRACERS`` of the splash polygon's Halton points, or as many spread over a mixture prior's."""
+    n = min(int(n_tracers), PROBE_TRACERS)
+    if not mixture:
+        return np.arange(n)
+    return np.unique(np.linspace(0, n_tracers - 1, n).astype(np.int64))
+
+
 def _search_grid(sc, splash, flow, leeway, physics, windows, reported, pow2: bool, tracers=None,
                  members=()) -> Grid:
     """The search grid: the box of the drifted density of every window (and the reported areas), plus the
@@ -397,15 +407,15 @@ def _search_grid(sc, splash, flow, leeway, physics, windows, reported, pow2: boo
     which is the probe (None: Halton points in the splash polygon). ``members``: a forcing ensemble's, the
     probe shared among them as the tracers it is taken from."""
     fgrid = flow.grid
-    n = min(sc.drift.tracers, 20000)
+    n = min(sc.drift.tracers, PROBE_TRACERS)
     if tracers is None:
         xy = halton_in_polygon(splash, n)
         streams = leeway_streams(xy.shape[0], leeway, np.random.default_rng(sc.ensemble.seed))
-        pick = np.arange(xy.shape[0])
+        pick = probe_indices(sc.drift.tracers, False)
         n_all = xy.shape[0]
     else:
         full = leeway_streams(tracers.shape[0], leeway, np.random.default_rng(sc.ensemble.seed))
-        pick = np.unique(np.linspace(0, tracers.shape[0] - 1, n).astype(np.int64))
+        pick = probe_indices(tracers.shape[0], True)
         xy, streams = tracers[pick], {k: v[pick] for k, v in full.items()}
         n_all = tracers.shape[0]
     probe = Particles(xy[:, 0], xy[:, 1], **streams)
@@ -429,24 +439,44 @@ def _search_grid(sc, splash, flow, leeway, physics, windows, reported, pow2: boo
             keep = probe.state != OUTSIDE
             if keep.any():
                 boxes.append((probe.x[keep].min(), probe.y[keep].min(), probe.x[keep].max(), probe.y[keep].max()))
+    return grid_of_boxes(sc, boxes, reported, fgrid, pow2)
+
+
+def grid_of_boxes(scenario, boxes, reported, flow_grid: Grid, pow2: bool) -> Grid:
+    """The search grid holding ``boxes`` (each (xmin, ymin, xmax, ymax), plane metres: the splash's and the
+    drifted density's) and the ``reported`` areas (shapely geometries or None, by window), plus the scenario's
+    ``search.domain_margin_km``, within ``flow_grid`` (the currents'); ``pow2``: a power-of-two grid."""
+    sc = scenario
+    boxes = list(boxes)
     for g in reported.values():
         if g is not None:
             boxes.append(g.bounds)
     b = np.asarray(boxes)
     margin = sc.search.domain_margin_km * 1e3
     bounds = (b[:, 0].min() - margin, b[:, 1].min() - margin, b[:, 2].max() + margin, b[:, 3].max() + margin)
-    fb = fgrid.bounds()
+    fb = flow_grid.bounds()
     bounds = (max(bounds[0], fb[0]), max(bounds[1], fb[1]), min(bounds[2], fb[2]), min(bounds[3], fb[3]))
     return (Grid.covering_pow2 if pow2 else Grid.covering_fast)(bounds, sc.search.grid_cells)
 
 
+def search_grid_for(scenario, setup: SimulationSetup) -> Grid:
+    """The search grid :func:`build_setup` finds for ``scenario`` (its probe drift), for a ``setup`` it made
+    with ``grid="provisional"``: the same grid, bit for bit."""
+    physics = {"wind": setup.wind, "diffusivity_m2s": setup.diffusivity_m2s, "jibe_per_hour": setup.jibe_per_hour}
+    tracers = None if setup.initial_tracers_xy is None else np.asarray(setup.initial_tracers_xy)
+    return _search_grid(scenario, setup.splash, setup.flow, setup.leeway, physics, setup.windows, setup.reported,
+                        setup.use_taichi_dct, tracers, setup.forcing or ())
+
+
 def build_setup(scenario, delay_days: int = 0, strategies=None, realizations=None, progress=None,
-                log=None, grid: Grid | None = None) -> tuple[SimulationSetup, dict]:
+                log=None, grid: Grid | str | None = None) -> tuple[SimulationSetup, dict]:
     """Resolve a scenario into the frozen :class:`SimulationSetup` (plane, flow, grid, windows) and metadata.
 
     The one translation of a scenario's settings into the engine's; the setup is not changed afterwards.
     ``grid``: the search grid that an earlier call on the same scenario and delay found (its ``setup.grid``):
     the domain's probe drift is then skipped (a run's workers take the client's; the same setup).
+    ``"provisional"``: no probe either, and a grid of 2 x 2 currents cells at the currents' corner, for a
+    caller that drifts the tracers itself and sizes the grid from them (:func:`grid_of_boxes`).
     """
     info = backend.current()
     sc = scenario
@@ -470,7 +500,11 @@ def build_setup(scenario, delay_days: int = 0, strategies=None, realizations=Non
         reported[i] = unary_union([plane.polygon_to_plane(p) for p in polys]) if polys else None
 
     use_ti_dct = info.is_gpu  # the Taichi DCT (on a GPU) takes a power-of-two grid
-    if grid is None:
+    if isinstance(grid, str):
+        if grid != "provisional":
+            raise ValueError(f"grid: a Grid, None or 'provisional', not {grid!r}")
+        grid = Grid(flow.grid.x0, flow.grid.y0, flow.grid.dx, 2, 2)
+    elif grid is None:
         grid = _search_grid(sc, splash, flow, leeway, physics, windows, reported, use_ti_dct, tracers_xy, members)
 
     strategies = tuple(strategies) if strategies else tuple(sc.search.strategies)

@@ -33,6 +33,7 @@ ENDURANCE_ESTIMATE = True  # the first plan's times on station allow for the ove
 # second plan costs as much as the first (benchmarks/speed/bench_plan.py, area A with bases)
 REPLAN_TOLERANCE = 0.06
 MIN_ON_STATION_S = 600.0  # the shortest time on station planned (s)
+TRACERS_GRID = True  # the search grid sized from the tracers the plan drifts where that is build_setup's grid
 
 
 @dataclass
@@ -109,7 +110,9 @@ def plan_window(sc, day=None, strategy: str = "planner", searched=(), log=print,
     max_waypoints : int
         Most waypoints of each aircraft's exported route (`tisearch.search.planner.route`).
     """
-    from tisearch.config.assemble import build_setup
+    from dataclasses import replace
+
+    from tisearch.config.assemble import build_setup, search_grid_for
     from tisearch.search import planner as pl
     from tisearch.search.drift import Drifter
     from tisearch.search.engine import Simulation
@@ -124,13 +127,17 @@ def plan_window(sc, day=None, strategy: str = "planner", searched=(), log=print,
     t_start = _time.perf_counter()
     tracks = [(Path(f), read_tracks(f)) for f in searched]
     sc1, _ = _window_scenario(sc, day)
-    setup, meta = build_setup(sc1, strategies=("planner",))
+    setup, meta = build_setup(sc1, strategies=("planner",), grid="provisional" if TRACERS_GRID else None)
     w = setup.windows[0]
     t_splash = np.datetime64(meta["t_splash"], "s")
     flown = _flown(tracks, setup.plane, t_splash, w)
     sim = Simulation(setup)
     tracers = sim.initial_tracers()
     sim.drift_tracers(tracers, 0.0, w.start_s)  # a forcing ensemble's members each drift their share
+    if TRACERS_GRID:  # the grid build_setup's probe drift would find
+        setup = _tracers_grid(sc1, sim, tracers) if _drift_as_probe(setup, tracers) else \
+            replace(setup, grid=search_grid_for(sc1, setup))
+        sim = Simulation(setup)
     p_raw = sim._density(tracers).p
     g = setup.grid
     surv = pl.searched_survival(g.x, g.y, flown, w.start_s, setup.radius_m, setup.t_detect_s,
@@ -171,6 +178,45 @@ def plan_window(sc, day=None, strategy: str = "planner", searched=(), log=print,
         f"{max_waypoints} waypoints: {res.route_pos:.3f}, {res.fraction_of_optimum:.2f} of the optimum "
         f"{res.optimum:.3f}")
     return res
+
+
+def _drift_as_probe(setup, tracers) -> bool:
+    """Whether ``build_setup``'s probe drift moves its share of the tracers exactly as they move: no leeway (now
+    or by a state change) and no diffusion, whose random numbers are the particles' own."""
+    from tisearch.search import transitions
+
+    k = setup.diffusivity_m2s
+    still = isinstance(k, (int, float, np.floating)) and float(k) == 0.0
+    return still and not np.any(tracers.coef) and transitions.schedule_of(tracers) is None
+
+
+def _tracers_grid(scenario, sim, tracers):
+    """The setup of ``sim`` on the search grid sized from its ``tracers`` at its window's start.
+
+    ``build_setup`` sizes the search grid from a probe drift of a share of the tracers
+    (`tisearch.config.assemble.probe_indices`); the plan drifts the tracers anyway, so the same share, at the
+    window's start and drifted on to its end, sizes it here (`tisearch.config.assemble.grid_of_boxes`). Where that
+    share drifts as the probe does (`_drift_as_probe`), the grid is ``build_setup``'s, bit for bit.
+    """
+    from dataclasses import replace
+
+    from tisearch.config.assemble import grid_of_boxes, probe_indices
+    from tisearch.search import transitions
+    from tisearch.search.drift import OUTSIDE
+
+    s = sim.setup
+    w = s.windows[0]
+    pick = probe_indices(tracers.n, s.initial_tracers_xy is not None)
+    end = tracers.copy()
+    sched = transitions.schedule_of(tracers)
+    if sched is not None:  # the copy's own state changes (a schedule records which rows switched)
+        transitions.attach(end, sched.take(np.arange(tracers.n)), w.start_s)
+    boxes = [s.splash.bounds]
+    for p in (tracers, sim.drift_tracers(end, w.start_s, w.end_s)):
+        x, y, keep = p.x[pick], p.y[pick], p.state[pick] != OUTSIDE
+        if keep.any():
+            boxes.append((x[keep].min(), y[keep].min(), x[keep].max(), y[keep].max()))
+    return replace(s, grid=grid_of_boxes(scenario, boxes, s.reported, s.flow.grid, s.use_taichi_dct))
 
 
 def plan_routes(res: PlanResult, max_waypoints: int = MAX_WAYPOINTS) -> tuple[list, float]:
