@@ -1,7 +1,7 @@
 """``plan_window`` stage by stage for the shipped scenarios, optionally beside an earlier commit's code.
 
-    python benchmarks/speed/bench_plan.py [--scenarios demo,mh370-area-b] [--before COMMIT] [--repeat 1]
-                                          [--exports]
+    python benchmarks/speed/bench_plan.py [--scenarios demo,mh370-area-b] [--before COMMIT] [--after COMMIT]
+                                          [--repeat 1] [--exports]
 
 Each plan is made in a fresh process, as the ``plan`` command makes it (Taichi compiles its kernels
 there too), on the CPU backend with one worker thread per core. The stages are the inclusive wall
@@ -21,7 +21,8 @@ times of the functions doing them, wrapped in that process:
 ``plan`` is ``plan_window`` in all, ``imports`` the import of the plan job and the backend's start,
 ``planning`` the planner's own share (candidates + flow_map). ``--before COMMIT`` times that commit's
 ``tisearch``, ``kernels`` and ``scenarios`` (read with ``git archive``) the same way, alternated with
-today's process by process so the machine's load meets both alike; the fastest of ``--repeat`` is kept.
+today's (or ``--after COMMIT``'s) process by process so the machine's load meets both alike; the fastest of
+``--repeat`` is kept.
 """
 
 import argparse
@@ -92,6 +93,7 @@ def worker(root: pathlib.Path, scenario: str, exports: bool) -> dict:
     _wrap(times, win, "_candidates", "candidates")
     _wrap(times, win, "_fly", "flow_map")
     _wrap(times, pl, "expected_pos", "scoring")
+    _wrap(times, pl, "fleet_exposures", "scoring")
     _wrap(times, pl, "simplify_plan", "routes")
     _wrap(times, pl, "simplify_fleet", "routes")
     _wrap(times, pl, "searched_survival", "posterior")
@@ -140,6 +142,7 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--scenarios", default=",".join(SHIPPED))
     ap.add_argument("--before", default=None, help="an earlier commit timed beside today's code")
+    ap.add_argument("--after", default=None, help="a commit timed in place of the working tree")
     ap.add_argument("--repeat", type=int, default=1)
     ap.add_argument("--exports", action="store_true", help="also time write_plan")
     ap.add_argument("--worker", default=None, help=argparse.SUPPRESS)
@@ -149,9 +152,14 @@ def main():
         return
     names = [s for s in args.scenarios.split(",") if s]
     with tempfile.TemporaryDirectory() as tmp:
-        sides = {"after": ROOT}
+        after = ROOT
+        if args.after:
+            os.makedirs(os.path.join(tmp, "after"))
+            after = _tree_of(args.after, os.path.join(tmp, "after"))
+        sides = {"after": after}
         if args.before:
-            sides = {"before": _tree_of(args.before, tmp), "after": ROOT}
+            os.makedirs(os.path.join(tmp, "before"))
+            sides = {"before": _tree_of(args.before, os.path.join(tmp, "before")), "after": after}
         best: dict = {}
         for name in names:
             for _ in range(args.repeat):
@@ -173,7 +181,8 @@ def main():
             figures[f"{key}_{c}"] = r[c]
     write_record("bench_plan", "speed", this_command(), figures, units,
                  notes=f"CPU, f32, one fresh process per plan (Taichi compiles in it); the fastest of {args.repeat}; "
-                       f"before: {args.before or 'none'}; stages as the script's docstring defines them")
+                       f"before: {args.before or 'none'}; after: {args.after or 'the working tree'}; stages as the "
+                       "script's docstring defines them")
 
 
 if __name__ == "__main__":
