@@ -113,3 +113,26 @@ def test_no_strategy_exceeds_its_day_bound_on_demo(tmp_path):
         after = [r["bound"][1] for r in rows]
         found = [report.window_success(ds, r["strategy"])[:, 0].mean() for r in rows]
         assert np.all(np.asarray(after) <= 1.0 - np.asarray(found) + 1e-6)  # success is float32
+
+
+def test_posterior_bound_of_a_half_searched_disc_is_the_area_over_the_half():
+    """Tracers on a uniform disc whose east half was swept (survival 0): the normalised posterior is the west
+    half, so an effort area of a fifth of the disc finds at most 0.4 of what is left; past the half, all."""
+    x, y, disc = _disc()
+    surv = np.stack([np.ones(x.size), np.where(x > 0, 0.0, 1.0)])
+    post = op.TracerPosterior(np.stack([x, x]), np.stack([y, y]), np.stack([x, x]), np.stack([y, y]),
+                              survival={0: surv})
+    west = np.sum(x <= 0) * SPACING**2
+    q = op.posterior_day_bounds(post, 0, np.array([0.2, 0.2]) * disc, W_M)
+    assert q[0] == pytest.approx(0.2, rel=1e-9)
+    assert q[1] == pytest.approx(0.2 * disc / west, rel=1e-9)
+    assert op.posterior_day_bounds(post, 0, np.array([0.2, 0.6]) * disc, W_M)[1] == pytest.approx(1.0, abs=1e-12)
+
+
+def test_tracks_sampled_inside_a_chunk_skip_the_gaps():
+    """Two recorded positions 60 s apart, the second aircraft not flying: samples every 2 s on the first's
+    segment only."""
+    xy = np.array([[[0.0, 0.0], [np.nan, np.nan]], [[600.0, 0.0], [np.nan, np.nan]]])
+    pts = op._track_samples_in(xy, np.array([0.0, 60.0]), 0.0, 60.0, 2.0)
+    assert pts.shape == (30, 2)
+    assert np.allclose(pts[:, 0], 10.0 * (np.arange(30) * 2.0 + 1.0)) and np.all(pts[:, 1] == 0)

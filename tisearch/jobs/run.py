@@ -163,10 +163,16 @@ def _add_bounds(ds, setup, optimum: bool, log, name: str) -> None:
     ds["relative_effort"] = (("day",), relative, {
         "long_name": "effort area relative to the water: sum over aircraft of (speed + target_drift_speed) x time "
                      "on station x sweep width", "units": "m2"})
-    ds["day_bound"] = (("strategy", "day"), day_bound(setup, ds, targets, relative), {
-        "long_name": "day bound on the strategy's own posterior: probability of its targets not yet found at the "
-                     "window's start in the densest relative_effort area of their histogram at sweep-width cells, "
-                     "the larger at the window's start and end (search.optimal.day_bounds)", "units": "1"})
+    bound, posterior, n_tracers = day_bound(setup, ds, targets, relative)
+    ds["day_bound"] = (("strategy", "day"), bound, {
+        "long_name": "day bound on the strategy's own posterior: share of its targets not yet found at the "
+                     "window's start times day_bound_posterior, mean over realizations", "units": "1",
+                     "tracers": n_tracers})
+    ds["day_bound_posterior"] = (("strategy", "day"), posterior, {
+        "long_name": "of the strategy's posterior at the window's start (the tracers weighted by what its tracks "
+                     "missed, normalised), the mass in the densest relative_effort area of their histogram at "
+                     "sweep-width cells, the larger at the window's start and end (search.optimal."
+                     "posterior_day_bounds), mean over realizations", "units": "1", "tracers": n_tracers})
     if optimum:
         t_opt = time.perf_counter()
         ds["optimal_pos"] = (("day",), optimal_pos(setup, relative), {
@@ -201,19 +207,61 @@ def detection_seconds(ds) -> dict:
     return {str(n): sec[k] for k, n in enumerate(ds["strategy"].values)}
 
 
-def day_bound(setup, ds, targets, relative_m2) -> np.ndarray:
-    """(strategy, day) each strategy's day bound on its own posterior (:func:`tisearch.search.optimal.day_bounds`).
+def day_bound(setup, ds, targets, relative_m2) -> tuple[np.ndarray, np.ndarray, int]:
+    """(strategy, day) each strategy's day bound on its own posterior, from the setup's tracers.
 
-    ``relative_m2``: each window's effort relative to the water (m2); the histograms' cells are a sweep
-    width (``ds.attrs['sweep_width_m']``) on a side. NaN without a sweep width.
+    The tracers weighted by what the strategy's recorded tracks missed before each window
+    (:func:`tisearch.search.optimal.tracer_posterior`: the paper's exposure law, or the definite range of
+    half the fleet's sweep width) give the normalised posterior; its bound ``q``
+    (:func:`tisearch.search.optimal.posterior_day_bounds`, histograms of sweep-width cells,
+    ``ds.attrs['sweep_width_m']``) is the most the window's effort ``relative_m2`` (m2) can find of what is
+    left. The day bound is the mean over realizations of q times the share of the realization's targets not
+    found by the window's start, each realization's q from its own tracks. ``targets`` is unused (kept for
+    callers of the sample bound).
+
+    Returns
+    -------
+    bound, posterior : ndarray
+        (strategy, day): the unconditional bound (a probability) and the realizations' mean q.
+    tracers : int
+        Tracers the posteriors take.
     """
-    from tisearch.search.optimal import day_bounds
+    from tisearch.search.optimal import posterior_day_bounds, tracer_posterior
 
+    S, D = ds.sizes["strategy"], ds.sizes["day"]
     width = float(ds.attrs.get("sweep_width_m", np.nan))
     if not np.isfinite(width):
-        return np.full((ds.sizes["strategy"], ds.sizes["day"]), np.nan)
-    rows = day_bounds(targets, detection_seconds(ds), setup.windows, relative_m2, width)
-    return np.stack([rows[str(n)] for n in ds["strategy"].values])
+        return np.full((S, D), np.nan), np.full((S, D), np.nan), 0
+    if setup.paper_detection:
+        radius, rate = float(setup.radius_m), 1.0 / float(setup.t_detect_s)
+    else:
+        radius, rate = 0.5 * width, np.inf
+    t = np.asarray(ds["track_time"].values).astype("datetime64[ns]")
+    t_s = (t - np.datetime64(str(ds.attrs["splash_time"]), "ns")) / np.timedelta64(1, "s")
+    xy = np.stack([np.asarray(ds["agent_x"].values, np.float64), np.asarray(ds["agent_y"].values, np.float64)],
+                  axis=-1)  # (strategy, realization, track_time, agent, 2)
+    keys, tracks = np.zeros(xy.shape[:2], np.int64), {}
+    for s in range(S):
+        for r in range(xy.shape[1]):
+            same = [k for k, v in tracks.items() if v.shape == xy[s, r].shape and np.array_equal(v, xy[s, r],
+                                                                                                  equal_nan=True)]
+            if same:
+                keys[s, r] = same[0]
+            else:
+                keys[s, r] = len(tracks)
+                tracks[len(tracks)] = xy[s, r]
+    post = tracer_posterior(setup, tracks, t_s, radius, rate)
+    q = {k: posterior_day_bounds(post, k, relative_m2, width) for k in tracks}
+    det = detection_seconds(ds)
+    bound, mean_q = np.full((S, D), np.nan), np.full((S, D), np.nan)
+    for s, name in enumerate(ds["strategy"].values):
+        d_s = np.asarray(det[str(name)], np.float64)
+        left = np.stack([np.mean(~(d_s <= w.start_s), axis=1) for w in setup.windows], axis=1)  # (R, D)
+        qs = np.stack([q[k] for k in keys[s]])  # (R, D)
+        bound[s] = np.mean(np.where(left > 0, left * np.nan_to_num(qs, nan=1.0), 0.0), axis=0)
+        mean_q[s] = np.mean(qs, axis=0)
+    bound[:, ~np.isfinite(np.asarray(relative_m2, np.float64))] = np.nan
+    return np.minimum(bound, 1.0), mean_q, int(post.x0.shape[1])
 
 
 def optimal_pos(setup, effort_m2, steps_per_window: int = OPTIMUM_STEPS_PER_WINDOW) -> np.ndarray:

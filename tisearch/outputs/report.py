@@ -222,8 +222,13 @@ def bound_fractions(ds: xr.Dataset) -> list[dict] | None:
         n = frac.shape[0]
         sem = frac.std(axis=0, ddof=1) / math.sqrt(n) if n > 1 else np.full(frac.shape[1], np.nan)
         left = 1.0 - np.concatenate([[0.0], w.mean(axis=0)[:-1]])  # not found by each window's start
+        if "day_bound_posterior" in ds:  # the tracers' posterior: what is left fits in the effort's area
+            q = np.asarray(ds["day_bound_posterior"].values[si], np.float64)
+            all_left = np.isfinite(q) & (q >= 1.0 - 1e-3)
+        else:
+            all_left = np.isfinite(bound) & (bound >= left - 1e-6)
         rows.append({"strategy": name, "bound": bound, "mean": frac.mean(axis=0), "sem": sem,
-                     "all_left": np.isfinite(bound) & (bound >= left - 1e-6)})
+                     "all_left": all_left})
     return rows
 
 
@@ -236,8 +241,9 @@ def _bound_lines(ds: xr.Dataset) -> list[str]:
     out = [head, "",
            "Bound: for each strategy and day, the probability of the targets it has not found by the window's "
            "start that lies in the densest area of the window's effort relative to the water (sweep width x "
-           "(speed + the targets' drift speed) x time on station), in the drifting frame: histograms of those "
-           "targets at sweep-width cells at the window's start and end, the larger taken. No search of that "
+           "(speed + the targets' drift speed) x time on station), in the drifting frame: histograms of the "
+           "tracers weighted by what the strategy's tracks missed, at sweep-width cells at the window's start "
+           "and end, the larger taken. No search of that "
            "effort can expect to find more that day. Fraction: success gained in the window over the bound, "
            "mean ± standard error over realizations; the bound in percent beside it.", "",
            "| strategy | " + " | ".join(days) + " |", "|---|" + "---|" * len(days)]
@@ -246,9 +252,8 @@ def _bound_lines(ds: xr.Dataset) -> list[str]:
                  for m, e, b, a in zip(r["mean"], r["sem"], r["bound"], r["all_left"], strict=True)]
         out.append(f"| {r['strategy']} | " + " | ".join(cells) + " |")
     if any(r["all_left"].any() for r in rows):
-        out += ["", "\\* every target the strategy had not yet found fits in the effort's area at sweep-width "
-                "cells: the bound is all that is left, and says no more (more targets a realization, "
-                "`[targets] count`, make it tighter)."]
+        out += ["", "\\* what the strategy had not yet found fits in the effort's area at sweep-width cells "
+                "(its posterior's mass there is at least 99.9 %): the bound is all that is left."]
     return out + [""]
 
 

@@ -531,3 +531,144 @@ def day_bounds(targets, det_abs_s: dict, windows, area_m2, cell_m: float) -> dic
                                     float(cell_m))
         out[name] = row
     return out
+
+
+# --- the day's bound on each strategy's posterior from the tracers ----------------------------------
+
+POSTERIOR_CHUNK_S = 300.0  # the tracers stand still over a chunk while the tracks' samples meet them
+POSTERIOR_SAMPLE_S = 2.0  # tracks resampled this often: the paper's T, a few samples across the sensor's disc
+
+
+@dataclass
+class TracerPosterior:
+    """The setup's tracers through a run's windows with each track set's survival.
+
+    x0, y0, x1, y1: (windows, K) the tracers at each window's start and end (plane m; NaN off the currents);
+    survival: per track-set key, (windows, K) the probability each tracer's target escaped the set's tracks
+    flown before the window's start (1 on the first window).
+    """
+
+    x0: np.ndarray
+    y0: np.ndarray
+    x1: np.ndarray
+    y1: np.ndarray
+    survival: dict
+
+
+def _track_samples_in(xy, t_s, a_s: float, b_s: float, step_s: float) -> np.ndarray:
+    """(n, 2) positions of every aircraft of ``xy`` (track_time, agent, 2) at times in [a_s, b_s) every step_s,
+    interpolated between the recorded positions; none where the aircraft is not recorded (NaN)."""
+    tq = np.arange(a_s, b_s, step_s) + 0.5 * step_s
+    inside = (tq >= t_s[0]) & (tq <= t_s[-1])
+    tq = tq[inside]
+    if tq.size == 0:
+        return np.empty((0, 2))
+    k = np.clip(np.searchsorted(t_s, tq, side="right") - 1, 0, t_s.size - 2)
+    f = ((tq - t_s[k]) / np.maximum(t_s[k + 1] - t_s[k], 1e-9))[:, None]
+    pts = xy[k] * (1.0 - f[..., None]) + xy[k + 1] * f[..., None]  # (n, agent, 2): NaN where an end is NaN
+    pts = pts.reshape(-1, 2)
+    return pts[np.all(np.isfinite(pts), axis=1)]
+
+
+def tracer_posterior(setup, tracks: dict, track_t_s, radius_m: float, rate_per_s: float,
+                     chunk_s: float = POSTERIOR_CHUNK_S, sample_s: float = POSTERIOR_SAMPLE_S) -> TracerPosterior:
+    """The setup's tracers carried through its windows, weighted by what each set of tracks missed.
+
+    The tracers (:meth:`Simulation.initial_tracers`, drifted as the run drifts them) stand for the target.
+    Inside each window, chunk by chunk (``chunk_s``), every track set's aircraft positions every ``sample_s``
+    meet the tracers where they are at the chunk's middle: a tracer within ``radius_m`` of a position gains
+    exposure ``rate_per_s * sample_s`` (the paper's law, kernels/search.py ``detect``: 1 / T a second inside
+    the sensor's disc; ``rate_per_s`` infinite: found outright, the definite-range law), and its survival is
+    exp(-exposure).
+
+    Parameters
+    ----------
+    setup : SimulationSetup
+    tracks : dict of hashable to ndarray
+        Per track set, (track_time, agent, 2) aircraft positions (plane m; NaN: not flying).
+    track_t_s : array_like
+        (track_time,) the positions' times (s since the splash), ascending.
+    radius_m : float
+        Sensor radius (m).
+    rate_per_s : float
+        Exposure a second inside the radius (1/s).
+    chunk_s, sample_s : float
+        Chunk of the tracers' drift (s) and the tracks' sampling step (s).
+
+    Returns
+    -------
+    TracerPosterior
+    """
+    from scipy.spatial import cKDTree
+
+    from tisearch.search.drift import OUTSIDE
+    from tisearch.search.engine import Simulation
+
+    sim = Simulation(setup)
+    tr = sim.initial_tracers()
+    t_s = np.asarray(track_t_s, np.float64)
+    W, K = len(setup.windows), tr.n
+    exposure = {key: np.zeros(K) for key in tracks}
+    surv = {key: np.ones((W, K)) for key in tracks}
+    pos = np.full((4, W, K), np.nan)
+    t_now = 0.0
+
+    def where():
+        x, y = np.array(tr.x, np.float64), np.array(tr.y, np.float64)
+        off = np.asarray(tr.state) == OUTSIDE
+        return np.where(off, np.nan, x), np.where(off, np.nan, y)
+
+    for d, w in enumerate(setup.windows):
+        sim.drift_tracers(tr, t_now, w.start_s)
+        t_now = w.start_s
+        pos[0, d], pos[1, d] = where()
+        for key in tracks:
+            surv[key][d] = np.exp(-exposure[key])
+        n = max(1, int(np.ceil(w.duration_s / chunk_s - 1e-9)))
+        for c in range(n):
+            a, b = w.start_s + c * w.duration_s / n, w.start_s + (c + 1) * w.duration_s / n
+            sim.drift_tracers(tr, t_now, 0.5 * (a + b))
+            t_now = 0.5 * (a + b)
+            x, y = where()
+            ok = np.isfinite(x) & np.isfinite(y)
+            if not ok.any():
+                continue
+            tree = cKDTree(np.stack([x[ok], y[ok]], axis=1))
+            for key, xy in tracks.items():
+                pts = _track_samples_in(np.asarray(xy, np.float64), t_s, a, b, sample_s)
+                if pts.size == 0:
+                    continue
+                hit = np.zeros(K)
+                for idx in tree.query_ball_point(pts, radius_m):
+                    np.add.at(hit, np.flatnonzero(ok)[idx], 1.0)
+                exposure[key] += np.where(hit > 0, hit * rate_per_s * sample_s, 0.0) if np.isfinite(rate_per_s) \
+                    else np.where(hit > 0, np.inf, 0.0)
+        sim.drift_tracers(tr, t_now, w.end_s)
+        t_now = w.end_s
+        pos[2, d], pos[3, d] = where()
+    return TracerPosterior(*pos, survival=surv)
+
+
+def posterior_day_bounds(post: TracerPosterior, key, area_m2, cell_m: float) -> np.ndarray:
+    """(windows,) the day's bound of a track set's posterior, normalised: of the mass not yet found, the share
+    the window's effort could find at most.
+
+    The tracers weighted by the set's survival at the window's start (:func:`tracer_posterior`) and
+    normalised; the mass of the densest ``area_m2`` (the effort relative to the water) of their histogram at
+    ``cell_m`` cells, the larger at the window's start and end
+    (:func:`tisearch.search.planner.density.drifting_bound`). NaN where the area is not a number or nothing
+    is left.
+    """
+    from tisearch.search.planner.density import drifting_bound
+
+    area = np.asarray(area_m2, np.float64)
+    out = np.full(area.size, np.nan)
+    for d in range(area.size):
+        s = post.survival[key][d]
+        ok = np.isfinite(post.x0[d]) & np.isfinite(post.x1[d]) & (s > 0)
+        if not np.isfinite(area[d]) or s[ok].sum() <= 0:
+            continue
+        wgt = s[ok] / s[ok].sum()
+        out[d] = drifting_bound((post.x0[d][ok], post.y0[d][ok]), (post.x1[d][ok], post.y1[d][ok]), wgt, area[d],
+                                float(cell_m))
+    return out
