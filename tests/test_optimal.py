@@ -232,3 +232,21 @@ def test_path_bound_by_day_is_cumulative_and_above_the_exponential_optimum():
     # exponential one (1 - exp(-z) <= min(z, 1))
     cover = sum(phi[t][np.maximum(c[t], 0)] * (c[t] >= 0) for t in range(T))
     assert np.sum(mass * -np.expm1(-cover)) <= _path_value(cells, mass, phi) <= res.pos + 1e-9
+
+
+def test_path_bound_at_sweep_width_cells_of_a_dense_static_disc_is_the_area_share():
+    """A static disc of tracers, 64 in every whole sweep-width cell, two steps of a tenth of the whole cells'
+    area each: the programme finds the mass of a fifth of those cells (the densest), far below 1."""
+    W, s = 3000.0, 3000.0 / 8
+    k = np.arange(-60, 60) + 0.5
+    x, y = np.meshgrid(k * s, k * s)
+    inside = np.hypot(x, y) <= 20e3
+    x, y = x[inside], y[inside]
+    c = (np.floor(x / W).astype(np.int64) + 100) * 1000 + np.floor(y / W).astype(np.int64) + 100
+    _, c = np.unique(c, return_inverse=True)
+    cells = np.stack([c.ravel(), c.ravel()])
+    n_cells = int(c.max()) + 1
+    full = np.bincount(c.ravel(), minlength=n_cells) == 64
+    effort = np.array([0.1, 0.1]) * full.sum() * W**2
+    got = op.path_bound(cells, np.full(x.size, 1.0 / x.size), effort, W**2).pos
+    assert got == pytest.approx(0.2 * full.sum() * 64 / x.size, rel=1e-6)

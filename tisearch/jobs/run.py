@@ -175,7 +175,7 @@ def _add_bounds(ds, setup, optimum: bool, log, name: str) -> None:
                      "posterior_day_bounds), mean over realizations", "units": "1", "tracers": n_tracers})
     if optimum:
         t_opt = time.perf_counter()
-        ds["optimal_pos"] = (("day",), optimal_pos(setup, relative), {
+        ds["optimal_pos"] = (("day",), optimal_pos(setup, relative, width), {
             "long_name": "optimal probability of success of the whole search by each window's end, an upper "
                          "bound: the tracers' paths' linear programme of relative_effort, definite-range "
                          "detection law (search.optimal.path_bound)", "units": "1",
@@ -264,19 +264,23 @@ def day_bound(setup, ds, targets, relative_m2) -> tuple[np.ndarray, np.ndarray, 
     return np.minimum(bound, 1.0), mean_q, int(post.x0.shape[1])
 
 
-def optimal_pos(setup, effort_m2, steps_per_window: int = OPTIMUM_STEPS_PER_WINDOW) -> np.ndarray:
+def optimal_pos(setup, effort_m2, cell_m: float, steps_per_window: int = OPTIMUM_STEPS_PER_WINDOW) -> np.ndarray:
     """(windows,) the whole search's optimum under the definite-range law, cumulative by each window's end.
 
-    The linear programme of the tracers' paths (:func:`tisearch.search.optimal.path_bound`): each
-    window's effort cut in ``steps_per_window`` steps of the setup's tracer chain
-    (:func:`tisearch.search.optimal.search_chain`), placed anywhere, each target found at most with
-    probability min(1, its summed coverage): an upper bound of every search of those efforts.
+    The linear programme of the tracers' paths (:func:`tisearch.search.optimal.path_bound`): every tracer
+    (up to ``PATH_BOUND_TRACERS``) on a lattice of ``cell_m`` cells at each step
+    (:func:`tisearch.search.optimal.lattice_paths`), each window's effort cut in ``steps_per_window``
+    steps, placed anywhere, each target found at most with probability min(1, its summed coverage): an
+    upper bound of every search of those efforts. Cells of about the sweep width hold many tracers each,
+    so the programme's cells are a density's, not single tracers' (which any effort covers one by one).
 
     Parameters
     ----------
     setup : SimulationSetup
     effort_m2 : array_like
         (windows,) effort area of each window (m2): the results' ``relative_effort``.
+    cell_m : float
+        Lattice cell side (m): the sweep width.
     steps_per_window : int
 
     Returns
@@ -284,13 +288,16 @@ def optimal_pos(setup, effort_m2, steps_per_window: int = OPTIMUM_STEPS_PER_WIND
     ndarray
         The bound by each window's end; NaN throughout where an effort is not a number.
     """
-    from tisearch.search.optimal import search_chain
+    from tisearch.search.optimal import PATH_BOUND_TRACERS, lattice_paths, path_bound
 
     effort = np.asarray(effort_m2, np.float64)
-    if not np.all(np.isfinite(effort)):
+    if not np.all(np.isfinite(effort)) or not np.isfinite(cell_m):
         return np.full(effort.size, np.nan)
-    chain = search_chain(setup, effort, steps_per_window)
-    by_day = chain.path_bound().pos_by_day
+    cells, step_effort, day = lattice_paths(setup, effort, cell_m, steps_per_window)
+    if cells.shape[1] > PATH_BOUND_TRACERS:
+        pick = np.random.default_rng(0).choice(cells.shape[1], PATH_BOUND_TRACERS, replace=False)
+        cells = cells[:, np.sort(pick)]
+    by_day = path_bound(cells, np.full(cells.shape[1], 1.0 / cells.shape[1]), step_effort, cell_m**2, day).pos_by_day
     return np.pad(by_day, (0, max(0, effort.size - by_day.size)), mode="edge")[:effort.size]
 
 

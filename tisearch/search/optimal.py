@@ -254,7 +254,7 @@ def allocation_pos(p0, transitions, phi, law: str = "exponential") -> np.ndarray
 
 # --- the definite-range optimum of the tracers' paths: a linear programme ---------------------------
 
-PATH_BOUND_TRACERS = 20000  # tracers whose paths the linear programme takes (a subsample only raises it)
+PATH_BOUND_TRACERS = 100000  # tracers whose paths the linear programme takes (a subsample only raises it)
 
 
 @dataclass
@@ -428,6 +428,56 @@ def search_chain(setup, effort_m2, steps_per_window: int = 6, tracers=None) -> S
     P = [transition_from_cells(a, b, n) for a, b in zip(cells[:-1], cells[1:], strict=True)]
     return SearchChain(p0=p0, transitions=P, effort_m2=np.asarray(efforts), day=np.asarray(days, np.int64),
                        t_s=np.asarray(times), cell_area_m2=g.cell_area, cells=np.stack(cells))
+
+
+def lattice_paths(setup, effort_m2, cell_m: float, steps_per_window: int = 6) -> tuple:
+    """Every tracer's path of cells of a square lattice of ``cell_m`` (about the sweep width) through the
+    setup's windows, cut in steps as :func:`search_chain` cuts them.
+
+    Parameters
+    ----------
+    setup : SimulationSetup
+    effort_m2 : array_like
+        (windows,) effort area of each window (m2).
+    cell_m : float
+        Lattice cell side (m).
+    steps_per_window : int
+
+    Returns
+    -------
+    cells : ndarray of int
+        (T, K) each tracer's cell at each step, numbered from 0 over the cells any tracer visits (-1: off
+        the currents).
+    effort : ndarray
+        (T,) each step's share of its window's effort (m2).
+    day : ndarray of int
+        (T,) each step's window.
+    """
+    from tisearch.search.drift import OUTSIDE
+    from tisearch.search.engine import Simulation
+
+    sim = Simulation(setup)
+    tr = sim.initial_tracers()
+    t_now, ij, days, efforts = 0.0, [], [], []
+    for w, e in zip(setup.windows, np.asarray(effort_m2, np.float64), strict=True):
+        dt = w.duration_s / steps_per_window
+        for k in range(steps_per_window):
+            t = w.start_s + (k + 0.5) * dt
+            sim.drift_tracers(tr, t_now, t)
+            t_now = t
+            x, y = np.asarray(tr.x, np.float64), np.asarray(tr.y, np.float64)
+            ok = (np.asarray(tr.state) != OUTSIDE) & np.isfinite(x) & np.isfinite(y)
+            i = np.where(ok, np.floor(np.where(ok, x, 0.0) / cell_m), 0).astype(np.int64)
+            j = np.where(ok, np.floor(np.where(ok, y, 0.0) / cell_m), 0).astype(np.int64)
+            ij.append(np.where(ok, (i + 2**20) * 2**21 + (j + 2**20), -1))
+            days.append(w.day)
+            efforts.append(e / steps_per_window)
+    ij = np.stack(ij)
+    on = ij >= 0
+    _, num = np.unique(ij[on], return_inverse=True)
+    cells = np.full(ij.shape, -1, np.int64)
+    cells[on] = num.ravel()
+    return cells, np.asarray(efforts), np.asarray(days, np.int64)
 
 
 # --- the day's bound on each strategy's own posterior ----------------------------------------------
