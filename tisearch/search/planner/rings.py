@@ -21,6 +21,7 @@ FINE = 2  # the rings are traced on a grid this many times finer than the densit
 # route's waypoints: a deviation of the outline costs the low density at the region's edge, where a cut of
 # curved rings to that many waypoints costs the density of every ring (benchmarks/accuracy/route_cost.py)
 SIDE_TOLERANCES = (0.5, 1.0, 2.0, 4.0)
+SIDE_TRIES = 2  # straight-sided layouts tried at most: each costs a fit of the region's area
 # an inner ring simplified within this fraction of the outline's tolerance: a small ring needs fewer sides, and the
 # aircraft flying the inner rings would otherwise have the most corners (benchmarks/accuracy/route_cost.py)
 SIDE_INNER = 0.5
@@ -248,10 +249,10 @@ def plan_rings(density, x, y, flights, width: float, smooth_m: float, select_m: 
     plans (by the mass it sweeps) is kept.
 
     The rings are the level sets themselves, or have straight sides (`polygon_rings`): the outline's
-    tolerances ``SIDE_TOLERANCES`` (sweep widths) are tried from the finest until every aircraft's
-    path has at most ``max_points`` corners (its route, `tisearch.search.planner.route`, then flies it
-    as planned). Of the plans tried, the one sweeping most mass once cut to ``max_points`` waypoints
-    (`route_swept_mass`) is kept.
+    tolerances ``SIDE_TOLERANCES`` (sweep widths) are tried from the finest (at most ``SIDE_TRIES``)
+    until every aircraft's path has at most ``max_points`` corners (its route,
+    `tisearch.search.planner.route`, then flies it as planned). Of the plans tried, the one sweeping
+    most mass once cut to ``max_points`` waypoints (`route_swept_mass`) is kept.
 
     Parameters
     ----------
@@ -280,20 +281,32 @@ def plan_rings(density, x, y, flights, width: float, smooth_m: float, select_m: 
         pf = gaussian_filter(pf, select_m / abs(float(xf[1] - xf[0])), mode="constant")
     flights = np.asarray(flights, float)
     best, best_mass = None, -1.0
-    tol, sides = 0.0, iter(SIDE_TOLERANCES)
-    while tol is not None:
+    tol, sides = next(iter(SIDE_TOLERANCES)), iter(SIDE_TOLERANCES[1:])
+    for _ in range(SIDE_TRIES):
+        if tol is None:
+            break
         out = _plan_rings_at(density, x, y, pf, xf, yf, flights, width, smooth_m, tol * width)
         corners = 0
         if out is not None:
             corners = max((len(_corners(np.asarray(p, float))) for p in out[0] if len(p) > 2), default=0)
-            mass = route_swept_mass(density, x, y, out[0], width, max_points)
+            fits = corners <= max_points  # flown as planned: the cut sweeps what the rings do
+            if fits:
+                mass = out[1] if out[1] is not None else band_mass(density, x, y, out[0], width)
+            else:
+                mass = route_swept_mass(density, x, y, out[0], width, max_points)
             if mass > best_mass:
-                best, best_mass = out, mass
-        if tol > 0 and out is not None and corners <= max_points:  # flown as planned: a coarser outline only loses mass
-            break
+                best, best_mass = (out[0], mass if fits else out[1]), mass
+            if fits:  # a coarser outline only loses mass
+                break
         # the corners go about as the tolerance's inverse square root: skip the tolerances too fine to fit
-        need = tol * (corners / max_points) ** 2 if tol > 0 else 0.0
+        need = tol * (corners / max_points) ** 2
         tol = next((t for t in sides if t >= need), None)
+    # the level sets themselves: their cut sweeps no more than they do, so it is measured only where that could win
+    out = _plan_rings_at(density, x, y, pf, xf, yf, flights, width, smooth_m, 0.0)
+    if out is not None:
+        dense = out[1] if out[1] is not None else band_mass(density, x, y, out[0], width)
+        if dense > best_mass and route_swept_mass(density, x, y, out[0], width, max_points) > best_mass:
+            return out[0], dense
     return best
 
 
