@@ -7,9 +7,10 @@ The strategies run through `tisearch run` (`jobs.run.run_one`, paired: the same 
 stored (`--optimum`). The optimum is the definite-range upper bound of the whole search: the linear
 programme of the tracers' paths (`search.optimal.path_bound`) over each window's effort relative to the
 water, placed anywhere. Each strategy's fraction of it is its final success over it; day by day, its
-success gained in the window over its own day bound (`day_bound`: the targets it has not found by the
-window's start, at sweep-width cells, in the drifting frame). A strategy name `tracks:FILE` flies a plan's
-tracks.
+success gained in the window over its own day bound (`day_bound`: the share of its targets not found by
+the window's start times `day_bound_posterior`, the most the day's effort can find of its posterior, the
+tracers weighted by what its tracks missed, at sweep-width cells, in the drifting frame). A strategy name
+`tracks:FILE` flies a plan's tracks.
 """
 
 import argparse
@@ -45,6 +46,7 @@ def main():
     t_run = time.perf_counter() - t0
     opt = np.asarray(ds["optimal_pos"].values, np.float64)
     figures = {"run_with_bounds_s": t_run, "optimum_pos": float(opt[-1]),
+               "tracers": int(ds["day_bound"].attrs.get("tracers", 0)),
                "steps_per_window": int(ds["optimal_pos"].attrs["steps_per_window"])}
     units = {"run_with_bounds_s": "s"}
     for d, v in enumerate(opt):
@@ -67,6 +69,8 @@ def main():
             figures[f"{key}_day{d}_fraction_of_bound"] = float(m)
             figures[f"{key}_day{d}_fraction_of_bound_se"] = float(e)
             figures[f"{key}_day{d}_bound"] = float(b)
+            figures[f"{key}_day{d}_posterior_bound"] = float(ds["day_bound_posterior"].values[
+                [str(v) for v in ds["strategy"].values].index(k), d])
         days = ", ".join(f"{m:.3f} ({e:.3f}) of {b:.3f}" for m, e, b in zip(r["mean"], r["sem"], r["bound"],
                                                                              strict=True))
         print(f"  {k:20s} success {w.mean():.4f}, fraction of the optimum {whole[k]['search_mean']:.3f} "
@@ -75,7 +79,8 @@ def main():
                  notes=f"{args.scenario}, {args.realizations} paired realizations, every search day; optimum: the "
                        "definite-range upper bound of the whole search (linear programme of the tracers' paths, "
                        "effort relative to the water, placed anywhere); dayN_bound: the strategy's own day bound "
-                       "(its targets not yet found, sweep-width cells, drifting frame); run_with_bounds_s: the "
+                       "(its share not yet found times dayN_posterior_bound, the tracers' posterior at sweep-width "
+                       "cells, drifting frame); run_with_bounds_s: the "
                        "whole run_one, bounds and optimum included")
 
 

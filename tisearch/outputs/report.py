@@ -308,8 +308,8 @@ def _optimum_lines(ds: xr.Dataset) -> list[str]:
         whole = "–" if r["search_mean"] is None else _frac(r["search_mean"], r["search_sem"])
         out.append(f"| {r['strategy']} | {whole} |")
     if np.isfinite(search[-1]) and search[-1] >= 1.0 - 1e-6:
-        out += ["", "The efforts could cover every tracer's path: the optimum is certainty, and a fraction of it "
-                "is the success itself."]
+        out += ["", "The efforts could cover the tracers' whole density at sweep-width cells: the optimum is "
+                "certainty, and a fraction of it is the success itself."]
     return out + [""]
 
 
