@@ -163,7 +163,10 @@ def _add_bounds(ds, setup, optimum: bool, log, name: str) -> None:
     ds["relative_effort"] = (("day",), relative, {
         "long_name": "effort area relative to the water: sum over aircraft of (speed + target_drift_speed) x time "
                      "on station x sweep width", "units": "m2"})
-    bound, posterior, n_tracers = day_bound(setup, ds, targets, relative)
+    from tisearch.search.optimal import step_times
+
+    marks = step_times(setup, OPTIMUM_STEPS_PER_WINDOW) if optimum else ()
+    bound, posterior, n_tracers, post = day_bound(setup, ds, targets, relative, marks)
     ds["day_bound"] = (("strategy", "day"), bound, {
         "long_name": "day bound on the strategy's own posterior: share of its targets not yet found at the "
                      "window's start times day_bound_posterior, mean over realizations", "units": "1",
@@ -175,7 +178,7 @@ def _add_bounds(ds, setup, optimum: bool, log, name: str) -> None:
                      "posterior_day_bounds), mean over realizations", "units": "1", "tracers": n_tracers})
     if optimum:
         t_opt = time.perf_counter()
-        ds["optimal_pos"] = (("day",), optimal_pos(setup, relative, width), {
+        ds["optimal_pos"] = (("day",), optimal_pos(setup, relative, width, positions=post.marks), {
             "long_name": "optimal probability of success of the whole search by each window's end, an upper "
                          "bound: the tracers' paths' linear programme of relative_effort, definite-range "
                          "detection law (search.optimal.path_bound)", "units": "1",
@@ -207,7 +210,7 @@ def detection_seconds(ds) -> dict:
     return {str(n): sec[k] for k, n in enumerate(ds["strategy"].values)}
 
 
-def day_bound(setup, ds, targets, relative_m2) -> tuple[np.ndarray, np.ndarray, int]:
+def day_bound(setup, ds, targets, relative_m2, marks_s=()) -> tuple:
     """(strategy, day) each strategy's day bound on its own posterior, from the setup's tracers.
 
     The tracers weighted by what the strategy's recorded tracks missed before each window
@@ -225,13 +228,15 @@ def day_bound(setup, ds, targets, relative_m2) -> tuple[np.ndarray, np.ndarray, 
         (strategy, day): the unconditional bound (a probability) and the realizations' mean q.
     tracers : int
         Tracers the posteriors take.
+    posterior : TracerPosterior or None
+        The tracers' drift, with their positions at ``marks_s`` (s since the splash) for the optimum.
     """
     from tisearch.search.optimal import posterior_day_bounds, tracer_posterior
 
     S, D = ds.sizes["strategy"], ds.sizes["day"]
     width = float(ds.attrs.get("sweep_width_m", np.nan))
     if not np.isfinite(width):
-        return np.full((S, D), np.nan), np.full((S, D), np.nan), 0
+        return np.full((S, D), np.nan), np.full((S, D), np.nan), 0, None
     if setup.paper_detection:
         radius, rate = float(setup.radius_m), 1.0 / float(setup.t_detect_s)
     else:
@@ -250,7 +255,7 @@ def day_bound(setup, ds, targets, relative_m2) -> tuple[np.ndarray, np.ndarray, 
             else:
                 keys[s, r] = len(tracks)
                 tracks[len(tracks)] = xy[s, r]
-    post = tracer_posterior(setup, tracks, t_s, radius, rate)
+    post = tracer_posterior(setup, tracks, t_s, radius, rate, marks_s=marks_s)
     q = {k: posterior_day_bounds(post, k, relative_m2, width) for k in tracks}
     det = detection_seconds(ds)
     bound, mean_q = np.full((S, D), np.nan), np.full((S, D), np.nan)
@@ -261,10 +266,11 @@ def day_bound(setup, ds, targets, relative_m2) -> tuple[np.ndarray, np.ndarray, 
         bound[s] = np.mean(np.where(left > 0, left * np.nan_to_num(qs, nan=1.0), 0.0), axis=0)
         mean_q[s] = np.mean(qs, axis=0)
     bound[:, ~np.isfinite(np.asarray(relative_m2, np.float64))] = np.nan
-    return np.minimum(bound, 1.0), mean_q, int(post.x0.shape[1])
+    return np.minimum(bound, 1.0), mean_q, int(post.x0.shape[1]), post
 
 
-def optimal_pos(setup, effort_m2, cell_m: float, steps_per_window: int = OPTIMUM_STEPS_PER_WINDOW) -> np.ndarray:
+def optimal_pos(setup, effort_m2, cell_m: float, steps_per_window: int = OPTIMUM_STEPS_PER_WINDOW,
+                positions=None) -> np.ndarray:
     """(windows,) the whole search's optimum under the definite-range law, cumulative by each window's end.
 
     The linear programme of the tracers' paths (:func:`tisearch.search.optimal.path_bound`): every tracer
@@ -282,6 +288,8 @@ def optimal_pos(setup, effort_m2, cell_m: float, steps_per_window: int = OPTIMUM
     cell_m : float
         Lattice cell side (m): the sweep width.
     steps_per_window : int
+    positions : ndarray, optional
+        (T, 2, K) the tracers at the steps' middles, from the day bound's drift; None: drifted here.
 
     Returns
     -------
@@ -293,7 +301,7 @@ def optimal_pos(setup, effort_m2, cell_m: float, steps_per_window: int = OPTIMUM
     effort = np.asarray(effort_m2, np.float64)
     if not np.all(np.isfinite(effort)) or not np.isfinite(cell_m):
         return np.full(effort.size, np.nan)
-    cells, step_effort, day = lattice_paths(setup, effort, cell_m, steps_per_window)
+    cells, step_effort, day = lattice_paths(setup, effort, cell_m, steps_per_window, positions)
     if cells.shape[1] > PATH_BOUND_TRACERS:
         pick = np.random.default_rng(0).choice(cells.shape[1], PATH_BOUND_TRACERS, replace=False)
         cells = cells[:, np.sort(pick)]

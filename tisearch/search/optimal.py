@@ -430,7 +430,13 @@ def search_chain(setup, effort_m2, steps_per_window: int = 6, tracers=None) -> S
                        t_s=np.asarray(times), cell_area_m2=g.cell_area, cells=np.stack(cells))
 
 
-def lattice_paths(setup, effort_m2, cell_m: float, steps_per_window: int = 6) -> tuple:
+def step_times(setup, steps_per_window: int = 6) -> np.ndarray:
+    """(T,) the middles of each window's ``steps_per_window`` equal steps (s since the splash)."""
+    return np.asarray([w.start_s + (k + 0.5) * w.duration_s / steps_per_window for w in setup.windows
+                       for k in range(steps_per_window)], np.float64)
+
+
+def lattice_paths(setup, effort_m2, cell_m: float, steps_per_window: int = 6, positions=None) -> tuple:
     """Every tracer's path of cells of a square lattice of ``cell_m`` (about the sweep width) through the
     setup's windows, cut in steps as :func:`search_chain` cuts them.
 
@@ -442,6 +448,9 @@ def lattice_paths(setup, effort_m2, cell_m: float, steps_per_window: int = 6) ->
     cell_m : float
         Lattice cell side (m).
     steps_per_window : int
+    positions : ndarray, optional
+        (T, 2, K) the tracers at :func:`step_times` (plane m, NaN off the currents), as
+        :func:`tracer_posterior` keeps them; None: drifted here.
 
     Returns
     -------
@@ -456,17 +465,21 @@ def lattice_paths(setup, effort_m2, cell_m: float, steps_per_window: int = 6) ->
     from tisearch.search.drift import OUTSIDE
     from tisearch.search.engine import Simulation
 
-    sim = Simulation(setup)
-    tr = sim.initial_tracers()
-    t_now, ij, days, efforts = 0.0, [], [], []
-    for w, e in zip(setup.windows, np.asarray(effort_m2, np.float64), strict=True):
-        dt = w.duration_s / steps_per_window
-        for k in range(steps_per_window):
-            t = w.start_s + (k + 0.5) * dt
+    if positions is None:
+        sim = Simulation(setup)
+        tr, t_now, positions = sim.initial_tracers(), 0.0, []
+        for t in step_times(setup, steps_per_window):
             sim.drift_tracers(tr, t_now, t)
             t_now = t
-            x, y = np.asarray(tr.x, np.float64), np.asarray(tr.y, np.float64)
-            ok = (np.asarray(tr.state) != OUTSIDE) & np.isfinite(x) & np.isfinite(y)
+            off = np.asarray(tr.state) == OUTSIDE
+            positions.append([np.where(off, np.nan, np.asarray(tr.x, np.float64)),
+                              np.where(off, np.nan, np.asarray(tr.y, np.float64))])
+    positions = np.asarray(positions, np.float64)
+    ij, days, efforts = [], [], []
+    for w, e in zip(setup.windows, np.asarray(effort_m2, np.float64), strict=True):
+        for _ in range(steps_per_window):
+            x, y = positions[len(ij), 0], positions[len(ij), 1]
+            ok = np.isfinite(x) & np.isfinite(y)
             i = np.where(ok, np.floor(np.where(ok, x, 0.0) / cell_m), 0).astype(np.int64)
             j = np.where(ok, np.floor(np.where(ok, y, 0.0) / cell_m), 0).astype(np.int64)
             ij.append(np.where(ok, (i + 2**20) * 2**21 + (j + 2**20), -1))
@@ -603,6 +616,7 @@ class TracerPosterior:
     x1: np.ndarray
     y1: np.ndarray
     survival: dict
+    marks: np.ndarray | None = None  # (n, 2, K) the tracers at the ``marks_s`` asked for (NaN off the currents)
 
 
 def _track_samples_in(xy, t_s, a_s: float, b_s: float, step_s: float) -> np.ndarray:
@@ -621,7 +635,8 @@ def _track_samples_in(xy, t_s, a_s: float, b_s: float, step_s: float) -> np.ndar
 
 
 def tracer_posterior(setup, tracks: dict, track_t_s, radius_m: float, rate_per_s: float,
-                     chunk_s: float = POSTERIOR_CHUNK_S, sample_s: float = POSTERIOR_SAMPLE_S) -> TracerPosterior:
+                     chunk_s: float = POSTERIOR_CHUNK_S, sample_s: float = POSTERIOR_SAMPLE_S,
+                     marks_s=()) -> TracerPosterior:
     """The setup's tracers carried through its windows, weighted by what each set of tracks missed.
 
     The tracers (:meth:`Simulation.initial_tracers`, drifted as the run drifts them) stand for the target.
@@ -644,6 +659,9 @@ def tracer_posterior(setup, tracks: dict, track_t_s, radius_m: float, rate_per_s
         Exposure a second inside the radius (1/s).
     chunk_s, sample_s : float
         Chunk of the tracers' drift (s) and the tracks' sampling step (s).
+    marks_s : sequence of float
+        Times inside the windows (s since the splash, ascending) at which the tracers' positions are also
+        kept (``marks``): the same drift serves :func:`lattice_paths`.
 
     Returns
     -------
@@ -661,6 +679,8 @@ def tracer_posterior(setup, tracks: dict, track_t_s, radius_m: float, rate_per_s
     exposure = {key: np.zeros(K) for key in tracks}
     surv = {key: np.ones((W, K)) for key in tracks}
     pos = np.full((4, W, K), np.nan)
+    marks = np.asarray(marks_s, np.float64)
+    kept, mark = np.full((marks.size, 2, K), np.nan), 0
     t_now = 0.0
 
     def where():
@@ -677,6 +697,11 @@ def tracer_posterior(setup, tracks: dict, track_t_s, radius_m: float, rate_per_s
         n = max(1, int(np.ceil(w.duration_s / chunk_s - 1e-9)))
         for c in range(n):
             a, b = w.start_s + c * w.duration_s / n, w.start_s + (c + 1) * w.duration_s / n
+            while mark < marks.size and marks[mark] <= 0.5 * (a + b):
+                sim.drift_tracers(tr, t_now, marks[mark])
+                t_now = marks[mark]
+                kept[mark] = where()
+                mark += 1
             sim.drift_tracers(tr, t_now, 0.5 * (a + b))
             t_now = 0.5 * (a + b)
             x, y = where()
@@ -693,10 +718,15 @@ def tracer_posterior(setup, tracks: dict, track_t_s, radius_m: float, rate_per_s
                     np.add.at(hit, np.flatnonzero(ok)[idx], 1.0)
                 exposure[key] += np.where(hit > 0, hit * rate_per_s * sample_s, 0.0) if np.isfinite(rate_per_s) \
                     else np.where(hit > 0, np.inf, 0.0)
+        while mark < marks.size and marks[mark] <= w.end_s:
+            sim.drift_tracers(tr, t_now, marks[mark])
+            t_now = marks[mark]
+            kept[mark] = where()
+            mark += 1
         sim.drift_tracers(tr, t_now, w.end_s)
         t_now = w.end_s
         pos[2, d], pos[3, d] = where()
-    return TracerPosterior(*pos, survival=surv)
+    return TracerPosterior(*pos, survival=surv, marks=kept if marks.size else None)
 
 
 def posterior_day_bounds(post: TracerPosterior, key, area_m2, cell_m: float) -> np.ndarray:
