@@ -120,7 +120,9 @@ def _track_counts(tracks, q, radius_m: float, step_s: float) -> np.ndarray:
     the points within the radius plus half its length of its centre. The counts are those of the
     samples' own tree, with a small fraction of the pairs.
     """
-    tree = cKDTree(q)
+    # q is a regular lattice: the unbalanced (sliding midpoint) tree is built and asked in about half the time of
+    # the median-split one, with the same points found (benchmarks/speed/bench_plan.py: the posterior stage)
+    tree = cKDTree(q, balanced_tree=False)
     counts = np.zeros(q.shape[0])
     for xy, t in tracks:
         xy, t = np.asarray(xy, float), np.asarray(t, float)
