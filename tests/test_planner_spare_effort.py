@@ -85,12 +85,13 @@ def test_spare_flight_is_flown_and_beats_the_matched_lawnmower(factor):
 
 
 def test_the_tails_find_what_stopping_at_the_support_leaves(monkeypatch):
-    # the same fleet planned on the tracers' support alone (no tails) stops at its edge and expects less
+    # the same fleet planned on the tracers' support alone (no tails) stops near its edge (straight-sided rings
+    # round its outline out a little) and expects less
     from tisearch.search.planner import window
 
     p, x, dur, targets = _blob(5.0)
     tailed = pl.plan_search(p, x, x, [V, V], [dur, dur], W)
     monkeypatch.setattr(window, "TAIL_ROOM", 0.0)
     bare = pl.plan_search(p, x, x, [V, V], [dur, dur], W)
-    assert sum(a.length_m for a in bare.aircraft) < 0.5 * sum(a.length_m for a in tailed.aircraft)
+    assert sum(a.length_m for a in bare.aircraft) < 0.7 * sum(a.length_m for a in tailed.aircraft)
     assert _pos(p, x, tailed.aircraft, targets)[0] > _pos(p, x, bare.aircraft, targets)[0] + 0.005
