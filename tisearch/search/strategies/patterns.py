@@ -278,7 +278,7 @@ def sub_layout(kinds, p, x, y, flights_m, sweep_width_m: float, spacing_m: float
 def own_keys(setup, n: int) -> list[dict]:
     """The first ``n`` aircraft's own pattern keys from their groups (``setup.sorties``'s ``pattern``: NM and
     degrees), as :func:`in_sub_area` takes them (m, plane metres); ``{}`` for an aircraft without."""
-    from tisearch.config.fleet import NM_M
+    from tisearch.search.sensors.tables import NM_M  # the search layer's own constant: config sits above it
 
     out = []
     for i in range(n):
