@@ -254,7 +254,9 @@ def allocation_pos(p0, transitions, phi, law: str = "exponential") -> np.ndarray
 
 # --- the definite-range optimum of the tracers' paths: a linear programme ---------------------------
 
-PATH_BOUND_TRACERS = 100000  # tracers whose paths the linear programme takes (a subsample only raises it)
+# tracers whose paths the linear programme takes: a subsample only raises it, and the interior point solver
+# takes this many in seconds a day (benchmarks/studies/optimum_fraction.py)
+PATH_BOUND_TRACERS = 50000
 
 
 @dataclass
@@ -292,7 +294,7 @@ def _path_lp(cells, mass, effort_m2, cell_area_m2: float):
     a_steps = sparse.csr_matrix((np.ones(nz), (step_of, np.arange(nz))), shape=(T, nz + ny))
     c = np.concatenate([np.zeros(nz), -m])
     b = np.concatenate([np.zeros(ny), np.asarray(effort_m2, np.float64) / cell_area_m2])
-    res = linprog(c, A_ub=sparse.vstack([a_paths, a_steps]).tocsr(), b_ub=b, bounds=(0.0, 1.0), method="highs")
+    res = linprog(c, A_ub=sparse.vstack([a_paths, a_steps]).tocsr(), b_ub=b, bounds=(0.0, 1.0), method="highs-ipm")
     z = np.zeros((T, int(cells.max()) + 1))
     if res.x is not None:
         z[step_of, key % (int(cells.max()) + 1)] = res.x[:nz]
