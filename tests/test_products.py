@@ -159,3 +159,23 @@ def test_plan_md_lists_the_products(written):
     for p in paths:
         assert p.exists()
         assert f"- `{p.name}`" in md
+
+
+@pytest.mark.parametrize("xy", [[[0.0, 0.0], [40e3, 0.0]], [[0.0, 0.0], [20e3, 1e-3], [40e3, 0.0]],
+                                [[0.0, 0.0], [10e3, 10e3], [20e3, 20e3], [30e3, 30e3]]])
+def test_a_straight_routes_search_area_is_its_swept_rectangle(xy):
+    """A straight route's smallest rectangle is a segment: its search area is the segment grown by W/2 on every
+    side, a rectangle of (length + W) x W."""
+    from types import SimpleNamespace
+
+    from tisearch.ocean.plane import Plane
+    from tisearch.outputs.sap import search_areas
+
+    W = 3000.0
+    xy = np.asarray(xy, float)
+    res = SimpleNamespace(setup=SimpleNamespace(plane=Plane(98.0, -30.0)), plan=SimpleNamespace(sweep_width_m=W),
+                          routes=[SimpleNamespace(xy=xy)])
+    (a,) = search_areas(res, [{"name": "aircraft-1"}])
+    length = float(np.hypot(*(xy[-1] - xy[0])))
+    assert a["corners"].shape == (4, 2)
+    assert a["area_km2"] == pytest.approx((length + W) * W / 1e6, rel=1e-6)

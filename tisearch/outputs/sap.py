@@ -32,10 +32,10 @@ def search_areas(res, aircraft: list[dict]) -> list[dict]:
     for a, d in zip(res.routes, aircraft, strict=True):
         if len(a.xy) < 2:
             continue
-        # the smallest rectangle around what the sensor sweeps (the route grown by W/2); simplify(0) drops the
-        # collinear vertices a nearly straight route's rectangle can carry
-        swept = shapely.LineString(a.xy).buffer(0.5 * W)
-        rect = shapely.minimum_rotated_rectangle(swept).simplify(0.0)
+        # the route's own smallest rectangle grown by W/2 with mitred corners: still a rectangle (a straight
+        # route's is a segment, which square caps grow into one; simplify drops vertices within a metre of a side)
+        rect = shapely.minimum_rotated_rectangle(shapely.LineString(a.xy)).buffer(
+            0.5 * W, join_style="mitre", cap_style="square").simplify(1.0)
         xy = np.asarray(rect.exterior.coords)[:-1]
         if len(xy) != 4:
             raise ValueError(f"{d['name']}: search area with {len(xy)} corners, expected a rectangle")
