@@ -41,7 +41,8 @@ def _short(sc):
 def _flown(name):
     sc = _short(load_scenario(name))
     try:
-        setup, _ = build_setup(sc, strategies=registry.names())
+        # the table's strategies (an option set another test resolved, ``pattern-ts:leg_m=...``, is registered too)
+        setup, _ = build_setup(sc, strategies=tuple(n for n in registry.names() if ":" not in n))
     except InputError as e:  # currents that are not shipped (files to fetch first)
         pytest.skip(f"{name}: {e}")
     old = recorder.TRACK_EVERY_S
