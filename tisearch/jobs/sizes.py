@@ -347,6 +347,9 @@ def estimate_sweep(scenario, sets: list[str], workers: int = 1, precision: str =
 #: a plan's process besides its arrays: RUN_FIXED_BYTES' modules and kernels, and the exports' (matplotlib's
 #: briefing sheets and PDF, the GeoTIFF writer); ``tests/test_guard_sizes.py`` measures it
 PLAN_FIXED_BYTES = 420 * 2**20
+#: a plan's bytes per tracer (its drift's state, the copies its search-grid sizing and its sub-sampled detection
+#: samples keep, the planner's KD-trees over them); ``tests/test_guard_sizes.py`` measures it at 10^6 tracers
+PLAN_TRACER_BYTES = 700
 #: a plan's fixed files besides those sized here: tracks (GPX, GeoJSON, KML), plan.png, plan.md, sap.md
 PLAN_FILES_FIXED_BYTES = 10 * 2**20
 #: one aircraft's briefing sheet, its PNG and its PDF (a page with a map each)
@@ -370,7 +373,7 @@ def estimate_plan(scenario) -> Estimate:
     Returns
     -------
     Estimate
-        ``memory_bytes``: the fixed bytes, the drift's tracers (`TRACER_BYTES` each), the
+        ``memory_bytes``: the fixed bytes, the tracers (`PLAN_TRACER_BYTES` each), the
         planner's grids (``PLAN_GRIDS`` grids of ``search.grid_cells`` squared cells, f64) times the windows,
         the flow map (x, y end points of every cell, f64) and each aircraft's route samples;
         ``disk_bytes``: the exports, probability.tif (f32 cells) and a briefing sheet per aircraft.
@@ -379,7 +382,7 @@ def estimate_plan(scenario) -> Estimate:
     n = int(scenario.drift.tracers)
     G, A = z["cells"], z["aircraft"]
     windows = max(1, len(list(scenario.search.days)))  # an upper bound: plan holds the one window planned
-    parts = {"fixed": PLAN_FIXED_BYTES, "tracers": n * TRACER_BYTES, "grids": windows * PLAN_GRIDS * G * 8,
+    parts = {"fixed": PLAN_FIXED_BYTES, "tracers": n * PLAN_TRACER_BYTES, "grids": windows * PLAN_GRIDS * G * 8,
              "flow map": G * 2 * 8, "routes": A * z["steps"] * 2 * 8 * 4}
     disk = PLAN_FILES_FIXED_BYTES + G * 4 + A * BRIEFING_BYTES
     device = n * TRACER_BYTES + G * 8 * DENSITY_GRIDS + parts["flow map"]
