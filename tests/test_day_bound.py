@@ -1,5 +1,6 @@
 """The day's bound on each strategy's own posterior: the densest area of the effort relative to the water
-among the targets not yet found, in the drifting frame (search.optimal.day_bounds, planner.density).
+in the drifting frame, of the targets not yet found (search.optimal.day_bounds) or of the tracers weighted by
+what the strategy missed (search.optimal.posterior_day_bounds, as `run` stores it; planner.density).
 
 Analytic: a uniform disc of targets gives A_eff / disc area; convergence in the window raises the bound
 to the end's; found targets leave it. End to end on demo: no strategy's gain in a window exceeds its
