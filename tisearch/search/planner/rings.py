@@ -25,6 +25,8 @@ SIDE_TRIES = 2  # straight-sided layouts tried at most: each costs a fit of the 
 # an inner ring simplified within this fraction of the outline's tolerance: a small ring needs fewer sides, and the
 # aircraft flying the inner rings would otherwise have the most corners (benchmarks/accuracy/route_cost.py)
 SIDE_INNER = 0.5
+SIDE_REACH = 2.0  # a second outline tried only up to this many times the first's tolerance
+NEAR = 0.03  # the fraction of a known fitting area searched first for another outline's rings
 
 
 def fine_density(p, x, y, f: int):
@@ -197,6 +199,33 @@ def fit_rings(pf, xf, yf, flights, width: float, smooth_m: float, lo: float, hi:
     return best
 
 
+def fit_near(pf, xf, yf, flights, width: float, smooth_m: float, lo: float, hi: float, side_m: float = 0.0,
+             near: float | None = None):
+    """`fit_rings` over areas [lo, hi] (m2), searched first near ``near``: (pieces, area) or None.
+
+    With ``near`` (m2), the area another outline's rings fit, the search starts in ``NEAR`` of it (rings
+    of any outline W apart fill about the same area) and widens to the whole bracket only where the answer
+    lies outside, which takes a few trials instead of a whole search (benchmarks/speed/bench_plan.py).
+    """
+    if near is None or not lo < near < hi:
+        return fit_rings(pf, xf, yf, flights, width, smooth_m, lo, hi, side_m)
+    n_lo, n_hi = max(lo, near * (1.0 - NEAR)), min(hi, near * (1.0 + NEAR))
+    got, step = fit_rings(pf, xf, yf, flights, width, smooth_m, n_lo, n_hi, side_m), NEAR
+    while got is None and n_lo > lo:  # even the bracket's low end is too large: the next one below, 3 times wider
+        step *= 3.0
+        n_lo, n_hi = max(lo, near * (1.0 - step)), n_lo
+        got = fit_rings(pf, xf, yf, flights, width, smooth_m, n_lo, n_hi, side_m)
+    if got is None:
+        return None
+    while step == NEAR and got[1] * 1.01 >= n_hi and n_hi < hi:  # its high end fits: the next one above
+        n_hi = min(hi, near * (1.0 + 3.0 * (n_hi / near - 1.0)))
+        more = fit_rings(pf, xf, yf, flights, width, smooth_m, got[1], n_hi, side_m)
+        if more is None:
+            break
+        got = more
+    return got
+
+
 def next_area(tried, flight: float, lo: float, hi: float) -> float:
     """The next area to try in the bracket (lo, hi): where the route's length meets ``flight``, by a line
     through the last two trials (one trial: length in proportion to the area), aimed 0.4 % past that
@@ -280,14 +309,15 @@ def plan_rings(density, x, y, flights, width: float, smooth_m: float, select_m: 
 
         pf = gaussian_filter(pf, select_m / abs(float(xf[1] - xf[0])), mode="constant")
     flights = np.asarray(flights, float)
-    best, best_mass = None, -1.0
+    best, best_mass, near = None, -1.0, None
     tol, sides = next(iter(SIDE_TOLERANCES)), iter(SIDE_TOLERANCES[1:])
     for _ in range(SIDE_TRIES):
         if tol is None:
             break
-        out = _plan_rings_at(density, x, y, pf, xf, yf, flights, width, smooth_m, tol * width)
+        out = _plan_rings_at(density, x, y, pf, xf, yf, flights, width, smooth_m, tol * width, near)
         corners = 0
         if out is not None:
+            near = out[2]
             corners = max((len(_corners(np.asarray(p, float))) for p in out[0] if len(p) > 2), default=0)
             fits = corners <= max_points  # flown as planned: the cut sweeps what the rings do
             if fits:
@@ -300,9 +330,11 @@ def plan_rings(density, x, y, flights, width: float, smooth_m: float, select_m: 
                 break
         # the corners go about as the tolerance's inverse square root: skip the tolerances too fine to fit
         need = tol * (corners / max_points) ** 2
-        tol = next((t for t in sides if t >= need), None)
+        # an outline coarser by more than SIDE_REACH loses more at the region's edge than the cut of these rings
+        # does (benchmarks/accuracy/route_cost.py)
+        tol = next((t for t in sides if t >= need), None) if need <= SIDE_REACH * tol else None
     # the level sets themselves: their cut sweeps no more than they do, so it is measured only where that could win
-    out = _plan_rings_at(density, x, y, pf, xf, yf, flights, width, smooth_m, 0.0)
+    out = _plan_rings_at(density, x, y, pf, xf, yf, flights, width, smooth_m, 0.0, near)
     if out is not None:
         dense = out[1] if out[1] is not None else band_mass(density, x, y, out[0], width)
         if dense > best_mass and route_swept_mass(density, x, y, out[0], width, max_points) > best_mass:
@@ -310,18 +342,23 @@ def plan_rings(density, x, y, flights, width: float, smooth_m: float, select_m: 
     return best
 
 
-def _plan_rings_at(density, x, y, pf, xf, yf, flights, width: float, smooth_m: float, side_m: float):
-    """`plan_rings` with the outline's tolerance ``side_m`` (m)."""
+def _plan_rings_at(density, x, y, pf, xf, yf, flights, width: float, smooth_m: float, side_m: float,
+                   near: float | None = None):
+    """`plan_rings` with the outline's tolerance ``side_m`` (m): (label paths, their mass or None, the areas
+    fitted) or None. The areas (m2): the whole fleet's and {(group, its aircraft): the group's}; ``near``:
+    another outline's, where the areas are searched first (`fit_near`)."""
     total = float(flights.sum())
-    whole = fit_rings(pf, xf, yf, flights, width, smooth_m, 0.7 * total * width, 1.1 * total * width, side_m)
+    near = near or (None, {})
+    whole = fit_near(pf, xf, yf, flights, width, smooth_m, 0.7 * total * width, 1.1 * total * width, side_m,
+                     near[0])
     if whole is None or len(flights) < 2:
-        return None if whole is None else (whole[0], None)
+        return None if whole is None else (whole[0], None, (whole[1], {}))
     groups = _groups(pf, xf, whole[1], width)
     if groups is None:
-        return whole[0], None
-    pieces = _plan_groups(pf, xf, yf, flights, width, smooth_m, *groups, side_m=side_m)
+        return whole[0], None, (whole[1], {})
+    pieces, areas = _plan_groups(pf, xf, yf, flights, width, smooth_m, *groups, side_m=side_m, near=near[1])
     m_groups, m_whole = band_mass(density, x, y, pieces, width), band_mass(density, x, y, whole[0], width)
-    return (pieces, m_groups) if m_groups > m_whole else (whole[0], m_whole)
+    return (pieces, m_groups, (whole[1], areas)) if m_groups > m_whole else (whole[0], m_whole, (whole[1], areas))
 
 
 def _groups(pf, xf, area_m2: float, width: float):
@@ -338,9 +375,12 @@ def _groups(pf, xf, area_m2: float, width: float):
 
 
 def _plan_groups(pf, xf, yf, flights, width: float, smooth_m: float, mask, lab, n_groups: int,
-                 side_m: float = 0.0) -> list:
+                 side_m: float = 0.0, near: dict | None = None):
     """Each group's rings flown by its own aircraft: per-aircraft label paths, the aircraft shared
-    among the groups in proportion to the flight their rings need (largest remainders)."""
+    among the groups in proportion to the flight their rings need (largest remainders), and the areas
+    fitted {(group, its first aircraft, their count): area (m2)}, searched first at ``near``'s (`fit_near`)."""
+    near = near or {}
+    areas = {}
     dx = abs(float(xf[1] - xf[0]))
     need = []
     for g in range(1, n_groups + 1):
@@ -356,7 +396,11 @@ def _plan_groups(pf, xf, yf, flights, width: float, smooth_m: float, mask, lab, 
     for g in np.flatnonzero(k > 0):
         f = flights[a0: a0 + k[g]]
         pg = np.where(lab == g + 1, pf, 0.0)
-        sub = fit_rings(pg, xf, yf, f, width, smooth_m, 0.3 * f.sum() * width, 1.5 * f.sum() * width, side_m)
+        key = (int(g), int(a0), int(k[g]))
+        sub = fit_near(pg, xf, yf, f, width, smooth_m, 0.3 * f.sum() * width, 1.5 * f.sum() * width, side_m,
+                       near.get(key))
         pieces.extend(sub[0] if sub is not None else [np.empty((0, 2))] * k[g])
+        if sub is not None:
+            areas[key] = sub[1]
         a0 += k[g]
-    return pieces
+    return pieces, areas
