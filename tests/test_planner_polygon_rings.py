@@ -67,3 +67,23 @@ def test_plan_rings_routes_of_the_budget_fly_the_rings_as_planned(max_points):
     pf, xf, yf = pl.rings.fine_density(p, x, y, pl.rings.FINE)
     contour = pl.rings._plan_rings_at(p, x, y, pf, xf, yf, flights, W, 500.0, 0.0)[0]
     assert cut > pl.route_swept_mass(p, x, y, contour, W, max_points)
+
+
+@pytest.mark.parametrize("off", [0.9, 0.99, 1.0, 1.01, 1.1])
+def test_fit_near_finds_the_whole_brackets_area_from_a_guess_off_either_side(off, monkeypatch):
+    # the largest area whose rings fit, bracketed to 1 %: searched from a guess near it (below, at or above
+    # it), the same area within the two brackets' 1 % each, and in no more trials where the guess is close
+    p, x, y = _gaussian()
+    pf, xf, yf = pl.rings.fine_density(p, x, y, pl.rings.FINE)
+    flights = np.array([V * 7200, V * 5400]) * 0.995
+    lo, hi = 0.7 * flights.sum() * W, 1.1 * flights.sum() * W
+    trials = []
+    trace = pl.rings.trace_rings
+    monkeypatch.setattr(pl.rings, "trace_rings", lambda *a, **k: trials.append(a[3]) or trace(*a, **k))
+    _, whole = pl.rings.fit_rings(pf, xf, yf, flights, W, 500.0, lo, hi, 0.5 * W)
+    n_whole = len(trials)
+    trials.clear()
+    _, near = pl.rings.fit_near(pf, xf, yf, flights, W, 500.0, lo, hi, 0.5 * W, off * whole)
+    assert near == pytest.approx(whole, rel=0.021)
+    if abs(off - 1.0) < pl.rings.NEAR:
+        assert len(trials) <= n_whole
