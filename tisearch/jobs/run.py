@@ -210,6 +210,9 @@ def detection_seconds(ds) -> dict:
     return {str(n): sec[k] for k, n in enumerate(ds["strategy"].values)}
 
 
+DAY_BOUND_REALIZATIONS = 8  # realizations whose posteriors estimate a strategy's day bound
+
+
 def day_bound(setup, ds, targets, relative_m2, marks_s=()) -> tuple:
     """(strategy, day) each strategy's day bound on its own posterior, from the setup's tracers.
 
@@ -219,7 +222,8 @@ def day_bound(setup, ds, targets, relative_m2, marks_s=()) -> tuple:
     (:func:`tisearch.search.optimal.posterior_day_bounds`, histograms of sweep-width cells,
     ``ds.attrs['sweep_width_m']``) is the most the window's effort ``relative_m2`` (m2) can find of what is
     left. The day bound is the mean over realizations of q times the share of the realization's targets not
-    found by the window's start, each realization's q from its own tracks. ``targets`` is unused (kept for
+    found by the window's start, each realization's q from its own tracks (the first
+    ``DAY_BOUND_REALIZATIONS`` realizations). ``targets`` is unused (kept for
     callers of the sample bound).
 
     Returns
@@ -245,9 +249,12 @@ def day_bound(setup, ds, targets, relative_m2, marks_s=()) -> tuple:
     t_s = (t - np.datetime64(str(ds.attrs["splash_time"]), "ns")) / np.timedelta64(1, "s")
     xy = np.stack([np.asarray(ds["agent_x"].values, np.float64), np.asarray(ds["agent_y"].values, np.float64)],
                   axis=-1)  # (strategy, realization, track_time, agent, 2)
-    keys, tracks = np.zeros(xy.shape[:2], np.int64), {}
+    # each realization's posterior costs a pass of every tracer along its tracks: the bound is estimated on the
+    # first DAY_BOUND_REALIZATIONS (the same expectation, a wider Monte-Carlo error on a long run)
+    R = min(xy.shape[1], DAY_BOUND_REALIZATIONS)
+    keys, tracks = np.zeros((S, R), np.int64), {}
     for s in range(S):
-        for r in range(xy.shape[1]):
+        for r in range(R):
             same = [k for k, v in tracks.items() if v.shape == xy[s, r].shape and np.array_equal(v, xy[s, r],
                                                                                                   equal_nan=True)]
             if same:
@@ -261,7 +268,7 @@ def day_bound(setup, ds, targets, relative_m2, marks_s=()) -> tuple:
     bound, mean_q = np.full((S, D), np.nan), np.full((S, D), np.nan)
     for s, name in enumerate(ds["strategy"].values):
         d_s = np.asarray(det[str(name)], np.float64)
-        left = np.stack([np.mean(~(d_s <= w.start_s), axis=1) for w in setup.windows], axis=1)  # (R, D)
+        left = np.stack([np.mean(~(d_s[:R] <= w.start_s), axis=1) for w in setup.windows], axis=1)  # (R, D)
         qs = np.stack([q[k] for k in keys[s]])  # (R, D)
         bound[s] = np.mean(np.where(left > 0, left * np.nan_to_num(qs, nan=1.0), 0.0), axis=0)
         mean_q[s] = np.mean(qs, axis=0)
