@@ -281,7 +281,9 @@ def plan_rings(density, x, y, flights, width: float, smooth_m: float, select_m: 
     tolerances ``SIDE_TOLERANCES`` (sweep widths) are tried from the finest (at most ``SIDE_TRIES``)
     until every aircraft's path has at most ``max_points`` corners (its route,
     `tisearch.search.planner.route`, then flies it as planned). Of the plans tried, the one sweeping
-    most mass once cut to ``max_points`` waypoints (`route_swept_mass`) is kept.
+    most mass once cut to ``max_points`` waypoints (`route_swept_mass`) is kept. A second outline is tried only
+    up to ``SIDE_REACH`` times the first's tolerance, and each later layout's areas are searched near the
+    areas the first one fitted (`fit_near`).
 
     Parameters
     ----------
@@ -343,7 +345,7 @@ def plan_rings(density, x, y, flights, width: float, smooth_m: float, select_m: 
 
 
 def _plan_rings_at(density, x, y, pf, xf, yf, flights, width: float, smooth_m: float, side_m: float,
-                   near: float | None = None):
+                   near: tuple | None = None):
     """`plan_rings` with the outline's tolerance ``side_m`` (m): (label paths, their mass or None, the areas
     fitted) or None. The areas (m2): the whole fleet's and {(group, its aircraft): the group's}; ``near``:
     another outline's, where the areas are searched first (`fit_near`)."""
