@@ -100,7 +100,8 @@ def test_no_strategy_exceeds_its_day_bound_on_demo(tmp_path):
                    env=env, capture_output=True)
     tracks = f"tracks:{tmp_path / 'plan' / 'plan.geojson'}"
     subprocess.run([sys.executable, "-m", "tisearch", "run", "demo", "--realizations", "4", "--no-progress",
-                    "--strategies", f"planner,lawnmower-matched,{tracks},mdsmc", "--out", str(tmp_path / "run")],
+                    "--optimum", "--strategies", f"planner,lawnmower-matched,{tracks},mdsmc",
+                    "--out", str(tmp_path / "run")],
                    check=True, env=env, capture_output=True)
     from tisearch.outputs import report
 

@@ -181,7 +181,8 @@ def fleet_run(tmp_path_factory, cpu_f32_module):
     sc = demo_fleet(**{"drift.tracers": 2000, "targets.count": 100, "ensemble.realizations": 2,
                        "search.grid_cells": 64, "search.step_s": 30.0})
     out = tmp_path_factory.mktemp("fleet_run")
-    ds, rt = run_one(sc, out, 0, ["mdsmc", "lawnmower-hull"], log=lambda *a: None, show_progress=False)
+    ds, rt = run_one(sc, out, 0, ["mdsmc", "lawnmower-hull"], log=lambda *a: None, show_progress=False,
+                     optimum=True)
     write_report(ds, out / "report.md")
     return sc, ds, out
 

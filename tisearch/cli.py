@@ -144,8 +144,9 @@ def _add_run(sub) -> None:
                    help="comma list of mdsmc,dsmc,lawnmower-reported,lawnmower-hull,lawnmower-matched")
     p.add_argument("--video", action="store_true", help="also render search.mp4")
     p.add_argument("--optimum", action="store_true",
-                   help="also store the whole search's optimum (optimal_pos: the definite-range upper bound, a "
-                        "linear programme of the tracers' paths; costs about a small run)")
+                   help="also store each strategy's day bound on its own posterior (day_bound) and the whole "
+                        "search's optimum (optimal_pos: the definite-range upper bound, a linear programme of the "
+                        "tracers' paths); minutes on the MH370 areas")
     _add_ensemble(p, "run", "results/SCENARIO")
     p.add_argument("--split", choices=("realizations", "strategies"), default="realizations",
                    help="on workers, cut the tasks by realizations (every strategy in each; the default) or by "

@@ -145,8 +145,9 @@ def _run_attrs(scenario, setup, meta: dict, info, delay_days: int, runtime_s: fl
 
 
 def _add_bounds(ds, setup, optimum: bool, log, name: str) -> None:
-    """Add to ``ds`` what report.md compares the strategies with: each strategy's day bound on its own
-    posterior (``day_bound``), the prior's effort bound and, with ``optimum``, the whole search's optimum."""
+    """Add to ``ds`` what report.md compares the strategies with: the prior's effort bound and, with
+    ``optimum``, each strategy's day bound on its own posterior (``day_bound``) and the whole search's
+    optimum."""
     from tisearch.outputs.results import _station_s
     from tisearch.search.planner.density import relative_area_m2
 
@@ -165,7 +166,9 @@ def _add_bounds(ds, setup, optimum: bool, log, name: str) -> None:
                      "on station x sweep width", "units": "m2"})
     from tisearch.search.optimal import step_times
 
-    marks = step_times(setup, OPTIMUM_STEPS_PER_WINDOW) if optimum else ()
+    if not optimum:  # the posteriors pass every tracer along every realization's tracks: minutes on area A
+        return
+    marks = step_times(setup, OPTIMUM_STEPS_PER_WINDOW)
     bound, posterior, n_tracers, post = day_bound(setup, ds, targets, relative, marks)
     ds["day_bound"] = (("strategy", "day"), bound, {
         "long_name": "day bound on the strategy's own posterior: share of its targets not yet found at the "

@@ -236,7 +236,7 @@ def _bound_lines(ds: xr.Dataset) -> list[str]:
     rows = bound_fractions(ds)
     head = "## Fraction of the day's bound"
     if rows is None:
-        return [head, "", "Not recorded in this results file (no `day_bound`).", ""]
+        return [head, "", "Not recorded in this results file (no `day_bound`: `run --optimum` computes it).", ""]
     days = [np.datetime_as_string(np.datetime64(d, "D")) for d in ds["day"].values]
     out = [head, "",
            "Bound: for each strategy and day, the probability of the targets it has not found by the window's "
