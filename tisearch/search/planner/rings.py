@@ -282,8 +282,8 @@ def plan_rings(density, x, y, flights, width: float, smooth_m: float, select_m: 
     until every aircraft's path has at most ``max_points`` corners (its route,
     `tisearch.search.planner.route`, then flies it as planned). Of the plans tried, the one sweeping
     most mass once cut to ``max_points`` waypoints (`route_swept_mass`) is kept. A second outline is tried only
-    up to ``SIDE_REACH`` times the first's tolerance, and each later layout's areas are searched near the
-    areas the first one fitted (`fit_near`).
+    up to ``SIDE_REACH`` times the first's tolerance, and the level sets' areas are searched near the
+    areas the last straight-sided layout fitted (`fit_near`).
 
     Parameters
     ----------
@@ -316,7 +316,9 @@ def plan_rings(density, x, y, flights, width: float, smooth_m: float, select_m: 
     for _ in range(SIDE_TRIES):
         if tol is None:
             break
-        out = _plan_rings_at(density, x, y, pf, xf, yf, flights, width, smooth_m, tol * width, near)
+        # each outline's own whole search: a coarser outline's route length meets the flight at areas
+        # that the finer one's do not predict well enough (benchmarks/speed/bench_plan.py)
+        out = _plan_rings_at(density, x, y, pf, xf, yf, flights, width, smooth_m, tol * width)
         corners = 0
         if out is not None:
             near = out[2]
