@@ -261,6 +261,19 @@ def _case_json(store: CaseStore, jobs: JobRunner, cid: str) -> dict:
     return c
 
 
+def _check_scenario(store: CaseStore, text: str, what: str) -> None:
+    """Load ``text`` as a scenario from a file beside the store (nothing of the case changes): a BadRequest
+    naming ``what`` and the first thing wrong with it, the temporary path hidden."""
+    from tisearch.config import scenario as scn
+
+    with tempfile.TemporaryDirectory(dir=store.root) as tmp:
+        p = write_atomic(Path(tmp) / "scenario.toml", text)
+        try:
+            scn.load_scenario(p)
+        except TisearchError as e:
+            raise BadRequest(f"{what}: " + str(e).replace(str(p), "the case's scenario")) from None
+
+
 def _register_cases(app: Flask, store: CaseStore, jobs: JobRunner) -> None:
     """Cases: list, create (its scenario checked before the case exists), read, set its fleet, its
     scenario TOML."""
@@ -271,19 +284,12 @@ def _register_cases(app: Flask, store: CaseStore, jobs: JobRunner) -> None:
 
     @app.post("/api/cases")
     def create_case():
-        from tisearch.config import scenario as scn
-
         data = _json_body()
         name = data.get("name") or ""
         if not isinstance(name, str) or not 0 < len(name.strip()) <= 100:
             raise BadRequest("name: expected a case name of 1 to 100 characters")
         source, text = scenario_text(data)
-        with tempfile.TemporaryDirectory(dir=store.root) as tmp:  # check the scenario before the case exists
-            p = write_atomic(Path(tmp) / "scenario.toml", text)
-            try:
-                scn.load_scenario(p)
-            except TisearchError as e:
-                raise BadRequest("scenario: " + str(e).replace(str(p), "the case's scenario")) from None
+        _check_scenario(store, text, "scenario")  # before the case exists
         c = store.create_case(name.strip(), source, text)
         return jsonify(_case_json(store, jobs, c["id"])), 201
 
@@ -295,20 +301,13 @@ def _register_cases(app: Flask, store: CaseStore, jobs: JobRunner) -> None:
     def set_fleet(cid):
         """The case's ``[[aircraft]]`` groups and aircraft a day: ``{"aircraft": [groups], "per_day": [n]}``,
         checked as the scenario it makes before it replaces the case's scenario.toml."""
-        from tisearch.config import scenario as scn
-
         data = _json_body()
         path = store.scenario_path(cid)
         try:
             text = with_fleet(path.read_text(), fleet_block(data.get("aircraft"), data.get("per_day")))
         except FleetError as e:
             raise BadRequest(str(e)) from None
-        with tempfile.TemporaryDirectory(dir=store.root) as tmp:
-            p = write_atomic(Path(tmp) / "scenario.toml", text)
-            try:
-                scn.load_scenario(p)
-            except TisearchError as e:
-                raise BadRequest("fleet: " + str(e).replace(str(p), "the case's scenario")) from None
+        _check_scenario(store, text, "fleet")
         write_atomic(path, text)
         return jsonify(_case_json(store, jobs, cid))
 
@@ -396,19 +395,12 @@ def _register_forcing(app: Flask, store: CaseStore, jobs: JobRunner) -> None:
     fetch job (``tisearch.ocean.fetch``, as ``python -m tisearch fetch SERVICE scenario.toml``)."""
 
     def set_source(cid: str, which: str, source) -> None:
-        from tisearch.config import scenario as scn
-
         path = store.scenario_path(cid)
         try:
             text = with_forcing(path.read_text(), which, source)
         except IncidentError as e:
             raise BadRequest(str(e)) from None
-        with tempfile.TemporaryDirectory(dir=store.root) as tmp:
-            p = write_atomic(Path(tmp) / "scenario.toml", text)
-            try:
-                scn.load_scenario(p)
-            except TisearchError as e:
-                raise BadRequest(f"{which}: " + str(e).replace(str(p), "the case's scenario")) from None
+        _check_scenario(store, text, which)
         write_atomic(path, text)
 
     @app.get("/api/cases/<cid>/forcing")
