@@ -120,20 +120,10 @@ def sample_counts(tree, pxy, poly, step: float, radius: float) -> np.ndarray:
     t0, t1 = k0 / n[seg], k1 / n[seg]
     centre = a[seg] + 0.5 * (t0 + t1)[:, None] * d[seg]
     half = 0.5 * (t1 - t0) * seg_len[seg]
-    hits = tree.query_ball_point(centre, radius + half + 1e-6, workers=WORKERS)
-    lens = np.fromiter((len(h) for h in hits), np.int64, len(hits))
     counts = np.zeros(pxy.shape[0])
-    if lens.sum():
-        tg = np.concatenate([np.asarray(h, np.int64) for h in hits if len(h)])
-        ch = np.repeat(np.arange(len(hits)), lens)
-        s = seg[ch]
-        ax, ay = a[s, 0] - pxy[tg, 0], a[s, 1] - pxy[tg, 1]
-        dd = d[s, 0] ** 2 + d[s, 1] ** 2
-        b = ax * d[s, 0] + ay * d[s, 1]
-        c = ax * ax + ay * ay - radius * radius
-        disc = b * b - dd * c
-        ok = (disc >= 0) & (dd > 0)
-        sq = np.sqrt(np.where(ok, disc, 0.0))
+    pairs = chunk_disc_pairs(tree, pxy, a, d, seg, centre, half, radius)
+    if pairs is not None:
+        tg, ch, s, b, sq, dd, ok, c = pairs
         scale = n[s] / np.where(dd > 0, dd, 1.0)
         lo = np.maximum(np.ceil((-b - sq) * scale), k0[ch])
         hi = np.minimum(np.floor((-b + sq) * scale), k1[ch])
@@ -142,6 +132,35 @@ def sample_counts(tree, pxy, poly, step: float, radius: float) -> np.ndarray:
         counts += np.bincount(tg, weights=cnt, minlength=pxy.shape[0])
     counts[np.asarray(tree.query_ball_point(poly[0], radius), np.int64)] += 1  # the path's first vertex
     return counts
+
+
+def chunk_disc_pairs(tree, pts, a, d, seg, centre, half, radius: float):
+    """The (chunk, point) pairs near enough to meet, and each pair's circle-line quadratic.
+
+    Chunk i lies on segment ``seg[i]`` (from ``a`` along ``d``) about ``centre[i]``, ``half[i]`` long each
+    side; ``tree`` (a cKDTree of ``pts``) gives the points within ``radius`` plus that of its centre. With
+    the segment's points a + u d, |a + u d - z| = radius has the roots u = (-b -+ sqrt(disc)) / dd.
+
+    Returns
+    -------
+    tuple or None
+        (point index, chunk index, segment index, b, sqrt(disc) (0 where none), dd, ok: real roots on a
+        segment of some length, c = |a - z|^2 - radius^2), each per pair; None without pairs.
+    """
+    hits = tree.query_ball_point(centre, radius + half + 1e-6, workers=WORKERS)
+    lens = np.fromiter((len(h) for h in hits), np.int64, len(hits))
+    if not lens.sum():
+        return None
+    pi = np.concatenate([np.asarray(h, np.int64) for h in hits if len(h)])
+    ch = np.repeat(np.arange(len(hits)), lens)
+    s = seg[ch]
+    ax, ay = a[s, 0] - pts[pi, 0], a[s, 1] - pts[pi, 1]
+    dd = d[s, 0] ** 2 + d[s, 1] ** 2
+    b = ax * d[s, 0] + ay * d[s, 1]
+    c = ax * ax + ay * ay - radius * radius
+    disc = b * b - dd * c
+    ok = (disc >= 0) & (dd > 0)
+    return pi, ch, s, b, np.sqrt(np.where(ok, disc, 0.0)), dd, ok, c
 
 
 def _law_exposure(tree, pxy, a, sensor) -> np.ndarray:

@@ -5,6 +5,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
+from tisearch.search.planner.detection import chunk_disc_pairs
+
 WORKERS = -1  # the tree is asked on every core (each query alone: the counts do not depend on it)
 
 
@@ -146,20 +148,10 @@ def _track_counts(tracks, q, radius_m: float, step_s: float) -> np.ndarray:
         u1 = (t[0] + k1 * step_s - t_i[seg]) / dt[seg]
         centre = a[seg] + 0.5 * (u0 + u1)[:, None] * d[seg]
         half = 0.5 * (u1 - u0) * seg_len[seg]
-        hits = tree.query_ball_point(centre, radius_m + half + 1e-6, workers=WORKERS)
-        lens = np.fromiter((len(h) for h in hits), np.int64, len(hits))
-        if not lens.sum():
+        pairs = chunk_disc_pairs(tree, q, a, d, seg, centre, half, radius_m)
+        if pairs is None:
             continue
-        qi = np.concatenate([np.asarray(h, np.int64) for h in hits if len(h)])
-        ch = np.repeat(np.arange(len(hits)), lens)
-        sg = seg[ch]
-        ax, ay = a[sg, 0] - q[qi, 0], a[sg, 1] - q[qi, 1]
-        dd = d[sg, 0] ** 2 + d[sg, 1] ** 2
-        b = ax * d[sg, 0] + ay * d[sg, 1]
-        cc = ax * ax + ay * ay - radius_m * radius_m
-        disc = b * b - dd * cc
-        ok = (disc >= 0) & (dd > 0)
-        sq = np.sqrt(np.where(ok, disc, 0.0))
+        qi, ch, sg, b, sq, dd, ok, cc = pairs
         ddd = np.where(dd > 0, dd, 1.0)
         # the roots as sample indices: t = t_i + u dt = t_0 + j step
         lo = np.maximum(np.ceil((t_i[sg] + (-b - sq) / ddd * dt[sg] - t[0]) / step_s), k0[ch])
