@@ -170,6 +170,16 @@ def scenario_text(currents, splash=SPLASH, **over) -> str:
     return "\n".join(top) + "\n" + "".join(f"\n[{s}]\n" + "\n".join(kv) + "\n" for s, kv in sections.items())
 
 
+def incident_head(wind: bool = True, strategies: bool = True) -> str:
+    """The top of a one-day incident scenario on the synthetic ocean, up to its ``[[hypotheses]]`` tables.
+
+    The bad-input tests of every incident kind append one hypothesis table (or several) to it.
+    """
+    return ('name = "bad"\n[currents]\nsource = "synthetic"\n' + ('[wind]\nsource = "synthetic"\n' if wind else "")
+            + "[splash]\ntime = 2014-03-20T08:00:00Z\n[search]\ndays = [2014-03-20]\naircraft = [1]\n"
+            + ('strategies = ["mdsmc"]\n' if strategies else ""))
+
+
 @pytest.fixture(scope="session")
 def tiny_ocean_nc(tmp_path_factory) -> Path:
     """:func:`currents_ds` written once a session (read only: a test that changes it writes its own)."""

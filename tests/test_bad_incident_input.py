@@ -9,22 +9,9 @@ test_reverse_drift.py and test_transitions.py.
 from __future__ import annotations
 
 import pytest
-from conftest import check
+from conftest import check, incident_head
 
-BASE = """name = "bad"
-[currents]
-source = "synthetic"
-[wind]
-source = "synthetic"
-[splash]
-time = 2014-03-20T08:00:00Z
-[search]
-days = [2014-03-20]
-aircraft = [1]
-strategies = ["mdsmc"]
-
-[[hypotheses]]
-"""
+BASE = incident_head() + "\n[[hypotheses]]\n"
 
 DATUM = 'kind = "datum"\nlon_deg = 106.5\nlat_deg = -31.0\n'
 BEARING = 'kind = "bearing"\nlon_deg = 106\nlat_deg = -31\nbearing_deg = 40\n'

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pyproj
 import pytest
-from conftest import check
+from conftest import check, incident_head
 
 from tisearch.config import hypotheses as hy
 from tisearch.config.scenario import load_scenario, to_toml
@@ -184,15 +184,7 @@ def test_yacht_scenario_resolves_and_round_trips(tmp_path):
 
 # ----------------------------------------------------------------------------- bad input through the CLI
 
-BASE = """name = "bad"
-[currents]
-source = "synthetic"
-[splash]
-time = 2014-03-20T08:00:00Z
-[search]
-days = [2014-03-20]
-aircraft = [1]
-"""
+BASE = incident_head(wind=False, strategies=False)
 
 DATUM_OK = 'kind = "datum"\nlon_deg = 106.5\nlat_deg = -31.0\nerror_km = 5.0\n'
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import check
+from conftest import check, incident_head
 
 from tisearch.search import transitions as tr
 from tisearch.search.transitions import Rule
@@ -129,18 +129,7 @@ def test_mixture_prior_schedules_only_the_from_class_of_its_hypothesis():
 
 # ----------------------------------------------------------------------------- the scenario and bad input
 
-BASE = """name = "bad"
-[currents]
-source = "synthetic"
-[wind]
-source = "synthetic"
-[splash]
-time = 2014-03-20T08:00:00Z
-[search]
-days = [2014-03-20]
-aircraft = [1]
-strategies = ["mdsmc"]
-
+BASE = incident_head() + """
 [[hypotheses]]
 kind = "datum"
 lon_deg = 106.5
