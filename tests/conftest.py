@@ -180,6 +180,28 @@ def incident_head(wind: bool = True, strategies: bool = True) -> str:
             + ('strategies = ["mdsmc"]\n' if strategies else ""))
 
 
+def demo_sightings(candidates: int = 3000, error_km: float = 10.0) -> str:
+    """The demo with one debris find 47.5 h after its splash time, as a sightings hypothesis of ``candidates``
+    origins over the splash region (scenario text)."""
+    return f"""
+extends = "demo"
+name = "demo-sightings"
+description = "the demo with one debris find"
+[drift]
+tracers = 400
+[[hypotheses]]
+kind = "sightings"
+time_start = 2014-03-08T00:30:00Z
+polygon = [[97.0, -31.5], [99.0, -31.5], [99.0, -29.8], [97.0, -29.8]]
+candidates = {candidates}
+[[hypotheses.finds]]
+lon_deg = 98.1
+lat_deg = -30.7
+time = 2014-03-10T00:00:00Z
+error_km = {error_km!r}
+"""
+
+
 @pytest.fixture(scope="session")
 def tiny_ocean_nc(tmp_path_factory) -> Path:
     """:func:`currents_ds` written once a session (read only: a test that changes it writes its own)."""

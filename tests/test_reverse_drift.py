@@ -7,6 +7,7 @@ with diffusion the backward cloud holds the true origin at its nominal containme
 
 import numpy as np
 import pytest
+from conftest import demo_sightings
 
 pytestmark = pytest.mark.usefixtures("cpu_f64")
 
@@ -176,23 +177,7 @@ def test_importance_sampled_origins_hold_the_true_origin_at_their_nominal_rate()
     assert abs(np.mean(ess) / expect - 1.0) < 0.15, (np.mean(ess), expect)
 
 
-_SIGHTINGS = """
-extends = "demo"
-name = "demo-sightings"
-description = "the demo with one debris find"
-[drift]
-tracers = 400
-[[hypotheses]]
-kind = "sightings"
-time_start = 2014-03-08T00:30:00Z
-polygon = [[97.0, -31.5], [99.0, -31.5], [99.0, -29.8], [97.0, -29.8]]
-candidates = 3000
-[[hypotheses.finds]]
-lon_deg = 98.1
-lat_deg = -30.7
-time = 2014-03-10T00:00:00Z
-error_km = 10.0
-"""
+_SIGHTINGS = demo_sightings()
 
 
 def test_sightings_seed_tracers_that_drift_to_the_find(tmp_path):

@@ -9,23 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
-SIGHTINGS = """
-extends = "demo"
-name = "demo-sightings"
-[drift]
-tracers = 400
-[[hypotheses]]
-kind = "sightings"
-time_start = 2014-03-08T00:30:00Z
-polygon = [[97.0, -31.5], [99.0, -31.5], [99.0, -29.8], [97.0, -29.8]]
-candidates = 2000
-[[hypotheses.finds]]
-lon_deg = 98.1
-lat_deg = -30.7
-time = 2014-03-10T00:00:00Z
-error_km = ERROR
-"""
+from conftest import demo_sightings
 
 
 @pytest.mark.usefixtures("cpu_env")
@@ -34,8 +18,8 @@ def test_show_prints_the_origins_ess_and_heaviest_weight(tmp_path, capsys):
     from tisearch.config.hypotheses import sightings_weights
     from tisearch.config.scenario import load_scenario
 
-    (tmp_path / "vague.toml").write_text(SIGHTINGS.replace("ERROR", "20000.0"))
-    (tmp_path / "sharp.toml").write_text(SIGHTINGS.replace("ERROR", "5.0"))
+    (tmp_path / "vague.toml").write_text(demo_sightings(2000, 20000.0))
+    (tmp_path / "sharp.toml").write_text(demo_sightings(2000, 5.0))
     vague = sightings_weights(load_scenario(tmp_path / "vague.toml"))[0]
     assert vague["candidates"] == 2000
     assert vague["ess"] == pytest.approx(2000, rel=1e-3) and vague["max_weight"] == pytest.approx(1 / 2000, rel=1e-2)
@@ -63,7 +47,7 @@ def test_the_figures_are_the_run_seedings_pool(tmp_path):
 
     with tempfile.TemporaryDirectory() as d:
         p = Path(d) / "s.toml"
-        p.write_text(SIGHTINGS.replace("ERROR", "10.0"))
+        p.write_text(demo_sightings(2000, 10.0))
         sc = load_scenario(p)
     got = sightings_weights(sc)[0]
     plane, flow, *_ = prepare_drift(sc, sc.windows(0)[-1][1])
