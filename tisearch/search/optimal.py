@@ -273,8 +273,9 @@ class PathBound:
     status: str
 
 
-def _path_lp(cells, mass, effort_m2, cell_area_m2: float):
-    """max sum_k m_k y_k, y_k <= min(1, sum_t z_t(c_t(k))), sum_i z_t(i) a <= E_t, 0 <= z <= 1."""
+def _path_lp(cells, mass, effort_m2, cell_area_m2: float, n_cells: int | None = None):
+    """max sum_k m_k y_k, y_k <= min(1, sum_t z_t(c_t(k))), sum_i z_t(i) a <= E_t, 0 <= z <= 1; z (T, n_cells)
+    (default: the cells' largest number + 1)."""
     from scipy import sparse
     from scipy.optimize import linprog
 
@@ -295,7 +296,7 @@ def _path_lp(cells, mass, effort_m2, cell_area_m2: float):
     c = np.concatenate([np.zeros(nz), -m])
     b = np.concatenate([np.zeros(ny), np.asarray(effort_m2, np.float64) / cell_area_m2])
     res = linprog(c, A_ub=sparse.vstack([a_paths, a_steps]).tocsr(), b_ub=b, bounds=(0.0, 1.0), method="highs-ipm")
-    z = np.zeros((T, int(cells.max()) + 1))
+    z = np.zeros((T, max(int(cells.max()) + 1, n_cells or 0)))
     if res.x is not None:
         z[step_of, key % (int(cells.max()) + 1)] = res.x[:nz]
     return (-float(res.fun) if res.x is not None else float("nan")), z, str(res.message)
@@ -341,6 +342,121 @@ def path_bound(cells, mass, effort_m2, cell_area_m2: float, day=None) -> PathBou
         pos, z, status = _path_lp(cells[:T], mass, E[:T], cell_area_m2)
         by_day.append(pos)
     return PathBound(pos=by_day[-1], pos_by_day=np.asarray(by_day), z=z, status=status)
+
+
+def path_value(cells, mass, z) -> np.ndarray:
+    """Each tracer's probability of being found by a coverage z under the definite-range law:
+    min(1, sum_t z_t(c_t(k))), the objective of :func:`path_bound` for a given z.
+
+    Parameters
+    ----------
+    cells : array of int
+        (T, K) flat cell of each tracer at each step (-1: off the grid, never found there).
+    mass : array_like
+        (K,) each tracer's probability (returned times it).
+    z : array_like
+        (T', n) coverage per step and cell (cells' worth, dimensionless), T' >= T; cells past n are uncovered.
+
+    Returns
+    -------
+    ndarray
+        (K,) m_k min(1, sum_t z_t(c_t(k))) (probabilities).
+    """
+    cells = np.asarray(cells, np.int64)
+    z = np.asarray(z, np.float64)
+    cover = np.zeros(cells.shape[1])
+    for t in range(cells.shape[0]):
+        c = cells[t]
+        on = (c >= 0) & (c < z.shape[1])
+        cover[on] += z[t, c[on]]
+    return np.asarray(mass, np.float64) * np.minimum(cover, 1.0)
+
+
+@dataclass
+class PathBracket:
+    """The sample-average-approximation bracket of the definite-range optimum (:func:`path_bracket`).
+
+    upper, upper_se: (days,) the mean of the programme's value over independent tracer sets, cumulative by
+    each day's end, and its standard error: an upper estimate of the optimum. lower, lower_se: (days,) each
+    set's coverage judged on the tracers outside it, averaged, and its standard error: a lower estimate
+    (what a feasible relaxed search finds). sets, tracers_per_set: M and N.
+    """
+
+    upper: np.ndarray
+    upper_se: np.ndarray
+    lower: np.ndarray
+    lower_se: np.ndarray
+    sets: int
+    tracers_per_set: int
+
+
+def path_bracket(cells, effort_m2, cell_area_m2: float, day=None, sets: int = 4, max_per_set: int | None = None,
+                 seed: int = 0) -> PathBracket:
+    """The definite-range optimum of a multi-step search bracketed from tracer samples (Mak, Morton & Wood
+    1999, "Monte Carlo bounding techniques for determining solution quality in stochastic programs", Oper.
+    Res. Lett. 24).
+
+    The programme of :func:`path_bound` on a sample of N equally weighted tracers is a sample-average
+    approximation of the relaxed optimum v* of the target's path distribution. Its value v_N errs high (the
+    programme fits the sample: with fewer tracers than cells each gets its own cell's coverage), and its
+    expectation is an upper bound: E[v_N] >= v*, falling to v* as N grows. The tracers are cut at random into
+    ``sets`` disjoint sets of N: the mean of their values estimates E[v_N] (``upper``, with the standard error
+    of the mean over sets), and each set's coverage z_N, a feasible relaxed search, judged on the tracers
+    outside the set (:func:`path_value`) estimates its true value, at most v* (``lower``). Both converge to v*
+    as N grows; the gap is the sampling error of the reference itself.
+
+    Parameters
+    ----------
+    cells : array of int
+        (T, K) flat cell of each tracer at each step (-1: off the grid).
+    effort_m2 : array_like
+        (T,) effort area of each step (m2).
+    cell_area_m2 : float
+    day : array of int, optional
+        (T,) the day of each step: one bracket of the search up to each day's end.
+    sets : int
+        M, at least 2.
+    max_per_set : int, optional
+        N at most this (default: K // M).
+    seed : int
+        The random cut of the tracers into sets.
+
+    Returns
+    -------
+    PathBracket
+    """
+    cells = np.asarray(cells, np.int64)
+    E = np.asarray(effort_m2, np.float64)
+    day = np.zeros(cells.shape[0], np.int64) if day is None else np.asarray(day, np.int64)
+    if sets < 2:
+        raise ValueError(f"sets: at least 2 (the lower estimate judges a set on the others), got {sets}")
+    K = cells.shape[1]
+    N = K // sets if max_per_set is None else min(K // sets, int(max_per_set))
+    if N < 1:
+        raise ValueError(f"{K} tracers cannot make {sets} sets")
+    perm = np.random.default_rng(seed).permutation(K)
+    n_cells = int(cells.max()) + 1 if cells.size else 1
+    D = int(day.max()) + 1
+    ends = [int(np.searchsorted(day, d, side="right")) for d in range(D)]
+    up, low, low_var = np.zeros((sets, D)), np.zeros((sets, D)), np.zeros((sets, D))
+    for j in range(sets):
+        inside = perm[j * N:(j + 1) * N]
+        rest = np.setdiff1d(np.arange(K), inside, assume_unique=True)
+        z = None
+        for d, T in enumerate(ends):
+            if z is None or up[j, d - 1] < 1.0 - 1e-9:
+                up[j, d], z, _ = _path_lp(cells[:T][:, inside], np.full(N, 1.0 / N), E[:T], cell_area_m2, n_cells)
+            else:  # the sample is all found by an earlier day: so it stays, and that day's coverage still serves
+                up[j, d] = up[j, d - 1]
+            found = path_value(cells[:T][:, rest], np.ones(rest.size), z)
+            low[j, d] = found.mean()
+            low_var[j, d] = found.var(ddof=1) / rest.size if rest.size > 1 else 0.0
+    upper, lower = up.mean(axis=0), low.mean(axis=0)
+    upper_se = up.std(axis=0, ddof=1) / np.sqrt(sets)
+    # the sets' spread and each judgement's own sampling error (the sets' outsides overlap, so not divided by M)
+    lower_se = np.sqrt(low.var(axis=0, ddof=1) / sets + low_var.mean(axis=0))
+    return PathBracket(upper=upper, upper_se=upper_se, lower=lower, lower_se=lower_se, sets=int(sets),
+                       tracers_per_set=int(N))
 
 
 # --- the target's chain of a setup ---------------------------------------------------------------
