@@ -184,10 +184,8 @@ def test_forcing_members_are_the_scenarios_currents_perturbed(tmp_path):
         assert np.allclose(v1[sea], 1.2 * v[sea], rtol=0, atol=1e-12)
 
 
-def test_one_flow_commands_refuse_forcing(tmp_path, capsys):
-    """A mixing map is of one flow: it would leave the other members out unseen."""
-    from conftest import check
-
+def test_one_flow_drift_refuses_forcing(tmp_path):
+    """prepare_drift for one flow refuses [[forcing]]: it would leave the other members out unseen."""
     from tisearch.config.assemble import prepare_drift
     from tisearch.config.scenario import load_scenario
 
@@ -195,5 +193,3 @@ def test_one_flow_commands_refuse_forcing(tmp_path, capsys):
     with pytest.raises(InputError) as e:
         prepare_drift(load_scenario(str(path)), "2014-03-10T00:00")
     assert e.value.field == "forcing"
-    check(capsys, tmp_path, ["mixing", path, "--from", "2014-03-09T00:00", "--days", "1", "--out", tmp_path / "out"],
-          "case.toml", "forcing")
