@@ -95,7 +95,7 @@ def _window_scenario(sc, day):
 
 
 def plan_window(sc, day=None, strategy: str = "planner", searched=(), log=print,
-                max_waypoints: int = MAX_WAYPOINTS) -> PlanResult:
+                max_waypoints: int = MAX_WAYPOINTS, state=None) -> PlanResult:
     """Plan one window of a scenario; nothing is written.
 
     Parameters
@@ -109,13 +109,13 @@ def plan_window(sc, day=None, strategy: str = "planner", searched=(), log=print,
         Track files already flown (GPX, GeoJSON, CSV): the plan is made on what they left unfound.
     max_waypoints : int
         Most waypoints of each aircraft's exported route (`tisearch.search.planner.route`).
+    state : tisearch.jobs.plan_state.WindowState, optional
+        The window's start state (setup, tracers at the window start, their density, the flow map) built for
+        ``sc`` and ``day`` (`tisearch.jobs.plan_state.state_key`); None: built here
+        (`tisearch.jobs.plan_state.build_state`). The plan is the same either way, bit for bit.
     """
-    from dataclasses import replace
-
-    from tisearch.config.assemble import build_setup, search_grid_for
+    from tisearch.jobs import plan_state
     from tisearch.search import planner as pl
-    from tisearch.search.drift import Drifter
-    from tisearch.search.engine import Simulation
     from tisearch.search.optimal import stone_allocation
     from tisearch.search.strategies.planner import plan_sensors
     from tisearch.search.trackfile import read_tracks
@@ -126,30 +126,21 @@ def plan_window(sc, day=None, strategy: str = "planner", searched=(), log=print,
         raise InputError("command line", "--strategy", "one of " + ", ".join(PLAN_STRATEGIES), strategy)
     t_start = _time.perf_counter()
     tracks = [(Path(f), read_tracks(f)) for f in searched]
-    sc1, _ = _window_scenario(sc, day)
-    setup, meta = build_setup(sc1, strategies=("planner",), grid="provisional" if TRACERS_GRID else None)
-    w = setup.windows[0]
-    t_splash = np.datetime64(meta["t_splash"], "s")
+    st = plan_state.build_state(sc, day) if state is None else state
+    sc1, setup, w, t_splash, tracers, p_raw = st.scenario, st.setup, st.window, st.t_splash, st.tracers, st.density
     flown = _flown(tracks, setup.plane, t_splash, w)
-    sim = Simulation(setup)
-    tracers = sim.initial_tracers()
-    sim.drift_tracers(tracers, 0.0, w.start_s)  # a forcing ensemble's members each drift their share
-    if TRACERS_GRID:  # the grid build_setup's probe drift would find
-        setup = _tracers_grid(sc1, sim, tracers) if _drift_as_probe(setup, tracers) else \
-            replace(setup, grid=search_grid_for(sc1, setup))
-        sim = Simulation(setup)
-    p_raw = sim._density(tracers).p
     g = setup.grid
     surv = pl.searched_survival(g.x, g.y, flown, w.start_s, setup.radius_m, setup.t_detect_s,
-                                drifter=Drifter(setup.flow, "rk4", 600.0)) if flown else np.ones_like(p_raw)
+                                drifter=st.drifter()) if flown else np.ones_like(p_raw)
     prior = p_raw * surv
     speeds, starts, ends = _fleet_on_station(setup, w)
-    fmap = pl.flow_map_from_drifter(Drifter(setup.flow, "rk4", 600.0), w.start_s, w.duration_s)
+    fmap = st.flow_map()
     samples = pl.tracer_samples(tracers, surv, g)
 
     def plan_for(durations):
         # unjudged: the paths are judged once, ended within the sorties (_drop_not_needed)
-        return pl.plan_search(prior, g.x, g.y, speeds, durations, sim.sweep_width_m, flow_map=fmap, starts_s=starts)
+        return pl.plan_search(prior, g.x, g.y, speeds, durations, setup.sweep_width_m, flow_map=fmap,
+                              starts_s=starts)
 
     sorties = sc1.fleet()[: w.aircraft]
     plan, first_air = _plan_within_endurance(plan_for, ends - starts, ends, sorties, setup.plane,
@@ -165,7 +156,7 @@ def plan_window(sc, day=None, strategy: str = "planner", searched=(), log=print,
     res.route_s = _time.perf_counter() - t_route
     res.max_waypoints = max_waypoints
     res.after = prior * _plan_survival(res.routes, setup, w)
-    res.land = sim._search_land().astype(bool)
+    res.land = st.land
     if sc1.hypotheses:  # the routes' expected POS by hypothesis, from the tracers' shares
         from tisearch.search.prior import plan_pos_by_hypothesis
 
