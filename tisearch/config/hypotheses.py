@@ -469,36 +469,38 @@ def sightings_weights(scenario) -> dict[int, dict]:
         Hypothesis index -> ``{"candidates": n, "ess": 1 / sum(w^2) (1 .. n), "max_weight": the heaviest
         origin's weight (1, the weights summing to 1)}``, or ``{"error": why}`` where the origins cannot be
         weighed here (currents not at hand, no candidate reaching the finds); empty without sightings. A
-        scenario with ``[[forcing]]`` is weighed through its plain ``[currents]`` and ``[wind]``.
+        scenario with ``[[forcing]]`` is weighed through every member (:func:`tisearch.search.sightings.origin_pool`).
     """
-    from dataclasses import replace
-
     if not any(h.kind == "sightings" for h in scenario.hypotheses):
         return {}
 
-    sc = replace(scenario, forcing=()) if getattr(scenario, "forcing", ()) else scenario
     try:
-        return _sightings_weights(sc)
+        return _sightings_weights(scenario)
     except (InputError, ValueError) as e:
-        return {i: {"error": str(e)} for i, h in enumerate(sc.hypotheses) if h.kind == "sightings"}
+        return {i: {"error": str(e)} for i, h in enumerate(scenario.hypotheses) if h.kind == "sightings"}
 
 
 def _sightings_weights(sc) -> dict[int, dict]:
-    from tisearch.config.assemble import first_release, prepare_drift, scenario_wind
+    from tisearch.config.assemble import drift_forcing, first_release, prepare_drift
     from tisearch.ocean.leeway import JIBE_PER_HOUR
     from tisearch.search.drift import Drifter
     from tisearch.search.seeding import realization_rng
     from tisearch.search.sightings import SIGHTINGS_STREAM, with_pools
 
     t_end = sc.windows(0)[-1][1]
-    plane, flow, _, currents, t_splash = prepare_drift(sc, t_end)
-    wind, draw, jibe = scenario_wind(sc, plane, flow, currents, t_splash, t_end, t_open=first_release(sc))
+    plane, flow, _, currents, t_splash = prepare_drift(sc, t_end, ensemble=True)
+    flow, wind, draw, jibe, members = drift_forcing(sc, plane, flow, currents, t_splash, t_end,
+                                                    t_open=first_release(sc))
     if any(h.object is not None for h in sc.hypotheses):
         jibe = JIBE_PER_HOUR
     step = sc.drift.dt_s
-    drifter = Drifter(flow, sc.drift.method, step, sc.drift.tolerance_m, wind=wind,
-                      diffusivity_m2s=sc.drift.diffusivity, jibe_per_hour=jibe)
-    comps = with_pools(components(sc.hypotheses, sc.splash.time, plane, draw), plane, drifter, step,
-                       realization_rng(sc.ensemble.seed, 0, SIGHTINGS_STREAM))
+
+    def drifter(f, w):
+        return Drifter(f, sc.drift.method, step, sc.drift.tolerance_m, wind=w, diffusivity_m2s=sc.drift.diffusivity,
+                       jibe_per_hour=jibe)
+
+    comps = with_pools(components(sc.hypotheses, sc.splash.time, plane, draw), plane, drifter(flow, wind), step,
+                       realization_rng(sc.ensemble.seed, 0, SIGHTINGS_STREAM),
+                       members=[(drifter(m.flow, m.wind), m.weight) for m in members])
     return {i: {"candidates": int(c.pool.weights.size), "ess": c.pool.ess, "max_weight": float(c.pool.weights.max())}
             for i, c in enumerate(comps) if c.kind == "sightings"}

@@ -95,8 +95,13 @@ def log_likelihood(drifted_xy: np.ndarray, find_xy, sigma_m: float) -> np.ndarra
     return np.where(np.isfinite(d2), -0.5 * d2 / sigma_m ** 2, -np.inf)
 
 
-def origin_pool(prior_xy: np.ndarray, prior_t_s: np.ndarray, finds, drifter, step_s: float, rng) -> OriginPool:
+def origin_pool(prior_xy: np.ndarray, prior_t_s: np.ndarray, finds, drifter, step_s: float, rng,
+                members=()) -> OriginPool:
     """The weighted origins given the finds.
+
+    With a forcing ensemble (``members``) the finds are those of one object in one ocean, which the members
+    stand for with their weights: w_i proportional to sum_k W_k prod_j L_ijk, each member k drifting the
+    candidates with the same leeway and random-walk streams.
 
     Parameters
     ----------
@@ -112,24 +117,40 @@ def origin_pool(prior_xy: np.ndarray, prior_t_s: np.ndarray, finds, drifter, ste
         The release grid (s): the drift's step.
     rng : numpy.random.Generator
         The candidates' leeway and random walks.
+    members : sequence of (Drifter, float), optional
+        A forcing ensemble's drifters and weights (> 0); empty: ``drifter`` alone.
     """
     from tisearch.search.drift import leeway_streams
 
     n = prior_xy.shape[0]
-    logw = np.zeros(n)
+    drifters = [(drifter, 1.0)] if not members else [(d, float(w)) for d, w in members]
+    logw_k = np.zeros((len(drifters), n))
     for x, y, t, sigma, draw in finds:
-        streams = leeway_streams(n, draw, rng)
-        logw += log_likelihood(drift_to(drifter, prior_xy, prior_t_s, t, streams, step_s), (x, y), sigma)
+        streams = leeway_streams(n, draw, rng)  # one draw for every member: their likelihoods differ by the flow
+        for k, (d, _) in enumerate(drifters):
+            logw_k[k] += log_likelihood(drift_to(d, prior_xy, prior_t_s, t, streams, step_s), (x, y), sigma)
+    logw = logw_k[0] if len(drifters) == 1 else _log_mixture(logw_k, [w for _, w in drifters])
     if not np.isfinite(logw.max(initial=-np.inf)):
         raise ValueError("no candidate origin drifts to the finds (every one beached or left the currents)")
     w = np.exp(logw - logw.max())
     return OriginPool(np.asarray(prior_xy, float), np.asarray(prior_t_s, float), w / w.sum())
 
 
-def with_pools(components, plane, drifter, step_s: float, rng) -> tuple:
+def _log_mixture(logw_k: np.ndarray, weights) -> np.ndarray:
+    """log sum_k W_k exp(logw_k[k]) per candidate (W normalised), -inf where every member's is."""
+    w = np.asarray(weights, float)
+    lw = logw_k + np.log(w / w.sum())[:, None]
+    top = lw.max(axis=0)
+    safe = np.where(np.isfinite(top), top, 0.0)
+    with np.errstate(divide="ignore"):
+        return np.where(np.isfinite(top), safe + np.log(np.exp(lw - safe).sum(axis=0)), -np.inf)
+
+
+def with_pools(components, plane, drifter, step_s: float, rng, members=()) -> tuple:
     """``components`` with each sightings component's weighted origins (``pool``) drawn and drifted.
 
-    Candidates uniform in the component's polygon (plane m) and window, from ``rng``.
+    Candidates uniform in the component's polygon (plane m) and window, from ``rng``; ``members``: a forcing
+    ensemble's (drifter, weight) pairs, weighing the origins through every member (:func:`origin_pool`).
     """
     from dataclasses import replace
 
@@ -144,6 +165,6 @@ def with_pools(components, plane, drifter, step_s: float, rng) -> tuple:
             for lon, lat, t_s, sigma_m, draw in c.finds:
                 x, y = plane.forward(np.array([lon]), np.array([lat]))
                 finds.append((float(x[0]), float(y[0]), t_s, sigma_m, draw))
-            c = replace(c, pool=origin_pool(xy, t, finds, drifter, step_s, rng))
+            c = replace(c, pool=origin_pool(xy, t, finds, drifter, step_s, rng, members))
         out.append(c)
     return tuple(out)
