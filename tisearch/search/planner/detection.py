@@ -197,14 +197,71 @@ def tracer_samples(tracers, weight_grid=None, grid=None):
 
 
 def band_mass(density, x, y, pieces, width: float) -> float:
-    """Mass within W/2 of any path (label frame): what the paths sweep, overlaps counted once."""
-    px, py, pm, _, _ = cell_points(density, x, y, SUPERSAMPLE)
+    """Mass within W/2 of any path (label frame): what the paths sweep, overlaps counted once.
+
+    The mass is the density's sub-cell points' (`cell_points` at ``SUPERSAMPLE``, the targets of a
+    piecewise-constant density) within W/2 of the paths' vertices densified every W/8. The sub-cell points
+    form a lattice, so each vertex marks the lattice points of its disc directly: no tree is built or asked
+    (benchmarks/speed/bench_plan.py: the candidates stage), and a point is counted once however many discs
+    hold it.
+
+    Parameters
+    ----------
+    density : array_like (H, W)
+        Probability density (m-2).
+    x, y : array_like (W,), (H,)
+        Cell-centre coordinates (m), uniformly spaced.
+    pieces : sequence of array_like (K, 2)
+        Label paths (m).
+    width : float
+        Sweep width W (m).
+
+    Returns
+    -------
+    float
+        The swept mass (a probability).
+    """
     pts = [densify(np.asarray(p, float), width / 8)[0] for p in pieces if len(p) > 1]
     if not pts:
         return 0.0
     pts = np.concatenate(pts)
-    # only points in the paths' box (grown by W/2) can be within W/2 of them: the tree is asked about those
-    near = in_box(px, py, pts, 0.5 * width)
-    dist, _ = cKDTree(pts).query(np.stack([px[near], py[near]], axis=1), distance_upper_bound=width,
-                                  workers=WORKERS)
-    return float(pm[near][dist <= 0.5 * width].sum())
+    p = np.asarray(density, dtype=np.float64)
+    p = np.where(np.isfinite(p) & (p > 0), p, 0.0)
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    dx, dy = abs(x[1] - x[0]), abs(y[1] - y[0])
+    sub = SUPERSAMPLE
+    off = (np.arange(sub) + 0.5) / sub - 0.5
+    # the sub-cell points' coordinates, as cell_points makes them: column c * sub + a at x[c] + off[a] dx
+    lx, ly = (x[:, None] + (off * dx)[None]).ravel(), (y[:, None] + (off * dy)[None]).ravel()
+    # sorted along each axis (a decreasing axis has increasing points within each cell)
+    ox, oy = np.argsort(lx, kind="stable"), np.argsort(ly, kind="stable")
+    lx, ly = lx[ox], ly[oy]
+    nxl, nyl = lx.size, ly.size
+    r = 0.5 * width
+    ix0, nx = _lattice_span(lx, pts[:, 0], r)
+    iy0, ny = _lattice_span(ly, pts[:, 1], r)
+    kx, ky = int(nx.max(initial=0)), int(ny.max(initial=0))
+    # one spare row and column at infinity: a vertex's box narrower than the widest points there, out of reach
+    lx, ly = np.append(lx, np.inf), np.append(ly, np.inf)
+    hit = np.zeros((nyl + 1) * (nxl + 1), bool)
+    if kx and ky:
+        chunk = max(1, (1 << 21) // (kx * ky))  # vertices per pass: a few million candidate points at most
+        ax, ay = np.arange(kx), np.arange(ky)
+        for s0 in range(0, len(pts), chunk):
+            sl = slice(s0, s0 + chunk)
+            cx = np.where(ax[None] < nx[sl, None], ix0[sl, None] + ax[None], nxl)  # (n, kx): each box's columns
+            cy = np.where(ay[None] < ny[sl, None], iy0[sl, None] + ay[None], nyl)  # (n, ky): its rows
+            sx, sy = (lx[cx] - pts[sl, 0, None]) ** 2, (ly[cy] - pts[sl, 1, None]) ** 2
+            ok = np.sqrt(sy[:, :, None] + sx[:, None, :]) <= r
+            hit[(cy[:, :, None] * (nxl + 1) + cx[:, None, :])[ok]] = True
+    hit = hit.reshape(nyl + 1, nxl + 1)[:nyl, :nxl]
+    if np.any(np.diff(ox) != 1) or np.any(np.diff(oy) != 1):
+        hit = hit[np.argsort(oy)][:, np.argsort(ox)]  # back in cell_points' order
+    count = hit.reshape(p.shape[0], sub, p.shape[1], sub).sum(axis=(1, 3))
+    return float(np.sum(p * count) * (dx * dy / sub**2))
+
+
+def _lattice_span(coords, q, reach: float):
+    """For each query ``q``, the run of the increasing ``coords`` within ``reach`` of it: (first index, count)."""
+    lo = np.searchsorted(coords, q - reach, side="left")
+    return lo, np.searchsorted(coords, q + reach, side="right") - lo
