@@ -113,7 +113,7 @@ def test_hand_layout_flies_at_most_its_effort():
     shape = _shape()
     hp = pt.hand_method(shape.probable_error_m, [105.0, 105.0], [3600.0, 1800.0], 2984.9)
     flights = [105.0 * 3600.0, 105.0 * 1800.0]
-    paths = sp.hand_layout(hp, shape, shape.major_bearing_deg, flights)
+    paths = sp.hand_layout(hp, shape.datum, shape.major_bearing_deg, flights)
     got = [pt.polyline_length(p) for p in paths]
     assert all(g <= f * (1 + 1e-12) for g, f in zip(got, flights, strict=True))
     # legs 2R long fill each unit's rectangle: the flight is its effort / W less at most one leg and the turns

@@ -8,7 +8,8 @@ pattern turns right. Coordinates are search-plane metres; a pattern is one (K, 2
 laid in the label (window-start) frame; :mod:`tisearch.search.strategies.patterns` flies it in the
 drifting frame.
 
-The hand method (:func:`hand_method`): datum, total probable error E, relative effort Z_r = Z / E^2,
+The hand method (:func:`hand_method`): datum (:func:`incident_datum`: the LKP drifted by the total drift; a case
+without one :func:`mode_datum` or :func:`centroid_datum`), total probable error E, relative effort Z_r = Z / E^2,
 the optimal search factor f_s maximising POS = POC(f_s E) POD(C) with C = Z / (2 f_s E)^2, search radius
 R = f_s E, the square of side 2R split among the units by effort, track spacing S = W / C.
 """
@@ -549,6 +550,93 @@ COMPACT_ASPECT = 1.5
 
 
 # --- the IAMSAR hand method ---------------------------------------------------------------------------------
+
+
+DRIFT_ERROR_FRACTION = 0.125  # IAMSAR: the drift error De of a manual plot, one eighth of the total drift
+NAV_ERROR_M = 185.2  # IAMSAR: a search craft's navigational fix error Y with GNSS, 0.1 NM
+PROBABLE_PER_SIGMA = math.sqrt(2.0 * math.log(2.0))  # a circular normal's probable error (50 % circle) over sigma
+
+
+@dataclass(frozen=True)
+class Datum:
+    """The hand method's datum: its position (m), total probable error E (m) with its parts (X, Y, De; m), the total
+    drift of the last known position (LKP) to it (m), the leeway divergence distance (m, the left and right
+    datums' separation), and where it came from (``"incident datum"`` or ``"density mode"``)."""
+
+    xy: tuple[float, float]
+    probable_error_m: float
+    position_error_m: float
+    nav_error_m: float
+    drift_error_m: float
+    drift_m: float
+    divergence_m: float
+    source: str
+
+
+def incident_datum(lkp_xy, drifted_xy, position_sigma_m: float, nav_error_m: float = NAV_ERROR_M,
+                   divergence_m: float = 0.0) -> Datum:
+    """IAMSAR's datum of a last known position: the LKP drifted by the total drift, with its total probable error.
+
+    E = sqrt(X^2 + Y^2 + De^2) (:func:`total_probable_error`): X the LKP's probable error (its 1 sigma times
+    :data:`PROBABLE_PER_SIGMA`), Y the search craft's navigational error, De the drift error,
+    :data:`DRIFT_ERROR_FRACTION` of the total drift, with half the leeway divergence distance in quadrature
+    (the square about the datum between the left and right datums must hold both).
+
+    Parameters
+    ----------
+    lkp_xy, drifted_xy : (2,) arrays
+        The last known position and the datum it drifted to by the search time (m).
+    position_sigma_m : float
+        The LKP's 1-sigma position error (m).
+    nav_error_m : float
+        The search craft's navigational error Y (m).
+    divergence_m : float
+        The leeway divergence distance (m).
+    """
+    lkp, d = np.asarray(lkp_xy, float), np.asarray(drifted_xy, float)
+    drift = float(np.hypot(*(d - lkp)))
+    x = PROBABLE_PER_SIGMA * float(position_sigma_m)
+    de = math.hypot(DRIFT_ERROR_FRACTION * drift, 0.5 * float(divergence_m))
+    return Datum((float(d[0]), float(d[1])), total_probable_error(x, nav_error_m, de), x, float(nav_error_m), de,
+                 drift, float(divergence_m), "incident datum")
+
+
+def mode_datum(p, x, y) -> Datum:
+    """The datum of a case without one: the density's mode (its peak smoothed over ``MODE_SMOOTH_CELLS``), on the
+    density where the centroid of an arc or of two clusters is not, and E the radius about it holding half the mass.
+
+    ``p`` (ny, nx) on cell centres ``x`` (nx,), ``y`` (ny,) (m). Raises ValueError for a density with no mass.
+    """
+    p = np.asarray(p, float)
+    m = p.sum()
+    if not (m > 0 and math.isfinite(m)):
+        raise ValueError("mode_datum: a density with positive, finite mass")
+    X, Y = np.meshgrid(np.asarray(x, float), np.asarray(y, float))
+    k = int(np.argmax(gaussian_filter(p, MODE_SMOOTH_CELLS, mode="constant")))
+    mx, my = float(X.ravel()[k]), float(Y.ravel()[k])
+    cell = abs(float(x[1] - x[0])) if len(x) > 1 else 1.0
+    e = max(_radius_holding(np.hypot(X - mx, Y - my).ravel(), p.ravel() / m, 0.5), 0.5 * cell)  # one cell: its half
+    return Datum((mx, my), e, e, 0.0, 0.0, 0.0, 0.0, "density mode")
+
+
+def centroid_datum(shape: DensityShape) -> Datum:
+    """The datum of a case without one at the density's centroid, E the radius about it holding half the mass."""
+    e = float(shape.probable_error_m)
+    return Datum(tuple(map(float, shape.datum)), e, e, 0.0, 0.0, 0.0, 0.0, "density centroid")
+
+
+def square_mass(p, x, y, centre, half_m: float, bearing_deg: float) -> float:
+    """The share of a density ``p`` (ny, nx) on cell centres ``x``, ``y`` (m) in the square of half-side ``half_m``
+    (m) about ``centre`` (2,), its sides along and across ``bearing_deg``: a search area's POC."""
+    p = np.asarray(p, float)
+    m = p.sum()
+    if not m > 0:
+        return 0.0
+    X, Y = np.meshgrid(np.asarray(x, float), np.asarray(y, float))
+    dx, dy = X - float(centre[0]), Y - float(centre[1])
+    u, w = bearing_vector(bearing_deg), bearing_vector(bearing_deg + 90.0)
+    inside = (np.abs(dx * u[0] + dy * u[1]) <= half_m) & (np.abs(dx * w[0] + dy * w[1]) <= half_m)
+    return float(p[inside].sum() / m)
 
 
 def total_probable_error(x_m: float, y_m: float, drift_error_m: float) -> float:

@@ -16,13 +16,15 @@ S/2 inside its cell, so no two aircraft fly within one track spacing of each oth
 
 A group's ``[[aircraft]]`` keys (``spacing_nm``, ``orientation_deg``, ``leg_nm``, the CSP; ``pattern`` for
 ``patterns-mixed``) set these for its aircraft (:func:`own_keys`). The options below instead lay the pattern
-from a given CSP or count (:func:`layout`; several aircraft then share the CSP):
+from a given CSP or count (:func:`layout`; each aircraft has its own CSP beside the given one, or its group's):
 
 - ``csp_lon``, ``csp_lat``: the commence search point (deg); SS, VS start there; PS, CS, TS start at the corner
   that centres their area on it.
 - ``legs`` (SS, PS, CS, TS) or ``patterns`` (VS): how many; default as many as the time on station allows.
 - ``radius_m``: the sector search's radius R (m); default the flight / 18: two patterns (9 R each) fill it.
 - ``conditions``: ``ideal`` or ``normal`` (``iamsar-hand`` only, the POD law of the optimal search factor).
+- ``nav_error_m``: the search craft's navigational error Y (m; ``iamsar-hand`` only, in the datum's total probable
+  error; default :data:`tisearch.search.patterns.NAV_ERROR_M`).
 
 Each aircraft's pattern is laid at the window's start in the label (drifting) frame and flown through the
 currents' flow map (:mod:`tisearch.search.planner.flowmap`), so it stays on its water; the ground path is ended
@@ -55,14 +57,14 @@ LABELS = {"ps": "parallel track (PS)", "cs": "creeping line (CS)", "ss": "expand
 COLOURS = {"ps": "#2ca02c", "cs": "#9467bd", "ss": "#d62728", "vs": "#e377c2", "ts": "#bcbd22", "hand": "#17becf",
            "mixed": "#8c564b"}
 IMPLS = {"hand": "Hand", "mixed": "Mixed"}
-_FLOAT_KEYS = ("spacing_m", "orientation_deg", "csp_lon", "csp_lat", "leg_m", "radius_m")
+_FLOAT_KEYS = ("spacing_m", "orientation_deg", "csp_lon", "csp_lat", "leg_m", "radius_m", "nav_error_m")
 _INT_KEYS = ("legs", "patterns")
 _KEYS = {"ps": {"spacing_m", "orientation_deg", "csp_lon", "csp_lat", "leg_m", "legs"},
          "cs": {"spacing_m", "orientation_deg", "csp_lon", "csp_lat", "leg_m", "legs"},
          "ts": {"spacing_m", "orientation_deg", "csp_lon", "csp_lat", "leg_m", "legs"},
          "ss": {"spacing_m", "orientation_deg", "csp_lon", "csp_lat", "legs"},
          "vs": {"orientation_deg", "csp_lon", "csp_lat", "radius_m", "patterns"},
-         "hand": {"orientation_deg", "conditions"},
+         "hand": {"orientation_deg", "conditions", "nav_error_m"},
          "mixed": {"spacing_m"}}
 # options that lay the pattern from a given CSP or count (:func:`layout`); without them each aircraft flies its
 # pattern in its own sub-area of the density (:func:`sub_layout`), on a given orientation and leg if any
@@ -88,6 +90,7 @@ class Options:
     radius_m: float | None = None
     patterns: int | None = None
     conditions: str = "ideal"
+    nav_error_m: float | None = None
 
 
 def is_pattern(name: str) -> bool:
@@ -120,6 +123,8 @@ def parse(name: str) -> Options:
             raise InputError(SOURCE, f"{base}: {key}", "a finite number", raw)
         if key in ("spacing_m", "leg_m", "radius_m") and v <= 0:
             raise InputError(SOURCE, f"{base}: {key}", "a length > 0 (m)", raw)
+        if key == "nav_error_m" and v < 0:
+            raise InputError(SOURCE, f"{base}: {key}", "a length >= 0 (m)", raw)
         if key in _INT_KEYS and v < 1:
             raise InputError(SOURCE, f"{base}: {key}", "a count >= 1", raw)
         if key == "csp_lat" and not -90.0 <= v <= 90.0:
@@ -154,8 +159,32 @@ def _snake_fleet(corner, leg_bearing: float, advance_bearing: float, leg_m: floa
     return out
 
 
-def layout(o: Options, lengths_m, shape: pt.DensityShape, spacing_m: float, csp=None) -> list:
+def side_by_side(paths, centre, bearing_deg: float, gap_m: float) -> list:
+    """Offsets (2,) (m) that move patterns laid about the origin (SS, VS) to discs side by side along
+    ``bearing_deg``: the first about ``centre``, the others alternately ahead and behind, each disc (the pattern's
+    farthest vertex from the origin) ``gap_m`` clear of its neighbour's, so no two aircraft start at one point
+    and none flies within ``gap_m`` of another."""
+    u = pt.bearing_vector(bearing_deg)
+    radius = [float(np.hypot(*np.asarray(p, float).T).max()) if len(p) else 0.0 for p in paths]
+    c = np.asarray(centre, float)
+    out, ends = [], {1: 0.0, -1: 0.0}  # the edge reached on either side
+    for i, r in enumerate(radius):
+        if i == 0:
+            out.append(c.copy())
+            ends = {1: r, -1: r}
+            continue
+        side = 1 if i % 2 else -1
+        at = ends[side] + gap_m + r
+        out.append(c + side * at * u)
+        ends[side] = at + r
+    return out
+
+
+def layout(o: Options, lengths_m, shape: pt.DensityShape, spacing_m: float, csp=None, own_csps=None) -> list:
     """Each aircraft's label-frame pattern (m), built to ``lengths_m[i]`` (explicit counts built exactly).
+
+    Every aircraft has its own CSP: SS and VS side by side along the orientation about the CSP
+    (:func:`side_by_side`), PS, CS and TS in blocks of legs side by side across it.
 
     Parameters
     ----------
@@ -168,19 +197,26 @@ def layout(o: Options, lengths_m, shape: pt.DensityShape, spacing_m: float, csp=
         Track spacing S (m).
     csp : (2,) array, optional
         The commence search point (m); default the datum (SS, VS) or the corner centring the area (PS, CS, TS).
+    own_csps : (n,) sequence of (2,) arrays or None, optional
+        An aircraft's own CSP (its group's ``[[aircraft]] csp_lon_deg``, ``csp_lat_deg``; m): its pattern starts
+        there; None: laid with the others from ``csp``.
     """
     lengths = [float(v) for v in lengths_m]
     n, s = len(lengths), float(spacing_m)
+    own = list(own_csps) if own_csps is not None else [None] * n
     bearing = shape.major_bearing_deg if o.orientation_deg is None else float(o.orientation_deg)
     datum = np.asarray(shape.datum, float)
-    if o.kind == "ss":
+    if o.kind in ("ss", "vs"):
         c = datum if csp is None else np.asarray(csp, float)
-        return [pt.expanding_square(c, s, bearing + 90.0 * i / n, None if o.legs else lengths[i], o.legs)
-                for i in range(n)]
-    if o.kind == "vs":
-        c = datum if csp is None else np.asarray(csp, float)
-        return [pt.sector(c, o.radius_m or max(s, lengths[i] / 18.0), bearing + 60.0 * i / n,
-                          None if o.patterns else lengths[i], o.patterns) for i in range(n)]
+        if o.kind == "ss":
+            paths = [pt.expanding_square((0.0, 0.0), s, bearing, None if o.legs else lengths[i], o.legs)
+                     for i in range(n)]
+        else:
+            paths = [pt.sector((0.0, 0.0), o.radius_m or max(s, lengths[i] / 18.0), bearing,
+                               None if o.patterns else lengths[i], o.patterns) for i in range(n)]
+        fleet = [i for i in range(n) if own[i] is None]
+        at = dict(zip(fleet, side_by_side([paths[i] for i in fleet], c, bearing, s), strict=True))
+        return [p + (at[i] if own[i] is None else np.asarray(own[i], float)) for i, p in enumerate(paths)]
     aspect = min(ASPECT_MAX, shape.sigma_major_m / max(shape.sigma_minor_m, 1e-9)) if shape.sigma_minor_m > 0 \
         else ASPECT_MAX
     area = s * sum(lengths)
@@ -194,11 +230,20 @@ def layout(o: Options, lengths_m, shape: pt.DensityShape, spacing_m: float, csp=
         raise ValueError(f"layout: no pattern {o.kind!r}")
     legs = [o.legs or pt.legs_for_length(L, leg, s) for L in lengths]
     u, w = pt.bearing_vector(leg_b), pt.bearing_vector(adv_b)
+    fleet = [i for i in range(n) if own[i] is None]
+    block = sum(legs[i] for i in fleet)
     if csp is None:
-        corner = datum - 0.5 * leg * u - 0.5 * sum(legs) * s * w
+        corner = datum - 0.5 * leg * u - 0.5 * block * s * w
     else:
         corner = np.asarray(csp, float) - 0.5 * s * w
-    paths = _snake_fleet(corner, leg_b, adv_b, leg, s, legs)
+    blocks = iter(_snake_fleet(corner, leg_b, adv_b, leg, s, [legs[i] for i in fleet]))
+    paths = []
+    for i in range(n):
+        if own[i] is None:
+            paths.append(next(blocks))
+        else:
+            p = pt.snake((0.0, 0.0), leg_b, adv_b, leg, s, legs[i])
+            paths.append(p + np.asarray(own[i], float))
     return paths if o.legs else [pt.cut_at_length(p, L) for p, L in zip(paths, lengths, strict=True)]
 
 
@@ -297,12 +342,12 @@ def own_keys(setup, n: int) -> list[dict]:
     return out
 
 
-def hand_layout(plan: pt.HandPlan, shape: pt.DensityShape, bearing_deg: float, lengths_m) -> list:
-    """The hand method's square of side 2R about the datum, cut across its major axis into one rectangle per
-    unit (its area the unit's share), each swept by legs along the axis S apart, the first S/2 inside."""
+def hand_layout(plan: pt.HandPlan, datum, bearing_deg: float, lengths_m) -> list:
+    """The hand method's square of side 2R about the datum (2,) (m), cut across ``bearing_deg`` into one rectangle
+    per unit (its area the unit's share), each swept by legs along the bearing S apart, the first S/2 inside."""
     side, s = 2.0 * plan.radius_m, plan.spacing_m
     u, w = pt.bearing_vector(bearing_deg), pt.bearing_vector(bearing_deg + 90.0)
-    corner = np.asarray(shape.datum, float) - 0.5 * side * (u + w)
+    corner = np.asarray(datum, float) - 0.5 * side * (u + w)
     out, offset = [], 0.0
     for a, L in zip(plan.unit_areas_m2, lengths_m, strict=True):
         width = a / side
@@ -311,6 +356,55 @@ def hand_layout(plan: pt.HandPlan, shape: pt.DensityShape, bearing_deg: float, l
         out.append(pt.cut_at_length(pt.snake(start, bearing_deg, bearing_deg + 90.0, side, s, legs), L))
         offset += width
     return out
+
+
+DATUM_PARTICLES = 200  # leeway draws of the datum's objects drifted from the LKP: their mean, left and right sides
+DATUM_STREAM = 300  # the datum's leeway draws: a random stream of its own (the engine's are 0-4, 100 + day)
+
+
+def incident_datums(setup) -> list:
+    """The datum hypotheses (``kind = "datum"``) of the setup's mixture prior, heaviest first; [] for a case
+    without. The prior is the one whose ``leeway`` drawer the setup holds, as
+    :func:`tisearch.search.transitions.attach_for` reads it."""
+    prior = getattr(setup.leeway, "__self__", None)
+    comps = getattr(prior, "components", ()) or ()
+    return sorted((c for c in comps if getattr(c, "kind", None) == "datum"), key=lambda c: -float(c.weight))
+
+
+def drifted_datum(setup, comp, t_s: float, nav_error_m: float = pt.NAV_ERROR_M) -> pt.Datum:
+    """IAMSAR's datum of a datum hypothesis ``comp`` (:class:`tisearch.search.prior.Component`) at ``t_s`` (s since
+    the splash): its LKP drifted from the middle of its distress window by the currents and its objects' leeway
+    (no random walk: the total drift; :func:`tisearch.search.patterns.incident_datum`).
+
+    The datum is the drifted draws' mean, the divergence distance the separation of the means of the draws
+    going left and right of the wind."""
+    from tisearch.search.drift import OUTSIDE, Particles
+    from tisearch.search.prior import apportion
+    from tisearch.search.seeding import realization_rng
+
+    x0, y0 = setup.plane.forward(np.array([comp.lon]), np.array([comp.lat]))
+    lkp = np.array([float(np.asarray(x0)[0]), float(np.asarray(y0)[0])])
+    rng = realization_rng(setup.seed, 0, DATUM_STREAM)
+    coefs, signs = [], []
+    for (draw, _), k in zip(comp.objects, apportion([f for _, f in comp.objects], DATUM_PARTICLES), strict=True):
+        coef, sign = (np.zeros((int(k), 5)), np.ones(int(k), np.int8)) if draw is None else draw(int(k), rng)
+        coefs.append(coef)
+        signs.append(sign)
+    sign, coef = np.concatenate(signs), np.concatenate(coefs)
+    side = np.sign(coef[:, 2] * sign)  # the crosswind slope's side: + right of downwind, - left
+    p = Particles(np.full(sign.size, lkp[0]), np.full(sign.size, lkp[1]), coef=coef, sign=sign,
+                  key=np.arange(sign.size, dtype=np.uint32))
+    t0 = 0.5 * (float(comp.t0_s) + float(comp.t1_s))
+    if t_s > t0:
+        Drifter(setup.flow, "rk4", setup.drift_dt_s, wind=setup.wind).advance(p, t0, float(t_s))
+    ok = p.state != OUTSIDE
+    if not ok.any():
+        ok[:] = True
+    xy = np.column_stack([p.x, p.y]).astype(np.float64)
+    left, right = ok & (side < 0), ok & (side > 0)
+    div = float(np.hypot(*(xy[left].mean(axis=0) - xy[right].mean(axis=0)))) if left.any() and right.any() else 0.0
+    return pt.incident_datum(lkp, xy[ok].mean(axis=0), 0.5 * (comp.sigma_major_m + comp.sigma_minor_m),
+                             nav_error_m, div)
 
 
 def check_fit(name: str, o: Options, paths, flights_m, speeds_ms) -> None:
@@ -421,7 +515,8 @@ class Pattern(Planned):
                                                self.ctx.sweep_width_m, o.spacing_m, self.own(len(flights)))
             return paths
         spacing = o.spacing_m or self.ctx.sweep_width_m
-        paths = layout(o, flights * (1.0 + BUILD_MARGIN), shape, spacing, csp)
+        own = [k.get("csp") for k in own_keys(s, len(flights))]
+        paths = layout(o, flights * (1.0 + BUILD_MARGIN), shape, spacing, csp, own)
         check_fit(self.name, o, paths, flights, speeds)
         return paths
 
@@ -453,15 +548,39 @@ class Pattern(Planned):
 
 
 class Hand(Pattern):
-    """IAMSAR's hand method: a square of side 2 f_s E about the datum, parallel tracks S = W / C apart."""
+    """IAMSAR's hand method: a square of side 2 f_s E about the datum, parallel tracks S = W / C apart.
+
+    The datum is the incident's where the case has one: the heaviest datum hypothesis' LKP drifted to the window's
+    start by the total drift, E from its position error, the search craft's navigational error (``nav_error_m``,
+    default :data:`tisearch.search.patterns.NAV_ERROR_M`) and the drift error (:func:`drifted_datum`). A case
+    without a datum hypothesis (a splash area, a line, an area) takes the density's mode or its centroid, E the
+    radius about it holding half the density (:func:`tisearch.search.patterns.mode_datum`,
+    :func:`~tisearch.search.patterns.centroid_datum`), whichever's square expects the more of the density found
+    (its mass in the square times the POD at the plan's coverage). ``datum`` holds the last window's, its
+    ``source`` saying which.
+    """
 
     def labels(self, window, view, shape, speeds, flights):
         o = self.options
         _, starts, ends, _ = self.fleet(window)
-        self.hand = pt.hand_method(shape.probable_error_m, speeds, ends - starts, self.ctx.sweep_width_m,
-                                   o.conditions)
+        datums = incident_datums(self.ctx.setup)
+        if datums:
+            nav = pt.NAV_ERROR_M if o.nav_error_m is None else float(o.nav_error_m)
+            self.datum = drifted_datum(self.ctx.setup, datums[0], window.start_s, nav)
         bearing = shape.major_bearing_deg if o.orientation_deg is None else float(o.orientation_deg)
-        return hand_layout(self.hand, shape, bearing, flights * (1.0 + BUILD_MARGIN))
+        w = self.ctx.sweep_width_m
+        if datums:
+            self.hand = pt.hand_method(self.datum.probable_error_m, speeds, ends - starts, w, o.conditions)
+        else:  # the mode or the centroid, whichever's square expects more of the density found
+            g, best = self.ctx.setup.grid, None
+            for d in (pt.mode_datum(view.density.p, g.x, g.y), pt.centroid_datum(shape)):
+                plan = pt.hand_method(d.probable_error_m, speeds, ends - starts, w, o.conditions)
+                got = pt.square_mass(view.density.p, g.x, g.y, d.xy, plan.radius_m, bearing) * pt.pod(
+                    plan.coverage, o.conditions)
+                if best is None or got > best[0]:
+                    best = (got, d, plan)
+            _, self.datum, self.hand = best
+        return hand_layout(self.hand, self.datum.xy, bearing, flights * (1.0 + BUILD_MARGIN))
 
 
 class Mixed(Pattern):
