@@ -486,26 +486,65 @@ class Currents:
         self._cache: dict[int, tuple[np.ndarray, np.ndarray]] = {}
 
     # ------------------------------------------------------------------ reading
-    def _read(self, g: _FileGrid, name: str, k: int, factor: float) -> np.ndarray:
+    def _read(self, g: _FileGrid, name: str, k, factor: float) -> np.ndarray:
+        """Variable ``name`` at file time index ``k`` (nlat, nlon), or at the indices of a slice ``k``
+        (ntimes, nlat, nlon): float64 m/s, NaN on land and fill. The values of a slice's times are those of
+        one read each (the decoding is elementwise)."""
         var = g.ds.variables[name]
+        many = isinstance(k, slice)
         idx = {g.tdim: k, g.ydim: g.lat_slice}
         if g.zdim is not None:
             idx[g.zdim] = self.depth_index
+        dims = (g.tdim, g.ydim, g.xdim) if many else (g.ydim, g.xdim)
         blocks = []
         for run in g.lon_runs:
             idx[g.xdim] = run
-            blocks.append(np.asarray(var.isel(idx).transpose(g.ydim, g.xdim).values, dtype=np.float64))
-        a = blocks[0] if len(blocks) == 1 else np.concatenate(blocks, axis=1)
+            blocks.append(np.asarray(var.isel(idx).transpose(*dims).values, dtype=np.float64))
+        a = blocks[0] if len(blocks) == 1 else np.concatenate(blocks, axis=-1)
         if g.lat_flip:
-            a = a[::-1]
+            a = a[..., ::-1, :]
         if g.lon_perm is not None:
-            a = a[:, g.lon_perm]
+            a = a[..., g.lon_perm]
         a = np.array(a, dtype=np.float64, order="C")  # a private, writable, contiguous copy
         bad = ~np.isfinite(a) | (np.abs(a) >= _UNDECLARED_FILL)
         if factor != 1.0:
             a *= factor
         a[bad] = np.nan
         return a
+
+    def snapshots(self, i0: int, i1: int) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Velocities at ``times[i0:i1]``, each pair as :meth:`snapshot` returns it (bit for bit).
+
+        The snapshots held by one file at consecutive time indices are read as one slice a variable: a
+        drift through a span of snapshots pays the reader's per-call work once a block, not once a
+        snapshot (``benchmarks/speed/bench_drift_plan.py``).
+
+        Parameters
+        ----------
+        i0, i1 : int
+            0 <= i0 <= i1 <= len(times).
+
+        Returns
+        -------
+        list of (u, v)
+            (nlat, nlon) float64 arrays of m/s, NaN on land and fill, the caller's own.
+        """
+        n = self.times.size
+        if not (0 <= i0 <= i1 <= n):
+            raise IndexError(f"snapshot range {i0!r}..{i1!r} outside 0 .. {n}")
+        out = []
+        i = i0
+        while i < i1:
+            fi, k0 = self._index[i]
+            j = i + 1
+            while j < i1 and self._index[j] == (fi, k0 + j - i):
+                j += 1
+            g = self._grids[fi]
+            u = self._read(g, g.u, slice(k0, k0 + j - i), g.fu)
+            v = self._read(g, g.v, slice(k0, k0 + j - i), g.fv)
+            out.extend((u[m], v[m]) for m in range(j - i))
+            i = j
+        return out
 
     def snapshot(self, i: int) -> tuple[np.ndarray, np.ndarray]:
         """Velocity at ``times[i]``.

@@ -33,6 +33,11 @@ from tisearch.ocean.plane import EARTH_RADIUS_M, Grid, Plane
 # counts the reads). Three intervals (four snapshots) serve them all; each is (nb, na, 4) floats.
 SNAPSHOTS_KEPT = 4
 INTERVALS_KEPT = 3
+# A field whose provider reads a block of snapshots at once (a file's reader: one call's work a block, not a
+# snapshot) reads ahead in the direction it is walked: 2 snapshots at a jump, doubling while the reads stay in
+# sequence, up to BLOCK_MOST and BLOCK_BYTES of float64 (u, v) held ahead (benchmarks/speed/bench_drift_plan.py).
+BLOCK_MOST = 32
+BLOCK_BYTES = 32 << 20
 
 
 @dataclass(frozen=True)
@@ -115,10 +120,14 @@ class FlowField:
         The velocity nodes; default the cell centres of ``grid``.
     node_land : array (nb, na), optional
         Land on the nodes (a particle whose nearest node is land beaches); default ``land``.
+    provider_block : callable, optional
+        ``provider_block(i0, i1) -> [(u, v), ...]``: snapshots i0 .. i1 - 1 at once, each as ``provider``
+        gives it (bit for bit); the field then reads ahead a block at a time (BLOCK_MOST).
     """
 
     def __init__(self, grid: Grid, times_s, provider: Callable, land, t_ref=None, dtype=np.float64,
-                 description: str = "", nodes: Nodes | None = None, node_land=None):
+                 description: str = "", nodes: Nodes | None = None, node_land=None,
+                 provider_block: Callable | None = None):
         self.grid = grid
         self.times_s = np.asarray(times_s, dtype=np.float64)
         if self.times_s.ndim != 1 or self.times_s.size < 1:
@@ -126,6 +135,10 @@ class FlowField:
         if self.times_s.size > 1 and np.any(np.diff(self.times_s) <= 0):
             raise ValueError("snapshot times must be strictly ascending")
         self._provider = provider
+        self._provider_block = provider_block
+        self._ahead: dict[int, tuple] = {}  # snapshots read ahead in a block, as the provider gives them
+        self._walk = (0, 0)  # the next index of a sequential walk and its step (+1 or -1; 0 before the first)
+        self._block = 1  # the size of the last block read
         self.land = np.ascontiguousarray(np.asarray(land, dtype=np.uint8))
         self.nodes = Nodes.of_grid(grid) if nodes is None else nodes
         self.node_land = self.land if node_land is None else np.ascontiguousarray(
@@ -191,8 +204,12 @@ class FlowField:
             ue, vn = currents.snapshot(k)
             return np.nan_to_num(ue, nan=0.0), np.nan_to_num(vn, nan=0.0)
 
+        def provider_block(k0, k1):
+            return [(np.nan_to_num(ue, nan=0.0), np.nan_to_num(vn, nan=0.0)) for ue, vn in currents.snapshots(k0, k1)]
+
         return FlowField(grid, times_s, provider, land, t_ref=t_ref, dtype=dtype,
-                         description=currents.describe(), nodes=nodes, node_land=node_land)
+                         description=currents.describe(), nodes=nodes, node_land=node_land,
+                         provider_block=provider_block)
 
     def perturbed(self, scale: float = 1.0, offset_ms=(0.0, 0.0)) -> FlowField:
         """This field with every sea node's velocity ``scale * (u, v) + offset_ms``: a forcing ensemble's copy.
@@ -216,15 +233,20 @@ class FlowField:
         if scale == 1.0 and du == 0.0 and dv == 0.0:
             return self
         sea = self.node_land == 0
-        base = self._provider
+        base, base_block = self._provider, self._provider_block
+
+        def shifted(u, v):
+            return np.where(sea, scale * np.asarray(u) + du, 0.0), np.where(sea, scale * np.asarray(v) + dv, 0.0)
 
         def provider(i):
-            u, v = base(i)
-            return np.where(sea, scale * np.asarray(u) + du, 0.0), np.where(sea, scale * np.asarray(v) + dv, 0.0)
+            return shifted(*base(i))
+
+        def provider_block(i0, i1):
+            return [shifted(u, v) for u, v in base_block(i0, i1)]
 
         return FlowField(self.grid, self.times_s, provider, self.land, t_ref=self.t_ref, dtype=self.dtype,
                          description=f"{self.description} x {scale:g} + ({du:g}, {dv:g}) m/s", nodes=self.nodes,
-                         node_land=self.node_land)
+                         node_land=self.node_land, provider_block=None if base_block is None else provider_block)
 
     def land_covering(self, plane: Plane, grid: Grid) -> np.ndarray:
         """Land on ``grid`` (ny, nx uint8) wherever any part of a cell is nearest to a land node.
@@ -264,13 +286,38 @@ class FlowField:
         if i in self._cache:
             self._cache.move_to_end(i)
             return self._cache[i]
-        u, v = self._provider(i)
+        u, v = self._provide(i)
         pair = (np.ascontiguousarray(u, dtype=self.dtype), np.ascontiguousarray(v, dtype=self.dtype))
         self.snapshots_loaded += 1
         self._cache[i] = pair
         while len(self._cache) > SNAPSHOTS_KEPT:
             self._cache.popitem(last=False)
         return pair
+
+    def _provide(self, i: int) -> tuple:
+        """Snapshot ``i`` as the provider gives it: from the block read ahead, or a new block where the field
+        reads in blocks (in the direction of the walk, larger while it stays in sequence), else alone."""
+        nt = self.times_s.size
+        got = self._ahead.pop(i, None)
+        if got is not None:
+            self._walk = (i + self._walk[1], self._walk[1])
+            return got
+        if self._provider_block is None or nt == 1 or not 0 <= i < nt:
+            return self._provider(i)
+        nxt, step = self._walk
+        if step == 0 or i != nxt:  # a jump: a small block, forward unless it came from above
+            step = -1 if step and i < nxt else 1
+            size = 2
+        else:
+            size = 2 * self._block
+        nb, na = self.node_land.shape
+        size = max(1, min(size, BLOCK_MOST, BLOCK_BYTES // (16 * nb * na)))
+        i0, i1 = (i, min(nt, i + size)) if step > 0 else (max(0, i - size + 1), i + 1)
+        block = self._provider_block(i0, i1)
+        self._ahead = {k: pair for k, pair in zip(range(i0, i1), block, strict=True) if k != i}
+        self._block = i1 - i0
+        self._walk = (i + step, step)
+        return block[i - i0]
 
     def interval(self, i: int) -> np.ndarray:
         """The velocities the kernels read over interval i: (nb, na, 4) = u, v at snapshot i, then at i + 1.
