@@ -1,14 +1,19 @@
-"""The pattern table: each IAMSAR pattern's success beside the planner and the matched lawnmower.
+"""The pattern table: each IAMSAR pattern's success and fraction of the optimum beside the planner and the matched
+lawnmower.
 
-    python benchmarks/studies/pattern_table.py [--cases demo,yacht-perth,a,b,p] [--realizations 4]
+    python benchmarks/studies/pattern_table.py [--cases demo,yacht-perth,datum,a,b,p] [--realizations 4]
         [--big-realizations 1] [--chunk 3]
 
-Runs ``python -m tisearch run CASE --strategies ... --realizations R --workers 1`` on the demo, the datum case
-yacht-perth, and the first search day of mh370-area-a, -b and -p (a scenario in a temporary folder that
-``extends`` the shipped one with its first day, fleet and reported area only, so that a run stays within a few
-minutes on two cores), a few strategies per run (the same seed: the same targets for every strategy), and reads
-each strategy's mean final success and standard error from report.md. Writes the record
-``benchmarks/results/studies/pattern_table`` with figures ``<case>_<strategy>_success`` (percent) and ``_sem``.
+Runs ``python -m tisearch run CASE --strategies ... --realizations R --workers 1 --optimum`` on the demo, the
+mixed incident yacht-perth (a datum and a route), a plain datum case (``datum``: yacht-perth's datum hypothesis
+alone, a scenario in a temporary folder that ``extends`` it), and the first search day of mh370-area-a, -b and -p
+(scenarios that ``extend`` the shipped ones with their first day, fleet and reported area only, so that a run
+stays within a few minutes on two cores), a few strategies per run (the same seed: the same targets for every
+strategy). Reads each strategy's mean final success and standard error from report.md and the whole search's
+optimum from the results (``optimal_pos``, the upper estimate; ``optimal_pos_lower`` where the file has it): a
+strategy's fraction of the optimum is its mean final success over the optimum by the last window's end. Writes the
+record ``benchmarks/results/studies/pattern_table`` with figures ``<case>_<strategy>_success`` and ``_sem``
+(percent), ``<case>_<strategy>_fraction`` (and ``_fraction_lower``) and ``<case>_optimum`` (``_optimum_lower``).
 """
 
 import argparse
@@ -19,6 +24,7 @@ import tempfile
 from pathlib import Path
 
 import _benchmarks  # noqa: F401
+import numpy as np
 import tomllib
 from records import this_command, write_record
 
@@ -44,10 +50,39 @@ def first_day(name: str, folder: Path) -> Path:
     return path
 
 
-def run(scenario: str, strategies, realizations: int, out: Path) -> dict:
-    """Mean final success and its standard error (percent) of each strategy, from the run's report.md."""
+def datum_case(folder: Path) -> Path:
+    """A plain datum case: yacht-perth with its datum hypothesis alone (its last reported position, weight 1)."""
+    d = tomllib.loads((REPO / "scenarios" / "yacht-perth.toml").read_text())
+    h = next(x for x in d["hypotheses"] if x["kind"] == "datum")
+    lines = ['extends = "yacht-perth"', 'name = "yacht-perth-datum"',
+             'description = "yacht-perth with its datum hypothesis alone"', "", "[[hypotheses]]"]
+    for k, v in h.items():
+        if k == "weight":
+            v = 1.0
+        lines.append(f"{k} = " + (v.strftime("%Y-%m-%dT%H:%M:%SZ") if hasattr(v, "strftime") else
+                                  f'"{v}"' if isinstance(v, str) else repr(v)))
+    path = folder / "yacht-perth-datum.toml"
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def optimum(out: Path) -> tuple[float, float | None]:
+    """The whole search's optimum by the last window's end from a run's results: the upper estimate
+    (``optimal_pos``) and the lower one (``optimal_pos_lower``, None where the file has none)."""
+    import xarray as xr
+
+    with xr.open_dataset(out / "results.nc") as ds:
+        upper = float(np.asarray(ds["optimal_pos"].values, float)[-1])
+        lower = float(np.asarray(ds["optimal_pos_lower"].values, float)[-1]) if "optimal_pos_lower" in ds else None
+    return upper, lower
+
+
+def run(scenario: str, strategies, realizations: int, out: Path) -> tuple[dict, tuple]:
+    """Mean final success and its standard error (percent) of each strategy, from the run's report.md, and the
+    whole search's optimum (:func:`optimum`)."""
     cmd = [sys.executable, "-m", "tisearch", "run", scenario, "--strategies", ",".join(strategies),
-           "--realizations", str(realizations), "--workers", "1", "--out", str(out), "--no-progress", "--overwrite"]
+           "--realizations", str(realizations), "--workers", "1", "--out", str(out), "--no-progress", "--overwrite",
+           "--optimum"]
     print(" ".join(cmd[1:]), flush=True)
     subprocess.run(cmd, check=True, cwd=REPO)
     got = {}
@@ -56,39 +91,52 @@ def run(scenario: str, strategies, realizations: int, out: Path) -> dict:
         if m and m.group(1) in strategies and m.group(1) not in got:
             sem = m.group(3)
             got[m.group(1)] = (float(m.group(2)), float(sem) if re.fullmatch(r"[0-9.]+", sem) else None)
-    return got
+    return got, optimum(out)
 
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--cases", default="demo,yacht-perth,a,b,p")
-    ap.add_argument("--realizations", type=int, default=4, help="demo and yacht-perth")
+    ap.add_argument("--cases", default="demo,yacht-perth,datum,a,b,p")
+    ap.add_argument("--realizations", type=int, default=4, help="demo, yacht-perth and the datum case")
     ap.add_argument("--big-realizations", type=int, default=1, help="the first day of areas A, B, P")
     ap.add_argument("--chunk", type=int, default=3, help="strategies per run")
     ap.add_argument("--strategies", default=",".join(STRATEGIES))
     args = ap.parse_args()
     names = args.strategies.split(",")
-    figures, table = {}, {}
+    figures, units, table = {}, {}, {}
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         for case in args.cases.split(","):
-            scen = str(first_day(BIG[case], tmp)) if case in BIG else case
+            scen = (str(first_day(BIG[case], tmp)) if case in BIG else str(datum_case(tmp)) if case == "datum"
+                    else case)
             reals = args.big_realizations if case in BIG else args.realizations
-            label = BIG.get(case, case) + ("-day1" if case in BIG else "")
+            label = BIG.get(case, case) + ("-day1" if case in BIG else "") if case != "datum" else "yacht-perth-datum"
             for k in range(0, len(names), args.chunk):
-                got = run(scen, names[k:k + args.chunk], reals, tmp / f"{case}-{k}")
+                got, (upper, lower) = run(scen, names[k:k + args.chunk], reals, tmp / f"{case}-{k}")
+                key0 = label.replace("-", "_")
+                figures[f"{key0}_optimum"], units[f"{key0}_optimum"] = 100.0 * upper, "%"
+                if lower is not None:
+                    figures[f"{key0}_optimum_lower"], units[f"{key0}_optimum_lower"] = 100.0 * lower, "%"
                 for s, (mean, sem) in got.items():
                     key = f"{label}_{s}".replace("-", "_")
                     figures[f"{key}_success"], figures[f"{key}_sem"] = mean, sem
-                    table.setdefault(label, {})[s] = (mean, sem, reals)
-    print(f"{'case':22s}" + "".join(f"{s:>20s}" for s in names))
+                    units[f"{key}_success"] = units[f"{key}_sem"] = "%"
+                    frac = mean / (100.0 * upper) if upper > 0 else None
+                    frac_lo = mean / (100.0 * lower) if lower else None
+                    figures[f"{key}_fraction"], units[f"{key}_fraction"] = frac, "1"
+                    if lower is not None:
+                        figures[f"{key}_fraction_lower"], units[f"{key}_fraction_lower"] = frac_lo, "1"
+                    table.setdefault(label, {})[s] = (mean, sem, reals, frac, frac_lo)
+    print(f"{'case':24s}" + "".join(f"{s:>22s}" for s in names))
     for label, row in table.items():
-        print(f"{label:22s}" + "".join(f"{row[s][0]:20.1f}" if s in row else f"{'':20s}" for s in names))
-    write_record("pattern_table", "studies", this_command(), figures,
-                 units={k: "%" for k in figures},
-                 notes=f"mean final success over {args.realizations} realizations (demo, yacht-perth) and "
-                       f"{args.big_realizations} (the first search day of areas A, B, P); sem: its standard error "
-                       "(None for one realization); run --workers 1")
+        print(f"{label:24s}" + "".join(f"{row[s][0]:14.1f} ({row[s][3]:.3f})" if s in row and row[s][3] is not None
+                                       else f"{'':22s}" for s in names))
+    write_record("pattern_table", "studies", this_command(), figures, units=units,
+                 notes=f"mean final success over {args.realizations} realizations (demo, yacht-perth, the datum "
+                       f"case) and {args.big_realizations} (the first search day of areas A, B, P); sem: its "
+                       "standard error (None for one realization); fraction: mean final success over the whole "
+                       "search's optimum by the last window's end (run --optimum: optimal_pos, the upper estimate; "
+                       "_lower: over optimal_pos_lower where the results have it); run --workers 1")
 
 
 if __name__ == "__main__":
