@@ -85,6 +85,25 @@ def test_optimum_fraction_is_the_final_success_over_the_stored_optimum():
     assert whole == pytest.approx(report.window_success(ds, "planner")[:, -1].mean() / 0.8)
 
 
+def test_optimum_bracket_gives_the_fractions_of_both_estimates_by_day(tmp_path):
+    ds = _ds(DET)
+    ds["optimal_pos"] = (("day",), np.array([0.5, 0.9]), {"law": "definite", "sets": 4, "tracers_per_set": 10})
+    ds["optimal_pos_se"] = (("day",), np.array([0.01, 0.01]))
+    ds["optimal_pos_lower"] = (("day",), np.array([0.4, 0.8]))
+    ds["optimal_pos_lower_se"] = (("day",), np.array([0.02, 0.02]))
+    res = report.optimum_fractions(ds)
+    w = report.window_success(ds, "planner")
+    row = res["rows"][0]
+    assert row["search_mean"] == pytest.approx(w[:, -1].mean() / 0.9)
+    assert row["lower_mean"] == pytest.approx(w[:, -1].mean() / 0.8)
+    assert np.allclose(row["day_mean"], w.mean(axis=0) / [0.5, 0.9])
+    assert np.allclose(row["day_lower_mean"], w.mean(axis=0) / [0.4, 0.8])
+    assert row["search_mean"] < row["lower_mean"]  # the true fraction lies between them
+    ds.attrs["scenario"] = "x"
+    text = report.write_report(ds, tmp_path / "report.md").read_text().split("## Fraction of the optimum")[1]
+    assert "upper estimate" in text and "lower estimate" in text and "4 disjoint sets of 10" in text
+
+
 def test_day_bound_fraction_is_the_gain_over_the_strategys_bound():
     ds = _ds(DET)
     assert report.bound_fractions(ds) is None

@@ -27,6 +27,9 @@ from tisearch.search.sensor import sweep_width_detection
 # steps per window of the whole search's optimum (benchmarks/studies/optimum_fraction.py measures its cost
 # against the run's and the strategies' fractions of it)
 OPTIMUM_STEPS_PER_WINDOW = 6
+# the optimum's bracket: disjoint tracer sets and the most tracers a set (benchmarks/studies/optimum_fraction.py
+# records the bracket's width against N)
+OPTIMUM_SETS = 4
 
 
 def _versions() -> dict:
@@ -181,11 +184,22 @@ def _add_bounds(ds, setup, optimum: bool, log, name: str) -> None:
                      "posterior_day_bounds), mean over realizations", "units": "1", "tracers": n_tracers})
     if optimum:
         t_opt = time.perf_counter()
-        ds["optimal_pos"] = (("day",), optimal_pos(setup, relative, width, positions=post.marks), {
-            "long_name": "optimal probability of success of the whole search by each window's end, an upper "
-                         "bound: the tracers' paths' linear programme of relative_effort, definite-range "
-                         "detection law (search.optimal.path_bound)", "units": "1",
-            "steps_per_window": OPTIMUM_STEPS_PER_WINDOW, "law": "definite"})
+        b = optimal_pos(setup, relative, width, positions=post.marks)
+        common = {"units": "1", "steps_per_window": OPTIMUM_STEPS_PER_WINDOW, "law": "definite",
+                  "sets": b.sets, "tracers_per_set": b.tracers_per_set}
+        ds["optimal_pos"] = (("day",), b.upper, {
+            "long_name": "optimal probability of success of the whole search by each window's end, upper "
+                         "estimate: the mean over disjoint tracer sets of their paths' linear programme of "
+                         "relative_effort, definite-range detection law (search.optimal.path_bracket)",
+            "estimate": "upper", **common})
+        ds["optimal_pos_se"] = (("day",), b.upper_se, {
+            "long_name": "standard error of optimal_pos over the tracer sets", **common})
+        ds["optimal_pos_lower"] = (("day",), b.lower, {
+            "long_name": "optimal probability of success of the whole search by each window's end, lower "
+                         "estimate: each tracer set's programme coverage judged on the other tracers, mean over "
+                         "sets (search.optimal.path_bracket)", "estimate": "lower", **common})
+        ds["optimal_pos_lower_se"] = (("day",), b.lower_se, {
+            "long_name": "standard error of optimal_pos_lower", **common})
         log(f"{name}: optimum of the whole search in {time.perf_counter() - t_opt:.1f} s")
 
 
@@ -280,15 +294,15 @@ def day_bound(setup, ds, targets, relative_m2, marks_s=()) -> tuple:
 
 
 def optimal_pos(setup, effort_m2, cell_m: float, steps_per_window: int = OPTIMUM_STEPS_PER_WINDOW,
-                positions=None) -> np.ndarray:
-    """(windows,) the whole search's optimum under the definite-range law, cumulative by each window's end.
+                positions=None, sets: int = OPTIMUM_SETS, max_per_set: int | None = None):
+    """The whole search's optimum under the definite-range law, bracketed, cumulative by each window's end.
 
-    The linear programme of the tracers' paths (:func:`tisearch.search.optimal.path_bound`): every tracer
-    (up to ``PATH_BOUND_TRACERS``) on a lattice of ``cell_m`` cells at each step
-    (:func:`tisearch.search.optimal.lattice_paths`), each window's effort cut in ``steps_per_window``
-    steps, placed anywhere, each target found at most with probability min(1, its summed coverage): an
-    upper bound of every search of those efforts. Cells of about the sweep width hold many tracers each,
-    so the programme's cells are a density's, not single tracers' (which any effort covers one by one).
+    The linear programme of the tracers' paths (:func:`tisearch.search.optimal.path_bracket`): the tracers
+    on a lattice of ``cell_m`` cells at each step (:func:`tisearch.search.optimal.lattice_paths`), each
+    window's effort cut in ``steps_per_window`` steps, placed anywhere, each target found at most with
+    probability min(1, its summed coverage). The tracers are cut into ``sets`` disjoint sets of at most
+    ``max_per_set`` (default ``PATH_BOUND_TRACERS // 2``): the mean of the sets' programmes is an upper
+    estimate of the optimum, their coverages judged on the other tracers a lower one.
 
     Parameters
     ----------
@@ -300,23 +314,28 @@ def optimal_pos(setup, effort_m2, cell_m: float, steps_per_window: int = OPTIMUM
     steps_per_window : int
     positions : ndarray, optional
         (T, 2, K) the tracers at the steps' middles, from the day bound's drift; None: drifted here.
+    sets, max_per_set : int
+        M and the most N.
 
     Returns
     -------
-    ndarray
-        The bound by each window's end; NaN throughout where an effort is not a number.
+    PathBracket
+        (windows,) estimates; NaN throughout where an effort is not a number.
     """
-    from tisearch.search.optimal import PATH_BOUND_TRACERS, lattice_paths, path_bound
+    from tisearch.search.optimal import PATH_BOUND_TRACERS, PathBracket, lattice_paths, path_bracket
 
     effort = np.asarray(effort_m2, np.float64)
     if not np.all(np.isfinite(effort)) or not np.isfinite(cell_m):
-        return np.full(effort.size, np.nan)
+        nan = np.full(effort.size, np.nan)
+        return PathBracket(nan, nan, nan, nan, int(sets), 0)
     cells, step_effort, day = lattice_paths(setup, effort, cell_m, steps_per_window, positions)
-    if cells.shape[1] > PATH_BOUND_TRACERS:
-        pick = np.random.default_rng(0).choice(cells.shape[1], PATH_BOUND_TRACERS, replace=False)
-        cells = cells[:, np.sort(pick)]
-    by_day = path_bound(cells, np.full(cells.shape[1], 1.0 / cells.shape[1]), step_effort, cell_m**2, day).pos_by_day
-    return np.pad(by_day, (0, max(0, effort.size - by_day.size)), mode="edge")[:effort.size]
+    b = path_bracket(cells, step_effort, cell_m**2, day, sets=sets,
+                     max_per_set=PATH_BOUND_TRACERS // 2 if max_per_set is None else max_per_set)
+
+    def pad(v):
+        return np.pad(v, (0, max(0, effort.size - v.size)), mode="edge")[:effort.size]
+
+    return PathBracket(pad(b.upper), pad(b.upper_se), pad(b.lower), pad(b.lower_se), b.sets, b.tracers_per_set)
 
 
 def _with_hypothesis_targets(ds, scenario):

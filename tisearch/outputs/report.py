@@ -258,33 +258,50 @@ def _bound_lines(ds: xr.Dataset) -> list[str]:
 
 
 def optimum_fractions(ds: xr.Dataset) -> dict | None:
-    """Every strategy's fraction of the optimal search over the whole search.
+    """Every strategy's fraction of the optimal search, over the whole search and by each day's end.
 
-    The optimum is read from the results (``optimal_pos``, cumulative by each window's end, stored by
-    ``run --optimum``): the linear programme of the tracers' paths of each window's effort relative to
-    the water, under the definite-range law b = min(coverage, 1) (:func:`tisearch.search.optimal.path_bound`;
-    ``law`` attribute: files that lack it hold the exponential law's forward-and-backward optimum). A
-    strategy's fraction is its final success over the optimum's last value.
+    The optimum is read from the results (stored by ``run --optimum``), cumulative by each window's end: the
+    linear programme of the tracers' paths of each window's effort relative to the water, under the
+    definite-range law b = min(coverage, 1), bracketed over disjoint tracer sets
+    (:func:`tisearch.search.optimal.path_bracket`): ``optimal_pos`` its upper estimate, ``optimal_pos_lower``
+    its lower one (files without it hold the upper estimate only; a ``law`` attribute other than
+    ``definite``: the exponential law's forward-and-backward optimum). A strategy's fraction is its success by
+    a day's end over the optimum by then: of the upper estimate, a fraction the true one is at least; of the
+    lower estimate, one it is at most.
 
     Returns
     -------
     dict or None
-        ``search_optimum`` (days,), ``law``, and ``rows``: per strategy ``strategy``, ``search_mean`` and
-        ``search_sem`` (floats or None); None when the file has no ``optimal_pos``.
+        ``search_optimum`` (days,) the upper estimate, ``search_optimum_se``, ``search_optimum_lower`` and
+        ``search_optimum_lower_se`` (days,; NaN where not stored), ``law``, and ``rows``: per strategy
+        ``strategy``, ``search_mean`` and ``search_sem`` (the whole search's fraction of the upper estimate,
+        floats or None), ``lower_mean`` and ``lower_sem`` (of the lower estimate), ``day_mean`` and
+        ``day_lower_mean`` (days,) the fractions by each day's end; None when the file has no ``optimal_pos``.
     """
     if "optimal_pos" not in ds:
         return None
     search = np.asarray(ds["optimal_pos"].values, np.float64)
+    nan = np.full(search.size, np.nan)
+
+    def stored(key):
+        return np.asarray(ds[key].values, np.float64) if key in ds else nan
+
+    lower = stored("optimal_pos_lower")
     law = str(ds["optimal_pos"].attrs.get("law", "exponential"))
     rows = []
     for name in (str(v) for v in ds["strategy"].values):
         w = window_success(ds, name)
-        row = {"strategy": name, "search_mean": None, "search_sem": None}
-        if np.isfinite(search[-1]) and search[-1] > 0:
-            f = w[:, -1] / search[-1]
-            row["search_mean"], row["search_sem"] = float(f.mean()), _std(f) / math.sqrt(f.size)
+        row = {"strategy": name, "search_mean": None, "search_sem": None, "lower_mean": None, "lower_sem": None}
+        for key, opt in (("search", search), ("lower", lower)):
+            ok = np.isfinite(opt) & (opt > 0)
+            row[f"{'day' if key == 'search' else 'day_lower'}_mean"] = np.where(
+                ok, w.mean(axis=0) / np.where(ok, opt, 1.0), np.nan)
+            if ok[-1]:
+                f = w[:, -1] / opt[-1]
+                row[f"{key}_mean"], row[f"{key}_sem"] = float(f.mean()), _std(f) / math.sqrt(f.size)
         rows.append(row)
-    return {"search_optimum": search, "law": law, "rows": rows}
+    return {"search_optimum": search, "search_optimum_se": stored("optimal_pos_se"), "search_optimum_lower": lower,
+            "search_optimum_lower_se": stored("optimal_pos_lower_se"), "law": law, "rows": rows}
 
 
 def _optimum_lines(ds: xr.Dataset) -> list[str]:
@@ -293,21 +310,49 @@ def _optimum_lines(ds: xr.Dataset) -> list[str]:
     if res is None:
         return head + ["Not recorded in this results file (no `optimal_pos`; `tisearch run --optimum` stores "
                        "it).", ""]
-    search = res["search_optimum"]
+    search, lower = res["search_optimum"], res["search_optimum_lower"]
     law = ("definite-range law b = min(coverage, 1), an upper bound of every search of that effort"
            if res["law"] == "definite" else
            "random-search law b = 1 - exp(-coverage), which tracks side by side can exceed")
+    bracket = np.isfinite(lower[-1])
+    attrs = ds["optimal_pos"].attrs
     out = head + [
         "Optimum: the moving target's best search of the windows' efforts (relative to the water) over the "
         f"whole search, the effort placed anywhere, at any time, {law} (docs: "
-        "explanation, optimal search). Fraction: final success over the optimum by the last window's end, "
-        "mean ± standard error over realizations.", "",
-        "| strategy | fraction of the optimum |", "|---|---|",
-        f"| optimum (%) | {_pct(search[-1])} |"]
-    for r in res["rows"]:
-        whole = "–" if r["search_mean"] is None else _frac(r["search_mean"], r["search_sem"])
-        out.append(f"| {r['strategy']} | {whole} |")
-    if np.isfinite(search[-1]) and search[-1] >= 1.0 - 1e-6:
+        "explanation, optimal search)."
+        + (f" It is estimated from {attrs.get('sets', '?')} disjoint sets of {attrs.get('tracers_per_set', '?')} "
+           "tracers: the upper estimate is the mean of the sets' linear programmes (each errs high, fitting its "
+           "sample), the lower estimate each set's coverage judged on the other tracers (a search that can be "
+           "placed); the optimum lies between them, up to their standard errors." if bracket else "")
+        + " Fraction: final success over the optimum by the last window's end, mean ± standard error over "
+        "realizations" + (": of the upper estimate (the true fraction is at least this) and of the lower one "
+                          "(at most this)." if bracket else "."), ""]
+    if bracket:
+        se, lse = res["search_optimum_se"], res["search_optimum_lower_se"]
+        out += ["| strategy | fraction of the upper estimate | fraction of the lower estimate |", "|---|---|---|",
+                f"| upper estimate (%) | {_pct(search[-1])} ± {_pct(se[-1])} | |",
+                f"| lower estimate (%) | | {_pct(lower[-1])} ± {_pct(lse[-1])} |"]
+        for r in res["rows"]:
+            up = "–" if r["search_mean"] is None else _frac(r["search_mean"], r["search_sem"])
+            lo = "–" if r["lower_mean"] is None else _frac(r["lower_mean"], r["lower_sem"])
+            out.append(f"| {r['strategy']} | {up} | {lo} |")
+        if search.size > 1:
+            days = [np.datetime_as_string(np.datetime64(d, "D")) for d in ds["day"].values]
+            out += ["", "By each day's end: the optimum's lower to upper estimate (%), and each strategy's success "
+                    "by then over them (of the upper estimate – of the lower).", "",
+                    "| | " + " | ".join(days) + " |", "|---|" + "---|" * len(days),
+                    "| optimum (%) | " + " | ".join(f"{_pct(a)} – {_pct(b)}" for a, b in zip(lower, search,
+                                                                                          strict=True)) + " |"]
+            for r in res["rows"]:
+                out.append(f"| {r['strategy']} | " + " | ".join(
+                    f"{_frac(a, None)} – {_frac(b, None)}" for a, b in zip(r["day_mean"], r["day_lower_mean"],
+                                                                          strict=True)) + " |")
+    else:
+        out += ["| strategy | fraction of the optimum |", "|---|---|", f"| optimum (%) | {_pct(search[-1])} |"]
+        for r in res["rows"]:
+            whole = "–" if r["search_mean"] is None else _frac(r["search_mean"], r["search_sem"])
+            out.append(f"| {r['strategy']} | {whole} |")
+    if np.isfinite(search[-1]) and search[-1] >= 1.0 - 1e-6 and (not bracket or lower[-1] >= 1.0 - 1e-3):
         out += ["", "The efforts could cover the tracers' whole density at sweep-width cells: the optimum is "
                 "certainty, and a fraction of it is the success itself."]
     return out + [""]

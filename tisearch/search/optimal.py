@@ -355,7 +355,8 @@ def path_value(cells, mass, z) -> np.ndarray:
     mass : array_like
         (K,) each tracer's probability (returned times it).
     z : array_like
-        (T', n) coverage per step and cell (cells' worth, dimensionless), T' >= T; cells past n are uncovered.
+        (T', n) coverage per step and cell (cells' worth, dimensionless); steps past T' and cells past n are
+        uncovered.
 
     Returns
     -------
@@ -365,7 +366,7 @@ def path_value(cells, mass, z) -> np.ndarray:
     cells = np.asarray(cells, np.int64)
     z = np.asarray(z, np.float64)
     cover = np.zeros(cells.shape[1])
-    for t in range(cells.shape[0]):
+    for t in range(min(cells.shape[0], z.shape[0])):
         c = cells[t]
         on = (c >= 0) & (c < z.shape[1])
         cover[on] += z[t, c[on]]
