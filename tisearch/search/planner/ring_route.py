@@ -67,17 +67,18 @@ def _splice(rings, closed, trees, seq):
     hi = np.array([r.max(axis=0) for r in rings])
     parent_ok = np.zeros(len(rings), bool)  # closed rings of the sequence: where a detour can start
     parent_ok[[i for i in seq if closed[i]]] = True
-    _, entries = _ring_walk(rings, closed, trees, seq)
+    # where each ring of the sequence is entered (`_ring_walk`; detours leave a ring where they start)
+    walk = _Walk(rings, closed, trees, seq)
     for c in sorted([i for i in seq if closed[i]], key=lambda i: length(rings[i])):
         k = seq.index(c)
-        e_in, e_out = entries[k]
+        e_in, e_out = walk.entry(k), walk.exit(k)
         saving = 0.0
         if k > 0:
-            saving += float(np.hypot(*(entries[k - 1][1] - e_in)))
+            saving += float(np.hypot(*(walk.exit(k - 1) - e_in)))
         if k + 1 < len(seq):
-            saving += float(np.hypot(*(entries[k + 1][0] - e_out)))
+            saving += float(np.hypot(*(walk.entry(k + 1) - e_out)))
         if 0 < k < len(seq) - 1:
-            saving -= float(np.hypot(*(entries[k + 1][0] - entries[k - 1][1])))
+            saving -= float(np.hypot(*(walk.entry(k + 1) - walk.exit(k - 1))))
         if saving <= 0.0:
             continue
         best = (0.5 * saving, None, 0, 0)  # a detour must cost less than the place it leaves
@@ -98,10 +99,46 @@ def _splice(rings, closed, trees, seq):
                 best = (float(d[ci]), int(par), int(pv[ci]), int(near[ci]))
         if best[1] is not None:
             seq.remove(c)
+            walk.remove(k)
             parent_ok[c] = False
             children.setdefault(best[1], []).append((best[2], c, best[3]))
-            _, entries = _ring_walk(rings, closed, trees, seq, children)
     return seq, children
+
+
+class _Walk:
+    """The vertex where each ring of a sequence is entered, as `_ring_walk` flies it, kept up to date as
+    rings leave the sequence: a closed ring is entered at its vertex nearest where the previous ring is
+    left (the first at its vertex 0), an open ring at its start."""
+
+    def __init__(self, rings, closed, trees, seq):
+        self.rings, self.closed, self.trees, self.seq = rings, closed, trees, list(seq)
+        self.q = [0] * len(self.seq)
+        self._update(0, stop=False)
+
+    def entry(self, k: int):
+        r = self.rings[self.seq[k]]
+        return r[self.q[k]] if self.closed[self.seq[k]] else r[0]
+
+    def exit(self, k: int):
+        r = self.rings[self.seq[k]]
+        return r[self.q[k]] if self.closed[self.seq[k]] and self.q[k] > 0 else r[-1]
+
+    def remove(self, k: int) -> None:
+        del self.seq[k], self.q[k]
+        self._update(k, stop=True)
+
+    def _update(self, k: int, stop: bool) -> None:
+        """Entries from position k on; with ``stop``, only until one is as before (the rest then are too)."""
+        for j in range(k, len(self.seq)):
+            i = self.seq[j]
+            if not self.closed[i]:  # entered at its start whatever came before
+                if stop:
+                    return
+                continue
+            q = 0 if j == 0 else int(self.trees[i].query(self.exit(j - 1))[1])
+            if stop and q == self.q[j]:
+                return
+            self.q[j] = q
 
 
 def _insertion_order(rings, closed, trees, lens) -> list[int]:
