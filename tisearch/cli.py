@@ -145,8 +145,9 @@ def _add_run(sub) -> None:
     p.add_argument("--video", action="store_true", help="also render search.mp4")
     p.add_argument("--optimum", action="store_true",
                    help="also store each strategy's day bound on its own posterior (day_bound) and the whole "
-                        "search's optimum (optimal_pos: the definite-range upper bound, a linear programme of the "
-                        "tracers' paths); minutes on the MH370 areas")
+                        "search's optimum (optimal_pos and optimal_pos_lower: its upper and lower estimates, the "
+                        "definite-range linear programme of the tracers' paths over disjoint tracer sets); minutes "
+                        "on the MH370 areas")
     _add_ensemble(p, "run", "results/SCENARIO")
     p.add_argument("--split", choices=("realizations", "strategies"), default="realizations",
                    help="on workers, cut the tasks by realizations (every strategy in each; the default) or by "
