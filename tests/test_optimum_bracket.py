@@ -96,6 +96,30 @@ def test_one_set_of_path_bound_is_its_programme():
     assert own == pytest.approx(vals[0].pos, abs=1e-6)
 
 
+def test_pooled_upper_is_the_programme_of_the_pooled_sets_and_the_lower_is_judged_apart():
+    """pool=2: the upper estimate is the programme of two sets' tracers together, lower than the sets' mean
+    (a larger sample fits it less); the lower estimate is the other sets' mean coverage judged on each set."""
+    rng = np.random.default_rng(4)
+    K, N = 6000, 1500
+    c = rng.integers(0, 40, (2, K))
+    E = np.array([3.0, 2.0])
+    one, two = op.path_bracket(c, E, 1.0, sets=4, seed=0), op.path_bracket(c, E, 1.0, sets=4, seed=0, pool=2)
+    perm = np.random.default_rng(0).permutation(K)
+    g = [perm[j * N:(j + 1) * N] for j in range(4)]
+    pooled = [op.path_bound(c[:, np.concatenate(g[2 * h:2 * h + 2])], np.full(2 * N, 1 / (2 * N)), E, 1.0)
+              for h in range(2)]
+    assert two.upper[-1] == pytest.approx(np.mean([v.pos for v in pooled]), abs=1e-7)
+    assert two.upper[-1] < one.upper[-1]
+    assert two.lower[-1] == one.lower[-1]
+    z = [op.path_bound(c[:, gj], np.full(N, 1 / N), E, 1.0).z for gj in g]
+    width = max(v.shape[1] for v in z)
+    z = [np.pad(v, ((0, 0), (0, width - v.shape[1]))) for v in z]
+    judged = [op.path_value(c[:, g[j]], np.full(N, 1 / N), sum(z[i] for i in range(4) if i != j) / 3).sum()
+              for j in range(4)]
+    assert one.lower[-1] == pytest.approx(np.mean(judged), abs=1e-6)
+    assert one.lower[-1] <= two.upper[-1]
+
+
 def test_bad_sets():
     with pytest.raises(ValueError, match="sets"):
         op.path_bracket(np.zeros((1, 10), np.int64), [1.0], 1.0, sets=1)

@@ -392,7 +392,7 @@ class PathBracket:
 
 
 def path_bracket(cells, effort_m2, cell_area_m2: float, day=None, sets: int = 4, max_per_set: int | None = None,
-                 seed: int = 0) -> PathBracket:
+                 seed: int = 0, pool: int = 1) -> PathBracket:
     """The definite-range optimum of a multi-step search bracketed from tracer samples (Mak, Morton & Wood
     1999, "Monte Carlo bounding techniques for determining solution quality in stochastic programs", Oper.
     Res. Lett. 24).
@@ -402,9 +402,12 @@ def path_bracket(cells, effort_m2, cell_area_m2: float, day=None, sets: int = 4,
     programme fits the sample: with fewer tracers than cells each gets its own cell's coverage), and its
     expectation is an upper bound: E[v_N] >= v*, falling to v* as N grows. The tracers are cut at random into
     ``sets`` disjoint sets of N: the mean of their values estimates E[v_N] (``upper``, with the standard error
-    of the mean over sets), and each set's coverage z_N, a feasible relaxed search, judged on the tracers
-    outside the set (:func:`path_value`) estimates its true value, at most v* (``lower``). Both converge to v*
-    as N grows; the gap is the sampling error of the reference itself.
+    of the mean over sets); with ``pool`` > 1, the programmes of ``pool`` sets together (N ``pool`` tracers, a
+    lower E[v]) give it instead, its standard error the sets' scaled. A coverage computed from some tracers, a
+    feasible relaxed search, judged on others (:func:`path_value`) estimates its true value, at most v*
+    (``lower``): for each set, the mean of the other sets' coverages (feasible, and since min(1, .) is
+    concave at least as good as their average value) judged on that set and the tracers in no set. Both
+    converge to v* as N grows; the gap is the sampling error of the reference itself.
 
     Parameters
     ----------
@@ -421,11 +424,15 @@ def path_bracket(cells, effort_m2, cell_area_m2: float, day=None, sets: int = 4,
         N at most this (default: K // M).
     seed : int
         The random cut of the tracers into sets.
+    pool : int
+        Sets whose tracers one programme of the upper estimate takes together (1: each set alone).
 
     Returns
     -------
     PathBracket
     """
+    from scipy import sparse
+
     cells = np.asarray(cells, np.int64)
     E = np.asarray(effort_m2, np.float64)
     day = np.zeros(cells.shape[0], np.int64) if day is None else np.asarray(day, np.int64)
@@ -439,23 +446,50 @@ def path_bracket(cells, effort_m2, cell_area_m2: float, day=None, sets: int = 4,
     n_cells = int(cells.max()) + 1 if cells.size else 1
     D = int(day.max()) + 1
     ends = [int(np.searchsorted(day, d, side="right")) for d in range(D)]
-    up, low, low_var = np.zeros((sets, D)), np.zeros((sets, D)), np.zeros((sets, D))
-    for j in range(sets):
-        inside = perm[j * N:(j + 1) * N]
-        rest = np.setdiff1d(np.arange(K), inside, assume_unique=True)
-        z = None
+    groups = [perm[j * N:(j + 1) * N] for j in range(sets)]
+    spare = perm[sets * N:]  # tracers in no set: judged by every fold
+
+    def value(members, T):
+        if members.size == 0:
+            return 1.0, np.zeros((T, n_cells))
+        return _path_lp(cells[:T][:, members], np.full(members.size, 1.0 / members.size), E[:T], cell_area_m2,
+                        n_cells)[:2]
+
+    up = np.zeros((sets, D))
+    total = [np.zeros((T, n_cells)) for T in ends]  # the sets' coverages summed, by day
+    zs = []
+    for j, inside in enumerate(groups):
+        z_j = []
         for d, T in enumerate(ends):
-            if z is None or up[j, d - 1] < 1.0 - 1e-9:
-                up[j, d], z, _ = _path_lp(cells[:T][:, inside], np.full(N, 1.0 / N), E[:T], cell_area_m2, n_cells)
+            if d == 0 or up[j, d - 1] < 1.0 - 1e-9:
+                up[j, d], z = value(inside, T)
             else:  # the sample is all found by an earlier day: so it stays, and that day's coverage still serves
-                up[j, d] = up[j, d - 1]
-            found = path_value(cells[:T][:, rest], np.ones(rest.size), z)
-            low[j, d] = found.mean()
-            low_var[j, d] = found.var(ddof=1) / rest.size if rest.size > 1 else 0.0
-    upper, lower = up.mean(axis=0), low.mean(axis=0)
+                up[j, d], z = up[j, d - 1], np.pad(z_j[-1], ((0, T - z_j[-1].shape[0]), (0, 0)))
+            total[d] += z
+            z_j.append(sparse.csr_matrix(z))
+        zs.append(z_j)
+    upper = up.mean(axis=0)
+    if pool > 1:  # the programme of pooled sets: a larger N, a lower E[v_N]
+        pooled = np.zeros((sets // pool, D))
+        for g in range(sets // pool):
+            members = np.concatenate(groups[g * pool:(g + 1) * pool])
+            for d, T in enumerate(ends):
+                pooled[g, d] = value(members, T)[0] if d == 0 or pooled[g, d - 1] < 1.0 - 1e-9 else pooled[g, d - 1]
+        upper = pooled.mean(axis=0)
+    # the spread of v_N over the sets, scaled to the mean of M of them (or one of M N pooled tracers)
     upper_se = up.std(axis=0, ddof=1) / np.sqrt(sets)
-    # the sets' spread and each judgement's own sampling error (the sets' outsides overlap, so not divided by M)
-    lower_se = np.sqrt(low.var(axis=0, ddof=1) / sets + low_var.mean(axis=0))
+    # cross-fitted lower estimate: the mean of the other sets' coverages (feasible, and by the concavity of
+    # min(1, .) at least as good as their average value) judged on this set and the spare tracers
+    low, low_var = np.zeros((sets, D)), np.zeros((sets, D))
+    for j, inside in enumerate(groups):
+        judge = np.concatenate([inside, spare])
+        for d, T in enumerate(ends):
+            z = (total[d] - zs[j][d].toarray()) / (sets - 1)
+            found = path_value(cells[:T][:, judge], np.ones(judge.size), z)
+            low[j, d] = found.mean()
+            low_var[j, d] = found.var(ddof=1) / judge.size if judge.size > 1 else 0.0
+    lower = low.mean(axis=0)
+    lower_se = np.sqrt(low.var(axis=0, ddof=1) / sets + low_var.mean(axis=0) / sets)
     return PathBracket(upper=upper, upper_se=upper_se, lower=lower, lower_se=lower_se, sets=int(sets),
                        tracers_per_set=int(N))
 
