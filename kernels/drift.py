@@ -343,17 +343,19 @@ def windage(wuv: ti.template(), a, b, t, W, c, sg):
 
 
 @ti.func
-def rate_fixed(uv: ti.template(), wuv: ti.template(), a, b, cb, t, C, W, c, sg, geo: ti.template()):
+def rate_fixed(uv: ti.template(), wuv: ti.template(), a, b, cb, t, C, W, c, sg, geo: ti.template(),
+               physics: ti.template()):
     """Eq. 1: its right-hand side in the run's precision, the current plus (``W.on``) the wind's leeway.
 
     ``cb`` is cos(lat) at (a, b) (geo only). Plane: m/s. Geo: (u / (R cos lat), v / R) in rad/s of
-    the summed east/north velocity.
+    the summed east/north velocity. ``physics`` 0 (compile time): the current alone, no wind compiled in.
     """
     ra, rb = current(uv, a, b, t, C)
-    if W.on != 0:
-        le, ln = windage(wuv, a, b, t, W, c, sg)
-        ra += le
-        rb += ln
+    if ti.static(physics):
+        if W.on != 0:
+            le, ln = windage(wuv, a, b, t, W, c, sg)
+            ra += le
+            rb += ln
     if ti.static(geo):
         ra = ra / (C.R * cb)
         rb = rb / C.R
@@ -361,7 +363,8 @@ def rate_fixed(uv: ti.template(), wuv: ti.template(), a, b, cb, t, C, W, c, sg, 
 
 
 @ti.func
-def lane_rates(uv: ti.template(), wuv: ti.template(), a, b, cb, sb, du, dv, f, t, C, W, lc, sg, geo: ti.template()):
+def lane_rates(uv: ti.template(), wuv: ti.template(), a, b, cb, sb, du, dv, f, t, C, W, lc, sg, geo: ti.template(),
+               physics: ti.template()):
     """Each lane's stage rate (:func:`rate_fixed`) at (a + f du, b + f dv), time t: RK4's stages 2 to 4.
 
     The stage's cosine of latitude from the step's (cb, sb) by :func:`stage_cos`.
@@ -371,7 +374,7 @@ def lane_rates(uv: ti.template(), wuv: ti.template(), a, b, cb, sb, du, dv, f, t
     for q in ti.static(range(LANES)):
         bs = b[q] + f * dv[q]
         u[q], v[q] = rate_fixed(uv, wuv, a[q] + f * du[q], bs, stage_cos(b[q], cb[q], sb[q], bs), t, C, W,
-                                _row(lc, q), sg[q], geo)
+                                _row(lc, q), sg[q], geo, physics)
     return u, v
 
 
@@ -383,7 +386,7 @@ def _row(lc, q: ti.template()):
 
 @ti.func
 def rk_step(uv: ti.template(), wuv: ti.template(), a, b, cb, sb, t, dt, C, W, lc, sg, order: ti.template(),
-            geo: ti.template()):
+            geo: ti.template(), physics: ti.template()):
     """Every lane's step end (an, bn) from (a, b) at time t: forward Euler (``order`` 1) or classical RK4.
 
     RK4's four stages at their proper times, the last one a full step ahead; on the sphere the step's
@@ -393,13 +396,13 @@ def rk_step(uv: ti.template(), wuv: ti.template(), a, b, cb, sb, t, dt, C, W, lc
     u1 = ti.Vector([0.0] * LANES)
     v1 = ti.Vector([0.0] * LANES)
     for q in ti.static(range(LANES)):
-        u1[q], v1[q] = rate_fixed(uv, wuv, a[q], b[q], cb[q], t, C, W, _row(lc, q), sg[q], geo)
+        u1[q], v1[q] = rate_fixed(uv, wuv, a[q], b[q], cb[q], t, C, W, _row(lc, q), sg[q], geo, physics)
     an = a + dt * u1
     bn = b + dt * v1
     if ti.static(order != 1):
-        u2, v2 = lane_rates(uv, wuv, a, b, cb, sb, u1, v1, h, t + h, C, W, lc, sg, geo)
-        u3, v3 = lane_rates(uv, wuv, a, b, cb, sb, u2, v2, h, t + h, C, W, lc, sg, geo)
-        u4, v4 = lane_rates(uv, wuv, a, b, cb, sb, u3, v3, dt, t + dt, C, W, lc, sg, geo)
+        u2, v2 = lane_rates(uv, wuv, a, b, cb, sb, u1, v1, h, t + h, C, W, lc, sg, geo, physics)
+        u3, v3 = lane_rates(uv, wuv, a, b, cb, sb, u2, v2, h, t + h, C, W, lc, sg, geo, physics)
+        u4, v4 = lane_rates(uv, wuv, a, b, cb, sb, u3, v3, dt, t + dt, C, W, lc, sg, geo, physics)
         an = a + dt * (u1 + 2.0 * u2 + 2.0 * u3 + u4) / 6.0
         bn = b + dt * (v1 + 2.0 * v2 + 2.0 * v3 + v4) / 6.0
     return an, bn
@@ -512,18 +515,22 @@ def record_row(rec_ab: ti.template(), rec_s: ti.template(), j, g, n, a, b, sv):
 
 @ti.func
 def end_step(state: ti.template(), land: ti.template(), g, an, bn, a, b, cb, sb, act, sv, sg, kp, m, sig, C, S,
-             geo: ti.template(), carry: ti.template(), record: ti.template(), aged: ti.template()):
+             geo: ti.template(), carry: ti.template(), record: ti.template(), aged: ti.template(),
+             physics: ti.template()):
     """Each adrift lane's step from (a, b) to its end (an, bn): :func:`diffuse`, :func:`jibe`, then
     :func:`settle`; the step is taken (and the carried pair turned) unless the lane beached or left, which
     stops it (its state into ``sv`` for the records). The walk's step is the launch's ``S.sigma_m``, or with
-    ``aged`` each lane's own ``sig`` (:func:`walk_sigma`). Returns the lanes' (a, b, cb, sb, act, sv, sg)."""
+    ``aged`` each lane's own ``sig`` (:func:`walk_sigma`); ``physics`` 0 (compile time): no walk and no jibes
+    compiled in. Returns the lanes' (a, b, cb, sb, act, sv, sg)."""
     for q in ti.static(range(LANES)):
         if act[q] == 1:
-            s = S.sigma_m
-            if ti.static(aged):
-                s = sig[q]
-            x, y = diffuse(an[q], bn[q], b[q], cb[q], sb[q], kp[q], m, s, C, geo, carry)
-            sg[q] = jibe(sg[q], kp[q], m, S.jibe_p)
+            x, y = an[q], bn[q]
+            if ti.static(physics):
+                s = S.sigma_m
+                if ti.static(aged):
+                    s = sig[q]
+                x, y = diffuse(an[q], bn[q], b[q], cb[q], sb[q], kp[q], m, s, C, geo, carry)
+                sg[q] = jibe(sg[q], kp[q], m, S.jibe_p)
             r = settle(state, g * LANES + q, x, y, land, C)
             if r != 0:
                 act[q] = 0
@@ -577,7 +584,8 @@ def load_lanes(px: ti.template(), py: ti.template(), pa: ti.template(), pb: ti.t
 
 
 @ti.func
-def load_leeway(coef: ti.template(), sign: ti.template(), key: ti.template(), g, act, W, S, aged: ti.template()):
+def load_leeway(coef: ti.template(), sign: ti.template(), key: ti.template(), g, act, W, S, aged: ti.template(),
+                physics: ti.template()):
     """The adrift lanes' leeway coefficients (rows of lc), crosswind signs and random keys (``aged``: the walk
     of a diffusivity schedule, whose keys are always read).
 
@@ -589,16 +597,17 @@ def load_leeway(coef: ti.template(), sign: ti.template(), key: ti.template(), g,
     kp = ti.Vector([0] * LANES, dt=ti.i64)
     for q in ti.static(range(LANES)):
         p = g * LANES + q
-        if act[q] == 1:
-            if W.on != 0:
-                for i in ti.static(range(5)):
-                    lc[q, i] = ti.cast(coef[p, i], float)
-            if W.on != 0 or S.jibe_p > 0.0:
-                sg[q] = ti.cast(sign[p], float)
-            if ti.static(aged):
-                kp[q] = ti.cast(key[p], ti.i64)
-            elif S.sigma_m > 0.0 or S.jibe_p > 0.0:
-                kp[q] = ti.cast(key[p], ti.i64)
+        if ti.static(physics):
+            if act[q] == 1:
+                if W.on != 0:
+                    for i in ti.static(range(5)):
+                        lc[q, i] = ti.cast(coef[p, i], float)
+                if W.on != 0 or S.jibe_p > 0.0:
+                    sg[q] = ti.cast(sign[p], float)
+                if ti.static(aged):
+                    kp[q] = ti.cast(key[p], ti.i64)
+                elif S.sigma_m > 0.0 or S.jibe_p > 0.0:
+                    kp[q] = ti.cast(key[p], ti.i64)
     return lc, sg, kp
 
 
@@ -626,15 +635,16 @@ def lat_trig(trig: ti.template(), g, act, b, C, S, start: ti.template()):
 @ti.func
 def store_lanes(px: ti.template(), py: ti.template(), pa: ti.template(), pb: ti.template(), sign: ti.template(),
                 trig: ti.template(), g, a, b, cb, sb, sg, started, mine, W, S, M, geo: ti.template(),
-                carry: ti.template()):
+                carry: ti.template(), physics: ti.template()):
     """Write group g's lanes back: crosswind signs and the carried (cos, sin) pair of those that started
     adrift; the positions of those adrift when the advance began (mapped to the plane where ``M.map_out``,
     as :func:`to_xy` maps them)."""
     for q in ti.static(range(LANES)):
         p = g * LANES + q
         if started[q] == 1:
-            if W.on != 0 or S.jibe_p > 0.0:
-                sign[p] = ti.cast(sg[q], ti.i8)
+            if ti.static(physics):
+                if W.on != 0 or S.jibe_p > 0.0:
+                    sign[p] = ti.cast(sg[q], ti.i8)
             if ti.static(geo and carry):
                 if S.trig_out != 0:
                     trig[0, p] = cb[q]
@@ -694,7 +704,7 @@ def advance_fixed(px: ti.types.ndarray(ndim=1), py: ti.types.ndarray(ndim=1), pa
                   sph: ti.types.ndarray(ndim=1), stp: ti.types.ndarray(ndim=1), rec_ab: ti.types.ndarray(ndim=3),
                   rec_s: ti.types.ndarray(ndim=2), rec_at: ti.types.ndarray(ndim=1), rel: ti.types.ndarray(ndim=1),
                   sched: ti.types.ndarray(ndim=2), order: ti.template(), geo: ti.template(), carry: ti.template(),
-                  record: ti.template(), aged: ti.template()):
+                  record: ti.template(), aged: ti.template(), physics: ti.template()):
     """Advance every adrift particle ``nsteps`` steps of ``dt`` from ``t_start`` (the :data:`STEPS` group ``stp``).
 
     Positions ``pa, pb`` in the kernel's frame (plane m, or sphere offsets in rad, :func:`to_lonlat`);
@@ -710,8 +720,10 @@ def advance_fixed(px: ti.types.ndarray(ndim=1), py: ti.types.ndarray(ndim=1), pa
     --precision f64); ``trig`` (2, n) holds the pair between launches (``trig_in``, ``trig_out``).
     ``record`` (compile time; launches that neither map in nor out): after step ``rec_at[j]`` (counted
     from 1, ``nrec`` of them) every particle's position and state go to row j of ``rec_ab`` (2, rows, n)
-    and ``rec_s``: one launch serves several output times (``Drifter.advance_recording``). The wind is
-    a runtime switch, so a drift with zero wind and zero K is the current-only kernel.
+    and ``rec_s``: one launch serves several output times (``Drifter.advance_recording``). ``physics``
+    (compile time): 0 compiles the current alone (no wind, walk or jibes: half the frontend's work in every
+    process, ``benchmarks/speed/bench_drift_plan.py``); 1 compiles them, each a runtime switch, so that any
+    mix of wind, walk and jibes shares one kernel, and a drift with all three off is the current alone's.
     ``aged`` (compile time): the random walk's diffusivity depends on each particle's age, the time since
     its release ``rel[p]`` (field time, s; ``S.t_field`` is the field time of interval time 0), by the
     schedule ``sched`` (:data:`SCHEDULE` rows): :func:`walk_sigma` each step, in place of ``sigma_m``.
@@ -724,7 +736,7 @@ def advance_fixed(px: ti.types.ndarray(ndim=1), py: ti.types.ndarray(ndim=1), pa
     dt64 = stp[1]
     for g in range(ti.raw_div(n + LANES - 1, LANES)):  # C division: SPIR-V has no integer floor division
         a, b, act, mine, sv = load_lanes(px, py, pa, pb, state, moved, g, n, M, geo, record)
-        lc, sg, kp = load_leeway(coef, sign, key, g, act, W, S, aged)
+        lc, sg, kp = load_leeway(coef, sign, key, g, act, W, S, aged, physics)
         started = act
         cb = ti.Vector([1.0] * LANES)
         sb = ti.Vector([0.0] * LANES)
@@ -741,14 +753,14 @@ def advance_fixed(px: ti.types.ndarray(ndim=1), py: ti.types.ndarray(ndim=1), pa
                 break
             if ti.static(geo and not carry):
                 cb, sb = lat_trig(trig, g, ti.Vector([1] * LANES), b, C, S, False)
-            an, bn = rk_step(uv, wuv, a, b, cb, sb, t, S.dt, C, W, lc, sg, order, geo)
+            an, bn = rk_step(uv, wuv, a, b, cb, sb, t, S.dt, C, W, lc, sg, order, geo, physics)
             sig = ti.Vector([0.0] * LANES)
             if ti.static(aged):
                 for q in ti.static(range(LANES)):
                     if act[q] == 1:
                         sig[q] = ti.cast(walk_sigma(sched, rel[g * LANES + q], t0_field + k * dt64, dt64), float)
             a, b, cb, sb, act, sv, sg = end_step(state, land, g, an, bn, a, b, cb, sb, act, sv, sg, kp, S.counter + k,
-                                                 sig, C, S, geo, carry, record, aged)
+                                                 sig, C, S, geo, carry, record, aged, physics)
             t += S.dt
             if ti.static(record):
                 if k + 1 == nxt:
@@ -761,7 +773,7 @@ def advance_fixed(px: ti.types.ndarray(ndim=1), py: ti.types.ndarray(ndim=1), pa
             while j < S.nrec:
                 record_row(rec_ab, rec_s, j, g, n, a, b, sv)
                 j += 1
-        store_lanes(px, py, pa, pb, sign, trig, g, a, b, cb, sb, sg, started, mine, W, S, M, geo, carry)
+        store_lanes(px, py, pa, pb, sign, trig, g, a, b, cb, sb, sg, started, mine, W, S, M, geo, carry, physics)
 
 
 @ti.func

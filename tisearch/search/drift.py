@@ -457,6 +457,7 @@ class Drifter:
         carried = trig is not _NO_TRIG
         K = self._K
         aged = int(self.schedule is not None)
+        physics = int(self.physics or aged)  # the kernel's wind, walk and jibes compiled in (kernels/drift.py)
         rel = _NO_REL
         if aged:  # ages count from each particle's release; by default the start of its first advance
             if particles.release_s is None:
@@ -480,7 +481,7 @@ class Drifter:
                                   particles.sign, particles.key, trig, slot_for(flow.interval(i), self._k),
                                   device_array(flow.node_land), wuv, pack(K.CURRENTS, **g, span=span), wnd, sph, stp,
                                   rec_ab, rec_s, rec_at, rel, self._sched, 1 if self.method == "euler" else 4, geo,
-                                  carry, int(record), aged)
+                                  carry, int(record), aged, physics)
             particles.steps += nsteps
             self.particle_steps += particles.n * nsteps
             yield [kk for _, kk in recs] if record else n
