@@ -8,9 +8,10 @@ offsets), so that an aircraft's route of a hundred waypoints flies them exactly.
 
 from __future__ import annotations
 
+import threading
+
 import numpy as np
 
-from tisearch.search.planner.density import sorted_desc
 from tisearch.search.planner.detection import band_mass
 from tisearch.search.planner.paths import length
 from tisearch.search.planner.ring_route import pack, ring_route
@@ -152,6 +153,27 @@ def polygon_rings(region, width: float, side_m: float) -> list[np.ndarray]:
     return out
 
 
+_RANKED = threading.local()
+
+
+def ranked(pf) -> np.ndarray:
+    """The positive values of ``pf`` in decreasing order: the levels of its densest regions, by area.
+
+    Remembered for the two arrays last asked about in this thread (an area search asks about one array many
+    times, and the planner's candidates may run in threads of their own)."""
+    memo = getattr(_RANKED, "memo", None)
+    if memo is None:
+        memo = _RANKED.memo = []
+    for a, s in memo:
+        if a is pf:
+            return s
+    v = np.asarray(pf).ravel()
+    s = np.sort(v[v > 0])[::-1]
+    memo.insert(0, (pf, s))
+    del memo[2:]
+    return s
+
+
 def _region_distance(pf, xf, yf, area_m2: float, smooth_m: float):
     """Distance (m) to the edge of the densest region of area ``area_m2``, smoothed at ``smooth_m``, on
     the region's bounding box: (d, its xf, its yf), or None when the region has under two cells."""
@@ -159,8 +181,8 @@ def _region_distance(pf, xf, yf, area_m2: float, smooth_m: float):
 
     dx = abs(float(xf[1] - xf[0]))
     dA = dx * abs(float(yf[1] - yf[0]))
-    s = sorted_desc(pf)
-    k = min(int(area_m2 / dA), int((s > 0).sum()) - 1)
+    s = ranked(pf)
+    k = min(int(area_m2 / dA), s.size - 1)
     if k < 1:
         return None
     mask = pf >= s[k]
@@ -249,9 +271,9 @@ def next_area(tried, flight: float, lo: float, hi: float) -> float:
 
 def edge_density(pf, xf, yf, area_m2: float) -> float:
     """The density at the edge of the densest region of area ``area_m2`` (m-2): what the flight freed buys."""
-    s = sorted_desc(pf)
+    s = ranked(pf)
     dA = abs(float(xf[1] - xf[0]) * float(yf[1] - yf[0]))
-    return float(s[max(min(int(area_m2 / dA), int((s > 0).sum()) - 1), 0)])
+    return float(s[min(int(area_m2 / dA), s.size - 1)]) if s.size else 0.0
 
 
 def ring_values(rings, pf, xf, yf) -> list[float]:
@@ -360,7 +382,10 @@ def _plan_rings_at(density, x, y, pf, xf, yf, flights, width: float, smooth_m: f
     groups = _groups(pf, xf, whole[1], width)
     if groups is None:
         return whole[0], None, (whole[1], {})
-    pieces, areas = _plan_groups(pf, xf, yf, flights, width, smooth_m, *groups, side_m=side_m, near=near[1])
+    grouped = _plan_groups(pf, xf, yf, flights, width, smooth_m, *groups, side_m=side_m, near=near[1])
+    if grouped is None:
+        return whole[0], None, (whole[1], {})
+    pieces, areas = grouped
     m_groups, m_whole = band_mass(density, x, y, pieces, width), band_mass(density, x, y, whole[0], width)
     return (pieces, m_groups, (whole[1], areas)) if m_groups > m_whole else (whole[0], m_whole, (whole[1], areas))
 
@@ -371,8 +396,10 @@ def _groups(pf, xf, area_m2: float, width: float):
     from scipy import ndimage
 
     dx = abs(float(xf[1] - xf[0]))
-    s = sorted_desc(pf)
-    mask = pf >= s[min(int(area_m2 / dx**2), s.size - 1)]
+    s = ranked(pf)
+    k = int(area_m2 / dx**2)
+    # past the positive cells the level is the largest of the rest (0 for a density of no negative values)
+    mask = pf >= (s[k] if k < s.size else np.sort(pf[~(pf > 0)])[::-1][min(k - s.size, pf.size - s.size - 1)])
     grown = ndimage.binary_dilation(mask, iterations=max(1, int(4 * width / dx)))
     lab, n_groups = ndimage.label(grown)
     return None if n_groups < 2 else (mask, lab, n_groups)
@@ -382,7 +409,8 @@ def _plan_groups(pf, xf, yf, flights, width: float, smooth_m: float, mask, lab, 
                  side_m: float = 0.0, near: dict | None = None):
     """Each group's rings flown by its own aircraft: per-aircraft label paths, the aircraft shared
     among the groups in proportion to the flight their rings need (largest remainders), and the areas
-    fitted {(group, its first aircraft, their count): area (m2)}, searched first at ``near``'s (`fit_near`)."""
+    fitted {(group, its first aircraft, their count): area (m2)}, searched first at ``near``'s (`fit_near`);
+    None where one group gets every aircraft."""
     near = near or {}
     areas = {}
     dx = abs(float(xf[1] - xf[0]))
@@ -396,6 +424,8 @@ def _plan_groups(pf, xf, yf, flights, width: float, smooth_m: float, mask, lab, 
     k = np.floor(share).astype(int)
     for i in np.argsort(-(share - k))[: len(flights) - int(k.sum())]:
         k[i] += 1
+    if np.count_nonzero(k) < 2:  # one group's rings take every aircraft: the whole region's plan, but for specks
+        return None
     pieces, a0 = [], 0
     for g in np.flatnonzero(k > 0):
         f = flights[a0: a0 + k[g]]
