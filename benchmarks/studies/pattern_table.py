@@ -3,17 +3,19 @@ lawnmower.
 
     python benchmarks/studies/pattern_table.py [--cases demo,yacht-perth,datum,a,b,p] [--realizations 4]
         [--big-realizations 1] [--chunk 3]
+    python benchmarks/studies/pattern_table.py --cases a-all,b-all,p-all --big-realizations 1 --chunk 9
 
-Runs ``python -m tisearch run CASE --strategies ... --realizations R --workers 1 --optimum`` on the demo, the
-mixed incident yacht-perth (a datum and a route), a plain datum case (``datum``: yacht-perth's datum hypothesis
-alone, a scenario in a temporary folder that ``extends`` it), and the first search day of mh370-area-a, -b and -p
-(scenarios that ``extend`` the shipped ones with their first day, fleet and reported area only, so that a run
-stays within a few minutes on two cores), a few strategies per run (the same seed: the same targets for every
-strategy). Reads each strategy's mean final success and standard error from report.md and the whole search's
-optimum from the results (``optimal_pos``, the upper estimate; ``optimal_pos_lower`` where the file has it): a
-strategy's fraction of the optimum is its mean final success over the optimum by the last window's end. Writes the
-record ``benchmarks/results/studies/pattern_table`` with figures ``<case>_<strategy>_success`` and ``_sem``
-(percent), ``<case>_<strategy>_fraction`` (and ``_fraction_lower``) and ``<case>_optimum`` (``_optimum_lower``).
+Runs ``python -m tisearch run CASE --strategies ... --realizations R --workers 1 --optimum`` on the demo, the mixed
+incident yacht-perth (a datum and a route), a plain datum case (``datum``: yacht-perth's datum hypothesis alone, a
+scenario in a temporary folder that ``extends`` it), and the first search day of mh370-area-a, -b and -p (scenarios
+that ``extend`` the shipped ones with their first day, fleet and reported area only, so that a run stays within a
+few minutes on two cores) or their whole search (``a-all``, ``b-all``, ``p-all``), a few strategies per run (the
+same seed: the same targets for every strategy). Reads each strategy's mean final success and standard error from
+report.md and the whole search's optimum from the results (``optimal_pos``, the upper estimate;
+``optimal_pos_lower`` where the file has it): a strategy's fraction of the optimum is its mean final success over
+the optimum by the last window's end. Writes the record ``benchmarks/results/studies/pattern_table`` with figures
+``<case>_<strategy>_success`` and ``_sem`` (percent), ``<case>_<strategy>_fraction`` (and ``_fraction_lower``) and
+``<case>_optimum`` (``_optimum_lower``).
 """
 
 import argparse
@@ -32,6 +34,7 @@ REPO = Path(__file__).resolve().parents[2]
 STRATEGIES = ("planner", "lawnmower-matched", "patterns-mixed", "pattern-ps", "pattern-cs", "pattern-ts",
               "pattern-ss", "pattern-vs", "iamsar-hand")
 BIG = {"a": "mh370-area-a", "b": "mh370-area-b", "p": "mh370-area-p"}
+WHOLE = {f"{k}-all": v for k, v in BIG.items()}  # the shipped area's whole search, every day (minutes a run)
 ROW = re.compile(r"^\| ([\w:.=-]+) \| ([0-9.]+) \| [^|]* \| [^|]* \| [^|]* \| ([0-9.–-]+) \|")
 
 
@@ -98,7 +101,7 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--cases", default="demo,yacht-perth,datum,a,b,p")
     ap.add_argument("--realizations", type=int, default=4, help="demo, yacht-perth and the datum case")
-    ap.add_argument("--big-realizations", type=int, default=1, help="the first day of areas A, B, P")
+    ap.add_argument("--big-realizations", type=int, default=1, help="areas A, B, P (first day or whole search)")
     ap.add_argument("--chunk", type=int, default=3, help="strategies per run")
     ap.add_argument("--strategies", default=",".join(STRATEGIES))
     args = ap.parse_args()
@@ -108,9 +111,10 @@ def main():
         tmp = Path(tmp)
         for case in args.cases.split(","):
             scen = (str(first_day(BIG[case], tmp)) if case in BIG else str(datum_case(tmp)) if case == "datum"
-                    else case)
-            reals = args.big_realizations if case in BIG else args.realizations
-            label = BIG.get(case, case) + ("-day1" if case in BIG else "") if case != "datum" else "yacht-perth-datum"
+                    else WHOLE.get(case, case))
+            reals = args.big_realizations if case in BIG or case in WHOLE else args.realizations
+            label = (BIG[case] + "-day1" if case in BIG else "yacht-perth-datum" if case == "datum"
+                     else WHOLE.get(case, case))
             for k in range(0, len(names), args.chunk):
                 got, (upper, lower) = run(scen, names[k:k + args.chunk], reals, tmp / f"{case}-{k}")
                 key0 = label.replace("-", "_")
