@@ -18,8 +18,8 @@ A group's ``[[aircraft]]`` keys (``spacing_nm``, ``orientation_deg``, ``leg_nm``
 ``patterns-mixed``) set these for its aircraft (:func:`own_keys`). The options below instead lay the pattern
 from a given CSP or count (:func:`layout`; each aircraft has its own CSP beside the given one, or its group's):
 
-- ``csp_lon``, ``csp_lat``: the commence search point (deg); SS, VS start there; PS, CS, TS start at the corner
-  that centres their area on it.
+- ``csp_lon``, ``csp_lat``: the commence search point (deg); the first aircraft's SS or VS starts there, the
+  others' beside it (:func:`side_by_side`); PS, CS, TS blocks start there, side by side.
 - ``legs`` (SS, PS, CS, TS) or ``patterns`` (VS): how many; default as many as the time on station allows.
 - ``radius_m``: the sector search's radius R (m); default the flight / 18: two patterns (9 R each) fill it.
 - ``conditions``: ``ideal`` or ``normal`` (``iamsar-hand`` only, the POD law of the optimal search factor).
@@ -167,12 +167,8 @@ def side_by_side(paths, centre, bearing_deg: float, gap_m: float) -> list:
     u = pt.bearing_vector(bearing_deg)
     radius = [float(np.hypot(*np.asarray(p, float).T).max()) if len(p) else 0.0 for p in paths]
     c = np.asarray(centre, float)
-    out, ends = [], {1: 0.0, -1: 0.0}  # the edge reached on either side
-    for i, r in enumerate(radius):
-        if i == 0:
-            out.append(c.copy())
-            ends = {1: r, -1: r}
-            continue
+    out, ends = [c.copy()] if radius else [], {1: radius[0], -1: radius[0]} if radius else {}  # edge on each side
+    for i, r in enumerate(radius[1:], start=1):
         side = 1 if i % 2 else -1
         at = ends[side] + gap_m + r
         out.append(c + side * at * u)
