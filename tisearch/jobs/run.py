@@ -27,9 +27,11 @@ from tisearch.search.sensor import sweep_width_detection
 # steps per window of the whole search's optimum (benchmarks/studies/optimum_fraction.py measures its cost
 # against the run's and the strategies' fractions of it)
 OPTIMUM_STEPS_PER_WINDOW = 6
-# the optimum's bracket: disjoint tracer sets and the most tracers a set (benchmarks/studies/optimum_fraction.py
-# records the bracket's width against N)
+# the optimum's bracket: disjoint tracer sets, the most tracers a set, and sets pooled in the upper estimate's
+# programmes (benchmarks/studies/optimum_fraction.py records the bracket's width against N)
 OPTIMUM_SETS = 4
+OPTIMUM_TRACERS_PER_SET = 25000
+OPTIMUM_POOL = 2
 
 
 def _versions() -> dict:
@@ -294,15 +296,16 @@ def day_bound(setup, ds, targets, relative_m2, marks_s=()) -> tuple:
 
 
 def optimal_pos(setup, effort_m2, cell_m: float, steps_per_window: int = OPTIMUM_STEPS_PER_WINDOW,
-                positions=None, sets: int = OPTIMUM_SETS, max_per_set: int | None = None):
+                positions=None, sets: int | None = None, max_per_set: int | None = None, pool: int | None = None):
     """The whole search's optimum under the definite-range law, bracketed, cumulative by each window's end.
 
     The linear programme of the tracers' paths (:func:`tisearch.search.optimal.path_bracket`): the tracers
     on a lattice of ``cell_m`` cells at each step (:func:`tisearch.search.optimal.lattice_paths`), each
     window's effort cut in ``steps_per_window`` steps, placed anywhere, each target found at most with
     probability min(1, its summed coverage). The tracers are cut into ``sets`` disjoint sets of at most
-    ``max_per_set`` (default ``PATH_BOUND_TRACERS // 2``): the mean of the sets' programmes is an upper
-    estimate of the optimum, their coverages judged on the other tracers a lower one.
+    ``max_per_set``: the programmes of ``pool`` sets together give an upper estimate of the optimum, each
+    set's judged on the others a lower one (defaults ``OPTIMUM_SETS``, ``OPTIMUM_TRACERS_PER_SET``,
+    ``OPTIMUM_POOL``, read at the call).
 
     Parameters
     ----------
@@ -314,23 +317,25 @@ def optimal_pos(setup, effort_m2, cell_m: float, steps_per_window: int = OPTIMUM
     steps_per_window : int
     positions : ndarray, optional
         (T, 2, K) the tracers at the steps' middles, from the day bound's drift; None: drifted here.
-    sets, max_per_set : int
-        M and the most N.
+    sets, max_per_set, pool : int, optional
+        M, the most N, and the sets one upper programme takes.
 
     Returns
     -------
     PathBracket
         (windows,) estimates; NaN throughout where an effort is not a number.
     """
-    from tisearch.search.optimal import PATH_BOUND_TRACERS, PathBracket, lattice_paths, path_bracket
+    from tisearch.search.optimal import PathBracket, lattice_paths, path_bracket
 
+    sets = OPTIMUM_SETS if sets is None else int(sets)
     effort = np.asarray(effort_m2, np.float64)
     if not np.all(np.isfinite(effort)) or not np.isfinite(cell_m):
         nan = np.full(effort.size, np.nan)
         return PathBracket(nan, nan, nan, nan, int(sets), 0)
     cells, step_effort, day = lattice_paths(setup, effort, cell_m, steps_per_window, positions)
     b = path_bracket(cells, step_effort, cell_m**2, day, sets=sets,
-                     max_per_set=PATH_BOUND_TRACERS // 2 if max_per_set is None else max_per_set)
+                     max_per_set=OPTIMUM_TRACERS_PER_SET if max_per_set is None else max_per_set,
+                     pool=OPTIMUM_POOL if pool is None else pool)
 
     def pad(v):
         return np.pad(v, (0, max(0, effort.size - v.size)), mode="edge")[:effort.size]
