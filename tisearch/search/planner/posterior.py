@@ -8,10 +8,17 @@ from scipy.spatial import cKDTree
 from tisearch.search.planner.detection import chunk_disc_pairs
 
 WORKERS = -1  # the tree is asked on every core (each query alone: the counts do not depend on it)
+# the currents carry one sample of a track in this many seconds of its flight (some 1.5 km at search speed), the
+# samples between taking their neighbours' drift interpolated in time: the drift varies along a leg on the scale
+# of the currents' eddies, tens of km, so the samples move by metres against the sensor's radius, while the drift
+# costs a thirtieth and the drifted tracks are counted segment by segment (benchmarks/speed/bench_web.py: the
+# re-plan after an upload; tests/test_plan_posterior.py: against every sample carried)
+CARRY_EVERY_S = 15.0
 
 
 def searched_survival(x, y, tracks, t0_s: float, radius_m: float, t_detect_s: float, drifter=None,
-                      step_s: float = 0.5, chunk_s: float = 300.0, sub: int = 3) -> np.ndarray:
+                      step_s: float = 0.5, chunk_s: float = 300.0, sub: int = 3,
+                      carry_every_s: float = CARRY_EVERY_S) -> np.ndarray:
     """Survival factor exp(-c) on the grid at t0_s of what flown tracks would have found.
 
     The detection model (kernels/search.py `detect`): a target within ``radius_m`` of an aircraft
@@ -34,6 +41,10 @@ def searched_survival(x, y, tracks, t0_s: float, radius_m: float, t_detect_s: fl
     step_s, chunk_s : float
         Sampling step of the tracks (s); samples are carried in chunks of chunk_s (s), each starting
         from the end of the chunk it was flown in (an error of at most chunk_s x the current speed).
+    carry_every_s : float
+        The currents carry a track's samples this many seconds of flight apart, and its last (s); each
+        sample between is moved by its two carried neighbours' drift, interpolated in its time. At most
+        ``step_s``: every sample is carried.
 
     Returns
     -------
@@ -49,8 +60,15 @@ def searched_survival(x, y, tracks, t0_s: float, radius_m: float, t_detect_s: fl
     if drifter is None:
         # on a still ocean the samples stay on the tracks' segments: counted segment by segment
         return _survival_on_grid(out, x, y, pts, radius_m, t_detect_s, step_s, sub, tracks=tracks)
-    pts = _carry(pts, ts, t0_s, drifter, chunk_s)
-    return _survival_on_grid(out, x, y, pts, radius_m, t_detect_s, step_s, sub)
+    every = int(carry_every_s // step_s)
+    if every <= 1:
+        pts = _carry(pts, ts, t0_s, drifter, chunk_s)
+        return _survival_on_grid(out, x, y, pts, radius_m, t_detect_s, step_s, sub)
+    # the carried samples lie on polylines (linear in time between the tracks' vertices and the carried
+    # samples): counted segment by segment, as on a still ocean
+    carried = _carry_tracks(tracks, pts, ts, step_s, t0_s, drifter, chunk_s, every)
+    return _survival_on_grid(out, x, y, np.concatenate([c[0] for c in carried]), radius_m, t_detect_s, step_s,
+                             sub, tracks=carried)
 
 
 def _track_samples(tracks, step_s: float):
@@ -68,8 +86,59 @@ def _track_samples(tracks, step_s: float):
     return np.concatenate(pts), np.concatenate(ts)
 
 
+def _carry_tracks(tracks, pts, ts, step_s: float, t0_s: float, drifter, chunk_s: float, every: int) -> list:
+    """The tracks as the currents leave them at t0_s: (xy (K, 2), t (K,)) each, whose samples (every
+    ``step_s`` from its start, `_track_samples`) are where the flown ones drifted to.
+
+    Every ``every``-th sample of a track, the first and last it flew in each of `_carry`'s chunks and those
+    either side of each of its vertices are carried (`_carry`, from `_track_samples`' ``pts``, ``ts``); a
+    sample between moves by its carried neighbours' drift interpolated linearly in its time (the samples of
+    a chunk start drifting together at its end: the drift jumps from one chunk to the next, and is smooth
+    within one). The track's position and that drift are both linear in time between the track's vertices
+    and the carried samples, so those times are the vertices of the drifted track.
+    """
+    flown = [(np.asarray(xy, float), np.asarray(t, float)) for xy, t in tracks if len(t) >= 2]
+    n = [len(np.arange(t[0], t[-1], step_s)) for _, t in flown]
+    starts = np.concatenate([[0], np.cumsum(n)]).astype(np.int64)
+    chunk = np.searchsorted(_chunk_ends(ts, t0_s, chunk_s), ts, side="left")  # where each sample starts to drift
+    pick = np.zeros(len(ts), bool)
+    for (_, t), a, b in zip(flown, starts[:-1], starts[1:], strict=True):
+        if b > a:
+            pick[a:b:every] = True
+            cut = np.flatnonzero(np.diff(chunk[a:b])) + a  # the last sample of a chunk; the next, the first
+            pick[cut] = pick[cut + 1] = True
+            # the samples either side of each vertex: the drift varies along a leg, not across a turn's chord
+            j = (t[1:-1] - t[0]) / step_s
+            pick[a + np.clip(np.floor(j), 0, b - a - 1).astype(np.int64)] = True
+            pick[a + np.clip(np.ceil(j), 0, b - a - 1).astype(np.int64)] = True
+            pick[b - 1] = True
+    idx = np.flatnonzero(pick)
+    drift = _carry(pts[idx], ts[idx], t0_s, drifter, chunk_s) - pts[idx]
+    out = []
+    for (xy, t), a, b in zip(flown, starts[:-1], starts[1:], strict=True):
+        k = idx[(idx >= a) & (idx < b)]
+        if k.size == 0:
+            continue
+        d = drift[np.searchsorted(idx, k)]
+        tk = np.union1d(t, ts[k])
+        out.append((np.stack([np.interp(tk, t, xy[:, c]) + np.interp(tk, ts[k], d[:, c]) for c in range(2)],
+                             axis=1), tk))
+    return out
+
+
+def _chunk_ends(ts, t0_s: float, chunk_s: float) -> np.ndarray:
+    """The ends of `_carry`'s chunks (s): from the first sample's time in steps of ``chunk_s`` to t0_s."""
+    ends = []
+    t = float(np.min(ts))
+    while t < t0_s - 1e-9:
+        t = min(t + chunk_s, t0_s)
+        ends.append(t)
+    return np.asarray(ends)
+
+
 def _carry(pts, ts, t0_s: float, drifter, chunk_s: float) -> np.ndarray:
-    """The samples carried by the currents to t0_s, in chunks of ``chunk_s`` (s); in time order."""
+    """The samples carried by the currents to t0_s, in chunks of ``chunk_s`` (s) (`_chunk_ends`): a sample
+    starts to drift at the end of the chunk it was flown in. In their own order."""
     from tisearch.search.drift import Particles
 
     order = np.argsort(ts, kind="stable")
@@ -77,8 +146,7 @@ def _carry(pts, ts, t0_s: float, drifter, chunk_s: float) -> np.ndarray:
     moved = np.empty((0, 2))
     t = float(ts[0])
     i = 0
-    while t < t0_s - 1e-9:
-        b = min(t + chunk_s, t0_s)
+    for b in _chunk_ends(ts, t0_s, chunk_s):
         if len(moved):
             p = Particles(moved[:, 0], moved[:, 1])
             drifter.advance(p, t, b)
@@ -86,7 +154,9 @@ def _carry(pts, ts, t0_s: float, drifter, chunk_s: float) -> np.ndarray:
         j = int(np.searchsorted(ts, b, side="right"))
         moved = np.concatenate([moved, pts[i:j]])
         i, t = j, b
-    return np.concatenate([moved, pts[i:]])
+    out = np.empty_like(pts)
+    out[order] = np.concatenate([moved, pts[i:]])
+    return out
 
 
 def _survival_on_grid(out, x, y, pts, radius_m: float, t_detect_s: float, step_s: float, sub: int, tracks=None):

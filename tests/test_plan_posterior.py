@@ -1,0 +1,64 @@
+"""What tracks flown leave on drifting water (`searched_survival` with a drifter): a few samples carried by the
+currents, the rest moved by their drift interpolated, against every sample carried."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from tisearch.search.planner import posterior as po
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope="module")
+def demo_window(cpu_f64_module):
+    """The demo's second window (its start state) and two tracks flown across the first day's density."""
+    from tisearch.config.scenario import load_scenario
+    from tisearch.jobs import plan_state
+
+    sc = load_scenario("demo")
+    st = plan_state.build_state(sc, str(sc.search.days[1]))
+    g, w = st.setup.grid, st.window
+    cx, cy = g.x0 + 0.5 * g.nx * g.dx, g.y0 + 0.5 * g.ny * g.dx
+    day1 = w.start_s - 86400.0
+    tracks = [(np.array([[cx - 30e3, cy - 5e3], [cx + 30e3, cy - 5e3], [cx + 30e3, cy + 5e3], [cx - 30e3, cy + 5e3]]),
+               day1 + np.array([0.0, 570.0, 665.0, 1235.0])),
+              (np.array([[cx - 10e3, cy - 20e3], [cx + 10e3, cy + 20e3]]), day1 + np.array([2000.0, 2424.0]))]
+    return st, tracks
+
+
+def test_the_drifted_tracks_samples_are_the_interpolated_drift_of_the_carried_ones(demo_window):
+    from scipy.spatial import cKDTree
+
+    st, tracks = demo_window
+    step, every = 0.5, int(po.CARRY_EVERY_S / 0.5)
+    pts, ts = po._track_samples(tracks, step)
+    carried = po._carry_tracks(tracks, pts, ts, step, st.window.start_s, st.drifter(), 300.0, every)
+    moved, _ = po._track_samples(carried, step)
+    assert moved.shape == pts.shape
+    full = po._carry(pts, ts, st.window.start_s, st.drifter(), 300.0)
+    # the carried samples (every few and each track's last among them) are where the currents took them
+    n0 = len(np.arange(tracks[0][1][0], tracks[0][1][-1], step))
+    anchors = np.r_[np.arange(0, n0, every), n0 - 1, n0 + np.arange(0, len(ts) - n0, every), len(ts) - 1]
+    assert np.allclose(moved[anchors], full[anchors], atol=1e-6)
+    assert np.hypot(*(full - pts).T).min() > 100.0  # the water moved in the day
+    assert np.hypot(*(moved - full).T).max() < 30.0  # metres, 2 % of the 1.5 km radius
+    # the drifted tracks are counted segment by segment: the count of their samples, one by one
+    rng = np.random.default_rng(3)
+    lo, hi = moved.min(axis=0) - 2e3, moved.max(axis=0) + 2e3
+    q = rng.uniform(lo, hi, (20000, 2))
+    ref = cKDTree(moved).query_ball_point(q, 1500.0, return_length=True)
+    assert np.array_equal(po._track_counts(carried, q, 1500.0, step), ref) and ref.max() > 0
+
+
+def test_the_posterior_from_a_few_carried_samples_is_that_of_all(demo_window):
+    st, tracks = demo_window
+    g, s = st.setup.grid, st.setup
+    args = (g.x, g.y, tracks, st.window.start_s, s.radius_m, s.t_detect_s)
+    every = po.searched_survival(*args, drifter=st.drifter(), carry_every_s=0.0)  # each sample carried
+    few = po.searched_survival(*args, drifter=st.drifter())
+    found_all, found_few = ((st.density * (1 - f)).sum() for f in (every, few))
+    assert found_all > 0.01 * st.density.sum()  # the tracks crossed the density
+    assert found_few == pytest.approx(found_all, rel=2e-3)
+    assert np.abs(few - every).mean() < 1e-3
