@@ -198,19 +198,47 @@ def test_video_of_a_compare_run(served, compared):
     assert _listed_and_downloadable(app, c, cid, j) == {"search.mp4"}
 
 
-def test_every_job_had_a_process_of_its_own_and_a_spare_waits(served):
-    """The spare worker (JobRunner.spare) is taken by one job only: the jobs' processes all differ, and a new
-    spare, none of them, waits for the next job."""
+def _pid(store, cid, job) -> int:
+    return json.loads((store.job_dir(cid, job["id"]) / "progress.json").read_text())["pid"]
+
+
+def test_every_job_but_a_cases_plans_had_a_process_of_its_own_and_a_spare_waits(served):
+    """The spare worker (JobRunner.spare) is taken by one job only: the processes of the jobs other than plans all
+    differ, none ran a plan, and a new spare, none of them nor a case's kept plan process, waits for the next job."""
     app, _, _, _, _ = served
     runner, store = app.extensions["tisearch"]["jobs"], app.extensions["tisearch"]["store"]
-    pids = []
+    pids, plans = [], set()
     for cid in [c["id"] for c in store.list_cases()]:
         for j in store.list_jobs(cid):
             if j["state"] == "done":
-                pids.append(json.loads((store.job_dir(cid, j["id"]) / "progress.json").read_text())["pid"])
-    assert len(pids) >= 4 and len(set(pids)) == len(pids)
+                (plans.add if j["kind"] == "plan" else pids.append)(_pid(store, cid, j))
+    assert len(pids) >= 3 and len(set(pids)) == len(pids) and not plans & set(pids)
     t0 = time.time()
     while time.time() - t0 < 120 and not (runner._spare is not None and runner._spare._processes):
         time.sleep(0.5)
     spare = set(runner._spare._processes)
-    assert len(spare) == 1 and not spare & set(pids)
+    kept = {p for ex in runner._kept.values() for p in ex._processes}
+    assert len(spare) == 1 and not spare & (set(pids) | plans | kept)
+
+
+def test_a_case_plans_again_in_its_kept_process_from_its_kept_state(served):
+    """A case's next plan runs in the process of its last (the window's start state in memory), and makes the
+    same plan as one built afresh; the state is kept in the case's folder too, and an edited case builds anew."""
+    app, c, cid, _, plan1 = served
+    store = app.extensions["tisearch"]["store"]
+    a = _wait(c, cid, c.post(f"/api/cases/{cid}/plan", json={"day": "2014-03-10"}).json["id"])
+    b = _wait(c, cid, c.post(f"/api/cases/{cid}/plan", json={"day": "2014-03-10"}).json["id"])
+    assert a["state"] == b["state"] == "done", (a["error"], b["error"])
+    assert _pid(store, cid, a) == _pid(store, cid, b)
+    summary = [c.get(f"/api/cases/{cid}/files/jobs/{j['id']}/summary.json").json for j in (plan1, a, b)]
+    assert summary[0] == summary[1] == summary[2]
+    path = store.case_dir(cid) / "state" / "window-2014-03-10.npz"
+    with np.load(path) as z:
+        key = str(z["key"])
+    scenario = store.scenario_path(cid)
+    scenario.write_text(scenario.read_text() + "\n[search]\naircraft = [2, 3]\n")  # the case edited
+    e = _wait(c, cid, c.post(f"/api/cases/{cid}/plan", json={"day": "2014-03-10"}).json["id"])
+    assert e["state"] == "done", e["error"]
+    with np.load(path) as z:
+        assert str(z["key"]) != key
+    assert len(c.get(f"/api/cases/{cid}/files/jobs/{e['id']}/summary.json").json["aircraft"]) == 2

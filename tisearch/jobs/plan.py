@@ -72,22 +72,27 @@ class PlanResult:
         return self.t_splash + np.timedelta64(int(round(self.window.start_s)), "s")
 
 
+def day_index(sc, day) -> int:
+    """The index in ``search.days`` of the day planned (a date string or None: the first); `InputError` for
+    a day that is not one of them."""
+    days = [np.datetime64(d, "D") for d in sc.search.days]
+    if day is None:
+        return 0
+    try:
+        want = np.datetime64(str(day), "D")
+    except ValueError:
+        raise InputError("command line", "--day", "a date YYYY-MM-DD", day) from None
+    if want not in days:
+        raise InputError("command line", "--day", "one of the scenario's search days " +
+                         ", ".join(str(d) for d in days), day)
+    return days.index(want)
+
+
 def _window_scenario(sc, day):
     """The scenario cut down to the one window planned (day: a date string or None: the first)."""
     from tisearch.config import scenario as scn
 
-    days = [np.datetime64(d, "D") for d in sc.search.days]
-    if day is None:
-        k = 0
-    else:
-        try:
-            want = np.datetime64(str(day), "D")
-        except ValueError:
-            raise InputError("command line", "--day", "a date YYYY-MM-DD", day) from None
-        if want not in days:
-            raise InputError("command line", "--day", "one of the scenario's search days " +
-                             ", ".join(str(d) for d in days), day)
-        k = days.index(want)
+    k = day_index(sc, day)
     d0 = sc.search.days[k]
     changes = {"search.days": [d0], "search.aircraft": [sc.search.aircraft[k]], "search.delays_days": [0],
                "reported_areas": [r for r in sc.reported_areas if r.day == d0]}
@@ -566,9 +571,10 @@ def _write_files(res: PlanResult, paths: dict, aircraft, transits, bases, colour
 
 
 def run_plan(sc, out_dir, day=None, strategy: str = "planner", searched=(), log=print, command: str = "",
-             max_waypoints: int = MAX_WAYPOINTS) -> PlanResult:
-    """``tisearch plan``: plan, then write (nothing is written when an input is bad)."""
-    res = plan_window(sc, day, strategy, searched, log, max_waypoints)
+             max_waypoints: int = MAX_WAYPOINTS, state=None) -> PlanResult:
+    """``tisearch plan``: plan (from the window's start ``state`` where given: `plan_window`), then write
+    (nothing is written when an input is bad)."""
+    res = plan_window(sc, day, strategy, searched, log, max_waypoints, state=state)
     write_plan(res, out_dir, command)
     log(f"plan in {out_dir}/ (plan.geojson, plan.kml, plan.gpx, waypoints.csv, probability.nc, "
         "containment.geojson, plan.png, plan.md, sap.md, probability.tif, briefing-*.png/.pdf)")

@@ -88,8 +88,11 @@ class WindowState:
 
 
 def _day_of(sc, day) -> str:
-    """The planned day as YYYY-MM-DD (None: the scenario's first search day)."""
-    return str(np.datetime64(sc.search.days[0] if day is None else str(day), "D"))
+    """The planned day as YYYY-MM-DD (None: the scenario's first search day; `InputError` for a day that is
+    not one of ``search.days``)."""
+    from tisearch.jobs.plan import day_index
+
+    return str(np.datetime64(sc.search.days[day_index(sc, day)], "D"))
 
 
 def forcing_files(sc) -> list[tuple[str, int, int]]:

@@ -1,8 +1,9 @@
 """The web application's long jobs: the drift over time and the plan, each in its own process.
 
-Taichi holds one runtime per process, so every job gets a fresh spawned process: a
+Taichi holds one runtime per process, so every job gets a spawned process of its own: a
 ``concurrent.futures.ProcessPoolExecutor`` of one worker per job (`JobRunner`), at most
-``slots`` of them at once; the request that starts a job returns at once. The worker writes
+``slots`` of them at once (a case's plan may take the process of the case's last plan, which keeps
+the window's start states); the request that starts a job returns at once. The worker writes
 its progress to ``progress.json`` in the job's folder (atomically), which the server reads when
 polled. Cancelling a running job ends its process: the job's files are written whole or not at
 all (`tisearch.web.store.write_atomic`, the plan's own atomic folder), so nothing half-written
@@ -19,6 +20,7 @@ import signal
 import threading
 import time
 import traceback
+from collections import OrderedDict
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
@@ -31,6 +33,8 @@ JOB_KINDS = ("drift", "plan", "compare", "video", "fetch")
 CURVE_POINTS = 200  # samples of each success-over-time curve sent to the page
 MAX_FRAMES = 40  # time slider steps of a drift: enough to play, few enough to load at once
 RASTER_PX = 256  # width and height of each density image (px)
+STATE_DIR = "state"  # a case's window start states (tisearch.jobs.plan_state), beside its scenario
+KEPT_PROCESSES = 2  # cases whose last plan's process is kept for their next plan (each holds Taichi and states)
 CONTAINMENT = (0.5, 0.9)  # the probability the containment contours enclose
 #: what a spare worker imports before its job: the kernels first (Taichi's decorators scan the modules loaded)
 WARM_MODULES = ("tisearch.kernels.drift", "tisearch.kernels.search", "tisearch.config.assemble", "tisearch.jobs.plan",
@@ -55,11 +59,12 @@ def _progress(job_dir: Path):
     return report
 
 
-def run_job(kind: str, scenario_path: str, job_dir: str, params: dict) -> dict:
+def run_job(kind: str, scenario_path: str, job_dir: str, params: dict, reuse: bool = True) -> dict:
     """Run one job in this (worker) process; returns ``{"ok": bool, "error": str}``, never raises.
 
     The error is the library's one-line message (`tisearch.errors.TisearchError`), or the
-    exception's type and text; the traceback goes to ``job.log`` in the job's folder.
+    exception's type and text; the traceback goes to ``job.log`` in the job's folder. ``reuse``: a plan
+    starts from the window's state kept for the case (`plan_case`).
     """
     from tisearch.errors import TisearchError
 
@@ -73,7 +78,7 @@ def run_job(kind: str, scenario_path: str, job_dir: str, params: dict) -> dict:
         if kind == "drift":
             drift_frames(scenario_path, job_dir, report)
         elif kind == "plan":
-            plan_case(scenario_path, job_dir, params, report)
+            plan_case(scenario_path, job_dir, params, report, reuse=reuse)
         elif kind == "compare":
             compare_case(scenario_path, job_dir, params, report)
         elif kind == "video":
@@ -200,18 +205,32 @@ def drift_frames(scenario_path, job_dir: Path, report=None) -> dict:
     return out
 
 
-def plan_case(scenario_path, job_dir: Path, params: dict, report=None) -> dict:
+def plan_case(scenario_path, job_dir: Path, params: dict, report=None, reuse: bool = True) -> dict:
     """Plan one window of a case (`tisearch.jobs.plan.run_plan`) into ``job_dir/plan/``, and write
-    ``summary.json``: each aircraft's timing, expected POS and (with ``[[aircraft]]``) endurance left."""
+    ``summary.json``: each aircraft's timing, expected POS and (with ``[[aircraft]]``) endurance left.
+
+    With ``reuse`` the plan starts from the window's start state (the setup, the tracers drifted to the
+    window, their density, the flow map: `tisearch.jobs.plan_state.cached_state`) that this process keeps
+    or the case's ``STATE_DIR`` holds for the same scenario, forcing and day, else built and kept there; the
+    plan is the same as without, bit for bit. Tracks flown only weigh that state, so a re-plan after an
+    upload costs the posterior, the planner and the routes.
+    """
     from tisearch.config import scenario as scn
+    from tisearch.jobs import plan_state
     from tisearch.jobs.plan import run_plan
 
     report = report or (lambda *a, **k: None)
     sc = scn.load_scenario(scenario_path)
-    report(0.05, "drifting the density to the window and planning")
+    state = None
+    if reuse:
+        report(0.05, "the window's start state: the density drifted to the window")
+        state = plan_state.cached_state(sc, params.get("day"), folder=Path(scenario_path).parent / STATE_DIR,
+                                        log=lambda m: report(None, m))
+    report(0.2, "planning" if reuse else "drifting the density to the window and planning")
     res = run_plan(sc, job_dir / "plan", day=params.get("day"), searched=params.get("searched", []),
                    log=lambda m: report(None, m), max_waypoints=int(params.get("max_waypoints", 100)),
-                   command="tisearch serve: plan" + (f" --day {params['day']}" if params.get("day") else ""))
+                   command="tisearch serve: plan" + (f" --day {params['day']}" if params.get("day") else ""),
+                   state=state)
     report(0.95, "writing the summary")
     summary = plan_summary(json.loads((job_dir / "plan" / "plan.geojson").read_text()), res.sorties)
     summary["day"] = str(res.window_start)[:10]
@@ -383,12 +402,15 @@ class JobRunner:
         Jobs running at once (more wait, queued); two coordinators planning at once each get one.
     spare : bool
         Keep one worker process started ahead (`warm_worker`: the interpreter, Taichi and the jobs' modules),
-        which the next job takes; a new spare starts when a job ends. A job's process is still its own: a
-        cancel ends it, and no state of one job reaches the next (benchmarks/speed/bench_web.py times a
-        re-plan with and without).
+        which the next job takes; a new spare starts when a job ends. A cancel ends a job's process.
+    reuse : bool
+        A case's plans start from the window's start state kept for it (`plan_case`), and the process of a
+        case's plan that ended well is kept for the case's next plan (its kernels compiled, the states in its
+        memory), for the `KEPT_PROCESSES` cases planned last. Only the keyed states pass from one plan to
+        the next (benchmarks/speed/bench_web.py times a re-plan with and without).
     """
 
-    def __init__(self, store: CaseStore, slots: int = 2, spare: bool = True):
+    def __init__(self, store: CaseStore, slots: int = 2, spare: bool = True, reuse: bool = True):
         self.store = store
         self.slots = int(slots)
         self._sem = threading.BoundedSemaphore(self.slots)
@@ -396,7 +418,9 @@ class JobRunner:
         self._lock = threading.Lock()
         self._threads: dict[str, threading.Thread] = {}
         self.spare = bool(spare)
+        self.reuse = bool(reuse)
         self._spare: ProcessPoolExecutor | None = None
+        self._kept: OrderedDict[str, ProcessPoolExecutor] = OrderedDict()  # case -> its last plan's process
         self._closed = False
         if self.spare:
             self._spare = self._executor()
@@ -407,11 +431,28 @@ class JobRunner:
             ex.submit(warm_worker)  # runs before the job the executor is later given (one worker, in order)
         return ex
 
-    def _take_executor(self) -> ProcessPoolExecutor:
-        """The spare, or a fresh executor without one."""
+    def _take_executor(self, case_id: str | None = None) -> ProcessPoolExecutor:
+        """The process kept for ``case_id``'s plans, else the spare, else a fresh executor."""
         with self._lock:
-            ex, self._spare = self._spare, None
+            ex = self._kept.pop(case_id, None) if case_id is not None else None
+            if ex is None:
+                ex, self._spare = self._spare, None
         return ex if ex is not None else self._executor()
+
+    def _keep(self, case_id: str, ex: ProcessPoolExecutor) -> None:
+        """Keep ``ex`` (whose plan of ``case_id`` ended well) for the case's next plan; the case planned
+        longest ago beyond `KEPT_PROCESSES` loses its process."""
+        with self._lock:
+            if self._closed:
+                drop = [ex]
+            else:
+                self._kept[case_id] = ex
+                drop = []
+                while len(self._kept) > KEPT_PROCESSES:
+                    drop.append(self._kept.popitem(last=False)[1])
+        for old in drop:
+            self._kill(old)
+            old.shutdown(wait=False, cancel_futures=True)
 
     def _refill(self) -> None:
         """Start a new spare once a job has ended: started beside a running job, its warm-up would take the
@@ -447,13 +488,16 @@ class JobRunner:
         with self._sem:
             if not self.store.set_state(jid, "running", only_from=("queued",)):
                 return  # cancelled while it waited
-            ex = self._take_executor()
+            plan = job["kind"] == "plan" and self.reuse
+            ex = self._take_executor(cid if plan else None)
             with self._lock:
                 self._running[jid] = ex
+            kept = False
             try:
                 fut = ex.submit(run_job, job["kind"], str(self.store.scenario_path(cid)),
-                                str(self.store.job_dir(cid, jid)), job["params"])
+                                str(self.store.job_dir(cid, jid)), job["params"], self.reuse)
                 out = fut.result()
+                kept = plan and out["ok"]
                 if out["ok"]:
                     self.store.set_state(jid, "done", only_from=("running",))
                 else:
@@ -466,7 +510,10 @@ class JobRunner:
             finally:
                 with self._lock:
                     self._running.pop(jid, None)
-                ex.shutdown(wait=False, cancel_futures=True)
+                if kept:
+                    self._keep(cid, ex)
+                else:
+                    ex.shutdown(wait=False, cancel_futures=True)
         self._refill()  # after the slot is free: a queued job starts first
 
     def cancel(self, job_id: str) -> bool:
@@ -487,6 +534,15 @@ class JobRunner:
             t.join(timeout)
         return self.store.get_job(job_id)
 
+    def release_kept(self) -> None:
+        """End the processes kept for the cases' next plans (their states stay in the cases' folders)."""
+        with self._lock:
+            kept = list(self._kept.values())
+            self._kept.clear()
+        for ex in kept:
+            self._kill(ex)
+            ex.shutdown(wait=False, cancel_futures=True)
+
     def shutdown(self) -> None:
         """End every running job's process (they are marked interrupted at the next start)."""
         with self._lock:
@@ -494,6 +550,7 @@ class JobRunner:
             spare, self._spare, self._closed = self._spare, None, True
         for jid in jobs:
             self.cancel(jid)
+        self.release_kept()
         if spare is not None:
             self._kill(spare)
             spare.shutdown(wait=False, cancel_futures=True)
