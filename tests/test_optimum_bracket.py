@@ -123,3 +123,19 @@ def test_pooled_upper_is_the_programme_of_the_pooled_sets_and_the_lower_is_judge
 def test_bad_sets():
     with pytest.raises(ValueError, match="sets"):
         op.path_bracket(np.zeros((1, 10), np.int64), [1.0], 1.0, sets=1)
+
+
+def test_top_area_bracket_holds_the_gaussians_densest_cells():
+    """One step: the sample's densest cells err high, cells chosen on one half judged on the other err low,
+    and the exact densest cells' mass of the circular normal lies between them."""
+    sigma = 6.0
+    rng = np.random.default_rng(9)
+    e_cells = math.pi * sigma**2
+    exact = _gaussian_cell_optimum(sigma, e_cells)
+    widths = []
+    for n in (4000, 200000):
+        x, y = rng.normal(0, sigma, n), rng.normal(0, sigma, n)
+        upper, lower = op.top_area_bracket(x, y, e_cells * CELL**2, CELL, seed=1)
+        assert lower - 3 / math.sqrt(n) <= exact <= upper + 3 / math.sqrt(n)
+        widths.append(upper - lower)
+    assert widths[1] < 0.5 * widths[0] and widths[1] < 0.02

@@ -8,6 +8,12 @@ targets) and prints each one's success at the end of the window, its standard er
 realizations, and that divided by the bound: the probability in the densest region of the day's
 effort area (aircraft x speed x window x sweep width) of the density at the window's start. The
 planner's plan time, expected POS, fraction and transit (share of the flight) are printed as it plans.
+
+    python benchmarks/studies/first_day_bound.py mh370-area-b 2 planner 0 --tracers 25000,100000,400000
+
+``--tracers``: the bound of the window-start tracers at sweep-width cells for those tracer counts, bracketed
+(``search.optimal.top_area_bracket``: the sample's densest cells err high, cells chosen on one half judged on
+the other err low), and each strategy's success over both: how far the sampled bound is from converged.
 """
 
 import argparse
@@ -26,6 +32,7 @@ def main():
     ap.add_argument("realizations", nargs="?", type=int, default=4)
     ap.add_argument("strategies", nargs="?", default="mdsmc,lawnmower-matched,planner", help="comma list")
     ap.add_argument("delay_days", nargs="?", type=int, default=0)
+    ap.add_argument("--tracers", default="", help="comma list of tracer counts for the bracketed tracer bound")
     args = ap.parse_args()
     backend.init("cpu", "f32")
     from tisearch.config.assemble import build_setup
@@ -81,6 +88,24 @@ def main():
         key = k.replace("-", "_")
         figures[f"{key}_success"], figures[f"{key}_success_se"] = s.mean(), s.std(ddof=1) / n
         figures[f"{key}_fraction_of_bound"], figures[f"{key}_fraction_of_bound_se"] = f.mean(), f.std(ddof=1) / n
+    for n in (int(v) for v in args.tracers.split(",") if v):
+        from tisearch.search.optimal import top_area_bracket
+
+        sim = Simulation(build_setup(with_overrides(sc, **{"drift.tracers": n}), delay_days=delay,
+                                     strategies=strategies)[0])
+        tr = sim.initial_tracers()
+        sim.drift_tracers(tr, 0.0, w.start_s)
+        area = w.aircraft * setup.speed_ms * w.duration_s * W
+        up, low = top_area_bracket(np.asarray(tr.x, np.float64), np.asarray(tr.y, np.float64), area, W)
+        figures[f"tracers{n}_bound_upper"], figures[f"tracers{n}_bound_lower"] = up, low
+        text = []
+        for k, det in out["det_abs"].items():
+            s = float(np.mean(det <= w.end_s + 1e-6))
+            key = k.replace("-", "_")
+            figures[f"{key}_tracers{n}_fraction_upper"], figures[f"{key}_tracers{n}_fraction_lower"] = s / up, s / low
+            text.append(f"{k} {s / up:.3f}-{s / low:.3f}")
+        print(f"  {n} tracers at sweep-width cells: bound {low:.4f} to {up:.4f}; fraction {', '.join(text)}",
+              flush=True)
     if plans:
         figures["planner_plans"] = len(plans)
         figures["planner_plan_s"], units["planner_plan_s"] = sum(t for t, _, _ in plans), "s"
@@ -90,7 +115,9 @@ def main():
     write_record("first_day_bound", "studies", this_command(), figures, units,
                  notes=f"{name} (delay {delay} d) first search day, {n_real} paired realizations; success at the "
                        "window's end (fraction), bound: the mass of the densest effort area at the window's start; "
-                       "planner_*: its plans' total time and the last plan's figures")
+                       "planner_*: its plans' total time and the last plan's figures; tracersN_*: the window-start "
+                       "tracers' densest effort area at sweep-width cells, N tracers, upper (their own densest "
+                       "cells) and lower (cells of one half judged on the other) estimates")
 
 
 if __name__ == "__main__":

@@ -494,6 +494,47 @@ def path_bracket(cells, effort_m2, cell_area_m2: float, day=None, sets: int = 4,
                        tracers_per_set=int(N))
 
 
+def top_area_bracket(x, y, area_m2: float, cell_m: float, seed: int = 0) -> tuple[float, float]:
+    """The densest ``area_m2`` of equally weighted point samples on square cells, bracketed: (upper, lower).
+
+    Upper: the mass of the sample's own densest cells (:func:`tisearch.search.planner.density.top_area_mass`),
+    which errs high (the cells picked drew more samples than their share). Lower: the densest cells of one
+    random half judged on the other half, both ways, averaged: the true mass of cells chosen apart from the
+    sample that judges them, at most the densest cells' (Mak, Morton & Wood's bracket for a single step).
+
+    Parameters
+    ----------
+    x, y : array_like
+        Sample positions (plane m; NaN: none).
+    area_m2 : float
+        Effort area (m^2).
+    cell_m : float
+        Cell side (m), on multiples of it from the plane's origin.
+    seed : int
+        The random halves.
+    """
+    from tisearch.search.planner.density import top_area_mass
+
+    x, y = np.asarray(x, np.float64).ravel(), np.asarray(y, np.float64).ravel()
+    n = x.size
+    ok = np.isfinite(x) & np.isfinite(y)
+    upper = top_area_mass(x[ok], y[ok], 1.0 / n, area_m2, cell_m)
+    key = np.where(ok, np.floor(np.where(ok, x, 0) / cell_m) * 2.0**26 + np.floor(np.where(ok, y, 0) / cell_m), np.nan)
+    half = np.random.default_rng(seed).permutation(n) < n // 2
+    k = float(area_m2) / float(cell_m) ** 2
+    lows = []
+    for pick, judge in ((half, ~half), (~half, half)):
+        cells, count = np.unique(key[pick & ok], return_counts=True)
+        order = np.argsort(-count, kind="stable")
+        whole = min(int(k), order.size)
+        chosen = cells[order[:whole]]
+        mass = np.isin(key[judge & ok], chosen).sum() / judge.sum()
+        if whole < order.size:  # the last cell in part
+            mass += (k - whole) * np.sum(key[judge & ok] == cells[order[whole]]) / judge.sum()
+        lows.append(float(mass))
+    return float(upper), float(np.mean(lows))
+
+
 # --- the target's chain of a setup ---------------------------------------------------------------
 
 
