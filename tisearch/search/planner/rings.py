@@ -304,8 +304,9 @@ def plan_rings(density, x, y, flights, width: float, smooth_m: float, select_m: 
     until every aircraft's path has at most ``max_points`` corners (its route,
     `tisearch.search.planner.route`, then flies it as planned). Of the plans tried, the one sweeping
     most mass once cut to ``max_points`` waypoints (`route_swept_mass`) is kept. A second outline is tried only
-    up to ``SIDE_REACH`` times the first's tolerance, and the level sets' areas are searched near the
-    areas the last straight-sided layout fitted (`fit_near`).
+    up to ``SIDE_REACH`` times the first's tolerance. The level sets are tried only where the finest outline's
+    rings fit their routes (where straight sides need more waypoints, curved rings lose still more to the cut),
+    their areas searched near those the last straight-sided layout fitted (`fit_near`).
 
     Parameters
     ----------
@@ -333,7 +334,7 @@ def plan_rings(density, x, y, flights, width: float, smooth_m: float, select_m: 
 
         pf = gaussian_filter(pf, select_m / abs(float(xf[1] - xf[0])), mode="constant")
     flights = np.asarray(flights, float)
-    best, best_mass, near = None, -1.0, None
+    best, best_mass, near, fitted = None, -1.0, None, False
     tol, sides = next(iter(SIDE_TOLERANCES)), iter(SIDE_TOLERANCES[1:])
     for _ in range(SIDE_TRIES):
         if tol is None:
@@ -352,6 +353,7 @@ def plan_rings(density, x, y, flights, width: float, smooth_m: float, select_m: 
                 mass = route_swept_mass(density, x, y, out[0], width, max_points)
             if mass > best_mass:
                 best, best_mass = (out[0], mass if fits else out[1]), mass
+            fitted = fitted or (fits and tol == SIDE_TOLERANCES[0])
             if fits:  # a coarser outline only loses mass
                 break
         # the corners go about as the tolerance's inverse square root: skip the tolerances too fine to fit
@@ -359,7 +361,10 @@ def plan_rings(density, x, y, flights, width: float, smooth_m: float, select_m: 
         # an outline coarser by more than SIDE_REACH loses more at the region's edge than the cut of these rings
         # does (benchmarks/accuracy/route_cost.py)
         tol = next((t for t in sides if t >= need), None) if need <= SIDE_REACH * tol else None
-    # the level sets themselves: their cut sweeps no more than they do, so it is measured only where that could win
+    # the level sets themselves: their cut sweeps no more than they do, so it is measured only where that could win;
+    # and only where the finest straight sides fit the routes: where they do not, curved rings lose more to the cut
+    if best is not None and not fitted:
+        return best
     out = _plan_rings_at(density, x, y, pf, xf, yf, flights, width, smooth_m, 0.0, near)
     if out is not None:
         dense = out[1] if out[1] is not None else band_mass(density, x, y, out[0], width)
