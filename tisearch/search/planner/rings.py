@@ -9,6 +9,7 @@ offsets), so that an aircraft's route of a hundred waypoints flies them exactly.
 from __future__ import annotations
 
 import threading
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -324,7 +325,36 @@ def plan_rings(density, x, y, flights, width: float, smooth_m: float, select_m: 
         The region chosen on the density smoothed at this (m); 0: on the density itself.
     max_points : int
         Most waypoints of an aircraft's route.
+
+    `straight_rings` and then `with_level_sets`: a caller planning several candidates may try the level sets
+    on one of them only.
     """
+    return with_level_sets(straight_rings(density, x, y, flights, width, smooth_m, select_m, max_points))
+
+
+@dataclass
+class StraightRings:
+    """`straight_rings`' plan and what `with_level_sets` needs to try the level sets against it."""
+
+    density: np.ndarray  # (H, W) m-2, and its cell centres x, y (m)
+    x: np.ndarray
+    y: np.ndarray
+    pf: np.ndarray  # the fine grid's density the region is chosen on (m-2), its cell centres xf, yf (m)
+    xf: np.ndarray
+    yf: np.ndarray
+    flights: np.ndarray  # (A,) m
+    width: float  # W (m)
+    smooth_m: float
+    max_points: int
+    best: tuple | None  # (label paths, their mass or None), as plan_rings returns them
+    mass: float  # the best plan's mass once cut to max_points waypoints (-1 without one)
+    near: tuple | None  # the areas it fitted (`_plan_rings_at`)
+    fitted: bool  # the finest outline's rings fit their routes
+
+
+def straight_rings(density, x, y, flights, width: float, smooth_m: float, select_m: float = 0.0,
+                   max_points: int = MAX_WAYPOINTS) -> StraightRings:
+    """`plan_rings`' straight-sided layouts (same arguments), the best of them kept."""
     x, y = np.asarray(x, float), np.asarray(y, float)
     pf, xf, yf = fine_density(np.asarray(density, float), x, y, FINE)
     if select_m > 0:
@@ -361,9 +391,18 @@ def plan_rings(density, x, y, flights, width: float, smooth_m: float, select_m: 
         # an outline coarser by more than SIDE_REACH loses more at the region's edge than the cut of these rings
         # does (benchmarks/accuracy/route_cost.py)
         tol = next((t for t in sides if t >= need), None) if need <= SIDE_REACH * tol else None
+    return StraightRings(np.asarray(density, float), x, y, pf, xf, yf, flights, float(width), float(smooth_m),
+                         int(max_points), best, best_mass, near, fitted)
+
+
+def with_level_sets(st: StraightRings):
+    """`StraightRings`' plan, or the level sets' where they sweep more once cut (`plan_rings`'s result)."""
+    density, x, y, pf, xf, yf = st.density, st.x, st.y, st.pf, st.xf, st.yf
+    flights, width, smooth_m, max_points, best, best_mass, near = (st.flights, st.width, st.smooth_m,
+                                                                   st.max_points, st.best, st.mass, st.near)
     # the level sets themselves: their cut sweeps no more than they do, so it is measured only where that could win;
     # and only where the finest straight sides fit the routes: where they do not, curved rings lose more to the cut
-    if best is not None and not fitted:
+    if best is not None and not st.fitted:
         return best
     out = _plan_rings_at(density, x, y, pf, xf, yf, flights, width, smooth_m, 0.0, near)
     if out is not None:

@@ -18,7 +18,7 @@ from tisearch.search.planner.dubins import turn_radius_m
 from tisearch.search.planner.flowmap import DENSIFY_M, drift_paths
 from tisearch.search.planner.paths import densify
 from tisearch.search.planner.plan import AircraftPlan, Plan, fail
-from tisearch.search.planner.rings import plan_rings
+from tisearch.search.planner.rings import straight_rings, with_level_sets
 from tisearch.search.planner.strips import plan_strips
 
 FILL = 0.995  # plan up to this fraction of the flight: the drifted paths are slightly longer
@@ -133,8 +133,13 @@ def _candidates(density, x, y, points, methods, flights, area: float, angles, wi
     if "rings" in methods:
         # the region chosen on p as it is, and on p smoothed at one sweep width (`plan_rings`): the
         # second wins where p is nearly flat and noisy, the first where p has sharp structure
-        for key, select in (("rings", 0.0), ("rings-smoothed", width)):
-            ringed = plan_rings(density, x, y, flights * FILL, width, max(radius, dx / 2), select_m=select)
+        straight = {key: straight_rings(density, x, y, flights * FILL, width, max(radius, dx / 2), select_m=select)
+                    for key, select in (("rings", 0.0), ("rings-smoothed", width))}
+        # the level sets are tried on the region whose straight sides sweep most: they follow the same region's
+        # outline more closely, and do not make the other region's plan the better one (bench_plan.py)
+        lead = max(straight, key=lambda k: straight[k].mass)
+        for key, st in straight.items():
+            ringed = with_level_sets(st) if key == lead else st.best
             if ringed is not None:
                 candidates[key] = ringed[0]
                 if ringed[1] is not None and density is judged:  # measured there already (the same sum)
