@@ -7,6 +7,8 @@ server a 500 with a one-line message.
 
 from __future__ import annotations
 
+import functools
+import gzip
 import hmac
 import json
 import os
@@ -34,6 +36,12 @@ DATUM_BASE = "yacht-perth"  # a datum case extends this shipped case: its ocean,
 DAY_RE = re.compile(r"^\d{4}-\d{2}-\d{2}$")
 TOKEN_COOKIE = "tisearch_token"
 MAX_COMPARE_REALIZATIONS = 200  # a compare job is a quick look; the study is `python -m tisearch run`
+GZIP_TYPES = ("application/json", "application/geo+json", "text/html", "text/css", "text/javascript",
+              "application/javascript", "text/plain", "text/markdown", "text/csv", "application/gpx+xml",
+              "application/vnd.google-earth.kml+xml", "image/svg+xml")
+GZIP_MIN_BYTES = 1024  # smaller answers gain less than the header costs
+GZIP_LEVEL = 6
+GZIP_CACHED = 32  # compressed answers kept (by content)
 
 
 class BadRequest(Exception):
@@ -132,6 +140,7 @@ def create_app(store_root=None, token: str | None = None, slots: int = 2, runner
     app.extensions["tisearch"] = {"store": store, "jobs": jobs, "token": token}
     _register_errors(app)
     _register_token_guard(app, token)
+    _register_gzip(app)
     _register_page(app)
     _register_cases(app, store, jobs)
     _register_tracks(app, store)
@@ -146,9 +155,35 @@ def warm_caches() -> None:
     from tisearch.config import scenario as scn
     from tisearch.search.strategies import registry
 
-    basemap.land_geojson_bytes()
+    for land in (basemap.land_low_geojson_bytes(), basemap.land_geojson_bytes()):
+        _gzipped(land)
     scn.list_scenarios()
     registry.names()
+
+
+@functools.lru_cache(maxsize=GZIP_CACHED)
+def _gzipped(data: bytes) -> bytes:
+    """``data`` gzip-compressed (kept for the answers asked again: the scripts, the coastline, a case's files)."""
+    return gzip.compress(data, GZIP_LEVEL, mtime=0)
+
+
+def _register_gzip(app: Flask) -> None:
+    """Answers of the text kinds (`GZIP_TYPES`) over `GZIP_MIN_BYTES` go gzip-compressed to a client that
+    takes it: the coastline and the scripts are most of what the page loads (benchmarks/speed/bench_web.py)."""
+
+    @app.after_request
+    def _gzip(resp):
+        if (resp.status_code != 200 or request.method != "GET" or resp.mimetype not in GZIP_TYPES
+                or "Content-Encoding" in resp.headers or "gzip" not in request.headers.get("Accept-Encoding", "")):
+            return resp
+        resp.direct_passthrough = False  # a static file: read into the answer
+        data = resp.get_data()
+        if len(data) < GZIP_MIN_BYTES:
+            return resp
+        resp.set_data(_gzipped(data))
+        resp.headers["Content-Encoding"] = "gzip"
+        resp.headers.add("Vary", "Accept-Encoding")
+        return resp
 
 
 def _register_errors(app: Flask) -> None:
@@ -220,6 +255,11 @@ def _register_page(app: Flask) -> None:
     @app.get("/api/basemap/land.geojson")
     def land():
         return Response(basemap.land_geojson_bytes(), mimetype="application/geo+json",
+                        headers={"Cache-Control": "max-age=86400"})
+
+    @app.get("/api/basemap/land-low.geojson")
+    def land_low():
+        return Response(basemap.land_low_geojson_bytes(), mimetype="application/geo+json",
                         headers={"Cache-Control": "max-age=86400"})
 
     @app.get("/api/scenarios")

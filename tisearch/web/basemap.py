@@ -75,3 +75,34 @@ def land_geojson_bytes() -> bytes:
     """The shipped land polygons as GeoJSON text (decoded once per process)."""
     topo = json.loads(LAND_FILE.read_text())
     return json.dumps(topology_to_geojson(topo, "land"), separators=(",", ":")).encode()
+
+
+#: the first view's coastline: vertices within about a pixel of the map's opening zoom (0.05 degrees, some
+#: 5 km), islands smaller than two of them left out (benchmarks/speed/bench_web.py times the page)
+LOW_TOLERANCE_DEG = 0.05
+LOW_DECIMALS = 3  # about 100 m: far below the simplification
+
+
+@functools.lru_cache(maxsize=1)
+def land_low_geojson_bytes() -> bytes:
+    """The shipped land polygons simplified for a view of the whole search region (Douglas-Peucker within
+    `LOW_TOLERANCE_DEG`, topology kept, polygons under (2 x tolerance)^2 dropped), as GeoJSON text; the
+    page loads the full polygons (`land_geojson_bytes`) once the map is zoomed in."""
+    from shapely.geometry import MultiPolygon, Polygon, shape
+
+    tol = LOW_TOLERANCE_DEG
+    feats = []
+    for f in json.loads(land_geojson_bytes())["features"]:
+        geom = shape(f["geometry"]).simplify(tol, preserve_topology=True)
+        parts = [p for p in (geom.geoms if isinstance(geom, MultiPolygon) else [geom])
+                 if isinstance(p, Polygon) and p.area > (2 * tol) ** 2]
+        if not parts:
+            continue
+
+        def ring(r):
+            return [[round(x, LOW_DECIMALS), round(y, LOW_DECIMALS)] for x, y in r.coords]
+
+        coords = [[ring(p.exterior)] + [ring(r) for r in p.interiors] for p in parts]
+        feats.append({"type": "Feature", "properties": f.get("properties", {}),
+                      "geometry": {"type": "MultiPolygon", "coordinates": coords}})
+    return json.dumps({"type": "FeatureCollection", "features": feats}, separators=(",", ":")).encode()

@@ -31,10 +31,26 @@ function say(text, ok) { const m = $("msg"); m.textContent = text; m.className =
 const map = L.map("map", { worldCopyJump: true }).setView([-31, 100], 5);
 const tiles = L.tileLayer("https://tile.openstreetmap.org/{z}/{x}/{y}.png",
   { maxZoom: 12, attribution: "&copy; OpenStreetMap contributors" });
-api("/api/basemap/land.geojson").then((g) => {
-  L.geoJSON(g, { style: { color: "#6b6b55", weight: 1, fillColor: "#e8e4d0", fillOpacity: 1 },
-                 interactive: false }).addTo(map).bringToBack();
-}).catch((e) => say("basemap: " + e.message));
+// The coastline: simplified for the opening view (a few hundred kB less to load and draw), the full
+// 1:50m polygons once the map is zoomed in to LAND_FULL_ZOOM, after what the zoom came with has loaded.
+const LAND_FULL_ZOOM = 7, LAND_FULL_DELAY_MS = 500;
+const land = { layer: null, full: false, fullShown: false };
+function showLand(path, full) {
+  return api(path).then((g) => {
+    if (!full && land.fullShown) return;
+    const layer = L.geoJSON(g, { style: { color: "#6b6b55", weight: 1, fillColor: "#e8e4d0", fillOpacity: 1 },
+                                 interactive: false }).addTo(map).bringToBack();
+    if (land.layer) map.removeLayer(land.layer);
+    land.layer = layer;
+    land.fullShown = land.fullShown || full;
+  }).catch((e) => say("basemap: " + e.message));
+}
+showLand("/api/basemap/land-low.geojson", false);
+map.on("zoomend", () => {
+  if (land.full || map.getZoom() < LAND_FULL_ZOOM) return;
+  land.full = true;
+  setTimeout(() => showLand("/api/basemap/land.geojson", true), LAND_FULL_DELAY_MS);
+});
 $("online-tiles").addEventListener("change", (e) => {
   if (e.target.checked) tiles.addTo(map).bringToBack(); else map.removeLayer(tiles);
 });
@@ -164,9 +180,8 @@ async function openCase(id) {
   $("success-table").querySelector("tbody").innerHTML = "";
   $("success-curves").innerHTML = "";
   $("run-video").disabled = !cmp;
-  if (d) await showDrift(d);
-  if (p) await showPlan(p);
-  if (cmp) await showCompare(cmp);
+  // the drift's, the plan's and the comparison's files asked for at once: one round trip, not three
+  await Promise.all([d && showDrift(d), p && showPlan(p), cmp && showCompare(cmp)]);
   renderDownloads();
   for (const j of c.jobs) if (j.state === "queued" || j.state === "running") watch(j);
 }
@@ -443,8 +458,8 @@ $("play").addEventListener("click", () => {
 
 // ---- the plan ---------------------------------------------------------------------------------
 async function showPlan(job) {
-  const geo = await (await fetch(fileUrl(`jobs/${job.id}/plan/plan.geojson`))).json();
-  const sum = await (await fetch(fileUrl(`jobs/${job.id}/summary.json`))).json();
+  const [geo, sum] = await Promise.all([`jobs/${job.id}/plan/plan.geojson`, `jobs/${job.id}/summary.json`].map(
+    async (rel) => (await fetch(fileUrl(rel))).json()));
   if (state.planLayer) map.removeLayer(state.planLayer);
   const names = [...new Set(geo.features.map((f) => f.properties.aircraft))];
   state.planLayer = L.geoJSON(geo, {
