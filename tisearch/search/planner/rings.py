@@ -28,6 +28,7 @@ SIDE_TRIES = 2  # straight-sided layouts tried at most: each costs a fit of the 
 # aircraft flying the inner rings would otherwise have the most corners (benchmarks/accuracy/route_cost.py)
 SIDE_INNER = 0.5
 SIDE_REACH = 2.0  # a second outline tried only up to this many times the first's tolerance
+MAX_TRANSIT = 0.12  # the transit's share of the rings' route past which p's own region is given up for p smoothed's
 NEAR = 0.03  # the fraction of a known fitting area searched first for another outline's rings
 
 
@@ -197,13 +198,19 @@ def _region_distance(pf, xf, yf, area_m2: float, smooth_m: float):
     return ndimage.distance_transform_edt(mask) * dx, xf, yf
 
 
-def fit_rings(pf, xf, yf, flights, width: float, smooth_m: float, lo: float, hi: float, side_m: float = 0.0):
+class Scattered(Exception):
+    """The region's rings spend more of their route in transit than ``max_transit`` (`fit_rings`)."""
+
+
+def fit_rings(pf, xf, yf, flights, width: float, smooth_m: float, lo: float, hi: float, side_m: float = 0.0,
+              max_transit: float | None = None):
     """Search the region's area in [lo, hi] (m2) until its rings just fit the flights: (pieces, area) or None.
 
     The largest area whose route packs into the flights (`pack`) is bracketed to 1 %, as a bisection
     would, but each trial is aimed (`next_area`) where the route's length, a nearly straight function
     of the area (rings W apart: length ~ area / W, plus the transits), meets the fleet's flight, which
-    takes fewer trials of `trace_rings` (benchmarks/speed/bench_planner.py).
+    takes fewer trials of `trace_rings` (benchmarks/speed/bench_planner.py). With ``max_transit``, a first
+    trial whose route's transits exceed that fraction of it raises `Scattered`.
     """
     total = float(np.sum(flights))
     best, tried = None, []  # tried: (area, the route's length less the flight)
@@ -212,7 +219,11 @@ def fit_rings(pf, xf, yf, flights, width: float, smooth_m: float, lo: float, hi:
         rings = trace_rings(pf, xf, yf, mid, width, smooth_m, side_m)
         route = ring_route(rings, ring_values(rings, pf, xf, yf), edge_density(pf, xf, yf, mid), width)
         pieces = pack(route, flights)
-        tried.append((mid, sum(length(p) for _, p in route) - total))
+        flown = sum(length(p) for _, p in route)
+        if max_transit is not None and not tried and sum(length(p) for k, p in route if k == "jump") > \
+                max_transit * flown:
+            raise Scattered
+        tried.append((mid, flown - total))
         if pieces is not None and any(len(p) for p in pieces):
             lo, best = mid, (pieces, mid)
         else:
@@ -223,15 +234,16 @@ def fit_rings(pf, xf, yf, flights, width: float, smooth_m: float, lo: float, hi:
 
 
 def fit_near(pf, xf, yf, flights, width: float, smooth_m: float, lo: float, hi: float, side_m: float = 0.0,
-             near: float | None = None):
+             near: float | None = None, max_transit: float | None = None):
     """`fit_rings` over areas [lo, hi] (m2), searched first near ``near``: (pieces, area) or None.
 
     With ``near`` (m2), the area another outline's rings fit, the search starts in ``NEAR`` of it (rings
     of any outline W apart fill about the same area) and widens to the whole bracket only where the answer
     lies outside, which takes a few trials instead of a whole search (benchmarks/speed/bench_plan.py).
+    ``max_transit``: `fit_rings`' (the whole bracket's search only).
     """
     if near is None or not lo < near < hi:
-        return fit_rings(pf, xf, yf, flights, width, smooth_m, lo, hi, side_m)
+        return fit_rings(pf, xf, yf, flights, width, smooth_m, lo, hi, side_m, max_transit)
     n_lo, n_hi = max(lo, near * (1.0 - NEAR)), min(hi, near * (1.0 + NEAR))
     got, step = fit_rings(pf, xf, yf, flights, width, smooth_m, n_lo, n_hi, side_m), NEAR
     while got is None and n_lo > lo:  # even the bracket's low end is too large: the next one below, 3 times wider
@@ -371,7 +383,13 @@ def straight_rings(density, x, y, flights, width: float, smooth_m: float, select
             break
         # each outline's own whole search: a coarser outline's route length meets the flight at areas
         # that the finer one's do not predict well enough (benchmarks/speed/bench_plan.py)
-        out = _plan_rings_at(density, x, y, pf, xf, yf, flights, width, smooth_m, tol * width)
+        try:
+            # p as it is, its region scattered into specks (sampling noise) whose rings are mostly transit: the
+            # region chosen on p smoothed covers it (bench_plan.py: mh370-area-p)
+            out = _plan_rings_at(density, x, y, pf, xf, yf, flights, width, smooth_m, tol * width,
+                                 max_transit=MAX_TRANSIT if select_m == 0 and near is None else None)
+        except Scattered:
+            break
         corners = 0
         if out is not None:
             near = out[2]
@@ -413,14 +431,15 @@ def with_level_sets(st: StraightRings):
 
 
 def _plan_rings_at(density, x, y, pf, xf, yf, flights, width: float, smooth_m: float, side_m: float,
-                   near: tuple | None = None):
+                   near: tuple | None = None, max_transit: float | None = None):
     """`plan_rings` with the outline's tolerance ``side_m`` (m): (label paths, their mass or None, the areas
     fitted) or None. The areas (m2): the whole fleet's and {(group, its aircraft): the group's}; ``near``:
-    another outline's, where the areas are searched first (`fit_near`)."""
+    another outline's, where the areas are searched first (`fit_near`); ``max_transit``: the whole fleet's
+    search's (`fit_rings`)."""
     total = float(flights.sum())
     near = near or (None, {})
     whole = fit_near(pf, xf, yf, flights, width, smooth_m, 0.7 * total * width, 1.1 * total * width, side_m,
-                     near[0])
+                     near[0], max_transit)
     if whole is None or len(flights) < 2:
         return None if whole is None else (whole[0], None, (whole[1], {}))
     groups = _groups(pf, xf, whole[1], width)
