@@ -93,16 +93,36 @@ def _splice(rings, closed, trees, seq):
             near = np.flatnonzero(np.all((rings[c] >= lo[par] - best[0]) & (rings[c] <= hi[par] + best[0]), axis=1))
             if near.size == 0:
                 continue
-            d, pv = trees[par].query(rings[c][near], distance_upper_bound=best[0])
-            ci = int(np.argmin(d))
-            if d[ci] < best[0]:
-                best = (float(d[ci]), int(par), int(pv[ci]), int(near[ci]))
+            d, pv, ci = _nearest_vertex(trees[par], rings[c], near, best[0])
+            if d < best[0]:
+                best = (d, int(par), pv, ci)
         if best[1] is not None:
             seq.remove(c)
             walk.remove(k)
             parent_ok[c] = False
             children.setdefault(best[1], []).append((best[2], c, best[3]))
     return seq, children
+
+
+SPLICE_SAMPLES = 64  # a long ring's vertices first asked about this many at a time along it
+
+
+def _nearest_vertex(tree, ring, idx, bound: float):
+    """The vertex of ``ring`` among ``idx`` nearest the ``tree``'s: (distance (m), the tree's vertex, the ring's).
+
+    A long ring is asked about ``SPLICE_SAMPLES`` vertices spread along it and then about the vertices
+    between the nearest one's neighbours: the nearest point of a ring beside another moves slowly along it,
+    and a ring of the level sets has a vertex per grid cell it crosses (benchmarks/speed/bench_plan.py)."""
+    step = -(-len(idx) // SPLICE_SAMPLES)
+    if step > 1:
+        d, pv = tree.query(ring[idx[::step]], distance_upper_bound=bound)
+        k = int(np.argmin(d))
+        if not d[k] < bound:
+            return float("inf"), 0, 0
+        idx = idx[max(k - 1, 0) * step: (k + 1) * step + 1]
+    d, pv = tree.query(ring[idx], distance_upper_bound=bound)
+    k = int(np.argmin(d))
+    return float(d[k]), int(pv[k]), int(idx[k])
 
 
 class _Walk:
