@@ -233,6 +233,8 @@ def test_registry_names_the_patterns_but_runs_them_only_when_asked():
     ("pattern-ss:width=3", "width"),
     ("pattern-cs:csp_lon=98", "csp_lat"),
     ("iamsar-hand:conditions=foggy", "conditions"),
+    ("iamsar-hand:nav_error_m=-1", "nav_error_m"),
+    ("pattern-ss:nav_error_m=100", "nav_error_m"),
     ("pattern-zz", "pattern-zz"),
 ])
 def test_bad_options_name_the_option(name, field):
