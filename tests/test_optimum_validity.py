@@ -1,6 +1,6 @@
 """The optimum's relaxation is valid: no flown strategy beats its upper estimate beyond its Monte-Carlo error.
 
-The paths' programme takes cells of one sweep width and six steps a window (jobs.run.optimal_pos); a flown
+The paths' programme takes cells of one sweep width and one step a window (jobs.run.optimal_pos); a flown
 search is not held to either, so whether the relaxation bounds it is checked end to end: demo with one
 aircraft a day (its optimum well below certainty), the strategies' success by each day's end against the
 bracket of 2 sets of 20,000 tracers. The bracket's upper estimate falls toward the optimum as the sets grow.

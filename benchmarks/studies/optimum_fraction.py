@@ -3,14 +3,15 @@
     python benchmarks/studies/optimum_fraction.py SCENARIO [REALIZATIONS] [STRATEGIES]
     python benchmarks/studies/optimum_fraction.py demo 4 planner,lawnmower-matched,mdsmc
 
-    python benchmarks/studies/optimum_fraction.py mh370-area-b 2 planner --sizes 5000,12500,25000
+    python benchmarks/studies/optimum_fraction.py mh370-area-b 2 planner --sizes 12500,25000 --steps 1,6
 
 The strategies run through `tisearch run` (`jobs.run.run_one`, paired: the same targets) with the optimum
 stored (`--optimum`). The optimum is the definite-range optimum of the whole search: the linear programme of
 the tracers' paths over each window's effort relative to the water, placed anywhere, bracketed over disjoint
 tracer sets (`search.optimal.path_bracket`): the upper estimate (the sets' mean value) and the lower one (each
 set's coverage judged on the other tracers). Each strategy's fraction of each is its success by a day's end
-over it; `--sizes` also records the bracket at those tracers a set (its convergence in N). Day by day, its
+over it; `--sizes` also records the bracket at those tracers a set (its convergence in N), for each of
+`--steps` steps a window. Day by day, its
 success gained in the window over its own day bound (`day_bound`: the share of its targets not found by
 the window's start times `day_bound_posterior`, the most the day's effort can find of its posterior, the
 tracers weighted by what its tracks missed, at sweep-width cells, in the drifting frame). A strategy name
@@ -36,6 +37,7 @@ def main():
     ap.add_argument("realizations", nargs="?", type=int, default=4)
     ap.add_argument("strategies", nargs="?", default="planner,lawnmower-matched,mdsmc", help="comma list")
     ap.add_argument("--sizes", default="", help="comma list of tracers a set for the bracket's convergence")
+    ap.add_argument("--steps", default="", help="comma list of steps a window for --sizes (default: the run's)")
     args = ap.parse_args()
     backend.init("cpu", "f32")
     from tisearch.config.scenario import load_scenario, with_overrides
@@ -104,26 +106,29 @@ def main():
 
         setup, _ = build_setup(sc, strategies=strategies)
         relative = np.asarray(ds["relative_effort"].values, np.float64)
-        for n in (int(v) for v in args.sizes.split(",")):
+        steps = [int(v) for v in args.steps.split(",")] if args.steps else [figures["steps_per_window"]]
+        for n, k in ((int(v), k) for v in args.sizes.split(",") for k in steps):
             t0 = time.perf_counter()
-            b = optimal_pos(setup, relative, float(ds.attrs["sweep_width_m"]), max_per_set=n)
-            figures[f"n{n}_optimum_upper"], figures[f"n{n}_optimum_upper_se"] = float(b.upper[-1]), float(
+            b = optimal_pos(setup, relative, float(ds.attrs["sweep_width_m"]), steps_per_window=k, max_per_set=n)
+            key = f"n{n}_steps{k}"
+            figures[f"{key}_optimum_upper"], figures[f"{key}_optimum_upper_se"] = float(b.upper[-1]), float(
                 b.upper_se[-1])
-            figures[f"n{n}_optimum_lower"], figures[f"n{n}_optimum_lower_se"] = float(b.lower[-1]), float(
+            figures[f"{key}_optimum_lower"], figures[f"{key}_optimum_lower_se"] = float(b.lower[-1]), float(
                 b.lower_se[-1])
-            figures[f"n{n}_day0_optimum_upper"], figures[f"n{n}_day0_optimum_lower"] = float(b.upper[0]), float(
+            figures[f"{key}_day0_optimum_upper"], figures[f"{key}_day0_optimum_lower"] = float(b.upper[0]), float(
                 b.lower[0])
-            figures[f"n{n}_bracket_s"] = time.perf_counter() - t0
-            units[f"n{n}_bracket_s"] = "s"
-            print(f"  {b.sets} sets of {b.tracers_per_set}: optimum between {b.lower[-1]:.4f} ({b.lower_se[-1]:.4f})"
-                  f" and {b.upper[-1]:.4f} ({b.upper_se[-1]:.4f}); day 0 {b.lower[0]:.4f} to {b.upper[0]:.4f}; "
-                  f"{time.perf_counter() - t0:.0f} s", flush=True)
+            figures[f"{key}_bracket_s"] = time.perf_counter() - t0
+            units[f"{key}_bracket_s"] = "s"
+            print(f"  {b.sets} sets of {b.tracers_per_set}, {k} steps a window: optimum between {b.lower[-1]:.4f} "
+                  f"({b.lower_se[-1]:.4f}) and {b.upper[-1]:.4f} ({b.upper_se[-1]:.4f}); day 0 {b.lower[0]:.4f} to "
+                  f"{b.upper[0]:.4f}; {time.perf_counter() - t0:.0f} s", flush=True)
     write_record("optimum_fraction", "studies", this_command(), figures, units,
                  notes=f"{args.scenario}, {args.realizations} paired realizations, every search day; optimum: the "
                        "definite-range optimum of the whole search (linear programme of the tracers' paths, "
                        "effort relative to the water, placed anywhere) bracketed over disjoint tracer sets: "
-                       "upper = the sets' mean value, lower = each set's coverage judged on the other tracers; "
-                       "nN_*: the bracket at N tracers a set; dayN_bound: the strategy's own day bound "
+                       "upper = pooled sets' programme value, lower = the other sets' mean coverage judged on "
+                       "each set; nN_stepsS_*: the bracket at N tracers a set, S steps a window; dayN_bound: the "
+                       "strategy's own day bound "
                        "(its share not yet found times dayN_posterior_bound, the tracers' posterior at sweep-width "
                        "cells, drifting frame); run_with_bounds_s: the "
                        "whole run_one, bounds and optimum included")

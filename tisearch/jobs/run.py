@@ -24,9 +24,10 @@ from tisearch.outputs.results import build_dataset, write_atomic
 from tisearch.outputs.trajectories import write_run_trajectories
 from tisearch.search.sensor import sweep_width_detection
 
-# steps per window of the whole search's optimum (benchmarks/studies/optimum_fraction.py measures its cost
-# against the run's and the strategies' fractions of it)
-OPTIMUM_STEPS_PER_WINDOW = 6
+# steps per window of the whole search's optimum: each window's relative effort placed on the tracers at its
+# middle; more steps give the programme more to fit its sample with and widen the bracket, for a relaxation
+# no strategy beats either way (benchmarks/studies/optimum_fraction.py --steps, tests/test_optimum_validity.py)
+OPTIMUM_STEPS_PER_WINDOW = 1
 # the optimum's bracket: disjoint tracer sets, the most tracers a set, and sets pooled in the upper estimate's
 # programmes (benchmarks/studies/optimum_fraction.py records the bracket's width against N)
 OPTIMUM_SETS = 4
