@@ -530,4 +530,4 @@ function renderDownloads() {
   for (const t of state.case.tracks) add(`tracks/${t}`, `track ${t}`);
 }
 
-loadScenarios().then(() => loadCases()).catch((e) => say(e.message));
+Promise.all([loadScenarios(), loadCases()]).catch((e) => say(e.message));
