@@ -10,12 +10,17 @@ thread, its jobs in their own processes as `tisearch serve` runs them):
 - page: headless Chromium (Playwright) from ``goto`` to the drift's image and the plan's routes drawn, the
   median over ``--repeat`` fresh pages (absent where Chromium or Playwright is).
 - re-plan: upload the first day's plan.gpx as flown, plan the second day on what it left: wall time from the
-  request to the job done (its own process: interpreter, Taichi, the drift to the window and the plan),
-  beside a plan of the same day without the upload, and from the request to the job's first own step
-  (``replan_start_s``: its process up, Taichi and the modules loaded). The server keeps a spare worker
-  started ahead (`tisearch.web.jobs.JobRunner`, ``spare``); ``--no-spare`` times the jobs without it.
+  request to the job done, beside a plan of the same day without the upload, and from the request to the
+  job's first own step (``replan_start_s``: its process up, Taichi and the modules loaded). First without the
+  window's start state kept (``replan_fresh_s``: `tisearch.web.jobs.JobRunner` ``reuse`` off, so the job
+  drifts the density to the window itself, in a spare process), then with it: the second day planned
+  without the upload (which builds its state), then on the upload in the case's kept process
+  (``replan_after_upload_s``), and again after the kept processes end, from the state file
+  (``replan_from_file_s``). The server keeps a spare worker started ahead (``spare``); ``--no-spare`` times
+  the jobs without it.
 
-    python benchmarks/speed/bench_web.py [--repeat 5] [--no-record] [--no-spare] [--think-s 5]
+    python benchmarks/speed/bench_web.py [--scenario mh370-area-a] [--repeat 5] [--no-record] [--no-spare]
+                                         [--think-s 5]
 """
 
 from __future__ import annotations
@@ -142,18 +147,23 @@ def page_load(base, cid, repeat) -> tuple[list[float], list[float]] | None:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--scenario", default="demo", help="the shipped scenario of the case (its first two days)")
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--no-record", action="store_true")
     ap.add_argument("--no-spare", action="store_true", help="no worker started ahead of the jobs (JobRunner spare)")
     ap.add_argument("--think-s", type=float, default=5.0, help="seconds between the last plan and the re-plan")
     args = ap.parse_args(argv)
     os.environ.setdefault("TISEARCH_BACKEND", "cpu")
+    from tisearch.config.scenario import load_scenario
+
+    day1, day2 = (str(d)[:10] for d in load_scenario(args.scenario).search.days[:2])
     with tempfile.TemporaryDirectory() as tmp:
         app, srv, base = _serve(Path(tmp) / "cases", spare=not args.no_spare)
+        runner = app.extensions["tisearch"]["jobs"]
         try:
-            cid = _post(f"{base}/api/cases", {"name": "bench", "source": "scenario", "scenario": "demo"})["id"]
+            cid = _post(f"{base}/api/cases", {"name": "bench", "source": "scenario", "scenario": args.scenario})["id"]
             drift, t_drift = _run_job(base, cid, "drift")
-            plan1, t_plan1 = _run_job(base, cid, "plan", {"day": "2014-03-10"})
+            plan1, t_plan1 = _run_job(base, cid, "plan", {"day": day1})
             opens = [open_case(base, cid, drift["id"], plan1["id"]) for _ in range(args.repeat)]
             pages, ready = page_load(base, cid, args.repeat) or (None, None)
             gpx = _get(f"{base}/api/cases/{cid}/files/jobs/{plan1['id']}/plan/plan.gpx")
@@ -163,10 +173,20 @@ def main(argv=None) -> int:
             t0 = time.perf_counter()
             up = _post(f"{base}/api/cases/{cid}/tracks", data=body, ctype=f"multipart/form-data; boundary={boundary}")
             t_upload = time.perf_counter() - t0
-            _, t_free = _run_job(base, cid, "plan", {"day": "2014-03-11"})
+            replan = {"day": day2, "searched": [up["name"]]}
+            runner.reuse = False  # before: each plan drifts the density to its window
+            time.sleep(args.think_s)
+            fresh_starts = []
+            _, t_fresh = _run_job(base, cid, "plan", replan, fresh_starts)
+            runner.reuse = True
+            _, t_free = _run_job(base, cid, "plan", {"day": day2})
             time.sleep(args.think_s)  # the coordinator looks at the plan: the spare worker has started meanwhile
             starts = []
-            _, t_replan = _run_job(base, cid, "plan", {"day": "2014-03-11", "searched": [up["name"]]}, starts)
+            _, t_replan = _run_job(base, cid, "plan", replan, starts)
+            runner.release_kept()  # as after a restart: the state from the case's folder, in the spare process
+            time.sleep(args.think_s)
+            file_starts = []
+            _, t_file = _run_job(base, cid, "plan", replan, file_starts)
         finally:
             app.extensions["tisearch"]["jobs"].shutdown()
             srv.shutdown()
@@ -176,7 +196,9 @@ def main(argv=None) -> int:
                "page_load_max_s": max(pages) if pages else None,
                "page_ready_s": statistics.median(ready) if ready else None,
                "upload_s": t_upload, "replan_after_upload_s": t_replan, "replan_start_s": starts[0],
-               "plan_same_day_s": t_free,
+               "replan_under_10s": t_replan < 10.0, "replan_fresh_s": t_fresh, "replan_fresh_start_s": fresh_starts[0],
+               "replan_from_file_s": t_file, "replan_from_file_start_s": file_starts[0],
+               "plan_same_day_s": t_free, "scenario": args.scenario,
                "first_plan_s": t_plan1, "drift_job_s": t_drift, "spare_worker": not args.no_spare,
                "think_s": args.think_s}
     for k, v in figures.items():
@@ -184,10 +206,10 @@ def main(argv=None) -> int:
     if not args.no_record:
         units = {k: "s" for k in figures if k.endswith("_s")}
         path = write_record("bench_web", "speed", this_command(), figures, units,
-                            notes=f"demo scenario, CPU backend, loopback server; open: the page's requests of a "
-                                  f"case with a finished drift and plan, in sequence, median of {args.repeat}; "
-                                  f"page: headless Chromium, goto to the drift image and plan drawn, median of "
-                                  f"{args.repeat}; plans: request to job done, one each")
+                            notes=f"{args.scenario} scenario, CPU backend, loopback server; open: the page's "
+                                  f"requests of a case with a finished drift and plan, in sequence, median of "
+                                  f"{args.repeat}; page: headless Chromium, goto to the drift image and plan drawn, "
+                                  f"median of {args.repeat}; plans: request to job done, one each")
         print(f"record: {path}")
     return 0
 
