@@ -139,3 +139,11 @@ def test_top_area_bracket_holds_the_gaussians_densest_cells():
         assert lower - 3 / math.sqrt(n) <= exact <= upper + 3 / math.sqrt(n)
         widths.append(upper - lower)
     assert widths[1] < 0.5 * widths[0] and widths[1] < 0.02
+
+
+def test_a_set_found_whole_by_the_first_day_keeps_that_days_coverage():
+    """Effort enough for every cell on day 0: the later days stay at certainty, their lower estimates too."""
+    rng = np.random.default_rng(6)
+    c = rng.integers(0, 10, (4, 2000))
+    b = op.path_bracket(c, np.array([6.0, 6.0, 1.0, 1.0]), 1.0, day=np.array([0, 0, 1, 2]), sets=4)
+    assert np.allclose(b.upper, 1.0) and np.allclose(b.lower, 1.0)

@@ -459,12 +459,12 @@ def path_bracket(cells, effort_m2, cell_area_m2: float, day=None, sets: int = 4,
     total = [np.zeros((T, n_cells)) for T in ends]  # the sets' coverages summed, by day
     zs = []
     for j, inside in enumerate(groups):
-        z_j = []
+        z_j, z = [], None
         for d, T in enumerate(ends):
             if d == 0 or up[j, d - 1] < 1.0 - 1e-9:
                 up[j, d], z = value(inside, T)
             else:  # the sample is all found by an earlier day: so it stays, and that day's coverage still serves
-                up[j, d], z = up[j, d - 1], np.pad(z_j[-1], ((0, T - z_j[-1].shape[0]), (0, 0)))
+                up[j, d], z = up[j, d - 1], np.pad(z, ((0, T - z.shape[0]), (0, 0)))
             total[d] += z
             z_j.append(sparse.csr_matrix(z))
         zs.append(z_j)
