@@ -56,3 +56,50 @@ def test_one_member_is_the_plain_weighing():
     a = origin_pool(xy, np.zeros(41), finds, east, 3600.0, np.random.default_rng(1))
     b = origin_pool(xy, np.zeros(41), finds, east, 3600.0, np.random.default_rng(1), members=[(east, 2.0)])
     assert np.array_equal(a.weights, b.weights)
+
+
+DEMO_SIGHTINGS_FORCING = """
+[[forcing]]
+source = "synthetic"
+weight = 2
+
+[[forcing]]
+source = "synthetic"
+weight = 1
+scale = 1.2
+offset_ms = [0.05, 0.0]
+"""
+
+
+def test_run_weighs_the_origins_as_show_does(tmp_path, monkeypatch):
+    """The pools run and plan seed from (mixture_seeding) are those show reports: through both members, so
+    unlike the heaviest member's alone."""
+    from conftest import demo_sightings
+
+    from tisearch.config import hypotheses
+    from tisearch.config.assemble import drift_forcing, first_release, mixture_seeding, prepare_drift
+    from tisearch.config.scenario import load_scenario
+    from tisearch.search import sightings
+
+    path = tmp_path / "case.toml"
+    path.write_text(demo_sightings(candidates=400) + DEMO_SIGHTINGS_FORCING)
+    sc = load_scenario(str(path))
+    pools = []
+    plain = sightings.with_pools
+
+    def kept(*a, **k):
+        out = plain(*a, **k)
+        pools.append(([c.pool.weights for c in out if c.kind == "sightings"], len(k.get("members", ()))))
+        return out
+
+    monkeypatch.setattr(sightings, "with_pools", kept)
+    shown = hypotheses._sightings_weights(sc)
+    t_end = sc.windows(0)[-1][1]
+    plane, flow, _, currents, t_splash = prepare_drift(sc, t_end, ensemble=True)
+    flow, wind, draw, jibe, members = drift_forcing(sc, plane, flow, currents, t_splash, t_end,
+                                                    t_open=first_release(sc))
+    mixture_seeding(sc, plane, flow, wind, draw, jibe, members)
+    (show_w, show_m), (run_w, run_m) = pools
+    assert show_m == run_m == 2 and len(show_w) == len(run_w) == 1
+    assert np.allclose(show_w[0], run_w[0], rtol=1e-9, atol=1e-15)
+    assert shown[next(iter(shown))]["ess"] == pytest.approx(1.0 / np.sum(run_w[0] ** 2), rel=1e-9)

@@ -290,7 +290,7 @@ def mixture_seeding(sc, plane, flow, wind, draw, jibe, members=()):
 
     ``members``: a forcing ensemble's (:func:`drift_forcing`): each particle drifts to the splash time through
     its member's flow, the members shared as the engine shares them (:func:`tisearch.search.forcing.member_of`
-    on the tracers, and on each realization's targets); the sightings' origins are weighed through ``flow``.
+    on the tracers, and on each realization's targets); the sightings' origins are weighed through every member.
     """
     from tisearch.config.hypotheses import components
     from tisearch.ocean.leeway import JIBE_PER_HOUR
@@ -305,15 +305,17 @@ def mixture_seeding(sc, plane, flow, wind, draw, jibe, members=()):
     step = sc.drift.dt_s
     drifter = Drifter(flow, sc.drift.method, step, sc.drift.tolerance_m, wind=wind,
                       diffusivity_m2s=sc.drift.diffusivity, jibe_per_hour=jibe)
-    # sightings: the origins weighted by the finds, before any particle is drawn
-    comps = with_pools(comps, plane, drifter, step, realization_rng(sc.ensemble.seed, 0, SIGHTINGS_STREAM))
-    prior = MixturePrior(comps, plane)
     shares = []
     if members:
         from tisearch.search.forcing import member_of
 
         shares = [Drifter(m.flow, sc.drift.method, step, sc.drift.tolerance_m, wind=m.wind,
                           diffusivity_m2s=sc.drift.diffusivity, jibe_per_hour=jibe) for m in members]
+    # sightings: the origins weighted by the finds (through every member, as show weighs them), before any
+    # particle is drawn
+    comps = with_pools(comps, plane, drifter, step, realization_rng(sc.ensemble.seed, 0, SIGHTINGS_STREAM),
+                       members=[(d, m.weight) for d, m in zip(shares, members, strict=True)])
+    prior = MixturePrior(comps, plane)
 
     def released(xy, t, rng):
         """(positions at the common start, release times): each cloud drifted from its own release (rounded to
