@@ -383,6 +383,17 @@ def containment_table() -> str:
     return module.latest_table()
 
 
+def pattern_table() -> str:
+    """The patterns how-to's table of success and fraction of the optimum, from the pattern_table records."""
+    path = ROOT / "benchmarks" / "studies" / "pattern_table.py"
+    if not (RECORDS.is_file() and path.is_file()):
+        return "*The table is generated from the pattern_table records, which this checkout lacks.*"
+    spec = importlib.util.spec_from_file_location("tisearch_pattern_table", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module.latest_table()
+
+
 def _script_summary(path: Path) -> str:
     text = path.read_text()
     if path.suffix == ".py":
@@ -412,6 +423,7 @@ PLACEHOLDERS = {
                                    "<!-- benchmarks -->": benchmark_list},
     "explanation/validation.md": {"<!-- records: accuracy -->": lambda: records_tables("accuracy")},
     "how-to/calibrate-containment.md": {"<!-- records: containment_calibration -->": containment_table},
+    "how-to/patterns.md": {"<!-- records: pattern_table -->": pattern_table},
 }
 GENERATED = {"reference/cli.md": cli_page, "reference/settings.md": settings_page,
              "reference/outputs.md": outputs_page}

@@ -140,3 +140,33 @@ def test_a_devices_records_make_their_own_table_beside_the_cpus(tmp_path):
     assert latest[(f"AMD EPYC, device {dev}", 2)]["bench_x"]["figures"]["rate"] == 0.9
     md = records.markdown_tables("speed", root=tmp_path)
     assert md.count("### ") == 2 and f"### AMD EPYC, device {dev}, 2 cores" in md
+
+
+def test_pattern_table_takes_each_case_from_the_latest_record_holding_it(tmp_path):
+    """The patterns how-to's table: a later record of other cases adds columns and leaves the earlier ones; a
+    later record of the same case replaces it; fractions and standard errors as the record holds them."""
+    path = _PATH.parent / "studies" / "pattern_table.py"
+    spec = importlib.util.spec_from_file_location("bench_pattern_table", path)
+    table = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(table)
+
+    def write(date, command, figures):
+        records.write_record("pattern_table", "studies", command, figures, {}, date=date, machine_info=EPYC,
+                             commit_info=SHA, root=tmp_path)
+
+    write("2026-01-01T00:00:00Z", "python pattern_table.py --realizations 4",
+          {"demo_optimum": 100.0, "demo_planner_success": 90.0, "demo_planner_sem": 1.0,
+           "demo_planner_fraction": 0.9})
+    write("2026-01-02T00:00:00Z", "python pattern_table.py --cases a --big-realizations 2",
+          {"mh370_area_a_day1_optimum": 80.0, "mh370_area_a_day1_planner_success": 60.0,
+           "mh370_area_a_day1_planner_sem": None, "mh370_area_a_day1_planner_fraction": 0.75})
+    text = table.latest_table(root=tmp_path)
+    assert "| strategy | demo (4) | A, day 1 (2) |" in text
+    assert "| `planner` | 90.0 ± 1.0 (0.90) | 60.0 (0.75) |" in text
+    assert "pattern-cs" not in text  # a strategy no record holds has no row
+    write("2026-01-03T00:00:00Z", "python pattern_table.py --realizations 8",
+          {"demo_optimum": 100.0, "demo_planner_success": 95.0, "demo_planner_sem": 0.5,
+           "demo_planner_fraction": 0.95})
+    text = table.latest_table(root=tmp_path)
+    assert "| `planner` | 95.0 ± 0.5 (0.95) | 60.0 (0.75) |" in text and "demo (8)" in text
+    assert table.latest_table(root=tmp_path / "none").startswith("*No pattern_table record")

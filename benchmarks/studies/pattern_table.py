@@ -15,26 +15,29 @@ report.md and the whole search's optimum from the results (``optimal_pos``, the 
 ``optimal_pos_lower`` where the file has it): a strategy's fraction of the optimum is its mean final success over
 the optimum by the last window's end. Writes the record ``benchmarks/results/studies/pattern_table`` with figures
 ``<case>_<strategy>_success`` and ``_sem`` (percent), ``<case>_<strategy>_fraction`` (and ``_fraction_lower``) and
-``<case>_optimum`` (``_optimum_lower``).
+``<case>_optimum`` (``_optimum_lower``). ``latest_table`` turns the records into the patterns how-to's table; the
+docs build loads this file by path for it, so its imports at the top are the standard library's.
 """
 
 import argparse
+import importlib.util
 import re
 import subprocess
 import sys
 import tempfile
 from pathlib import Path
 
-import _benchmarks  # noqa: F401
-import numpy as np
 import tomllib
-from records import this_command, write_record
 
 REPO = Path(__file__).resolve().parents[2]
 STRATEGIES = ("planner", "lawnmower-matched", "patterns-mixed", "pattern-ps", "pattern-cs", "pattern-ts",
               "pattern-ss", "pattern-vs", "iamsar-hand")
 BIG = {"a": "mh370-area-a", "b": "mh370-area-b", "p": "mh370-area-p"}
 WHOLE = {f"{k}-all": v for k, v in BIG.items()}  # the shipped area's whole search, every day (minutes a run)
+# column heads of the docs' table, by the record's case key (the label with - as _)
+HEADS = {"demo": "demo", "yacht_perth": "yacht-perth", "yacht_perth_datum": "datum",
+         **{f"{v}_day1".replace("-", "_"): f"{k.upper()}, day 1" for k, v in BIG.items()},
+         **{v.replace("-", "_"): f"{k[0].upper()}, whole search" for k, v in WHOLE.items()}}
 ROW = re.compile(r"^\| ([\w:.=-]+) \| ([0-9.]+) \| [^|]* \| [^|]* \| [^|]* \| ([0-9.–-]+) \|")
 
 
@@ -72,6 +75,7 @@ def datum_case(folder: Path) -> Path:
 def optimum(out: Path) -> tuple[float, float | None]:
     """The whole search's optimum by the last window's end from a run's results: the upper estimate
     (``optimal_pos``) and the lower one (``optimal_pos_lower``, None where the file has none)."""
+    import numpy as np
     import xarray as xr
 
     with xr.open_dataset(out / "results.nc") as ds:
@@ -98,6 +102,9 @@ def run(scenario: str, strategies, realizations: int, out: Path) -> tuple[dict, 
 
 
 def main():
+    import _benchmarks  # noqa: F401  (puts benchmarks/ on the path, for records)
+    from records import this_command, write_record
+
     ap = argparse.ArgumentParser()
     ap.add_argument("--cases", default="demo,yacht-perth,datum,a,b,p")
     ap.add_argument("--realizations", type=int, default=4, help="demo, yacht-perth and the datum case")
@@ -141,6 +148,52 @@ def main():
                        "standard error (None for one realization); fraction: mean final success over the whole "
                        "search's optimum by the last window's end (run --optimum: optimal_pos, the upper estimate; "
                        "_lower: over optimal_pos_lower where the results have it); run --workers 1")
+
+
+def _realizations(command: str, case: str) -> int:
+    """The realizations a record's command gave ``case`` (the script's defaults where it names none)."""
+    big = case.startswith("mh370_area")
+    m = re.search(r"--big-realizations[ =](\d+)" if big else r"--realizations[ =](\d+)", command)
+    return int(m.group(1)) if m else (1 if big else 4)
+
+
+def latest_table(root=None) -> str:
+    """The docs' pattern table: for each case (column) the latest ``pattern_table`` record that holds it (records
+    under ``root``, by default benchmarks/results), each strategy's mean final success ± its standard error and,
+    in brackets, its fraction of the optimum; or a line saying there is none."""
+    spec = importlib.util.spec_from_file_location("tisearch_benchmark_records", Path(__file__).parent.parent
+                                                  / "records.py")
+    records = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(records)
+    recs = sorted((r for r in records.load_records("studies", root=root) if r["name"] == "pattern_table"),
+                  key=lambda r: r.get("date") or "")
+    source = {}
+    for r in recs:
+        for case in HEADS:
+            if f"{case}_optimum" in r["figures"]:
+                source[case] = r
+    if not source:
+        return "*No pattern_table record is stored under `benchmarks/results/studies/` yet.*"
+    cases = list(source)
+    head = [f"{HEADS[c]} ({_realizations(source[c].get('command', ''), c)})" for c in cases]
+    rows = ["| strategy | " + " | ".join(head) + " |", "|---" * (len(cases) + 1) + "|",
+            "| optimum (%) | " + " | ".join(f"{source[c]['figures'][f'{c}_optimum']:.1f}" for c in cases) + " |"]
+    for s in STRATEGIES:
+        key = s.replace("-", "_")
+        cells = []
+        for c in cases:
+            f = source[c]["figures"]
+            mean, sem, frac = f.get(f"{c}_{key}_success"), f.get(f"{c}_{key}_sem"), f.get(f"{c}_{key}_fraction")
+            if mean is None:
+                cells.append("-")
+                continue
+            cell = f"{mean:.1f}" + (f" ± {sem:.1f}" if sem is not None else "")
+            cells.append(cell + (f" ({frac:.2f})" if frac is not None else ""))
+        if any(c != "-" for c in cells):
+            rows.append(f"| `{s}` | " + " | ".join(cells) + " |")
+    commands = sorted({f"`{r.get('command', '')}` ({(r.get('machine') or {}).get('cpu_model', '')})"
+                       for r in source.values()})
+    return "\n".join(rows + ["", "From " + "; ".join(commands) + "."])
 
 
 if __name__ == "__main__":
