@@ -103,6 +103,29 @@ def test_briefing_sheet_per_aircraft_is_an_a4_page(written):
         assert (float(box[1]), float(box[2])) == pytest.approx((595.0, 842.0), abs=1.5)  # A4 in points
 
 
+def test_briefing_waypoint_table_reads_back_as_the_route():
+    """The sheet's waypoint rows give each sampled waypoint's number, time and position (to the 0.001' the
+    text holds), in aligned columns, the first and the last always."""
+    from tisearch.outputs.briefing import sample_indices, waypoint_table
+    from tisearch.outputs.plan_export import parse_degrees_minutes
+
+    rng = np.random.default_rng(3)
+    n = 57
+    route = {"lon": rng.uniform(-179.0, 179.0, n), "lat": rng.uniform(-60.0, 60.0, n),
+             "time": np.datetime64("2014-03-28T14:00:00") + np.sort(rng.integers(0, 20000, n)).astype("timedelta64[s]")}
+    idx = sample_indices(n)
+    head, rule, *rows = waypoint_table(route, idx).splitlines()
+    assert head.split()[:3] == ["seq", "time", "(UTC)"] and set(rule) == {"-"}
+    assert [int(r.split()[0]) for r in rows] == list(idx) and idx[0] == 0 and idx[-1] == n - 1
+    assert len({len(r) for r in rows}) == 1  # one width: the columns line up in a fixed-width font
+    for i, r in zip(idx, rows, strict=True):
+        seq, hms, lat, lon = r.split()
+        assert hms == str(route["time"][i])[11:19]
+        got_lon, got_lat = parse_degrees_minutes(f"{lat} {lon}")
+        assert got_lat == pytest.approx(route["lat"][i], abs=0.001 / 60 + 1e-9)
+        assert got_lon == pytest.approx(route["lon"][i], abs=0.001 / 60 + 1e-9)
+
+
 def test_geotiff_is_the_plan_grid_georeferenced_north_up(written):
     import pyproj
     import rasterio

@@ -9,6 +9,8 @@ fit, else the first, the last and an evenly spaced subset: the full list is in w
 
 from __future__ import annotations
 
+import textwrap
+
 import numpy as np
 
 from tisearch.outputs.atomic import atomic_output
@@ -18,6 +20,7 @@ from tisearch.outputs.style import format_lat, format_lon
 PAGE_IN = (8.27, 11.69)  # A4 portrait (inches)
 DPI = 100  # the PNG's pixels per inch: 827 x 1169
 TABLE_ROWS = 24  # waypoint rows that fit below the map
+FACTS_CHARS = 110  # characters a line of the facts holds at 8.5 pt across the page
 
 
 def briefing_names(aircraft: list[dict]) -> list[str]:
@@ -88,24 +91,30 @@ def write_briefing(png_path, pdf_path, u: dict, lon, lat, prior, route: dict, ot
              weight="bold")
     ax = fig.add_axes([0.1, 0.53, 0.82, 0.40])
     _draw_map(ax, lon, lat, prior, route, others, area, colour)
-    fig.text(0.06, 0.505, "\n".join(_facts(u, title)), fontsize=8.5, va="top", wrap=True)
-    tab = fig.add_axes([0.06, 0.02, 0.88, 0.36])
-    tab.axis("off")
+    # wrapped here, not by matplotlib (wrap=True measures the rendered text word by word: most of a sheet's time)
+    facts = "\n".join(textwrap.fill(line, FACTS_CHARS) if line else "" for line in _facts(u, title))
+    fig.text(0.06, 0.505, facts, fontsize=8.5, va="top")
     n = len(route["lon"])
     if n:
         idx = sample_indices(n)
-        rows = [[str(i), _hhmmss(route["time"][i]), degrees_minutes(route["lon"][i], route["lat"][i])] for i in idx]
-        t = tab.table(cellText=rows, colLabels=["seq", "time (UTC)", "position"], loc="upper center",
-                      colWidths=[0.12, 0.25, 0.5], cellLoc="center")
-        t.auto_set_font_size(False)
-        t.set_fontsize(7.5)
-        t.scale(1.0, 0.95)
         note = "every waypoint" if len(idx) == n else f"{len(idx)} of {n} waypoints (all of them in waypoints.csv)"
-        tab.set_title(f"Waypoints: {note}", fontsize=9, loc="left")
+        fig.text(0.06, 0.385, f"Waypoints: {note}", fontsize=9)
+        fig.text(0.06, 0.37, waypoint_table(route, idx), fontsize=8, family="DejaVu Sans Mono", va="top",
+                 linespacing=1.25)
     for p, fmt in ((png_path, "png"), (pdf_path, "pdf")):
         with atomic_output(p, "." + fmt) as tmp:
             fig.savefig(tmp, format=fmt, dpi=DPI)
     plt.close(fig)
+
+
+def waypoint_table(route: dict, idx) -> str:
+    """The waypoint rows ``idx`` of ``route`` as fixed-width text: sequence number, time (UTC), position in
+    degrees and decimal minutes, under a header and a rule (one text block: a grid of cells costs a sheet
+    most of its time to lay out)."""
+    head = f"{'seq':>4}  {'time (UTC)':<10}  position"
+    rows = [f"{i:>4}  {_hhmmss(route['time'][i]):<10}  {degrees_minutes(route['lon'][i], route['lat'][i])}"
+            for i in idx]
+    return "\n".join([head, "-" * max(len(r) for r in [head, *rows])] + rows)
 
 
 def _draw_map(ax, lon, lat, prior, route, others, area, colour) -> None:
