@@ -55,6 +55,22 @@ def test_fewer_than_two_waypoints_is_refused(tmp_path, capsys, cpu_env, value):
           "--max-waypoints", "at least 2")
 
 
+@pytest.mark.parametrize("argv, field, expected", [
+    (["--state", "STATE_FILE"], "--state", "a folder"),
+    (["--state", "STATES", "--strategy", "lawnmower"], "--strategy", "planner"),
+    (["--state", "STATES", "--day", "2014-01-01"], "--day", "search days"),
+], ids=["state-is-a-file", "strategy", "day"])
+def test_a_bad_option_with_state_is_refused_before_a_state_is_built(tmp_path, capsys, cpu_env, argv, field,
+                                                                     expected):
+    """With ``--state`` a bad option still stops plan before anything (a state file included) is written."""
+    from conftest import check
+
+    (tmp_path / "state.npz").write_bytes(b"not a folder")
+    argv = [str(tmp_path / "state.npz") if a == "STATE_FILE" else str(tmp_path / "states") if a == "STATES" else a
+            for a in argv]
+    check(capsys, tmp_path, ["plan", "demo", "--out", tmp_path / "out", *argv], "command line", field, expected)
+
+
 def test_the_route_functions_refuse_fewer_than_two_waypoints():
     import numpy as np
 

@@ -106,3 +106,23 @@ def test_a_truncated_state_file_is_rebuilt(demo_days, tmp_path):
     assert ps.load_state(path, sc, day2) is not None  # written again, whole
     path.write_bytes(b"not a state")
     assert ps.load_state(path, sc, day2) is None
+
+
+def test_plan_state_option_reads_back_the_state_and_writes_the_same_plan(tmp_path, cpu_env, capsys):
+    """``tisearch plan --state DIR``: the first plan builds the window's state and keeps it in DIR, the second
+    reads it there; both write the plan a plan without ``--state`` writes, byte for byte."""
+    from tisearch import cli
+
+    base = ["plan", "demo", "--day", "2014-03-11"]
+    assert cli.main(base + ["--out", str(tmp_path / "plain")]) == 0
+    said = []
+    for k in (1, 2):
+        ps.forget_states()  # each command a process of its own: nothing kept in memory between them
+        capsys.readouterr()
+        assert cli.main(base + ["--out", str(tmp_path / f"kept{k}"), "--state", str(tmp_path / "states")]) == 0
+        said.append(capsys.readouterr())
+    assert "built" in "".join(said[0]) and "read from window-2014-03-11.npz" in "".join(said[1])
+    assert [p.name for p in (tmp_path / "states").iterdir()] == ["window-2014-03-11.npz"]
+    for name in ("plan.geojson", "waypoints.csv", "plan.gpx"):
+        plain = (tmp_path / "plain" / name).read_bytes()
+        assert (tmp_path / "kept1" / name).read_bytes() == plain == (tmp_path / "kept2" / name).read_bytes(), name

@@ -225,6 +225,9 @@ def _add_plan(sub) -> None:
     p.add_argument("--max-waypoints", dest="max_waypoints", type=int, default=100,
                    help="most waypoints of each aircraft's exported route (at least 2)")
     p.add_argument("--out", required=True)
+    p.add_argument("--state", default=None, metavar="DIR",
+                   help="keep the window's start state (the density drifted to the window) in DIR: a plan of "
+                        "the same scenario, forcing and day reads it there instead of drifting again")
     _add_backend(p)
 
 
@@ -523,14 +526,22 @@ def cmd_mixing(args):
 
 def cmd_plan(args):
     from tisearch.config import scenario as scn
-    from tisearch.jobs.plan import run_plan
+    from tisearch.jobs.plan import check_plan_options, run_plan
 
     s = scn.load_scenario(args.scenario)
     _guard(args, lambda sizes, workers: sizes.estimate_plan(s), Path(args.out))
+    check_plan_options(s, args.day, args.strategy, args.max_waypoints)
+    if args.state is not None and Path(args.state).exists() and not Path(args.state).is_dir():
+        raise InputError("command line", "--state", "a folder for the window's start states", args.state)
     _start_backend(args)
     out = _out_path(args.out)
+    state = None
+    if args.state is not None:
+        from tisearch.jobs import plan_state
+
+        state = plan_state.cached_state(s, args.day, folder=Path(args.state), log=_log)
     run_plan(s, out, day=args.day, strategy=args.strategy, searched=args.searched, log=_log,
-             command="python -m tisearch " + " ".join(sys.argv[1:]), max_waypoints=args.max_waypoints)
+             command="python -m tisearch " + " ".join(sys.argv[1:]), max_waypoints=args.max_waypoints, state=state)
     return 0
 
 

@@ -99,6 +99,16 @@ def _window_scenario(sc, day):
     return scn.with_overrides(sc, **changes), k
 
 
+def check_plan_options(sc, day=None, strategy: str = "planner", max_waypoints: int = MAX_WAYPOINTS) -> None:
+    """`InputError` for a ``day`` not among the scenario's search days, an unknown ``strategy`` or fewer than 2
+    waypoints a route: checked before anything is drifted or written."""
+    if not (isinstance(max_waypoints, (int, np.integer)) and max_waypoints >= 2):
+        raise InputError("command line", "--max-waypoints", "a whole number of waypoints, at least 2", max_waypoints)
+    if strategy not in PLAN_STRATEGIES:
+        raise InputError("command line", "--strategy", "one of " + ", ".join(PLAN_STRATEGIES), strategy)
+    day_index(sc, day)
+
+
 def plan_window(sc, day=None, strategy: str = "planner", searched=(), log=print,
                 max_waypoints: int = MAX_WAYPOINTS, state=None) -> PlanResult:
     """Plan one window of a scenario; nothing is written.
@@ -125,10 +135,7 @@ def plan_window(sc, day=None, strategy: str = "planner", searched=(), log=print,
     from tisearch.search.strategies.planner import plan_sensors
     from tisearch.search.trackfile import read_tracks
 
-    if not (isinstance(max_waypoints, (int, np.integer)) and max_waypoints >= 2):
-        raise InputError("command line", "--max-waypoints", "a whole number of waypoints, at least 2", max_waypoints)
-    if strategy not in PLAN_STRATEGIES:
-        raise InputError("command line", "--strategy", "one of " + ", ".join(PLAN_STRATEGIES), strategy)
+    check_plan_options(sc, day, strategy, max_waypoints)
     t_start = _time.perf_counter()
     tracks = [(Path(f), read_tracks(f)) for f in searched]
     st = plan_state.build_state(sc, day) if state is None else state
