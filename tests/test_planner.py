@@ -307,6 +307,40 @@ def test_planner_in_the_engine_reaches_the_bound_and_its_expected_pos_on_a_still
     assert abs(s.mean() - made[0].expected_pos) <= 2 * se + 0.005
 
 
+def test_the_second_days_plan_expects_what_the_engine_then_finds():
+    """The planner's posterior after a day flown is what its tracks left by the detection model: its second
+    plan's expected POS (the mass it expects to find on that posterior) is the success the engine's targets
+    gain on the second day. A smoothed coverage's exp(-c) keeps 1/e of the mass inside a lane swept whole,
+    which the second plan would then expect to find there."""
+    from tisearch.config.idealized import static_setup
+    from tisearch.search.strategies import planner as sp
+
+    setup = static_setup("gaussian", strategies=("planner",), realizations=8, days=2, aircraft=2)
+    made = []
+    orig = sp.Planner.plan
+
+    def spy(self, window, view):
+        r = orig(self, window, view)
+        made.append(self.last_plan)
+        return r
+
+    sp.Planner.plan = spy
+    sp.Planner.judged = True
+    try:
+        from tisearch.search.engine import Simulation
+
+        out = Simulation(setup).run()
+    finally:
+        sp.Planner.plan = orig
+        sp.Planner.judged = False
+    det = out["det_abs"]["planner"]
+    first = np.mean(det <= setup.windows[0].end_s, axis=1)
+    gain = np.mean(~np.isnan(det), axis=1) - first
+    se = gain.std(ddof=1) / math.sqrt(gain.size)
+    assert len(made) == 2 and gain.mean() > 0.05
+    assert abs(gain.mean() - made[1].expected_pos) <= 2 * se + 0.01, (gain.mean(), made[1].expected_pos, se)
+
+
 def test_planning_in_the_drifting_frame_keeps_the_bound_in_a_current():
     """In a uniform 0.5 m/s current the targets move 3.6 km (more than a sweep width) over the
     2 h window: tracks laid where the density was at the window's start miss, tracks flown in the

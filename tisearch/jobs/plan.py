@@ -178,8 +178,8 @@ def plan_window(sc, day=None, strategy: str = "planner", searched=(), log=print,
     res.runtime_s = _time.perf_counter() - t_start
     log(f"{sc.name}: planned {w.aircraft} aircraft for {res.window_start}Z in {res.runtime_s:.1f} s: expected POS "
         f"{plan.expected_pos:.3f}, bound {plan.bound:.3f} ({plan.fraction_of_bound:.2f} of it); routes of at most "
-        f"{max_waypoints} waypoints: {res.route_pos:.3f}, {res.fraction_of_optimum:.2f} of the optimum "
-        f"{res.optimum:.3f}")
+        f"{max_waypoints} waypoints: {res.route_pos:.3f}, {res.fraction_of_optimum:.2f} of the random-search "
+        f"optimum {res.optimum:.3f}")
     return res
 
 

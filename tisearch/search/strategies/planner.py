@@ -1,7 +1,9 @@
 """The planner strategy: tisearch's best plan of each window, flown and judged like the others.
 
-At each window's start it plans on the posterior p exp(-c) (c: the drifted coverage of its own
-earlier tracks) with :func:`tisearch.search.planner.plan_search`: strips of one sweep width over
+At each window's start it plans on the posterior p exp(-c), c the exposure its own earlier tracks gave the
+targets by the detection model, carried by the currents to the window start
+(:func:`tisearch.search.planner.searched_survival`, as ``tisearch plan --searched`` weighs tracks flown), with
+:func:`tisearch.search.planner.plan_search`: strips of one sweep width over
 the densest ground, laid in the window-start (Lagrangian) frame and flown where the flow carries
 them by the time the aircraft passes, Dubins turns between tracks, one balanced piece of the
 route per aircraft. The aircraft fly the drifted vertices at constant ground speed (the plan's
@@ -15,9 +17,7 @@ from typing import ClassVar
 import numpy as np
 
 from tisearch.search import planner as pl
-from tisearch.search.coverage import Coverage
 from tisearch.search.drift import Drifter
-from tisearch.search.sensor import coverage_rate
 from tisearch.search.strategies.base import Context, Step
 from tisearch.search.strategies.lawnmowers import Planned
 
@@ -47,13 +47,27 @@ class Planner(Planned):
 
     def __init__(self, name: str, ctx: Context):
         super().__init__(name, ctx)
-        s = ctx.setup
-        sigma = s.steering["mdsmc"].sigma_m
-        rate = coverage_rate("calibrated", s.radius_m, s.speed_ms, s.t_detect_s, sigma, ctx.sweep_width_m)
-        # what the planner has flown, drifting with the water: the posterior's c (one row: the plan is shared)
-        self.coverage = Coverage(s.grid, rate, s.speed_ms, sigma, 1, ctx.capacity, ctx.layout)
-        self.coverages = (self.coverage,)
         self.plans_made: list = []
+        # what the planner has flown (one realization's: the plan is shared), each aircraft's stretches on
+        # station as (xy (K, 2) m, t_s (K,) s): the exposure its next plan's posterior discounts. A smoothed
+        # coverage (mDSMC's c) would leave 1/e of the mass inside a lane swept whole, where the sensor leaves
+        # almost none, and send the next window back over it.
+        self.flown: list[tuple[np.ndarray, np.ndarray]] = []
+        self._open: dict[int, tuple[list, list]] = {}
+
+    def survival(self, t0_s: float) -> np.ndarray:
+        """exp(-c) on the search grid at ``t0_s`` of what the planner has flown (ones before its first track)."""
+        s, g = self.ctx.setup, self.ctx.setup.grid
+        tracks = self._tracks()
+        if not tracks:
+            return np.ones((g.ny, g.nx))
+        return pl.searched_survival(g.x, g.y, tracks, t0_s, s.radius_m, s.t_detect_s,
+                                    drifter=Drifter(s.flow, "rk4", FLOW_MAP_DT_S))
+
+    def _tracks(self) -> list:
+        """Every stretch flown on station so far, the open ones too."""
+        opened = [(np.array(xy), np.array(t)) for xy, t in self._open.values() if len(t) >= 2]
+        return self.flown + opened
 
     @property
     def last_plan(self):
@@ -61,7 +75,8 @@ class Planner(Planned):
 
     def plan(self, window, view):
         s, g = self.ctx.setup, self.ctx.setup.grid
-        survival = np.exp(-self.coverage.host()[0])
+        self._close_all()
+        survival = self.survival(window.start_s)
         dens = view.density.p * survival
         n = window.aircraft
         speeds = np.asarray(self.agents.speed[0, :n], dtype=np.float64)
@@ -81,4 +96,23 @@ class Planner(Planned):
         return [a.xy for a in plan.aircraft], {}
 
     def after_step(self, now: Step) -> None:
-        self.coverage.deposit(self.agents.first(), now.t_s, now.dt_s)
+        ag = self.agents.first()
+        for a in range(ag.active.shape[1]):
+            if ag.active[0, a] == 0:
+                self._close(a)
+                continue
+            xy, t = self._open.setdefault(a, ([], []))
+            if not t:
+                xy.append((float(ag.ax[0, a]), float(ag.ay[0, a])))
+                t.append(float(now.t_s))
+            xy.append((float(ag.px[0, a]), float(ag.py[0, a])))
+            t.append(float(now.t_s + now.dt_s))
+
+    def _close(self, a: int) -> None:
+        xy, t = self._open.pop(a, ([], []))
+        if len(t) >= 2:
+            self.flown.append((np.array(xy), np.array(t)))
+
+    def _close_all(self) -> None:
+        for a in list(self._open):
+            self._close(a)
