@@ -20,7 +20,8 @@ fresh band of width W over the densest ground, at the time the targets are there
   nearest-first and the chain is cut into one piece per aircraft in proportion to its flight length.
 - **Turns** (`dubins`). Between stretches an aircraft flies a Dubins path (minimum turn radius R)
   rather than a corner; its length is charged to the flight.
-- **Posterior** (`posterior`). The caller passes p exp(-c), c the drifted coverage already flown.
+- **Posterior** (`posterior`). The caller passes p exp(-c), c the exposure of the tracks already flown by the
+  detection model, carried by the currents to the window start (`searched_survival`).
 - **Judged** (`detection`) by the detection model's expected probability of success.
 - **Flyable** (`endurance`, `route`). A sortie ends where the flight home still fits the endurance
   less the reserve; the exported route keeps at most a set number of waypoints, chosen on the label
