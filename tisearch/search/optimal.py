@@ -902,14 +902,14 @@ def tracer_posterior(setup, tracks: dict, track_t_s, radius_m: float, rate_per_s
             ok = np.isfinite(x) & np.isfinite(y)
             if not ok.any():
                 continue
-            tree = cKDTree(np.stack([x[ok], y[ok]], axis=1))
+            at, where_ok = np.stack([x[ok], y[ok]], axis=1), np.flatnonzero(ok)
             for key, xy in tracks.items():
                 pts = _track_samples_in(np.asarray(xy, np.float64), t_s, a, b, sample_s)
                 if pts.size == 0:
                     continue
+                # each tracer's count of the samples within the radius, counted in C on a tree of the samples
                 hit = np.zeros(K)
-                for idx in tree.query_ball_point(pts, radius_m):
-                    np.add.at(hit, np.flatnonzero(ok)[idx], 1.0)
+                hit[where_ok] = cKDTree(pts).query_ball_point(at, radius_m, return_length=True)
                 exposure[key] += np.where(hit > 0, hit * rate_per_s * sample_s, 0.0) if np.isfinite(rate_per_s) \
                     else np.where(hit > 0, np.inf, 0.0)
         while mark < marks.size and marks[mark] <= w.end_s:
