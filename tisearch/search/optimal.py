@@ -27,6 +27,7 @@ Detection laws (``law``):
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -902,14 +903,16 @@ def tracer_posterior(setup, tracks: dict, track_t_s, radius_m: float, rate_per_s
             ok = np.isfinite(x) & np.isfinite(y)
             if not ok.any():
                 continue
-            at, where_ok = np.stack([x[ok], y[ok]], axis=1), np.flatnonzero(ok)
+            tree, where_ok = cKDTree(np.stack([x[ok], y[ok]], axis=1)), np.flatnonzero(ok)
             for key, xy in tracks.items():
                 pts = _track_samples_in(np.asarray(xy, np.float64), t_s, a, b, sample_s)
                 if pts.size == 0:
                     continue
-                # each tracer's count of the samples within the radius, counted in C on a tree of the samples
-                hit = np.zeros(K)
-                hit[where_ok] = cKDTree(pts).query_ball_point(at, radius_m, return_length=True)
+                # each tracer's count of the samples within the radius: the tracers' tree asked once per sample,
+                # the answers counted together
+                near = tree.query_ball_point(pts, radius_m)
+                hit = np.bincount(where_ok[np.fromiter(itertools.chain.from_iterable(near), np.int64)],
+                                  minlength=K).astype(np.float64)
                 exposure[key] += np.where(hit > 0, hit * rate_per_s * sample_s, 0.0) if np.isfinite(rate_per_s) \
                     else np.where(hit > 0, np.inf, 0.0)
         while mark < marks.size and marks[mark] <= w.end_s:
