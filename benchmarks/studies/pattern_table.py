@@ -9,7 +9,8 @@ Runs ``python -m tisearch run CASE --strategies ... --realizations R --workers 1
 incident yacht-perth (a datum and a route), a plain datum case (``datum``: yacht-perth's datum hypothesis alone, a
 scenario in a temporary folder that ``extends`` it), and the first search day of mh370-area-a, -b and -p (scenarios
 that ``extend`` the shipped ones with their first day, fleet and reported area only, so that a run stays within a
-few minutes on two cores) or their whole search (``a-all``, ``b-all``, ``p-all``), a few strategies per run (the
+few minutes on two cores) or their whole search (``a-all``, ``b-all``, ``p-all``; area P's search without
+delay), a few strategies per run (the
 same seed: the same targets for every strategy). Reads each strategy's mean final success and standard error from
 report.md and the whole search's optimum from the results (``optimal_pos``, the upper estimate;
 ``optimal_pos_lower`` where the file has it): a strategy's fraction of the optimum is its mean final success over
@@ -92,6 +93,8 @@ def run(scenario: str, strategies, realizations: int, out: Path) -> tuple[dict, 
            "--optimum"]
     print(" ".join(cmd[1:]), flush=True)
     subprocess.run(cmd, check=True, cwd=REPO)
+    if not (out / "results.nc").exists():  # a scenario of several delays (area P): the search without one
+        out = out / "delay-00d"
     got = {}
     for line in (out / "report.md").read_text().splitlines():
         m = ROW.match(line)
