@@ -62,3 +62,23 @@ def test_the_posterior_from_a_few_carried_samples_is_that_of_all(demo_window):
     assert found_all > 0.01 * st.density.sum()  # the tracks crossed the density
     assert found_few == pytest.approx(found_all, rel=2e-3)
     assert np.abs(few - every).mean() < 1e-3
+
+
+def test_samples_flown_days_apart_drift_from_the_end_of_their_own_chunk(cpu_f64_module):
+    """In a steady uniform current each sample moves by u (t0 - the end of the chunk it was flown in), however
+    many empty chunks (the hours between windows) lie between its flight and t0."""
+    from tisearch.ocean.flow import FlowField
+    from tisearch.ocean.plane import Grid
+    from tisearch.search.drift import Drifter
+
+    u = (0.3, -0.1)
+    flow = FlowField.from_function(Grid(-500e3, -500e3, 10e3, 100, 100), [0.0],
+                                   lambda x, y, t: (0 * x + u[0], 0 * y + u[1]), dtype=np.float64)
+    ts = np.array([100.0, 250.0, 310.0, 86400.0 + 40.0, 86400.0 + 700.0])
+    pts = np.stack([np.linspace(-20e3, 20e3, ts.size), np.zeros(ts.size)], axis=1)
+    t0 = 2 * 86400.0 + 3600.0
+    chunk = 300.0
+    ends = po._chunk_ends(ts, t0, chunk)
+    start = ends[np.searchsorted(ends, ts, side="left")]  # each sample starts to drift at its chunk's end
+    got = po._carry(pts, ts, t0, Drifter(flow, "rk4", 600.0), chunk)
+    assert np.allclose(got - pts, np.outer(t0 - start, u), atol=1e-6)

@@ -138,7 +138,10 @@ def _chunk_ends(ts, t0_s: float, chunk_s: float) -> np.ndarray:
 
 def _carry(pts, ts, t0_s: float, drifter, chunk_s: float) -> np.ndarray:
     """The samples carried by the currents to t0_s, in chunks of ``chunk_s`` (s) (`_chunk_ends`): a sample
-    starts to drift at the end of the chunk it was flown in. In their own order."""
+    starts to drift at the end of the chunk it was flown in. In their own order.
+
+    Where no sample starts at a chunk's end (the hours between windows) the drift runs on to the next end
+    that adds some in one call: days of earlier searches cost a call per window, not one per chunk."""
     from tisearch.search.drift import Particles
 
     order = np.argsort(ts, kind="stable")
@@ -146,12 +149,15 @@ def _carry(pts, ts, t0_s: float, drifter, chunk_s: float) -> np.ndarray:
     moved = np.empty((0, 2))
     t = float(ts[0])
     i = 0
-    for b in _chunk_ends(ts, t0_s, chunk_s):
+    ends = _chunk_ends(ts, t0_s, chunk_s)
+    for k, b in enumerate(ends):
+        j = int(np.searchsorted(ts, b, side="right"))
+        if j == i and k < len(ends) - 1:
+            continue
         if len(moved):
             p = Particles(moved[:, 0], moved[:, 1])
             drifter.advance(p, t, b)
             moved = np.stack([p.x, p.y], axis=1).astype(float)
-        j = int(np.searchsorted(ts, b, side="right"))
         moved = np.concatenate([moved, pts[i:j]])
         i, t = j, b
     out = np.empty_like(pts)
