@@ -64,6 +64,24 @@ def test_the_posterior_from_a_few_carried_samples_is_that_of_all(demo_window):
     assert np.abs(few - every).mean() < 1e-3
 
 
+def test_tracks_carried_to_a_time_and_on_are_those_carried_at_once(demo_window):
+    """The run's planner carries what it flew to each window's start and on from there (`carry_on`): the
+    posterior is the one of carrying every track from its flight to the window at once (`searched_survival`)."""
+    st, tracks = demo_window
+    g, s, t0 = st.setup.grid, st.setup, st.window.start_s
+    once = po.searched_survival(g.x, g.y, tracks, t0, s.radius_m, s.t_detect_s, drifter=st.drifter())
+    mid = max(t[-1] for _, t in tracks) + 6 * 3600.0
+    lines = po.carry_on(po.carry_tracks(tracks, mid, st.drifter()), mid, t0, st.drifter())
+    on = po.carried_survival(g.x, g.y, lines, s.radius_m, s.t_detect_s)
+    found_once, found_on = ((st.density * (1 - f)).sum() for f in (once, on))
+    assert found_once > 0.01 * st.density.sum()
+    assert found_on == pytest.approx(found_once, rel=2e-3)
+    assert np.abs(on - once).mean() < 1e-3
+    # not carried on at all, the tracks would lie where they were flown: a different posterior
+    still = po.carried_survival(g.x, g.y, po.carry_tracks(tracks, mid, st.drifter()), s.radius_m, s.t_detect_s)
+    assert np.abs(still - once).mean() > 10 * np.abs(on - once).mean()
+
+
 def test_samples_flown_days_apart_drift_from_the_end_of_their_own_chunk(cpu_f64_module):
     """In a steady uniform current each sample moves by u (t0 - the end of the chunk it was flown in), however
     many empty chunks (the hours between windows) lie between its flight and t0."""

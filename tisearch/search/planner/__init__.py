@@ -46,7 +46,7 @@ from tisearch.search.planner.endurance import (
 )
 from tisearch.search.planner.flowmap import drift_path, drift_paths, flow_map_from_drifter
 from tisearch.search.planner.plan import AircraftPlan, Plan, PlannerInputError
-from tisearch.search.planner.posterior import searched_survival
+from tisearch.search.planner.posterior import carried_survival, carry_on, carry_tracks, searched_survival
 from tisearch.search.planner.route import (
     route_swept_mass,
     simplify_fleet,
@@ -75,6 +75,9 @@ __all__ = [
     "tracer_samples",
     "band_mass",
     "searched_survival",
+    "carry_tracks",
+    "carry_on",
+    "carried_survival",
     "airborne_s",
     "fit_endurance",
     "fit_path",

@@ -67,8 +67,47 @@ def searched_survival(x, y, tracks, t0_s: float, radius_m: float, t_detect_s: fl
     # the carried samples lie on polylines (linear in time between the tracks' vertices and the carried
     # samples): counted segment by segment, as on a still ocean
     carried = _carry_tracks(tracks, pts, ts, step_s, t0_s, drifter, chunk_s, every)
-    return _survival_on_grid(out, x, y, np.concatenate([c[0] for c in carried]), radius_m, t_detect_s, step_s,
-                             sub, tracks=carried)
+    return carried_survival(x, y, carried, radius_m, t_detect_s, step_s, sub)
+
+
+def carry_tracks(tracks, t0_s: float, drifter, step_s: float = 0.5, chunk_s: float = 300.0,
+                 carry_every_s: float = CARRY_EVERY_S) -> list:
+    """Flown tracks as the currents leave them at t0_s: the polylines `searched_survival` counts, (xy (K, 2) m,
+    t (K,) s of flight) each; their vertices can be carried on (`carry_on`) and counted (`carried_survival`).
+    ``carry_every_s`` must exceed ``step_s`` (polylines: a few samples carried, the rest interpolated)."""
+    samples = _track_samples(tracks, step_s)
+    if samples is None:
+        return []
+    every = int(carry_every_s // step_s)
+    if every <= 1:
+        raise ValueError(f"carry_every_s ({carry_every_s} s) must exceed step_s ({step_s} s)")
+    return _carry_tracks(tracks, *samples, step_s, t0_s, drifter, chunk_s, every)
+
+
+def carry_on(lines, t_from_s: float, t_to_s: float, drifter) -> list:
+    """Polylines carried to ``t_from_s`` (`carry_tracks`) carried on to ``t_to_s``, every vertex a parcel of
+    water (in one drift: a window's posterior costs what was flown since and one drift of the rest)."""
+    from tisearch.search.drift import Particles
+
+    if not lines or t_to_s <= t_from_s:
+        return list(lines)
+    xy = np.concatenate([c[0] for c in lines])
+    p = Particles(xy[:, 0], xy[:, 1])
+    drifter.advance(p, t_from_s, t_to_s)
+    moved = np.stack([p.x, p.y], axis=1).astype(float)
+    cuts = np.cumsum([len(c[0]) for c in lines])[:-1]
+    return [(m, t) for m, (_, t) in zip(np.split(moved, cuts), lines, strict=True)]
+
+
+def carried_survival(x, y, lines, radius_m: float, t_detect_s: float, step_s: float = 0.5, sub: int = 3) -> np.ndarray:
+    """exp(-c) on the grid (cell centres ``x`` (W,), ``y`` (H,), m) of polylines already carried to the time wanted
+    (`carry_tracks`, `carry_on`), their samples every ``step_s`` of flight counted segment by segment."""
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    out = np.ones((y.size, x.size))
+    if not lines:
+        return out
+    return _survival_on_grid(out, x, y, np.concatenate([c[0] for c in lines]), radius_m, t_detect_s, step_s, sub,
+                             tracks=lines)
 
 
 def _track_samples(tracks, step_s: float):

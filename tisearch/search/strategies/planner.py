@@ -54,20 +54,24 @@ class Planner(Planned):
         # almost none, and send the next window back over it.
         self.flown: list[tuple[np.ndarray, np.ndarray]] = []
         self._open: dict[int, tuple[list, list]] = {}
+        # the stretches of earlier windows as the currents left them at ``_carried_s`` (pl.carry_tracks): each
+        # window carries them on once and adds what was flown since, instead of carrying every day again
+        self._carried: list = []
+        self._carried_s = 0.0
+        self._taken = 0  # how many of ``flown`` are in ``_carried``
 
     def survival(self, t0_s: float) -> np.ndarray:
-        """exp(-c) on the search grid at ``t0_s`` of what the planner has flown (ones before its first track)."""
+        """exp(-c) on the search grid at ``t0_s`` of what the planner has flown (ones before its first track).
+        Times never go back: each call carries on from the last."""
         s, g = self.ctx.setup, self.ctx.setup.grid
-        tracks = self._tracks()
-        if not tracks:
-            return np.ones((g.ny, g.nx))
-        return pl.searched_survival(g.x, g.y, tracks, t0_s, s.radius_m, s.t_detect_s,
-                                    drifter=Drifter(s.flow, "rk4", FLOW_MAP_DT_S))
-
-    def _tracks(self) -> list:
-        """Every stretch flown on station so far, the open ones too."""
-        opened = [(np.array(xy), np.array(t)) for xy, t in self._open.values() if len(t) >= 2]
-        return self.flown + opened
+        self._close_all()
+        drifter = Drifter(s.flow, "rk4", FLOW_MAP_DT_S)
+        lines = pl.carry_on(self._carried, self._carried_s, t0_s, drifter)
+        new = self.flown[self._taken:]
+        if new:
+            lines += pl.carry_tracks(new, t0_s, drifter)
+        self._carried, self._carried_s, self._taken = lines, t0_s, len(self.flown)
+        return pl.carried_survival(g.x, g.y, lines, s.radius_m, s.t_detect_s)
 
     @property
     def last_plan(self):
@@ -75,7 +79,6 @@ class Planner(Planned):
 
     def plan(self, window, view):
         s, g = self.ctx.setup, self.ctx.setup.grid
-        self._close_all()
         survival = self.survival(window.start_s)
         dens = view.density.p * survival
         n = window.aircraft
