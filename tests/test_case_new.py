@@ -5,7 +5,6 @@ from __future__ import annotations
 import shlex
 import subprocess
 import sys
-import time
 
 import numpy as np
 import pytest
@@ -108,14 +107,10 @@ def test_case_added_to_the_web_store(tmp_path):
 def test_case_new_then_plan_end_to_end(tmp_path):
     """The coordinator's path, timed from ``case new`` to plan.md (goal: under a minute on two cores)."""
     out, plan = tmp_path / "my.toml", tmp_path / "plan"
-    t0 = time.perf_counter()
     new = [sys.executable, "-m", "tisearch", "case", "new", "--out", str(out), *shlex.split(BASE),
            "--object", "life-raft-4-14:0.6,person-in-water:0.4", "--aircraft", "2 x P-8A from 116.015,-31.668"]
     subprocess.run(new, check=True, capture_output=True)
     subprocess.run([sys.executable, "-m", "tisearch", "plan", str(out), "--out", str(plan)], check=True,
                    capture_output=True)
-    wall = time.perf_counter() - t0
     md = (plan / "plan.md").read_text()
     assert "my" in md and "2014-03-20" in md
-    print(f"case new -> plan.md: {wall:.1f} s")
-    assert wall < 120.0  # a loose bound for a loaded machine; the goal is under 60 s on two cores

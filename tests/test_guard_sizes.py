@@ -6,7 +6,6 @@ import json
 import os
 import subprocess
 import sys
-import time
 
 import numpy as np
 import pytest
@@ -24,23 +23,42 @@ LOW, HIGH = 0.8, 3.0
 _PEAK = "next(int(l.split()[1]) * 1024 for l in open('/proc/self/status') if l.startswith('VmHWM'))"
 
 
+#: the command line in a child that, on its way out, writes to the file named by argv[1] whether Taichi was
+#: imported: a job refused before it starts never loads the backend
+_WATCHED = """
+import sys, runpy
+mark = sys.argv.pop(1)
+sys.argv[0] = "tisearch"
+try:
+    runpy.run_module("tisearch", run_name="__main__")
+finally:
+    open(mark, "w").write(str("taichi" in sys.modules))
+"""
+
+
 def _cli(*argv, **env):
+    """Run ``python -m tisearch ARGV``: (the completed process, whether the backend was loaded)."""
+    import tempfile
+
     e = {**os.environ, "TI_SKIP_VERSION_CHECK": "ON", **env}
-    t0 = time.perf_counter()
-    p = subprocess.run([sys.executable, "-m", "tisearch", *argv], capture_output=True, text=True, env=e, timeout=120)
-    return p, time.perf_counter() - t0
+    with tempfile.TemporaryDirectory() as d:
+        mark = os.path.join(d, "loaded")
+        p = subprocess.run([sys.executable, "-c", _WATCHED, mark, *argv], capture_output=True, text=True, env=e,
+                           timeout=120)
+        with open(mark) as f:
+            return p, f.read() == "True"
 
 
 def test_billion_realizations_refused_at_once(tmp_path):
     out = tmp_path / "out"
-    p, wall = _cli("run", "demo", "--realizations", "1000000000", "--out", str(out))
+    p, loaded = _cli("run", "demo", "--realizations", "1000000000", "--out", str(out))
     assert p.returncode == 2, p.stderr
     line = p.stderr.strip()
     assert "\n" not in line and "Traceback" not in line
     assert line.startswith("tisearch: error: run demo: 1000000000 realizations need about ")
     assert "of memory" in line and "available" in line and "--realizations" in line
     assert not out.exists()
-    assert wall < 20.0  # the kernel took 71 s to kill it; here no backend starts (a second on an idle machine)
+    assert not loaded  # refused before the backend (the kernel took 71 s to kill such a run)
 
 
 def test_fake_memory_limit_refuses_a_small_run(tmp_path):
@@ -150,28 +168,28 @@ def _refused(p, out, job: str):
 
 def test_plan_refused_under_a_tiny_limit(tmp_path):
     out = tmp_path / "plan"
-    p, wall = _cli("plan", "demo", "--out", str(out), TISEARCH_MEMORY_LIMIT_BYTES="1")
+    p, loaded = _cli("plan", "demo", "--out", str(out), TISEARCH_MEMORY_LIMIT_BYTES="1")
     _refused(p, out, "plan demo: ")
-    assert wall < 20.0
+    assert not loaded
 
 
 def test_render_refused_under_a_tiny_limit(tmp_path):
     out, frames = tmp_path / "v" / "search.mp4", tmp_path / "frames"
-    p, wall = _cli("render", str(tmp_path / "results"), "--out", str(out), "--frames", str(frames),
+    p, loaded = _cli("render", str(tmp_path / "results"), "--out", str(out), "--frames", str(frames),
                    TISEARCH_MEMORY_LIMIT_BYTES="1")
     _refused(p, out.parent, "render: ")
-    assert not frames.exists() and wall < 20.0
+    assert not frames.exists() and not loaded
 
 
 def test_points_refused_under_a_tiny_limit(tmp_path):
     csv = tmp_path / "points.csv"
     csv.write_text("lon,lat\n" + "".join(f"{95 + i * 0.01},-30\n" for i in range(10)))
     out = tmp_path / "o" / "traj.nc"
-    p, wall = _cli("drift", "--currents", str(tmp_path / "none.nc"), "--points", str(csv), "--start",
+    p, loaded = _cli("drift", "--currents", str(tmp_path / "none.nc"), "--points", str(csv), "--start",
                    "2014-03-08T00:00", "--until", "2014-03-10T00:00", "--out", str(out),
                    TISEARCH_MEMORY_LIMIT_BYTES="1")
     _refused(p, out.parent, "drift --points: 10 points at 49 output times")
-    assert wall < 20.0
+    assert not loaded
 
 
 def test_new_estimates_pass_the_real_limits(monkeypatch, tmp_path):
@@ -308,9 +326,9 @@ def test_gpu_run_refused_when_the_device_has_less(monkeypatch, tmp_path):
 
 def test_gpu_run_refused_on_the_command_line(tmp_path):
     out = tmp_path / "out"
-    p, wall = _cli("run", "demo", "--realizations", "100", "--backend", "gpu", "--out", str(out),
+    p, loaded = _cli("run", "demo", "--realizations", "100", "--backend", "gpu", "--out", str(out),
                    TISEARCH_DEVICE_MEMORY_LIMIT_BYTES="1000")
     line = p.stderr.strip()
     assert p.returncode == 2 and "\n" not in line and "Traceback" not in line, p.stderr
     assert line.startswith("tisearch: error: run demo: 100 realizations need about ") and "of GPU memory" in line
-    assert "(the device has 1 kB free)" in line and not out.exists() and wall < 20.0
+    assert "(the device has 1 kB free)" in line and not out.exists() and not loaded
