@@ -372,23 +372,13 @@ def records_tables(purpose: str) -> str:
     return text.strip() or f"*No {purpose} record is stored under `benchmarks/results/{purpose}/` yet.*"
 
 
-def containment_table() -> str:
-    """The calibration how-to's table of containment rates, from the latest containment_calibration record."""
-    path = ROOT / "benchmarks" / "accuracy" / "containment_calibration.py"
+def study_table(folder: str, name: str) -> str:
+    """``latest_table()`` of the benchmark script ``benchmarks/FOLDER/NAME.py``, which builds a page's table
+    from its records (the script is loaded by path; its imports at the top are the standard library's)."""
+    path = ROOT / "benchmarks" / folder / f"{name}.py"
     if not (RECORDS.is_file() and path.is_file()):
-        return "*The table is generated from the containment_calibration record, which this checkout lacks.*"
-    spec = importlib.util.spec_from_file_location("tisearch_containment_calibration", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module.latest_table()
-
-
-def pattern_table() -> str:
-    """The patterns how-to's table of success and fraction of the optimum, from the pattern_table records."""
-    path = ROOT / "benchmarks" / "studies" / "pattern_table.py"
-    if not (RECORDS.is_file() and path.is_file()):
-        return "*The table is generated from the pattern_table records, which this checkout lacks.*"
-    spec = importlib.util.spec_from_file_location("tisearch_pattern_table", path)
+        return f"*The table is generated from the {name} records, which this checkout lacks.*"
+    spec = importlib.util.spec_from_file_location(f"tisearch_{name}", path)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module.latest_table()
@@ -422,8 +412,9 @@ PLACEHOLDERS = {
     "explanation/performance.md": {"<!-- records: speed -->": lambda: records_tables("speed"),
                                    "<!-- benchmarks -->": benchmark_list},
     "explanation/validation.md": {"<!-- records: accuracy -->": lambda: records_tables("accuracy")},
-    "how-to/calibrate-containment.md": {"<!-- records: containment_calibration -->": containment_table},
-    "how-to/patterns.md": {"<!-- records: pattern_table -->": pattern_table},
+    "how-to/calibrate-containment.md": {"<!-- records: containment_calibration -->":
+                                        lambda: study_table("accuracy", "containment_calibration")},
+    "how-to/patterns.md": {"<!-- records: pattern_table -->": lambda: study_table("studies", "pattern_table")},
 }
 GENERATED = {"reference/cli.md": cli_page, "reference/settings.md": settings_page,
              "reference/outputs.md": outputs_page}

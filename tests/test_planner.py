@@ -274,17 +274,11 @@ def _run(setup):
     return {k: np.mean(~np.isnan(v), axis=1) for k, v in out["det_abs"].items()}, out
 
 
-def _bound(setup, out):
-    w = setup.windows[0]
-    Z = w.aircraft * setup.speed_ms * w.duration_s * W
-    return pl.effort_bound(out["day_density"][0].astype(float), setup.grid.cell_area, Z)
-
-
-def test_planner_in_the_engine_reaches_the_bound_and_its_expected_pos_on_a_still_gaussian():
-    from tisearch.config.idealized import static_setup
+def _judged_plans(setup):
+    """`_run` of ``setup`` with the planner judging each plan by the detection model on the tracers (as the
+    ``plan`` command does): (its result, every plan made, in window order)."""
     from tisearch.search.strategies import planner as sp
 
-    setup = static_setup("gaussian", strategies=("planner",), realizations=8)
     made = []
     orig = sp.Planner.plan
 
@@ -294,12 +288,25 @@ def test_planner_in_the_engine_reaches_the_bound_and_its_expected_pos_on_a_still
         return r
 
     sp.Planner.plan = spy
-    sp.Planner.judged = True  # the plans' expected POS by the detection model on the tracers
+    sp.Planner.judged = True
     try:
-        succ, out = _run(setup)
+        return _run(setup), made
     finally:
         sp.Planner.plan = orig
         sp.Planner.judged = False
+
+
+def _bound(setup, out):
+    w = setup.windows[0]
+    Z = w.aircraft * setup.speed_ms * w.duration_s * W
+    return pl.effort_bound(out["day_density"][0].astype(float), setup.grid.cell_area, Z)
+
+
+def test_planner_in_the_engine_reaches_the_bound_and_its_expected_pos_on_a_still_gaussian():
+    from tisearch.config.idealized import static_setup
+
+    setup = static_setup("gaussian", strategies=("planner",), realizations=8)
+    (succ, out), made = _judged_plans(setup)
     s = succ["planner"]
     se = s.std(ddof=1) / math.sqrt(s.size)
     assert s.mean() >= 0.95 * _bound(setup, out)
@@ -313,26 +320,9 @@ def test_the_second_days_plan_expects_what_the_engine_then_finds():
     gain on the second day. A smoothed coverage's exp(-c) keeps 1/e of the mass inside a lane swept whole,
     which the second plan would then expect to find there."""
     from tisearch.config.idealized import static_setup
-    from tisearch.search.strategies import planner as sp
 
     setup = static_setup("gaussian", strategies=("planner",), realizations=8, days=2, aircraft=2)
-    made = []
-    orig = sp.Planner.plan
-
-    def spy(self, window, view):
-        r = orig(self, window, view)
-        made.append(self.last_plan)
-        return r
-
-    sp.Planner.plan = spy
-    sp.Planner.judged = True
-    try:
-        from tisearch.search.engine import Simulation
-
-        out = Simulation(setup).run()
-    finally:
-        sp.Planner.plan = orig
-        sp.Planner.judged = False
+    (_, out), made = _judged_plans(setup)
     det = out["det_abs"]["planner"]
     first = np.mean(det <= setup.windows[0].end_s, axis=1)
     gain = np.mean(~np.isnan(det), axis=1) - first

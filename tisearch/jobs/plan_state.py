@@ -17,7 +17,6 @@ from __future__ import annotations
 import glob
 import hashlib
 import os
-import tempfile
 import time
 import zipfile
 from collections import OrderedDict
@@ -186,18 +185,11 @@ def save_state(state: WindowState, path) -> Path:
               **{f"tracers_{a}": getattr(t, a) for a in PARTICLE_ARRAYS}}
     if t.release_s is not None:
         arrays["tracers_release_s"] = t.release_s
+    from tisearch.outputs.atomic import atomic_output
+
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=".npz")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            np.savez(f, **arrays)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_output(path, ".npz") as tmp:
+        np.savez(tmp, **arrays)
     return path
 
 
